@@ -1,0 +1,37 @@
+# Two entry points: `make run` (the main job) and `make test` (the whole suite).
+# Each creates .venv when missing and installs the project into it.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= out
+
+# DDS stays on loopback for everything started from here; a user opts into
+# SUBNET explicitly (run_all --discovery subnet).
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: run test venv reproduce bench clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): $(PY) pyproject.toml
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[plot,test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+run: $(STAMP)
+	$(PY) -m dualarm_sim.reproduce --out $(OUT)/reproduce --duration 30
+
+reproduce: run
+
+bench: $(STAMP)
+	$(PY) -m dualarm_sim.bench
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache
