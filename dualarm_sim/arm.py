@@ -1,0 +1,261 @@
+"""A planar two-link arm with point masses at the link ends: the terms of paper sec. 4.
+
+Angles follow the paper: ``q1`` is measured from the world x axis, ``q2`` is the elbow
+angle relative to link 1, gravity acts along -y. Positions are in metres, angles in
+radians, torques in N*m.
+
+The hot path works on Python floats (two-by-two algebra is far cheaper unrolled than
+through numpy at this size); the ``*_matrix`` helpers return numpy arrays of the same
+quantities for tests, docs and users.
+
+>>> arm = PlanarArm(ArmParams(base=(0.0, 0.0), elbow="up"))
+>>> q = arm.ik(1.0, 1.0)
+>>> [round(v, 12) for v in arm.fk(*q)]
+[1.0, 1.0]
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import WorkspaceError
+from .params import ArmParams
+
+
+def friction_force(v: float, viscous: float, coulomb: float, smoothing: float) -> float:
+    """Viscous plus Coulomb friction b v + c sgn(v) of paper sec. 4 (sgn(0) = 0).
+
+    With ``smoothing > 0`` the sign becomes tanh(v / smoothing).
+    """
+    if smoothing > 0.0:
+        return viscous * v + coulomb * math.tanh(v / smoothing)
+    return viscous * v + (coulomb if v > 0.0 else -coulomb if v < 0.0 else 0.0)
+
+
+class PlanarArm:
+    """Kinematics and dynamics of one arm (paper sec. 4, eq. 1).
+
+    Parameters
+    ----------
+    params : ArmParams
+        Geometry and masses.
+    index : int
+        The arm's index in the system (0-based), used in error messages.
+    min_sin_elbow : float
+        ``|sin q2|`` below this counts as singular (J_i not invertible, eq. 11).
+    """
+
+    def __init__(self, params: ArmParams, index: int = 0, min_sin_elbow: float = 1e-3):
+        self.params = params
+        self.index = index
+        self.bx, self.by = params.base
+        self.l1, self.l2 = params.link_lengths
+        self.m1, self.m2 = params.link_masses
+        self.rx, self.ry = params.grasp_offset
+        self.sigma = -1.0 if params.elbow == "up" else 1.0  # sign of sin q2; see set_side()
+        self.min_sin_elbow = min_sin_elbow
+        self.r_min = abs(self.l1 - self.l2)
+        self.r_max = self.l1 + self.l2
+
+    def set_side(self, grasp_x: float) -> None:
+        """Fix the sign of sin(q2) for the elbow branch, given a grasp point's x.
+
+        "up" means the elbow lies above the line from the base to the grasp point. With
+        q1 from the x axis that is sin q2 < 0 when reaching right and sin q2 > 0 when
+        reaching left, so the branch is fixed once from a representative grasp point.
+        """
+        reach_right = grasp_x >= self.bx
+        up = self.params.elbow == "up"
+        self.sigma = -1.0 if (up == reach_right) else 1.0
+
+    # ---------------------------------------------------------------- kinematics
+    def fk(self, q1: float, q2: float) -> tuple[float, float]:
+        """End-effector position p_WE (eq. 8)."""
+        q12 = q1 + q2
+        return (self.bx + self.l1 * math.cos(q1) + self.l2 * math.cos(q12),
+                self.by + self.l1 * math.sin(q1) + self.l2 * math.sin(q12))
+
+    def _fk_trig(self, trig):
+        c1, s1, _, _, c12, s12 = trig
+        return (self.bx + self.l1 * c1 + self.l2 * c12, self.by + self.l1 * s1 + self.l2 * s12)
+
+    def reach_error(self, px: float, py: float, what: str) -> WorkspaceError:
+        d = math.hypot(px - self.bx, py - self.by)
+        return WorkspaceError(
+            f"arm {self.index + 1} (base ({self.bx:.3f}, {self.by:.3f}) m) {what} point "
+            f"({px:.4f}, {py:.4f}) m: distance {d:.4f} m, reach [{self.r_min:.3f}, {self.r_max:.3f}] m "
+            f"(singular when |sin q2| < {self.min_sin_elbow:g})",
+            self.index, (px, py), (self.r_min, self.r_max))
+
+    def ik(self, px: float, py: float) -> tuple[float, float]:
+        """Joint angles that put the end effector at (px, py), on this arm's elbow branch.
+
+        Raises
+        ------
+        WorkspaceError
+            If the point is outside the reachable annulus, or the solution is singular.
+        """
+        dx, dy = px - self.bx, py - self.by
+        c2 = (dx * dx + dy * dy - self.l1 * self.l1 - self.l2 * self.l2) / (2.0 * self.l1 * self.l2)
+        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
+            raise self.reach_error(px, py, "cannot reach")
+        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
+        if abs(s2) < self.min_sin_elbow:
+            raise self.reach_error(px, py, "is singular at")
+        q2 = math.atan2(s2, c2)
+        q1 = math.atan2(dy, dx) - math.atan2(self.l2 * s2, self.l1 + self.l2 * c2)
+        return q1, q2
+
+    # ------------------------------------------------------------------ dynamics
+    def terms(self, q1: float, q2: float, dq1: float, dq2: float, g: float):
+        """The sec. 4 terms at one joint state, unrolled.
+
+        Returns
+        -------
+        tuple
+            ``(D11, D12, D22, C11, C12, C21, C22, G1, G2, J11, J12, J21, J22,
+            Jd11, Jd12, Jd21, Jd22)``: mass matrix D_i (symmetric), Coriolis matrix
+            C_i, gravity G_i, Jacobian J_i and its time derivative, all as printed in
+            the paper's sec. 4.
+        """
+        q12 = q1 + q2
+        return self._terms(math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2),
+                           math.cos(q12), math.sin(q12), dq1, dq2, g)
+
+    def _terms(self, c1, s1, c2, s2, c12, s12, dq1, dq2, g):
+        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
+        a = l1 * l2 * m2
+        D22 = l2 * l2 * m2
+        D12 = D22 + a * c2
+        D11 = l1 * l1 * (m1 + m2) + D22 + 2.0 * a * c2
+        Cs = a * s2  # the paper's C_12
+        w12 = dq1 + dq2
+        C11, C12, C21, C22 = -Cs * dq2, -Cs * w12, Cs * dq1, 0.0
+        G2 = l2 * m2 * g * c12
+        G1 = l1 * (m1 + m2) * g * c1 + G2
+        J12, J22 = -l2 * s12, l2 * c12
+        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+        Jd12, Jd22 = -l2 * c12 * w12, -l2 * s12 * w12
+        Jd11, Jd21 = -l1 * c1 * dq1 + Jd12, -l1 * s1 * dq1 + Jd22
+        return (D11, D12, D22, C11, C12, C21, C22, G1, G2,
+                J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22)
+
+    def ik_trig(self, px: float, py: float):
+        """(c1, s1, c2, s2, c12, s12) of the IK solution at (px, py), without trigonometry.
+
+        Same branch and errors as :meth:`ik`; the hot path uses this form.
+        """
+        l1, l2 = self.l1, self.l2
+        dx, dy = px - self.bx, py - self.by
+        d2 = dx * dx + dy * dy
+        c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
+            raise self.reach_error(px, py, "cannot reach")
+        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
+        if abs(s2) < self.min_sin_elbow:
+            raise self.reach_error(px, py, "is singular at")
+        k1, k2 = l1 + l2 * c2, l2 * s2  # q1 = atan2(dy, dx) - atan2(k2, k1), |(k1, k2)| = d
+        c1 = (dx * k1 + dy * k2) / d2
+        s1 = (dy * k1 - dx * k2) / d2
+        c12 = (dx - l1 * c1) / l2
+        s12 = (dy - l1 * s1) / l2
+        return c1, s1, c2, s2, c12, s12
+
+    def object_terms_at_grasp(self, px, py, vx, vy, g, friction=None):
+        """:meth:`object_terms` for the grasp point p_WG = (px, py) moving at (vx, vy).
+
+        Joint angles come from IK and rates from qdot = J^-1 xdot (eq. 11).
+        """
+        trig = self.ik_trig(px, py)
+        c1, s1, c2, s2, c12, s12 = trig
+        l1, l2 = self.l1, self.l2
+        J12, J22 = -l2 * s12, l2 * c12
+        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+        det = J11 * J22 - J12 * J21
+        dq1 = (J22 * vx - J12 * vy) / det
+        dq2 = (-J21 * vx + J11 * vy) / det
+        return self.object_terms(trig, dq1, dq2, g, friction)
+
+    def object_terms(self, trig, dq1, dq2, g, friction=None):
+        """This arm's terms in object coordinates, for eq. (14), from (c, s) of its angles.
+
+        Parameters
+        ----------
+        trig : tuple
+            ``(c1, s1, c2, s2, c12, s12)`` (see :meth:`ik_trig`).
+        dq1, dq2 : float
+            Joint rates (rad/s).
+        g : float
+            Gravity (m/s^2).
+        friction : tuple (viscous, coulomb, smoothing) or None
+            Joint friction F_i of eq. (1), or None when friction acts on the object.
+
+        Returns
+        -------
+        tuple of 20 floats
+            ``(J11, J12, J21, J22, a, b, c, d, M11, M12, M22, Ct11, Ct12, Ct21, Ct22,
+            gt1, gt2, ft1, ft2, det)`` with J^-1 = [[a, b], [c, d]],
+            M = J^-T D J^-1, Ct = J^-T (C - D J^-1 Jdot) J^-1, gt = J^-T G, ft = J^-T F_i.
+        """
+        (D11, D12, D22, C11, C12, C21, C22, G1, G2,
+         J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = self._terms(*trig, dq1, dq2, g)
+        det = J11 * J22 - J12 * J21
+        if abs(det) < self.min_sin_elbow * self.l1 * self.l2 or det != det:
+            raise self.reach_error(*self._fk_trig(trig), "is singular at")
+        a, b, c, d = J22 / det, -J12 / det, -J21 / det, J11 / det
+        DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
+        DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
+        M11 = a * DJ11 + c * DJ21
+        M12 = a * DJ12 + c * DJ22
+        M22 = b * DJ12 + d * DJ22
+        K11 = C11 - (DJ11 * Jd11 + DJ12 * Jd21)
+        K12 = C12 - (DJ11 * Jd12 + DJ12 * Jd22)
+        K21 = C21 - (DJ21 * Jd11 + DJ22 * Jd21)
+        K22 = C22 - (DJ21 * Jd12 + DJ22 * Jd22)
+        KJ11, KJ12 = K11 * a + K12 * c, K11 * b + K12 * d
+        KJ21, KJ22 = K21 * a + K22 * c, K21 * b + K22 * d
+        if friction is None:
+            ft1 = ft2 = 0.0
+        else:
+            f1 = friction_force(dq1, *friction)
+            f2 = friction_force(dq2, *friction)
+            ft1, ft2 = a * f1 + c * f2, b * f1 + d * f2
+        return (J11, J12, J21, J22, a, b, c, d, M11, M12, M22,
+                a * KJ11 + c * KJ21, a * KJ12 + c * KJ22, b * KJ11 + d * KJ21, b * KJ12 + d * KJ22,
+                a * G1 + c * G2, b * G1 + d * G2, ft1, ft2, det)
+
+    def energy(self, q1: float, q2: float, dq1: float, dq2: float, g: float) -> float:
+        """Kinetic plus potential energy of the arm (J); potential is zero at y = 0."""
+        D11, D12, D22 = self.terms(q1, q2, 0.0, 0.0, 0.0)[:3]
+        ke = 0.5 * (D11 * dq1 * dq1 + 2.0 * D12 * dq1 * dq2 + D22 * dq2 * dq2)
+        y1 = self.by + self.l1 * math.sin(q1)
+        y2 = y1 + self.l2 * math.sin(q1 + q2)
+        return ke + g * (self.m1 * y1 + self.m2 * y2)
+
+    # ---------------------------------------------------------- numpy wrappers
+    def mass_matrix(self, q) -> np.ndarray:
+        """D_i(q), shape (2, 2), kg*m^2."""
+        t = self.terms(q[0], q[1], 0.0, 0.0, 0.0)
+        return np.array([[t[0], t[1]], [t[1], t[2]]])
+
+    def coriolis_matrix(self, q, qdot) -> np.ndarray:
+        """C_i(q, qdot), shape (2, 2), kg*m^2/s."""
+        t = self.terms(q[0], q[1], qdot[0], qdot[1], 0.0)
+        return np.array([[t[3], t[4]], [t[5], t[6]]])
+
+    def gravity(self, q, g: float) -> np.ndarray:
+        """G_i(q), shape (2,), N*m."""
+        t = self.terms(q[0], q[1], 0.0, 0.0, g)
+        return np.array([t[7], t[8]])
+
+    def jacobian(self, q) -> np.ndarray:
+        """J_i(q) = d p_WE / dq, shape (2, 2), m/rad."""
+        t = self.terms(q[0], q[1], 0.0, 0.0, 0.0)
+        return np.array([[t[9], t[10]], [t[11], t[12]]])
+
+    def jacobian_dot(self, q, qdot) -> np.ndarray:
+        """dJ_i/dt, shape (2, 2)."""
+        t = self.terms(q[0], q[1], qdot[0], qdot[1], 0.0)
+        return np.array([[t[13], t[14]], [t[15], t[16]]])

@@ -1,0 +1,52 @@
+"""Fuzzy basis (eq. 19), estimator (eq. 20) and adaptive law (eq. 18).
+
+Each object axis j has its own single-input fuzzy system with Gaussian memberships
+mu_b(u) = exp(-((u - c_b) / sigma)^2), b = 1..m (NB NS ZO PS PB in the paper, sec. 4).
+
+>>> import math
+>>> z = fuzzy_basis(0.0, (-math.pi/6, -math.pi/12, 0.0, math.pi/12, math.pi/6), math.pi/24)
+>>> round(sum(z), 12), max(range(5), key=lambda b: z[b])
+(1.0, 2)
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def fuzzy_basis(u: float, centers, width: float) -> list[float]:
+    """Normalised membership vector zeta(u) of eq. (19), for one input.
+
+    Computed as a softmax of -((u - c) / width)^2, so it stays finite and sums to one
+    even far outside every set (where the printed quotient would be 0/0).
+
+    Parameters
+    ----------
+    u : float
+        The fuzzy input (object velocity, position or error; see ControllerParams).
+    centers : sequence of float
+        Membership centres c_b.
+    width : float
+        Membership width sigma (> 0).
+
+    Returns
+    -------
+    list of float, length len(centers)
+    """
+    z = [((u - c) / width) ** 2 for c in centers]
+    zmin = min(z)
+    e = [math.exp(zmin - zb) for zb in z]
+    total = sum(e)
+    return [eb / total for eb in e]
+
+
+def fuzzy_estimate(theta, zeta) -> float:
+    """F_hat_j = Theta_j^T zeta_j (eq. 20)."""
+    return sum(t * z for t, z in zip(theta, zeta))
+
+
+def adapt_weights(theta: list[float], zeta, s_j: float, gamma: float, dt: float) -> None:
+    """One explicit-Euler step of dTheta_j/dt = -Gamma^-1 s_j zeta_j (eq. 18), in place."""
+    rate = -dt * s_j / gamma
+    for b, z in enumerate(zeta):
+        theta[b] += rate * z

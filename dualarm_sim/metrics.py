@@ -1,0 +1,104 @@
+"""Figures of merit of a run; each works on plain arrays so recordings can use them too.
+
+>>> import numpy as np
+>>> t = np.arange(0, 30, 0.001); e = np.zeros((t.size, 2)); e[:, 0] = 1e-3
+>>> mse_at_instants(t, e)
+[1e-06, 0.0]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The instants at which the paper samples the tracking error for its MSE (sec. 4).
+PAPER_INSTANTS = tuple(float(t) for t in range(1, 29, 3))  # 1, 4, ..., 28 s
+#: The paper's amplitude; settling uses 2 % of it.
+PAPER_AMPLITUDE = 0.3
+
+
+def _index_at(t: np.ndarray, when: float) -> int | None:
+    i = int(np.searchsorted(t, when - 1e-9))
+    return i if i < t.size else None
+
+
+def mse_at_instants(t, e, instants=PAPER_INSTANTS) -> list[float]:
+    """Mean squared tracking error per axis over the samples at ``instants`` (m^2).
+
+    This is the paper's figure of merit (sec. 4): errors at t = 1, 4, ..., 28 s. Instants
+    past the end of the run are left out; with none left the result is NaN.
+    """
+    t = np.asarray(t)
+    e = np.asarray(e)
+    idx = [i for i in (_index_at(t, w) for w in instants) if i is not None]
+    if not idx:
+        return [float("nan")] * e.shape[1]
+    return [float(v) for v in np.mean(e[idx] ** 2, axis=0)]
+
+
+def rmse(t, e, t0: float = 1.0) -> list[float]:
+    """Root-mean-square tracking error per axis over [t0, T] (m)."""
+    t = np.asarray(t)
+    m = t >= t0 - 1e-9
+    if not m.any():
+        return [float("nan")] * np.asarray(e).shape[1]
+    return [float(v) for v in np.sqrt(np.mean(np.asarray(e)[m] ** 2, axis=0))]
+
+
+def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE) -> list[float]:
+    """Per axis, the last time |e| exceeds ``threshold`` (s); 0 if it never does.
+
+    The default threshold is 2 % of the paper's 0.3 m amplitude (6 mm).
+    """
+    t = np.asarray(t)
+    out = []
+    for col in np.abs(np.asarray(e)).T:
+        above = np.nonzero(col > threshold)[0]
+        out.append(float(t[above[-1]]) if above.size else 0.0)
+    return out
+
+
+def internal_force_error(t, e_FI, t0: float = 1.0) -> tuple[float, float]:
+    """RMS and maximum of |F_I - F_Id| over all components after t0 (N)."""
+    t = np.asarray(t)
+    m = t >= t0 - 1e-9
+    if not m.any():
+        return float("nan"), float("nan")
+    v = np.asarray(e_FI)[m]
+    return float(np.sqrt(np.mean(v ** 2))), float(np.max(np.abs(v)))
+
+
+def chattering(tau) -> float:
+    """Mean |tau(k) - tau(k-1)| per step and joint (N*m): how much the command chatters."""
+    tau = np.asarray(tau).reshape(len(tau), -1)
+    if tau.shape[0] < 2:
+        return 0.0
+    return float(np.mean(np.abs(np.diff(tau, axis=0))))
+
+
+def control_effort(tau) -> float:
+    """RMS joint torque over the run and all joints (N*m)."""
+    tau = np.asarray(tau)
+    return float(np.sqrt(np.mean(tau ** 2))) if tau.size else 0.0
+
+
+def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
+    """Every metric above, keyed as in ``summary.json``."""
+    rms, mx = internal_force_error(t, e_FI, t0)
+    return {
+        "mse": mse_at_instants(t, e),
+        "rmse_m": rmse(t, e, t0),
+        "settling_time_s": settling_time(t, e),
+        "internal_force_error_rms_N": rms,
+        "internal_force_error_max_N": mx,
+        "chattering_Nm": chattering(tau),
+        "effort_rms_Nm": control_effort(tau),
+    }
+
+
+def summarize_result(res) -> dict:
+    """:func:`summarize` of a :class:`~dualarm_sim.simulate.SimResult`, plus divergence."""
+    out = summarize(res.t, res.e, res.e_FI, res.tau)
+    out.update({"diverged": bool(res.diverged), "diverged_at_s": res.diverged_at,
+                "cause": res.cause, "wall_time_s": res.wall_time,
+                "duration_s": float(res.t[-1] + res.scenario.sim.dt) if res.t.size else 0.0})
+    return out

@@ -1,0 +1,236 @@
+"""k planar arms rigidly holding one point-mass object: the closed chain of eqs. (1)-(14).
+
+Coordinates are the object's position x = p_WO (world frame W, metres). Each arm i grasps
+the object at p_WG_i = x + r_OG_i, so J_o = [I; I; ...; I] (eq. 10) and
+(J_o^T)^+ = J_o / k. Joint angles come from inverse kinematics at every evaluation, so
+the grasp constraint cannot drift.
+
+Per arm, with J_i invertible (the paper's assumption 2):
+
+- q_i = IK(x + r_i), qdot_i = J_i^-1 xdot                                   (eq. 11)
+- qddot_i = J_i^-1 (xddot - Jdot_i qdot_i)                                  (eq. 12)
+- M_i = J_i^-T D_i J_i^-1, Ct_i = J_i^-T (C_i - D_i J_i^-1 Jdot_i) J_i^-1, gt_i = J_i^-T G_i
+
+so that the closed chain of eq. (14) reads
+
+    D_a xddot + C_a xdot + G_a + F_fric = tau_a,
+    D_a = D_o + sum M_i,  C_a = C_o + sum Ct_i,  G_a = G_o + sum gt_i,  tau_a = sum J_i^-T tau_i,
+
+which is the paper's D_a = J_o^T J_e^-T Dbar etc. after J_o^T J_e^-T J_e^T (J_o^T)^+ = I.
+The contact force each end effector applies to the object follows from the arm's own
+equation (1) with the motion actually taken:
+
+    F_e_i = J_i^-T (tau_i - D_i qddot_i - C_i qdot_i - G_i - F_i)
+
+and its internal part is F_I = F_e - (J_o^T)^+ F_o (eq. 7), with F_o = sum F_e_i (eq. 6).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .arm import PlanarArm, friction_force
+from .errors import WorkspaceError
+from .params import FrictionParams, ObjectParams, Scenario
+
+
+# Layout of the per-arm tuples of PlanarArm.object_terms (floats, for the hot path).
+J11, J12, J21, J22, JI_A, JI_B, JI_C, JI_D, M11, M12, M22, CT11, CT12, CT21, CT22, GT1, GT2, FT1, FT2, DET = range(20)
+
+
+class MultiArmSystem:
+    """The closed-chain plant: k arms and one object (eqs. 1-14).
+
+    Parameters
+    ----------
+    arms : sequence of ArmParams
+    obj : ObjectParams
+    friction : FrictionParams
+    min_sin_elbow : float
+        Singularity threshold on |sin q_i2|.
+    reference_point : (float, float)
+        An object position used once to fix each arm's elbow branch ("up"/"down").
+    """
+
+    def __init__(self, arms, obj: ObjectParams, friction: FrictionParams,
+                 min_sin_elbow: float = 1e-3, reference_point=(0.8, 0.8)):
+        self.arms = [PlanarArm(a, i, min_sin_elbow) for i, a in enumerate(arms)]
+        for arm in self.arms:
+            arm.set_side(reference_point[0] + arm.rx)
+        self.k = len(self.arms)
+        self.obj = obj
+        self.m_o = obj.mass
+        self.g = obj.gravity
+        self.friction = friction
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario, object_mass: float | None = None) -> "MultiArmSystem":
+        obj = sc.object if object_mass is None else sc.object.replace(mass=object_mass)
+        return cls(sc.arms, obj, sc.friction, sc.sim.min_sin_elbow, sc.reference.center)
+
+    # ------------------------------------------------------------ kinematics
+    def joint_state(self, x, xd):
+        """Joint angles and rates of every arm for object state (x, xdot), eq. (11).
+
+        Returns two lists of (q1, q2) and (dq1, dq2) tuples.
+        """
+        qs, qds = [], []
+        for arm in self.arms:
+            q1, q2 = arm.ik(x[0] + arm.rx, x[1] + arm.ry)
+            t = arm.terms(q1, q2, 0.0, 0.0, 0.0)
+            J11, J12, J21, J22 = t[9:13]
+            det = J11 * J22 - J12 * J21
+            qds.append(((J22 * xd[0] - J12 * xd[1]) / det, (-J21 * xd[0] + J11 * xd[1]) / det))
+            qs.append((q1, q2))
+        return qs, qds
+
+    def grasp_points(self, x):
+        """p_WG_i = x + r_OG_i for every arm."""
+        return [(x[0] + a.rx, x[1] + a.ry) for a in self.arms]
+
+    # -------------------------------------------------------------- dynamics
+    def _joint_friction(self):
+        fr = self.friction
+        return (fr.viscous, fr.coulomb, fr.smoothing) if fr.space == "joint" else None
+
+    def terms_at(self, x, xd, g: float | None = None) -> list[tuple]:
+        """Every arm's object-space terms (:meth:`PlanarArm.object_terms`) at object state (x, xdot)."""
+        g = self.g if g is None else g
+        fr = self._joint_friction()
+        return [arm.object_terms_at_grasp(x[0] + arm.rx, x[1] + arm.ry, xd[0], xd[1], g, fr)
+                for arm in self.arms]
+
+    def terms_from_joints(self, qs, qds, g: float | None = None) -> list[tuple]:
+        """Every arm's object-space terms from measured joint angles and rates."""
+        g = self.g if g is None else g
+        fr = self._joint_friction()
+        out = []
+        for arm, (q1, q2), (dq1, dq2) in zip(self.arms, qs, qds):
+            q12 = q1 + q2
+            trig = (math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q12), math.sin(q12))
+            out.append(arm.object_terms(trig, dq1, dq2, g, fr))
+        return out
+
+    def object_friction(self, xd) -> tuple[float, float]:
+        """Friction on the object coordinates (zero when it acts on the joints)."""
+        fr = self.friction
+        if fr.space != "object":
+            return 0.0, 0.0
+        return (friction_force(xd[0], fr.viscous, fr.coulomb, fr.smoothing),
+                friction_force(xd[1], fr.viscous, fr.coulomb, fr.smoothing))
+
+    def accel_and_forces(self, x, xd, tau, terms=None):
+        """Object acceleration and contact forces under joint torques ``tau``.
+
+        Parameters
+        ----------
+        x, xd : sequence of 2 floats
+            Object position (m) and velocity (m/s).
+        tau : sequence of k sequences of 2 floats
+            Joint torques per arm (N*m).
+
+        Returns
+        -------
+        xdd : (float, float)
+            Object acceleration (m/s^2) from eq. (14).
+        F_e : list of (float, float)
+            Force each end effector applies to the object (N), from eq. (1).
+        """
+        terms = self.terms_at(x, xd) if terms is None else terms
+        m_o, g = self.m_o, self.g
+        A11, A12, A22 = m_o, 0.0, m_o
+        fo = self.object_friction(xd)
+        r1, r2 = -fo[0], -fo[1] - m_o * g
+        pre = []
+        v1, v2 = xd
+        for T, (t1, t2) in zip(terms, tau):
+            a, b, c, d = T[4:8]
+            u1, u2 = a * t1 + c * t2, b * t1 + d * t2  # J^-T tau
+            b1 = T[11] * v1 + T[12] * v2 + T[15] + T[17]
+            b2 = T[13] * v1 + T[14] * v2 + T[16] + T[18]
+            M11, M12, M22 = T[8:11]
+            A11 += M11
+            A12 += M12
+            A22 += M22
+            e1, e2 = u1 - b1, u2 - b2
+            r1 += e1
+            r2 += e2
+            pre.append((e1, e2, M11, M12, M22))
+        det = A11 * A22 - A12 * A12
+        xdd1 = (A22 * r1 - A12 * r2) / det
+        xdd2 = (A11 * r2 - A12 * r1) / det
+        F_e = [(e1 - M11 * xdd1 - M12 * xdd2, e2 - M12 * xdd1 - M22 * xdd2)
+               for e1, e2, M11, M12, M22 in pre]
+        return (xdd1, xdd2), F_e
+
+    def internal_force(self, F_e):
+        """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7). Flat list of 2k floats."""
+        k = self.k
+        mx = sum(f[0] for f in F_e) / k
+        my = sum(f[1] for f in F_e) / k
+        out = []
+        for f in F_e:
+            out.append(f[0] - mx)
+            out.append(f[1] - my)
+        return out
+
+    def closed_chain_matrices(self, x, xd):
+        """D_a, C_a, G_a of eq. (14) as numpy arrays (for tests and users)."""
+        terms = self.terms_at(x, xd)
+        D = np.eye(2) * self.m_o
+        C = np.zeros((2, 2))
+        G = np.array([0.0, self.m_o * self.g])
+        for T in terms:
+            D += np.array([[T[M11], T[M12]], [T[M12], T[M22]]])
+            C += np.array(T[CT11:CT22 + 1]).reshape(2, 2)
+            G += np.array(T[GT1:GT2 + 1])
+        return D, C, G
+
+    def energy(self, x, xd) -> float:
+        """Total kinetic plus potential energy of arms and object (J); potential zero at y = 0."""
+        qs, qds = self.joint_state(x, xd)
+        e = 0.5 * self.m_o * (xd[0] ** 2 + xd[1] ** 2) + self.m_o * self.g * x[1]
+        for arm, q, qd in zip(self.arms, qs, qds):
+            e += arm.energy(q[0], q[1], qd[0], qd[1], self.g)
+        return e
+
+    def check_reachable(self, x) -> None:
+        """Raise :class:`WorkspaceError` if any arm cannot hold the object at x."""
+        for arm in self.arms:
+            arm.ik(x[0] + arm.rx, x[1] + arm.ry)
+
+
+def rk4_step(system: MultiArmSystem, x, xd, tau, h: float):
+    """One classical Runge-Kutta step of the closed chain with torques held constant.
+
+    Returns
+    -------
+    x_new, xd_new : (float, float)
+        The state after ``h`` seconds.
+    F_e : list of (float, float)
+        Contact forces at the start of the step (the first stage; no extra cost).
+    """
+    def f(px, py, vx, vy):
+        return system.accel_and_forces((px, py), (vx, vy), tau)[0]
+
+    x0, x1 = x
+    v0, v1 = xd
+    a1, F_e = system.accel_and_forces(x, xd, tau)
+    hh = 0.5 * h
+    a2 = f(x0 + hh * v0, x1 + hh * v1, v0 + hh * a1[0], v1 + hh * a1[1])
+    k2v0, k2v1 = v0 + hh * a1[0], v1 + hh * a1[1]
+    a3 = f(x0 + hh * k2v0, x1 + hh * k2v1, v0 + hh * a2[0], v1 + hh * a2[1])
+    k3v0, k3v1 = v0 + hh * a2[0], v1 + hh * a2[1]
+    a4 = f(x0 + h * k3v0, x1 + h * k3v1, v0 + h * a3[0], v1 + h * a3[1])
+    k4v0, k4v1 = v0 + h * a3[0], v1 + h * a3[1]
+    h6 = h / 6.0
+    nx0 = x0 + h6 * (v0 + 2.0 * k2v0 + 2.0 * k3v0 + k4v0)
+    nx1 = x1 + h6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1)
+    nv0 = v0 + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
+    nv1 = v1 + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+    return (nx0, nx1), (nv0, nv1), F_e
+
+
+__all__ = ["MultiArmSystem", "friction_force", "rk4_step", "WorkspaceError"]

@@ -1,0 +1,426 @@
+"""The one parameter schema: frozen dataclasses whose fields carry units, bounds and sources.
+
+Every model, controller, reference and simulation value is declared here once, with
+`param(...)`. The same declarations feed
+
+- validation (`__post_init__` of every dataclass): a bad value raises
+  :class:`ParameterError` naming the parameter, its value and the allowed range;
+- the scenario YAML files in ``config/`` (:func:`load_scenario`);
+- the ROS 2 parameter declarations and their descriptors (``dualarm_ros``);
+- the generated parameter documentation (:func:`schema_rows`).
+
+Paper values cite their equation or section of Zhu et al. (2023); values the paper
+leaves open say "our choice" and why.
+
+>>> ControllerParams(k_d=-1.0)
+Traceback (most recent call last):
+...
+dualarm_sim.errors.ParameterError: controller.k_d = -1.0 is out of range: allowed [0, inf) N*s/m
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+from .errors import ParameterError
+
+PAPER = "Zhu et al. 2023"
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Metadata of one parameter: what the ROS descriptor and the docs show."""
+
+    units: str
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple[str, ...] | None = None
+    length: int | None = None  # fixed vector length, or None for a scalar / free length
+    source: str = "our choice"
+
+    def range_text(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        return f"{'(' if (self.lo_open or self.lo is None) else '['}{lo}, {hi}{')' if self.hi is None else ']'}"
+
+
+def param(default: Any, units: str, description: str, *, lo=None, hi=None, lo_open=False,
+          choices=None, length=None, source="our choice") -> Any:
+    """Declare a dataclass field with its :class:`Spec`."""
+    spec = Spec(units, description, lo, hi, lo_open, tuple(choices) if choices else None, length, source)
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default_factory=lambda: value, metadata={"spec": spec})
+    return field(default=default, metadata={"spec": spec})
+
+
+def _check_number(name: str, value: Any, spec: Spec) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name} = {value!r} is not a number: allowed {spec.range_text()} {spec.units}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f"{name} = {value!r} is not finite: allowed {spec.range_text()} {spec.units}")
+    below = spec.lo is not None and (v < spec.lo or (spec.lo_open and v == spec.lo))
+    above = spec.hi is not None and v > spec.hi
+    if below or above:
+        raise ParameterError(f"{name} = {value!r} is out of range: allowed {spec.range_text()} {spec.units}")
+    return v
+
+
+def check_value(name: str, value: Any, spec: Spec, default: Any) -> Any:
+    """Validate and normalise one value against its spec; return the stored form."""
+    if spec.choices is not None:
+        if value not in spec.choices:
+            raise ParameterError(f"{name} = {value!r} is not allowed: {spec.range_text()}")
+        return value
+    if isinstance(default, tuple):
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+            raise ParameterError(f"{name} = {value!r} is not a list: allowed a list of numbers in "
+                                 f"{spec.range_text()} {spec.units}")
+        values = tuple(_check_number(f"{name}[{i}]", v, spec) for i, v in enumerate(value))
+        if spec.length is not None and len(values) != spec.length:
+            raise ParameterError(f"{name} = {list(value)!r} has length {len(values)}: "
+                                 f"allowed length {spec.length}")
+        return values
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name} = {value!r} is not a boolean: allowed true or false")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ParameterError(f"{name} = {value!r} is not a string")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+            raise ParameterError(f"{name} = {value!r} is not an integer: allowed {spec.range_text()} {spec.units}")
+        _check_number(name, value, spec)
+        return int(value)
+    return _check_number(name, value, spec)
+
+
+class Validated:
+    """Mixin: validate every field of a frozen dataclass on construction."""
+
+    SECTION = ""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            spec = f.metadata.get("spec")
+            if spec is None:
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            name = f"{self.SECTION}.{f.name}" if self.SECTION else f.name
+            object.__setattr__(self, f.name, check_value(name, getattr(self, f.name), spec, default))
+
+    def replace(self, **changes):
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class ArmParams(Validated):
+    """One planar two-link arm with point masses at the distal end of each link (paper sec. 4)."""
+
+    SECTION = "arm"
+    base: tuple = param((0.0, 0.0), "m", "base position p_WB in the world frame", length=2)
+    link_lengths: tuple = param((1.0, 1.0), "m", "link lengths l_i1, l_i2", lo=0.0, lo_open=True,
+                                length=2, source=f"{PAPER} sec. 4")
+    link_masses: tuple = param((1.0, 1.0), "kg", "point masses m_i1, m_i2 at the link ends", lo=0.0,
+                               lo_open=True, length=2, source=f"{PAPER} sec. 4")
+    elbow: str = param("up", "", "elbow branch of the inverse kinematics (up: elbow above the "
+                       "base-to-grasp line)", choices=("up", "down"))
+    grasp_offset: tuple = param((0.0, 0.0), "m", "grasp point relative to the object's centre, r_OG "
+                                "(the paper gives R = 0.2 m but not where)", length=2)
+
+
+@dataclass(frozen=True)
+class ObjectParams(Validated):
+    """The held object: a point mass (paper eq. 5, sec. 4)."""
+
+    SECTION = "object"
+    mass: float = param(2.0, "kg", "object mass m_o", lo=0.0, lo_open=True, source=f"{PAPER} sec. 4")
+    gravity: float = param(9.8, "m/s^2", "gravitational acceleration g (acts along -y)", lo=0.0,
+                           source=f"{PAPER} sec. 4")
+
+
+@dataclass(frozen=True)
+class FrictionParams(Validated):
+    """Viscous plus Coulomb friction, F = b v + c sgn(v) per coordinate (paper sec. 4)."""
+
+    SECTION = "friction"
+    space: str = param("object", "", "where friction acts: on the object coordinates x (as the "
+                       "paper's simulation section writes it) or on every joint (eq. 1)",
+                       choices=("object", "joint"))
+    viscous: float = param(0.1, "N*s/m or N*m*s/rad", "viscous coefficient b", lo=0.0,
+                           source=f"{PAPER} sec. 4")
+    coulomb: float = param(0.1, "N or N*m", "Coulomb level c", lo=0.0, source=f"{PAPER} sec. 4")
+    smoothing: float = param(0.0, "m/s or rad/s", "0: exact sgn(v) with sgn(0) = 0; > 0: "
+                             "tanh(v / smoothing)", lo=0.0)
+
+
+@dataclass(frozen=True)
+class ControllerParams(Validated):
+    """Gains and options of the fuzzy adaptive robust sliding-mode controller (eqs. 15-25)."""
+
+    SECTION = "controller"
+    lambda_: float = param(10.0, "1/s", "sliding-surface slope Lambda (eq. 15-16)", lo=0.0,
+                           lo_open=True, source=f"{PAPER} sec. 4")
+    k_d: float = param(50.0, "N*s/m", "sliding-variable damping k_d (eq. 17)", lo=0.0,
+                       source=f"{PAPER} sec. 4")
+    w: float = param(2.0, "N", "robust switching gain w (eq. 17)", lo=0.0, source=f"{PAPER} sec. 4")
+    K_I: float = param(5.0, "1", "internal-force feedback gain K_I (eq. 23)", lo=0.0,
+                       source=f"{PAPER} sec. 4")
+    gamma: float = param(0.01, "1", "adaptation gain Gamma; the law uses Gamma^-1 (eq. 18)", lo=0.0,
+                         lo_open=True, source=f"{PAPER} sec. 4")
+    fuzzy_input: str = param("velocity", "", "input of each fuzzy system: object velocity "
+                             "(textbook origin), position (as printed) or position error",
+                             choices=("velocity", "position", "error"))
+    fuzzy_centers: tuple = param((-math.pi / 6, -math.pi / 12, 0.0, math.pi / 12, math.pi / 6),
+                                 "input units", "membership centres NB NS ZO PS PB (sec. 4)",
+                                 source=f"{PAPER} sec. 4")
+    fuzzy_width: float = param(math.pi / 24, "input units", "Gaussian membership width (sec. 4)",
+                               lo=0.0, lo_open=True, source=f"{PAPER} sec. 4")
+    theta0: float = param(0.1, "N", "initial value of every fuzzy weight (sec. 4)",
+                          source=f"{PAPER} sec. 4")
+    adapt: bool = param(True, "", "run the adaptive law (18); false freezes the weights")
+    adapt_gate: float = param(0.0, "m/s", "adapt axis j only while |s_j| <= adapt_gate (the sliding "
+                              "phase), so the reaching transient is not learned as uncertainty; "
+                              "0 adapts always, as printed", lo=0.0)
+    fuzzy: bool = param(True, "", "add the fuzzy estimate F_hat (eq. 17, 20) to the control")
+    switching: str = param("saturation", "", "robust term: sign as printed, or boundary layer "
+                           "sat(s / boundary_layer)", choices=("sign", "saturation"))
+    boundary_layer: float = param(0.01, "m/s", "boundary-layer width phi of sat(s/phi)", lo=0.0,
+                                  lo_open=True)
+    torque_limit: float = param(0.0, "N*m", "symmetric joint torque limit; 0 disables it", lo=0.0)
+    internal_force: str = param("feedforward", "", "internal-force law: 'paper' (eq. 23 on the "
+                                "wrench measured one period earlier), 'instantaneous' (eq. 23 on "
+                                "the current internal force, algebraic loop solved), "
+                                "'feedforward' (instantaneous plus model feed-forward of the "
+                                "motion-induced internal force)",
+                                choices=("paper", "instantaneous", "feedforward"))
+    disturbance_filter: float = param(1.0, "1", "first-order filter coefficient alpha for the "
+                                      "internal-force model-error estimate (1: no filtering)",
+                                      lo=0.0, lo_open=True, hi=1.0)
+    model_object_mass: float = param(0.0, "kg", "object mass the controller's model uses; 0 means "
+                                     "the plant's true mass", lo=0.0)
+
+
+@dataclass(frozen=True)
+class BaselineParams(Validated):
+    """The comparison method: adaptive position control without friction compensation ([29])."""
+
+    SECTION = "baseline"
+    lambda_: float = param(10.0, "1/s", "sliding-surface slope", lo=0.0, lo_open=True)
+    k_d: float = param(50.0, "N*s/m", "damping on the sliding variable", lo=0.0)
+    gamma_mass: float = param(5.0, "kg*s^2/m^2 per s", "adaptation rate of the object-mass "
+                              "estimate", lo=0.0)
+    mass0: float = param(0.0, "kg", "initial object-mass estimate; 0 means the controller model's mass",
+                         lo=0.0)
+
+
+@dataclass(frozen=True)
+class ReferenceParams(Validated):
+    """Desired object trajectory x_d(t) and desired internal force F_Id(t)."""
+
+    SECTION = "reference"
+    kind: str = param("cosine", "", "trajectory kind", choices=("cosine", "circle", "waypoints"))
+    center: tuple = param((0.8, 0.8), "m", "cosine offset / circle centre", length=2,
+                          source=f"{PAPER} sec. 4")
+    amplitude: tuple = param((0.3, 0.3), "m", "cosine amplitude per axis", length=2,
+                             source=f"{PAPER} sec. 4")
+    omega: float = param(1.0, "rad/s", "angular frequency of the cosine or circle", lo=0.0,
+                         source=f"{PAPER} sec. 4")
+    phase: tuple = param((0.0, 0.0), "rad", "cosine phase per axis", length=2,
+                         source=f"{PAPER} sec. 4")
+    radius: float = param(0.2, "m", "circle radius", lo=0.0)
+    waypoints: tuple = param((0.8, 0.8, 1.0, 0.9, 0.7, 1.0), "m", "flat list x0, y0, x1, y1, ... "
+                             "of waypoints joined by quintic segments at rest")
+    segment_time: float = param(2.0, "s", "duration of each quintic segment", lo=0.0, lo_open=True)
+    F_Id: tuple = param((5.0, 5.0, -5.0, -5.0), "N", "desired internal force F_Id, stacked per arm "
+                        "(must satisfy J_o^T F_Id = 0)", source=f"{PAPER} sec. 4")
+    F_Id_step_time: float = param(0.0, "s", "time of a step in the squeeze force; 0 disables it", lo=0.0)
+    F_Id_step: tuple = param((), "N", "F_Id after the step (same layout as F_Id)")
+
+
+@dataclass(frozen=True)
+class InitialState(Validated):
+    """Initial object state; the joint state follows from inverse kinematics."""
+
+    SECTION = "initial"
+    x: tuple = param((1.0, 1.0), "m", "initial object position x(0)", length=2)
+    xdot: tuple = param((0.0, 0.0), "m/s", "initial object velocity", length=2)
+
+
+@dataclass(frozen=True)
+class SimParams(Validated):
+    """Sampling, integration, sensing and divergence detection."""
+
+    SECTION = "sim"
+    duration: float = param(30.0, "s", "simulated time", lo=0.0, lo_open=True,
+                            source=f"{PAPER} Figs. 3-6")
+    dt: float = param(0.001, "s", "control period; torque is held constant over it", lo=1e-6,
+                      hi=0.1)
+    substeps: int = param(2, "1", "RK4 plant steps per control period", lo=1, hi=1000)
+    wrench_delay_steps: int = param(1, "periods", "age of the wrench sample the controller sees: "
+                                    "1 = sampled at the previous tick, right after that tick's "
+                                    "command took effect (an F/T sensor cannot see the command "
+                                    "not yet applied)", lo=1, hi=100)
+    state_delay_steps: int = param(0, "periods", "age of the joint/object state the controller sees",
+                                   lo=0, hi=100)
+    noise_position: float = param(0.0, "m, rad", "std. dev. of position and joint-angle noise", lo=0.0)
+    noise_velocity: float = param(0.0, "m/s, rad/s", "std. dev. of velocity noise", lo=0.0)
+    noise_wrench: float = param(0.0, "N", "std. dev. of wrench noise", lo=0.0)
+    seed: int = param(0, "1", "seed of the sensor-noise generator", lo=0)
+    divergence_force: float = param(1.0e3, "N", "|F_I - F_Id| above this stops the run as diverged",
+                                    lo=0.0, lo_open=True)
+    divergence_error: float = param(1.0, "m", "|x - x_d| above this stops the run as diverged",
+                                    lo=0.0, lo_open=True)
+    min_sin_elbow: float = param(1.0e-3, "1", "|sin q_i2| below this is a singular configuration",
+                                 lo=0.0, lo_open=True, hi=1.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole experiment: plant, controller, reference, simulation."""
+
+    name: str = "paper"
+    arms: tuple = ()
+    object: ObjectParams = field(default_factory=ObjectParams)
+    friction: FrictionParams = field(default_factory=FrictionParams)
+    initial: InitialState = field(default_factory=InitialState)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    method: str = "fuzzy_smc"
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    baseline: BaselineParams = field(default_factory=BaselineParams)
+    sim: SimParams = field(default_factory=SimParams)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if len(self.arms) < 2:
+            raise ParameterError(f"arms has {len(self.arms)} entries: allowed at least 2 arms")
+        if self.method not in ("fuzzy_smc", "baseline"):
+            raise ParameterError(f"method = {self.method!r} is not allowed: one of 'fuzzy_smc', 'baseline'")
+        k = len(self.arms)
+        for label, F in (("reference.F_Id", self.reference.F_Id),
+                         ("reference.F_Id_step", self.reference.F_Id_step)):
+            if label.endswith("step") and self.reference.F_Id_step_time == 0.0:
+                continue
+            if len(F) != 2 * k:
+                raise ParameterError(f"{label} = {list(F)!r} has length {len(F)}: allowed length "
+                                     f"{2 * k} (2 per arm, {k} arms)")
+            sx, sy = sum(F[0::2]), sum(F[1::2])
+            if abs(sx) > 1e-9 or abs(sy) > 1e-9:
+                raise ParameterError(f"{label} = {list(F)!r} is not an internal force: its sum "
+                                     f"({sx:g}, {sy:g}) N must be 0 (J_o^T F_Id = 0, eq. 7)")
+
+    @property
+    def k(self) -> int:
+        return len(self.arms)
+
+    def replace(self, **changes) -> "Scenario":
+        return dataclasses.replace(self, **changes)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> "Scenario":
+        """Apply dotted overrides such as ``{"controller.K_I": 0.5, "sim.duration": 2}``."""
+        sc = self
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if section not in SECTIONS or not name:
+                raise ParameterError(f"{key} is not a parameter: allowed <section>.<name> with section "
+                                     f"one of {', '.join(SECTIONS)}")
+            block = getattr(sc, section)
+            if name not in {f.name for f in dataclasses.fields(block)}:
+                raise ParameterError(f"{key} is not a parameter of section {section!r}")
+            sc = sc.replace(**{section: block.replace(**{name: value})})
+        return sc
+
+
+SECTIONS: dict[str, type] = {
+    "object": ObjectParams,
+    "friction": FrictionParams,
+    "initial": InitialState,
+    "reference": ReferenceParams,
+    "controller": ControllerParams,
+    "baseline": BaselineParams,
+    "sim": SimParams,
+}
+
+
+def _build(cls: type, data: dict | None, where: str):
+    data = dict(data or {})
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ParameterError(f"{where}: unknown parameter(s) {', '.join(unknown)}; allowed "
+                             f"{', '.join(sorted(n for n in names if n != 'SECTION'))}")
+    try:
+        obj = cls(**data)
+    except ParameterError as exc:
+        msg = str(exc)  # name the place in the file, e.g. "arms[1].base"
+        if cls.SECTION and msg.startswith(cls.SECTION + ".") and where != cls.SECTION:
+            msg = where + msg[len(cls.SECTION):]
+        raise ParameterError(msg) from None
+    return obj
+
+
+def scenario_from_dict(data: dict, name: str = "scenario") -> Scenario:
+    """Build a validated :class:`Scenario` from a mapping (the YAML layout of ``config/``)."""
+    data = dict(data)
+    known = set(SECTIONS) | {"arms", "name", "method", "description"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ParameterError(f"{name}: unknown section(s) {', '.join(unknown)}; allowed "
+                             f"{', '.join(sorted(known))}")
+    arms = tuple(_build(ArmParams, a, f"arms[{i}]") for i, a in enumerate(data.get("arms") or []))
+    sections = {s: _build(cls, data.get(s), s) for s, cls in SECTIONS.items()}
+    return Scenario(name=str(data.get("name", name)), arms=arms, method=data.get("method", "fuzzy_smc"),
+                    description=str(data.get("description", "")), **sections)
+
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario YAML file; a bare name looks in ``config/scenarios/<name>.yaml``."""
+    import yaml
+
+    p = Path(path_or_name)
+    if not p.suffix:
+        p = CONFIG_DIR / "scenarios" / f"{path_or_name}.yaml"
+    if not p.is_file():
+        avail = sorted(q.stem for q in (CONFIG_DIR / "scenarios").glob("*.yaml"))
+        raise ParameterError(f"scenario {str(path_or_name)!r} not found (looked for {p}); "
+                             f"available: {', '.join(avail)}")
+    with p.open() as fh:
+        data = yaml.safe_load(fh) or {}
+    return scenario_from_dict(data, name=p.stem)
+
+
+def scenario_to_dict(sc: Scenario) -> dict:
+    """The inverse of :func:`scenario_from_dict` (tuples become lists)."""
+    def plain(obj):
+        return {f.name: (list(v) if isinstance(v := getattr(obj, f.name), tuple) else v)
+                for f in dataclasses.fields(obj)}
+    out = {"name": sc.name, "description": sc.description, "method": sc.method,
+           "arms": [plain(a) for a in sc.arms]}
+    out.update({s: plain(getattr(sc, s)) for s in SECTIONS})
+    return out
+
+
+def schema_rows() -> Iterator[tuple[str, Any, Spec]]:
+    """Yield ``(dotted_name, default, spec)`` for every parameter, arms first."""
+    for cls, prefix in [(ArmParams, "arms[i]")] + [(c, s) for s, c in SECTIONS.items()]:
+        for f in dataclasses.fields(cls):
+            spec = f.metadata.get("spec")
+            if spec is None:
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            yield f"{prefix}.{f.name}", default, spec

@@ -1,0 +1,102 @@
+"""Desired object trajectories x_d(t) and desired internal force F_Id(t).
+
+Kinds (``ReferenceParams.kind``):
+
+- ``cosine``: x_d,j(t) = c_j + A_j cos(omega t + phi_j); the paper's sec. 4 is
+  c = 0.8 m, A = 0.3 m, omega = 1 rad/s, phi = 0 on both axes.
+- ``circle``: a circle of radius r about the centre, starting at angle 0.
+- ``waypoints``: quintic segments at rest through each waypoint (zero velocity and
+  acceleration at every waypoint), then holds the last one.
+
+>>> ref = Reference(ReferenceParams())
+>>> r = ref.sample(0.0)
+>>> r.x, r.xd, r.F_Id
+((1.1, 1.1), (-0.0, -0.0), (5.0, 5.0, -5.0, -5.0))
+"""
+
+from __future__ import annotations
+
+import math
+
+from .controller import ReferenceSample
+from .params import ReferenceParams
+
+
+class Reference:
+    """Evaluates x_d, xdot_d, xddot_d and F_Id at any time (s).
+
+    Parameters
+    ----------
+    params : ReferenceParams
+    """
+
+    def __init__(self, params: ReferenceParams):
+        self.params = params
+        wp = params.waypoints
+        if params.kind == "waypoints" and (len(wp) < 4 or len(wp) % 2):
+            from .errors import ParameterError
+            raise ParameterError(f"reference.waypoints = {list(wp)!r} has length {len(wp)}: "
+                                 "allowed an even length of at least 4 (x0, y0, x1, y1, ...)")
+        self._points = [(wp[i], wp[i + 1]) for i in range(0, len(wp) - 1, 2)]
+
+    @property
+    def end_time(self) -> float:
+        """Time after which a waypoint reference holds still (inf for periodic kinds)."""
+        if self.params.kind == "waypoints":
+            return self.params.segment_time * (len(self._points) - 1)
+        return math.inf
+
+    def position(self, t: float) -> tuple[float, float]:
+        return self.state(t)[0]
+
+    def state(self, t: float):
+        """(x_d, xdot_d, xddot_d) at time t, each a pair of floats."""
+        p = self.params
+        if p.kind == "cosine":
+            out = []
+            for j in range(2):
+                th = p.omega * t + p.phase[j]
+                a = p.amplitude[j]
+                out.append((p.center[j] + a * math.cos(th), -a * p.omega * math.sin(th),
+                            -a * p.omega ** 2 * math.cos(th)))
+            (x0, v0, a0), (x1, v1, a1) = out
+            return (x0, x1), (v0, v1), (a0, a1)
+        if p.kind == "circle":
+            th = p.omega * t
+            r, w = p.radius, p.omega
+            c, s = math.cos(th), math.sin(th)
+            return ((p.center[0] + r * c, p.center[1] + r * s), (-r * w * s, r * w * c),
+                    (-r * w * w * c, -r * w * w * s))
+        return self._quintic(t)
+
+    def _quintic(self, t: float):
+        T = self.params.segment_time
+        pts = self._points
+        nseg = len(pts) - 1
+        i = min(max(int(t // T), 0), nseg - 1)
+        tau = min(max((t - i * T) / T, 0.0), 1.0)
+        # s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5: rest-to-rest quintic.
+        s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / T
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
+        if t >= T * nseg or t < 0.0:
+            ds = dds = 0.0
+        (ax, ay), (bx, by) = pts[i], pts[i + 1]
+        dx, dy = bx - ax, by - ay
+        return (ax + s * dx, ay + s * dy), (ds * dx, ds * dy), (dds * dx, dds * dy)
+
+    def internal_force(self, t: float) -> tuple:
+        """F_Id(t), flat per arm (N); a step to ``F_Id_step`` at ``F_Id_step_time`` if set."""
+        p = self.params
+        if p.F_Id_step_time > 0.0 and t >= p.F_Id_step_time:
+            return p.F_Id_step
+        return p.F_Id
+
+    def sample(self, t: float) -> ReferenceSample:
+        x, xd, xdd = self.state(t)
+        return ReferenceSample(x, xd, xdd, self.internal_force(t))
+
+    def path_points(self, duration: float, dt: float = 0.01):
+        """Positions along the trajectory from 0 to ``duration`` (for workspace checks)."""
+        n = int(math.ceil(duration / dt))
+        return [(i * dt, self.position(i * dt)) for i in range(n + 1)]

@@ -1,0 +1,232 @@
+"""Sampled-data closed-loop simulation: control at 1/dt, torque held over each period,
+RK4 plant integration with ``substeps`` steps per period.
+
+Timing of one period k (t_k = k dt):
+
+1. the controller measures the state at t_{k - state_delay_steps} and the wrench sampled
+   at tick k - wrench_delay_steps (right after that tick's command took effect), with
+   optional Gaussian noise; it evaluates the reference at the state's time;
+2. it returns torques tau_k, held constant over [t_k, t_{k+1});
+3. the plant integrates; the contact forces at t_k under tau_k are recorded (and are
+   the wrench sample of tick k).
+
+The run stops with :class:`~dualarm_sim.errors.SimulationDiverged` (carrying the
+partial result, the time and the cause) when the object leaves the workspace, a value
+becomes non-finite, |F_I - F_Id| exceeds ``sim.divergence_force`` or |x - x_d| exceeds
+``sim.divergence_error``. No silent NaN is ever returned.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time as _time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import Measurement, make_controller
+from .errors import SimulationDiverged, WorkspaceError
+from .model import MultiArmSystem, rk4_step
+from .params import Scenario
+from .reference import Reference
+
+
+@dataclass
+class SimResult:
+    """Arrays of one run, sampled at the control ticks (N ticks; k arms).
+
+    Attributes
+    ----------
+    t : (N,) s
+    x, xd : (N, 2) object position (m) and velocity (m/s) at t
+    x_d, xd_d : (N, 2) reference position and velocity at t
+    q, qd : (N, k, 2) joint angles (rad) and rates (rad/s)
+    tau : (N, k, 2) torque applied over [t, t + dt) (N*m)
+    F_e : (N, k, 2) force each end effector applies to the object at t, under tau (N)
+    F_I : (N, 2k) internal force (eq. 7); F_Id : (N, 2k) its reference (N)
+    s : (N, 2) sliding variable (m/s); F_hat : (N, 2) fuzzy estimate (N)
+    theta : (N, 2, m) fuzzy weights after the update
+    diverged : bool; diverged_at : float or None (s); cause : str or None
+    wall_time : float, s
+    """
+
+    scenario: Scenario
+    t: np.ndarray
+    x: np.ndarray
+    xd: np.ndarray
+    x_d: np.ndarray
+    xd_d: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    F_e: np.ndarray
+    F_I: np.ndarray
+    F_Id: np.ndarray
+    s: np.ndarray
+    F_hat: np.ndarray
+    theta: np.ndarray
+    diverged: bool = False
+    diverged_at: float | None = None
+    cause: str | None = None
+    wall_time: float = 0.0
+
+    @property
+    def e(self) -> np.ndarray:
+        """Tracking error x - x_d, (N, 2) m."""
+        return self.x - self.x_d
+
+    @property
+    def e_FI(self) -> np.ndarray:
+        """Internal-force error F_I - F_Id, (N, 2k) N."""
+        return self.F_I - self.F_Id
+
+
+class _Recorder:
+    def __init__(self):
+        self.rows = {k: [] for k in ("t", "x", "xd", "x_d", "xd_d", "q", "qd", "tau", "F_e", "F_I",
+                                     "F_Id", "s", "F_hat", "theta")}
+
+    def result(self, sc: Scenario, wall: float, k: int, m: int, diverged=None) -> SimResult:
+        r = self.rows
+        n = len(r["t"])
+
+        def arr(name, shape):
+            return np.asarray(r[name], dtype=float).reshape((n,) + shape)
+
+        res = SimResult(sc, arr("t", ()), arr("x", (2,)), arr("xd", (2,)), arr("x_d", (2,)),
+                        arr("xd_d", (2,)), arr("q", (k, 2)), arr("qd", (k, 2)), arr("tau", (k, 2)),
+                        arr("F_e", (k, 2)), arr("F_I", (2 * k,)), arr("F_Id", (2 * k,)), arr("s", (2,)),
+                        arr("F_hat", (2,)), arr("theta", (2, m)), wall_time=wall)
+        if diverged is not None:
+            res.diverged, res.diverged_at, res.cause = True, diverged[0], diverged[1]
+        return res
+
+
+def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
+             plant: MultiArmSystem | None = None, duration: float | None = None) -> SimResult:
+    """Run a scenario closed loop.
+
+    Parameters
+    ----------
+    sc : Scenario
+    controller : object with ``update(t, dt, meas, ref)`` and ``reset()``, optional
+        Defaults to the scenario's method (:func:`~dualarm_sim.controller.make_controller`).
+    reference : Reference, optional
+    plant : MultiArmSystem, optional
+        Defaults to the scenario's true plant.
+    duration : float, optional
+        Overrides ``sc.sim.duration`` (s).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    SimulationDiverged
+        With ``.result`` holding everything up to the stop.
+    WorkspaceError
+        If the initial state cannot be held.
+    """
+    simp = sc.sim
+    plant = plant or MultiArmSystem.from_scenario(sc)
+    ctrl = controller or make_controller(sc)
+    ref = reference or Reference(sc.reference)
+    ctrl.reset()
+    dt = simp.dt
+    n = int(round((duration if duration is not None else simp.duration) / dt))
+    h = dt / simp.substeps
+    k = plant.k
+    theta_m = len(sc.controller.fuzzy_centers)
+    rng = random.Random(simp.seed)
+    np_, nv, nw = simp.noise_position, simp.noise_velocity, simp.noise_wrench
+    noisy = np_ > 0.0 or nv > 0.0 or nw > 0.0
+
+    x = tuple(float(v) for v in sc.initial.x)
+    xd = tuple(float(v) for v in sc.initial.xdot)
+    plant.check_reachable(x)
+    zero_tau = [(0.0, 0.0)] * k
+    # Before t = 0 the arms hold the object with no torque: the first wrench sample.
+    _, F_e0 = plant.accel_and_forces(x, xd, zero_tau)
+    wrench_hist = deque([F_e0] * simp.wrench_delay_steps, maxlen=simp.wrench_delay_steps)
+    state_hist = deque(maxlen=simp.state_delay_steps + 1)
+    rec = _Recorder()
+    R = rec.rows
+    wall0 = _time.perf_counter()
+    t = 0.0
+    try:
+        for step in range(n):
+            t = step * dt
+            qs, qds = plant.joint_state(x, xd)
+            state_hist.append((t, x, xd, qs, qds))
+            t_m, x_m, xd_m, q_m, qd_m = state_hist[0]
+            F_m = wrench_hist[0]
+            if noisy:
+                x_m, xd_m, q_m, qd_m, F_m = _add_noise(rng, np_, nv, nw, x_m, xd_m, q_m, qd_m, F_m)
+            meas = Measurement(t_m, x_m, xd_m, q_m, qd_m, F_m)
+            r = ref.sample(t_m)
+            tau = ctrl.update(t, dt, meas, r)
+            for pair in tau:
+                if not (math.isfinite(pair[0]) and math.isfinite(pair[1])):
+                    raise SimulationDiverged(t, f"controller returned a non-finite torque {tau}")
+            F_e = None
+            x_new, xd_new = x, xd
+            for _ in range(simp.substeps):
+                x_new, xd_new, F0 = rk4_step(plant, x_new, xd_new, tau, h)
+                if F_e is None:
+                    F_e = F0
+            F_I = plant.internal_force(F_e)
+            # Record the state at t with what was applied over [t, t + dt).
+            rt = ref.sample(t) if t_m != t else r
+            R["t"].append(t)
+            R["x"].append(x)
+            R["xd"].append(xd)
+            R["x_d"].append(rt.x)
+            R["xd_d"].append(rt.xd)
+            R["q"].append(qs)
+            R["qd"].append(qds)
+            R["tau"].append(tau)
+            R["F_e"].append(F_e)
+            R["F_I"].append(F_I)
+            R["F_Id"].append(rt.F_Id)
+            out = getattr(ctrl, "out", None)
+            R["s"].append(tuple(out.s) if out else (0.0, 0.0))
+            R["F_hat"].append(tuple(out.F_hat) if out else (0.0, 0.0))
+            th = getattr(ctrl.state, "theta", None) if hasattr(ctrl, "state") else None
+            R["theta"].append([list(v) for v in th] if th and th[0] else [[0.0] * theta_m] * 2)
+            wrench_hist.append(F_e)
+            _check(t, x, rt, F_I, simp)
+            if not (math.isfinite(x_new[0]) and math.isfinite(x_new[1])
+                    and math.isfinite(xd_new[0]) and math.isfinite(xd_new[1])):
+                raise SimulationDiverged(t + dt, f"object state became non-finite: x = {x_new}, xdot = {xd_new}")
+            x, xd = x_new, xd_new
+    except WorkspaceError as err:
+        res = rec.result(sc, _time.perf_counter() - wall0, k, theta_m, (t, str(err)))
+        raise SimulationDiverged(t, str(err), res) from err
+    except SimulationDiverged as err:
+        err.result = rec.result(sc, _time.perf_counter() - wall0, k, theta_m, (err.time, err.cause))
+        raise
+    return rec.result(sc, _time.perf_counter() - wall0, k, theta_m)
+
+
+def _check(t, x, r, F_I, simp) -> None:
+    ex, ey = x[0] - r.x[0], x[1] - r.x[1]
+    if math.hypot(ex, ey) > simp.divergence_error:
+        raise SimulationDiverged(t, f"tracking error |x - x_d| = {math.hypot(ex, ey):.3g} m exceeds "
+                                    f"sim.divergence_error = {simp.divergence_error:g} m")
+    worst = max(abs(F_I[i] - r.F_Id[i]) for i in range(len(F_I)))
+    if not worst <= simp.divergence_force:  # also catches NaN
+        raise SimulationDiverged(t, f"internal-force error |F_I - F_Id| = {worst:.3g} N exceeds "
+                                    f"sim.divergence_force = {simp.divergence_force:g} N")
+
+
+def _add_noise(rng, sp, sv, sw, x, xd, q, qd, F):
+    g = rng.gauss
+    x = (x[0] + g(0.0, sp), x[1] + g(0.0, sp)) if sp else x
+    q = [(a + g(0.0, sp), b + g(0.0, sp)) for a, b in q] if sp else q
+    xd = (xd[0] + g(0.0, sv), xd[1] + g(0.0, sv)) if sv else xd
+    qd = [(a + g(0.0, sv), b + g(0.0, sv)) for a, b in qd] if sv else qd
+    F = [(a + g(0.0, sw), b + g(0.0, sw)) for a, b in F] if sw else F
+    return x, xd, q, qd, F

@@ -1,0 +1,24 @@
+"""Shared fixtures: the paper scenario and a three-arm variant."""
+
+import pytest
+
+from dualarm_sim.params import ArmParams, load_scenario
+
+
+def three_arm(sc):
+    """The paper scenario plus a third, different arm below the object, grasping its bottom."""
+    third = ArmParams(base=(0.8, -1.0), link_lengths=(1.2, 1.0), link_masses=(0.8, 0.6),
+                      elbow="up", grasp_offset=(0.0, -0.2))
+    ref = sc.reference.replace(F_Id=(5.0, 5.0, -5.0, -5.0, 0.0, 0.0))
+    return sc.replace(name="three_arms", arms=sc.arms + (third,), reference=ref)
+
+
+@pytest.fixture
+def paper():
+    return load_scenario("paper")
+
+
+@pytest.fixture(params=[2, 3], ids=["k2", "k3"])
+def any_k(request):
+    sc = load_scenario("paper")
+    return sc if request.param == 2 else three_arm(sc)
