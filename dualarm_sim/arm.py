@@ -163,6 +163,56 @@ class PlanarArm:
         s12 = (dy - l1 * s1) / l2
         return c1, s1, c2, s2, c12, s12
 
+    def plant_terms(self, px, py, vx, vy, g, friction=None):
+        """What the plant's eq. (14) needs from this arm, for grasp point (px, py) at (vx, vy).
+
+        The vector form of :meth:`object_terms`: instead of the matrix Ct it returns the
+        bias b = J^-T (C qdot + G + F_i - D J^-1 Jdot qdot) = Ct xdot + gt + ft directly,
+        which is all the plant integrates (the controller needs the matrix, for
+        C_a xdot_r). ``tests/test_model.py`` checks the two forms agree.
+
+        Returns
+        -------
+        tuple of 9 floats
+            ``(a, b, c, d, M11, M12, M22, b1, b2)`` with J^-1 = [[a, b], [c, d]].
+        """
+        l1, l2 = self.l1, self.l2
+        dx, dy = px - self.bx, py - self.by
+        d2 = dx * dx + dy * dy
+        c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
+            raise self.reach_error(px, py, "cannot reach")
+        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
+        if abs(s2) < self.min_sin_elbow:
+            raise self.reach_error(px, py, "is singular at")
+        k1, k2 = l1 + l2 * c2, l2 * s2
+        c1 = (dx * k1 + dy * k2) / d2
+        s1 = (dy * k1 - dx * k2) / d2
+        c12 = (dx - l1 * c1) / l2
+        s12 = (dy - l1 * s1) / l2
+        # J from the trig values alone, then qdot = J^-1 xdot (eq. 11).
+        J12, J22 = -l2 * s12, l2 * c12
+        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+        det = J11 * J22 - J12 * J21
+        a, b, c, d = J22 / det, -J12 / det, -J21 / det, J11 / det
+        dq1 = a * vx + b * vy
+        dq2 = c * vx + d * vy
+        (D11, D12, D22, C11, C12, C21, C22, G1, G2,
+         _, _, _, _, Jd11, Jd12, Jd21, Jd22) = self._terms(c1, s1, c2, s2, c12, s12, dq1, dq2, g)
+        # h = C qdot + G + F_i - D J^-1 Jdot qdot, in joint space.
+        jd1 = Jd11 * dq1 + Jd12 * dq2
+        jd2 = Jd21 * dq1 + Jd22 * dq2
+        r1, r2 = a * jd1 + b * jd2, c * jd1 + d * jd2  # J^-1 Jdot qdot
+        h1 = C11 * dq1 + C12 * dq2 + G1 - (D11 * r1 + D12 * r2)
+        h2 = C21 * dq1 + C22 * dq2 + G2 - (D12 * r1 + D22 * r2)
+        if friction is not None:
+            h1 += friction_force(dq1, *friction)
+            h2 += friction_force(dq2, *friction)
+        DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
+        DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
+        return (a, b, c, d, a * DJ11 + c * DJ21, a * DJ12 + c * DJ22, b * DJ12 + d * DJ22,
+                a * h1 + c * h2, b * h1 + d * h2)
+
     def object_terms_at_grasp(self, px, py, vx, vy, g, friction=None):
         """:meth:`object_terms` for the grasp point p_WG = (px, py) moving at (vx, vy).
 

@@ -1,9 +1,9 @@
 """Figures of merit of a run; each works on plain arrays so recordings can use them too.
 
 >>> import numpy as np
->>> t = np.arange(0, 30, 0.001); e = np.zeros((t.size, 2)); e[:, 0] = 1e-3
+>>> t = np.arange(0, 30, 0.001); e = np.zeros((t.size, 2)); e[:, 0] = 0.5
 >>> mse_at_instants(t, e)
-[1e-06, 0.0]
+[0.25, 0.0]
 """
 
 from __future__ import annotations
@@ -95,9 +95,22 @@ def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
     }
 
 
+def _finite_or_none(v):
+    if isinstance(v, list):
+        return [_finite_or_none(x) for x in v]
+    return v if (not isinstance(v, float) or np.isfinite(v)) else None
+
+
 def summarize_result(res) -> dict:
-    """:func:`summarize` of a :class:`~dualarm_sim.simulate.SimResult`, plus divergence."""
+    """:func:`summarize` of a :class:`~dualarm_sim.simulate.SimResult`, plus divergence.
+
+    A run that diverged reports its metrics as None (JSON null): figures of a few
+    milliseconds before a blow-up describe nothing.
+    """
     out = summarize(res.t, res.e, res.e_FI, res.tau)
+    if res.diverged:
+        out = {k: (None if not isinstance(v, list) else [None] * len(v)) for k, v in out.items()}
+    out = {k: _finite_or_none(v) for k, v in out.items()}
     out.update({"diverged": bool(res.diverged), "diverged_at_s": res.diverged_at,
                 "cause": res.cause, "wall_time_s": res.wall_time,
                 "duration_s": float(res.t[-1] + res.scenario.sim.dt) if res.t.size else 0.0})

@@ -64,6 +64,9 @@ class MultiArmSystem:
         self.m_o = obj.mass
         self.g = obj.gravity
         self.friction = friction
+        self._fr_joint = ((friction.viscous, friction.coulomb, friction.smoothing)
+                          if friction.space == "joint" else None)
+        self._fr_object = friction.space == "object" and (friction.viscous > 0.0 or friction.coulomb > 0.0)
 
     @classmethod
     def from_scenario(cls, sc: Scenario, object_mass: float | None = None) -> "MultiArmSystem":
@@ -92,8 +95,7 @@ class MultiArmSystem:
 
     # -------------------------------------------------------------- dynamics
     def _joint_friction(self):
-        fr = self.friction
-        return (fr.viscous, fr.coulomb, fr.smoothing) if fr.space == "joint" else None
+        return self._fr_joint
 
     def terms_at(self, x, xd, g: float | None = None) -> list[tuple]:
         """Every arm's object-space terms (:meth:`PlanarArm.object_terms`) at object state (x, xdot)."""
@@ -116,12 +118,12 @@ class MultiArmSystem:
     def object_friction(self, xd) -> tuple[float, float]:
         """Friction on the object coordinates (zero when it acts on the joints)."""
         fr = self.friction
-        if fr.space != "object":
+        if not self._fr_object:
             return 0.0, 0.0
         return (friction_force(xd[0], fr.viscous, fr.coulomb, fr.smoothing),
                 friction_force(xd[1], fr.viscous, fr.coulomb, fr.smoothing))
 
-    def accel_and_forces(self, x, xd, tau, terms=None):
+    def accel_and_forces(self, x, xd, tau, forces: bool = True):
         """Object acceleration and contact forces under joint torques ``tau``.
 
         Parameters
@@ -136,31 +138,32 @@ class MultiArmSystem:
         xdd : (float, float)
             Object acceleration (m/s^2) from eq. (14).
         F_e : list of (float, float)
-            Force each end effector applies to the object (N), from eq. (1).
+            Force each end effector applies to the object (N), from eq. (1); None when
+            ``forces`` is false (the inner RK4 stages skip it).
         """
-        terms = self.terms_at(x, xd) if terms is None else terms
         m_o, g = self.m_o, self.g
+        fr = self._fr_joint
         A11, A12, A22 = m_o, 0.0, m_o
         fo = self.object_friction(xd)
         r1, r2 = -fo[0], -fo[1] - m_o * g
-        pre = []
+        x0, x1 = x
         v1, v2 = xd
-        for T, (t1, t2) in zip(terms, tau):
-            a, b, c, d = T[4:8]
-            u1, u2 = a * t1 + c * t2, b * t1 + d * t2  # J^-T tau
-            b1 = T[11] * v1 + T[12] * v2 + T[15] + T[17]
-            b2 = T[13] * v1 + T[14] * v2 + T[16] + T[18]
-            M11, M12, M22 = T[8:11]
+        pre = []
+        for arm, (t1, t2) in zip(self.arms, tau):
+            a, b, c, d, M11, M12, M22, b1, b2 = arm.plant_terms(x0 + arm.rx, x1 + arm.ry, v1, v2, g, fr)
             A11 += M11
             A12 += M12
             A22 += M22
-            e1, e2 = u1 - b1, u2 - b2
+            e1 = a * t1 + c * t2 - b1  # J^-T tau - b
+            e2 = b * t1 + d * t2 - b2
             r1 += e1
             r2 += e2
             pre.append((e1, e2, M11, M12, M22))
         det = A11 * A22 - A12 * A12
         xdd1 = (A22 * r1 - A12 * r2) / det
         xdd2 = (A11 * r2 - A12 * r1) / det
+        if not forces:
+            return (xdd1, xdd2), None
         F_e = [(e1 - M11 * xdd1 - M12 * xdd2, e2 - M12 * xdd1 - M22 * xdd2)
                for e1, e2, M11, M12, M22 in pre]
         return (xdd1, xdd2), F_e
@@ -213,7 +216,7 @@ def rk4_step(system: MultiArmSystem, x, xd, tau, h: float):
         Contact forces at the start of the step (the first stage; no extra cost).
     """
     def f(px, py, vx, vy):
-        return system.accel_and_forces((px, py), (vx, vy), tau)[0]
+        return system.accel_and_forces((px, py), (vx, vy), tau, False)[0]
 
     x0, x1 = x
     v0, v1 = xd

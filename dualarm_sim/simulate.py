@@ -214,7 +214,7 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
 def _check(t, x, r, F_I, simp) -> None:
     ex, ey = x[0] - r.x[0], x[1] - r.x[1]
     if math.hypot(ex, ey) > simp.divergence_error:
-        raise SimulationDiverged(t, f"tracking error |x - x_d| = {math.hypot(ex, ey):.3g} m exceeds "
+        raise SimulationDiverged(t, f"tracking error |x - x_d| = {math.hypot(ex, ey):.4f} m exceeds "
                                     f"sim.divergence_error = {simp.divergence_error:g} m")
     worst = max(abs(F_I[i] - r.F_Id[i]) for i in range(len(F_I)))
     if not worst <= simp.divergence_force:  # also catches NaN

@@ -52,16 +52,23 @@ controller:
   w: 2.0                         # N, paper sec. 4
   K_I: 5.0                       # 1, paper sec. 4
   gamma: 0.01                    # paper sec. 4 (Gamma = 0.01 I)
-  fuzzy_input: velocity          # our choice: the textbook origin of (17)-(20); see README
+  # Our choice: the position error x_e. After the transient it sits in the ZO set, so
+  # the estimator acts as an adaptive integrator of s and learns slowly varying
+  # uncertainty (a 1 kg mass error: 10x better than the velocity input; README).
+  fuzzy_input: error
   theta0: 0.1                    # paper sec. 4
-  switching: saturation          # our choice: boundary layer against 1 kHz chattering
-  boundary_layer: 0.01           # m/s, our choice
+  # Our choice: adapt only in the sliding phase, |s_j| <= 0.2 m/s. Adapting always (as
+  # printed) learns the 1 m/s reaching transient as "friction" (weights reach ~7 N)
+  # and costs four orders of magnitude in MSE (measured, README).
+  adapt_gate: 0.2                # m/s
+  switching: sign                # paper eq. (17) as printed
+  boundary_layer: 0.01           # m/s, used only with switching: saturation
   internal_force: feedforward    # our choice: keeps K_I = 5 stable with a one-period-old wrench
   torque_limit: 0.0              # N*m, 0 = none (the paper gives none)
 
 sim:
   duration: 30.0                 # s, paper Figs. 3-6
   dt: 0.001                      # s, our choice: 1 kHz control
-  substeps: 2                    # RK4 steps per period, our choice
+  substeps: 1                    # RK4 steps per period, our choice: 1 ms RK4 is within 1e-7 m of 8 substeps (README)
   wrench_delay_steps: 1          # our choice: an F/T sensor reports the previous period
   state_delay_steps: 0

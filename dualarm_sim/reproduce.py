@@ -1,0 +1,212 @@
+"""Reproduce the paper's results: ``python -m dualarm_sim.reproduce --out DIR [--duration 30]``.
+
+Runs three scenarios on the paper's set-up (``config/scenarios/paper.yaml``):
+
+- ``paper_literal``: everything as printed: sgn(s), the fuzzy input x_i (a position),
+  adaptation always on, and the internal-force law (23) on the wrench the F/T sensor
+  measured one period earlier, K_I = 5. It diverges; that is a finding, reported.
+- ``proposed``: the paper's controller with the published gains, made to work by the
+  documented choices of the scenario file (see README, "Choices the paper leaves open").
+- ``baseline``: the comparison method (adaptive position control without friction
+  compensation, :class:`~dualarm_sim.controller.AdaptivePositionController`).
+
+It also sweeps K_I for the paper-literal internal-force law, to show the stable range
+0 <= K_I < 1 derived in :mod:`dualarm_sim.controller`. ``--study robustness`` adds the
+3 kg object / 2 kg model / 5x friction study and its ablation table.
+
+Writes ``summary.json``, ``summary.md`` and the paper's Figs. 3-6 as PNG files to DIR,
+prints the table, and exits 0 even when paper-literal diverges.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from .errors import SimulationDiverged
+from .metrics import summarize_result
+from .params import Scenario, load_scenario
+from .simulate import simulate
+
+PAPER_CLAIMS = {
+    "proposed": {"mse": [0.58e-7, 0.05e-7], "settling_time_s": [0.9, 0.8],
+                 "internal_force_error": "fluctuates regularly within a small range (Figs. 5-6)"},
+    "baseline": {"mse": [17.96e-6, 11.47e-6], "settling_time_s": [1.1, 1.2]},
+    "source": "Zhu et al. 2023, sec. 4 and Figs. 3-6",
+}
+
+#: Everything as printed in the paper (applied on top of the scenario file).
+PAPER_LITERAL = {
+    "controller.switching": "sign",
+    "controller.fuzzy_input": "position",
+    "controller.adapt_gate": 0.0,
+    "controller.internal_force": "paper",
+    "controller.K_I": 5.0,
+}
+
+#: The robustness study's plant: 3 kg object (the controller's model keeps 2 kg), 5x friction.
+ROBUST_PLANT = {
+    "object.mass": 3.0,
+    "controller.model_object_mass": 2.0,
+    "friction.viscous": 0.5,
+    "friction.coulomb": 0.5,
+}
+
+#: Ablations of the proposed controller under ROBUST_PLANT: which term makes the difference.
+ABLATIONS = {
+    "proposed": {},
+    "no fuzzy estimate": {"controller.fuzzy": False},
+    "fuzzy input = velocity": {"controller.fuzzy_input": "velocity"},
+    "fuzzy input = position (printed)": {"controller.fuzzy_input": "position"},
+    "adaptation always on (printed)": {"controller.adapt_gate": 0.0},
+    "no robust term (w = 0)": {"controller.w": 0.0},
+    "boundary layer sat(s/0.002)": {"controller.switching": "saturation",
+                                    "controller.boundary_layer": 0.002},
+    "internal force: instantaneous (no feed-forward)": {"controller.internal_force": "instantaneous"},
+    "internal force: paper law, K_I = 0.5": {"controller.internal_force": "paper", "controller.K_I": 0.5},
+}
+
+
+def variant(base: Scenario, overrides: dict, method: str | None = None, name: str | None = None) -> Scenario:
+    sc = base.with_overrides(overrides)
+    return sc.replace(method=method or sc.method, name=name or sc.name)
+
+
+def run_one(sc: Scenario) -> tuple[dict, dict | None]:
+    """Simulate; return (metrics, arrays for the figures). Divergence is a result."""
+    from .figures import result_arrays
+
+    try:
+        res = simulate(sc)
+    except SimulationDiverged as err:
+        res = err.result
+    return summarize_result(res), (result_arrays(res) if res.t.size else None)
+
+
+def _run_all(scenarios: dict, jobs: int) -> dict:
+    if jobs <= 1:
+        return {k: run_one(sc) for k, sc in scenarios.items()}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {k: pool.submit(run_one, sc) for k, sc in scenarios.items()}
+        return {k: f.result() for k, f in futures.items()}
+
+
+def _fmt(v, spec="{:.3g}"):
+    if v is None:
+        return "-"
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_fmt(x, spec) for x in v)
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return spec.format(v)
+    return str(v)
+
+
+def markdown(summary: dict) -> str:
+    sc = summary["scenarios"]
+    claims = summary["paper_claims"]
+    lines = ["# Reproduction of Zhu et al. (2023), sec. 4", "",
+             f"Scenario file: `{summary['scenario_file']}`, duration {summary['duration_s']:g} s, "
+             f"control period {summary['dt_s'] * 1e3:g} ms.", "",
+             "| figure of merit | paper claim (proposed) | paper_literal | proposed | baseline | "
+             "paper claim (baseline) |",
+             "|---|---|---|---|---|---|"]
+    rows = [("MSE x1, x2 at t = 1, 4, ..., 28 s (m^2)", "mse"),
+            ("settling time x1, x2 (s)", "settling_time_s"),
+            ("RMSE x1, x2 after 1 s (m)", "rmse_m"),
+            ("internal-force error RMS after 1 s (N)", "internal_force_error_rms_N"),
+            ("internal-force error max after 1 s (N)", "internal_force_error_max_N"),
+            ("chattering, mean abs(d tau) per step (N*m)", "chattering_Nm"),
+            ("effort, RMS torque (N*m)", "effort_rms_Nm"),
+            ("diverged", "diverged"),
+            ("diverged at (s)", "diverged_at_s"),
+            ("wall time (s)", "wall_time_s")]
+    for label, key in rows:
+        lines.append(f"| {label} | {_fmt(claims['proposed'].get(key))} | "
+                     f"{_fmt(sc['paper_literal'].get(key))} | {_fmt(sc['proposed'].get(key))} | "
+                     f"{_fmt(sc['baseline'].get(key))} | {_fmt(claims['baseline'].get(key))} |")
+    if sc["paper_literal"].get("cause"):
+        lines += ["", f"paper_literal stopped: {sc['paper_literal']['cause']}"]
+    ki = summary.get("internal_force_gain_study")
+    if ki:
+        lines += ["", "## The paper's internal-force law (23) with a one-period-old wrench", "",
+                  "Theory: e(k) = -K_I e(k-1) + ..., stable iff 0 <= K_I < 1; steady error "
+                  "F_Im / (1 + K_I).", "",
+                  "| K_I | diverged | diverged at (s) | internal-force error RMS (N) |", "|---|---|---|---|"]
+        for k_i, m in ki.items():
+            lines.append(f"| {k_i} | {_fmt(m['diverged'])} | {_fmt(m['diverged_at_s'])} | "
+                         f"{_fmt(m['internal_force_error_rms_N'])} |")
+    rob = summary.get("robustness")
+    if rob:
+        lines += ["", "## Robustness: object 3 kg (model 2 kg), friction 5x", "",
+                  "| variant | MSE x1, x2 (m^2) | settling (s) | F_I error RMS (N) | diverged |",
+                  "|---|---|---|---|---|"]
+        for name, m in rob.items():
+            lines.append(f"| {name} | {_fmt(m['mse'])} | {_fmt(m['settling_time_s'])} | "
+                         f"{_fmt(m['internal_force_error_rms_N'])} | {_fmt(m['diverged'])} |")
+        lines.append(f"| paper claim (nominal plant) | {_fmt(claims['proposed']['mse'])} | "
+                     f"{_fmt(claims['proposed']['settling_time_s'])} | - | - |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_sim.reproduce", description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
+    ap.add_argument("--scenario", default="paper", help="scenario name or YAML path (default paper)")
+    ap.add_argument("--study", action="append", default=[], choices=["robustness"],
+                    help="extra studies to run")
+    ap.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    args = ap.parse_args(argv)
+
+    base = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
+    runs = {
+        "paper_literal": variant(base, PAPER_LITERAL, name="paper_literal"),
+        "proposed": variant(base, {}, name="proposed"),
+        "baseline": variant(base, {}, method="baseline", name="baseline"),
+    }
+    for k_i in (0.5, 0.9, 1.1, 5.0):
+        runs[f"ki:{k_i:g}"] = variant(base, {"controller.internal_force": "paper",
+                                             "controller.K_I": k_i}, name=f"K_I={k_i:g}")
+    if "robustness" in args.study:
+        for label, ov in ABLATIONS.items():
+            runs[f"rob:{label}"] = variant(base, {**ROBUST_PLANT, **ov}, name=label)
+        runs["rob:baseline"] = variant(base, ROBUST_PLANT, method="baseline", name="baseline")
+
+    results = _run_all(runs, args.jobs)
+    summary = {
+        "scenarios": {k: results[k][0] for k in ("paper_literal", "proposed", "baseline")},
+        "paper_claims": PAPER_CLAIMS,
+        "internal_force_gain_study": {k.split(":")[1]: v[0] for k, v in results.items()
+                                      if k.startswith("ki:")},
+        "scenario_file": str(args.scenario),
+        "duration_s": args.duration,
+        "dt_s": base.sim.dt,
+        "choices": {"paper_literal": PAPER_LITERAL},
+    }
+    if "robustness" in args.study:
+        summary["robustness"] = {k.split(":", 1)[1]: v[0] for k, v in results.items()
+                                 if k.startswith("rob:")}
+        summary["choices"]["robust_plant"] = ROBUST_PLANT
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    md = markdown(summary)
+    (out / "summary.md").write_text(md)
+    if not args.no_figures:
+        from .figures import paper_figures
+
+        figs = {k: results[k][1] for k in ("proposed", "baseline") if results[k][1] is not None}
+        paper_figures(figs, out)
+    print(md)
+    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}" + ("" if args.no_figures else " and fig3-6 PNGs"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

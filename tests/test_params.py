@@ -1,0 +1,71 @@
+"""The parameter schema: every bad value is refused with its name, value and range."""
+
+import pytest
+
+from dualarm_sim.errors import ParameterError
+from dualarm_sim.params import (CONFIG_DIR, ControllerParams, SimParams, load_scenario, schema_rows,
+                                scenario_from_dict, scenario_to_dict)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"k_d": -1.0}, r"controller\.k_d = -1\.0 is out of range: allowed \[0, inf\) N\*s/m"),
+    ({"lambda_": 0.0}, r"controller\.lambda_ = 0\.0 is out of range: allowed \(0, inf\)"),
+    ({"K_I": float("nan")}, r"controller\.K_I = nan is not finite"),
+    ({"switching": "tanh"}, r"controller\.switching = 'tanh' is not allowed: one of 'sign', 'saturation'"),
+    ({"w": "2"}, r"controller\.w = '2' is not a number"),
+    ({"fuzzy_centers": 0.3}, r"controller\.fuzzy_centers = 0\.3 is not a list"),
+])
+def test_controller_params_refuse_bad_values(kwargs, message):
+    with pytest.raises(ParameterError, match=message):
+        ControllerParams(**kwargs)
+
+
+def test_sim_params_bounds():
+    with pytest.raises(ParameterError, match=r"sim\.substeps = 0 is out of range: allowed \[1, 1000\]"):
+        SimParams(substeps=0)
+    with pytest.raises(ParameterError, match=r"sim\.substeps = 1\.5 is not an integer"):
+        SimParams(substeps=1.5)
+
+
+def test_every_config_scenario_loads():
+    files = sorted((CONFIG_DIR / "scenarios").glob("*.yaml"))
+    assert files
+    for f in files:
+        sc = load_scenario(f)
+        assert sc.k >= 2
+
+
+def test_round_trip_through_dict(paper):
+    assert scenario_from_dict(scenario_to_dict(paper)) == paper
+
+
+def test_yaml_errors_name_the_place(paper):
+    d = scenario_to_dict(paper)
+    d["arms"][1]["link_lengths"] = [1.0, -1.0]
+    with pytest.raises(ParameterError, match=r"arms\[1\]\.link_lengths\[1\] = -1\.0 is out of range"):
+        scenario_from_dict(d)
+    d = scenario_to_dict(paper)
+    d["controller"]["kd"] = 3
+    with pytest.raises(ParameterError, match=r"controller: unknown parameter\(s\) kd"):
+        scenario_from_dict(d)
+    d = scenario_to_dict(paper)
+    d["reference"]["F_Id"] = [5.0, 5.0, -5.0, -4.0]
+    with pytest.raises(ParameterError, match=r"not an internal force: its sum \(0, 1\) N must be 0"):
+        scenario_from_dict(d)
+    with pytest.raises(ParameterError, match="scenario 'nope' not found"):
+        load_scenario("nope")
+
+
+def test_overrides_validate(paper):
+    assert paper.with_overrides({"controller.K_I": 0.5}).controller.K_I == 0.5
+    with pytest.raises(ParameterError, match=r"controller\.K_I = -0\.5 is out of range"):
+        paper.with_overrides({"controller.K_I": -0.5})
+    with pytest.raises(ParameterError, match="is not a parameter"):
+        paper.with_overrides({"controller.nothing": 1})
+
+
+def test_schema_rows_cover_units_and_descriptions():
+    rows = list(schema_rows())
+    names = {r[0] for r in rows}
+    assert {"controller.K_I", "sim.dt", "arms[i].base", "reference.F_Id"} <= names
+    assert all(spec.description for _, _, spec in rows)
