@@ -22,3 +22,24 @@ def paper():
 def any_k(request):
     sc = load_scenario("paper")
     return sc if request.param == 2 else three_arm(sc)
+
+
+# ---------------------------------------------------------------- ROS process tests
+import itertools
+import os
+import random
+
+# Each test that starts ROS processes gets its own ROS_DOMAIN_ID, so tests (and parallel
+# CI jobs on one machine) never see each other; discovery stays on loopback.
+_DOMAINS = itertools.count(random.Random(os.getpid()).randrange(20, 120))
+
+
+@pytest.fixture
+def ros_env():
+    """Environment for child processes: a fresh ROS_DOMAIN_ID and loopback-only discovery."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(next(_DOMAINS) % 200 + 1)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
