@@ -288,6 +288,34 @@ class SimParams(Validated):
 
 
 @dataclass(frozen=True)
+class GraphParams(Validated):
+    """How the ROS graph runs the scenario (ignored by the offline simulator)."""
+
+    SECTION = "graph"
+    watchdog_timeout: float = param(0.01, "s (plant time)", "without a valid command for this long the "
+                                    "plant switches to the safe hold", lo=0.0, lo_open=True)
+    hold_damping: float = param(5.0, "N*m*s/rad", "joint damping of the safe hold (gravity "
+                                "compensation plus damping)", lo=0.0)
+    max_command_torque: float = param(1.0e4, "N*m", "the plant rejects commands beyond this magnitude",
+                                      lo=0.0, lo_open=True)
+    lockstep_timeout: float = param(1.0, "s (wall)", "sim clock: without a command for this long the "
+                                    "plant stops waiting and steps on its own (watchdog applies)",
+                                    lo=0.0, lo_open=True)
+    start_delay: float = param(1.0, "s (wall)", "wall clock, standalone: the plant starts this long "
+                               "after it comes up, when no epoch is given", lo=0.0)
+    reference_horizon: float = param(0.5, "s", "how far ahead each reference window reaches", lo=0.01)
+    reference_period: float = param(0.1, "s", "how often the reference node sends a window", lo=0.001)
+    controller_phase: float = param(0.0003, "s", "wall clock: the controller ticks this long after each "
+                                    "plant period starts, when the state has arrived", lo=0.0)
+    state_timeout: float = param(0.05, "s", "the controller stops commanding and reports ERROR when "
+                                 "its newest state is older than this", lo=0.0, lo_open=True)
+    controller_state_every: int = param(1, "ticks", "publish /controller/state every N ticks", lo=1,
+                                        hi=1000)
+    publish_multiarray: bool = param(True, "", "also publish std_msgs/Float64MultiArray efforts on "
+                                     "/effort_controller/commands (ros2_control convention)")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole experiment: plant, controller, reference, simulation."""
 
@@ -301,6 +329,7 @@ class Scenario:
     controller: ControllerParams = field(default_factory=ControllerParams)
     baseline: BaselineParams = field(default_factory=BaselineParams)
     sim: SimParams = field(default_factory=SimParams)
+    graph: GraphParams = field(default_factory=GraphParams)
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -351,6 +380,7 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerParams,
     "baseline": BaselineParams,
     "sim": SimParams,
+    "graph": GraphParams,
 }
 
 

@@ -100,3 +100,77 @@ class Reference:
         """Positions along the trajectory from 0 to ``duration`` (for workspace checks)."""
         n = int(math.ceil(duration / dt))
         return [(i * dt, self.position(i * dt)) for i in range(n + 1)]
+
+
+class SampledTrajectory:
+    """x_d, xdot_d, xddot_d from knots on a regular grid t_j = j * spacing (as streamed).
+
+    A time on a knot returns that knot's values unchanged (so a controller sampling at the
+    control ticks sees exactly what :class:`Reference` computed); between knots the
+    position is the quintic Hermite interpolant of the two knots' position, velocity and
+    acceleration, which is exact for polynomials up to degree 5.
+
+    Parameters
+    ----------
+    spacing : float
+        Knot spacing (s).
+    """
+
+    def __init__(self, spacing: float):
+        self.spacing = spacing
+        self.first = None  # index of the first knot held
+        self.knots: list = []  # (x, xd, xdd) per knot, consecutive indices from self.first
+
+    def add_window(self, first_index: int, knots: list) -> None:
+        """Merge knots ``first_index, first_index + 1, ...``; newer values replace older ones."""
+        if self.first is None or first_index > self.first + len(self.knots) or first_index < self.first:
+            self.first, self.knots = first_index, list(knots)
+            return
+        offset = first_index - self.first
+        self.knots[offset:offset + len(knots)] = knots
+        # Drop knots far in the past to bound memory (keep 2 s).
+        keep = int(2.0 / self.spacing)
+        if offset > keep:
+            drop = offset - keep
+            del self.knots[:drop]
+            self.first += drop
+
+    def covers(self, t: float) -> bool:
+        if self.first is None:
+            return False
+        j = t / self.spacing
+        return self.first <= j <= self.first + len(self.knots) - 1 + 1e-9
+
+    @property
+    def end_time(self) -> float:
+        return -math.inf if self.first is None else (self.first + len(self.knots) - 1) * self.spacing
+
+    def state_at_index(self, j: int):
+        return self.knots[j - self.first]
+
+    def state(self, t: float):
+        """(x_d, xdot_d, xddot_d) at t; raises LookupError outside the knots held."""
+        if not self.covers(t):
+            raise LookupError(f"reference does not cover t = {t:.6f} s (holds "
+                              f"{'nothing' if self.first is None else f'[{self.first * self.spacing:.3f}, {self.end_time:.3f}] s'})")
+        h = self.spacing
+        jr = round(t / h)
+        if abs(t / h - jr) < 1e-9:  # on a knot (up to rounding of t): its values, unchanged
+            return self.knots[jr - self.first]
+        j = int(math.floor(t / h))
+        u = t / h - j
+        (p0, v0, a0), (p1, v1, a1) = self.knots[j - self.first], self.knots[j + 1 - self.first]
+        return tuple(zip(*[_hermite5(p0[c], v0[c], a0[c], p1[c], v1[c], a1[c], u, h) for c in range(2)]))
+
+
+def _hermite5(p0, v0, a0, p1, v1, a1, u, h):
+    """Quintic Hermite on [0, 1] scaled to step h: position, velocity, acceleration at u."""
+    v0h, v1h, a0h, a1h = v0 * h, v1 * h, a0 * h * h, a1 * h * h
+    c0, c1, c2 = p0, v0h, 0.5 * a0h
+    c3 = 10 * (p1 - p0) - 6 * v0h - 4 * v1h - 1.5 * a0h + 0.5 * a1h
+    c4 = -15 * (p1 - p0) + 8 * v0h + 7 * v1h + 1.5 * a0h - a1h
+    c5 = 6 * (p1 - p0) - 3 * v0h - 3 * v1h - 0.5 * a0h + 0.5 * a1h
+    p = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+    dp = (c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))) / h
+    ddp = (2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))) / (h * h)
+    return p, dp, ddp

@@ -1,0 +1,311 @@
+"""Plumbing every node shares: parameters from the one schema, names, QoS, time, messages.
+
+Parameters
+----------
+Every node declares the whole scenario as ROS parameters, generated from
+:mod:`dualarm_sim.params`: ``scenario`` (a name in ``config/scenarios`` or a YAML path)
+gives the defaults and the number of arms; then ``<section>.<name>`` for every field
+(``controller.K_I``, ``sim.dt``, ...) and ``arm<i>.<name>`` per arm, each with a
+descriptor holding its description, units, range and source. One params file (with the
+``/**:`` wildcard) therefore configures the whole graph, and a value set at run time is
+validated by the same dataclasses as in the library.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import sys
+import threading
+import time
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from dualarm_sim.errors import ParameterError
+from dualarm_sim.params import SECTIONS, ArmParams, Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+
+NS_PER_S = 1_000_000_000
+
+#: 1 kHz streams: reliable (compatible with the default QoS of `ros2 topic echo` and of
+#: `ros2 bag record`), keep-last 100 so a recorder can absorb a short stall.
+QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: Reference windows: reliable and transient-local, so a late subscriber gets the current ones.
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
+                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /clock as rosgraph publishes it.
+QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def joint_names(k: int) -> list[str]:
+    """``arm<i>_joint<j>`` for every joint of every arm (1-based, like the paper)."""
+    return [f"arm{i + 1}_joint{j + 1}" for i in range(k) for j in range(2)]
+
+
+def internal_force_names(k: int) -> list[str]:
+    return [f"arm{i + 1}_f{c}" for i in range(k) for c in ("x", "y")]
+
+
+# ------------------------------------------------------------------- parameters
+def _descriptor(name: str, spec, read_only: bool) -> ParameterDescriptor:
+    text = spec.description
+    if spec.units:
+        text += f" [{spec.units}]"
+    text += f"; allowed {spec.range_text()}; source: {spec.source}"
+    d = ParameterDescriptor(name=name, description=text, read_only=read_only,
+                            additional_constraints=spec.range_text())
+    return d
+
+
+def _declare(node, name: str, value, spec, read_only: bool) -> None:
+    d = _descriptor(name, spec, read_only)
+    if isinstance(value, tuple):
+        if not value:
+            node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, d)
+            return
+        value = [float(v) for v in value]
+    elif isinstance(value, float) and spec.choices is None:
+        d.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if spec.lo is None else float(spec.lo),
+            to_value=math.inf if spec.hi is None else float(spec.hi), step=0.0)]
+    elif isinstance(value, int) and not isinstance(value, bool) and spec.lo is not None and spec.hi is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    node.declare_parameter(name, value, d)
+
+
+def _fields(cls):
+    return [f for f in dataclasses.fields(cls) if "spec" in f.metadata]
+
+
+def declare_scenario(node, dynamic_sections: tuple[str, ...] = ()) -> Scenario:
+    """Declare the scenario's parameters on ``node`` and return the validated Scenario.
+
+    Sections in ``dynamic_sections`` may change at run time (see :class:`ScenarioParameters`);
+    all others are read-only.
+    """
+    node.declare_parameter("scenario", "paper", ParameterDescriptor(
+        description="scenario name in config/scenarios or a YAML path; gives the defaults "
+                    "and the number of arms", read_only=True))
+    node.declare_parameter("method", "fuzzy_smc", ParameterDescriptor(
+        description="controller: fuzzy_smc (Zhu et al. 2023) or baseline (adaptive position "
+                    "control without friction compensation)", read_only=True,
+        additional_constraints="one of 'fuzzy_smc', 'baseline'"))
+    base = load_scenario(node.get_parameter("scenario").value)
+    data = scenario_to_dict(base)
+    for section in SECTIONS:
+        for f in _fields(SECTIONS[section]):
+            _declare(node, f"{section}.{f.name}", getattr(getattr(base, section), f.name),
+                     f.metadata["spec"], section not in dynamic_sections)
+    for i, arm in enumerate(base.arms):
+        for f in _fields(ArmParams):
+            _declare(node, f"arm{i + 1}.{f.name}", getattr(arm, f.name), f.metadata["spec"], True)
+    return read_scenario(node, base)
+
+
+def _value(node, name: str):
+    try:
+        v = node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return []
+    return list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+
+
+def read_scenario(node, base: Scenario, changed: dict | None = None) -> Scenario:
+    """The Scenario the node's parameters describe, with ``changed`` (name -> value) applied."""
+    changed = changed or {}
+    data = scenario_to_dict(base)
+    data["method"] = changed.get("method", _value(node, "method"))
+    for section in SECTIONS:
+        for f in _fields(SECTIONS[section]):
+            name = f"{section}.{f.name}"
+            data[section][f.name] = changed.get(name, _value(node, name))
+    for i in range(base.k):
+        for f in _fields(ArmParams):
+            name = f"arm{i + 1}.{f.name}"
+            data["arms"][i][f.name] = changed.get(name, _value(node, name))
+    return scenario_from_dict(data, name=base.name)
+
+
+class ScenarioParameters:
+    """Declares the scenario, validates every run-time change through the schema.
+
+    ``on_change(new_scenario)`` is called after a change was accepted.
+    """
+
+    def __init__(self, node, dynamic_sections: tuple[str, ...] = (), on_change=None):
+        self.node = node
+        self.scenario = declare_scenario(node, dynamic_sections)
+        self._base = self.scenario
+        self._names = {n for n in node._parameters if "." in n or n == "method"}
+        self._pending = None
+        self._on_change = on_change
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _validate(self, params) -> SetParametersResult:
+        changed = {p.name: (list(p.value) if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist")
+                            else p.value) for p in params if p.name in self._names}
+        if not changed:
+            return SetParametersResult(successful=True)
+        try:
+            self._pending = read_scenario(self.node, self._base, changed)
+        except ParameterError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, params) -> None:
+        if self._pending is None or not any(p.name in self._names for p in params):
+            return
+        self.scenario, self._pending = self._pending, None
+        if self._on_change is not None:
+            self._on_change(self.scenario)
+
+
+# ------------------------------------------------------------------------- time
+def stamp_to_ns(stamp) -> int:
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def set_stamp(stamp, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
+
+
+def duration_to_ns(d) -> int:
+    return d.sec * NS_PER_S + d.nanosec
+
+
+def step_ns(dt: float) -> int:
+    return int(round(dt * NS_PER_S))
+
+
+def sleep_until(deadline_ns: int) -> None:
+    """Sleep until CLOCK_MONOTONIC-independent wall time ``deadline_ns`` (time.time_ns).
+
+    Coarse sleep first, then a short spin, which holds a 1 kHz deadline to tens of
+    microseconds on a loaded machine (see the benchmark).
+    """
+    while True:
+        remaining = deadline_ns - time.time_ns()
+        if remaining <= 0:
+            return
+        if remaining > 300_000:
+            time.sleep((remaining - 200_000) / NS_PER_S)
+        elif remaining > 50_000:
+            time.sleep(0)
+        # else: busy-wait the last 50 us
+
+
+class Counter(dict):
+    """Per-reason counts of rejected input."""
+
+    def add(self, reason: str) -> None:
+        self[reason] = self.get(reason, 0) + 1
+
+    @property
+    def total(self) -> int:
+        return sum(self.values())
+
+
+def finite(values) -> bool:
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+# ------------------------------------------------------------------------- main
+def run_node(make_node, args=None, executor_factory=None) -> int:
+    """Create, spin and tear down one node, like ros2/examples' ``main``.
+
+    Returns the process exit code: 0 on Ctrl-C, SIGTERM or external shutdown.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = (executor_factory or SingleThreadedExecutor)()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
+        code = int(exc.code or 0)
+    except Exception:
+        # A node that already reported a fatal error and shut down exits with its code.
+        if not getattr(node, "exit_code", 0):
+            raise
+    finally:
+        if node is not None:
+            code = getattr(node, "exit_code", code) or code
+            stop = getattr(node, "stop", None)
+            if stop:
+                stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def fatal(node, message: str, code: int = 2) -> None:
+    """Log an error, mark the exit code and shut the process down."""
+    import rclpy
+
+    node.get_logger().fatal(message)
+    print(f"[{node.get_name()}] FATAL: {message}", file=sys.stderr, flush=True)
+    node.exit_code = code
+    rclpy.try_shutdown()
+
+
+class DeadlineLoop(threading.Thread):
+    """A drift-free periodic loop on wall time: tick k runs at ``epoch_ns + k * period_ns + phase_ns``.
+
+    With ``catch_up`` (the plant: its time must advance one period per period) missed
+    ticks run back to back; otherwise (the controller) they are skipped and counted.
+    """
+
+    def __init__(self, epoch_ns: int, period_ns: int, phase_ns: int, tick, name: str = "deadline",
+                 catch_up: bool = False, first_tick: int | None = None):
+        super().__init__(name=name, daemon=True)
+        self.catch_up = catch_up
+        self.first_tick = first_tick
+        self.epoch_ns, self.period_ns, self.phase_ns = epoch_ns, period_ns, phase_ns
+        self.tick = tick
+        self.stopped = threading.Event()
+        self.missed = 0
+        self.k = 0
+
+    def run(self) -> None:
+        k = self.first_tick
+        if k is None:
+            k = max(0, (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns + 1)
+        while not self.stopped.is_set():
+            deadline = self.epoch_ns + k * self.period_ns + self.phase_ns
+            sleep_until(deadline)
+            now = time.time_ns()
+            self.k = k
+            try:
+                self.tick(k, now)
+            except Exception as exc:  # never let the loop die silently
+                print(f"[{self.name}] tick {k} failed: {exc!r}", file=sys.stderr, flush=True)
+                raise
+            k += 1
+            if self.catch_up:
+                continue
+            late = (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns
+            if late >= k:
+                self.missed += late - k + 1
+                k = late + 1
+
+    def stop(self) -> None:
+        self.stopped.set()

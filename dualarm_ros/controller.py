@@ -1,0 +1,403 @@
+"""The controller node: the library's controller at 1 kHz, fed by the plant and the reference.
+
+``python -m dualarm_ros.controller --ros-args -p scenario:=paper [-p lockstep:=true]``
+
+Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` and
+``/reference/internal_force``; publishes
+
+- ``/joint_commands`` (sensor_msgs/JointState, effort): header.stamp is the stamp of the
+  state the command answers, so the plant can measure latency and run lockstep;
+- ``/effort_controller/commands`` (std_msgs/Float64MultiArray), the ros2_control
+  convention, if ``graph.publish_multiarray``;
+- ``/controller/state`` (sensor_msgs/JointState used as a stamped named vector: the
+  ``position`` field holds e, s, F_hat, tau_a, x_d and the measured internal-force error
+  e_FI under the names listed in ``name``);
+- ``/diagnostics``: loop rate, period error, compute time, overruns, input rejected.
+
+Timing. The object state is computed from the joint encoders
+(:func:`dualarm_sim.sensing.object_state_from_joints`) and the reference is sampled **at
+the state's stamp**, never at the tick time, so state and reference are always paired.
+With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` after each
+plant period starts; in lockstep the controller computes as soon as the state, the wrench
+sample it needs and the reference for that time have all arrived. When the newest state
+is older than ``graph.state_timeout`` it stops commanding and reports ERROR.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
+                                    Measurement, ReferenceSample, make_controller)
+from dualarm_sim.reference import SampledTrajectory
+from dualarm_sim.sensing import object_state_from_joints
+
+from .common import (NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+                     duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
+                     stamp_to_ns, step_ns)
+
+STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
+
+
+class ControllerNode(Node):
+    def __init__(self):
+        super().__init__("controller")
+        self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
+                                         on_change=self.on_params)
+        sc = self.scenario = self.params.scenario
+        self.declare_parameter("lockstep", False, ParameterDescriptor(
+            description="compute as soon as state, wrench and reference for a tick are in "
+                        "(sim clock), instead of on the wall-clock deadline loop", read_only=True))
+        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
+            description="wall time (ns) of plant time 0; 0 = take it from the first state "
+                        "(its stamp minus its tick)", read_only=True))
+        self.lockstep = self.get_parameter("lockstep").value
+        self.ctrl = make_controller(sc)
+        self.model = self.ctrl.model
+        self.k_arms = self.model.k
+        self.names = joint_names(self.k_arms)
+        self.name_index = {n: i for i, n in enumerate(self.names)}
+        self.dt = sc.sim.dt
+        self.dt_ns = step_ns(self.dt)
+        self.wrench_delay = sc.sim.wrench_delay_steps
+        self.epoch_ns = 0 if self.lockstep else self.get_parameter("epoch_ns").value
+        self.epoch_known = self.lockstep or self.epoch_ns != 0
+
+        self.state = None        # (k, qs, qds)
+        self.wrench = [deque(maxlen=64) for _ in range(self.k_arms)]  # (k, (fx, fy)) per arm
+        self.traj = SampledTrajectory(self.dt)
+        self.force_ref = []      # [(k, values)], sorted
+        self.k_done = -1
+        self.lock = threading.Lock()
+        self.rejected = Counter()
+        self.status_level = DiagnosticStatus.OK
+        self.status_msg = "waiting for state"
+        self.stale = False
+
+        # Loop statistics (reported on /diagnostics and by the benchmark).
+        self.tick_wall = deque(maxlen=20000)
+        self.compute_ns = deque(maxlen=20000)
+        self.state_age_ns = deque(maxlen=20000)
+        self.ticks = 0
+        self.commands = 0
+        self.overruns = 0
+        self.no_reference = 0
+        self.stale_wrench = 0
+
+        self.cmd = JointState()
+        self.cmd.name = list(self.names)
+        self.cmd_arr = Float64MultiArray()
+        self.state_msg = JointState()
+        self.state_msg.name = list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
+        self.state_every = sc.graph.controller_state_every
+
+        self.create_subscription(JointState, "joint_states", self.on_state, QOS_STREAM)
+        for i in range(self.k_arms):
+            self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
+                                     lambda m, i=i: self.on_wrench(i, m), QOS_STREAM)
+        self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, QOS_LATCHED)
+        self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, QOS_LATCHED)
+        self.pub_cmd = self.create_publisher(JointState, "joint_commands", QOS_STREAM)
+        self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_STREAM)
+                        if sc.graph.publish_multiarray else None)
+        self.pub_state = self.create_publisher(JointState, "controller/state", QOS_STREAM)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+        self.loop = None
+        if not self.lockstep and self.epoch_known:
+            self._start_loop()
+        self.get_logger().info(f"controller: {sc.method}, {self.k_arms} arms, internal force "
+                               f"'{sc.controller.internal_force}', "
+                               f"{'lockstep' if self.lockstep else 'wall-clock deadline loop'}")
+
+    def _start_loop(self) -> None:
+        phase = step_ns(self.scenario.graph.controller_phase)
+        self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, phase, self.wall_tick, "controller")
+        self.loop.start()
+
+    def on_params(self, sc) -> None:
+        """Run-time gain changes: validated by the schema, applied at the next tick."""
+        with self.lock:
+            self.scenario = sc
+            if isinstance(self.ctrl, FuzzySlidingModeController):
+                self.ctrl.set_params(sc.controller)
+            elif isinstance(self.ctrl, AdaptivePositionController):
+                self.ctrl.params = sc.baseline
+        self.get_logger().info("parameters changed at run time")
+
+    # -------------------------------------------------------------- inputs
+    def _tick_of(self, stamp) -> int | None:
+        rel = stamp_to_ns(stamp) - self.epoch_ns
+        k, rem = divmod(rel, self.dt_ns)
+        if rem > self.dt_ns // 2:
+            k += 1
+        return k
+
+    def on_state(self, msg: JointState) -> None:
+        n = len(self.names)
+        if len(msg.name) != n or len(msg.position) != n or len(msg.velocity) != n:
+            self.rejected.add("wrong array lengths in joint_states")
+            return
+        pos = [0.0] * n
+        vel = [0.0] * n
+        for name, p, v in zip(msg.name, msg.position, msg.velocity):
+            i = self.name_index.get(name)
+            if i is None:
+                self.rejected.add("unknown joint name in joint_states")
+                return
+            pos[i], vel[i] = p, v
+        if not (finite(pos) and finite(vel)):
+            self.rejected.add("NaN or Inf in joint_states")
+            return
+        if not self.epoch_known:
+            # Standalone on the wall clock: the first state is tick 0.
+            self.epoch_ns = stamp_to_ns(msg.header.stamp)
+            self.epoch_known = True
+            self._start_loop()
+        k = self._tick_of(msg.header.stamp)
+        if self.state is not None and k == self.state[0]:
+            return  # the same state offered again (lockstep start-up): not an error
+        if k < 0 or (self.state is not None and k < self.state[0]):
+            self.rejected.add("stale stamp in joint_states")
+            return
+        qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
+        qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
+        self.state = (k, qs, qds, stamp_to_ns(msg.header.stamp))
+        if self.lockstep:
+            self.try_lockstep()
+
+    def on_wrench(self, i: int, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        if not finite((f.x, f.y, f.z)):
+            self.rejected.add("NaN or Inf in wrench")
+            return
+        k = self._tick_of(msg.header.stamp) if self.epoch_known else None
+        if k is None:
+            return
+        q = self.wrench[i]
+        if q and k == q[-1][0]:
+            return  # offered again
+        if q and k < q[-1][0]:
+            self.rejected.add("stale stamp in wrench")
+            return
+        q.append((k, (f.x, f.y)))
+        if self.lockstep:
+            self.try_lockstep()
+
+    def on_trajectory(self, msg: JointTrajectory) -> None:
+        if list(msg.joint_names) != ["object_x", "object_y"]:
+            self.rejected.add("unknown joint names in reference/trajectory")
+            return
+        base = stamp_to_ns(msg.header.stamp) - self.epoch_ns
+        knots = []
+        first = None
+        for j, p in enumerate(msg.points):
+            if len(p.positions) != 2 or len(p.velocities) != 2 or len(p.accelerations) != 2:
+                self.rejected.add("wrong array lengths in reference/trajectory")
+                return
+            vals = (*p.positions, *p.velocities, *p.accelerations)
+            if not finite(vals):
+                self.rejected.add("NaN or Inf in reference/trajectory")
+                return
+            idx, rem = divmod(base + duration_to_ns(p.time_from_start), self.dt_ns)
+            if rem:
+                self.rejected.add("reference knots off the control grid")
+                return
+            if first is None:
+                first = idx
+            elif idx != first + j:
+                self.rejected.add("reference knots not consecutive")
+                return
+            knots.append(((p.positions[0], p.positions[1]), (p.velocities[0], p.velocities[1]),
+                          (p.accelerations[0], p.accelerations[1])))
+        if first is None:
+            return
+        with self.lock:
+            self.traj.add_window(first, knots)
+        if self.lockstep:
+            self.try_lockstep()
+
+    def on_force_ref(self, msg: JointTrajectory) -> None:
+        names = internal_force_names(self.k_arms)
+        if list(msg.joint_names) != names:
+            self.rejected.add("unknown joint names in reference/internal_force")
+            return
+        base = stamp_to_ns(msg.header.stamp) - self.epoch_ns
+        entries = []
+        for p in msg.points:
+            if len(p.effort) != len(names) or not finite(p.effort):
+                self.rejected.add("bad effort array in reference/internal_force")
+                return
+            entries.append(((base + duration_to_ns(p.time_from_start)) // self.dt_ns, tuple(p.effort)))
+        with self.lock:
+            keep = [e for e in self.force_ref if entries and e[0] < entries[0][0]]
+            self.force_ref = keep[-4:] + entries
+        if self.lockstep:
+            self.try_lockstep()
+
+    def _force_at(self, k: int):
+        val = None
+        for kk, v in self.force_ref:
+            if kk <= k:
+                val = v
+            else:
+                break
+        return val
+
+    # ---------------------------------------------------------------- ticks
+    def _wrench_for(self, k: int, exact: bool):
+        """Per arm, the wrench sample of tick k - delay (or the newest older one)."""
+        want = k - self.wrench_delay
+        out = []
+        for q in self.wrench:
+            chosen = None
+            for kw, F in reversed(q):
+                if kw <= want:
+                    chosen = (kw, F)
+                    break
+            if chosen is None or (exact and chosen[0] != want):
+                return None
+            if chosen[0] != want:
+                self.stale_wrench += 1
+            out.append(chosen[1])
+        return out
+
+    def compute(self, k: int, qs, qds, F_e, stamp_ns: int, now_ns: int) -> None:
+        t = k * self.dt
+        x_d, xd_d, xdd_d = self.traj.state(t)
+        F_Id = self._force_at(k)
+        x, xd = object_state_from_joints(self.model, qs, qds)
+        meas = Measurement(t, x, xd, qs, qds, F_e)
+        ref = ReferenceSample(x_d, xd_d, xdd_d, F_Id)
+        t0 = time.perf_counter_ns()
+        taus = self.ctrl.update(t, self.dt, meas, ref)
+        self.compute_ns.append(time.perf_counter_ns() - t0)
+        flat = [v for tau in taus for v in tau]
+        cmd = self.cmd
+        set_stamp(cmd.header.stamp, stamp_ns)
+        cmd.effort = flat
+        self.pub_cmd.publish(cmd)
+        if self.pub_arr is not None:
+            self.cmd_arr.data = flat
+            self.pub_arr.publish(self.cmd_arr)
+        self.commands += 1
+        self.k_done = k
+        if k % self.state_every == 0:
+            o = self.ctrl.out
+            sm = self.state_msg
+            sm.header.stamp = cmd.header.stamp
+            sm.position = [o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
+                           o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI]
+            self.pub_state.publish(sm)
+        if not self.lockstep:
+            self.state_age_ns.append(now_ns - stamp_ns)
+
+    def try_lockstep(self) -> None:
+        st = self.state
+        if st is None or st[0] <= self.k_done:
+            return
+        k, qs, qds, stamp_ns = st
+        F_e = self._wrench_for(k, exact=True)
+        if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
+            return
+        now = time.time_ns()
+        self.tick_wall.append(now)
+        self.ticks += 1
+        with self.lock:
+            self.compute(k, qs, qds, F_e, stamp_ns, now)
+        self._set_status(DiagnosticStatus.OK, "running (lockstep)")
+
+    def wall_tick(self, k_tick: int, now_ns: int) -> None:
+        self.tick_wall.append(now_ns)
+        self.ticks += 1
+        st = self.state
+        if st is None:
+            return
+        k, qs, qds, stamp_ns = st
+        age = now_ns - stamp_ns
+        if age > self.scenario.graph.state_timeout * NS_PER_S:
+            if not self.stale:
+                self.stale = True
+                self.get_logger().error(f"state is {age / 1e6:.1f} ms old (> graph.state_timeout): "
+                                        "stopped commanding")
+            self._set_status(DiagnosticStatus.ERROR, f"stale state ({age / 1e6:.0f} ms old): not commanding")
+            return
+        if self.stale:
+            self.stale = False
+            self.get_logger().info("fresh state again: commanding")
+        if k <= self.k_done:
+            return  # no new state this period
+        F_e = self._wrench_for(k, exact=False)
+        if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
+            self.no_reference += 1
+            self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
+            return
+        with self.lock:
+            self.compute(k, qs, qds, F_e, stamp_ns, now_ns)
+        cost = time.time_ns() - now_ns
+        if cost > self.dt_ns:
+            self.overruns += 1
+        self._set_status(DiagnosticStatus.OK, "running")
+
+    def _set_status(self, level, msg: str) -> None:
+        self.status_level, self.status_msg = level, msg
+
+    # ----------------------------------------------------------- diagnostics
+    def loop_stats(self) -> dict:
+        """Rate and period error (ms) over the last window of ticks."""
+        w = list(self.tick_wall)
+        per = sorted(abs((b - a) - self.dt_ns) / 1e6 for a, b in zip(w, w[1:]))
+        comp = sorted(c / 1e6 for c in self.compute_ns)
+        age = sorted(a / 1e6 for a in self.state_age_ns)
+
+        def pct(v, p):
+            return v[min(len(v) - 1, int(p * len(v)))] if v else float("nan")
+
+        span = (w[-1] - w[0]) / NS_PER_S if len(w) > 1 else float("nan")
+        return {"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
+                "period_error_ms_p50": pct(per, 0.5), "period_error_ms_p99": pct(per, 0.99),
+                "period_error_ms_max": per[-1] if per else float("nan"),
+                "compute_ms_p50": pct(comp, 0.5), "compute_ms_p99": pct(comp, 0.99),
+                "compute_ms_max": comp[-1] if comp else float("nan"),
+                "state_age_ms_p50": pct(age, 0.5), "state_age_ms_max": age[-1] if age else float("nan")}
+
+    def publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="dualarm/controller", hardware_id="dualarm_sim",
+                              level=self.status_level, message=self.status_msg)
+        values = {k: f"{v:.4f}" for k, v in self.loop_stats().items()}
+        values.update({"ticks": str(self.ticks), "commands": str(self.commands),
+                       "last_tick": str(self.k_done), "overruns": str(self.overruns),
+                       "missed_ticks": str(self.loop.missed if self.loop else 0),
+                       "skipped_no_reference_or_wrench": str(self.no_reference),
+                       "stale_wrench": str(self.stale_wrench),
+                       "input_rejected": str(self.rejected.total)})
+        for reason, n in sorted(self.rejected.items()):
+            values[f"rejected: {reason}"] = str(n)
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+    def stop(self) -> None:
+        if self.loop is not None:
+            self.loop.stop()
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,404 @@
+"""The plant node: integrates the closed chain (dualarm_sim) and publishes what sensors see.
+
+``python -m dualarm_ros.plant --ros-args -p scenario:=paper [-p lockstep:=true]``
+
+Publishes (topic names are defaults; remap with ``-r``):
+
+- ``/joint_states`` (sensor_msgs/JointState): ``arm<i>_joint<j>`` position, velocity and
+  effort; ``header.stamp`` is the state's time; effort is the torque applied over the
+  period that ended at that time.
+- ``/arm<i>/wrench`` (geometry_msgs/WrenchStamped, frame ``world``): the force end effector
+  i applies to the object, sampled at the start of each period right after that period's
+  command took effect (stamp = that time). Torque is zero (point contact).
+- ``/object/state`` (nav_msgs/Odometry, frame ``world``, child ``object``): object position
+  and velocity.
+- ``/clock`` (rosgraph_msgs/Clock) with ``lockstep:=true``.
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) once per second.
+
+Subscribes to ``/joint_commands`` (sensor_msgs/JointState, effort field, stamp = the state
+it answers), or with ``command_interface:=multiarray`` to ``/effort_controller/commands``
+(std_msgs/Float64MultiArray, in ``/joint_states`` order, unstamped). The latest valid command is held (zero-order hold). Without a
+valid command for ``graph.watchdog_timeout`` of plant time the plant applies the safe hold
+(gravity compensation plus damping, :func:`dualarm_sim.safety.safe_hold_torques`),
+reports it, and resumes when commands return.
+
+Clocks: wall (default) steps at ``epoch_ns + k dt`` of real time, integrating the period
+that just ended with the command that arrived during it; ``lockstep:=true`` publishes
+``/clock`` and advances one period only when the command for the current state arrives,
+so a run is deterministic and as fast as the CPU allows.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import threading
+import time
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from dualarm_sim.errors import DualarmError
+from dualarm_sim.model import MultiArmSystem, rk4_step
+from dualarm_sim.safety import safe_hold_torques
+
+from .common import (NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+                     fatal, finite, joint_names, run_node, set_stamp, stamp_to_ns, step_ns)
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant")
+        self.params = ScenarioParameters(self)
+        sc = self.scenario = self.params.scenario
+        self.declare_parameter("lockstep", False, ParameterDescriptor(
+            description="sim clock: publish /clock and step only when the command for the current "
+                        "state has arrived", read_only=True))
+        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
+            description="wall time (ns since the Unix epoch) of plant time 0; 0 = now + "
+                        "graph.start_delay. Lockstep starts at 0.", read_only=True))
+        self.declare_parameter("min_subscribers", 1, ParameterDescriptor(
+            description="lockstep: wait until joint_states and object/state have this many "
+                        "subscribers before the first step (run_all counts its monitor and "
+                        "recorder), so no one misses the start", read_only=True))
+        self.lockstep = self.get_parameter("lockstep").value
+        self.min_subscribers = self.get_parameter("min_subscribers").value
+        self.system = MultiArmSystem.from_scenario(sc)
+        self.k_arms = self.system.k
+        self.names = joint_names(self.k_arms)
+        self.name_index = {n: i for i, n in enumerate(self.names)}
+        self.dt = sc.sim.dt
+        self.dt_ns = step_ns(self.dt)
+        self.h = self.dt / sc.sim.substeps
+        self.substeps = sc.sim.substeps
+        self.timeout_steps = max(1, int(round(sc.graph.watchdog_timeout / self.dt)))
+        self.max_tau = sc.graph.max_command_torque
+        self.n_steps = int(round(sc.sim.duration / self.dt))
+        epoch = self.get_parameter("epoch_ns").value
+        if self.lockstep:
+            epoch = 0
+        elif epoch == 0:
+            epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
+        self.epoch_ns = epoch
+
+        # State of the physics.
+        self.x = tuple(float(v) for v in sc.initial.x)
+        self.xd = tuple(float(v) for v in sc.initial.xdot)
+        try:
+            self.system.check_reachable(self.x)
+        except DualarmError as err:
+            raise SystemExit(fatal(self, f"initial state refused: {err}") or 2)
+        self.k = 0
+        zero = [(0.0, 0.0)] * self.k_arms
+        _, self.F_sample = self.system.accel_and_forces(self.x, self.xd, zero)  # wrench of tick -1
+        self.tau_applied = zero
+        self.cmd = None          # (k the command answers, taus)
+        self.holding = False
+        self.finished = False
+
+        # Bookkeeping, reported on /diagnostics.
+        self.rejected = Counter()
+        self.accepted = 0
+        self.late = 0
+        self.hold_engagements = 0
+        self.hold_steps = 0
+        self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
+        self.latency_ns = deque(maxlen=5000)
+        self.step_cost_ns = deque(maxlen=5000)
+        self.last_cmd_wall = None
+
+        # Pre-allocated messages: the hot path fills them in place.
+        self.js = JointState()
+        self.js.name = list(self.names)
+        self.odom = Odometry()
+        self.odom.header.frame_id = "world"
+        self.odom.child_frame_id = "object"
+        self.odom.pose.pose.orientation.w = 1.0
+        self.wrenches = []
+        for i in range(self.k_arms):
+            w = WrenchStamped()
+            w.header.frame_id = "world"
+            self.wrenches.append(w)
+        self.clock_msg = Clock()
+
+        self.pub_js = self.create_publisher(JointState, "joint_states", QOS_STREAM)
+        self.pub_w = [self.create_publisher(WrenchStamped, f"arm{i + 1}/wrench", QOS_STREAM)
+                      for i in range(self.k_arms)]
+        self.pub_odom = self.create_publisher(Odometry, "object/state", QOS_STREAM)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_CLOCK) if self.lockstep else None
+        self.declare_parameter("command_interface", "joint_state", ParameterDescriptor(
+            description="which command stream drives the plant: joint_state (stamped "
+                        "sensor_msgs/JointState on joint_commands) or multiarray (ros2_control's "
+                        "std_msgs/Float64MultiArray on effort_controller/commands, unstamped: "
+                        "taken as answering the newest state)", read_only=True,
+            additional_constraints="one of 'joint_state', 'multiarray'"))
+        self.command_interface = self.get_parameter("command_interface").value
+        if self.command_interface not in ("joint_state", "multiarray"):
+            raise SystemExit(fatal(self, f"command_interface = {self.command_interface!r} is not allowed: "
+                                         "one of 'joint_state', 'multiarray'") or 2)
+        if self.command_interface == "joint_state":
+            self.create_subscription(JointState, "joint_commands", self.on_command, QOS_STREAM)
+        else:
+            self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
+                                     QOS_STREAM)
+        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+
+        self.lock = threading.Lock()
+        if self.lockstep:
+            self.started = False
+            self.waiting_since = time.monotonic()
+            self.free_running = False
+            self.create_timer(0.01, self.lockstep_watch, clock=rclpy.clock.Clock())
+            self.publish_clock(0)
+        else:
+            self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
+                                     catch_up=True, first_tick=0)
+            self.loop.start()
+        self.get_logger().info(
+            f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {self.substeps} RK4 substeps, "
+            f"{'lockstep sim clock' if self.lockstep else f'wall clock, epoch {self.epoch_ns}'}")
+
+    # ------------------------------------------------------------- commands
+    def _accept(self, stamp_ns: int | None, taus) -> None:
+        """Validate a decoded command; hold it if valid, count it if not."""
+        k_cmd = self.k if stamp_ns is None else None
+        if stamp_ns is not None:
+            rel = stamp_ns - self.epoch_ns
+            k_cmd, rem = divmod(rel, self.dt_ns)
+            if rem > self.dt_ns // 2:
+                k_cmd += 1
+            if k_cmd > self.k:
+                self.rejected.add("stamp in the future")
+                return
+            if k_cmd < self.k - self.timeout_steps:
+                self.rejected.add("stale stamp")
+                return
+        with self.lock:
+            self.cmd = (k_cmd, taus)
+        self.accepted += 1
+        now = time.time_ns()
+        self.last_cmd_wall = now
+        for k_pub, wall in reversed(self.published_wall):
+            if k_pub == k_cmd:
+                self.latency_ns.append(now - wall)
+                break
+            if k_pub < k_cmd:
+                break
+        if self.lockstep and k_cmd == self.k and not self.finished:
+            self.step_and_publish()
+
+    def _decode_efforts(self, names, efforts):
+        n = len(self.names)
+        if len(efforts) != len(names):
+            self.rejected.add("effort length differs from name length")
+            return None
+        if len(names) != n:
+            self.rejected.add(f"wrong number of joints (expected {n})")
+            return None
+        vals = [0.0] * n
+        seen = 0
+        for name, e in zip(names, efforts):
+            i = self.name_index.get(name)
+            if i is None:
+                self.rejected.add("unknown joint name")
+                return None
+            vals[i] = e
+            seen |= 1 << i
+        if seen != (1 << n) - 1:
+            self.rejected.add("duplicate joint name")
+            return None
+        return self._check_values(vals)
+
+    def _check_values(self, vals):
+        if not finite(vals):
+            self.rejected.add("NaN or Inf effort")
+            return None
+        for v in vals:
+            if abs(v) > self.max_tau:
+                self.rejected.add("effort out of range")
+                return None
+        return [(vals[2 * i], vals[2 * i + 1]) for i in range(self.k_arms)]
+
+    def on_command(self, msg: JointState) -> None:
+        taus = self._decode_efforts(msg.name, msg.effort)
+        if taus is not None:
+            self._accept(stamp_to_ns(msg.header.stamp), taus)
+
+    def on_multiarray(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) != len(self.names):
+            self.rejected.add(f"wrong number of joints (expected {len(self.names)})")
+            return
+        taus = self._check_values(list(msg.data))
+        if taus is not None:
+            self._accept(None, taus)
+
+    # -------------------------------------------------------------- physics
+    def select_torque(self):
+        """The held command, or the safe hold when the watchdog has expired."""
+        with self.lock:
+            cmd = self.cmd
+        k = self.k
+        if cmd is not None and k - cmd[0] <= self.timeout_steps:
+            if self.holding:
+                self.holding = False
+                self.get_logger().info(f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold")
+            if cmd[0] < k:
+                self.late += 1
+            return cmd[1]
+        if not self.holding:
+            self.holding = True
+            self.hold_engagements += 1
+            self.get_logger().warn(f"no valid command for {self.timeout_steps} periods at t = "
+                                   f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
+        self.hold_steps += 1
+        qs, qds = self.system.joint_state(self.x, self.xd)
+        return safe_hold_torques(self.system, qs, qds, self.scenario.graph.hold_damping)
+
+    def step(self) -> None:
+        """Integrate [t_k, t_k+1] with the selected torque; the wrench sample of tick k comes free."""
+        tau = self.select_torque()
+        t0 = time.perf_counter_ns()
+        x, xd = self.x, self.xd
+        F_e = None
+        try:
+            for _ in range(self.substeps):
+                x, xd, F0 = rk4_step(self.system, x, xd, tau, self.h)
+                if F_e is None:
+                    F_e = F0
+        except DualarmError as err:
+            fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: {err}", code=3)
+            raise
+        if not finite((*x, *xd)):
+            fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: non-finite state {x}, {xd}", code=3)
+            raise DualarmError("non-finite state")
+        self.step_cost_ns.append(time.perf_counter_ns() - t0)
+        self.F_sample = F_e
+        self.tau_applied = tau
+        self.x, self.xd = x, xd
+        self.k += 1
+
+    def publish(self, wrench_k: int) -> None:
+        """Publish the wrench sample of tick ``wrench_k`` and the state of tick ``self.k``."""
+        ns_w = self.epoch_ns + wrench_k * self.dt_ns
+        for w, pub, (fx, fy) in zip(self.wrenches, self.pub_w, self.F_sample):
+            set_stamp(w.header.stamp, ns_w)
+            w.wrench.force.x = fx
+            w.wrench.force.y = fy
+            pub.publish(w)
+        qs, qds = self.system.joint_state(self.x, self.xd)
+        ns = self.epoch_ns + self.k * self.dt_ns
+        js = self.js
+        set_stamp(js.header.stamp, ns)
+        js.position = [v for q in qs for v in q]
+        js.velocity = [v for q in qds for v in q]
+        js.effort = [v for t in self.tau_applied for v in t]
+        od = self.odom
+        od.header.stamp = js.header.stamp
+        od.pose.pose.position.x, od.pose.pose.position.y = self.x
+        od.twist.twist.linear.x, od.twist.twist.linear.y = self.xd
+        self.pub_odom.publish(od)
+        self.published_wall.append((self.k, time.time_ns()))
+        self.pub_js.publish(js)
+
+    def publish_clock(self, k: int) -> None:
+        set_stamp(self.clock_msg.clock, self.epoch_ns + k * self.dt_ns)
+        self.pub_clock.publish(self.clock_msg)
+
+    # ------------------------------------------------------------ wall clock
+    def wall_tick(self, k: int, now_ns: int) -> None:
+        if k > 0:
+            self.step()
+        self.publish(k - 1)
+
+    # -------------------------------------------------------------- lockstep
+    def step_and_publish(self) -> None:
+        self.step()
+        self.publish_clock(self.k)
+        self.publish(self.k - 1)
+        self.waiting_since = time.monotonic()
+        if self.k >= self.n_steps:
+            self.finished = True
+            self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
+
+    def lockstep_watch(self) -> None:
+        if self.finished:
+            return
+        if self.k == 0:
+            # Until the first command: offer state 0 again every 0.1 s, so a controller that
+            # matched late still gets it (it ignores duplicates).
+            topic = "joint_commands" if self.command_interface == "joint_state" else "effort_controller/commands"
+            if (self.pub_js.get_subscription_count() >= self.min_subscribers
+                    and self.pub_odom.get_subscription_count() >= self.min_subscribers - 1
+                    and self.count_publishers(topic) > 0
+                    and time.monotonic() - self.waiting_since > (0.1 if self.started else 0.0)):
+                self.started = True
+                self.publish(-1)
+                self.waiting_since = time.monotonic()
+            return
+        waited = time.monotonic() - self.waiting_since
+        if waited > self.scenario.graph.lockstep_timeout:
+            # The controller is gone: keep time moving at about real time, under the watchdog.
+            if not self.free_running:
+                self.free_running = True
+                self.get_logger().warn(f"no command for {waited:.2f} s of wall time in lockstep; "
+                                       "stepping on our own (watchdog applies)")
+            for _ in range(10):
+                self.step_and_publish()
+        elif self.free_running and waited < 0.02:
+            self.free_running = False
+
+    # ----------------------------------------------------------- diagnostics
+    def publish_diagnostics(self) -> None:
+        lat = sorted(self.latency_ns)
+        cost = sorted(self.step_cost_ns)
+
+        def pct(v, p):
+            return v[min(len(v) - 1, int(p * len(v)))] / 1e6 if v else float("nan")
+
+        st = DiagnosticStatus(name="dualarm/plant", hardware_id="dualarm_sim")
+        if self.holding:
+            st.level, st.message = DiagnosticStatus.WARN, "safe hold: no valid command (watchdog)"
+        elif self.finished:
+            st.level, st.message = DiagnosticStatus.OK, "finished"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "running"
+        lag_ms = (time.time_ns() - (self.epoch_ns + self.k * self.dt_ns)) / 1e6 if not self.lockstep else 0.0
+        values = {
+            "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k),
+            "mode": "hold" if self.holding else "command",
+            "watchdog_engagements": str(self.hold_engagements), "hold_steps": str(self.hold_steps),
+            "commands_accepted": str(self.accepted), "commands_rejected": str(self.rejected.total),
+            "commands_late": str(self.late),
+            "latency_ms_p50": f"{pct(lat, 0.5):.4f}", "latency_ms_p99": f"{pct(lat, 0.99):.4f}",
+            "latency_ms_max": f"{(lat[-1] / 1e6) if lat else float('nan'):.4f}",
+            "step_cost_ms_p50": f"{pct(cost, 0.5):.4f}", "step_cost_ms_p99": f"{pct(cost, 0.99):.4f}",
+            "wall_minus_plant_time_ms": f"{lag_ms:.3f}",
+        }
+        for reason, n in sorted(self.rejected.items()):
+            values[f"rejected: {reason}"] = str(n)
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+    def stop(self) -> None:
+        loop = getattr(self, "loop", None)
+        if loop is not None:
+            loop.stop()
+
+
+def main(args=None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

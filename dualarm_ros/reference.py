@@ -1,0 +1,130 @@
+"""The reference node: streams x_d(t) and F_Id(t) ahead of time, as timed trajectory windows.
+
+``python -m dualarm_ros.reference --ros-args -p scenario:=paper``
+
+- ``/reference/trajectory`` (trajectory_msgs/JointTrajectory): joints ``object_x`` and
+  ``object_y``; ``header.stamp`` is plant time 0 (the epoch), and each point's
+  ``time_from_start`` is its plant time, on the control grid (one knot per control
+  period), with positions (m), velocities (m/s) and accelerations (m/s^2). A window
+  reaches ``graph.reference_horizon`` ahead and is sent every ``graph.reference_period``
+  (reliable, transient local). This is how ros2_control's JointTrajectoryController
+  consumes trajectories: the controller samples the knots at exactly the time it needs.
+- ``/reference/internal_force`` (trajectory_msgs/JointTrajectory): joints
+  ``arm<i>_fx``, ``arm<i>_fy``; each point's ``effort`` holds the desired internal force
+  F_Id (N, world frame), valid from its ``time_from_start`` until the next point.
+
+At start-up the whole trajectory over ``sim.duration`` is checked against the arms'
+reachable workspace; an unreachable one is refused with the time, the point and the
+arm's reach, and the node exits with code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from builtin_interfaces.msg import Duration
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from dualarm_sim.errors import DualarmError
+from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.reference import Reference
+from dualarm_sim.safety import validate_trajectory
+
+from .common import (NS_PER_S, QOS_LATCHED, ScenarioParameters, fatal, internal_force_names, run_node,
+                     set_stamp, step_ns)
+
+
+class ReferenceNode(Node):
+    def __init__(self):
+        super().__init__("reference")
+        self.params = ScenarioParameters(self)
+        sc = self.scenario = self.params.scenario
+        self.declare_parameter("lockstep", False, ParameterDescriptor(
+            description="follow the sim clock (/clock) instead of the wall clock", read_only=True))
+        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
+            description="wall time (ns) of plant time 0; 0 = now + graph.start_delay", read_only=True))
+        self.lockstep = self.get_parameter("lockstep").value
+        self.ref = Reference(sc.reference)
+        try:
+            validate_trajectory(MultiArmSystem.from_scenario(sc), self.ref, sc.sim.duration)
+        except DualarmError as err:
+            raise SystemExit(fatal(self, f"trajectory refused: {err}") or 2)
+        self.dt = sc.sim.dt
+        self.dt_ns = step_ns(self.dt)
+        epoch = 0 if self.lockstep else self.get_parameter("epoch_ns").value
+        if not self.lockstep and epoch == 0:
+            epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
+        self.epoch_ns = epoch
+        self.horizon = max(2, int(round(sc.graph.reference_horizon / self.dt)))
+        self.every = max(1, int(round(sc.graph.reference_period / self.dt)))
+        self.names_f = internal_force_names(sc.k)
+        self.pub_traj = self.create_publisher(JointTrajectory, "reference/trajectory", QOS_LATCHED)
+        self.pub_force = self.create_publisher(JointTrajectory, "reference/internal_force", QOS_LATCHED)
+        self.next_first = 0
+        self.windows = 0
+        self.publish_window(0)
+        # A wall timer polls the node's time (sim or wall), so windows keep ahead of a sim
+        # clock that runs faster than real time.
+        self.create_timer(0.005, self.poll, clock=rclpy.clock.Clock())
+        self.get_logger().info(f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
+                               f"every {self.every} periods")
+
+    def now_tick(self) -> int:
+        if self.lockstep:
+            return self.get_clock().now().nanoseconds // self.dt_ns
+        return (time.time_ns() - self.epoch_ns) // self.dt_ns
+
+    def poll(self) -> None:
+        k = self.now_tick()
+        if k >= self.next_first:
+            self.publish_window(max(0, k))
+
+    def _duration(self, j: int) -> Duration:
+        d = Duration()
+        d.sec, d.nanosec = divmod(j * self.dt_ns, NS_PER_S)
+        return d
+
+    def publish_window(self, first: int) -> None:
+        """Knots first .. first + horizon of x_d, and the F_Id profile over the same span."""
+        msg = JointTrajectory()
+        set_stamp(msg.header.stamp, self.epoch_ns)
+        msg.header.frame_id = "world"
+        msg.joint_names = ["object_x", "object_y"]
+        pts = []
+        for j in range(first, first + self.horizon + 1):
+            x, v, a = self.ref.state(j * self.dt)
+            p = JointTrajectoryPoint()
+            p.positions, p.velocities, p.accelerations = list(x), list(v), list(a)
+            p.time_from_start = self._duration(j)
+            pts.append(p)
+        msg.points = pts
+        fmsg = JointTrajectory()
+        fmsg.header = msg.header
+        fmsg.joint_names = list(self.names_f)
+        fpts = []
+        last = None
+        for j in range(first, first + self.horizon + 1):
+            val = self.ref.internal_force(j * self.dt)
+            if val != last:
+                p = JointTrajectoryPoint()
+                p.effort = [float(v) for v in val]
+                p.time_from_start = self._duration(j)
+                fpts.append(p)
+                last = val
+        fmsg.points = fpts
+        self.pub_force.publish(fmsg)
+        self.pub_traj.publish(msg)
+        self.next_first = first + self.every
+        self.windows += 1
+
+
+def main(args=None) -> int:
+    return run_node(ReferenceNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,339 @@
+"""Start the whole graph as processes: ``python -m dualarm_ros.run_all [options]``.
+
+Starts ``plant``, ``controller`` and ``reference`` (and, with ``--record DIR``, the
+recorder) as child processes of ``sys.executable``, prints a progress line about once a
+second (plant time, tracking error, internal-force error, controller rate), and at the
+end a summary with the same metrics as ``dualarm_sim`` (``dualarm_sim.metrics``).
+
+- ``--clock wall`` (default): real time. All nodes share one epoch (plant time 0 on the
+  wall clock), chosen a moment after start-up.
+- ``--clock sim``: lockstep. The plant publishes ``/clock``, every node runs with
+  ``use_sim_time``, and the plant advances one period per command: deterministic, and as
+  fast as the CPU allows.
+
+DDS discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
+``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly. A child that
+dies makes the launcher stop the others and exit non-zero, naming the child and its exit
+code. ``--output DIR`` writes ``summary.json`` and the collected arrays (``run.npz``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_sim.metrics import summarize
+from dualarm_sim.params import load_scenario
+
+NODES = ("plant", "controller", "reference")
+EXIT_INTERRUPTED = 130
+
+
+def _pdeathsig():
+    """Children die with the launcher even if it is SIGKILLed (Linux prctl)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def build_env(args) -> dict:
+    env = dict(os.environ)
+    if args.discovery == "localhost":
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    else:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    if args.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def node_command(name: str, args, epoch_ns: int) -> list[str]:
+    cmd = [sys.executable, "-m", f"dualarm_ros.{name}", "--ros-args", "-p", f"scenario:={args.scenario}",
+           "-p", f"sim.duration:={float(args.duration)}"]
+    if args.clock == "sim":
+        # The plant is the clock source; the others follow /clock.
+        cmd += ["-p", "lockstep:=true"] + ([] if name == "plant" else ["-p", "use_sim_time:=true"])
+        if name == "plant":
+            cmd += ["-p", f"min_subscribers:={2 + (1 if args.record else 0)}"]
+    else:
+        cmd += ["-p", f"epoch_ns:={epoch_ns}"]
+    for item in args.set or []:
+        cmd += ["-p", item.replace("=", ":=", 1) if ":=" not in item else item]
+    if args.params_file:
+        cmd += ["--params-file", str(args.params_file)]
+    if not args.verbose:
+        cmd += ["--log-level", "warn"]
+    return cmd
+
+
+class Monitor:
+    """A node in the launcher: collects what the graph publishes, for progress and summary.
+
+    Subscriptions are raw (serialized bytes) so the launcher keeps up with 1 kHz in
+    lockstep; messages are decoded once, at the end.
+    """
+
+    def __init__(self, k: int, lockstep: bool):
+        import rclpy
+        from rclpy.node import Node
+
+        from .common import QOS_STREAM
+
+        self.rclpy = rclpy
+        self.node = Node("run_all_monitor")
+        if lockstep:
+            from rclpy.parameter import Parameter
+            self.node.set_parameters([Parameter("use_sim_time", value=True)])
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+
+        self.raw = {"object": [], "state": [], "joints": []}
+        self.types = {"object": Odometry, "state": JointState, "joints": JointState}
+        self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, QOS_STREAM, raw=True)
+        self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, QOS_STREAM, raw=True)
+        self.node.create_subscription(JointState, "joint_states", self.raw["joints"].append, QOS_STREAM, raw=True)
+        self.diag = {}
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
+        # A persistent executor in its own thread: spin_once builds a new wait set per call
+        # and loses most of a 1 kHz stream.
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        import threading
+
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # shutdown while spinning
+            pass
+
+    def on_diag(self, msg) -> None:
+        for st in msg.status:
+            self.diag[st.name] = (st.level, st.message, {kv.key: kv.value for kv in st.values})
+
+    def spin_for(self, seconds: float) -> None:
+        time.sleep(seconds)
+
+    def latest(self, key):
+        from rclpy.serialization import deserialize_message
+
+        if not self.raw[key]:
+            return None
+        return deserialize_message(self.raw[key][-1], self.types[key])
+
+    def decode(self, key) -> list:
+        from rclpy.serialization import deserialize_message
+
+        t = self.types[key]
+        return [deserialize_message(b, t) for b in self.raw[key]]
+
+
+def _t(stamp, epoch_ns) -> float:
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec - epoch_ns) / 1e9
+
+
+def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
+    """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out."""
+    obj = mon.decode("object")
+    st = mon.decode("state")
+    js = mon.decode("joints")
+    tick = lambda s: int(round(_t(s, epoch_ns) / dt))  # noqa: E731
+    x = {tick(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y) for m in obj}
+    e, e_FI = {}, {}
+    for m in st:
+        kk = tick(m.header.stamp)
+        e[kk] = (m.position[0], m.position[1])
+        e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
+    tau = {tick(m.header.stamp) - 1: tuple(m.effort) for m in js}  # applied over [t - dt, t)
+    ticks = sorted(set(e) & set(x) & set(e_FI) & set(tau))
+    return {"t": np.array([kk * dt for kk in ticks]), "x": np.array([x[kk] for kk in ticks]),
+            "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
+            "tau": np.array([tau[kk] for kk in ticks]).reshape(len(ticks), k, 2),
+            "x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.run_all", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=30.0, help="plant time to run (s, default 30)")
+    ap.add_argument("--clock", choices=("wall", "sim"), default="wall")
+    ap.add_argument("--scenario", default="paper", help="scenario name or YAML path (default paper)")
+    ap.add_argument("--params-file", type=Path, help="ROS 2 params file passed to every node")
+    ap.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="override a parameter on every node, e.g. controller.K_I=0.5 (repeatable)")
+    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph (default: inherited)")
+    ap.add_argument("--discovery", choices=("localhost", "subnet"), default="localhost",
+                    help="DDS discovery range (default localhost; subnet for multi-host use)")
+    ap.add_argument("--record", type=Path, metavar="DIR", help="record the run to a rosbag2 MCAP bag in DIR")
+    ap.add_argument("--output", type=Path, metavar="DIR", help="write summary.json and run.npz here")
+    ap.add_argument("--startup", type=float, default=4.0, help="wall seconds allowed for start-up (wall clock)")
+    ap.add_argument("--verbose", action="store_true", help="children log at info level")
+    args = ap.parse_args(argv)
+
+    sc = load_scenario(args.scenario)
+    env = build_env(args)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    epoch_ns = 0 if args.clock == "sim" else time.time_ns() + int(args.startup * 1e9)
+    children: dict[str, subprocess.Popen] = {}
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    import rclpy
+
+    rclpy.init(args=["--ros-args", "--log-level", "warn"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    mon = Monitor(sc.k, args.clock == "sim")
+    names = list(NODES)
+    if args.record:
+        names.append("record")
+    wall0 = time.monotonic()
+    failed = None
+    try:
+        for name in names:
+            cmd = node_command(name, args, epoch_ns)
+            if name == "record":
+                cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args"] + \
+                      (["-p", "use_sim_time:=true"] if args.clock == "sim" else [])
+            children[name] = subprocess.Popen(cmd, env=env, preexec_fn=_pdeathsig)
+        dt = sc.sim.dt
+        last_print = time.monotonic()
+        print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
+              f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, clock {args.clock}, "
+              f"{args.duration:g} s", flush=True)
+        t_plant = 0.0
+        while stop["signal"] is None:
+            mon.spin_for(0.1)
+            for name, p in children.items():
+                if p.poll() is not None:
+                    failed = (name, p.returncode)
+                    break
+            if failed:
+                break
+            js = mon.latest("joints")
+            if js is not None:
+                t_plant = _t(js.header.stamp, epoch_ns)
+            if time.monotonic() - last_print >= 1.0:
+                last_print = time.monotonic()
+                print(progress_line(mon, t_plant, time.monotonic() - wall0), flush=True)
+            if t_plant >= args.duration - 1e-9:
+                break
+            if args.clock == "wall" and time.time_ns() > epoch_ns + (args.duration + 30) * 1e9:
+                failed = ("plant", "no progress")
+                break
+    finally:
+        stop_children(children)
+    wall = time.monotonic() - wall0
+    code = 0
+    if failed:
+        print(f"run_all: child '{failed[0]}' exited with code {failed[1]}; stopped the others",
+              file=sys.stderr, flush=True)
+        code = 1
+    elif stop["signal"] is not None:
+        print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
+        code = EXIT_INTERRUPTED
+    summary = summarize_run(mon, sc, epoch_ns, args, wall)
+    mon.executor.shutdown(timeout_sec=1.0)
+    mon.node.destroy_node()
+    rclpy.try_shutdown()
+    print_summary(summary)
+    if args.output:
+        args.output.mkdir(parents=True, exist_ok=True)
+        arrays = summary.pop("_arrays")
+        np.savez(args.output / "run.npz", **arrays)
+        (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    for name, p in children.items():
+        if p.returncode not in (0, None, -signal.SIGINT, -signal.SIGTERM) and not failed and code == 0:
+            print(f"run_all: child '{name}' exited with code {p.returncode}", file=sys.stderr)
+            code = 1
+    return code
+
+
+def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
+    st = mon.latest("state")
+    e = efi = float("nan")
+    if st is not None:
+        e = math.hypot(st.position[0], st.position[1])
+        efi = max(abs(v) for v in st.position[10:]) if len(st.position) > 10 else float("nan")
+    rate = mon.diag.get("dualarm/controller", (0, "", {}))[2].get("rate_hz", "nan")
+    level = mon.diag.get("dualarm/plant", (0, "", {}))[1]
+    return (f"t = {t_plant:7.3f} s  |e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N  "
+            f"controller {float(rate):7.1f} Hz  plant: {level or '-'}  (wall {wall:6.1f} s)")
+
+
+def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float) -> dict:
+    arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    out = {"clock": args.clock, "duration_s": args.duration, "wall_time_s": wall,
+           "wall_s_per_sim_s": wall / max(args.duration, 1e-9), "ticks": int(arrays["t"].size)}
+    if arrays["t"].size:
+        out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
+    ctrl = mon.diag.get("dualarm/controller")
+    plant = mon.diag.get("dualarm/plant")
+    out["controller_diagnostics"] = ctrl[2] if ctrl else {}
+    out["plant_diagnostics"] = plant[2] if plant else {}
+    out["_arrays"] = {k: v for k, v in arrays.items()}
+    return out
+
+
+def print_summary(s: dict) -> None:
+    print("run_all summary:")
+    for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
+                "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm", "wall_s_per_sim_s"):
+        if key in s:
+            print(f"  {key:28s} {s[key]}")
+    c = s.get("controller_diagnostics") or {}
+    for key in ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max",
+                "compute_ms_p99", "overruns", "missed_ticks"):
+        if key in c:
+            print(f"  controller {key:17s} {c[key]}")
+    p = s.get("plant_diagnostics") or {}
+    for key in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
+                "commands_rejected", "commands_late", "wall_minus_plant_time_ms"):
+        if key in p:
+            print(f"  plant {key:22s} {p[key]}")
+    sys.stdout.flush()
+
+
+def stop_children(children: dict, timeout: float = 5.0) -> None:
+    """SIGINT every child, wait, then SIGTERM and SIGKILL the stubborn ones."""
+    for p in children.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        deadline = time.monotonic() + timeout
+        for p in children.values():
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        alive = [p for p in children.values() if p.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            p.send_signal(sig)
+    for p in children.values():
+        p.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
