@@ -229,15 +229,19 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=args)
+    if executor_factory is None:
+        executor_factory = default_executor()
     # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
     code = 0
     try:
         node = make_node()
-        executor = (executor_factory or SingleThreadedExecutor)()
+        executor = executor_factory()
         executor.add_node(node)
-        executor.spin()
+        # EventsExecutor.spin() of this rclpy never fires timers; spin_once does.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
@@ -255,6 +259,27 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def default_executor():
+    """The executor class: ``DUALARM_EXECUTOR=events`` (default) or ``single``.
+
+    rclpy's EventsExecutor dispatches callbacks without rebuilding a wait set each time,
+    which is what keeps a Python node at 1 kHz (measured in ``dualarm_ros.bench``).
+    """
+    import os
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    choice = os.environ.get("DUALARM_EXECUTOR", "events")
+    if choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor
+        except ImportError:  # older rclpy: fall back silently
+            pass
+    return SingleThreadedExecutor
 
 
 def fatal(node, message: str, code: int = 2) -> None:
