@@ -23,9 +23,10 @@ $(STAMP): $(PY) pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m dualarm_sim.reproduce --out $(OUT)/reproduce --duration 30
+	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 --output $(OUT)/run_all
 
-reproduce: run
+reproduce: $(STAMP)
+	$(PY) -m dualarm_sim.reproduce --out $(OUT)/reproduce --duration 30 --study robustness
 
 bench: $(STAMP)
 	$(PY) -m dualarm_sim.bench

@@ -17,7 +17,6 @@ import dataclasses
 import math
 import signal
 import sys
-import threading
 import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -240,8 +239,7 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
         executor = executor_factory()
         executor.add_node(node)
         # EventsExecutor.spin() of this rclpy never fires timers; spin_once does.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        spin_with_deadlines(rclpy, executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
@@ -292,8 +290,12 @@ def fatal(node, message: str, code: int = 2) -> None:
     rclpy.try_shutdown()
 
 
-class DeadlineLoop(threading.Thread):
-    """A drift-free periodic loop on wall time: tick k runs at ``epoch_ns + k * period_ns + phase_ns``.
+class DeadlineLoop:
+    """A drift-free periodic schedule on wall time: tick k is due at ``epoch_ns + k * period_ns + phase_ns``.
+
+    It runs on the node's own thread: :func:`run_node` waits in the executor (handling
+    callbacks) until a tick is near, sleeps to the deadline and fires it. One thread, no
+    lock contention and no GIL hand-over between an executor and a timer thread.
 
     With ``catch_up`` (the plant: its time must advance one period per period) missed
     ticks run back to back; otherwise (the controller) they are skipped and counted.
@@ -301,36 +303,53 @@ class DeadlineLoop(threading.Thread):
 
     def __init__(self, epoch_ns: int, period_ns: int, phase_ns: int, tick, name: str = "deadline",
                  catch_up: bool = False, first_tick: int | None = None):
-        super().__init__(name=name, daemon=True)
-        self.catch_up = catch_up
-        self.first_tick = first_tick
         self.epoch_ns, self.period_ns, self.phase_ns = epoch_ns, period_ns, phase_ns
         self.tick = tick
-        self.stopped = threading.Event()
+        self.name = name
+        self.catch_up = catch_up
         self.missed = 0
-        self.k = 0
+        if first_tick is None:
+            first_tick = max(0, (time.time_ns() - epoch_ns - phase_ns) // period_ns + 1)
+        self.k = first_tick
+        self.stopped = False
 
-    def run(self) -> None:
-        k = self.first_tick
-        if k is None:
-            k = max(0, (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns + 1)
-        while not self.stopped.is_set():
-            deadline = self.epoch_ns + k * self.period_ns + self.phase_ns
-            sleep_until(deadline)
-            now = time.time_ns()
-            self.k = k
-            try:
-                self.tick(k, now)
-            except Exception as exc:  # never let the loop die silently
-                print(f"[{self.name}] tick {k} failed: {exc!r}", file=sys.stderr, flush=True)
-                raise
-            k += 1
-            if self.catch_up:
-                continue
-            late = (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns
-            if late >= k:
-                self.missed += late - k + 1
-                k = late + 1
+    def next_deadline_ns(self) -> int:
+        return self.epoch_ns + self.k * self.period_ns + self.phase_ns
+
+    def fire(self) -> None:
+        """Run the due tick (the caller has slept to its deadline), then schedule the next."""
+        self.tick(self.k, time.time_ns())
+        self.k += 1
+        if self.catch_up:
+            return
+        late = (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns
+        if late >= self.k:
+            self.missed += late - self.k + 1
+            self.k = late + 1
 
     def stop(self) -> None:
-        self.stopped.set()
+        self.stopped = True
+
+
+def spin_with_deadlines(rclpy, executor, node) -> None:
+    """Handle callbacks until the node's deadline loop (``node.loop``) has a tick due; fire it."""
+    try:
+        _spin_with_deadlines(rclpy, executor, node)
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
+
+
+def _spin_with_deadlines(rclpy, executor, node) -> None:
+    while rclpy.ok():
+        loop = getattr(node, "loop", None)
+        if loop is None or loop.stopped:
+            executor.spin_once(timeout_sec=0.1)
+            continue
+        remaining = loop.next_deadline_ns() - time.time_ns()
+        if remaining > 400_000:
+            executor.spin_once(timeout_sec=(remaining - 300_000) / NS_PER_S)
+            continue
+        sleep_until(loop.next_deadline_ns())
+        loop.fire()

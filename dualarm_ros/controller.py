@@ -125,7 +125,6 @@ class ControllerNode(Node):
     def _start_loop(self) -> None:
         phase = step_ns(self.scenario.graph.controller_phase)
         self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, phase, self.wall_tick, "controller")
-        self.loop.start()
 
     def on_params(self, sc) -> None:
         """Run-time gain changes: validated by the schema, applied at the next tick."""

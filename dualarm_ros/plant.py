@@ -162,7 +162,6 @@ class PlantNode(Node):
         else:
             self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
                                      catch_up=True, first_tick=0)
-            self.loop.start()
         self.get_logger().info(
             f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {self.substeps} RK4 substeps, "
             f"{'lockstep sim clock' if self.lockstep else f'wall clock, epoch {self.epoch_ns}'}")

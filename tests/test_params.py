@@ -69,3 +69,24 @@ def test_schema_rows_cover_units_and_descriptions():
     names = {r[0] for r in rows}
     assert {"controller.K_I", "sim.dt", "arms[i].base", "reference.F_Id"} <= names
     assert all(spec.description for _, _, spec in rows)
+
+
+def test_generated_params_files_and_parameter_page_are_up_to_date():
+    from dualarm_ros import gen_docs
+
+    assert gen_docs.main(["--check"]) == 0
+
+
+def test_ros_params_files_load_as_scenarios():
+    """Each config/ros file holds exactly the scenario it was generated from."""
+    import yaml
+
+    from dualarm_sim.params import CONFIG_DIR, scenario_to_dict
+
+    for f in sorted((CONFIG_DIR / "ros").glob("*.yaml")):
+        flat = yaml.safe_load(f.read_text())["/**"]["ros__parameters"]
+        sc = load_scenario(flat["scenario"])
+        d = scenario_to_dict(sc)
+        assert flat["controller.K_I"] == d["controller"]["K_I"]
+        assert flat["arm2.base"] == d["arms"][1]["base"]
+        assert len([k for k in flat if k.startswith("arm") and k.endswith(".base")]) == sc.k

@@ -1,0 +1,80 @@
+"""The text of the msg_docs/ pages, one per topic (the echo examples are captured live).
+
+``python -m dualarm_ros.gen_docs --capture`` runs the graph on the sim clock, captures one
+message per topic with ``python -m dualarm_ros.topic echo --once`` and writes the pages.
+"""
+
+QOS_STREAM = "reliable, volatile, keep last 100 (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`)"
+QOS_LATCHED = "reliable, transient local, keep last 4 (a late subscriber still gets the current windows; `ros2 topic echo` adapts to it)"
+
+TOPICS = {
+    "/joint_states": dict(
+        type="sensor_msgs/msg/JointState", pub="plant", sub="controller, run_all (monitor), recorder",
+        rate="1 kHz (one message per plant period)", qos=QOS_STREAM,
+        units="rad, rad/s, N*m; joint angle q1 from the world x axis, q2 relative to link 1",
+        fields=[("header.stamp", "plant time of the state (sim clock: /clock time; wall clock: epoch + k dt)"),
+                ("header.frame_id", "empty"),
+                ("name", "`arm<i>_joint<j>`, arms and joints numbered from 1"),
+                ("position", "joint angles q from inverse kinematics of the object state (the grasp constraint holds exactly)"),
+                ("velocity", "joint rates qdot = J^-1 xdot (eq. 11)"),
+                ("effort", "the torque actually applied over the period that ended at the stamp (command, or safe hold)")]),
+    "/arm1/wrench": dict(
+        type="geometry_msgs/msg/WrenchStamped", pub="plant", sub="controller (its F/T input), recorder",
+        rate="1 kHz", qos=QOS_STREAM, title="/arm<i>/wrench",
+        units="N, N*m; frame `world` (axes of the world frame, applied at the grasp point)",
+        fields=[("header.stamp", "the time the sample was taken: the start of a period, right after that period's command took effect; it reaches the controller one period later, like a real F/T sensor (as ros2_control's force_torque_sensor_broadcaster publishes it)"),
+                ("header.frame_id", "`world`"),
+                ("wrench.force", "force end effector i applies to the object, F_e_i of eq. (1); z is 0"),
+                ("wrench.torque", "zero: point contact, planar")]),
+    "/object/state": dict(
+        type="nav_msgs/msg/Odometry", pub="plant", sub="run_all (monitor), recorder, RViz/Foxglove",
+        rate="1 kHz", qos=QOS_STREAM, units="m, m/s; frame `world`, child frame `object`",
+        fields=[("header.stamp", "plant time, same as /joint_states"),
+                ("pose.pose.position", "object position x (z = 0); orientation is identity (a point mass)"),
+                ("twist.twist.linear", "object velocity xdot"),
+                ("covariances", "zero (ground truth from the simulator)")]),
+    "/joint_commands": dict(
+        type="sensor_msgs/msg/JointState", pub="controller", sub="plant",
+        rate="1 kHz (one per state)", qos=QOS_STREAM, units="N*m",
+        fields=[("header.stamp", "the stamp of the /joint_states message the command answers: the plant measures state-to-command latency from it and steps lockstep on it"),
+                ("name", "`arm<i>_joint<j>`; any order is accepted, unknown names are rejected"),
+                ("effort", "joint torques tau (eq. 25); position and velocity are empty")]),
+    "/effort_controller/commands": dict(
+        type="std_msgs/msg/Float64MultiArray", pub="controller (if graph.publish_multiarray)",
+        sub="plant with command_interface:=multiarray",
+        rate="1 kHz", qos=QOS_STREAM, units="N*m",
+        fields=[("layout", "empty (a flat vector), as ros2_control's forward command controllers take it"),
+                ("data", "joint torques in /joint_states order; unstamped, so the plant takes it as answering its newest state")]),
+    "/controller/state": dict(
+        type="sensor_msgs/msg/JointState", pub="controller", sub="run_all (progress and summary), recorder, plots",
+        rate="1 kHz (every graph.controller_state_every ticks)", qos=QOS_STREAM,
+        units="m, m/s, N, m; see names",
+        fields=[("header.stamp", "the state's stamp this tick used"),
+                ("name", "labels of the entries: e_x, e_y (x - x_d, m), s_x, s_y (sliding variable, m/s), F_hat_x, F_hat_y (fuzzy estimate, N), tau_a_x, tau_a_y (object-space command, N), x_d, y_d (m), then e_FI_arm<i>_f<x|y> (measured internal-force error F_I - F_Id of the wrench sample used, N)"),
+                ("position", "the values (a stamped named vector; velocity and effort are empty)")]),
+    "/reference/trajectory": dict(
+        type="trajectory_msgs/msg/JointTrajectory", pub="reference", sub="controller",
+        rate="a window every graph.reference_period (0.1 s), reaching graph.reference_horizon (0.5 s) ahead",
+        qos=QOS_LATCHED, units="m, m/s, m/s^2; frame `world`",
+        fields=[("header.stamp", "plant time 0 (the epoch); time_from_start is then the plant time of each knot"),
+                ("joint_names", "`object_x`, `object_y`"),
+                ("points[].positions / velocities / accelerations", "x_d, xdot_d, xddot_d at the knot"),
+                ("points[].time_from_start", "knot times on the control grid (one per control period); the controller samples the knot at exactly the state's stamp (quintic Hermite between knots)")]),
+    "/reference/internal_force": dict(
+        type="trajectory_msgs/msg/JointTrajectory", pub="reference", sub="controller",
+        rate="with every trajectory window", qos=QOS_LATCHED, units="N, world frame",
+        fields=[("joint_names", "`arm<i>_fx`, `arm<i>_fy`"),
+                ("points[].effort", "desired internal force F_Id (sum over arms is zero), valid from time_from_start until the next point"),
+                ("points[].time_from_start", "plant time from the epoch in header.stamp")]),
+    "/diagnostics": dict(
+        type="diagnostic_msgs/msg/DiagnosticArray", pub="plant, controller", sub="run_all, rqt_robot_monitor",
+        rate="1 Hz per node", qos="reliable, volatile, keep last 10", units="see keys",
+        fields=[("status[].name", "`dualarm/plant` or `dualarm/controller`"),
+                ("status[].level", "OK; plant WARN in safe hold; controller WARN without reference or wrench, ERROR on stale state (it then stops commanding)"),
+                ("status[].values (plant)", "sim_time_s, steps, mode (command or hold), watchdog_engagements, commands accepted / rejected / late, rejected counts per reason, latency_ms p50/p99/max (state publish to command receipt), step_cost_ms, wall_minus_plant_time_ms"),
+                ("status[].values (controller)", "rate_hz, period_error_ms p50/p99/max, compute_ms, state_age_ms, ticks, commands, overruns, missed_ticks, input rejected per reason")]),
+    "/clock": dict(
+        type="rosgraph_msgs/msg/Clock", pub="plant (sim clock only)", sub="every node with use_sim_time",
+        rate="one per plant step, as fast as lockstep runs", qos="reliable, volatile, keep last 1",
+        units="s", fields=[("clock", "plant time; advances by one control period per step")]),
+}

@@ -1,0 +1,88 @@
+"""A test-side observer: listens to the graph for a while and prints what it saw as JSON.
+
+Usage: python tests/graph_probe.py SECONDS [--publish-bad]
+Counts messages per topic (raw, no decode), records topic types, the last plant and
+controller diagnostics, and the last object state.
+"""
+
+import json
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+TOPICS = {"/joint_states": JointState, "/arm1/wrench": None, "/arm2/wrench": None,
+          "/object/state": Odometry, "/joint_commands": JointState,
+          "/effort_controller/commands": Float64MultiArray, "/controller/state": JointState}
+
+
+def main():
+    seconds = float(sys.argv[1])
+    bad = "--publish-bad" in sys.argv
+    rclpy.init()
+    node = Node("graph_probe")
+    from geometry_msgs.msg import WrenchStamped
+    types = dict(TOPICS, **{"/arm1/wrench": WrenchStamped, "/arm2/wrench": WrenchStamped})
+    counts = {t: 0 for t in types}
+    first = {}
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+    def counter(topic):
+        def cb(_msg):
+            counts[topic] += 1
+            first.setdefault(topic, time.monotonic())
+        return cb
+
+    for topic, typ in types.items():
+        node.create_subscription(typ, topic, counter(topic), qos, raw=True)
+    diag = {}
+    node.create_subscription(DiagnosticArray, "/diagnostics",
+                             lambda m: diag.update({s.name: {kv.key: kv.value for kv in s.values} | {"_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level), "_message": s.message} for s in m.status}), 10)
+    obj = {}
+    node.create_subscription(Odometry, "/object/state",
+                             lambda m: obj.update(x=m.pose.pose.position.x, y=m.pose.pose.position.y,
+                                                  t=m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), qos)
+    finite = {"ok": True}
+
+    def check_finite(m):
+        if not all(math.isfinite(v) for v in (m.pose.pose.position.x, m.pose.pose.position.y)):
+            finite["ok"] = False
+    node.create_subscription(Odometry, "/object/state", check_finite, qos)
+    pub = node.create_publisher(JointState, "/joint_commands", qos) if bad else None
+    pub_js = node.create_publisher(JointState, "/joint_states", qos) if bad else None
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    t0 = time.monotonic()
+    sent = 0
+    while time.monotonic() - t0 < seconds:
+        ex.spin_once(timeout_sec=0.01)
+        if bad and time.monotonic() - t0 > seconds / 3 and sent < 40:
+            names = [f"arm{i}_joint{j}" for i in (1, 2) for j in (1, 2)]
+            kinds = [(names, [float("nan")] * 4), (names, [1.0] * 3), (["bogus"] * 4, [0.0] * 4),
+                     (names, [1e9] * 4)]
+            nm, eff = kinds[sent % 4]
+            m = JointState(name=nm, effort=eff)
+            m.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(m)
+            stale = JointState(name=names, effort=[0.0] * 4)  # stamp 0: stale
+            pub.publish(stale)
+            pub_js.publish(JointState(name=names, position=[float("inf")] * 4, velocity=[0.0] * 4))
+            sent += 1
+    rates = {t: (counts[t] / max(1e-9, time.monotonic() - first[t])) if t in first else 0.0 for t in counts}
+    out = {"counts": counts, "rates": rates, "types": {n: t for n, t in node.get_topic_names_and_types()},
+           "diagnostics": diag, "object": obj, "finite": finite["ok"], "bad_sent": sent}
+    print(json.dumps(out), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,206 @@
+"""The live ROS 2 graph: real node processes over DDS, each test on its own ROS_DOMAIN_ID
+with loopback-only discovery (fixture ``ros_env``)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_sim.params import load_scenario
+from dualarm_sim.simulate import simulate
+
+pytestmark = pytest.mark.ros
+HERE = Path(__file__).parent
+PY = sys.executable
+
+
+def start(args, env, **kw):
+    return subprocess.Popen([PY, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, **kw)
+
+
+def stop(*procs, sig=signal.SIGINT):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def probe(env, seconds, *extra):
+    out = subprocess.run([PY, str(HERE / "graph_probe.py"), str(seconds), *extra], env=env,
+                         capture_output=True, text=True, timeout=seconds + 60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def node_args(name, epoch_ns, *extra):
+    return ["-m", f"dualarm_ros.{name}", "--ros-args", "-p", f"epoch_ns:={epoch_ns}",
+            "--log-level", "warn", *extra]
+
+
+def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path):
+    """Lockstep, 10 s of the paper scenario: object position equal to dualarm_sim's to 1e-9 m
+    at every step."""
+    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "10",
+                          "--output", str(tmp_path)], env=ros_env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    run = np.load(tmp_path / "run.npz")
+    offline = simulate(load_scenario("paper").with_overrides({"sim.duration": 10.0}))
+    ticks = run["x_all_ticks"]
+    assert np.array_equal(ticks[:10000], np.arange(10000))  # every step seen, none missing
+    err = np.abs(run["x_all"][:10000] - offline.x).max()
+    assert err <= 1e-9, err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["internal_force_error_rms_N"] < 0.1
+    assert max(summary["mse"]) < 1e-8
+
+
+def test_wall_clock_run_tracks_and_topics_have_types_and_rates(ros_env, tmp_path):
+    """A 30 s real-time run: every topic with its standard type at its rate, MSE <= 1e-8."""
+    ra = start(["-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "30",
+                "--output", str(tmp_path)], ros_env)
+    try:
+        time.sleep(8)
+        seen = probe(ros_env, 6)
+        out, _ = ra.communicate(timeout=120)
+    finally:
+        stop(ra)
+    assert ra.returncode == 0, out[-3000:]
+    types = seen["types"]
+    expected = {"/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometry_msgs/msg/WrenchStamped",
+                "/arm2/wrench": "geometry_msgs/msg/WrenchStamped", "/object/state": "nav_msgs/msg/Odometry",
+                "/joint_commands": "sensor_msgs/msg/JointState",
+                "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+                "/controller/state": "sensor_msgs/msg/JointState",
+                "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
+                "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
+                "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    for topic, typ in expected.items():
+        assert types.get(topic) == [typ], (topic, types.get(topic))
+    for topic in ("/joint_states", "/arm1/wrench", "/object/state", "/joint_commands", "/controller/state"):
+        assert 800 < seen["rates"][topic] < 1200, (topic, seen["rates"][topic])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["ticks"] > 25000
+    assert max(summary["mse"]) <= 1e-8, summary["mse"]
+    assert summary["internal_force_error_rms_N"] < 0.1
+    assert int(summary["plant_diagnostics"]["watchdog_engagements"]) == 0
+
+
+def test_watchdog_holds_when_controller_is_killed(ros_env):
+    epoch = time.time_ns() + int(3e9)
+    procs = {n: start(node_args(n, epoch), ros_env) for n in ("plant", "controller", "reference")}
+    try:
+        time.sleep(6)
+        before = probe(ros_env, 1.5)
+        assert before["diagnostics"]["dualarm/plant"]["mode"] == "command"
+        procs["controller"].send_signal(signal.SIGKILL)
+        procs["controller"].wait(10)
+        after = probe(ros_env, 3)
+    finally:
+        stop(*procs.values())
+    plant = after["diagnostics"]["dualarm/plant"]
+    assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1
+    assert after["finite"]
+    # the object stays near where it was (gravity compensation plus damping)
+    assert abs(after["object"]["x"] - before["object"]["x"]) < 0.3
+    assert abs(after["object"]["y"] - before["object"]["y"]) < 0.3
+
+
+def test_bad_messages_are_rejected_and_counted(ros_env):
+    epoch = time.time_ns() + int(3e9)
+    procs = {n: start(node_args(n, epoch), ros_env) for n in ("plant", "controller", "reference")}
+    try:
+        time.sleep(5)
+        seen = probe(ros_env, 4, "--publish-bad")
+    finally:
+        stop(*procs.values())
+    plant = seen["diagnostics"]["dualarm/plant"]
+    ctrl = seen["diagnostics"]["dualarm/controller"]
+    assert seen["bad_sent"] > 0
+    for reason in ("NaN or Inf effort", "effort length differs from name length", "unknown joint name",
+                   "effort out of range", "stale stamp"):
+        assert int(plant.get(f"rejected: {reason}", 0)) > 0, (reason, plant)
+    assert int(ctrl.get("rejected: NaN or Inf in joint_states", 0)) > 0, ctrl
+    assert seen["finite"] and plant["mode"] == "command"
+    for p in procs.values():
+        assert p.poll() is None or p.returncode == 0
+
+
+def test_ctrl_c_leaves_no_orphans(ros_env):
+    ra = start(["-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "60"], ros_env,
+               start_new_session=True)
+    time.sleep(6)
+    children = subprocess.run(["pgrep", "-P", str(ra.pid)], capture_output=True, text=True).stdout.split()
+    assert len(children) >= 3
+    os.killpg(ra.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+    out, _ = ra.communicate(timeout=60)
+    assert ra.returncode == 130, out[-2000:]
+    time.sleep(0.5)
+    for pid in children:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
+
+
+def test_launcher_names_a_child_that_dies(ros_env):
+    ra = start(["-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "60"], ros_env)
+    try:
+        time.sleep(6)
+        kids = subprocess.run(["pgrep", "-P", str(ra.pid), "-f", "dualarm_ros.controller"],
+                              capture_output=True, text=True).stdout.split()
+        assert kids
+        os.kill(int(kids[0]), signal.SIGKILL)
+        out, _ = ra.communicate(timeout=60)
+    finally:
+        stop(ra)
+    assert ra.returncode != 0
+    assert "child 'controller' exited with code -9" in out
+
+
+def test_unreachable_reference_is_refused(ros_env):
+    out = subprocess.run([PY, "-m", "dualarm_ros.reference", "--ros-args", "-p", "reference.center:=[1.8, 0.8]"],
+                         env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "trajectory refused: reference at t = 0.000 s" in out.stderr and "cannot reach point" in out.stderr
+
+
+def test_runtime_gain_changes_are_validated(ros_env):
+    epoch = time.time_ns() + int(60e9)  # idle graph: only the parameter service matters
+    ctrl = start(node_args("controller", epoch), ros_env)
+    code = r'''
+import sys, time, rclpy
+from rclpy.node import Node
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+rclpy.init(); n = Node("setter")
+cli = n.create_client(SetParameters, "/controller/set_parameters")
+assert cli.wait_for_service(timeout_sec=30)
+out = []
+for value in (0.5, -2.0):
+    req = SetParameters.Request(parameters=[Parameter("controller.K_I", value=value).to_parameter_msg()])
+    fut = cli.call_async(req); rclpy.spin_until_future_complete(n, fut, timeout_sec=10)
+    r = fut.result().results[0]; out.append((r.successful, r.reason))
+req = SetParameters.Request(parameters=[Parameter("controller.switching", value="tanh").to_parameter_msg()])
+fut = cli.call_async(req); rclpy.spin_until_future_complete(n, fut, timeout_sec=10)
+r = fut.result().results[0]; out.append((r.successful, r.reason))
+print(out)
+'''
+    try:
+        res = subprocess.run([PY, "-c", code], env=ros_env, capture_output=True, text=True, timeout=90)
+    finally:
+        stop(ctrl)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = eval(res.stdout.strip().splitlines()[-1])
+    assert out[0][0] is True
+    assert out[1][0] is False and "K_I" in out[1][1] and "-2.0" in out[1][1]
+    assert out[2][0] is False and "controller.switching = 'tanh' is not allowed" in out[2][1]
