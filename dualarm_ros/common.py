@@ -186,18 +186,14 @@ def step_ns(dt: float) -> int:
 def sleep_until(deadline_ns: int) -> None:
     """Sleep until CLOCK_MONOTONIC-independent wall time ``deadline_ns`` (time.time_ns).
 
-    Coarse sleep first, then a short spin, which holds a 1 kHz deadline to tens of
-    microseconds on a loaded machine (see the benchmark).
+    Plain sleeps, no busy-wait: on two cores a spinning thread would starve the other
+    nodes and hold the GIL the executor thread needs.
     """
     while True:
         remaining = deadline_ns - time.time_ns()
         if remaining <= 0:
             return
-        if remaining > 300_000:
-            time.sleep((remaining - 200_000) / NS_PER_S)
-        elif remaining > 50_000:
-            time.sleep(0)
-        # else: busy-wait the last 50 us
+        time.sleep(remaining / NS_PER_S)
 
 
 class Counter(dict):
@@ -260,7 +256,7 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
 
 
 def default_executor():
-    """The executor class: ``DUALARM_EXECUTOR=events`` (default) or ``single``.
+    """The executor class: ``DUALARM_EXECUTOR=single`` (default) or ``events``.
 
     rclpy's EventsExecutor dispatches callbacks without rebuilding a wait set each time,
     which is what keeps a Python node at 1 kHz (measured in ``dualarm_ros.bench``).
@@ -269,7 +265,7 @@ def default_executor():
 
     from rclpy.executors import SingleThreadedExecutor
 
-    choice = os.environ.get("DUALARM_EXECUTOR", "events")
+    choice = os.environ.get("DUALARM_EXECUTOR", "single")
     if choice == "events":
         try:
             from rclpy.experimental import EventsExecutor
@@ -293,9 +289,8 @@ def fatal(node, message: str, code: int = 2) -> None:
 class DeadlineLoop:
     """A drift-free periodic schedule on wall time: tick k is due at ``epoch_ns + k * period_ns + phase_ns``.
 
-    It runs on the node's own thread: :func:`run_node` waits in the executor (handling
-    callbacks) until a tick is near, sleeps to the deadline and fires it. One thread, no
-    lock contention and no GIL hand-over between an executor and a timer thread.
+    :func:`run_node` fires it from the main thread while an executor thread handles
+    callbacks (see :func:`spin_with_deadlines`).
 
     With ``catch_up`` (the plant: its time must advance one period per period) missed
     ticks run back to back; otherwise (the controller) they are skipped and counted.
@@ -332,24 +327,35 @@ class DeadlineLoop:
 
 
 def spin_with_deadlines(rclpy, executor, node) -> None:
-    """Handle callbacks until the node's deadline loop (``node.loop``) has a tick due; fire it."""
+    """Callbacks on an executor thread; the node's deadline loop (``node.loop``) on this one.
+
+    The executor waits in C with the GIL released, so the deadline thread wakes on time;
+    a short GIL switch interval bounds how long a running callback can delay a tick.
+    """
+    import threading
+
+    sys.setswitchinterval(0.0002)
+
+    def spin():
+        try:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except Exception:
+            if rclpy.ok():
+                raise
+
+    th = threading.Thread(target=spin, name="executor", daemon=True)
+    th.start()
     try:
-        _spin_with_deadlines(rclpy, executor, node)
+        while rclpy.ok() and th.is_alive():
+            loop = getattr(node, "loop", None)
+            if loop is None or loop.stopped:
+                time.sleep(0.01)
+                continue
+            sleep_until(loop.next_deadline_ns())
+            loop.fire()
     except Exception:
         if rclpy.ok():
             raise
         # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
-
-
-def _spin_with_deadlines(rclpy, executor, node) -> None:
-    while rclpy.ok():
-        loop = getattr(node, "loop", None)
-        if loop is None or loop.stopped:
-            executor.spin_once(timeout_sec=0.1)
-            continue
-        remaining = loop.next_deadline_ns() - time.time_ns()
-        if remaining > 400_000:
-            executor.spin_once(timeout_sec=(remaining - 300_000) / NS_PER_S)
-            continue
-        sleep_until(loop.next_deadline_ns())
-        loop.fire()
+    th.join(timeout=1.0)

@@ -44,6 +44,8 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
+import os
+_PARAM_SERVICES = os.environ.get("DUALARM_PARAM_SERVICES", "1") == "1"
 from .common import (NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
@@ -53,7 +55,7 @@ STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "ta
 
 class ControllerNode(Node):
     def __init__(self):
-        super().__init__("controller")
+        super().__init__("controller", start_parameter_services=_PARAM_SERVICES)
         self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
                                          on_change=self.on_params)
         sc = self.scenario = self.params.scenario
@@ -100,7 +102,8 @@ class ControllerNode(Node):
         self.cmd.name = list(self.names)
         self.cmd_arr = Float64MultiArray()
         self.state_msg = JointState()
-        self.state_msg.name = list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
+        self.state_msg.name = (list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
+                               + [f"tau_{n}" for n in self.names])
         self.state_every = sc.graph.controller_state_every
 
         self.create_subscription(JointState, "joint_states", self.on_state, QOS_STREAM)
@@ -298,7 +301,7 @@ class ControllerNode(Node):
             sm = self.state_msg
             sm.header.stamp = cmd.header.stamp
             sm.position = [o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
-                           o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI]
+                           o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat]
             self.pub_state.publish(sm)
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)

@@ -57,7 +57,7 @@ def parameters_page() -> str:
              "an invalid value is refused with a reason naming the parameter, its value and the range.",
              "", "Node-only parameters: `scenario` (name or YAML path), `method` (`fuzzy_smc` or",
              "`baseline`), `lockstep`, `epoch_ns`, and on the plant `command_interface` and",
-             "`min_subscribers`.", "",
+             "`observers`.", "",
              "| parameter | default | units | allowed | source | description |",
              "|---|---|---|---|---|---|"]
     for name, default, spec in schema_rows():

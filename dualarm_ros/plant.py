@@ -50,13 +50,15 @@ from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
+import os
+_PARAM_SERVICES = os.environ.get("DUALARM_PARAM_SERVICES", "1") == "1"
 from .common import (NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      fatal, finite, joint_names, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
 class PlantNode(Node):
     def __init__(self):
-        super().__init__("plant")
+        super().__init__("plant", start_parameter_services=_PARAM_SERVICES)
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
         self.declare_parameter("lockstep", False, ParameterDescriptor(
@@ -65,12 +67,13 @@ class PlantNode(Node):
         self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
             description="wall time (ns since the Unix epoch) of plant time 0; 0 = now + "
                         "graph.start_delay. Lockstep starts at 0.", read_only=True))
-        self.declare_parameter("min_subscribers", 1, ParameterDescriptor(
-            description="lockstep: wait until joint_states and object/state have this many "
-                        "subscribers before the first step (run_all counts its monitor and "
-                        "recorder), so no one misses the start", read_only=True))
+        self.declare_parameter("observers", 0, ParameterDescriptor(
+            description="lockstep: before the first step wait until object/state and "
+                        "controller/state have this many subscribers and joint_states the "
+                        "controller plus the recorder (run_all counts its monitor and recorder), "
+                        "so no one misses the start", read_only=True))
         self.lockstep = self.get_parameter("lockstep").value
-        self.min_subscribers = self.get_parameter("min_subscribers").value
+        self.observers = self.get_parameter("observers").value
         self.system = MultiArmSystem.from_scenario(sc)
         self.k_arms = self.system.k
         self.names = joint_names(self.k_arms)
@@ -335,8 +338,9 @@ class PlantNode(Node):
             # Until the first command: offer state 0 again every 0.1 s, so a controller that
             # matched late still gets it (it ignores duplicates).
             topic = "joint_commands" if self.command_interface == "joint_state" else "effort_controller/commands"
-            if (self.pub_js.get_subscription_count() >= self.min_subscribers
-                    and self.pub_odom.get_subscription_count() >= self.min_subscribers - 1
+            if (self.pub_js.get_subscription_count() >= max(1, self.observers)
+                    and self.pub_odom.get_subscription_count() >= self.observers
+                    and self.count_subscribers("controller/state") >= self.observers
                     and self.count_publishers(topic) > 0
                     and time.monotonic() - self.waiting_since > (0.1 if self.started else 0.0)):
                 self.started = True

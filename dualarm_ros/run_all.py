@@ -67,7 +67,7 @@ def node_command(name: str, args, epoch_ns: int) -> list[str]:
         # The plant is the clock source; the others follow /clock.
         cmd += ["-p", "lockstep:=true"] + ([] if name == "plant" else ["-p", "use_sim_time:=true"])
         if name == "plant":
-            cmd += ["-p", f"min_subscribers:={2 + (1 if args.record else 0)}"]
+            cmd += ["-p", f"observers:={1 + (1 if args.record else 0)}"]
     else:
         cmd += ["-p", f"epoch_ns:={epoch_ns}"]
     for item in args.set or []:
@@ -101,11 +101,12 @@ class Monitor:
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import JointState
 
-        self.raw = {"object": [], "state": [], "joints": []}
-        self.types = {"object": Odometry, "state": JointState, "joints": JointState}
+        # Two 1 kHz streams hold everything the summary needs (the commands are in
+        # /controller/state); fewer subscriptions leave the CPU to the graph.
+        self.raw = {"object": [], "state": []}
+        self.types = {"object": Odometry, "state": JointState}
         self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, QOS_STREAM, raw=True)
         self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, QOS_STREAM, raw=True)
-        self.node.create_subscription(JointState, "joint_states", self.raw["joints"].append, QOS_STREAM, raw=True)
         self.diag = {}
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
         # A persistent executor in its own thread: spin_once builds a new wait set per call
@@ -154,15 +155,14 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
     """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out."""
     obj = mon.decode("object")
     st = mon.decode("state")
-    js = mon.decode("joints")
     tick = lambda s: int(round(_t(s, epoch_ns) / dt))  # noqa: E731
     x = {tick(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y) for m in obj}
-    e, e_FI = {}, {}
+    e, e_FI, tau = {}, {}, {}
     for m in st:
         kk = tick(m.header.stamp)
         e[kk] = (m.position[0], m.position[1])
         e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
-    tau = {tick(m.header.stamp) - 1: tuple(m.effort) for m in js}  # applied over [t - dt, t)
+        tau[kk] = tuple(m.position[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
     ticks = sorted(set(e) & set(x) & set(e_FI) & set(tau))
     return {"t": np.array([kk * dt for kk in ticks]), "x": np.array([x[kk] for kk in ticks]),
             "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
                     break
             if failed:
                 break
-            js = mon.latest("joints")
+            js = mon.latest("object")
             if js is not None:
                 t_plant = _t(js.header.stamp, epoch_ns)
             if time.monotonic() - last_print >= 1.0:
@@ -274,7 +274,8 @@ def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
     e = efi = float("nan")
     if st is not None:
         e = math.hypot(st.position[0], st.position[1])
-        efi = max(abs(v) for v in st.position[10:]) if len(st.position) > 10 else float("nan")
+        n = (len(st.position) - 10) // 2  # e_FI entries, then as many torques
+        efi = max(abs(v) for v in st.position[10:10 + n]) if n > 0 else float("nan")
     rate = mon.diag.get("dualarm/controller", (0, "", {}))[2].get("rate_hz", "nan")
     level = mon.diag.get("dualarm/plant", (0, "", {}))[1]
     return (f"t = {t_plant:7.3f} s  |e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N  "
