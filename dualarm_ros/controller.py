@@ -44,8 +44,6 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
-import os
-_PARAM_SERVICES = os.environ.get("DUALARM_PARAM_SERVICES", "1") == "1"
 from .common import (NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
@@ -55,7 +53,7 @@ STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "ta
 
 class ControllerNode(Node):
     def __init__(self):
-        super().__init__("controller", start_parameter_services=_PARAM_SERVICES)
+        super().__init__("controller")
         self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
                                          on_change=self.on_params)
         sc = self.scenario = self.params.scenario

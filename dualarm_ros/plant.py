@@ -50,15 +50,13 @@ from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
-import os
-_PARAM_SERVICES = os.environ.get("DUALARM_PARAM_SERVICES", "1") == "1"
 from .common import (NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      fatal, finite, joint_names, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
 class PlantNode(Node):
     def __init__(self):
-        super().__init__("plant", start_parameter_services=_PARAM_SERVICES)
+        super().__init__("plant")
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
         self.declare_parameter("lockstep", False, ParameterDescriptor(

@@ -34,15 +34,13 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-import os
-_PARAM_SERVICES = os.environ.get("DUALARM_PARAM_SERVICES", "1") == "1"
 from .common import (NS_PER_S, QOS_LATCHED, ScenarioParameters, fatal, internal_force_names, run_node,
                      set_stamp, step_ns)
 
 
 class ReferenceNode(Node):
     def __init__(self):
-        super().__init__("reference", start_parameter_services=_PARAM_SERVICES)
+        super().__init__("reference")
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
         self.declare_parameter("lockstep", False, ParameterDescriptor(
