@@ -341,8 +341,7 @@ def spin_with_deadlines(rclpy, executor, node) -> None:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
         except Exception:
-            if rclpy.ok():
-                raise
+            pass  # shutdown while waiting
 
     th = threading.Thread(target=spin, name="executor", daemon=True)
     th.start()
@@ -358,4 +357,8 @@ def spin_with_deadlines(rclpy, executor, node) -> None:
         if rclpy.ok():
             raise
         # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
-    th.join(timeout=1.0)
+    finally:
+        rclpy.try_shutdown()
+        # Join before the node is destroyed: a thread left inside rcl at exit aborts
+        # the process ("terminate called without an active exception").
+        th.join()
