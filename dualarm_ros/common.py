@@ -341,7 +341,12 @@ def spin_with_deadlines(rclpy, executor, node) -> None:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
         except Exception:
-            pass  # shutdown while waiting
+            if rclpy.ok():  # a callback failed: report it and stop the node with an error
+                import traceback
+
+                traceback.print_exc()
+                node.exit_code = 1
+                rclpy.try_shutdown()
 
     th = threading.Thread(target=spin, name="executor", daemon=True)
     th.start()

@@ -263,7 +263,7 @@ class ControllerNode(Node):
         out = []
         for q in self.wrench:
             chosen = None
-            for kw, F in reversed(q):
+            for kw, F in reversed(tuple(q)):  # a snapshot: the executor thread appends
                 if kw <= want:
                     chosen = (kw, F)
                     break

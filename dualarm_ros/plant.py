@@ -375,6 +375,7 @@ class PlantNode(Node):
         lag_ms = (time.time_ns() - (self.epoch_ns + self.k * self.dt_ns)) / 1e6 if not self.lockstep else 0.0
         values = {
             "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k),
+            "object_x_m": f"{self.x[0]:.6f}", "object_y_m": f"{self.x[1]:.6f}",
             "mode": "hold" if self.holding else "command",
             "watchdog_engagements": str(self.hold_engagements), "hold_steps": str(self.hold_steps),
             "commands_accepted": str(self.accepted), "commands_rejected": str(self.rejected.total),

@@ -103,9 +103,14 @@ class Monitor:
 
         # Two 1 kHz streams hold everything the summary needs (the commands are in
         # /controller/state); fewer subscriptions leave the CPU to the graph.
+        # /controller/state holds everything the summary needs (e, e_FI, the commands); the
+        # object state is collected on the sim clock only, for the equivalence check. Fewer
+        # 1 kHz subscriptions leave the CPU to the graph.
         self.raw = {"object": [], "state": []}
         self.types = {"object": Odometry, "state": JointState}
-        self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, QOS_STREAM, raw=True)
+        if lockstep:
+            self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, QOS_STREAM,
+                                          raw=True)
         self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, QOS_STREAM, raw=True)
         self.diag = {}
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
@@ -163,8 +168,8 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
         e[kk] = (m.position[0], m.position[1])
         e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
         tau[kk] = tuple(m.position[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
-    ticks = sorted(set(e) & set(x) & set(e_FI) & set(tau))
-    return {"t": np.array([kk * dt for kk in ticks]), "x": np.array([x[kk] for kk in ticks]),
+    ticks = sorted(set(e) & set(e_FI) & set(tau))
+    return {"t": np.array([kk * dt for kk in ticks]),
             "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
             "tau": np.array([tau[kk] for kk in ticks]).reshape(len(ticks), k, 2),
             "x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
@@ -230,7 +235,7 @@ def main(argv=None) -> int:
                     break
             if failed:
                 break
-            js = mon.latest("object")
+            js = mon.latest("state")
             if js is not None:
                 t_plant = _t(js.header.stamp, epoch_ns)
             if time.monotonic() - last_print >= 1.0:

@@ -1,8 +1,9 @@
 """A test-side observer: listens to the graph for a while and prints what it saw as JSON.
 
-Usage: python tests/graph_probe.py SECONDS [--publish-bad]
-Counts messages per topic (raw, no decode), records topic types, the last plant and
-controller diagnostics, and the last object state.
+Usage: python tests/graph_probe.py SECONDS [--publish-bad] [--rates]
+Records topic types and the last plant and controller diagnostics (which carry the
+object position); with ``--rates`` also counts messages on two 1 kHz topics (raw). On two
+cores every extra 1 kHz subscriber costs the graph real CPU, so the probe keeps few.
 """
 
 import json
@@ -41,21 +42,21 @@ def main():
             first.setdefault(topic, time.monotonic())
         return cb
 
-    for topic, typ in types.items():
-        node.create_subscription(typ, topic, counter(topic), qos, raw=True)
+    if "--rates" in sys.argv:
+        for topic in ("/joint_states", "/joint_commands"):
+            node.create_subscription(types[topic], topic, counter(topic), qos, raw=True)
     diag = {}
-    node.create_subscription(DiagnosticArray, "/diagnostics",
-                             lambda m: diag.update({s.name: {kv.key: kv.value for kv in s.values} | {"_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level), "_message": s.message} for s in m.status}), 10)
-    obj = {}
-    node.create_subscription(Odometry, "/object/state",
-                             lambda m: obj.update(x=m.pose.pose.position.x, y=m.pose.pose.position.y,
-                                                  t=m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), qos)
-    finite = {"ok": True}
+    positions = []
 
-    def check_finite(m):
-        if not all(math.isfinite(v) for v in (m.pose.pose.position.x, m.pose.pose.position.y)):
-            finite["ok"] = False
-    node.create_subscription(Odometry, "/object/state", check_finite, qos)
+    def on_diag(m):
+        for s in m.status:
+            values = {kv.key: kv.value for kv in s.values}
+            values["_level"] = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level)
+            values["_message"] = s.message
+            diag[s.name] = values
+            if "object_x_m" in values:
+                positions.append((float(values["object_x_m"]), float(values["object_y_m"])))
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
     pub = node.create_publisher(JointState, "/joint_commands", qos) if bad else None
     pub_js = node.create_publisher(JointState, "/joint_states", qos) if bad else None
     ex = SingleThreadedExecutor()
@@ -77,8 +78,10 @@ def main():
             pub_js.publish(JointState(name=names, position=[float("inf")] * 4, velocity=[0.0] * 4))
             sent += 1
     rates = {t: (counts[t] / max(1e-9, time.monotonic() - first[t])) if t in first else 0.0 for t in counts}
+    obj = {"x": positions[-1][0], "y": positions[-1][1]} if positions else {}
+    finite = all(math.isfinite(v) for p in positions for v in p)
     out = {"counts": counts, "rates": rates, "types": {n: t for n, t in node.get_topic_names_and_types()},
-           "diagnostics": diag, "object": obj, "finite": finite["ok"], "bad_sent": sent}
+           "diagnostics": diag, "object": obj, "finite": finite and bool(positions), "bad_sent": sent}
     print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
