@@ -17,6 +17,7 @@ quantities for tests, docs and users.
 from __future__ import annotations
 
 import math
+from math import sqrt
 
 import numpy as np
 
@@ -58,6 +59,25 @@ class PlanarArm:
         self.min_sin_elbow = min_sin_elbow
         self.r_min = abs(self.l1 - self.l2)
         self.r_max = self.l1 + self.l2
+        self._precompute()
+
+    def _precompute(self) -> None:
+        """Per-arm constants of the hot path, so that no call rebuilds l1*l2*m2 and the like.
+
+        Each product is grouped exactly as the formulas in :meth:`_terms` and
+        :meth:`ik_trig` evaluate it, so precomputing does not change a single bit.
+        """
+        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
+        a = l1 * l2 * m2
+        D22 = l2 * l2 * m2
+        # (l1, l2, -l1, -l2, l1 l2 m2, l2^2 m2, D11 at c2 = 0, 2 l1 l2 m2, l2 m2, l1 (m1 + m2)):
+        # see _terms.
+        self._dyn = (l1, l2, -l1, -l2, a, D22, l1 * l1 * (m1 + m2) + D22, 2.0 * a, l2 * m2,
+                     l1 * (m1 + m2))
+        # (bx, by, l1, l2, l1^2, l2^2, 2 l1 l2, sigma, min |sin q2|): see ik_trig.
+        self._ik = (self.bx, self.by, l1, l2, l1 * l1, l2 * l2, 2.0 * l1 * l2, self.sigma,
+                    self.min_sin_elbow)
+        self._det_min = self.min_sin_elbow * l1 * l2
 
     def set_side(self, grasp_x: float) -> None:
         """Fix the sign of sin(q2) for the elbow branch, given a grasp point's x.
@@ -69,6 +89,7 @@ class PlanarArm:
         reach_right = grasp_x >= self.bx
         up = self.params.elbow == "up"
         self.sigma = -1.0 if (up == reach_right) else 1.0
+        self._precompute()
 
     # ---------------------------------------------------------------- kinematics
     def fk(self, q1: float, q2: float) -> tuple[float, float]:
@@ -125,43 +146,45 @@ class PlanarArm:
                            math.cos(q12), math.sin(q12), dq1, dq2, g)
 
     def _terms(self, c1, s1, c2, s2, c12, s12, dq1, dq2, g):
-        l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
-        a = l1 * l2 * m2
-        D22 = l2 * l2 * m2
+        """:meth:`terms` from (c, s) of q1, q2, q1 + q2: the one home of the sec. 4 formulas.
+
+        D = [[l1^2 (m1 + m2) + l2^2 m2 + 2 l1 l2 m2 c2, l2^2 m2 + l1 l2 m2 c2], [., l2^2 m2]],
+        C = l1 l2 m2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]],
+        G = g [l1 (m1 + m2) c1 + l2 m2 c12, l2 m2 c12],
+        J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]] and Jdot = dJ/dt.
+        The constant products come from :meth:`_precompute`.
+        """
+        l1, l2, nl1, nl2, a, D22, D11_0, a2, l2m2, l1m12 = self._dyn
         D12 = D22 + a * c2
-        D11 = l1 * l1 * (m1 + m2) + D22 + 2.0 * a * c2
+        D11 = D11_0 + a2 * c2
         Cs = a * s2  # the paper's C_12
         w12 = dq1 + dq2
-        C11, C12, C21, C22 = -Cs * dq2, -Cs * w12, Cs * dq1, 0.0
-        G2 = l2 * m2 * g * c12
-        G1 = l1 * (m1 + m2) * g * c1 + G2
-        J12, J22 = -l2 * s12, l2 * c12
-        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
-        Jd12, Jd22 = -l2 * c12 * w12, -l2 * s12 * w12
-        Jd11, Jd21 = -l1 * c1 * dq1 + Jd12, -l1 * s1 * dq1 + Jd22
-        return (D11, D12, D22, C11, C12, C21, C22, G1, G2,
-                J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22)
+        G2 = l2m2 * g * c12
+        J12, J22 = nl2 * s12, l2 * c12
+        Jd12, Jd22 = nl2 * c12 * w12, nl2 * s12 * w12
+        # (D11, D12, D22, C11, C12, C21, C22, G1, G2, J.., Jd..), built in one go.
+        return (D11, D12, D22, -Cs * dq2, -Cs * w12, Cs * dq1, 0.0, l1m12 * g * c1 + G2, G2,
+                nl1 * s1 + J12, J12, l1 * c1 + J22, J22,
+                nl1 * c1 * dq1 + Jd12, Jd12, nl1 * s1 * dq1 + Jd22, Jd22)
 
     def ik_trig(self, px: float, py: float):
         """(c1, s1, c2, s2, c12, s12) of the IK solution at (px, py), without trigonometry.
 
         Same branch and errors as :meth:`ik`; the hot path uses this form.
         """
-        l1, l2 = self.l1, self.l2
-        dx, dy = px - self.bx, py - self.by
+        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
+        dx, dy = px - bx, py - by
         d2 = dx * dx + dy * dy
-        c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        c2 = (d2 - l1l1 - l2l2) / l1l2x2
         if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
             raise self.reach_error(px, py, "cannot reach")
-        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
-        if abs(s2) < self.min_sin_elbow:
+        s2 = sigma * sqrt(1.0 - c2 * c2)
+        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
             raise self.reach_error(px, py, "is singular at")
         k1, k2 = l1 + l2 * c2, l2 * s2  # q1 = atan2(dy, dx) - atan2(k2, k1), |(k1, k2)| = d
         c1 = (dx * k1 + dy * k2) / d2
         s1 = (dy * k1 - dx * k2) / d2
-        c12 = (dx - l1 * c1) / l2
-        s12 = (dy - l1 * s1) / l2
-        return c1, s1, c2, s2, c12, s12
+        return c1, s1, c2, s2, (dx - l1 * c1) / l2, (dy - l1 * s1) / l2
 
     def plant_terms(self, px, py, vx, vy, g, friction=None):
         """What the plant's eq. (14) needs from this arm, for grasp point (px, py) at (vx, vy).
@@ -176,14 +199,15 @@ class PlanarArm:
         tuple of 9 floats
             ``(a, b, c, d, M11, M12, M22, b1, b2)`` with J^-1 = [[a, b], [c, d]].
         """
-        l1, l2 = self.l1, self.l2
-        dx, dy = px - self.bx, py - self.by
+        # The IK of ik_trig, inline: this runs k times per RK4 stage.
+        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
+        dx, dy = px - bx, py - by
         d2 = dx * dx + dy * dy
-        c2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)
+        c2 = (d2 - l1l1 - l2l2) / l1l2x2
         if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
             raise self.reach_error(px, py, "cannot reach")
-        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
-        if abs(s2) < self.min_sin_elbow:
+        s2 = sigma * sqrt(1.0 - c2 * c2)
+        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
             raise self.reach_error(px, py, "is singular at")
         k1, k2 = l1 + l2 * c2, l2 * s2
         c1 = (dx * k1 + dy * k2) / d2
@@ -206,8 +230,9 @@ class PlanarArm:
         h1 = C11 * dq1 + C12 * dq2 + G1 - (D11 * r1 + D12 * r2)
         h2 = C21 * dq1 + C22 * dq2 + G2 - (D12 * r1 + D22 * r2)
         if friction is not None:
-            h1 += friction_force(dq1, *friction)
-            h2 += friction_force(dq2, *friction)
+            fv, fc, fs = friction
+            h1 += friction_force(dq1, fv, fc, fs)
+            h2 += friction_force(dq2, fv, fc, fs)
         DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
         DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
         return (a, b, c, d, a * DJ11 + c * DJ21, a * DJ12 + c * DJ22, b * DJ12 + d * DJ22,
@@ -252,7 +277,8 @@ class PlanarArm:
         (D11, D12, D22, C11, C12, C21, C22, G1, G2,
          J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = self._terms(*trig, dq1, dq2, g)
         det = J11 * J22 - J12 * J21
-        if abs(det) < self.min_sin_elbow * self.l1 * self.l2 or det != det:
+        det_min = self._det_min
+        if not (det >= det_min or det <= -det_min):  # |det| < min_sin_elbow l1 l2, or NaN
             raise self.reach_error(*self._fk_trig(trig), "is singular at")
         a, b, c, d = J22 / det, -J12 / det, -J21 / det, J11 / det
         DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
@@ -269,8 +295,9 @@ class PlanarArm:
         if friction is None:
             ft1 = ft2 = 0.0
         else:
-            f1 = friction_force(dq1, *friction)
-            f2 = friction_force(dq2, *friction)
+            fv, fc, fs = friction
+            f1 = friction_force(dq1, fv, fc, fs)
+            f2 = friction_force(dq2, fv, fc, fs)
             ft1, ft2 = a * f1 + c * f2, b * f1 + d * f2
         return (J11, J12, J21, J22, a, b, c, d, M11, M12, M22,
                 a * KJ11 + c * KJ21, a * KJ12 + c * KJ22, b * KJ11 + d * KJ21, b * KJ12 + d * KJ22,
