@@ -67,6 +67,9 @@ class MultiArmSystem:
         self._fr_joint = ((friction.viscous, friction.coulomb, friction.smoothing)
                           if friction.space == "joint" else None)
         self._fr_object = friction.space == "object" and (friction.viscous > 0.0 or friction.coulomb > 0.0)
+        self._fr_object_args = (friction.viscous, friction.coulomb, friction.smoothing)
+        # What _accel needs per arm, bound once: it runs k times per RK4 stage.
+        self._plant_arms = [(arm.plant_terms, arm.rx, arm.ry) for arm in self.arms]
 
     @classmethod
     def from_scenario(cls, sc: Scenario, object_mass: float | None = None) -> "MultiArmSystem":
@@ -141,16 +144,33 @@ class MultiArmSystem:
             Force each end effector applies to the object (N), from eq. (1); None when
             ``forces`` is false (the inner RK4 stages skip it).
         """
+        if not forces:
+            return self._accel(x[0], x[1], xd[0], xd[1], tau, None), None
+        pre = []
+        xdd1, xdd2 = self._accel(x[0], x[1], xd[0], xd[1], tau, pre)
+        F_e = [(e1 - M11 * xdd1 - M12 * xdd2, e2 - M12 * xdd1 - M22 * xdd2)
+               for e1, e2, M11, M12, M22 in pre]
+        return (xdd1, xdd2), F_e
+
+    def _accel(self, x0, x1, v0, v1, tau, pre):
+        """xddot of eq. (14) at the object state (x0, x1, v0, v1), as a pair of floats.
+
+        D_a xddot = sum (J_i^-T tau_i - b_i) - G_o - F_fric with D_a = m_o I + sum M_i.
+        Takes and returns flat floats, so the RK4 stages build no tuples. When ``pre``
+        is a list, each arm's (J^-T tau - b, M) is appended to it, which is what the
+        contact forces of :meth:`accel_and_forces` need.
+        """
         m_o, g = self.m_o, self.g
         fr = self._fr_joint
         A11, A12, A22 = m_o, 0.0, m_o
-        fo = self.object_friction(xd)
-        r1, r2 = -fo[0], -fo[1] - m_o * g
-        x0, x1 = x
-        v1, v2 = xd
-        pre = []
-        for arm, (t1, t2) in zip(self.arms, tau):
-            a, b, c, d, M11, M12, M22, b1, b2 = arm.plant_terms(x0 + arm.rx, x1 + arm.ry, v1, v2, g, fr)
+        if self._fr_object:
+            fv, fc, fs = self._fr_object_args
+            r1 = -friction_force(v0, fv, fc, fs)
+            r2 = -friction_force(v1, fv, fc, fs) - m_o * g
+        else:
+            r1, r2 = 0.0, -m_o * g
+        for (plant_terms, rx, ry), (t1, t2) in zip(self._plant_arms, tau):
+            a, b, c, d, M11, M12, M22, b1, b2 = plant_terms(x0 + rx, x1 + ry, v0, v1, g, fr)
             A11 += M11
             A12 += M12
             A22 += M22
@@ -158,15 +178,10 @@ class MultiArmSystem:
             e2 = b * t1 + d * t2 - b2
             r1 += e1
             r2 += e2
-            pre.append((e1, e2, M11, M12, M22))
+            if pre is not None:
+                pre.append((e1, e2, M11, M12, M22))
         det = A11 * A22 - A12 * A12
-        xdd1 = (A22 * r1 - A12 * r2) / det
-        xdd2 = (A11 * r2 - A12 * r1) / det
-        if not forces:
-            return (xdd1, xdd2), None
-        F_e = [(e1 - M11 * xdd1 - M12 * xdd2, e2 - M12 * xdd1 - M22 * xdd2)
-               for e1, e2, M11, M12, M22 in pre]
-        return (xdd1, xdd2), F_e
+        return (A22 * r1 - A12 * r2) / det, (A11 * r2 - A12 * r1) / det
 
     def internal_force(self, F_e):
         """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7). Flat list of 2k floats."""
@@ -215,24 +230,22 @@ def rk4_step(system: MultiArmSystem, x, xd, tau, h: float):
     F_e : list of (float, float)
         Contact forces at the start of the step (the first stage; no extra cost).
     """
-    def f(px, py, vx, vy):
-        return system.accel_and_forces((px, py), (vx, vy), tau, False)[0]
-
+    accel = system._accel
     x0, x1 = x
     v0, v1 = xd
-    a1, F_e = system.accel_and_forces(x, xd, tau)
+    (a10, a11), F_e = system.accel_and_forces(x, xd, tau)
     hh = 0.5 * h
-    a2 = f(x0 + hh * v0, x1 + hh * v1, v0 + hh * a1[0], v1 + hh * a1[1])
-    k2v0, k2v1 = v0 + hh * a1[0], v1 + hh * a1[1]
-    a3 = f(x0 + hh * k2v0, x1 + hh * k2v1, v0 + hh * a2[0], v1 + hh * a2[1])
-    k3v0, k3v1 = v0 + hh * a2[0], v1 + hh * a2[1]
-    a4 = f(x0 + h * k3v0, x1 + h * k3v1, v0 + h * a3[0], v1 + h * a3[1])
-    k4v0, k4v1 = v0 + h * a3[0], v1 + h * a3[1]
+    k2v0, k2v1 = v0 + hh * a10, v1 + hh * a11
+    a20, a21 = accel(x0 + hh * v0, x1 + hh * v1, k2v0, k2v1, tau, None)
+    k3v0, k3v1 = v0 + hh * a20, v1 + hh * a21
+    a30, a31 = accel(x0 + hh * k2v0, x1 + hh * k2v1, k3v0, k3v1, tau, None)
+    k4v0, k4v1 = v0 + h * a30, v1 + h * a31
+    a40, a41 = accel(x0 + h * k3v0, x1 + h * k3v1, k4v0, k4v1, tau, None)
     h6 = h / 6.0
     nx0 = x0 + h6 * (v0 + 2.0 * k2v0 + 2.0 * k3v0 + k4v0)
     nx1 = x1 + h6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1)
-    nv0 = v0 + h6 * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0])
-    nv1 = v1 + h6 * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1])
+    nv0 = v0 + h6 * (a10 + 2.0 * a20 + 2.0 * a30 + a40)
+    nv1 = v1 + h6 * (a11 + 2.0 * a21 + 2.0 * a31 + a41)
     return (nx0, nx1), (nv0, nv1), F_e
 
 
