@@ -84,9 +84,18 @@ class SimResult:
 
 
 class _Recorder:
+    """Rows of the run, appended per tick and turned into arrays once at the end.
+
+    Each field is one flat list holding floats or tuples of floats: those leave the
+    garbage collector's tracking after its first pass, so a long run does not make every
+    full collection walk millions of per-tick lists.
+    """
+
+    FIELDS = ("t", "x", "xd", "x_d", "xd_d", "q", "qd", "tau", "F_e", "F_I", "F_Id", "s", "F_hat",
+              "theta")
+
     def __init__(self):
-        self.rows = {k: [] for k in ("t", "x", "xd", "x_d", "xd_d", "q", "qd", "tau", "F_e", "F_I",
-                                     "F_Id", "s", "F_hat", "theta")}
+        self.rows = {k: [] for k in self.FIELDS}
 
     def result(self, sc: Scenario, wall: float, k: int, m: int, diverged=None) -> SimResult:
         r = self.rows
@@ -154,52 +163,71 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     state_hist = deque(maxlen=simp.state_delay_steps + 1)
     rec = _Recorder()
     R = rec.rows
+    # Per-tick lookups hoisted out of the loop. The controller's ``out`` and ``state``
+    # are updated in place by every update(), so they are looked up once.
+    rec_t, rec_x, rec_xd, rec_x_d, rec_xd_d = (R[f].append for f in ("t", "x", "xd", "x_d", "xd_d"))
+    rec_q, rec_qd, rec_tau, rec_F_e, rec_F_I, rec_F_Id, rec_s, rec_F_hat, rec_theta = (
+        R[f].extend for f in ("q", "qd", "tau", "F_e", "F_I", "F_Id", "s", "F_hat", "theta"))
+    out = getattr(ctrl, "out", None)
+    cstate = getattr(ctrl, "state", None)
+    zeros2 = (0.0, 0.0)
+    no_theta = (0.0,) * (2 * theta_m)
+    isfinite = math.isfinite
+    update = ctrl.update
+    sample = ref.sample
+    joint_state = plant.joint_state
+    internal_force = plant.internal_force
+    substeps = simp.substeps
+    state_delay = simp.state_delay_steps > 0
+    div_error, div_force = simp.divergence_error, simp.divergence_force
     wall0 = _time.perf_counter()
     t = 0.0
     try:
         for step in range(n):
             t = step * dt
-            qs, qds = plant.joint_state(x, xd)
-            state_hist.append((t, x, xd, qs, qds))
-            t_m, x_m, xd_m, q_m, qd_m = state_hist[0]
+            qs, qds = joint_state(x, xd)
+            if state_delay:
+                state_hist.append((t, x, xd, qs, qds))
+                t_m, x_m, xd_m, q_m, qd_m = state_hist[0]
+            else:
+                t_m, x_m, xd_m, q_m, qd_m = t, x, xd, qs, qds
             F_m = wrench_hist[0]
             if noisy:
                 x_m, xd_m, q_m, qd_m, F_m = _add_noise(rng, np_, nv, nw, x_m, xd_m, q_m, qd_m, F_m)
-            meas = Measurement(t_m, x_m, xd_m, q_m, qd_m, F_m)
-            r = ref.sample(t_m)
-            tau = ctrl.update(t, dt, meas, r)
-            for pair in tau:
-                if not (math.isfinite(pair[0]) and math.isfinite(pair[1])):
+            r = sample(t_m)
+            tau = update(t, dt, Measurement(t_m, x_m, xd_m, q_m, qd_m, F_m), r)
+            for t0, t1 in tau:
+                if not (isfinite(t0) and isfinite(t1)):
                     raise SimulationDiverged(t, f"controller returned a non-finite torque {tau}")
-            F_e = None
-            x_new, xd_new = x, xd
-            for _ in range(simp.substeps):
-                x_new, xd_new, F0 = rk4_step(plant, x_new, xd_new, tau, h)
-                if F_e is None:
-                    F_e = F0
-            F_I = plant.internal_force(F_e)
+            x_new, xd_new, F_e = rk4_step(plant, x, xd, tau, h)
+            for _ in range(substeps - 1):
+                x_new, xd_new, _F = rk4_step(plant, x_new, xd_new, tau, h)
+            F_I = internal_force(F_e)
             # Record the state at t with what was applied over [t, t + dt).
-            rt = ref.sample(t) if t_m != t else r
-            R["t"].append(t)
-            R["x"].append(x)
-            R["xd"].append(xd)
-            R["x_d"].append(rt.x)
-            R["xd_d"].append(rt.xd)
-            R["q"].append(qs)
-            R["qd"].append(qds)
-            R["tau"].append(tau)
-            R["F_e"].append(F_e)
-            R["F_I"].append(F_I)
-            R["F_Id"].append(rt.F_Id)
-            out = getattr(ctrl, "out", None)
-            R["s"].append(tuple(out.s) if out else (0.0, 0.0))
-            R["F_hat"].append(tuple(out.F_hat) if out else (0.0, 0.0))
-            th = getattr(ctrl.state, "theta", None) if hasattr(ctrl, "state") else None
-            R["theta"].append([list(v) for v in th] if th and th[0] else [[0.0] * theta_m] * 2)
+            rt = sample(t) if t_m != t else r
+            rec_t(t)
+            rec_x(x)
+            rec_xd(xd)
+            rec_x_d(rt.x)
+            rec_xd_d(rt.xd)
+            rec_q(qs)
+            rec_qd(qds)
+            rec_tau(tau)
+            rec_F_e(F_e)
+            rec_F_I(F_I)
+            rec_F_Id(rt.F_Id)
+            rec_s(out.s if out else zeros2)
+            rec_F_hat(out.F_hat if out else zeros2)
+            th = getattr(cstate, "theta", None)
+            if th and th[0]:
+                for v in th:
+                    rec_theta(v)
+            else:
+                rec_theta(no_theta)
             wrench_hist.append(F_e)
-            _check(t, x, rt, F_I, simp)
-            if not (math.isfinite(x_new[0]) and math.isfinite(x_new[1])
-                    and math.isfinite(xd_new[0]) and math.isfinite(xd_new[1])):
+            _check(t, x, rt, F_I, div_error, div_force)
+            if not (isfinite(x_new[0]) and isfinite(x_new[1])
+                    and isfinite(xd_new[0]) and isfinite(xd_new[1])):
                 raise SimulationDiverged(t + dt, f"object state became non-finite: x = {x_new}, xdot = {xd_new}")
             x, xd = x_new, xd_new
     except WorkspaceError as err:
@@ -211,15 +239,20 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     return rec.result(sc, _time.perf_counter() - wall0, k, theta_m)
 
 
-def _check(t, x, r, F_I, simp) -> None:
+def _check(t, x, r, F_I, divergence_error, divergence_force) -> None:
     ex, ey = x[0] - r.x[0], x[1] - r.x[1]
-    if math.hypot(ex, ey) > simp.divergence_error:
+    if math.hypot(ex, ey) > divergence_error:
         raise SimulationDiverged(t, f"tracking error |x - x_d| = {math.hypot(ex, ey):.4f} m exceeds "
-                                    f"sim.divergence_error = {simp.divergence_error:g} m")
-    worst = max(abs(F_I[i] - r.F_Id[i]) for i in range(len(F_I)))
-    if not worst <= simp.divergence_force:  # also catches NaN
+                                    f"sim.divergence_error = {divergence_error:g} m")
+    F_Id = r.F_Id
+    worst = abs(F_I[0] - F_Id[0])  # max() over the components, without a generator
+    for i in range(1, len(F_I)):
+        d = abs(F_I[i] - F_Id[i])
+        if d > worst:
+            worst = d
+    if not worst <= divergence_force:  # also catches NaN
         raise SimulationDiverged(t, f"internal-force error |F_I - F_Id| = {worst:.3g} N exceeds "
-                                    f"sim.divergence_force = {simp.divergence_force:g} N")
+                                    f"sim.divergence_force = {divergence_force:g} N")
 
 
 def _add_noise(rng, sp, sv, sw, x, xd, q, qd, F):
