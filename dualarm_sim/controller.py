@@ -129,16 +129,19 @@ class _ObjectSpaceController:
                               sc.reference.center)
 
     def _errors(self, meas: Measurement, ref: ReferenceSample, lam: float):
-        """x_e, s, xdot_r, xddot_r of eqs. (15)-(16), per axis."""
-        e0, e1 = meas.x[0] - ref.x[0], meas.x[1] - ref.x[1]
-        ed0, ed1 = meas.xd[0] - ref.xd[0], meas.xd[1] - ref.xd[1]
-        return ((e0, e1), (ed0 + lam * e0, ed1 + lam * e1),
-                (ref.xd[0] - lam * e0, ref.xd[1] - lam * e1),
-                (ref.xdd[0] - lam * ed0, ref.xdd[1] - lam * ed1))
+        """x_e, s, xdot_r, xddot_r of eqs. (15)-(16), flat:
+        ``(e0, e1, s0, s1, v_r0, v_r1, a_r0, a_r1)``."""
+        x, xd = meas.x, meas.xd
+        r_x, r_xd, r_xdd = ref.x, ref.xd, ref.xdd
+        e0, e1 = x[0] - r_x[0], x[1] - r_x[1]
+        ed0, ed1 = xd[0] - r_xd[0], xd[1] - r_xd[1]
+        return (e0, e1, ed0 + lam * e0, ed1 + lam * e1,
+                r_xd[0] - lam * e0, r_xd[1] - lam * e1, r_xdd[0] - lam * ed0, r_xdd[1] - lam * ed1)
 
     @staticmethod
     def _closed_chain(terms, m_o: float, g: float):
-        """D_a, C_a, G_a of eq. (14) from the per-arm terms, as flat floats."""
+        """D_a, C_a, G_a of eq. (14) from the per-arm terms, flat:
+        ``(D11, D12, D22, C11, C12, C21, C22, G1, G2)``."""
         A11, A12, A22 = m_o, 0.0, m_o
         C11 = C12 = C21 = C22 = 0.0
         G1, G2 = 0.0, m_o * g
@@ -152,16 +155,18 @@ class _ObjectSpaceController:
             C22 += T[14]
             G1 += T[15]
             G2 += T[16]
-        return (A11, A12, A22), (C11, C12, C21, C22), (G1, G2)
+        return A11, A12, A22, C11, C12, C21, C22, G1, G2
 
-    def _torques(self, terms, tau_a, F_fr, limit: float):
+    def _torques(self, terms, ta0, ta1, F_fr, limit: float):
         """tau_i = J_i^T ((J_o^T)^+ tau_a + F_fr_i) of eq. (25), with an optional limit."""
         k = self.k
-        ua0, ua1 = tau_a[0] / k, tau_a[1] / k
+        ua0, ua1 = ta0 / k, ta1 / k
         taus = []
         sat = False
-        for i, T in enumerate(terms):
-            f0, f1 = ua0 + F_fr[2 * i], ua1 + F_fr[2 * i + 1]
+        i = 0
+        for T in terms:
+            f0, f1 = ua0 + F_fr[i], ua1 + F_fr[i + 1]
+            i += 2
             t0 = T[0] * f0 + T[2] * f1
             t1 = T[1] * f0 + T[3] * f1
             if limit > 0.0:
@@ -173,38 +178,53 @@ class _ObjectSpaceController:
         self.out.saturated = sat
         return taus
 
-    def _predict_internal(self, terms, D, C, G, xd, tau, F_hat):
-        """Internal force (flat 2k) the model predicts for joint torques ``tau`` now (eqs. 1, 7, 14)."""
-        r0 = -C[0] * xd[0] - C[1] * xd[1] - G[0] - F_hat[0]
-        r1 = -C[2] * xd[0] - C[3] * xd[1] - G[1] - F_hat[1]
+    def _predict_internal(self, terms, Da, xd, tau, F_hat):
+        """Internal force (flat 2k) the model predicts for joint torques ``tau`` now (eqs. 1, 7, 14).
+
+        ``Da`` is the flat closed chain of :meth:`_closed_chain`.
+        """
+        D11, D12, D22, C11, C12, C21, C22, G1, G2 = Da
+        v0, v1 = xd[0], xd[1]
+        r0 = -C11 * v0 - C12 * v1 - G1 - F_hat[0]
+        r1 = -C21 * v0 - C22 * v1 - G2 - F_hat[1]
+        F = []  # J_i^-T tau_i for now; the forces below
         for T, (t0, t1) in zip(terms, tau):
-            r0 += T[4] * t0 + T[6] * t1
-            r1 += T[5] * t0 + T[7] * t1
-        det = D[0] * D[2] - D[1] * D[1]
-        a0 = (D[2] * r0 - D[1] * r1) / det
-        a1 = (D[0] * r1 - D[1] * r0) / det
-        F = []
+            u0 = T[4] * t0 + T[6] * t1
+            u1 = T[5] * t0 + T[7] * t1
+            F.append(u0)
+            F.append(u1)
+            r0 += u0
+            r1 += u1
+        det = D11 * D22 - D12 * D12
+        a0 = (D22 * r0 - D12 * r1) / det
+        a1 = (D11 * r1 - D12 * r0) / det
         sx = sy = 0.0
-        for T, (t0, t1) in zip(terms, tau):
-            f0 = (T[4] * t0 + T[6] * t1) - (T[11] * xd[0] + T[12] * xd[1] + T[15]) - (T[8] * a0 + T[9] * a1)
-            f1 = (T[5] * t0 + T[7] * t1) - (T[13] * xd[0] + T[14] * xd[1] + T[16]) - (T[9] * a0 + T[10] * a1)
-            F.append(f0)
-            F.append(f1)
+        i = 0
+        for T in terms:
+            f0 = F[i] - (T[11] * v0 + T[12] * v1 + T[15]) - (T[8] * a0 + T[9] * a1)
+            f1 = F[i + 1] - (T[13] * v0 + T[14] * v1 + T[16]) - (T[9] * a0 + T[10] * a1)
+            F[i] = f0
+            F[i + 1] = f1
+            i += 2
             sx += f0
             sy += f1
         k = self.k
         sx /= k
         sy /= k
-        for i in range(k):
-            F[2 * i] -= sx
-            F[2 * i + 1] -= sy
+        for i in range(0, 2 * k, 2):
+            F[i] -= sx
+            F[i + 1] -= sy
         return F
 
     @staticmethod
     def _measured_internal(F_e):
         k = len(F_e)
-        mx = sum(f[0] for f in F_e) / k
-        my = sum(f[1] for f in F_e) / k
+        mx = my = 0.0
+        for f in F_e:
+            mx += f[0]
+            my += f[1]
+        mx /= k
+        my /= k
         out = []
         for f in F_e:
             out.append(f[0] - mx)
@@ -249,50 +269,63 @@ class FuzzySlidingModeController(_ObjectSpaceController):
         """
         p = self.params
         st = self.state
+        out = self.out
         model = self.model
-        lam = p.lambda_
-        e, s, v_r, a_r = self._errors(meas, ref, lam)
+        k = self.k
+        n2 = 2 * k
+        e0, e1, s0, s1, vr0, vr1, ar0, ar1 = self._errors(meas, ref, p.lambda_)
         terms = model.terms_from_joints(meas.q, meas.qd)
-        D, C, G = self._closed_chain(terms, model.m_o, model.g)
+        Da = self._closed_chain(terms, model.m_o, model.g)
+        D11, D12, D22, C11, C12, C21, C22, G1, G2 = Da
 
         # Fuzzy estimate (19)-(20) of the lumped uncertainty, one system per axis.
-        out = self.out
-        zetas = []
-        for j in range(2):
-            u = meas.xd[j] if p.fuzzy_input == "velocity" else (
-                meas.x[j] if p.fuzzy_input == "position" else e[j])
-            zeta = fuzzy_basis(u, p.fuzzy_centers, p.fuzzy_width)
-            zetas.append(zeta)
-            out.F_hat[j] = fuzzy_estimate(st.theta[j], zeta) if p.fuzzy else 0.0
         F_hat = out.F_hat
+        fuzzy_input = p.fuzzy_input
+        if fuzzy_input == "velocity":
+            u0, u1 = meas.xd[0], meas.xd[1]
+        elif fuzzy_input == "position":
+            u0, u1 = meas.x[0], meas.x[1]
+        else:
+            u0, u1 = e0, e1
+        zeta0 = fuzzy_basis(u0, p.fuzzy_centers, p.fuzzy_width)
+        zeta1 = fuzzy_basis(u1, p.fuzzy_centers, p.fuzzy_width)
+        theta = st.theta
+        if p.fuzzy:
+            F_hat[0] = Fh0 = fuzzy_estimate(theta[0], zeta0)
+            F_hat[1] = Fh1 = fuzzy_estimate(theta[1], zeta1)
+        else:
+            F_hat[0] = F_hat[1] = Fh0 = Fh1 = 0.0
 
         # Position law (17).
-        tau_a = out.tau_a
-        out.s[0], out.s[1] = s
-        out.e[0], out.e[1] = e
-        sw0 = _switch(s[0], p)
-        sw1 = _switch(s[1], p)
-        tau_a[0] = (D[0] * a_r[0] + D[1] * a_r[1] + C[0] * v_r[0] + C[1] * v_r[1] + G[0]
-                    + F_hat[0] - p.k_d * s[0] - p.w * sw0)
-        tau_a[1] = (D[1] * a_r[0] + D[2] * a_r[1] + C[2] * v_r[0] + C[3] * v_r[1] + G[1]
-                    + F_hat[1] - p.k_d * s[1] - p.w * sw1)
+        out.s[0], out.s[1] = s0, s1
+        out.e[0], out.e[1] = e0, e1
+        k_d, w = p.k_d, p.w
+        ta0 = (D11 * ar0 + D12 * ar1 + C11 * vr0 + C12 * vr1 + G1
+               + Fh0 - k_d * s0 - w * _switch(s0, p))
+        ta1 = (D12 * ar0 + D22 * ar1 + C21 * vr0 + C22 * vr1 + G2
+               + Fh1 - k_d * s1 - w * _switch(s1, p))
+        out.tau_a[0], out.tau_a[1] = ta0, ta1
 
         # Adaptive law (18).
         if p.fuzzy and p.adapt:
             gate = p.adapt_gate
-            for j in range(2):
-                if gate == 0.0 or abs(s[j]) <= gate:
-                    adapt_weights(st.theta[j], zetas[j], s[j], p.gamma, dt)
+            if gate == 0.0 or abs(s0) <= gate:
+                adapt_weights(theta[0], zeta0, s0, p.gamma, dt)
+            if gate == 0.0 or abs(s1) <= gate:
+                adapt_weights(theta[1], zeta1, s1, p.gamma, dt)
 
         # Internal force (23)-(25).
         F_Id = ref.F_Id
         F_I_meas = self._measured_internal(meas.F_e)
         e_FI = out.e_FI
-        for i in range(2 * self.k):
+        for i in range(n2):
             e_FI[i] = F_I_meas[i] - F_Id[i]
         K = p.K_I
-        if p.internal_force == "paper":
-            F_fr = [F_Id[i] - K * e_FI[i] for i in range(2 * self.k)]
+        internal_force = p.internal_force
+        F_fr = [0.0] * n2
+        if internal_force == "paper":
+            for i in range(n2):
+                F_fr[i] = F_Id[i] - K * e_FI[i]
         else:
             # Model error: the measured wrench minus what the model predicted for it when
             # that torque was commanded (the sample is wrench_delay_steps old).
@@ -300,25 +333,28 @@ class FuzzySlidingModeController(_ObjectSpaceController):
             d = st.d_hat
             if pred_old is not None:
                 alpha = p.disturbance_filter
-                for i in range(2 * self.k):
+                for i in range(n2):
                     d[i] += alpha * (F_I_meas[i] - pred_old[i] - d[i])
             # Motion-induced internal force for the common part (J_o^T)^+ tau_a alone.
-            k = self.k
-            share = [(tau_a[0] / k, tau_a[1] / k)] * k
-            tau_share = [(T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1) for T, (f0, f1) in zip(terms, share)]
-            F_Im = self._predict_internal(terms, D, C, G, meas.xd, tau_share, F_hat)
+            f0, f1 = ta0 / k, ta1 / k
+            tau_share = [(T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1) for T in terms]
+            F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_hat)
             g = K / (1.0 + K)
-            if p.internal_force == "instantaneous":
-                F_fr = [F_Id[i] - g * (F_Im[i] + d[i]) for i in range(2 * k)]
+            if internal_force == "instantaneous":
+                for i in range(n2):
+                    F_fr[i] = F_Id[i] - g * (F_Im[i] + d[i])
             else:
-                F_fr = [F_Id[i] - F_Im[i] - g * d[i] for i in range(2 * k)]
+                for i in range(n2):
+                    F_fr[i] = F_Id[i] - F_Im[i] - g * d[i]
 
-        taus = self._torques(terms, tau_a, F_fr, p.torque_limit)
-        if p.internal_force != "paper":
+        taus = self._torques(terms, ta0, ta1, F_fr, p.torque_limit)
+        if internal_force != "paper":
             if out.saturated:
-                pred_new = self._predict_internal(terms, D, C, G, meas.xd, taus, F_hat)
+                pred_new = self._predict_internal(terms, Da, meas.xd, taus, F_hat)
             else:
-                pred_new = [F_fr[i] + F_Im[i] for i in range(2 * self.k)]
+                pred_new = F_Im  # F_fr + F_Im, in place: F_Im is not used again
+                for i in range(n2):
+                    pred_new[i] += F_fr[i]
             st.pred_hist.append(pred_new)
         st.ticks += 1
         return taus
@@ -362,22 +398,23 @@ class AdaptivePositionController(_ObjectSpaceController):
         p = self.params
         st = self.state
         model = self.model
-        e, s, v_r, a_r = self._errors(meas, ref, p.lambda_)
+        e0, e1, s0, s1, vr0, vr1, ar0, ar1 = self._errors(meas, ref, p.lambda_)
         terms = model.terms_from_joints(meas.q, meas.qd)
         # Arms-only closed chain: the object's share enters through m_hat.
-        D, C, G = self._closed_chain(terms, 0.0, model.g)
-        Y0, Y1 = a_r[0], a_r[1] + model.g
+        D11, D12, D22, C11, C12, C21, C22, G1, G2 = self._closed_chain(terms, 0.0, model.g)
+        Y0, Y1 = ar0, ar1 + model.g
         m = st.mass_hat
         out = self.out
-        out.tau_a[0] = m * Y0 + D[0] * a_r[0] + D[1] * a_r[1] + C[0] * v_r[0] + C[1] * v_r[1] + G[0] - p.k_d * s[0]
-        out.tau_a[1] = m * Y1 + D[1] * a_r[0] + D[2] * a_r[1] + C[2] * v_r[0] + C[3] * v_r[1] + G[1] - p.k_d * s[1]
-        st.mass_hat = m - dt * p.gamma_mass * (s[0] * Y0 + s[1] * Y1)
-        out.s[0], out.s[1] = s
-        out.e[0], out.e[1] = e
+        ta0 = m * Y0 + D11 * ar0 + D12 * ar1 + C11 * vr0 + C12 * vr1 + G1 - p.k_d * s0
+        ta1 = m * Y1 + D12 * ar0 + D22 * ar1 + C21 * vr0 + C22 * vr1 + G2 - p.k_d * s1
+        out.tau_a[0], out.tau_a[1] = ta0, ta1
+        st.mass_hat = m - dt * p.gamma_mass * (s0 * Y0 + s1 * Y1)
+        out.s[0], out.s[1] = s0, s1
+        out.e[0], out.e[1] = e0, e1
         F_I_meas = self._measured_internal(meas.F_e)
         for i in range(2 * self.k):
             out.e_FI[i] = F_I_meas[i] - ref.F_Id[i]
-        taus = self._torques(terms, out.tau_a, ref.F_Id, 0.0)
+        taus = self._torques(terms, ta0, ta1, ref.F_Id, 0.0)
         st.ticks += 1
         return taus
 

@@ -12,6 +12,7 @@ mu_b(u) = exp(-((u - c_b) / sigma)^2), b = 1..m (NB NS ZO PS PB in the paper, se
 from __future__ import annotations
 
 import math
+from math import exp
 
 
 def fuzzy_basis(u: float, centers, width: float) -> list[float]:
@@ -33,16 +34,31 @@ def fuzzy_basis(u: float, centers, width: float) -> list[float]:
     -------
     list of float, length len(centers)
     """
-    z = [((u - c) / width) ** 2 for c in centers]
-    zmin = min(z)
-    e = [math.exp(zmin - zb) for zb in z]
-    total = sum(e)
-    return [eb / total for eb in e]
+    # Three passes over one list (squared distances, exponentials, normalisation),
+    # written as plain loops: this runs twice per control tick.
+    z = []
+    zmin = math.inf
+    for c in centers:
+        zb = ((u - c) / width) ** 2
+        z.append(zb)
+        if zb < zmin:
+            zmin = zb
+    total = 0.0
+    for b, zb in enumerate(z):
+        eb = exp(zmin - zb)
+        z[b] = eb
+        total += eb
+    for b, eb in enumerate(z):
+        z[b] = eb / total
+    return z
 
 
 def fuzzy_estimate(theta, zeta) -> float:
     """F_hat_j = Theta_j^T zeta_j (eq. 20)."""
-    return sum(t * z for t, z in zip(theta, zeta))
+    acc = 0.0
+    for t, z in zip(theta, zeta):
+        acc += t * z
+    return acc
 
 
 def adapt_weights(theta: list[float], zeta, s_j: float, gamma: float, dt: float) -> None:
