@@ -17,7 +17,7 @@ quantities for tests, docs and users.
 from __future__ import annotations
 
 import math
-from math import sqrt
+from math import atan2, cos, sin, sqrt
 
 import numpy as np
 
@@ -118,16 +118,36 @@ class PlanarArm:
         WorkspaceError
             If the point is outside the reachable annulus, or the solution is singular.
         """
-        dx, dy = px - self.bx, py - self.by
-        c2 = (dx * dx + dy * dy - self.l1 * self.l1 - self.l2 * self.l2) / (2.0 * self.l1 * self.l2)
+        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
+        dx, dy = px - bx, py - by
+        c2 = (dx * dx + dy * dy - l1l1 - l2l2) / l1l2x2
         if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
             raise self.reach_error(px, py, "cannot reach")
-        s2 = self.sigma * math.sqrt(1.0 - c2 * c2)
-        if abs(s2) < self.min_sin_elbow:
+        s2 = sigma * sqrt(1.0 - c2 * c2)
+        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
             raise self.reach_error(px, py, "is singular at")
-        q2 = math.atan2(s2, c2)
-        q1 = math.atan2(dy, dx) - math.atan2(self.l2 * s2, self.l1 + self.l2 * c2)
-        return q1, q2
+        return atan2(dy, dx) - atan2(l2 * s2, l1 + l2 * c2), atan2(s2, c2)
+
+    def joint_state_at_grasp(self, px: float, py: float, vx: float, vy: float):
+        """(q1, q2, dq1, dq2) holding the grasp point (px, py) moving at (vx, vy).
+
+        q = :meth:`ik`, qdot = J^-1 xdot (eq. 11), with J from cos and sin of q.
+        """
+        q1, q2 = self.ik(px, py)
+        q12 = q1 + q2
+        dq1, dq2 = self._joint_rates(cos(q1), sin(q1), cos(q12), sin(q12), vx, vy)
+        return q1, q2, dq1, dq2
+
+    def _joint_rates(self, c1, s1, c12, s12, vx, vy):
+        """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule.
+
+        J as in :meth:`_terms`, which needs qdot for the rest of its terms.
+        """
+        l1, l2 = self.l1, self.l2
+        J12, J22 = -l2 * s12, l2 * c12
+        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+        det = J11 * J22 - J12 * J21
+        return (J22 * vx - J12 * vy) / det, (-J21 * vx + J11 * vy) / det
 
     # ------------------------------------------------------------------ dynamics
     def terms(self, q1: float, q2: float, dq1: float, dq2: float, g: float):
@@ -244,13 +264,8 @@ class PlanarArm:
         Joint angles come from IK and rates from qdot = J^-1 xdot (eq. 11).
         """
         trig = self.ik_trig(px, py)
-        c1, s1, c2, s2, c12, s12 = trig
-        l1, l2 = self.l1, self.l2
-        J12, J22 = -l2 * s12, l2 * c12
-        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
-        det = J11 * J22 - J12 * J21
-        dq1 = (J22 * vx - J12 * vy) / det
-        dq2 = (-J21 * vx + J11 * vy) / det
+        c1, s1, _, _, c12, s12 = trig
+        dq1, dq2 = self._joint_rates(c1, s1, c12, s12, vx, vy)
         return self.object_terms(trig, dq1, dq2, g, friction)
 
     def object_terms(self, trig, dq1, dq2, g, friction=None):

@@ -82,14 +82,13 @@ class MultiArmSystem:
 
         Returns two lists of (q1, q2) and (dq1, dq2) tuples.
         """
+        x0, x1 = x
+        v0, v1 = xd
         qs, qds = [], []
         for arm in self.arms:
-            q1, q2 = arm.ik(x[0] + arm.rx, x[1] + arm.ry)
-            t = arm.terms(q1, q2, 0.0, 0.0, 0.0)
-            J11, J12, J21, J22 = t[9:13]
-            det = J11 * J22 - J12 * J21
-            qds.append(((J22 * xd[0] - J12 * xd[1]) / det, (-J21 * xd[0] + J11 * xd[1]) / det))
+            q1, q2, dq1, dq2 = arm.joint_state_at_grasp(x0 + arm.rx, x1 + arm.ry, v0, v1)
             qs.append((q1, q2))
+            qds.append((dq1, dq2))
         return qs, qds
 
     def grasp_points(self, x):

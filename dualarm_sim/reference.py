@@ -53,14 +53,16 @@ class Reference:
         """(x_d, xdot_d, xddot_d) at time t, each a pair of floats."""
         p = self.params
         if p.kind == "cosine":
-            out = []
-            for j in range(2):
-                th = p.omega * t + p.phase[j]
-                a = p.amplitude[j]
-                out.append((p.center[j] + a * math.cos(th), -a * p.omega * math.sin(th),
-                            -a * p.omega ** 2 * math.cos(th)))
-            (x0, v0, a0), (x1, v1, a1) = out
-            return (x0, x1), (v0, v1), (a0, a1)
+            # x_d,j = c_j + A_j cos(th_j), th_j = omega t + phi_j, and its two derivatives;
+            # both axes unrolled (this runs every control tick).
+            w = p.omega
+            w2 = w ** 2
+            (c0, c1), (A0, A1), (phi0, phi1) = p.center, p.amplitude, p.phase
+            th0, th1 = w * t + phi0, w * t + phi1
+            cos0, cos1 = math.cos(th0), math.cos(th1)
+            return ((c0 + A0 * cos0, c1 + A1 * cos1),
+                    (-A0 * w * math.sin(th0), -A1 * w * math.sin(th1)),
+                    (-A0 * w2 * cos0, -A1 * w2 * cos1))
         if p.kind == "circle":
             th = p.omega * t
             r, w = p.radius, p.omega
