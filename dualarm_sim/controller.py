@@ -216,20 +216,8 @@ class _ObjectSpaceController:
             F[i + 1] -= sy
         return F
 
-    @staticmethod
-    def _measured_internal(F_e):
-        k = len(F_e)
-        mx = my = 0.0
-        for f in F_e:
-            mx += f[0]
-            my += f[1]
-        mx /= k
-        my /= k
-        out = []
-        for f in F_e:
-            out.append(f[0] - mx)
-            out.append(f[1] - my)
-        return out
+    # F_I of the measured wrench (eq. 7): the plant model's own function.
+    _measured_internal = staticmethod(MultiArmSystem.internal_force)
 
 
 class FuzzySlidingModeController(_ObjectSpaceController):
@@ -314,48 +302,43 @@ class FuzzySlidingModeController(_ObjectSpaceController):
             if gate == 0.0 or abs(s1) <= gate:
                 adapt_weights(theta[1], zeta1, s1, p.gamma, dt)
 
-        # Internal force (23)-(25).
+        # Internal force (23)-(25), one pass over the 2k components per law.
         F_Id = ref.F_Id
         F_I_meas = self._measured_internal(meas.F_e)
         e_FI = out.e_FI
-        for i in range(n2):
-            e_FI[i] = F_I_meas[i] - F_Id[i]
         K = p.K_I
         internal_force = p.internal_force
-        F_fr = [0.0] * n2
+        F_fr = []
         if internal_force == "paper":
             for i in range(n2):
-                F_fr[i] = F_Id[i] - K * e_FI[i]
+                e_FI[i] = e_i = F_I_meas[i] - F_Id[i]
+                F_fr.append(F_Id[i] - K * e_i)
         else:
-            # Model error: the measured wrench minus what the model predicted for it when
-            # that torque was commanded (the sample is wrench_delay_steps old).
-            pred_old = st.pred_hist[0]
-            d = st.d_hat
-            if pred_old is not None:
-                alpha = p.disturbance_filter
-                for i in range(n2):
-                    d[i] += alpha * (F_I_meas[i] - pred_old[i] - d[i])
             # Motion-induced internal force for the common part (J_o^T)^+ tau_a alone.
             f0, f1 = ta0 / k, ta1 / k
             tau_share = [(T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1) for T in terms]
             F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_hat)
+            # Model error d: the measured wrench minus what the model predicted for it when
+            # that torque was commanded (the sample is wrench_delay_steps old).
+            pred_old = st.pred_hist[0]
+            d = st.d_hat
+            alpha = p.disturbance_filter
             g = K / (1.0 + K)
-            if internal_force == "instantaneous":
-                for i in range(n2):
-                    F_fr[i] = F_Id[i] - g * (F_Im[i] + d[i])
-            else:
-                for i in range(n2):
-                    F_fr[i] = F_Id[i] - F_Im[i] - g * d[i]
+            instantaneous = internal_force == "instantaneous"
+            for i in range(n2):
+                F_m, F_d, F_Im_i = F_I_meas[i], F_Id[i], F_Im[i]
+                e_FI[i] = F_m - F_d
+                d_i = d[i]
+                if pred_old is not None:
+                    d[i] = d_i = d_i + alpha * (F_m - pred_old[i] - d_i)
+                F_fr_i = F_d - g * (F_Im_i + d_i) if instantaneous else F_d - F_Im_i - g * d_i
+                F_fr.append(F_fr_i)
+                F_Im[i] = F_Im_i + F_fr_i  # the prediction F_fr + F_Im, unless saturated (below)
 
         taus = self._torques(terms, ta0, ta1, F_fr, p.torque_limit)
         if internal_force != "paper":
-            if out.saturated:
-                pred_new = self._predict_internal(terms, Da, meas.xd, taus, F_hat)
-            else:
-                pred_new = F_Im  # F_fr + F_Im, in place: F_Im is not used again
-                for i in range(n2):
-                    pred_new[i] += F_fr[i]
-            st.pred_hist.append(pred_new)
+            st.pred_hist.append(self._predict_internal(terms, Da, meas.xd, taus, F_hat)
+                                if out.saturated else F_Im)
         st.ticks += 1
         return taus
 

@@ -182,15 +182,23 @@ class MultiArmSystem:
         det = A11 * A22 - A12 * A12
         return (A22 * r1 - A12 * r2) / det, (A11 * r2 - A12 * r1) / det
 
-    def internal_force(self, F_e):
-        """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7). Flat list of 2k floats."""
-        k = self.k
-        mx = sum(f[0] for f in F_e) / k
-        my = sum(f[1] for f in F_e) / k
+    @staticmethod
+    def internal_force(F_e):
+        """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7). Flat list of 2k floats.
+
+        k is ``len(F_e)``; the controller uses this same function on the measured wrench.
+        """
+        k = len(F_e)
+        mx = my = 0.0
+        for fx, fy in F_e:
+            mx += fx
+            my += fy
+        mx /= k
+        my /= k
         out = []
-        for f in F_e:
-            out.append(f[0] - mx)
-            out.append(f[1] - my)
+        for fx, fy in F_e:
+            out.append(fx - mx)
+            out.append(fy - my)
         return out
 
     def closed_chain_matrices(self, x, xd):
