@@ -128,18 +128,8 @@ class PlanarArm:
             raise self.reach_error(px, py, "is singular at")
         return atan2(dy, dx) - atan2(l2 * s2, l1 + l2 * c2), atan2(s2, c2)
 
-    def joint_state_at_grasp(self, px: float, py: float, vx: float, vy: float):
-        """(q1, q2, dq1, dq2) holding the grasp point (px, py) moving at (vx, vy).
-
-        q = :meth:`ik`, qdot = J^-1 xdot (eq. 11), with J from cos and sin of q.
-        """
-        q1, q2 = self.ik(px, py)
-        q12 = q1 + q2
-        dq1, dq2 = self._joint_rates(cos(q1), sin(q1), cos(q12), sin(q12), vx, vy)
-        return q1, q2, dq1, dq2
-
     def _joint_rates(self, c1, s1, c12, s12, vx, vy):
-        """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule.
+        """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule, as a pair.
 
         J as in :meth:`_terms`, which needs qdot for the rest of its terms.
         """

@@ -28,6 +28,7 @@ and its internal part is F_I = F_e - (J_o^T)^+ F_o (eq. 7), with F_o = sum F_e_i
 from __future__ import annotations
 
 import math
+from math import cos, sin
 
 import numpy as np
 
@@ -86,9 +87,10 @@ class MultiArmSystem:
         v0, v1 = xd
         qs, qds = [], []
         for arm in self.arms:
-            q1, q2, dq1, dq2 = arm.joint_state_at_grasp(x0 + arm.rx, x1 + arm.ry, v0, v1)
+            q1, q2 = arm.ik(x0 + arm.rx, x1 + arm.ry)
+            q12 = q1 + q2
             qs.append((q1, q2))
-            qds.append((dq1, dq2))
+            qds.append(arm._joint_rates(cos(q1), sin(q1), cos(q12), sin(q12), v0, v1))
         return qs, qds
 
     def grasp_points(self, x):
@@ -113,7 +115,7 @@ class MultiArmSystem:
         out = []
         for arm, (q1, q2), (dq1, dq2) in zip(self.arms, qs, qds):
             q12 = q1 + q2
-            trig = (math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q12), math.sin(q12))
+            trig = (cos(q1), sin(q1), cos(q2), sin(q2), cos(q12), sin(q12))
             out.append(arm.object_terms(trig, dq1, dq2, g, fr))
         return out
 
