@@ -279,8 +279,9 @@ class PlanarArm:
             gt1, gt2, ft1, ft2, det)`` with J^-1 = [[a, b], [c, d]],
             M = J^-T D J^-1, Ct = J^-T (C - D J^-1 Jdot) J^-1, gt = J^-T G, ft = J^-T F_i.
         """
+        c1, s1, c2, s2, c12, s12 = trig
         (D11, D12, D22, C11, C12, C21, C22, G1, G2,
-         J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = self._terms(*trig, dq1, dq2, g)
+         J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = self._terms(c1, s1, c2, s2, c12, s12, dq1, dq2, g)
         det = J11 * J22 - J12 * J21
         det_min = self._det_min
         if not (det >= det_min or det <= -det_min):  # |det| < min_sin_elbow l1 l2, or NaN

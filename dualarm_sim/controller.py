@@ -316,7 +316,9 @@ class FuzzySlidingModeController(_ObjectSpaceController):
         else:
             # Motion-induced internal force for the common part (J_o^T)^+ tau_a alone.
             f0, f1 = ta0 / k, ta1 / k
-            tau_share = [(T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1) for T in terms]
+            tau_share = []
+            for T in terms:
+                tau_share.append((T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1))
             F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_hat)
             # Model error d: the measured wrench minus what the model predicted for it when
             # that torque was commanded (the sample is wrench_delay_steps old).

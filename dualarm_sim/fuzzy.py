@@ -64,5 +64,7 @@ def fuzzy_estimate(theta, zeta) -> float:
 def adapt_weights(theta: list[float], zeta, s_j: float, gamma: float, dt: float) -> None:
     """One explicit-Euler step of dTheta_j/dt = -Gamma^-1 s_j zeta_j (eq. 18), in place."""
     rate = -dt * s_j / gamma
-    for b, z in enumerate(zeta):
+    b = 0
+    for z in zeta:
         theta[b] += rate * z
+        b += 1
