@@ -228,7 +228,10 @@ class PlanarArm:
         J12, J22 = -l2 * s12, l2 * c12
         J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
         det = J11 * J22 - J12 * J21
-        a, b, c, d = J22 / det, -J12 / det, -J21 / det, J11 / det
+        a = J22 / det  # J^-1 = [[a, b], [c, d]]
+        b = -J12 / det
+        c = -J21 / det
+        d = J11 / det
         dq1 = a * vx + b * vy
         dq2 = c * vx + d * vy
         (D11, D12, D22, C11, C12, C21, C22, G1, G2,
@@ -286,7 +289,10 @@ class PlanarArm:
         det_min = self._det_min
         if not (det >= det_min or det <= -det_min):  # |det| < min_sin_elbow l1 l2, or NaN
             raise self.reach_error(*self._fk_trig(trig), "is singular at")
-        a, b, c, d = J22 / det, -J12 / det, -J21 / det, J11 / det
+        a = J22 / det  # J^-1 = [[a, b], [c, d]]
+        b = -J12 / det
+        c = -J21 / det
+        d = J11 / det
         DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
         DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
         M11 = a * DJ11 + c * DJ21

@@ -44,12 +44,15 @@ def fuzzy_basis(u: float, centers, width: float) -> list[float]:
         if zb < zmin:
             zmin = zb
     total = 0.0
-    for b, zb in enumerate(z):
-        eb = exp(zmin - zb)
-        z[b] = eb
+    b = 0
+    for zb in z:
+        z[b] = eb = exp(zmin - zb)
         total += eb
-    for b, eb in enumerate(z):
+        b += 1
+    b = 0
+    for eb in z:
         z[b] = eb / total
+        b += 1
     return z
 
 
