@@ -126,12 +126,15 @@ class PlanarArm:
         s2 = sigma * sqrt(1.0 - c2 * c2)
         if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
             raise self.reach_error(px, py, "is singular at")
-        return atan2(dy, dx) - atan2(l2 * s2, l1 + l2 * c2), atan2(s2, c2)
+        q2 = atan2(s2, c2)
+        q1 = atan2(dy, dx) - atan2(l2 * s2, l1 + l2 * c2)
+        return q1, q2
 
     def _joint_rates(self, c1, s1, c12, s12, vx, vy):
         """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule, as a pair.
 
-        J as in :meth:`_terms`, which needs qdot for the rest of its terms.
+        J is the Jacobian of :meth:`_terms`, built here alone: the rest of that function's
+        terms would be wasted on a caller that only needs the rates.
         """
         l1, l2 = self.l1, self.l2
         J12, J22 = -l2 * s12, l2 * c12

@@ -121,11 +121,10 @@ class MultiArmSystem:
 
     def object_friction(self, xd) -> tuple[float, float]:
         """Friction on the object coordinates (zero when it acts on the joints)."""
-        fr = self.friction
         if not self._fr_object:
             return 0.0, 0.0
-        return (friction_force(xd[0], fr.viscous, fr.coulomb, fr.smoothing),
-                friction_force(xd[1], fr.viscous, fr.coulomb, fr.smoothing))
+        fv, fc, fs = self._fr_object_args
+        return friction_force(xd[0], fv, fc, fs), friction_force(xd[1], fv, fc, fs)
 
     def accel_and_forces(self, x, xd, tau, forces: bool = True):
         """Object acceleration and contact forces under joint torques ``tau``.
@@ -164,7 +163,7 @@ class MultiArmSystem:
         m_o, g = self.m_o, self.g
         fr = self._fr_joint
         A11, A12, A22 = m_o, 0.0, m_o
-        if self._fr_object:
+        if self._fr_object:  # object_friction(), inline
             fv, fc, fs = self._fr_object_args
             r1 = -friction_force(v0, fv, fc, fs)
             r2 = -friction_force(v1, fv, fc, fs) - m_o * g
