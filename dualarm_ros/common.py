@@ -227,7 +227,7 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
     if executor_factory is None:
         executor_factory = default_executor()
     # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    signal.signal(signal.SIGTERM, lambda *_: shutdown_quietly())
     node = None
     code = 0
     try:
@@ -251,8 +251,18 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
             if stop:
                 stop()
             node.destroy_node()
-        rclpy.try_shutdown()
+        shutdown_quietly()
     return code
+
+
+def shutdown_quietly() -> None:
+    """rclpy.try_shutdown, tolerant of a signal handler that shut down concurrently."""
+    import rclpy
+
+    try:
+        rclpy.try_shutdown()
+    except Exception:  # "rcl_shutdown already called": someone else won the race
+        pass
 
 
 def default_executor():
@@ -283,7 +293,7 @@ def fatal(node, message: str, code: int = 2) -> None:
     node.get_logger().fatal(message)
     print(f"[{node.get_name()}] FATAL: {message}", file=sys.stderr, flush=True)
     node.exit_code = code
-    rclpy.try_shutdown()
+    shutdown_quietly()
 
 
 class DeadlineLoop:
@@ -346,7 +356,7 @@ def spin_with_deadlines(rclpy, executor, node) -> None:
 
                 traceback.print_exc()
                 node.exit_code = 1
-                rclpy.try_shutdown()
+                shutdown_quietly()
 
     th = threading.Thread(target=spin, name="executor", daemon=True)
     th.start()
@@ -363,7 +373,7 @@ def spin_with_deadlines(rclpy, executor, node) -> None:
             raise
         # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
     finally:
-        rclpy.try_shutdown()
+        shutdown_quietly()
         # Join before the node is destroyed: a thread left inside rcl at exit aborts
         # the process ("terminate called without an active exception").
         th.join()

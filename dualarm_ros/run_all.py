@@ -122,14 +122,23 @@ class Monitor:
         self.executor.add_node(self.node)
         import threading
 
+        self.running = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
         try:
-            self.executor.spin()
+            while self.running and self.rclpy.ok():
+                self.executor.spin_once(timeout_sec=0.1)
         except Exception:  # shutdown while spinning
             pass
+
+    def close(self) -> None:
+        """Stop the executor thread before anything is destroyed (else rcl aborts at exit)."""
+        self.running = False
+        self.thread.join()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
@@ -258,9 +267,11 @@ def main(argv=None) -> int:
         print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
         code = EXIT_INTERRUPTED
     summary = summarize_run(mon, sc, epoch_ns, args, wall)
-    mon.executor.shutdown(timeout_sec=1.0)
-    mon.node.destroy_node()
-    rclpy.try_shutdown()
+    mon.close()
+    try:
+        rclpy.try_shutdown()
+    except Exception:
+        pass
     print_summary(summary)
     if args.output:
         args.output.mkdir(parents=True, exist_ok=True)
