@@ -65,7 +65,8 @@ def main():
     sent = 0
     while time.monotonic() - t0 < seconds:
         ex.spin_once(timeout_sec=0.01)
-        if bad and time.monotonic() - t0 > seconds / 3 and sent < 40:
+        matched = bad and pub.get_subscription_count() > 0 and pub_js.get_subscription_count() > 0
+        if matched and time.monotonic() - t0 > seconds / 3 and sent < 40:
             names = [f"arm{i}_joint{j}" for i in (1, 2) for j in (1, 2)]
             kinds = [(names, [float("nan")] * 4), (names, [1.0] * 3), (["bogus"] * 4, [0.0] * 4),
                      (names, [1e9] * 4)]

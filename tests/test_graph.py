@@ -99,9 +99,12 @@ def test_topics_have_standard_types_and_flow(ros_env):
                 "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock"}
     for topic, typ in expected.items():
         assert types.get(topic) == [typ], (topic, types.get(topic))
-    # lockstep: one state per command, as fast as the CPU allows
-    assert seen["counts"]["/joint_states"] > 100
-    assert abs(seen["counts"]["/joint_states"] - seen["counts"]["/joint_commands"]) <= 5
+    # both 1 kHz streams flow to an outside subscriber ...
+    assert seen["counts"]["/joint_states"] > 100 and seen["counts"]["/joint_commands"] > 100
+    # ... and, lockstep, the plant made exactly one step per accepted command
+    plant = seen["diagnostics"]["dualarm/plant"]
+    assert int(plant["steps"]) > 100
+    assert 0 <= int(plant["steps"]) - int(plant["commands_accepted"]) <= 1
 
 
 @pytest.mark.xfail(strict=False, reason=WALL_SHORTFALL)
@@ -147,7 +150,7 @@ def test_bad_messages_are_rejected_and_counted(ros_env):
         stop(*procs.values())
     plant = seen["diagnostics"]["dualarm/plant"]
     ctrl = seen["diagnostics"]["dualarm/controller"]
-    assert seen["bad_sent"] > 0
+    assert seen["bad_sent"] == 40
     for reason in ("NaN or Inf effort", "effort length differs from name length", "unknown joint name",
                    "effort out of range", "stale stamp"):
         assert int(plant.get(f"rejected: {reason}", 0)) > 0, (reason, plant)
