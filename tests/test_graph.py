@@ -174,13 +174,24 @@ def test_ctrl_c_leaves_no_orphans(ros_env):
         assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text()
 
 
+def children_of(pid, pattern, timeout=20.0):
+    """PIDs of the children of ``pid`` whose command line matches, waiting until one exists."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        kids = subprocess.run(["pgrep", "-P", str(pid), "-f", pattern], capture_output=True,
+                              text=True).stdout.split()
+        if kids:
+            return kids
+        time.sleep(0.5)
+    return []
+
+
 def test_launcher_names_a_child_that_dies(ros_env):
     ra = start(["-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "60"], ros_env)
     try:
-        time.sleep(6)
-        kids = subprocess.run(["pgrep", "-P", str(ra.pid), "-f", "dualarm_ros.controller"],
-                              capture_output=True, text=True).stdout.split()
+        kids = children_of(ra.pid, "dualarm_ros.controller")
         assert kids
+        time.sleep(3)
         os.kill(int(kids[0]), signal.SIGKILL)
         out, _ = ra.communicate(timeout=60)
     finally:
