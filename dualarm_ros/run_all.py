@@ -201,6 +201,13 @@ def main(argv=None) -> int:
     ap.add_argument("--verbose", action="store_true", help="children log at info level")
     args = ap.parse_args(argv)
 
+    if args.record:
+        import importlib.util
+
+        if importlib.util.find_spec("dualarm_ros.record") is None:
+            print("run_all: --record needs the recorder (dualarm_ros.record), which is not part of this "
+                  "version yet", file=sys.stderr)
+            return 2
     sc = load_scenario(args.scenario)
     env = build_env(args)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
