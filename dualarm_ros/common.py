@@ -207,6 +207,18 @@ class Counter(dict):
         return sum(self.values())
 
 
+def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
+    """Publish one DiagnosticStatus with ``values`` and the rejected-input counts per reason."""
+    from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+
+    for reason, n in sorted(rejected.items()):
+        values[f"rejected: {reason}"] = str(n)
+    status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    pub.publish(msg)
+
+
 def finite(values) -> bool:
     for v in values:
         if not math.isfinite(v):

@@ -31,7 +31,7 @@ import time
 from collections import deque
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -44,7 +44,7 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
-from .common import (NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (publish_status, NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -383,12 +383,7 @@ class ControllerNode(Node):
                        "skipped_no_reference_or_wrench": str(self.no_reference),
                        "stale_wrench": str(self.stale_wrench),
                        "input_rejected": str(self.rejected.total)})
-        for reason, n in sorted(self.rejected.items()):
-            values[f"rejected: {reason}"] = str(n)
-        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        publish_status(self, self.pub_diag, st, values, self.rejected)
 
     def stop(self) -> None:
         if self.loop is not None:

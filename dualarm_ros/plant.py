@@ -37,7 +37,7 @@ import time
 from collections import deque
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -50,7 +50,7 @@ from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
-from .common import (NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      fatal, finite, joint_names, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
@@ -385,12 +385,7 @@ class PlantNode(Node):
             "step_cost_ms_p50": f"{pct(cost, 0.5):.4f}", "step_cost_ms_p99": f"{pct(cost, 0.99):.4f}",
             "wall_minus_plant_time_ms": f"{lag_ms:.3f}",
         }
-        for reason, n in sorted(self.rejected.items()):
-            values[f"rejected: {reason}"] = str(n)
-        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        msg = DiagnosticArray(status=[st])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
+        publish_status(self, self.pub_diag, st, values, self.rejected)
 
     def stop(self) -> None:
         loop = getattr(self, "loop", None)
