@@ -2,8 +2,9 @@
 
 A real cell measures joint angles and rates, not the object. With rigid grasps every arm
 sees the object: x = FK_i(q_i) - r_OG_i and xdot = J_i(q_i) qdot_i (eqs. 8-10). We
-average over the arms; the ROS controller node and the offline simulator both call this
-function, so both compute bit-identical measurements from the same joint states.
+average over the arms. The ROS controller node measures the object this way; the offline
+simulator hands the controller the true object state, which agrees to rounding (about
+1e-16 m), and the sim-clock test shows the graph and the offline run agree to 1e-16 m.
 """
 
 from __future__ import annotations
