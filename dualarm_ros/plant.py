@@ -187,7 +187,7 @@ class PlantNode(Node):
         self.accepted += 1
         now = time.time_ns()
         self.last_cmd_wall = now
-        for k_pub, wall in reversed(self.published_wall):
+        for k_pub, wall in reversed(tuple(self.published_wall)):  # snapshot: the loop thread appends
             if k_pub == k_cmd:
                 self.latency_ns.append(now - wall)
                 break
