@@ -93,10 +93,6 @@ class MultiArmSystem:
             qds.append(arm._joint_rates(cos(q1), sin(q1), cos(q12), sin(q12), v0, v1))
         return qs, qds
 
-    def grasp_points(self, x):
-        """p_WG_i = x + r_OG_i for every arm."""
-        return [(x[0] + a.rx, x[1] + a.ry) for a in self.arms]
-
     # -------------------------------------------------------------- dynamics
     def _joint_friction(self):
         return self._fr_joint

@@ -98,11 +98,6 @@ class Reference:
         x, xd, xdd = self.state(t)
         return ReferenceSample(x, xd, xdd, self.internal_force(t))
 
-    def path_points(self, duration: float, dt: float = 0.01):
-        """Positions along the trajectory from 0 to ``duration`` (for workspace checks)."""
-        n = int(math.ceil(duration / dt))
-        return [(i * dt, self.position(i * dt)) for i in range(n + 1)]
-
 
 class SampledTrajectory:
     """x_d, xdot_d, xddot_d from knots on a regular grid t_j = j * spacing (as streamed).
@@ -146,9 +141,6 @@ class SampledTrajectory:
     @property
     def end_time(self) -> float:
         return -math.inf if self.first is None else (self.first + len(self.knots) - 1) * self.spacing
-
-    def state_at_index(self, j: int):
-        return self.knots[j - self.first]
 
     def state(self, t: float):
         """(x_d, xdot_d, xddot_d) at t; raises LookupError outside the knots held."""
