@@ -234,8 +234,10 @@ def main(argv=None) -> int:
         for name in names:
             cmd = node_command(name, args, epoch_ns)
             if name == "record":
-                cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args"] + \
-                      (["-p", "use_sim_time:=true"] if args.clock == "sim" else [])
+                # arms: the recorder subscribes to every /arm<i>/wrench before the plant starts
+                cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args",
+                       "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
+                      ([] if args.verbose else ["--log-level", "warn"])
             children[name] = subprocess.Popen(cmd, env=env, preexec_fn=_pdeathsig)
         dt = sc.sim.dt
         last_print = time.monotonic()
@@ -327,12 +329,13 @@ def print_summary(s: dict) -> None:
             print(f"  {key:28s} {s[key]}")
     c = s.get("controller_diagnostics") or {}
     for key in ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max",
-                "compute_ms_p99", "overruns", "missed_ticks"):
+                "compute_ms_p99", "overruns", "missed_ticks", "state_arrival_ms_p50", "state_arrival_ms_p99"):
         if key in c:
-            print(f"  controller {key:17s} {c[key]}")
+            print(f"  controller {key:19s} {c[key]}")
     p = s.get("plant_diagnostics") or {}
     for key in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
-                "commands_rejected", "commands_late", "wall_minus_plant_time_ms"):
+                "commands_rejected", "commands_late", "tick_late_ms_p99", "tick_late_ms_max",
+                "published_ms_p50", "published_ms_p99"):
         if key in p:
             print(f"  plant {key:22s} {p[key]}")
     sys.stdout.flush()

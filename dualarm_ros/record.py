@@ -1,0 +1,382 @@
+"""The recorder node: every project topic into a rosbag2-compatible MCAP bag.
+
+``python -m dualarm_ros.record DIR [--topics T ...] [--ros-args ...]``
+``python -m dualarm_ros.record --repair DIR``
+
+Records serialized CDR bytes exactly as received (``raw``: no decode, no re-encode) into
+``DIR`` in the layout ``ros2 bag record -s mcap`` (Jazzy) writes (see
+:mod:`dualarm_ros.bag`), so ``ros2 bag info/play``, Foxglove, ``rosbags`` and
+``mcap-ros2-support`` open it. ``run_all --record DIR`` starts it with the graph.
+
+Topics: all the project's topics by default (``/joint_states``, ``/arm<i>/wrench``,
+``/object/state``, ``/joint_commands``, ``/effort_controller/commands``,
+``/controller/state``, ``/reference/trajectory``, ``/reference/internal_force``,
+``/diagnostics``, ``/clock``); ``--topics`` records a subset. The fixed ones are subscribed
+at start-up, before any publisher exists, so the first message is never missed (the
+lockstep plant waits for the recorder's subscriptions, ``observers``); further
+``/arm<i>/wrench`` topics are picked up from the graph. A topic enters the bag with its
+first message or when its publisher is discovered, with the publishers' offered QoS and
+type hash from ``get_publishers_info_by_topic``.
+
+Times: log time is the receive time (the DDS ``received_timestamp``), or with
+``use_sim_time:=true`` the sim time at receipt (the latest ``/clock``), as rosbag2 does;
+publish time is the DDS ``source_timestamp``; ``sequence`` is the publisher's DDS sequence
+number, which makes every lost message visible.
+
+Why no executor: rclpy's executors cost about 200 us of CPU per message; this node waits on
+an rcl wait set, drains every subscription in a batch, and hands the bytes to a writer
+thread (the MCAP encoding and zstd compression). Subscriptions are reliable, keep-last 1000.
+
+Reliability: SIGINT/SIGTERM finish the bag (MCAP summary, ``metadata.yaml``). The open
+chunk is closed every ``--flush-interval`` s (and at ``--chunk-size``), so after a SIGKILL
+everything but the last chunk is readable; ``--repair DIR`` then rebuilds the summary and
+``metadata.yaml``. A bag directory that exists (non-empty), cannot be written or lacks
+``--min-free-mb`` of free space is refused at start-up with the path and the reason (exit
+2); a write error later stops the recorder with the path and the error (exit 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import re
+import signal
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .bag import CHUNK_BYTES, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
+
+#: The project's topics with their types (msg_docs/), in subscription order. The three the
+#: lockstep plant counts before it starts (/joint_states, /object/state, /controller/state)
+#: come last, so every other subscription is announced before the plant can start.
+PROJECT_TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
+    "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/joint_commands": "sensor_msgs/msg/JointState",
+    "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+    "/controller/state": "sensor_msgs/msg/JointState",
+    "/object/state": "nav_msgs/msg/Odometry",
+    "/joint_states": "sensor_msgs/msg/JointState",
+}
+WRENCH = re.compile(r"^/arm(\d+)/wrench$")
+WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
+LATCHED = {"/reference/trajectory", "/reference/internal_force"}
+GATED = ("/controller/state", "/object/state", "/joint_states")
+DEPTH = 1000
+
+
+def project_topics(arms: int) -> dict:
+    """Topic -> type of everything the graph publishes with ``arms`` arms, gated ones last."""
+    out = {t: ty for t, ty in PROJECT_TOPICS.items() if t not in GATED}
+    out.update({f"/arm{i + 1}/wrench": WRENCH_TYPE for i in range(arms)})
+    out.update({t: PROJECT_TOPICS[t] for t in GATED})
+    return out
+
+
+def is_project_topic(name: str) -> bool:
+    return name in PROJECT_TOPICS or bool(WRENCH.match(name))
+
+
+class Sub:
+    """One subscription and its bookkeeping (owned by the receive thread)."""
+
+    __slots__ = ("topic", "type_name", "cls", "sub", "handle", "record", "meta", "channel", "count",
+                 "first_seq", "last_seq", "gaps", "out_of_order", "bytes", "pubs")
+
+    def __init__(self, topic, type_name, cls, sub, record=True):
+        self.topic, self.type_name, self.cls, self.sub = topic, type_name, cls, sub
+        self.handle = sub.handle
+        self.record = record
+        self.meta = None        # (offered QoS profiles, type hash): set before the first write
+        self.channel = None     # MCAP channel id: set by the writer thread
+        self.count = 0
+        self.first_seq = self.last_seq = None
+        self.gaps = 0           # messages missing between consecutive sequence numbers
+        self.out_of_order = 0
+        self.bytes = 0
+        self.pubs = 0           # most publishers seen at once (sequence gaps only mean loss with one)
+
+    def stats(self) -> dict:
+        return {"received": self.count, "first_seq": self.first_seq, "last_seq": self.last_seq,
+                "seq_gaps": self.gaps, "out_of_order": self.out_of_order, "bytes": self.bytes,
+                "publishers": self.pubs}
+
+
+class Recorder:
+    """The node plus its lean receive loop (main thread) and writer thread."""
+
+    def __init__(self, bag: BagWriter, topics: list[str] | None, flush_interval: float,
+                 coalesce: float = 0.002):
+        import rclpy
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        self.rclpy, self._rclpy = rclpy, rclpy_implementation
+        self.bag = bag
+        self.node = Node("recorder")
+        self.node.declare_parameter("arms", 2)
+        self.use_sim_time = bool(self.node.get_parameter("use_sim_time").value)
+        self.only = set(topics) if topics else None
+        self.flush_interval = flush_interval
+        self.coalesce = coalesce
+        self.qos = {d: QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                                  reliability=ReliabilityPolicy.RELIABLE, durability=d)
+                    for d in (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL)}
+        self._Durability = DurabilityPolicy
+        self.subs: list[Sub] = []
+        self.by_topic: dict[str, Sub] = {}
+        self.sim_ns = 0
+        self.stop = False
+        self.error: str | None = None
+        self.q: queue.SimpleQueue = queue.SimpleQueue()
+        self.received = 0
+        wanted = project_topics(int(self.node.get_parameter("arms").value))
+        if self.only:
+            for t in self.only:
+                if t not in wanted and not is_project_topic(t):
+                    wanted[t] = None  # an unknown type: taken from the graph when it appears
+        for topic, type_name in wanted.items():
+            if type_name is not None and (self.only is None or topic in self.only):
+                self._subscribe(topic, type_name)
+        if self.use_sim_time and "/clock" not in self.by_topic:
+            self._subscribe("/clock", PROJECT_TOPICS["/clock"], record=False)  # for log times only
+        self.wanted_unknown = {t for t, ty in wanted.items() if ty is None}
+        self.writer = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
+        self.writer.start()
+
+    # ------------------------------------------------------------ subscriptions
+    def _subscribe(self, topic: str, type_name: str, record: bool = True) -> Sub:
+        from .topic import get_message
+
+        cls = get_message(type_name)
+        pubs = self.node.get_publishers_info_by_topic(topic)
+        latched = topic in LATCHED or (pubs and all(
+            int(p.qos_profile.durability) == int(self._Durability.TRANSIENT_LOCAL) for p in pubs))
+        qos = self.qos[self._Durability.TRANSIENT_LOCAL if latched else self._Durability.VOLATILE]
+        sub = self.node.create_subscription(cls, topic, lambda _m: None, qos, raw=True)
+        s = Sub(topic, type_name, cls, sub, record)
+        self.subs.append(s)
+        self.by_topic[topic] = s
+        self._ws = None  # rebuild the wait set
+        return s
+
+    def _publisher_meta(self, s: Sub) -> None:
+        pubs = self.node.get_publishers_info_by_topic(s.topic)
+        hashes = {str(p.topic_type_hash) for p in pubs if str(p.topic_type_hash).startswith("RIHS")}
+        s.meta = ([qos_node(p.qos_profile) for p in pubs], hashes.pop() if len(hashes) == 1 else "")
+        s.pubs = max(s.pubs, len(pubs))
+
+    def discover(self) -> None:
+        """Subscribe to project topics that appeared; register topics whose publishers appeared."""
+        for name, types in self.node.get_topic_names_and_types():
+            s = self.by_topic.get(name)
+            if s is None:
+                wanted = (self.only is None and is_project_topic(name)) or \
+                         (self.only is not None and name in self.only)
+                if wanted and len(types) == 1:
+                    s = self._subscribe(name, types[0])
+                    self.wanted_unknown.discard(name)
+                else:
+                    continue
+            n = self.node.count_publishers(name)
+            s.pubs = max(s.pubs, n)
+            if s.record and s.meta is None and n > 0:
+                self._publisher_meta(s)
+                self.q.put([(s, None, 0, 0, 0)])  # register the topic (rosbag2 lists it even if silent)
+
+    # -------------------------------------------------------------- receive loop
+    def spin(self) -> None:
+        rclpy, _rclpy = self.rclpy, self._rclpy
+        ctx = self.node.context
+        next_discovery = 0.0
+        self._ws = None
+        while not self.stop and self.error is None:
+            now = time.monotonic()
+            if now >= next_discovery:
+                self.discover()
+                next_discovery = now + 0.25
+            if self._ws is None:
+                self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, ctx.handle)
+            ws = self._ws
+            ws.clear_entities()
+            for s in self.subs:
+                ws.add_subscription(s.handle)
+            ws.wait(50_000_000)  # GIL released; signals are handled within 50 ms
+            if self.coalesce:
+                time.sleep(self.coalesce)  # let a burst arrive: one wake-up per batch, not per message
+            self.drain()
+
+    def drain(self) -> None:
+        batch = []
+        use_sim = self.use_sim_time
+        for s in self.subs:
+            take = s.handle.take_message
+            cls = s.cls
+            while True:
+                r = take(cls, True)
+                if r is None:
+                    break
+                data, info = r
+                seq = info.get("publication_sequence_number")
+                if seq is not None:
+                    if s.last_seq is None:
+                        s.first_seq = seq
+                    elif seq > s.last_seq + 1:
+                        s.gaps += seq - s.last_seq - 1
+                    elif seq <= s.last_seq:
+                        s.out_of_order += 1
+                    s.last_seq = seq
+                if use_sim and s.topic == "/clock":
+                    sec, nsec = struct.unpack_from("<iI", data, 4)
+                    self.sim_ns = sec * 1_000_000_000 + nsec
+                if not s.record:
+                    continue
+                if s.meta is None:
+                    self._publisher_meta(s)
+                s.count += 1
+                s.bytes += len(data)
+                batch.append((s, data, self.sim_ns if use_sim else info["received_timestamp"],
+                              info["source_timestamp"], seq or 0))
+        if batch:
+            self.received += len(batch)
+            self.q.put(batch)
+
+    # -------------------------------------------------------------- writer thread
+    def _write_loop(self) -> None:
+        bag = self.bag
+        last_flush = time.monotonic()
+        try:
+            while True:
+                try:
+                    batch = self.q.get(timeout=0.2)
+                except queue.Empty:
+                    batch = ()
+                if batch is None:
+                    break
+                for s, data, log_ns, pub_ns, seq in batch:
+                    if s.channel is None:
+                        qos, h = s.meta
+                        s.channel = bag.add_topic(s.topic, s.type_name, qos, h)
+                    if data is not None:
+                        bag.write(s.channel, data, log_ns, pub_ns, seq)
+                if time.monotonic() - last_flush >= self.flush_interval:
+                    bag.flush()
+                    last_flush = time.monotonic()
+        except Exception as err:  # disk full, I/O error: say so and stop recording
+            self.error = f"writing {bag.path} failed: {type(err).__name__}: {err}"
+            self.stop = True
+
+    def finish(self) -> dict:
+        """Drain what is still queued, close the bag; returns per-topic statistics."""
+        if self.error is None:
+            try:
+                self.drain()
+            except Exception:
+                pass
+        self.q.put(None)
+        self.writer.join()
+        stats = {s.topic: s.stats() for s in self.subs if s.record and (s.count or s.meta)}
+        self.bag.custom_data["dualarm.recorder_stats"] = json.dumps(stats, separators=(",", ":"))
+        if self.error is None:
+            try:
+                self.bag.close()
+            except BagError as err:
+                self.error = str(err)
+        return stats
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.record", description=__doc__.split("\n")[0])
+    ap.add_argument("dir", nargs="?", type=Path, help="bag directory to create (must not exist or be empty)")
+    ap.add_argument("--topics", nargs="+", metavar="T", help="record only these topics (default: all project topics)")
+    ap.add_argument("--repair", type=Path, metavar="BAGDIR",
+                    help="rebuild the MCAP summary (if missing) and metadata.yaml of a bag whose recorder was killed")
+    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    ap.add_argument("--chunk-size", type=float, default=CHUNK_BYTES / 2**20, metavar="MiB",
+                    help="uncompressed MiB per MCAP chunk (default %(default)g)")
+    ap.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
+                    help="close the open chunk at least this often, bounding what a SIGKILL loses (default 1 s)")
+    ap.add_argument("--min-free-mb", type=float, default=MIN_FREE_BYTES / 2**20,
+                    help="refuse to start with less free space on the bag's file system (default %(default)g MiB)")
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parse(remove_ros_args(["record"] + argv)[1:])
+    if args.repair:
+        try:
+            rep = repair(args.repair, args.compression)
+        except BagError as err:
+            print(f"record: {err}", file=sys.stderr)
+            return 2
+        print(f"record: repaired {args.repair}: {rep['message_count']} messages"
+              + (f" (MCAP rewritten; salvage stopped at: {rep['salvage_stopped_at']})" if rep["rewritten"] else
+                 " (MCAP summary intact; metadata.yaml rebuilt)"), flush=True)
+        return 0
+    if args.dir is None:
+        print("record: a bag directory is required (or --repair BAGDIR)", file=sys.stderr)
+        return 2
+    try:
+        bag = BagWriter(args.dir, args.compression, int(args.chunk_size * 2**20), int(args.min_free_mb * 2**20))
+    except BagError as err:
+        print(f"record: {err}", file=sys.stderr, flush=True)
+        return 2
+
+    import rclpy
+
+    rclpy.init(args=["record"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    rec = None
+    signals = {}
+
+    def on_signal(signum, _frame):
+        signals["got"] = signum
+        if rec is not None:
+            rec.stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    code = 0
+    t0 = time.monotonic()
+    try:
+        rec = Recorder(bag, args.topics, args.flush_interval)
+        if signals:
+            rec.stop = True
+        rec.spin()
+    except Exception as err:
+        if rec is None:
+            print(f"record: start-up failed: {type(err).__name__}: {err}", file=sys.stderr, flush=True)
+            bag.close()
+            rclpy.try_shutdown()
+            return 2
+        rec.error = rec.error or f"receive loop failed: {type(err).__name__}: {err}"
+    stats = rec.finish()
+    wall = time.monotonic() - t0
+    if rec.error:
+        print(f"record: ERROR: {rec.error}; stopped recording (the bag holds what was written "
+              f"before; `python -m dualarm_ros.record --repair {bag.dir}` makes it readable)",
+              file=sys.stderr, flush=True)
+        code = 1
+    total = sum(s["received"] for s in stats.values())
+    gaps = sum(s["seq_gaps"] for s in stats.values() if s["publishers"] <= 1)
+    print(f"record: {total} messages on {len(stats)} topics in {wall:.1f} s "
+          f"({total / max(wall, 1e-9):.0f} msg/s), sequence gaps {gaps}, bag {bag.dir}", flush=True)
+    rec.node.destroy_node()
+    try:
+        rclpy.try_shutdown()
+    except Exception:
+        pass
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
