@@ -368,8 +368,11 @@ def main(argv=None) -> int:
         code = 1
     total = sum(s["received"] for s in stats.values())
     gaps = sum(s["seq_gaps"] for s in stats.values() if s["publishers"] <= 1)
+    cpu = time.process_time()
+    size = bag.path.stat().st_size if bag.path.exists() else 0
     print(f"record: {total} messages on {len(stats)} topics in {wall:.1f} s "
-          f"({total / max(wall, 1e-9):.0f} msg/s), sequence gaps {gaps}, bag {bag.dir}", flush=True)
+          f"({total / max(wall, 1e-9):.0f} msg/s), sequence gaps {gaps}, CPU {cpu:.2f} s "
+          f"({100 * cpu / max(wall, 1e-9):.0f} % of a core), {size / 2**20:.2f} MiB, bag {bag.dir}", flush=True)
     rec.node.destroy_node()
     try:
         rclpy.try_shutdown()
