@@ -1,0 +1,259 @@
+"""Two hosts: the plant in one network namespace, controller and reference in another,
+joined by a veth pair, DDS discovery on SUBNET over that private link only.
+
+Each namespace holds only ``lo`` and its end of the veth pair (10.231.x.0/30), so SUBNET
+discovery there can reach nothing but the peer namespace: the machine's real interfaces
+are never used. Fast DDS is limited to UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS``) because two
+real hosts share no memory, and so that cutting the link really cuts the loop.
+
+The test skips, saying why, when network namespaces cannot be made (no ``ip``, not root,
+no CAP_NET_ADMIN). Run as ``python tests/test_two_hosts.py probe SECONDS`` inside a
+namespace, this file is the observer: it prints every ``dualarm/plant`` and
+``dualarm/controller`` diagnostics status as one JSON line.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+PY = sys.executable
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+
+
+def _pdeathsig():
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def _ip(*args, check=True):
+    return subprocess.run(["ip", *args], capture_output=True, text=True, check=check, timeout=10)
+
+
+class Hosts:
+    """Two namespaces ``a`` (the plant's host) and ``b`` (the controller's) on one veth link."""
+
+    def __init__(self, tag: str, subnet: int):
+        self.a, self.b = f"da-{tag}-a", f"da-{tag}-b"
+        self.veth_a, self.veth_b = f"da{tag}a"[:15], f"da{tag}b"[:15]
+        self.ip_a, self.ip_b = f"10.231.{subnet}.1", f"10.231.{subnet}.2"
+        self.procs: list[subprocess.Popen] = []
+        self.made: list[str] = []
+
+    def make(self) -> None:
+        for ns in (self.a, self.b):
+            _ip("netns", "add", ns)
+            self.made.append(ns)
+        _ip("link", "add", self.veth_a, "netns", self.a, "type", "veth", "peer", "name", self.veth_b,
+            "netns", self.b)
+        for ns, dev, addr in ((self.a, self.veth_a, self.ip_a), (self.b, self.veth_b, self.ip_b)):
+            _ip("-n", ns, "link", "set", "lo", "up")
+            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
+            # SPDP discovery multicasts to 239.255.0.1: the veth must carry multicast and the
+            # namespace needs a route for it (there is no default route in here).
+            _ip("-n", ns, "link", "set", dev, "multicast", "on", "up")
+            _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+
+    def interfaces(self, ns: str) -> list[str]:
+        return [line.split()[0].split("@")[0] for line in _ip("-n", ns, "-br", "link").stdout.splitlines()]
+
+    def set_link(self, up: bool) -> None:
+        """Cut or restore the link at the plant's end (the peer sees carrier loss)."""
+        _ip("-n", self.a, "link", "set", self.veth_a, "up" if up else "down")
+        if up:  # the multicast route goes with the link; put it back if it went
+            _ip("-n", self.a, "route", "replace", "224.0.0.0/4", "dev", self.veth_a)
+
+    def run(self, ns: str, args: list[str], env: dict, log: Path, **kw) -> subprocess.Popen:
+        cmd = ["ip", "netns", "exec", ns, PY, *args]  # ip netns exec execs: the pid is Python's
+        p = subprocess.Popen(cmd, env=env, cwd=ROOT, stderr=log.open("w"), preexec_fn=_pdeathsig, **kw)
+        self.procs.append(p)
+        return p
+
+    def stop(self) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in self.procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def remove(self) -> None:
+        for ns in self.made:
+            _ip("netns", "del", ns, check=False)  # deletes its veth end, and with it the pair
+
+
+@pytest.fixture
+def hosts(ros_env):
+    if shutil.which("ip") is None:
+        pytest.skip("two-host test needs iproute2's `ip` (not installed)")
+    tag = str(os.getpid() % 100000)
+    h = Hosts(tag, subnet=int(ros_env["ROS_DOMAIN_ID"]) % 250 + 1)
+    try:
+        try:
+            h.make()
+        except subprocess.CalledProcessError as err:
+            pytest.skip(f"cannot make network namespaces here (`{' '.join(err.cmd)}`: "
+                        f"{(err.stderr or '').strip() or err}); needs root or CAP_NET_ADMIN")
+        yield h
+    finally:
+        h.stop()
+        h.remove()
+
+
+def _ns_env(ros_env: dict) -> dict:
+    """SUBNET discovery, for processes inside the private namespaces only, UDP only."""
+    env = dict(ros_env)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Statuses:
+    """The probe's JSON lines, read in a thread; ``latest(name)`` is the newest status of that name."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.lines: list[dict] = []
+        self.lock = threading.Lock()
+        threading.Thread(target=self._read, args=(proc,), daemon=True).start()
+
+    def _read(self, proc) -> None:
+        for line in proc.stdout:
+            try:
+                item = json.loads(line)
+            except ValueError:
+                continue
+            with self.lock:
+                self.lines.append(item)
+
+    def since(self, name: str, t: float) -> list[dict]:
+        with self.lock:
+            return [s for s in self.lines if s["name"] == name and s["t"] >= t]
+
+    def wait(self, name: str, pred, timeout: float, what: str, since: float = 0.0) -> dict:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            hits = [s for s in self.since(name, since) if pred(s)]
+            if hits:
+                return hits[0]
+            time.sleep(0.1)
+        seen = self.since(name, since)[-3:]
+        raise AssertionError(f"{what}: not within {timeout:g} s; last {name} statuses: {seen}")
+
+
+def _accepted(s) -> int:
+    return int(s["values"]["commands_accepted"])
+
+
+def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
+    """The loop closes over the veth link; cutting it engages the watchdog; restoring it resumes control."""
+    # Only lo and the veth end in each namespace: SUBNET discovery cannot leave the link.
+    for ns in (hosts.a, hosts.b):
+        assert sorted(hosts.interfaces(ns)) == sorted(["lo", hosts.veth_a if ns == hosts.a else hosts.veth_b])
+    env = _ns_env(ros_env)
+    epoch_ns = time.time_ns() + 8_000_000_000  # all three share plant time 0 on the wall clock
+    common = ["--ros-args", "-p", "scenario:=paper", "-p", "sim.duration:=300.0", "-p", f"epoch_ns:={epoch_ns}"]
+    hosts.run(hosts.a, ["-m", "dualarm_ros.plant", *common], env, tmp_path / "plant.log")
+    for node in ("controller", "reference"):
+        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common, "--log-level", "warn"], env,
+                  tmp_path / f"{node}.log")
+    probe = hosts.run(hosts.a, [str(HERE), "probe", "120"], env, tmp_path / "probe.log",
+                      stdout=subprocess.PIPE, text=True)
+    st = Statuses(probe)
+    logs = lambda: "\n".join(f"--- {p.name}\n{p.read_text()[-1500:]}" for p in sorted(tmp_path.glob("*.log")))  # noqa: E731
+
+    try:
+        # 1. The loop runs across the link: commands accepted, mode "command".
+        first = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > 500,
+                        40, "plant accepting commands from the other host")
+        run = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > _accepted(first),
+                      5, "commands keep coming", since=first["t"] + 0.01)
+        v = run["values"]
+        print(f"\ntwo hosts (veth, UDPv4): state->command latency at the plant p50 {v['latency_ms_p50']} ms, "
+              f"p99 {v['latency_ms_p99']} ms, max {v['latency_ms_max']} ms; commands accepted "
+              f"{v['commands_accepted']}, watchdog engagements so far {v['watchdog_engagements']}")
+        ctrl = st.since("dualarm/controller", 0)
+        if ctrl:
+            c = ctrl[-1]["values"]
+            print(f"controller over the link: rate {c.get('rate_hz')} Hz, period error p99 "
+                  f"{c.get('period_error_ms_p99')} ms, state arrival p50 {c.get('state_arrival_ms_p50')} ms")
+        engaged_before = int(v["watchdog_engagements"])
+
+        # 2. Cut the link: the plant gets no command, the watchdog engages the safe hold.
+        t_cut = time.monotonic()
+        hosts.set_link(False)
+        hold = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold"
+                       and int(s["values"]["watchdog_engagements"]) > engaged_before, 6,
+                       "safe hold after the cut", since=t_cut + 0.05)
+        still = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold", 4,
+                        "still holding a second later", since=hold["t"] + 0.5)
+        assert _accepted(still) == _accepted(hold), "commands accepted while the link was down"
+        print(f"link cut: safe hold, watchdog engagements {hold['values']['watchdog_engagements']}, "
+              f"{time.monotonic() - t_cut:.1f} s after the cut")
+
+        # 3. Restore it: commands return and the plant leaves the hold.
+        t_up = time.monotonic()
+        hosts.set_link(True)
+        back = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command"
+                       and _accepted(s) > _accepted(still) + 200, 25, "control resumed after the link came back",
+                       since=t_up)
+        print(f"link restored: mode command again after {back['t'] - t_up:.1f} s, commands accepted "
+              f"{still['values']['commands_accepted']} -> {back['values']['commands_accepted']}, latency p50 "
+              f"{back['values']['latency_ms_p50']} ms")
+    except AssertionError as err:
+        raise AssertionError(f"{err}\n{logs()}") from None
+    for p in hosts.procs:
+        assert p.poll() is None, f"a node exited early ({p.args[4:7]}, code {p.returncode})\n{logs()}"
+
+
+# ---------------------------------------------------------------------- the probe
+def probe(seconds: float) -> None:
+    """Print each plant and controller diagnostics status as a JSON line, for ``seconds``."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.node import Node
+
+    rclpy.init()
+    node = Node("two_hosts_probe")
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.name in ("dualarm/plant", "dualarm/controller"):
+                print(json.dumps({"t": time.monotonic(), "name": s.name, "message": s.message,
+                                  "values": {kv.key: kv.value for kv in s.values}}), flush=True)
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    end = time.monotonic() + seconds
+    try:
+        while rclpy.ok() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__" and len(sys.argv) >= 3 and sys.argv[1] == "probe":
+    probe(float(sys.argv[2]))
