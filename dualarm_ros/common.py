@@ -34,9 +34,12 @@ NS_PER_S = 1_000_000_000
 #: `ros2 bag record`), keep-last 100 so a recorder can absorb a short stall.
 QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: Reference windows: reliable and transient-local, so a late subscriber gets the current ones.
-QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+def qos_reference(graph) -> QoSProfile:
+    """Reference windows: reliable and transient-local, deep enough that a late subscriber
+    gets every window still ahead of now (horizon / period of them, plus two)."""
+    depth = int(math.ceil(graph.reference_horizon / graph.reference_period)) + 2
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock as rosgraph publishes it.
 QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -183,19 +186,6 @@ def step_ns(dt: float) -> int:
     return int(round(dt * NS_PER_S))
 
 
-def sleep_until(deadline_ns: int) -> None:
-    """Sleep until CLOCK_MONOTONIC-independent wall time ``deadline_ns`` (time.time_ns).
-
-    Plain sleeps, no busy-wait: on two cores a spinning thread would starve the other
-    nodes and hold the GIL the executor thread needs.
-    """
-    while True:
-        remaining = deadline_ns - time.time_ns()
-        if remaining <= 0:
-            return
-        time.sleep(remaining / NS_PER_S)
-
-
 class Counter(dict):
     """Per-reason counts of rejected input."""
 
@@ -232,33 +222,44 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
 
     Returns the process exit code: 0 on Ctrl-C, SIGTERM or external shutdown.
     """
+    return run_nodes([make_node], args, executor_factory)
+
+
+def run_nodes(makers, args=None, executor_factory=None) -> int:
+    """Create the nodes in one process, spin them on one thread, tear them down.
+
+    One node per process is the default graph; several (``dualarm_ros.compose``) is what
+    a ROS component container does. Returns the process exit code: 0 on Ctrl-C, SIGTERM
+    or external shutdown, else the first node's ``exit_code``.
+    """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=args)
     if executor_factory is None:
         executor_factory = default_executor()
     # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
     signal.signal(signal.SIGTERM, lambda *_: shutdown_quietly())
-    node = None
+    nodes = []
     code = 0
     try:
-        node = make_node()
+        for make in makers:
+            nodes.append(make())
         executor = executor_factory()
-        executor.add_node(node)
-        # EventsExecutor.spin() of this rclpy never fires timers; spin_once does.
-        spin_with_deadlines(rclpy, executor, node)
+        for node in nodes:
+            executor.add_node(node)
+        spin_with_deadlines(rclpy, executor, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
         code = int(exc.code or 0)
     except Exception:
         # A node that already reported a fatal error and shut down exits with its code.
-        if not getattr(node, "exit_code", 0):
+        if not any(getattr(n, "exit_code", 0) for n in nodes):
             raise
     finally:
-        if node is not None:
-            code = getattr(node, "exit_code", code) or code
+        for node in nodes:
+            code = code or getattr(node, "exit_code", 0)
             stop = getattr(node, "stop", None)
             if stop:
                 stop()
@@ -311,8 +312,7 @@ def fatal(node, message: str, code: int = 2) -> None:
 class DeadlineLoop:
     """A drift-free periodic schedule on wall time: tick k is due at ``epoch_ns + k * period_ns + phase_ns``.
 
-    :func:`run_node` fires it from the main thread while an executor thread handles
-    callbacks (see :func:`spin_with_deadlines`).
+    :func:`spin_with_deadlines` fires it between draining the node's subscriptions.
 
     With ``catch_up`` (the plant: its time must advance one period per period) missed
     ticks run back to back; otherwise (the controller) they are skipped and counted.
@@ -348,44 +348,94 @@ class DeadlineLoop:
         self.stopped = True
 
 
-def spin_with_deadlines(rclpy, executor, node) -> None:
-    """Callbacks on an executor thread; the node's deadline loop (``node.loop``) on this one.
+def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool = True) -> None:
+    """One thread does everything: the 1 kHz streams, the nodes' deadlines, and the rest.
 
-    The executor waits in C with the GIL released, so the deadline thread wakes on time;
-    a short GIL switch interval bounds how long a running callback can delay a tick.
+    rclpy's executors cost about 200 µs of Python per received message on this machine
+    (a new wait set, a generator and a task per callback), which at three 1 kHz streams
+    is most of a core and made the deadline loop miss ticks. So the nodes'
+    subscriptions go into one persistent rcl wait set, waited on in C (GIL released)
+    with the timeout set to the next deadline; every ready subscription is drained with
+    ``take_message`` and its callback called directly. The executor still serves what
+    is rare (1 Hz timers, parameter services, the lockstep watch): ``spin_once(0)`` about
+    every ``EXECUTOR_EVERY_NS``, when the next deadline is far enough away.
+    Deadlines (``node.loop``, a :class:`DeadlineLoop`) fire in time order across nodes.
+
+    ``keep_going()`` (if given) is asked every iteration; ``shutdown`` says whether to
+    shut the context down on the way out (a node's process does; run_all's monitor not).
     """
-    import threading
+    import contextlib
 
-    sys.setswitchinterval(0.0002)
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    def spin():
+    subs = [sub for node in nodes for sub in node.subscriptions]
+    ctx = nodes[0].context
+    with contextlib.ExitStack() as stack:
+        for sub in subs:
+            stack.enter_context(sub.handle)
+        stack.enter_context(ctx.handle)
+        wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, ctx.handle)
+        table = [(sub.handle, sub.handle.pointer, sub.msg_type, sub.raw, sub.callback) for sub in subs]
+        handles = [t[0] for t in table]
+        next_exec = 0
         try:
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+            while ctx.ok() and (keep_going is None or keep_going()):
+                now = time.time_ns()
+                due = None
+                first = None
+                for node in nodes:
+                    loop = getattr(node, "loop", None)
+                    if loop is not None and not loop.stopped:
+                        d = loop.next_deadline_ns()
+                        if due is None or d < due:
+                            due, first = d, loop
+                if first is not None and now >= due:
+                    # Take what has arrived first (a state that came just before the tick).
+                    if table:
+                        wait_set.clear_entities()
+                        for h in handles:
+                            wait_set.add_subscription(h)
+                        wait_set.wait(0)
+                        _drain(table, wait_set.get_ready_entities("subscription"))
+                    first.fire()
+                    continue
+                timeout = EXECUTOR_EVERY_NS if due is None else due - now
+                if now >= next_exec and timeout > EXECUTOR_SLACK_NS:
+                    executor.spin_once(timeout_sec=0.0)
+                    next_exec = now + EXECUTOR_EVERY_NS
+                    continue
+                timeout = min(timeout, EXECUTOR_EVERY_NS)
+                if not table:
+                    time.sleep(timeout / NS_PER_S)
+                    continue
+                wait_set.clear_entities()
+                for h in handles:
+                    wait_set.add_subscription(h)
+                wait_set.wait(timeout)
+                _drain(table, wait_set.get_ready_entities("subscription"))
         except Exception:
-            if rclpy.ok():  # a callback failed: report it and stop the node with an error
-                import traceback
-
-                traceback.print_exc()
-                node.exit_code = 1
+            if ctx.ok():
+                raise
+            # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
+        finally:
+            if shutdown:
                 shutdown_quietly()
 
-    th = threading.Thread(target=spin, name="executor", daemon=True)
-    th.start()
-    try:
-        while rclpy.ok() and th.is_alive():
-            loop = getattr(node, "loop", None)
-            if loop is None or loop.stopped:
-                time.sleep(0.01)
-                continue
-            sleep_until(loop.next_deadline_ns())
-            loop.fire()
-    except Exception:
-        if rclpy.ok():
-            raise
-        # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
-    finally:
-        shutdown_quietly()
-        # Join before the node is destroyed: a thread left inside rcl at exit aborts
-        # the process ("terminate called without an active exception").
-        th.join()
+
+def _drain(table, ready) -> None:
+    """Take every message of every ready subscription and call its callback."""
+    if not ready:
+        return
+    for h, ptr, msg_type, raw, cb in table:
+        if ptr in ready:
+            while True:
+                got = h.take_message(msg_type, raw)
+                if got is None:
+                    break
+                cb(got[0])
+
+
+#: How often the executor serves timers and services, and how much slack before the next
+#: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
+EXECUTOR_EVERY_NS = 10_000_000
+EXECUTOR_SLACK_NS = 500_000

@@ -44,7 +44,7 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
-from .common import (publish_status, NS_PER_S, QOS_LATCHED, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -90,11 +90,14 @@ class ControllerNode(Node):
         self.tick_wall = deque(maxlen=20000)
         self.compute_ns = deque(maxlen=20000)
         self.state_age_ns = deque(maxlen=20000)
+        self.state_arrival_ns = deque(maxlen=20000)  # wall clock: receipt minus the state's stamp
         self.ticks = 0
         self.commands = 0
         self.overruns = 0
         self.no_reference = 0
         self.stale_wrench = 0
+        self.state_late = 0
+        self.pending = None      # wall clock: the tick that opened and waits for its state
 
         self.cmd = JointState()
         self.cmd.name = list(self.names)
@@ -108,8 +111,9 @@ class ControllerNode(Node):
         for i in range(self.k_arms):
             self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
                                      lambda m, i=i: self.on_wrench(i, m), QOS_STREAM)
-        self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, QOS_LATCHED)
-        self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, QOS_LATCHED)
+        qos_ref = qos_reference(sc.graph)
+        self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, qos_ref)
+        self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, qos_ref)
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", QOS_STREAM)
         self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_STREAM)
                         if sc.graph.publish_multiarray else None)
@@ -174,9 +178,14 @@ class ControllerNode(Node):
             return
         qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
         qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
-        self.state = (k, qs, qds, stamp_to_ns(msg.header.stamp))
+        stamp = stamp_to_ns(msg.header.stamp)
+        self.state = (k, qs, qds, stamp)
+        if not self.lockstep:
+            self.state_arrival_ns.append(time.time_ns() - stamp)
         if self.lockstep:
             self.try_lockstep()
+        elif self.pending is not None and self._inputs_in(self.pending):
+            self.run_tick(time.time_ns())
 
     def on_wrench(self, i: int, msg: WrenchStamped) -> None:
         f = msg.wrench.force
@@ -195,6 +204,8 @@ class ControllerNode(Node):
         q.append((k, (f.x, f.y)))
         if self.lockstep:
             self.try_lockstep()
+        elif self.pending is not None and self._inputs_in(self.pending):
+            self.run_tick(time.time_ns())
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         if list(msg.joint_names) != ["object_x", "object_y"]:
@@ -241,9 +252,19 @@ class ControllerNode(Node):
                 self.rejected.add("bad effort array in reference/internal_force")
                 return
             entries.append(((base + duration_to_ns(p.time_from_start)) // self.dt_ns, tuple(p.effort)))
+        if not entries:
+            return
         with self.lock:
-            keep = [e for e in self.force_ref if entries and e[0] < entries[0][0]]
-            self.force_ref = keep[-4:] + entries
+            # A piecewise-constant profile: newer windows replace what they cover; a point
+            # equal to the one before it adds nothing; points superseded more than 2 s ago go.
+            merged = [e for e in self.force_ref if e[0] < entries[0][0]]
+            for e in entries:
+                if not merged or merged[-1][1] != e[1]:
+                    merged.append(e)
+            horizon = self.k_done - int(2.0 / self.dt)
+            while len(merged) > 1 and merged[1][0] <= horizon:
+                merged.pop(0)
+            self.force_ref = merged
         if self.lockstep:
             self.try_lockstep()
 
@@ -320,14 +341,25 @@ class ControllerNode(Node):
         self._set_status(DiagnosticStatus.OK, "running (lockstep)")
 
     def wall_tick(self, k_tick: int, now_ns: int) -> None:
+        """Tick ``k_tick`` opens: compute now if state k_tick is in, else as soon as it arrives.
+
+        A tick whose state never came before the next one opened is counted as
+        ``state_late`` (the plant then holds the previous command).
+        """
         self.tick_wall.append(now_ns)
         self.ticks += 1
+        if self.pending is not None:
+            # The last tick's inputs never all came: answer what is there, late.
+            self.state_late += 1
+            if self.state is not None and self.state[0] > self.k_done:
+                self.run_tick(now_ns)
+        self.pending = k_tick
         st = self.state
         if st is None:
             return
-        k, qs, qds, stamp_ns = st
-        age = now_ns - stamp_ns
+        age = now_ns - st[3]
         if age > self.scenario.graph.state_timeout * NS_PER_S:
+            self.pending = None
             if not self.stale:
                 self.stale = True
                 self.get_logger().error(f"state is {age / 1e6:.1f} ms old (> graph.state_timeout): "
@@ -337,8 +369,26 @@ class ControllerNode(Node):
         if self.stale:
             self.stale = False
             self.get_logger().info("fresh state again: commanding")
+        if self._inputs_in(k_tick):
+            self.run_tick(now_ns)
+
+    def _inputs_in(self, k_tick: int) -> bool:
+        """State k_tick (or newer) and, for every arm, the wrench sample it pairs with."""
+        st = self.state
+        if st is None or st[0] < k_tick:
+            return False
+        want = st[0] - self.wrench_delay
+        for q in self.wrench:
+            if not q or q[-1][0] < want:
+                return False
+        return True
+
+    def run_tick(self, now_ns: int) -> None:
+        """Compute and publish the command for the newest state (the pending tick's)."""
+        self.pending = None
+        k, qs, qds, stamp_ns = self.state
         if k <= self.k_done:
-            return  # no new state this period
+            return
         F_e = self._wrench_for(k, exact=False)
         if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
             self.no_reference += 1
@@ -361,6 +411,7 @@ class ControllerNode(Node):
         per = sorted(abs((b - a) - self.dt_ns) / 1e6 for a, b in zip(w, w[1:]))
         comp = sorted(c / 1e6 for c in self.compute_ns)
         age = sorted(a / 1e6 for a in self.state_age_ns)
+        arr = sorted(a / 1e6 for a in self.state_arrival_ns)
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] if v else float("nan")
@@ -371,7 +422,8 @@ class ControllerNode(Node):
                 "period_error_ms_max": per[-1] if per else float("nan"),
                 "compute_ms_p50": pct(comp, 0.5), "compute_ms_p99": pct(comp, 0.99),
                 "compute_ms_max": comp[-1] if comp else float("nan"),
-                "state_age_ms_p50": pct(age, 0.5), "state_age_ms_max": age[-1] if age else float("nan")}
+                "state_age_ms_p50": pct(age, 0.5), "state_age_ms_max": age[-1] if age else float("nan"),
+                "state_arrival_ms_p50": pct(arr, 0.5), "state_arrival_ms_p99": pct(arr, 0.99)}
 
     def publish_diagnostics(self) -> None:
         st = DiagnosticStatus(name="dualarm/controller", hardware_id="dualarm_sim",
@@ -381,7 +433,7 @@ class ControllerNode(Node):
                        "last_tick": str(self.k_done), "overruns": str(self.overruns),
                        "missed_ticks": str(self.loop.missed if self.loop else 0),
                        "skipped_no_reference_or_wrench": str(self.no_reference),
-                       "stale_wrench": str(self.stale_wrench),
+                       "stale_wrench": str(self.stale_wrench), "state_late": str(self.state_late),
                        "input_rejected": str(self.rejected.total)})
         publish_status(self, self.pub_diag, st, values, self.rejected)
 

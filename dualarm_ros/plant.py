@@ -114,6 +114,8 @@ class PlantNode(Node):
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
         self.latency_ns = deque(maxlen=5000)
         self.step_cost_ns = deque(maxlen=5000)
+        self.tick_late_ns = deque(maxlen=5000)     # wall clock: tick start minus its deadline
+        self.publish_done_ns = deque(maxlen=5000)  # wall clock: last publish done minus the deadline
         self.last_cmd_wall = None
 
         # Pre-allocated messages: the hot path fills them in place.
@@ -287,13 +289,11 @@ class PlantNode(Node):
         self.k += 1
 
     def publish(self, wrench_k: int) -> None:
-        """Publish the wrench sample of tick ``wrench_k`` and the state of tick ``self.k``."""
-        ns_w = self.epoch_ns + wrench_k * self.dt_ns
-        for w, pub, (fx, fy) in zip(self.wrenches, self.pub_w, self.F_sample):
-            set_stamp(w.header.stamp, ns_w)
-            w.wrench.force.x = fx
-            w.wrench.force.y = fy
-            pub.publish(w)
+        """Publish the wrench sample of tick ``wrench_k`` and the state of tick ``self.k``.
+
+        The wrenches go first and the joint states right after: the controller computes
+        when the state arrives, and the wrench sample it pairs with is then already in.
+        """
         qs, qds = self.system.joint_state(self.x, self.xd)
         ns = self.epoch_ns + self.k * self.dt_ns
         js = self.js
@@ -301,13 +301,21 @@ class PlantNode(Node):
         js.position = [v for q in qs for v in q]
         js.velocity = [v for q in qds for v in q]
         js.effort = [v for t in self.tau_applied for v in t]
+        ns_w = self.epoch_ns + wrench_k * self.dt_ns
+        for w, pub, (fx, fy) in zip(self.wrenches, self.pub_w, self.F_sample):
+            set_stamp(w.header.stamp, ns_w)
+            w.wrench.force.x = fx
+            w.wrench.force.y = fy
+            pub.publish(w)
+        self.published_wall.append((self.k, time.time_ns()))
+        self.pub_js.publish(js)
         od = self.odom
         od.header.stamp = js.header.stamp
         od.pose.pose.position.x, od.pose.pose.position.y = self.x
         od.twist.twist.linear.x, od.twist.twist.linear.y = self.xd
         self.pub_odom.publish(od)
-        self.published_wall.append((self.k, time.time_ns()))
-        self.pub_js.publish(js)
+        if not self.lockstep:
+            self.publish_done_ns.append(time.time_ns() - ns)
 
     def publish_clock(self, k: int) -> None:
         set_stamp(self.clock_msg.clock, self.epoch_ns + k * self.dt_ns)
@@ -315,6 +323,7 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------ wall clock
     def wall_tick(self, k: int, now_ns: int) -> None:
+        self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))
         if k > 0:
             self.step()
         self.publish(k - 1)
@@ -361,6 +370,8 @@ class PlantNode(Node):
     def publish_diagnostics(self) -> None:
         lat = sorted(self.latency_ns)
         cost = sorted(self.step_cost_ns)
+        late = sorted(self.tick_late_ns)
+        done = sorted(self.publish_done_ns)
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] / 1e6 if v else float("nan")
@@ -384,6 +395,9 @@ class PlantNode(Node):
             "latency_ms_max": f"{(lat[-1] / 1e6) if lat else float('nan'):.4f}",
             "step_cost_ms_p50": f"{pct(cost, 0.5):.4f}", "step_cost_ms_p99": f"{pct(cost, 0.99):.4f}",
             "wall_minus_plant_time_ms": f"{lag_ms:.3f}",
+            "tick_late_ms_p50": f"{pct(late, 0.5):.4f}", "tick_late_ms_p99": f"{pct(late, 0.99):.4f}",
+            "tick_late_ms_max": f"{(late[-1] / 1e6) if late else float('nan'):.4f}",
+            "published_ms_p50": f"{pct(done, 0.5):.4f}", "published_ms_p99": f"{pct(done, 0.99):.4f}",
         }
         publish_status(self, self.pub_diag, st, values, self.rejected)
 

@@ -5,9 +5,10 @@
 - ``/reference/trajectory`` (trajectory_msgs/JointTrajectory): joints ``object_x`` and
   ``object_y``; ``header.stamp`` is plant time 0 (the epoch), and each point's
   ``time_from_start`` is its plant time, on the control grid (one knot per control
-  period), with positions (m), velocities (m/s) and accelerations (m/s^2). A window
-  reaches ``graph.reference_horizon`` ahead and is sent every ``graph.reference_period``
-  (reliable, transient local). This is how ros2_control's JointTrajectoryController
+  period), with positions (m), velocities (m/s) and accelerations (m/s^2). Windows
+  follow each other without overlap: every ``graph.reference_period`` one carries the
+  knots that came within ``graph.reference_horizon`` of now (reliable, transient local,
+  deep enough that a late subscriber still gets every knot ahead of now). This is how ros2_control's JointTrajectoryController
   consumes trajectories: the controller samples the knots at exactly the time it needs.
 - ``/reference/internal_force`` (trajectory_msgs/JointTrajectory): joints
   ``arm<i>_fx``, ``arm<i>_fy``; each point's ``effort`` holds the desired internal force
@@ -34,7 +35,7 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-from .common import (NS_PER_S, QOS_LATCHED, ScenarioParameters, fatal, internal_force_names, run_node,
+from .common import (NS_PER_S, qos_reference, ScenarioParameters, fatal, internal_force_names, run_node,
                      set_stamp, step_ns)
 
 
@@ -62,11 +63,12 @@ class ReferenceNode(Node):
         self.horizon = max(2, int(round(sc.graph.reference_horizon / self.dt)))
         self.every = max(1, int(round(sc.graph.reference_period / self.dt)))
         self.names_f = internal_force_names(sc.k)
-        self.pub_traj = self.create_publisher(JointTrajectory, "reference/trajectory", QOS_LATCHED)
-        self.pub_force = self.create_publisher(JointTrajectory, "reference/internal_force", QOS_LATCHED)
-        self.next_first = 0
+        qos = qos_reference(sc.graph)
+        self.pub_traj = self.create_publisher(JointTrajectory, "reference/trajectory", qos)
+        self.pub_force = self.create_publisher(JointTrajectory, "reference/internal_force", qos)
+        self.next_first = 0      # the first knot not sent yet
         self.windows = 0
-        self.publish_window(0)
+        self.publish_window(0, self.horizon + 1)
         # A wall timer polls the node's time (sim or wall), so windows keep ahead of a sim
         # clock that runs faster than real time.
         self.create_timer(0.005, self.poll, clock=rclpy.clock.Clock())
@@ -79,23 +81,29 @@ class ReferenceNode(Node):
         return (time.time_ns() - self.epoch_ns) // self.dt_ns
 
     def poll(self) -> None:
-        k = self.now_tick()
-        if k >= self.next_first:
-            self.publish_window(max(0, k))
+        """Send the knots that came within the horizon, once a period's worth is due."""
+        end = max(0, self.now_tick()) + self.horizon + 1
+        if end - self.next_first >= self.every:
+            self.publish_window(self.next_first, end - self.next_first)
 
     def _duration(self, j: int) -> Duration:
         d = Duration()
         d.sec, d.nanosec = divmod(j * self.dt_ns, NS_PER_S)
         return d
 
-    def publish_window(self, first: int) -> None:
-        """Knots first .. first + horizon of x_d, and the F_Id profile over the same span."""
+    def publish_window(self, first: int, n: int) -> None:
+        """Knots first .. first + n - 1 of x_d, and the F_Id profile over the same span.
+
+        Windows follow each other without overlap, so each is small: decoding one costs
+        the controller about 7 µs per knot, and a window of 0.5 s (the first design) took
+        3-6 ms, i.e. several missed 1 kHz ticks.
+        """
         msg = JointTrajectory()
         set_stamp(msg.header.stamp, self.epoch_ns)
         msg.header.frame_id = "world"
         msg.joint_names = ["object_x", "object_y"]
         pts = []
-        for j in range(first, first + self.horizon + 1):
+        for j in range(first, first + n):
             x, v, a = self.ref.state(j * self.dt)
             p = JointTrajectoryPoint()
             p.positions, p.velocities, p.accelerations = list(x), list(v), list(a)
@@ -107,7 +115,7 @@ class ReferenceNode(Node):
         fmsg.joint_names = list(self.names_f)
         fpts = []
         last = None
-        for j in range(first, first + self.horizon + 1):
+        for j in range(first, first + n):
             val = self.ref.internal_force(j * self.dt)
             if val != last:
                 p = JointTrajectoryPoint()
@@ -118,7 +126,7 @@ class ReferenceNode(Node):
         fmsg.points = fpts
         self.pub_force.publish(fmsg)
         self.pub_traj.publish(msg)
-        self.next_first = first + self.every
+        self.next_first = first + n
         self.windows += 1
 
 

@@ -24,9 +24,11 @@ import ctypes
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -60,23 +62,52 @@ def build_env(args) -> dict:
     return env
 
 
-def node_command(name: str, args, epoch_ns: int) -> list[str]:
-    cmd = [sys.executable, "-m", f"dualarm_ros.{name}", "--ros-args", "-p", f"scenario:={args.scenario}",
-           "-p", f"sim.duration:={float(args.duration)}"]
+def node_params(name: str, args, epoch_ns: int) -> dict:
+    """The parameters run_all gives node ``name`` (besides the user's --set and params file)."""
+    params = {"scenario": args.scenario, "sim.duration": float(args.duration)}
     if args.clock == "sim":
         # The plant is the clock source; the others follow /clock.
-        cmd += ["-p", "lockstep:=true"] + ([] if name == "plant" else ["-p", "use_sim_time:=true"])
+        params["lockstep"] = True
         if name == "plant":
-            cmd += ["-p", f"observers:={1 + (1 if args.record else 0)}"]
+            params["observers"] = 1 + (1 if args.record else 0)
+        else:
+            params["use_sim_time"] = True
     else:
-        cmd += ["-p", f"epoch_ns:={epoch_ns}"]
+        params["epoch_ns"] = int(epoch_ns)
+    return params
+
+
+def _ros_value(v) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else str(v)
+
+
+def user_args(args) -> list[str]:
+    """--set items and the params file, then the log level: the same for every node."""
+    out = []
     for item in args.set or []:
-        cmd += ["-p", item.replace("=", ":=", 1) if ":=" not in item else item]
+        out += ["-p", item.replace("=", ":=", 1) if ":=" not in item else item]
     if args.params_file:
-        cmd += ["--params-file", str(args.params_file)]
+        out += ["--params-file", str(args.params_file)]
     if not args.verbose:
-        cmd += ["--log-level", "warn"]
-    return cmd
+        out += ["--log-level", "warn"]
+    return out
+
+
+def node_command(name: str, args, epoch_ns: int) -> list[str]:
+    cmd = [sys.executable, "-m", f"dualarm_ros.{name}", "--ros-args"]
+    for key, value in node_params(name, args, epoch_ns).items():
+        cmd += ["-p", f"{key}:={_ros_value(value)}"]
+    return cmd + user_args(args)
+
+
+def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
+    """One process for the three nodes; node-specific parameters go in a params file."""
+    import yaml
+
+    sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in NODES}
+    path = workdir / "compose_params.yaml"
+    path.write_text(yaml.safe_dump(sections, sort_keys=False))
+    return [sys.executable, "-m", "dualarm_ros.compose", "--ros-args", "--params-file", str(path)] + user_args(args)
 
 
 class Monitor:
@@ -114,9 +145,11 @@ class Monitor:
         self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, QOS_STREAM, raw=True)
         self.diag = {}
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
-        # A persistent executor in its own thread: spin_once builds a new wait set per call
-        # and loses most of a 1 kHz stream.
+        # The nodes' lean loop in a thread: rclpy's executor alone costs ~200 µs per message
+        # and, with the graph competing for the CPU, lost part of a 1 kHz stream.
         from rclpy.executors import SingleThreadedExecutor
+
+        from .common import spin_with_deadlines
 
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -127,9 +160,11 @@ class Monitor:
         self.thread.start()
 
     def _spin(self) -> None:
+        from .common import spin_with_deadlines
+
         try:
-            while self.running and self.rclpy.ok():
-                self.executor.spin_once(timeout_sec=0.1)
+            spin_with_deadlines(self.rclpy, self.executor, [self.node], keep_going=lambda: self.running,
+                                shutdown=False)
         except Exception:  # shutdown while spinning
             pass
 
@@ -199,6 +234,9 @@ def main(argv=None) -> int:
     ap.add_argument("--output", type=Path, metavar="DIR", help="write summary.json and run.npz here")
     ap.add_argument("--startup", type=float, default=4.0, help="wall seconds allowed for start-up (wall clock)")
     ap.add_argument("--verbose", action="store_true", help="children log at info level")
+    ap.add_argument("--compose", action="store_true",
+                    help="run plant, controller and reference as nodes of one process on one thread "
+                         "(like a component container); the graph seen from outside is the same")
     args = ap.parse_args(argv)
 
     if args.record:
@@ -225,14 +263,18 @@ def main(argv=None) -> int:
 
     rclpy.init(args=["--ros-args", "--log-level", "warn"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     mon = Monitor(sc.k, args.clock == "sim")
-    names = list(NODES)
+    names = ["graph"] if args.compose else list(NODES)
     if args.record:
         names.append("record")
     wall0 = time.monotonic()
     failed = None
+    workdir = Path(tempfile.mkdtemp(prefix="dualarm_run_all_"))
     try:
         for name in names:
-            cmd = node_command(name, args, epoch_ns)
+            if name == "graph":
+                cmd = compose_command(args, epoch_ns, workdir)
+            else:
+                cmd = node_command(name, args, epoch_ns)
             if name == "record":
                 # arms: the recorder subscribes to every /arm<i>/wrench before the plant starts
                 cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args",
@@ -266,6 +308,7 @@ def main(argv=None) -> int:
                 break
     finally:
         stop_children(children)
+        shutil.rmtree(workdir, ignore_errors=True)
     wall = time.monotonic() - wall0
     code = 0
     if failed:

@@ -5,7 +5,7 @@ message per topic with ``python -m dualarm_ros.topic echo --once`` and writes th
 """
 
 QOS_STREAM = "reliable, volatile, keep last 100 (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`)"
-QOS_LATCHED = "reliable, transient local, keep last 4 (a late subscriber still gets the current windows; `ros2 topic echo` adapts to it)"
+QOS_LATCHED = "reliable, transient local, keep last ceil(horizon / period) + 2 = 12 (a late subscriber still gets every knot ahead of now; `ros2 topic echo` adapts to it)"
 
 TOPICS = {
     "/joint_states": dict(
@@ -54,7 +54,7 @@ TOPICS = {
                 ("position", "the values (a stamped named vector; velocity and effort are empty)")]),
     "/reference/trajectory": dict(
         type="trajectory_msgs/msg/JointTrajectory", pub="reference", sub="controller",
-        rate="a window every graph.reference_period (0.1 s), reaching graph.reference_horizon (0.5 s) ahead",
+        rate="a window of new knots every graph.reference_period (0.02 s), keeping graph.reference_horizon (0.2 s) ahead; the first window holds the whole horizon",
         qos=QOS_LATCHED, units="m, m/s, m/s^2; frame `world`",
         fields=[("header.stamp", "plant time 0 (the epoch); time_from_start is then the plant time of each knot"),
                 ("joint_names", "`object_x`, `object_y`"),

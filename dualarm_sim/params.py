@@ -303,10 +303,13 @@ class GraphParams(Validated):
                                     lo=0.0, lo_open=True)
     start_delay: float = param(1.0, "s (wall)", "wall clock, standalone: the plant starts this long "
                                "after it comes up, when no epoch is given", lo=0.0)
-    reference_horizon: float = param(0.5, "s", "how far ahead each reference window reaches", lo=0.01)
-    reference_period: float = param(0.1, "s", "how often the reference node sends a window", lo=0.001)
-    controller_phase: float = param(0.0003, "s", "wall clock: the controller ticks this long after each "
-                                    "plant period starts, when the state has arrived", lo=0.0)
+    reference_horizon: float = param(0.2, "s", "how far ahead of now the streamed reference reaches", lo=0.01)
+    reference_period: float = param(0.02, "s", "how often the reference node sends a window of new knots "
+                                    "(a window holds the knots of one period: small, so decoding it "
+                                    "never delays a 1 kHz tick)", lo=0.001)
+    controller_phase: float = param(0.0001, "s", "wall clock: controller tick k opens this long after "
+                                    "plant period k starts and computes as soon as state k and its "
+                                    "wrench sample are in", lo=0.0)
     state_timeout: float = param(0.05, "s", "the controller stops commanding and reports ERROR when "
                                  "its newest state is older than this", lo=0.0, lo_open=True)
     controller_state_every: int = param(1, "ticks", "publish /controller/state every N ticks", lo=1,

@@ -1,0 +1,47 @@
+"""Plant, controller and reference as nodes of one process, on one thread.
+
+``python -m dualarm_ros.compose [--nodes plant,controller,reference] --ros-args ...``
+
+What a ROS component container does for C++ nodes: the graph seen from outside is the
+same (three nodes, the same topics, QoS and parameters), but messages between the nodes
+stay inside one DDS participant, and one thread runs every deadline and callback in time
+order, so no node waits for another process to be scheduled. ``run_all --compose``
+starts it. Node-specific parameters come in a params file with one section per node
+(``plant: ros__parameters: ...``), which is how ``run_all`` passes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NODES = ("plant", "controller", "reference")
+
+
+def makers(names):
+    from .controller import ControllerNode
+    from .plant import PlantNode
+    from .reference import ReferenceNode
+
+    table = {"plant": PlantNode, "controller": ControllerNode, "reference": ReferenceNode}
+    unknown = [n for n in names if n not in table]
+    if unknown:
+        raise SystemExit(f"compose: unknown node(s) {unknown}; allowed: {', '.join(NODES)}")
+    return [table[n] for n in names]
+
+
+def main(argv=None) -> int:
+    from rclpy.utilities import remove_ros_args
+
+    from .common import run_nodes
+
+    argv = sys.argv if argv is None else argv
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.compose", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--nodes", default=",".join(NODES),
+                    help="comma-separated nodes to run in this process (default: all three)")
+    args = ap.parse_args(remove_ros_args(argv)[1:])
+    return run_nodes(makers([n for n in args.nodes.split(",") if n]), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
