@@ -146,7 +146,10 @@ def loop_timing(msgs: dict, dt: float, epoch_ns: int = 0) -> dict:
         lat_pub.append(p - s)
         lat_recv.append(log - s)
     out["state_to_command_latency"] = _stats_ms(lat_pub)
-    out["state_to_command_received_latency"] = _stats_ms(lat_recv)
+    # Log times are receive times on the wall clock, or sim time (use_sim_time): only the
+    # former give a receive latency.
+    if lat_recv and abs(float(np.median(lat_recv))) < 10 * NS:
+        out["state_to_command_received_latency"] = _stats_ms(lat_recv)
     return out
 
 
