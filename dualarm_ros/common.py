@@ -186,6 +186,27 @@ def step_ns(dt: float) -> int:
     return int(round(dt * NS_PER_S))
 
 
+def declare_timing_file(node) -> str:
+    """The ``timing_file`` parameter: where the node writes its per-tick timing at exit."""
+    node.declare_parameter("timing_file", "", ParameterDescriptor(
+        description="write the per-tick timing and publish counts of the whole run to this .npz "
+                    "at exit ('' = don't); dualarm_ros.bench reads it", read_only=True))
+    return node.get_parameter("timing_file").value
+
+
+def write_timing(path: str, arrays: dict) -> None:
+    """Save ``arrays`` (name -> sequence of numbers) as an .npz, written atomically."""
+    import os
+
+    import numpy as np
+
+    if not path:
+        return
+    tmp = f"{path}.tmp.npz"
+    np.savez(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
+    os.replace(tmp, path)
+
+
 class Counter(dict):
     """Per-reason counts of rejected input."""
 
@@ -423,16 +444,24 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
 
 
 def _drain(table, ready) -> None:
-    """Take every message of every ready subscription and call its callback."""
+    """Take the messages of every ready subscription and call its callback.
+
+    At most ``MAX_TAKE`` per subscription per pass: a flood on one topic (a rogue
+    publisher at 10 kHz) then cannot hold the thread past a deadline; the rest waits in
+    the subscription's queue for the next pass.
+    """
     if not ready:
         return
     for h, ptr, msg_type, raw, cb in table:
         if ptr in ready:
-            while True:
+            for _ in range(MAX_TAKE):
                 got = h.take_message(msg_type, raw)
                 if got is None:
                     break
                 cb(got[0])
+
+
+MAX_TAKE = 8
 
 
 #: How often the executor serves timers and services, and how much slack before the next

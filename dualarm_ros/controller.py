@@ -45,7 +45,7 @@ from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
 from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
-                     duration_to_ns, finite, internal_force_names, joint_names, run_node, set_stamp,
+                     declare_timing_file, duration_to_ns, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
 STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
@@ -87,10 +87,16 @@ class ControllerNode(Node):
         self.stale = False
 
         # Loop statistics (reported on /diagnostics and by the benchmark).
-        self.tick_wall = deque(maxlen=20000)
-        self.compute_ns = deque(maxlen=20000)
-        self.state_age_ns = deque(maxlen=20000)
-        self.state_arrival_ns = deque(maxlen=20000)  # wall clock: receipt minus the state's stamp
+        self.timing_file = declare_timing_file(self)
+        n_keep = int(round(sc.sim.duration / self.dt)) + 2000 if self.timing_file else 20000
+        self.tick_wall = deque(maxlen=n_keep)
+        self.compute_ns = deque(maxlen=n_keep)
+        self.state_age_ns = deque(maxlen=n_keep)
+        self.state_arrival_ns = deque(maxlen=n_keep)  # wall clock: receipt minus the state's stamp
+        self.ref_age_ns = deque(maxlen=n_keep)        # wall clock: tick minus receipt of the newest window
+        self.ref_lead_ns = deque(maxlen=n_keep)       # how far ahead of the state the reference reaches
+        self.traj_received_ns = 0
+        self.states_sent = 0
         self.ticks = 0
         self.commands = 0
         self.overruns = 0
@@ -237,6 +243,7 @@ class ControllerNode(Node):
             return
         with self.lock:
             self.traj.add_window(first, knots)
+        self.traj_received_ns = time.time_ns()
         if self.lockstep:
             self.try_lockstep()
 
@@ -322,8 +329,11 @@ class ControllerNode(Node):
             sm.position = [o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
                            o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat]
             self.pub_state.publish(sm)
+            self.states_sent += 1
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)
+            self.ref_age_ns.append(now_ns - self.traj_received_ns)
+            self.ref_lead_ns.append(int((self.traj.end_time - t) * NS_PER_S))
 
     def try_lockstep(self) -> None:
         st = self.state
@@ -440,6 +450,12 @@ class ControllerNode(Node):
     def stop(self) -> None:
         if self.loop is not None:
             self.loop.stop()
+        write_timing(self.timing_file, {
+            "tick_wall_ns": self.tick_wall, "compute_ns": self.compute_ns, "state_age_ns": self.state_age_ns,
+            "state_arrival_ns": self.state_arrival_ns, "ref_age_ns": self.ref_age_ns,
+            "ref_lead_ns": self.ref_lead_ns, "ticks": [self.ticks], "commands_sent": [self.commands],
+            "states_sent": [self.states_sent], "missed_ticks": [self.loop.missed if self.loop else 0],
+            "state_late": [self.state_late], "input_rejected": [self.rejected.total]})
 
 
 def main(args=None) -> int:

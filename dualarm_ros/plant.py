@@ -51,7 +51,7 @@ from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
 from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
-                     fatal, finite, joint_names, run_node, set_stamp, stamp_to_ns, step_ns)
+                     declare_timing_file, fatal, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
 class PlantNode(Node):
@@ -112,10 +112,13 @@ class PlantNode(Node):
         self.hold_engagements = 0
         self.hold_steps = 0
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
-        self.latency_ns = deque(maxlen=5000)
-        self.step_cost_ns = deque(maxlen=5000)
-        self.tick_late_ns = deque(maxlen=5000)     # wall clock: tick start minus its deadline
-        self.publish_done_ns = deque(maxlen=5000)  # wall clock: last publish done minus the deadline
+        self.timing_file = declare_timing_file(self)
+        n_keep = self.n_steps + 2000 if self.timing_file else 5000  # the whole run for the bench
+        self.latency_ns = deque(maxlen=n_keep)
+        self.step_cost_ns = deque(maxlen=n_keep)
+        self.tick_late_ns = deque(maxlen=n_keep)     # wall clock: tick start minus its deadline
+        self.publish_done_ns = deque(maxlen=n_keep)  # wall clock: last publish done minus the deadline
+        self.sent = 0                                # states (and wrench, odometry) published
         self.last_cmd_wall = None
 
         # Pre-allocated messages: the hot path fills them in place.
@@ -314,6 +317,7 @@ class PlantNode(Node):
         od.pose.pose.position.x, od.pose.pose.position.y = self.x
         od.twist.twist.linear.x, od.twist.twist.linear.y = self.xd
         self.pub_odom.publish(od)
+        self.sent += 1
         if not self.lockstep:
             self.publish_done_ns.append(time.time_ns() - ns)
 
@@ -405,6 +409,12 @@ class PlantNode(Node):
         loop = getattr(self, "loop", None)
         if loop is not None:
             loop.stop()
+        write_timing(self.timing_file, {
+            "latency_ns": self.latency_ns, "tick_late_ns": self.tick_late_ns,
+            "publish_done_ns": self.publish_done_ns, "step_cost_ns": self.step_cost_ns,
+            "sent": [self.sent], "commands_accepted": [self.accepted],
+            "commands_rejected": [self.rejected.total], "commands_late": [self.late],
+            "watchdog_engagements": [self.hold_engagements], "hold_steps": [self.hold_steps]})
 
 
 def main(args=None) -> int:

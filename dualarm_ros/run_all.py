@@ -74,6 +74,8 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
             params["use_sim_time"] = True
     else:
         params["epoch_ns"] = int(epoch_ns)
+    if getattr(args, "timing", None) and name in ("plant", "controller"):
+        params["timing_file"] = str(Path(args.timing).resolve() / f"{name}.npz")
     return params
 
 
@@ -234,6 +236,12 @@ def main(argv=None) -> int:
     ap.add_argument("--output", type=Path, metavar="DIR", help="write summary.json and run.npz here")
     ap.add_argument("--startup", type=float, default=4.0, help="wall seconds allowed for start-up (wall clock)")
     ap.add_argument("--verbose", action="store_true", help="children log at info level")
+    ap.add_argument("--timing", type=Path, metavar="DIR",
+                    help="plant and controller write their per-tick timing of the whole run to DIR/<node>.npz "
+                         "(what dualarm_ros.bench reads)")
+    ap.add_argument("--restart", action="append", choices=("controller", "reference", "record"), default=[],
+                    metavar="NODE", help="restart this child when it dies (controller, reference or record; "
+                                         "repeatable) instead of stopping the graph")
     ap.add_argument("--compose", action="store_true",
                     help="run plant, controller and reference as nodes of one process on one thread "
                          "(like a component container); the graph seen from outside is the same")
@@ -246,6 +254,8 @@ def main(argv=None) -> int:
             print("run_all: --record needs the recorder (dualarm_ros.record), which is not part of this "
                   "version yet", file=sys.stderr)
             return 2
+    if args.timing:
+        args.timing.mkdir(parents=True, exist_ok=True)
     sc = load_scenario(args.scenario)
     env = build_env(args)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
@@ -269,6 +279,10 @@ def main(argv=None) -> int:
     wall0 = time.monotonic()
     failed = None
     workdir = Path(tempfile.mkdtemp(prefix="dualarm_run_all_"))
+    cpu0 = {}  # CPU ticks per child once the loop runs (start-up excluded)
+    commands: dict[str, list[str]] = {}
+    events: list[dict] = []  # children that died and what run_all did about it
+    dead: dict[str, subprocess.Popen] = {}
     try:
         for name in names:
             if name == "graph":
@@ -280,6 +294,7 @@ def main(argv=None) -> int:
                 cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args",
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
+            commands[name] = cmd
             children[name] = subprocess.Popen(cmd, env=env, preexec_fn=_pdeathsig)
         dt = sc.sim.dt
         last_print = time.monotonic()
@@ -289,8 +304,24 @@ def main(argv=None) -> int:
         t_plant = 0.0
         while stop["signal"] is None:
             mon.spin_for(0.1)
-            for name, p in children.items():
-                if p.poll() is not None:
+            for name, p in list(children.items()):
+                if p.poll() is None:
+                    continue
+                ev = {"child": name, "exit_code": p.returncode, "died_at_s": t_plant}
+                events.append(ev)
+                if name in args.restart and sum(e["child"] == name for e in events) <= MAX_RESTARTS:
+                    print(f"run_all: child '{name}' exited with code {p.returncode} at t = {t_plant:.3f} s; "
+                          "restarting it", file=sys.stderr, flush=True)
+                    children[name] = subprocess.Popen(commands[name], env=env, preexec_fn=_pdeathsig)
+                    ev["action"] = "restarted"
+                elif name == "record":
+                    print(f"run_all: the recorder exited with code {p.returncode} at t = {t_plant:.3f} s; the "
+                          f"graph keeps running. Recover the bag with: python -m dualarm_ros.record --repair "
+                          f"{args.record}", file=sys.stderr, flush=True)
+                    ev["action"] = "continued without recording"
+                    dead[name] = children.pop(name)
+                else:
+                    ev["action"] = "stopped the graph"
                     failed = (name, p.returncode)
                     break
             if failed:
@@ -298,6 +329,9 @@ def main(argv=None) -> int:
             js = mon.latest("state")
             if js is not None:
                 t_plant = _t(js.header.stamp, epoch_ns)
+                if not cpu0:
+                    cpu0.update({name: _cpu_ticks(p.pid) for name, p in children.items()})
+                    cpu0["_wall"] = time.monotonic()
             if time.monotonic() - last_print >= 1.0:
                 last_print = time.monotonic()
                 print(progress_line(mon, t_plant, time.monotonic() - wall0), flush=True)
@@ -307,7 +341,10 @@ def main(argv=None) -> int:
                 failed = ("plant", "no progress")
                 break
     finally:
-        stop_children(children)
+        cpu = cpu_percent(children, cpu0)
+        # The graph first, the recorder last, so it records everything the graph sent.
+        stop_children({n: p for n, p in children.items() if n != "record"})
+        stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
         shutil.rmtree(workdir, ignore_errors=True)
     wall = time.monotonic() - wall0
     code = 0
@@ -319,6 +356,16 @@ def main(argv=None) -> int:
         print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
         code = EXIT_INTERRUPTED
     summary = summarize_run(mon, sc, epoch_ns, args, wall)
+    summary["cpu_percent"] = cpu
+    summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
+                               else ev for ev in events]
+    for ev in summary["child_events"]:
+        if "recovery_time_s" in ev:
+            print(f"run_all: {ev['child']} restarted: commanding again {ev['commanding_again_after_s']:.3f} s "
+                  f"and tracking within {RECOVERED_M * 1e3:g} mm {ev['recovery_time_s']:.3f} s (plant time) after "
+                  "its last command", flush=True)
+    if dead:
+        code = code or 1
     mon.close()
     try:
         rclpy.try_shutdown()
@@ -335,6 +382,40 @@ def main(argv=None) -> int:
             print(f"run_all: child '{name}' exited with code {p.returncode}", file=sys.stderr)
             code = 1
     return code
+
+
+MAX_RESTARTS = 5
+#: |e| below which tracking counts as recovered after a restart (m).
+RECOVERED_M = 1e-3
+
+
+def recovery(ev: dict, arrays: dict, dt: float) -> dict:
+    """Add to a restart event: when commands resumed and when tracking recovered (plant time).
+
+    The gap is found in the controller-state stream: the last tick before the death was
+    noticed, the first tick after it, and the first tick from then on after which |e|
+    stays below :data:`RECOVERED_M` for 0.1 s.
+    """
+    ev = dict(ev)
+    t, e = arrays["t"], arrays["e"]
+    if t.size == 0:
+        return ev
+    before = t[t <= ev["died_at_s"] + 1e-9]
+    t_last = float(before[-1]) if before.size else 0.0
+    gaps = np.nonzero((t > t_last) & (np.diff(np.concatenate([[t_last], t])) > 1.5 * dt))[0]
+    after = np.nonzero(t > t_last + 1.5 * dt)[0]
+    if not after.size:
+        return ev
+    i0 = int(gaps[0]) if gaps.size else int(after[0])
+    ev["last_command_s"] = t_last
+    ev["commanding_again_after_s"] = float(t[i0] - t_last)
+    bad = np.hypot(e[:, 0], e[:, 1]) >= RECOVERED_M
+    hold = int(round(0.1 / dt))
+    for i in range(i0, t.size - hold):
+        if not bad[i:i + hold].any():
+            ev["recovery_time_s"] = float(t[i] - t_last)
+            break
+    return ev
 
 
 def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
@@ -382,6 +463,27 @@ def print_summary(s: dict) -> None:
         if key in p:
             print(f"  plant {key:22s} {p[key]}")
     sys.stdout.flush()
+
+
+def _cpu_ticks(pid: int) -> int | None:
+    """utime + stime of a process, in clock ticks (None when it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[11]) + int(fields[12])
+
+
+def cpu_percent(children: dict, cpu0: dict) -> dict:
+    """CPU share of each child since it started, in percent of one core."""
+    elapsed = time.monotonic() - cpu0.get("_wall", time.monotonic())
+    hz = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for name, p in children.items():
+        a, b = cpu0.get(name), _cpu_ticks(p.pid)
+        if a is not None and b is not None and elapsed > 0:
+            out[name] = round(100.0 * (b - a) / hz / elapsed, 1)
+    return out
 
 
 def stop_children(children: dict, timeout: float = 5.0) -> None:

@@ -172,14 +172,18 @@ class ControllerParams(Validated):
 
     SECTION = "controller"
     lambda_: float = param(10.0, "1/s", "sliding-surface slope Lambda (eq. 15-16)", lo=0.0,
-                           lo_open=True, source=f"{PAPER} sec. 4")
-    k_d: float = param(50.0, "N*s/m", "sliding-variable damping k_d (eq. 17)", lo=0.0,
-                       source=f"{PAPER} sec. 4")
-    w: float = param(2.0, "N", "robust switching gain w (eq. 17)", lo=0.0, source=f"{PAPER} sec. 4")
-    K_I: float = param(5.0, "1", "internal-force feedback gain K_I (eq. 23)", lo=0.0,
-                       source=f"{PAPER} sec. 4")
-    gamma: float = param(0.01, "1", "adaptation gain Gamma; the law uses Gamma^-1 (eq. 18)", lo=0.0,
-                         lo_open=True, source=f"{PAPER} sec. 4")
+                           lo_open=True, hi=500.0, source=f"{PAPER} sec. 4 (upper bound: Lambda * dt <= 0.5)")
+    k_d: float = param(50.0, "N*s/m", "sliding-variable damping k_d (eq. 17)", lo=0.0, hi=2000.0,
+                       source=f"{PAPER} sec. 4 (upper bound: k_d * dt / m_o <= 1, the discrete "
+                              "velocity loop's stability)")
+    w: float = param(2.0, "N", "robust switching gain w (eq. 17)", lo=0.0, hi=1000.0,
+                     source=f"{PAPER} sec. 4 (upper bound: our choice, far beyond any force here)")
+    K_I: float = param(5.0, "1", "internal-force feedback gain K_I (eq. 23)", lo=0.0, hi=100.0,
+                       source=f"{PAPER} sec. 4 (upper bound: our choice; in 'paper' mode only "
+                              "K_I < 1 is stable, see the README)")
+    gamma: float = param(0.01, "1", "adaptation gain Gamma; the law uses Gamma^-1 (eq. 18)", lo=1e-5,
+                         hi=1e6, source=f"{PAPER} sec. 4 (bounds: our choice; Gamma^-1 > 1e5 "
+                                        "adapts faster than the 1 kHz loop can follow)")
     fuzzy_input: str = param("velocity", "", "input of each fuzzy system: object velocity "
                              "(textbook origin), position (as printed) or position error",
                              choices=("velocity", "position", "error"))
@@ -199,7 +203,8 @@ class ControllerParams(Validated):
                            "sat(s / boundary_layer)", choices=("sign", "saturation"))
     boundary_layer: float = param(0.01, "m/s", "boundary-layer width phi of sat(s/phi)", lo=0.0,
                                   lo_open=True)
-    torque_limit: float = param(0.0, "N*m", "symmetric joint torque limit; 0 disables it", lo=0.0)
+    torque_limit: float = param(0.0, "N*m", "symmetric joint torque limit; 0 disables it", lo=0.0, hi=1.0e4,
+                                source="our choice (upper bound: the plant's graph.max_command_torque default)")
     internal_force: str = param("feedforward", "", "internal-force law: 'paper' (eq. 23 on the "
                                 "wrench measured one period earlier), 'instantaneous' (eq. 23 on "
                                 "the current internal force, algebraic loop solved), "
@@ -218,10 +223,10 @@ class BaselineParams(Validated):
     """The comparison method: adaptive position control without friction compensation ([29])."""
 
     SECTION = "baseline"
-    lambda_: float = param(10.0, "1/s", "sliding-surface slope", lo=0.0, lo_open=True)
-    k_d: float = param(50.0, "N*s/m", "damping on the sliding variable", lo=0.0)
+    lambda_: float = param(10.0, "1/s", "sliding-surface slope", lo=0.0, lo_open=True, hi=500.0)
+    k_d: float = param(50.0, "N*s/m", "damping on the sliding variable", lo=0.0, hi=2000.0)
     gamma_mass: float = param(5.0, "kg*s^2/m^2 per s", "adaptation rate of the object-mass "
-                              "estimate", lo=0.0)
+                              "estimate", lo=0.0, hi=1.0e4)
     mass0: float = param(0.0, "kg", "initial object-mass estimate; 0 means the controller model's mass",
                          lo=0.0)
 

@@ -8,8 +8,10 @@ from dualarm_sim.params import (CONFIG_DIR, ControllerParams, SimParams, load_sc
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"k_d": -1.0}, r"controller\.k_d = -1\.0 is out of range: allowed \[0, inf\) N\*s/m"),
-    ({"lambda_": 0.0}, r"controller\.lambda_ = 0\.0 is out of range: allowed \(0, inf\)"),
+    ({"k_d": -1.0}, r"controller\.k_d = -1\.0 is out of range: allowed \[0, 2000\] N\*s/m"),
+    ({"lambda_": 0.0}, r"controller\.lambda_ = 0\.0 is out of range: allowed \(0, 500\]"),
+    ({"K_I": 1e12}, r"controller\.K_I = 1000000000000\.0 is out of range: allowed \[0, 100\]"),
+    ({"torque_limit": 1e9}, r"controller\.torque_limit = 1000000000\.0 is out of range: allowed \[0, 10000\]"),
     ({"K_I": float("nan")}, r"controller\.K_I = nan is not finite"),
     ({"switching": "tanh"}, r"controller\.switching = 'tanh' is not allowed: one of 'sign', 'saturation'"),
     ({"w": "2"}, r"controller\.w = '2' is not a number"),

@@ -87,9 +87,9 @@
     graph.max_command_torque: 10000.0
     graph.lockstep_timeout: 1.0
     graph.start_delay: 1.0
-    graph.reference_horizon: 0.5
-    graph.reference_period: 0.1
-    graph.controller_phase: 0.0003
+    graph.reference_horizon: 0.2
+    graph.reference_period: 0.02
+    graph.controller_phase: 0.0001
     graph.state_timeout: 0.05
     graph.controller_state_every: 1
     graph.publish_multiarray: true

@@ -1,0 +1,219 @@
+"""The 1 kHz loop measured: ``python -m dualarm_ros.bench [--duration 20] [--json OUT]``.
+
+Runs the whole graph on the wall clock with the recorder on (``run_all --record``), on
+the paper scenario, then the naive baseline (:mod:`dualarm_ros.naive_baseline`: a
+tutorial-style two-process rclpy pair with the same message types, rate and topology),
+in the same invocation, and prints both side by side with their ratios.
+
+Measured for the graph (from the nodes' per-tick timing files, ``run_all --timing``,
+and the bag):
+
+- ``tick_ratio``: commands the controller sent / nominal ticks (duration / dt);
+- ``period_error_ms``: |t_k+1 - t_k - dt| of the controller's tick openings, p50, p99,
+  p99.9, max;
+- ``latency_ms``: state -> command, measured by the plant: receipt of a command minus
+  the wall time the state it answers (its stamp) was published;
+- ``state_age_ms`` and ``reference_age_ms``: at each computed tick, now minus the
+  state's stamp, and now minus the receipt of the newest reference window (with the
+  reference's lead ahead of the state);
+- ``lost_messages``: per topic, messages the publisher reports sending minus messages
+  in the bag (and commands sent minus commands the plant received), summed;
+- ``mse`` [x1, x2] of the run, and ``cpu_percent`` per process (percent of one core).
+
+Variants (``--variant``): ``compose`` (plant, controller and reference as nodes of one
+process, ``run_all --compose``), ``processes`` (one process per node, run_all's
+default), or ``both`` (the default). The headline figures are the first variant run.
+Speed targets live here, never in unit tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8}
+
+
+def _pct(values, p: float) -> float:
+    v = np.sort(np.asarray(values, dtype=float))
+    if v.size == 0:
+        return float("nan")
+    return float(v[min(v.size - 1, int(p * v.size))])
+
+
+def _dist(values_ms) -> dict:
+    return {"p50": _pct(values_ms, 0.5), "p99": _pct(values_ms, 0.99), "p999": _pct(values_ms, 0.999),
+            "max": float(np.max(values_ms)) if len(values_ms) else float("nan")}
+
+
+def _bag_counts(bag: Path) -> dict:
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+
+
+def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
+    """The bench figures of one run_all run whose --output, --timing and --record are in ``work``."""
+    summary = json.loads((work / "out" / "summary.json").read_text())
+    plant = dict(np.load(work / "timing" / "plant.npz"))
+    ctrl = dict(np.load(work / "timing" / "controller.npz"))
+    ticks = ctrl["tick_wall_ns"].astype(np.int64)
+    period_err = np.abs(np.diff(ticks) - int(round(dt * 1e9))) / 1e6
+    nominal = duration / dt
+    sent_states = int(plant["sent"][0])
+    sent = {"/joint_states": sent_states, "/object/state": sent_states,
+            "/joint_commands": int(ctrl["commands_sent"][0]), "/controller/state": int(ctrl["states_sent"][0])}
+    for i in range(k):
+        sent[f"/arm{i + 1}/wrench"] = sent_states
+    recorded = _bag_counts(work / "bag")
+    per_topic = {t: {"sent": n, "recorded": recorded.get(t, 0), "lost": max(0, n - recorded.get(t, 0))}
+                 for t, n in sent.items()}
+    received_by_plant = int(plant["commands_accepted"][0]) + int(plant["commands_rejected"][0])
+    per_topic["/joint_commands (plant)"] = {"sent": sent["/joint_commands"], "recorded": received_by_plant,
+                                            "lost": max(0, sent["/joint_commands"] - received_by_plant)}
+    return {
+        "tick_ratio": int(ctrl["commands_sent"][0]) / nominal,
+        "ticks_opened_ratio": int(ctrl["ticks"][0]) / nominal,
+        "period_error_ms": _dist(period_err),
+        "latency_ms": {k_: v for k_, v in _dist(plant["latency_ns"] / 1e6).items() if k_ != "p999"},
+        "state_age_ms": _dist(ctrl["state_age_ns"] / 1e6),
+        "reference_age_ms": _dist(ctrl["ref_age_ns"] / 1e6),
+        "reference_lead_ms_min": float(np.min(ctrl["ref_lead_ns"]) / 1e6) if ctrl["ref_lead_ns"].size else math.nan,
+        "plant_tick_late_ms": _dist(plant["tick_late_ns"] / 1e6),
+        "lost_messages": int(sum(v["lost"] for v in per_topic.values())),
+        "per_topic": per_topic,
+        "mse": summary.get("mse", [math.nan, math.nan]),
+        "internal_force_error_rms_N": summary.get("internal_force_error_rms_N", math.nan),
+        "watchdog_engagements": int(plant["watchdog_engagements"][0]),
+        "commands_late": int(plant["commands_late"][0]),
+        "state_late": int(ctrl["state_late"][0]),
+        "cpu_percent": summary.get("cpu_percent", {}),
+    }
+
+
+def run_graph(duration: float, compose: bool, env: dict, keep: Path | None = None) -> dict:
+    from dualarm_sim.params import load_scenario
+
+    sc = load_scenario("paper")
+    work = Path(tempfile.mkdtemp(prefix="dualarm_bench_")) if keep is None else keep
+    work.mkdir(parents=True, exist_ok=True)
+    for sub in ("bag", "out", "timing"):
+        shutil.rmtree(work / sub, ignore_errors=True)
+    cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", str(duration),
+           "--record", str(work / "bag"), "--output", str(work / "out"), "--timing", str(work / "timing")]
+    if compose:
+        cmd.append("--compose")
+    try:
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
+        if proc.returncode != 0:
+            raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
+        return graph_figures(work, sc.k, sc.sim.dt, duration)
+    finally:
+        if keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def ratios(project: dict, baseline: dict) -> dict:
+    """baseline / project for errors and latency (> 1: we are better), project / baseline for ticks."""
+    def div(a, b):
+        return a / b if b and not math.isnan(b) and not math.isnan(a) else math.nan
+
+    return {"tick_ratio": div(project["tick_ratio"], baseline["tick_ratio"]),
+            "period_p99": div(baseline["period_error_ms"]["p99"], project["period_error_ms"]["p99"]),
+            "period_max": div(baseline["period_error_ms"]["max"], project["period_error_ms"]["max"]),
+            "latency_p99": div(baseline["latency_ms"]["p99"], project["latency_ms"]["p99"])}
+
+
+def _row(name, *cells) -> str:
+    return f"  {name:34s}" + "".join(f"{c:>16s}" for c in cells)
+
+
+def _f(v, fmt="{:.3f}") -> str:
+    if isinstance(v, (int, np.integer)):
+        return str(v)
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+
+def print_table(res: dict) -> None:
+    cols = [name for name in res["variants"]] + (["naive baseline"] if res.get("baseline") else [])
+    runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else [])
+    print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: ticks >= 99.9 %, "
+          "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8")
+    print(_row("", *cols))
+    print(_row("ticks achieved / nominal", *[_f(100 * r["tick_ratio"], "{:.2f} %") for r in runs]))
+    for q in ("p50", "p99", "p999", "max"):
+        print(_row(f"tick-period error {q} (ms)", *[_f(r["period_error_ms"].get(q)) for r in runs]))
+    for q in ("p50", "p99", "max"):
+        print(_row(f"state->command latency {q} (ms)", *[_f(r["latency_ms"].get(q)) for r in runs]))
+    print(_row("state age at tick p50/max (ms)", *[
+        (_f(r["state_age_ms"]["p50"]) + "/" + _f(r["state_age_ms"]["max"], "{:.1f}")) if "state_age_ms" in r
+        else "n/a" for r in runs]))
+    print(_row("reference age p50 (ms), lead min", *[
+        (_f(r["reference_age_ms"]["p50"], "{:.1f}") + ", " + _f(r["reference_lead_ms_min"], "{:.0f}"))
+        if "reference_age_ms" in r else "n/a" for r in runs]))
+    print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
+    print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
+    print(_row("MSE x2", *[_f(r["mse"][1], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
+    print(_row("watchdog engagements", *[str(r.get("watchdog_engagements", "n/a")) for r in runs]))
+    print(_row("CPU % (of one core)", *[
+        ", ".join(f"{k}={v:.0f}" for k, v in r["cpu_percent"].items()) for r in runs]))
+    if res.get("ratios"):
+        print("  ratios against the naive baseline (> 1: better than the baseline):")
+        for k, v in res["ratios"].items():
+            print(f"    {k:14s} {v:.2f}")
+    sys.stdout.flush()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
+    ap.add_argument("--variant", choices=("both", "compose", "processes"), default="both")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
+    args = ap.parse_args(argv)
+
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
+    env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(120, 200)))
+    variants = ["compose", "processes"] if args.variant == "both" else [args.variant]
+    res = {"duration_s": args.duration, "variants": {}}
+    for v in variants:
+        print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
+        keep = args.keep / v if args.keep else None
+        res["variants"][v] = run_graph(args.duration, v == "compose", env, keep)
+    if not args.no_baseline:
+        from .naive_baseline import run_baseline
+
+        print(f"bench: naive baseline for {args.duration:g} s ...", flush=True)
+        res["baseline"] = run_baseline(args.duration, env)
+    head = res["variants"][variants[0]]
+    out = {key: head[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages", "mse",
+                                      "cpu_percent")}
+    out["variant"] = variants[0]
+    if res.get("baseline"):
+        b = res["baseline"]
+        out["baseline"] = {key: b[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages",
+                                                   "cpu_percent") if key in b}
+        res["ratios"] = out["ratios"] = ratios(head, b)
+    out["variants"] = res["variants"]
+    print_table(res)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
