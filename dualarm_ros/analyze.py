@@ -162,6 +162,8 @@ def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> di
     out = {}
     for topic, lst in sorted(msgs.items()):
         row = {"messages": len(lst), "metadata_count": counts.get(topic)}
+        # ticks_without_message: lost messages on the plant's streams; ticks the controller
+        # skipped (wall clock) on the command streams
         seqs = [s for _, _, s, _ in lst]
         if pubs.get(topic) == 1 and seqs and all(seqs):
             srt = sorted(seqs)
@@ -171,7 +173,7 @@ def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> di
             ticks = sorted({_tick(_ns(m.header.stamp) - epoch_ns, dt_ns) for _, _, _, m in lst})
             if ticks:
                 row["first_tick"], row["last_tick"] = ticks[0], ticks[-1]
-                row["missing_ticks"] = int(ticks[-1] - ticks[0] + 1 - len(ticks))
+                row["ticks_without_message"] = int(ticks[-1] - ticks[0] + 1 - len(ticks))
         out[topic] = row
     return out
 
@@ -301,12 +303,15 @@ def markdown(s: dict) -> str:
     if "controller_rate_hz" in lt:
         lines.append(f"\nController rate {_fmt(lt['controller_rate_hz'])} Hz.")
     lines += ["", "## Messages and loss", "",
-              "| topic | messages | in metadata | DDS seq first..last | seq gaps | missing ticks |",
+              "DDS sequence gaps are lost messages (single-publisher topics). Ticks without a message "
+              "(between a stream's first and last stamp) are lost messages on the plant's streams, and "
+              "ticks the controller skipped on the command streams.", "",
+              "| topic | messages | in metadata | DDS seq first..last | seq gaps | ticks without a message |",
               "|---|---|---|---|---|---|"]
     for topic, r in s["messages"].items():
         seq = f"{r['first_seq']}..{r['last_seq']}" if "first_seq" in r else "-"
         lines.append(f"| `{topic}` | {r['messages']} | {r['metadata_count']} | {seq} | {_fmt(r.get('seq_gaps'))} | "
-                     f"{_fmt(r.get('missing_ticks'))} |")
+                     f"{_fmt(r.get('ticks_without_message'))} |")
     return "\n".join(lines) + "\n"
 
 

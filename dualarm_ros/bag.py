@@ -257,16 +257,19 @@ def preflight(bag_dir: Path, min_free_bytes: int = MIN_FREE_BYTES) -> Path:
     if bag_dir.is_dir() and any(bag_dir.iterdir()):
         raise BagError(f"cannot record to {bag_dir}: the directory exists and is not empty "
                        "(a bag is never overwritten)")
+    existing = bag_dir
+    while not existing.exists():  # free space where the directory will be, before creating it
+        existing = existing.parent
+    free = shutil.disk_usage(existing).free
+    if free < min_free_bytes:
+        raise BagError(f"cannot record to {bag_dir}: only {free / 2**20:.1f} MiB free on its file "
+                       f"system, at least {min_free_bytes / 2**20:.0f} MiB required")
     try:
         bag_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise BagError(f"cannot create bag directory {bag_dir}: {err.strerror or err}") from None
     if not os.access(bag_dir, os.W_OK | os.X_OK):
         raise BagError(f"cannot record to {bag_dir}: the directory is not writable")
-    free = shutil.disk_usage(bag_dir).free
-    if free < min_free_bytes:
-        raise BagError(f"cannot record to {bag_dir}: only {free / 2**20:.1f} MiB free on its file "
-                       f"system, at least {min_free_bytes / 2**20:.0f} MiB required")
     return bag_dir
 
 
@@ -435,9 +438,6 @@ def repair(bag_dir, compression: str = "zstd") -> dict:
     ``metadata.yaml`` is rebuilt from the MCAP (channels, schemas, counts, times), keeping
     ``custom_data`` and ``ros_distro`` from the file's ``rosbag2`` metadata record.
     """
-    import yaml
-    from mcap.writer import CompressionType, Writer
-
     bag_dir = Path(bag_dir)
     files = sorted(bag_dir.glob("*.mcap"))
     if not files:
@@ -448,21 +448,37 @@ def repair(bag_dir, compression: str = "zstd") -> dict:
         schemas, channels, messages, meta, error = _salvage(path)
         report.update(rewritten=True, salvage_stopped_at=error, messages_salvaged=len(messages))
         tmp = path.with_suffix(".mcap.repairing")
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-        with open(tmp, "wb") as f:
-            w = Writer(f, chunk_size=CHUNK_BYTES, compression=comp[compression])
-            w.start(profile="ros2", library="dualarm_ros.bag repair (python mcap)")
-            sid = {s.id: w.register_schema(s.name, s.encoding, s.data) for s in schemas.values()}
-            cid = {c.id: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), c.metadata)
-                   for c in channels.values()}
-            if meta is not None:
-                w.add_metadata("rosbag2", meta)
-            for m in sorted(messages, key=lambda m: m.log_time):
-                w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
-            w.finish()
-            os.fsync(f.fileno())
+        try:
+            _rewrite(tmp, schemas, channels, messages, meta, compression)
+        except OSError as err:
+            tmp.unlink(missing_ok=True)
+            raise BagError(f"cannot repair {path}: writing the repaired copy {tmp} failed: "
+                           f"{err.strerror or err} (it needs about as much free space as the original)") from None
         os.replace(tmp, path)
-    # metadata.yaml from the (now complete) MCAP
+    return _rebuild_metadata(bag_dir, path, report)
+
+
+def _rewrite(tmp: Path, schemas, channels, messages, meta, compression: str) -> None:
+    from mcap.writer import CompressionType, Writer
+
+    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+    with open(tmp, "wb") as f:
+        w = Writer(f, chunk_size=CHUNK_BYTES, compression=comp[compression])
+        w.start(profile="ros2", library="dualarm_ros.bag repair (python mcap)")
+        sid = {s.id: w.register_schema(s.name, s.encoding, s.data) for s in schemas.values()}
+        cid = {c.id: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0), c.metadata)
+               for c in channels.values()}
+        if meta is not None:
+            w.add_metadata("rosbag2", meta)
+        for m in sorted(messages, key=lambda m: m.log_time):
+            w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+        os.fsync(f.fileno())
+
+
+def _rebuild_metadata(bag_dir: Path, path: Path, report: dict) -> dict:
+    """metadata.yaml from a complete MCAP (channels, schemas, statistics, rosbag2 record)."""
+    import yaml
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:

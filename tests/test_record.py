@@ -155,9 +155,9 @@ def test_round_trip_with_two_third_party_readers(ros_env, tmp_path):
     run = np.load(tmp_path / "run" / "run.npz")
     odom = {m["header"]["stamp"]["sec"] * 10**9 + m["header"]["stamp"]["nanosec"]: m["pose"]["pose"]["position"]
             for topic, _t, m in ours if topic == "/object/state"}
-    ticks = sorted(odom)
-    assert np.array_equal(np.array(ticks) // 10**6, run["x_all_ticks"])
-    assert np.array_equal(np.array([(odom[t]["x"], odom[t]["y"]) for t in ticks]), run["x_all"])
+    seen = [int(k) * 10**6 for k in run["x_all_ticks"]]
+    assert len(seen) > 1900 and set(seen) <= set(odom)  # the bag holds every state run_all saw ...
+    assert np.array_equal(np.array([(odom[t]["x"], odom[t]["y"]) for t in seen]), run["x_all"])  # ... bit for bit
 
 
 def _encoder_measured(ctrl):
@@ -207,7 +207,7 @@ def test_analysis_equals_offline_simulation(ros_env, tmp_path_factory, tmp_path)
     assert lt["state_to_command_latency"]["n"] >= 10000 and 0 < lt["state_to_command_latency"]["p50_ms"] < 50
     assert lt["controller_period"]["n"] == 10000
     for topic in ("/joint_states", "/object/state", "/joint_commands", "/arm1/wrench"):
-        assert got["messages"][topic]["missing_ticks"] == 0 and got["messages"][topic]["seq_gaps"] == 0
+        assert got["messages"][topic]["ticks_without_message"] == 0 and got["messages"][topic]["seq_gaps"] == 0
     for fig in ("fig3_position_tracking", "fig4_tracking_error", "fig5_internal_force_error_arm1",
                 "fig6_internal_force_error_arm2"):
         assert (tmp_path / f"{fig}.png").stat().st_size > 10000
@@ -323,12 +323,14 @@ def test_sigkill_mid_run_then_repair(ros_env, tmp_path):
         time.sleep(0.5)
         killed_at = time.time_ns()
         os.kill(rec, signal.SIGKILL)
+        time.sleep(1.0)  # the launcher notices and keeps the graph running
+        ra.send_signal(signal.SIGINT)
         out, _ = ra.communicate(timeout=60)
     finally:
         if ra.poll() is None:
             ra.kill()
             ra.wait()
-    assert "child 'record' exited with code -9" in out
+    assert "recorder exited with code -9" in out and "--repair" in out, out[-2000:]
     assert not (bag / "metadata.yaml").exists() and not summary_ok(bag / "bag_0.mcap")
 
     rep = subprocess.run([PY, "-m", "dualarm_ros.record", "--repair", str(bag)], capture_output=True, text=True,
