@@ -3,8 +3,9 @@ joined by a veth pair, DDS discovery on SUBNET over that private link only.
 
 Each namespace holds only ``lo`` and its end of the veth pair (10.231.x.0/30), so SUBNET
 discovery there can reach nothing but the peer namespace: the machine's real interfaces
-are never used. Fast DDS is limited to UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS``) because two
-real hosts share no memory, and so that cutting the link really cuts the loop.
+are never used. Fast DDS is limited to UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS``), as between two
+real hosts, which share no memory (measured: with the default transports it did not use
+shared memory across the namespaces either; the cut engaged the watchdog the same way).
 
 The test skips, saying why, when network namespaces cannot be made (no ``ip``, not root,
 no CAP_NET_ADMIN). Run as ``python tests/test_two_hosts.py probe SECONDS`` inside a
@@ -62,8 +63,9 @@ class Hosts:
         for ns, dev, addr in ((self.a, self.veth_a, self.ip_a), (self.b, self.veth_b, self.ip_b)):
             _ip("-n", ns, "link", "set", "lo", "up")
             _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
-            # SPDP discovery multicasts to 239.255.0.1: the veth must carry multicast and the
-            # namespace needs a route for it (there is no default route in here).
+            # Discovery (SPDP) multicasts to 239.255.0.1. A real host routes that through its
+            # default route; these namespaces have none, so give multicast a route over the
+            # link (measured: without it 4 of 9 runs never discovered the other host, with it 7 of 7 did).
             _ip("-n", ns, "link", "set", dev, "multicast", "on", "up")
             _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
 
@@ -72,8 +74,8 @@ class Hosts:
 
     def set_link(self, up: bool) -> None:
         """Cut or restore the link at the plant's end (the peer sees carrier loss)."""
-        _ip("-n", self.a, "link", "set", self.veth_a, "up" if up else "down")
-        if up:  # the multicast route goes with the link; put it back if it went
+        _ip("-n", self.a, "link", "set", self.veth_a, "up" if up else "down")  # the address stays
+        if up:  # the kernel drops the multicast route with the link
             _ip("-n", self.a, "route", "replace", "224.0.0.0/4", "dev", self.veth_a)
 
     def run(self, ns: str, args: list[str], env: dict, log: Path, **kw) -> subprocess.Popen:
@@ -109,7 +111,7 @@ def hosts(ros_env):
             h.make()
         except subprocess.CalledProcessError as err:
             pytest.skip(f"cannot make network namespaces here (`{' '.join(err.cmd)}`: "
-                        f"{(err.stderr or '').strip() or err}); needs root or CAP_NET_ADMIN")
+                        f"{(err.stderr or '').strip() or err}); needs root (CAP_SYS_ADMIN and CAP_NET_ADMIN)")
         yield h
     finally:
         h.stop()
@@ -154,8 +156,10 @@ class Statuses:
             if hits:
                 return hits[0]
             time.sleep(0.1)
-        seen = self.since(name, since)[-3:]
-        raise AssertionError(f"{what}: not within {timeout:g} s; last {name} statuses: {seen}")
+        seen = self.since(name, since)[-2:]
+        other = [s for s in self.since("dualarm/controller", since)]
+        raise AssertionError(f"{what}: not within {timeout:g} s; last {name} statuses: {seen}; "
+                             f"{len(other)} controller statuses, the last: {other[-1:]}")
 
 
 def _accepted(s) -> int:
@@ -172,7 +176,7 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     common = ["--ros-args", "-p", "scenario:=paper", "-p", "sim.duration:=300.0", "-p", f"epoch_ns:={epoch_ns}"]
     hosts.run(hosts.a, ["-m", "dualarm_ros.plant", *common], env, tmp_path / "plant.log")
     for node in ("controller", "reference"):
-        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common, "--log-level", "warn"], env,
+        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common], env,
                   tmp_path / f"{node}.log")
     probe = hosts.run(hosts.a, [str(HERE), "probe", "120"], env, tmp_path / "probe.log",
                       stdout=subprocess.PIPE, text=True)
