@@ -230,6 +230,12 @@ def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
     pub.publish(msg)
 
 
+def sent_counts(pairs) -> dict:
+    """``{"sent: <topic>": "<n>"}`` for (publisher, messages sent) pairs: what a recorder
+    compares its per-topic counts with."""
+    return {f"sent: {pub.topic_name}": str(n) for pub, n in pairs}
+
+
 def finite(values) -> bool:
     for v in values:
         if not math.isfinite(v):
@@ -396,7 +402,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
             stack.enter_context(sub.handle)
         stack.enter_context(ctx.handle)
         wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, ctx.handle)
-        table = [(sub.handle, sub.handle.pointer, sub.msg_type, sub.raw, sub.callback) for sub in subs]
+        table = [(sub.handle, sub.handle.pointer, sub.msg_type, sub.raw, sub.callback,
+                  (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
+                 for node in nodes for sub in node.subscriptions]
         handles = [t[0] for t in table]
         next_exec = 0
         try:
@@ -452,10 +460,17 @@ def _drain(table, ready) -> None:
     """
     if not ready:
         return
-    for h, ptr, msg_type, raw, cb in table:
+    for h, ptr, msg_type, raw, cb, (rejected, reason) in table:
         if ptr in ready:
             for _ in range(MAX_TAKE):
-                got = h.take_message(msg_type, raw)
+                try:
+                    got = h.take_message(msg_type, raw)
+                except (RuntimeError, UnicodeDecodeError, ValueError):
+                    # Bytes that do not convert (seen when a publisher is SIGKILLed mid-write):
+                    # rejected and counted like any malformed input; the node keeps running.
+                    if rejected is not None:
+                        rejected.add(reason)
+                    continue
                 if got is None:
                     break
                 cb(got[0])

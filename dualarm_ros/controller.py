@@ -45,7 +45,7 @@ from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 
 from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, duration_to_ns, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
+                     declare_timing_file, duration_to_ns, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
 STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
@@ -97,6 +97,7 @@ class ControllerNode(Node):
         self.ref_lead_ns = deque(maxlen=n_keep)       # how far ahead of the state the reference reaches
         self.traj_received_ns = 0
         self.states_sent = 0
+        self.arr_sent = 0
         self.ticks = 0
         self.commands = 0
         self.overruns = 0
@@ -320,6 +321,7 @@ class ControllerNode(Node):
         if self.pub_arr is not None:
             self.cmd_arr.data = flat
             self.pub_arr.publish(self.cmd_arr)
+            self.arr_sent += 1
         self.commands += 1
         self.k_done = k
         if k % self.state_every == 0:
@@ -445,6 +447,8 @@ class ControllerNode(Node):
                        "skipped_no_reference_or_wrench": str(self.no_reference),
                        "stale_wrench": str(self.stale_wrench), "state_late": str(self.state_late),
                        "input_rejected": str(self.rejected.total)})
+        values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
+                                  + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
         publish_status(self, self.pub_diag, st, values, self.rejected)
 
     def stop(self) -> None:

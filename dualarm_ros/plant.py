@@ -51,7 +51,7 @@ from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
 from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, fatal, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
+                     declare_timing_file, fatal, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
 class PlantNode(Node):
@@ -111,6 +111,9 @@ class PlantNode(Node):
         self.late = 0
         self.hold_engagements = 0
         self.hold_steps = 0
+        self.hold_from = None        # object position when the last hold began
+        self.hold_started_s = None
+        self.last_command_s = None   # plant time of the state the last command before it answered
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
         self.timing_file = declare_timing_file(self)
         n_keep = self.n_steps + 2000 if self.timing_file else 5000  # the whole run for the bench
@@ -119,6 +122,7 @@ class PlantNode(Node):
         self.tick_late_ns = deque(maxlen=n_keep)     # wall clock: tick start minus its deadline
         self.publish_done_ns = deque(maxlen=n_keep)  # wall clock: last publish done minus the deadline
         self.sent = 0                                # states (and wrench, odometry) published
+        self.clock_sent = 0
         self.last_cmd_wall = None
 
         # Pre-allocated messages: the hot path fills them in place.
@@ -255,18 +259,28 @@ class PlantNode(Node):
         if cmd is not None and k - cmd[0] <= self.timeout_steps:
             if self.holding:
                 self.holding = False
-                self.get_logger().info(f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold")
+                self.get_logger().warn(f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold "
+                                       f"(the object moved {self.hold_moved_m() * 1e3:.2f} mm during it)")
             if cmd[0] < k:
                 self.late += 1
             return cmd[1]
         if not self.holding:
             self.holding = True
             self.hold_engagements += 1
+            self.hold_from = self.x
+            self.hold_started_s = k * self.dt
+            self.last_command_s = None if cmd is None else cmd[0] * self.dt
             self.get_logger().warn(f"no valid command for {self.timeout_steps} periods at t = "
                                    f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
         self.hold_steps += 1
         qs, qds = self.system.joint_state(self.x, self.xd)
         return safe_hold_torques(self.system, qs, qds, self.scenario.graph.hold_damping)
+
+    def hold_moved_m(self) -> float:
+        """How far the object is from where the last safe hold began (m)."""
+        if self.hold_from is None:
+            return 0.0
+        return ((self.x[0] - self.hold_from[0]) ** 2 + (self.x[1] - self.hold_from[1]) ** 2) ** 0.5
 
     def step(self) -> None:
         """Integrate [t_k, t_k+1] with the selected torque; the wrench sample of tick k comes free."""
@@ -324,6 +338,7 @@ class PlantNode(Node):
     def publish_clock(self, k: int) -> None:
         set_stamp(self.clock_msg.clock, self.epoch_ns + k * self.dt_ns)
         self.pub_clock.publish(self.clock_msg)
+        self.clock_sent += 1
 
     # ------------------------------------------------------------ wall clock
     def wall_tick(self, k: int, now_ns: int) -> None:
@@ -340,6 +355,7 @@ class PlantNode(Node):
         self.waiting_since = time.monotonic()
         if self.k >= self.n_steps:
             self.finished = True
+            self.publish_diagnostics()  # the final counts, for the recorder
             self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
 
     def lockstep_watch(self) -> None:
@@ -393,6 +409,11 @@ class PlantNode(Node):
             "object_x_m": f"{self.x[0]:.6f}", "object_y_m": f"{self.x[1]:.6f}",
             "mode": "hold" if self.holding else "command",
             "watchdog_engagements": str(self.hold_engagements), "hold_steps": str(self.hold_steps),
+            "hold_moved_mm": f"{self.hold_moved_m() * 1e3:.3f}",
+            "hold_started_s": "" if self.hold_started_s is None else f"{self.hold_started_s:.3f}",
+            # plant time from the end of the last commanded period to the hold
+            "hold_after_last_command_ms": "" if self.last_command_s is None or self.hold_started_s is None
+            else f"{(self.hold_started_s - self.last_command_s - self.dt) * 1e3:.1f}",
             "commands_accepted": str(self.accepted), "commands_rejected": str(self.rejected.total),
             "commands_late": str(self.late),
             "latency_ms_p50": f"{pct(lat, 0.5):.4f}", "latency_ms_p99": f"{pct(lat, 0.99):.4f}",
@@ -403,6 +424,8 @@ class PlantNode(Node):
             "tick_late_ms_max": f"{(late[-1] / 1e6) if late else float('nan'):.4f}",
             "published_ms_p50": f"{pct(done, 0.5):.4f}", "published_ms_p99": f"{pct(done, 0.99):.4f}",
         }
+        values.update(sent_counts([(p, self.sent) for p in (self.pub_js, self.pub_odom, *self.pub_w)]
+                                  + ([(self.pub_clock, self.clock_sent)] if self.pub_clock else [])))
         publish_status(self, self.pub_diag, st, values, self.rejected)
 
     def stop(self) -> None:

@@ -26,6 +26,7 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -35,7 +36,7 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-from .common import (NS_PER_S, qos_reference, ScenarioParameters, fatal, internal_force_names, run_node,
+from .common import (NS_PER_S, Counter, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
                      set_stamp, step_ns)
 
 
@@ -72,6 +73,8 @@ class ReferenceNode(Node):
         # A wall timer polls the node's time (sim or wall), so windows keep ahead of a sim
         # clock that runs faster than real time.
         self.create_timer(0.005, self.poll, clock=rclpy.clock.Clock())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
         self.get_logger().info(f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
                                f"every {self.every} periods")
 
@@ -128,6 +131,14 @@ class ReferenceNode(Node):
         self.pub_traj.publish(msg)
         self.next_first = first + n
         self.windows += 1
+
+    def publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name="dualarm/reference", hardware_id="dualarm_sim", level=DiagnosticStatus.OK,
+                              message="streaming")
+        values = {"windows": str(self.windows), "next_knot": str(self.next_first),
+                  "horizon_s": f"{self.horizon * self.dt:.3f}"}
+        values.update(sent_counts([(self.pub_traj, self.windows), (self.pub_force, self.windows)]))
+        publish_status(self, self.pub_diag, st, values, Counter())
 
 
 def main(args=None) -> int:

@@ -299,7 +299,7 @@ class GraphParams(Validated):
     SECTION = "graph"
     watchdog_timeout: float = param(0.01, "s (plant time)", "without a valid command for this long the "
                                     "plant switches to the safe hold", lo=0.0, lo_open=True)
-    hold_damping: float = param(5.0, "N*m*s/rad", "joint damping of the safe hold (gravity "
+    hold_damping: float = param(50.0, "N*m*s/rad", "joint damping of the safe hold (gravity "
                                 "compensation plus damping)", lo=0.0)
     max_command_torque: float = param(1.0e4, "N*m", "the plant rejects commands beyond this magnitude",
                                       lo=0.0, lo_open=True)
