@@ -389,7 +389,7 @@ def _combine(plant: dict, ctrl: dict, duration: float, cpu: dict) -> dict:
             "period_error_ms": ctrl["period_error_ms"],
             "latency_ms": plant["latency_ms"],
             "lost_messages": sum(v["lost"] for v in lost.values()),
-            "cpu_percent": {"plant": cpu.get("plant", float("nan")), "controller": cpu.get("controller", float("nan"))},
+            "cpu_percent": {r: cpu.get(r, float("nan")) for r in ("plant", "controller")},
             "details": {"duration_s": duration, "controller_ticks": ctrl["ticks"], "nominal_ticks": nominal,
                         "plant_tick_ratio": plant["ticks"] / nominal,
                         "plant_period_error_ms": plant["period_error_ms"], "per_topic": lost}}
@@ -399,13 +399,15 @@ def print_table(r: dict) -> None:
     pe, lat, d = r["period_error_ms"], r["latency_ms"], r["details"]
     rows = [
         ("controller ticks / nominal", f"{d['controller_ticks']} / {d['nominal_ticks']:.0f} = {r['tick_ratio']:.3f}"),
-        ("period error p50/p99/p999/max (ms)", f"{pe['p50']:.3f} / {pe['p99']:.3f} / {pe['p999']:.3f} / {pe['max']:.3f}"),
+        ("period error p50/p99/p999/max (ms)",
+         f"{pe['p50']:.3f} / {pe['p99']:.3f} / {pe['p999']:.3f} / {pe['max']:.3f}"),
         ("state->command latency p50/p99/max (ms)", f"{lat['p50']:.3f} / {lat['p99']:.3f} / {lat['max']:.3f}"),
         ("lost messages (sum)", str(r["lost_messages"])),
     ]
     for topic, v in d["per_topic"].items():
         rows.append((f"  {topic} sent / received", f"{v['sent']} / {v['received']} (lost {v['lost']})"))
-    rows += [("cpu plant / controller (% of a core)", f"{r['cpu_percent']['plant']:.1f} / {r['cpu_percent']['controller']:.1f}"),
+    cpu = r["cpu_percent"]
+    rows += [("cpu plant / controller (% of a core)", f"{cpu['plant']:.1f} / {cpu['controller']:.1f}"),
              ("plant timer ticks / nominal", f"{d['plant_tick_ratio']:.3f}"),
              ("plant period error p99/max (ms)",
               f"{d['plant_period_error_ms']['p99']:.3f} / {d['plant_period_error_ms']['max']:.3f}")]

@@ -65,7 +65,8 @@ class Hosts:
             _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
             # Discovery (SPDP) multicasts to 239.255.0.1. A real host routes that through its
             # default route; these namespaces have none, so give multicast a route over the
-            # link (measured: without it 4 of 9 runs never discovered the other host, with it 7 of 7 did).
+            # link (measured: without it 4 of 9 runs never discovered the other host; with it,
+            # 7 of 7 did).
             _ip("-n", ns, "link", "set", dev, "multicast", "on", "up")
             _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
 
@@ -176,18 +177,20 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     common = ["--ros-args", "-p", "scenario:=paper", "-p", "sim.duration:=300.0", "-p", f"epoch_ns:={epoch_ns}"]
     hosts.run(hosts.a, ["-m", "dualarm_ros.plant", *common], env, tmp_path / "plant.log")
     for node in ("controller", "reference"):
-        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common], env,
-                  tmp_path / f"{node}.log")
+        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common], env, tmp_path / f"{node}.log")
     probe = hosts.run(hosts.a, [str(HERE), "probe", "120"], env, tmp_path / "probe.log",
                       stdout=subprocess.PIPE, text=True)
     st = Statuses(probe)
-    logs = lambda: "\n".join(f"--- {p.name}\n{p.read_text()[-1500:]}" for p in sorted(tmp_path.glob("*.log")))  # noqa: E731
+
+    def logs() -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-1500:]}" for p in sorted(tmp_path.glob("*.log")))
 
     try:
         # 1. The loop runs across the link: commands accepted, mode "command".
         first = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > 500,
                         40, "plant accepting commands from the other host")
-        run = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > _accepted(first),
+        run = st.wait("dualarm/plant",
+                      lambda s: s["values"]["mode"] == "command" and _accepted(s) > _accepted(first),
                       5, "commands keep coming", since=first["t"] + 0.01)
         v = run["values"]
         print(f"\ntwo hosts (veth, UDPv4): state->command latency at the plant p50 {v['latency_ms_p50']} ms, "
