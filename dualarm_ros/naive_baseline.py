@@ -375,7 +375,9 @@ def run_baseline(duration: float, env: dict | None = None, spin: str = "executor
     if len(figures) < 2:
         missing = sorted(set(outs) - set(figures))
         raise RuntimeError(f"naive_baseline: no figures from {', '.join(missing)}")
-    return _combine(figures["plant"], figures["controller"], duration, cpu)
+    result = _combine(figures["plant"], figures["controller"], duration, cpu)
+    result["details"]["spin"] = spin
+    return result
 
 
 def _combine(plant: dict, ctrl: dict, duration: float, cpu: dict) -> dict:
@@ -412,7 +414,8 @@ def print_table(r: dict) -> None:
              ("plant period error p99/max (ms)",
               f"{d['plant_period_error_ms']['p99']:.3f} / {d['plant_period_error_ms']['max']:.3f}")]
     width = max(len(k) for k, _ in rows)
-    print(f"naive baseline ({d['duration_s']:g} s, SingleThreadedExecutor.spin_once, default QoS depth 10):")
+    how = "rclpy.spin_once(node)" if d.get("spin") == "global" else "SingleThreadedExecutor.spin_once()"
+    print(f"naive baseline ({d['duration_s']:g} s, {how}, default QoS depth 10):")
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
     sys.stdout.flush()
