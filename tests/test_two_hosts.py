@@ -65,8 +65,8 @@ class Hosts:
             _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
             # Discovery (SPDP) multicasts to 239.255.0.1. A real host routes that through its
             # default route; these namespaces have none, so give multicast a route over the
-            # link (measured: without it 4 of 9 runs never discovered the other host; with it,
-            # 7 of 7 did).
+            # link (measured: without it 4 of 9 runs never discovered the other host, with it
+            # every run did; a lone pair of participants managed without it, cause not isolated).
             _ip("-n", ns, "link", "set", dev, "multicast", "on", "up")
             _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
 
