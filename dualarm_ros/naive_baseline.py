@@ -20,7 +20,8 @@ the project's bench measures the real graph:
 - ``period_error_ms``: abs(dt - 1 ms) between consecutive controller callbacks
   (``time.monotonic_ns``), p50 / p99 / p999 / max;
 - ``latency_ms``: at the plant, receipt of a command minus the stamp it carries (the
-  publish time of the state it answers), p50 / p99 / max;
+  publish time of the state it answers), p50 / p99 / max; a tick that found no new state
+  answers the previous one again, and counts with that older stamp, as it would at a plant;
 - ``lost_messages``: per topic, messages published with a stamp in the window minus those
   received with a stamp in the window (both sides keep spinning for a grace period), summed;
 - ``cpu_percent``: utime + stime of each process (``/proc/<pid>/stat``) over the window,
