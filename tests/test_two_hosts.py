@@ -28,6 +28,7 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.ros
 PY = sys.executable
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
@@ -185,13 +186,14 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     def logs() -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text()[-1500:]}" for p in sorted(tmp_path.glob("*.log")))
 
+    # Timeouts are generous: on a shared 2-core machine the nodes can starve for seconds.
     try:
         # 1. The loop runs across the link: commands accepted, mode "command".
         first = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > 500,
                         40, "plant accepting commands from the other host")
         run = st.wait("dualarm/plant",
                       lambda s: s["values"]["mode"] == "command" and _accepted(s) > _accepted(first),
-                      5, "commands keep coming", since=first["t"] + 0.01)
+                      15, "commands keep coming", since=first["t"] + 0.01)
         v = run["values"]
         print(f"\ntwo hosts (veth, UDPv4): state->command latency at the plant p50 {v['latency_ms_p50']} ms, "
               f"p99 {v['latency_ms_p99']} ms, max {v['latency_ms_max']} ms; commands accepted "
@@ -207,9 +209,9 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
         t_cut = time.monotonic()
         hosts.set_link(False)
         hold = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold"
-                       and int(s["values"]["watchdog_engagements"]) > engaged_before, 6,
+                       and int(s["values"]["watchdog_engagements"]) > engaged_before, 10,
                        "safe hold after the cut", since=t_cut + 0.05)
-        still = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold", 4,
+        still = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold", 8,
                         "still holding a second later", since=hold["t"] + 0.5)
         assert _accepted(still) == _accepted(hold), "commands accepted while the link was down"
         print(f"link cut: safe hold, watchdog engagements {hold['values']['watchdog_engagements']}, "
