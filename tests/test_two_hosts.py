@@ -215,7 +215,7 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
                         "still holding a second later", since=hold["t"] + 0.5)
         assert _accepted(still) == _accepted(hold), "commands accepted while the link was down"
         print(f"link cut: safe hold, watchdog engagements {hold['values']['watchdog_engagements']}, "
-              f"{time.monotonic() - t_cut:.1f} s after the cut")
+              f"reported {hold['t'] - t_cut:.1f} s after the cut (diagnostics come at 1 Hz)")
 
         # 3. Restore it: commands return and the plant leaves the hold.
         t_up = time.monotonic()
