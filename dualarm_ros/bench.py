@@ -20,9 +20,11 @@ and the bag):
   in the bag (and commands sent minus commands the plant received), summed;
 - ``mse`` [x1, x2] of the run, and ``cpu_percent`` per process (percent of one core).
 
-Variants (``--variant``): ``compose`` (plant, controller and reference as nodes of one
-process, ``run_all --compose``), ``processes`` (one process per node, run_all's
-default), or ``both`` (the default). The headline figures are the first variant run.
+Variants (``--variant``, comma-separated): ``compose`` (plant, controller and reference as
+nodes of one process, ``run_all --compose``), ``processes`` (one process per node,
+run_all's default), each optionally with ``+rt`` (SCHED_FIFO for the 1 kHz processes)
+and ``+affinity`` (CPU pinning); ``both`` (the default) is ``compose,processes``. The
+headline figures are the first variant's.
 Speed targets live here, never in unit tests.
 """
 
@@ -102,7 +104,8 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     }
 
 
-def run_graph(duration: float, compose: bool, env: dict, keep: Path | None = None) -> dict:
+def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None) -> dict:
+    """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
     from dualarm_sim.params import load_scenario
 
     sc = load_scenario("paper")
@@ -112,8 +115,13 @@ def run_graph(duration: float, compose: bool, env: dict, keep: Path | None = Non
         shutil.rmtree(work / sub, ignore_errors=True)
     cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", str(duration),
            "--record", str(work / "bag"), "--output", str(work / "out"), "--timing", str(work / "timing")]
-    if compose:
+    base, *levers = variant.split("+")
+    if base not in ("compose", "processes") or any(lv not in ("rt", "affinity") for lv in levers):
+        raise SystemExit(f"bench: variant {variant!r} is not allowed: compose or processes, optionally "
+                         "followed by +rt and/or +affinity")
+    if base == "compose":
         cmd.append("--compose")
+    cmd += [f"--{lv}" for lv in levers]
     try:
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
         if proc.returncode != 0:
@@ -179,7 +187,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
-    ap.add_argument("--variant", choices=("both", "compose", "processes"), default="both")
+    ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
+                    "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= compose,processes)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
     args = ap.parse_args(argv)
@@ -187,12 +196,12 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(120, 200)))
-    variants = ["compose", "processes"] if args.variant == "both" else [args.variant]
+    variants = ["compose", "processes"] if args.variant == "both" else args.variant.split(",")
     res = {"duration_s": args.duration, "variants": {}}
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v == "compose", env, keep)
+        res["variants"][v] = run_graph(args.duration, v, env, keep)
     if not args.no_baseline:
         from .naive_baseline import run_baseline
 

@@ -481,5 +481,5 @@ MAX_TAKE = 8
 
 #: How often the executor serves timers and services, and how much slack before the next
 #: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
-EXECUTOR_EVERY_NS = 10_000_000
-EXECUTOR_SLACK_NS = 500_000
+EXECUTOR_EVERY_NS = 5_000_000
+EXECUTOR_SLACK_NS = 300_000

@@ -43,6 +43,9 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
                                     Measurement, ReferenceSample, make_controller)
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
+from rclpy.serialization import deserialize_message
+
+from .cdr import joint_state_template, wrench_template
 
 from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, duration_to_ns, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
@@ -106,18 +109,21 @@ class ControllerNode(Node):
         self.state_late = 0
         self.pending = None      # wall clock: the tick that opened and waits for its state
 
-        self.cmd = JointState()
-        self.cmd.name = list(self.names)
+        # Pre-serialized outputs (cdr.py): the hot path writes numbers into fixed bytes.
+        self.cmd_tpl = joint_state_template(self.names, ("effort",))
         self.cmd_arr = Float64MultiArray()
-        self.state_msg = JointState()
-        self.state_msg.name = (list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
-                               + [f"tau_{n}" for n in self.names])
+        self.state_tpl = joint_state_template(
+            list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
+            + [f"tau_{n}" for n in self.names], ("position",))
         self.state_every = sc.graph.controller_state_every
 
-        self.create_subscription(JointState, "joint_states", self.on_state, QOS_STREAM)
+        # The 1 kHz inputs arrive serialized; the plant's layout is read in place (cdr.py).
+        self.js_tpl = joint_state_template(self.names, ("position", "velocity", "effort"))
+        self.w_tpl = wrench_template("world")
+        self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)
         for i in range(self.k_arms):
             self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
-                                     lambda m, i=i: self.on_wrench(i, m), QOS_STREAM)
+                                     lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True)
         qos_ref = qos_reference(sc.graph)
         self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, qos_ref)
         self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, qos_ref)
@@ -150,13 +156,34 @@ class ControllerNode(Node):
 
     # -------------------------------------------------------------- inputs
     def _tick_of(self, stamp) -> int | None:
-        rel = stamp_to_ns(stamp) - self.epoch_ns
+        return self._tick_of_ns(stamp_to_ns(stamp))
+
+    def _tick_of_ns(self, ns: int) -> int:
+        rel = ns - self.epoch_ns
         k, rem = divmod(rel, self.dt_ns)
         if rem > self.dt_ns // 2:
             k += 1
         return k
 
+    def on_state_raw(self, data: bytes) -> None:
+        """/joint_states, serialized: the plant's own layout is read in place (cdr.py)."""
+        if self.js_tpl.matches(data):
+            v = self.js_tpl.unpack(data)
+            pos, vel = v["position"], v["velocity"]
+            if not (finite(pos) and finite(vel)):
+                self.rejected.add("NaN or Inf in joint_states")
+                return
+            self._store_state(v["stamp"], pos, vel)
+            return
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception:
+            self.rejected.add("undecodable message on joint_states")
+            return
+        self.on_state(msg)
+
     def on_state(self, msg: JointState) -> None:
+        """Any other JointState layout: names in any order, fully checked."""
         n = len(self.names)
         if len(msg.name) != n or len(msg.position) != n or len(msg.velocity) != n:
             self.rejected.add("wrong array lengths in joint_states")
@@ -172,12 +199,15 @@ class ControllerNode(Node):
         if not (finite(pos) and finite(vel)):
             self.rejected.add("NaN or Inf in joint_states")
             return
+        self._store_state(stamp_to_ns(msg.header.stamp), pos, vel)
+
+    def _store_state(self, stamp: int, pos, vel) -> None:
         if not self.epoch_known:
             # Standalone on the wall clock: the first state is tick 0.
-            self.epoch_ns = stamp_to_ns(msg.header.stamp)
+            self.epoch_ns = stamp
             self.epoch_known = True
             self._start_loop()
-        k = self._tick_of(msg.header.stamp)
+        k = self._tick_of_ns(stamp)
         if self.state is not None and k == self.state[0]:
             return  # the same state offered again (lockstep start-up): not an error
         if k < 0 or (self.state is not None and k < self.state[0]):
@@ -185,30 +215,44 @@ class ControllerNode(Node):
             return
         qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
         qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
-        stamp = stamp_to_ns(msg.header.stamp)
         self.state = (k, qs, qds, stamp)
-        if not self.lockstep:
-            self.state_arrival_ns.append(time.time_ns() - stamp)
         if self.lockstep:
             self.try_lockstep()
-        elif self.pending is not None and self._inputs_in(self.pending):
+            return
+        self.state_arrival_ns.append(time.time_ns() - stamp)
+        if self.pending is not None and self._inputs_in(self.pending):
             self.run_tick(time.time_ns())
 
-    def on_wrench(self, i: int, msg: WrenchStamped) -> None:
+    def on_wrench_raw(self, i: int, data: bytes) -> None:
+        if self.w_tpl.matches(data):
+            v = self.w_tpl.unpack(data)
+            if not finite((v["fx"], v["fy"])):
+                self.rejected.add("NaN or Inf in wrench")
+                return
+            self._store_wrench(i, v["stamp"], v["fx"], v["fy"])
+            return
+        try:
+            msg = deserialize_message(data, WrenchStamped)
+        except Exception:
+            self.rejected.add("undecodable message on wrench")
+            return
         f = msg.wrench.force
         if not finite((f.x, f.y, f.z)):
             self.rejected.add("NaN or Inf in wrench")
             return
-        k = self._tick_of(msg.header.stamp) if self.epoch_known else None
-        if k is None:
+        self._store_wrench(i, stamp_to_ns(msg.header.stamp), f.x, f.y)
+
+    def _store_wrench(self, i: int, stamp: int, fx: float, fy: float) -> None:
+        if not self.epoch_known:
             return
+        k = self._tick_of_ns(stamp)
         q = self.wrench[i]
         if q and k == q[-1][0]:
             return  # offered again
         if q and k < q[-1][0]:
             self.rejected.add("stale stamp in wrench")
             return
-        q.append((k, (f.x, f.y)))
+        q.append((k, (fx, fy)))
         if self.lockstep:
             self.try_lockstep()
         elif self.pending is not None and self._inputs_in(self.pending):
@@ -314,10 +358,7 @@ class ControllerNode(Node):
         taus = self.ctrl.update(t, self.dt, meas, ref)
         self.compute_ns.append(time.perf_counter_ns() - t0)
         flat = [v for tau in taus for v in tau]
-        cmd = self.cmd
-        set_stamp(cmd.header.stamp, stamp_ns)
-        cmd.effort = flat
-        self.pub_cmd.publish(cmd)
+        self.pub_cmd.publish(self.cmd_tpl.pack({"stamp": stamp_ns}, {"effort": flat}))
         if self.pub_arr is not None:
             self.cmd_arr.data = flat
             self.pub_arr.publish(self.cmd_arr)
@@ -326,11 +367,9 @@ class ControllerNode(Node):
         self.k_done = k
         if k % self.state_every == 0:
             o = self.ctrl.out
-            sm = self.state_msg
-            sm.header.stamp = cmd.header.stamp
-            sm.position = [o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
-                           o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat]
-            self.pub_state.publish(sm)
+            self.pub_state.publish(self.state_tpl.pack({"stamp": stamp_ns}, {"position": (
+                o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
+                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat)}))
             self.states_sent += 1
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)

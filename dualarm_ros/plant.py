@@ -46,10 +46,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from rclpy.serialization import deserialize_message
+
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
+from .cdr import joint_state_template, odometry_template, wrench_template
 from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, fatal, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
@@ -125,18 +128,11 @@ class PlantNode(Node):
         self.clock_sent = 0
         self.last_cmd_wall = None
 
-        # Pre-allocated messages: the hot path fills them in place.
-        self.js = JointState()
-        self.js.name = list(self.names)
-        self.odom = Odometry()
-        self.odom.header.frame_id = "world"
-        self.odom.child_frame_id = "object"
-        self.odom.pose.pose.orientation.w = 1.0
-        self.wrenches = []
-        for i in range(self.k_arms):
-            w = WrenchStamped()
-            w.header.frame_id = "world"
-            self.wrenches.append(w)
+        # Pre-serialized messages (cdr.py): the hot path writes numbers into fixed bytes.
+        self.js_tpl = joint_state_template(self.names)
+        self.odom_tpl = odometry_template("world", "object")
+        self.w_tpl = wrench_template("world")
+        self.cmd_tpl = joint_state_template(self.names, ("effort",))
         self.clock_msg = Clock()
 
         self.pub_js = self.create_publisher(JointState, "joint_states", QOS_STREAM)
@@ -156,7 +152,7 @@ class PlantNode(Node):
             raise SystemExit(fatal(self, f"command_interface = {self.command_interface!r} is not allowed: "
                                          "one of 'joint_state', 'multiarray'") or 2)
         if self.command_interface == "joint_state":
-            self.create_subscription(JointState, "joint_commands", self.on_command, QOS_STREAM)
+            self.create_subscription(JointState, "joint_commands", self.on_command_raw, QOS_STREAM, raw=True)
         else:
             self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
                                      QOS_STREAM)
@@ -237,6 +233,21 @@ class PlantNode(Node):
                 return None
         return [(vals[2 * i], vals[2 * i + 1]) for i in range(self.k_arms)]
 
+    def on_command_raw(self, data: bytes) -> None:
+        """Commands, serialized: the controller's own layout is read in place (cdr.py)."""
+        if self.cmd_tpl.matches(data):
+            v = self.cmd_tpl.unpack(data)
+            taus = self._check_values(v["effort"])
+            if taus is not None:
+                self._accept(v["stamp"], taus)
+            return
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception:
+            self.rejected.add("undecodable message on joint_commands")
+            return
+        self.on_command(msg)
+
     def on_command(self, msg: JointState) -> None:
         taus = self._decode_efforts(msg.name, msg.effort)
         if taus is not None:
@@ -313,24 +324,15 @@ class PlantNode(Node):
         """
         qs, qds = self.system.joint_state(self.x, self.xd)
         ns = self.epoch_ns + self.k * self.dt_ns
-        js = self.js
-        set_stamp(js.header.stamp, ns)
-        js.position = [v for q in qs for v in q]
-        js.velocity = [v for q in qds for v in q]
-        js.effort = [v for t in self.tau_applied for v in t]
         ns_w = self.epoch_ns + wrench_k * self.dt_ns
-        for w, pub, (fx, fy) in zip(self.wrenches, self.pub_w, self.F_sample):
-            set_stamp(w.header.stamp, ns_w)
-            w.wrench.force.x = fx
-            w.wrench.force.y = fy
-            pub.publish(w)
+        for pub, (fx, fy) in zip(self.pub_w, self.F_sample):
+            pub.publish(self.w_tpl.pack({"stamp": ns_w}, {"fx": fx, "fy": fy}))
         self.published_wall.append((self.k, time.time_ns()))
-        self.pub_js.publish(js)
-        od = self.odom
-        od.header.stamp = js.header.stamp
-        od.pose.pose.position.x, od.pose.pose.position.y = self.x
-        od.twist.twist.linear.x, od.twist.twist.linear.y = self.xd
-        self.pub_odom.publish(od)
+        self.pub_js.publish(self.js_tpl.pack({"stamp": ns}, {
+            "position": [v for q in qs for v in q], "velocity": [v for q in qds for v in q],
+            "effort": [v for t in self.tau_applied for v in t]}))
+        self.pub_odom.publish(self.odom_tpl.pack({"stamp": ns}, {
+            "x": self.x[0], "y": self.x[1], "vx": self.xd[0], "vy": self.xd[1]}))
         self.sent += 1
         if not self.lockstep:
             self.publish_done_ns.append(time.time_ns() - ns)

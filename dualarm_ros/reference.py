@@ -36,8 +36,12 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-from .common import (NS_PER_S, Counter, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
+from .common import (NS_PER_S, Counter, DeadlineLoop, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
                      set_stamp, step_ns)
+
+
+#: How often the reference node checks whether a window is due (wall time).
+POLL_NS = 5_000_000
 
 
 class ReferenceNode(Node):
@@ -70,9 +74,12 @@ class ReferenceNode(Node):
         self.next_first = 0      # the first knot not sent yet
         self.windows = 0
         self.publish_window(0, self.horizon + 1)
-        # A wall timer polls the node's time (sim or wall), so windows keep ahead of a sim
-        # clock that runs faster than real time.
-        self.create_timer(0.005, self.poll, clock=rclpy.clock.Clock())
+        # A wall-time deadline loop polls the node's time (sim or wall), so windows keep ahead
+        # of a sim clock that runs faster than real time. (Not an executor timer: in one
+        # process with the 1 kHz nodes the executor only runs between their ticks.) On the
+        # wall clock it polls half a period after the plant's tick, when the others are idle.
+        self.loop = DeadlineLoop(self.epoch_ns if not self.lockstep else time.time_ns(), POLL_NS,
+                                 self.dt_ns // 2, lambda k, now: self.poll(), "reference")
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
         self.get_logger().info(f"reference: {sc.reference.kind}, windows of {self.horizon} knots "

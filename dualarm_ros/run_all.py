@@ -50,6 +50,38 @@ def _pdeathsig():
         pass
 
 
+#: --rt: the 1 kHz processes get this SCHED_FIFO priority (the rest stay SCHED_OTHER).
+RT_PRIORITY = 40
+RT_CHILDREN = ("plant", "controller", "graph")
+
+
+def child_setup(name: str, args):
+    """The function a child runs before exec: death signal, then the optional levers.
+
+    ``--rt``: SCHED_FIFO for the 1 kHz processes. ``--affinity``: the 1 kHz processes on
+    the last CPU, everything else on the others. Both fall back silently where the OS
+    does not allow them (no privilege, one CPU).
+    """
+    rt = getattr(args, "rt", False) and name in RT_CHILDREN and args.clock == "wall"
+    pin = getattr(args, "affinity", False)
+
+    def setup():
+        _pdeathsig()
+        if rt:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+            except (OSError, AttributeError):
+                pass
+        if pin:
+            try:
+                cpus = sorted(os.sched_getaffinity(0))
+                if len(cpus) > 1:
+                    os.sched_setaffinity(0, cpus[-1:] if name in RT_CHILDREN else cpus[:-1])
+            except (OSError, AttributeError):
+                pass
+    return setup
+
+
 def build_env(args) -> dict:
     env = dict(os.environ)
     if args.discovery == "localhost":
@@ -242,6 +274,12 @@ def main(argv=None) -> int:
     ap.add_argument("--restart", action="append", choices=("controller", "reference", "record"), default=[],
                     metavar="NODE", help="restart this child when it dies (controller, reference or record; "
                                          "repeatable) instead of stopping the graph")
+    ap.add_argument("--rt", action="store_true",
+                    help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it "
+                         "(silently not otherwise)")
+    ap.add_argument("--affinity", action="store_true",
+                    help="pin plant and controller to the last CPU and the other children to the rest "
+                         "(silently not where impossible)")
     ap.add_argument("--compose", action="store_true",
                     help="run plant, controller and reference as nodes of one process on one thread "
                          "(like a component container); the graph seen from outside is the same")
@@ -295,7 +333,7 @@ def main(argv=None) -> int:
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
-            children[name] = subprocess.Popen(cmd, env=env, preexec_fn=_pdeathsig)
+            children[name] = subprocess.Popen(cmd, env=env, preexec_fn=child_setup(name, args))
         dt = sc.sim.dt
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
@@ -312,7 +350,7 @@ def main(argv=None) -> int:
                 if name in args.restart and sum(e["child"] == name for e in events) <= MAX_RESTARTS:
                     print(f"run_all: child '{name}' exited with code {p.returncode} at t = {t_plant:.3f} s; "
                           "restarting it", file=sys.stderr, flush=True)
-                    children[name] = subprocess.Popen(commands[name], env=env, preexec_fn=_pdeathsig)
+                    children[name] = subprocess.Popen(commands[name], env=env, preexec_fn=child_setup(name, args))
                     ev["action"] = "restarted"
                 elif name == "record":
                     print(f"run_all: the recorder exited with code {p.returncode} at t = {t_plant:.3f} s; the "

@@ -1,0 +1,170 @@
+"""Pre-serialized messages for the 1 kHz hot path: patch numbers into CDR bytes in place.
+
+A stream such as ``/joint_states`` has the same layout every period (the same joint
+names, the same array lengths); only the stamp and the numbers change. So the node
+serializes one template message with rclpy, finds where each number sits in the bytes,
+and from then on writes the new values there with ``struct.pack_into`` and publishes
+the bytes (rclpy's ``publish`` accepts serialized bytes and sends them as they are).
+Receiving works the other way: when an incoming message has exactly the template's
+layout (same length, same bytes outside the number slots, which covers the names and
+the array lengths), the numbers are read straight from their offsets; anything else
+falls back to rclpy's full deserialization and the node's ordinary validation.
+
+Measured on this 2-core machine (``dualarm_ros.bench``): publishing bytes costs about
+30 µs less per message than publishing a message object, and reading a matching
+JointState about 15 µs less than ``deserialize_message``.
+"""
+
+from __future__ import annotations
+
+import struct
+
+from rclpy.serialization import serialize_message
+
+#: Sentinel values used to find a slot's bytes in the template (unlikely in real data).
+_SENTINEL_D = 1.2345678901234567e-299
+_SENTINEL_SEC = 0x2A3B4C5D
+_SENTINEL_NSEC = 0x1A2B3C4D
+
+
+class CdrTemplate:
+    """A message type's fixed CDR layout with named slots for stamps and float64 arrays.
+
+    Parameters
+    ----------
+    msg : message instance
+        The template, with every constant field (names, frame ids) filled in and every
+        float64 array slot at its final length.
+    stamps : dict name -> callable(msg) returning a builtin_interfaces/Time to locate
+    arrays : dict name -> (callable(msg) returning the owner, attribute name, length)
+        Float64 sequence fields (``("position", 4)``), or single float64 fields with
+        length 0 (``wrench.force.x``).
+
+    Examples
+    --------
+    >>> from sensor_msgs.msg import JointState
+    >>> m = JointState(name=["a", "b"], position=[0.0, 0.0])
+    >>> t = CdrTemplate(m, stamps={"stamp": lambda m: m.header.stamp},
+    ...                 arrays={"position": (lambda m: m, "position", 2)})
+    >>> data = t.pack({"stamp": 1_500_000_000}, {"position": (1.0, 2.0)})
+    >>> from rclpy.serialization import deserialize_message
+    >>> back = deserialize_message(data, JointState)
+    >>> (back.header.stamp.sec, back.header.stamp.nanosec, list(back.position), list(back.name))
+    (1, 500000000, [1.0, 2.0], ['a', 'b'])
+    >>> t.unpack(data)["position"]
+    (1.0, 2.0)
+    """
+
+    def __init__(self, msg, stamps: dict | None = None, arrays: dict | None = None):
+        self.msg_type = type(msg)
+        stamps = stamps or {}
+        arrays = arrays or {}
+        for get in stamps.values():
+            st = get(msg)
+            st.sec, st.nanosec = _SENTINEL_SEC, _SENTINEL_NSEC
+        for get, attr, n in arrays.values():
+            owner = get(msg)
+            setattr(owner, attr, [_SENTINEL_D] * n if n else _SENTINEL_D)
+        probe = serialize_message(msg)
+        self.stamp_offsets = {}
+        taken = []
+        pos = 0
+        for name in stamps:
+            off = probe.find(struct.pack("<iI", _SENTINEL_SEC, _SENTINEL_NSEC), pos)
+            if off < 0:
+                raise ValueError(f"CdrTemplate: stamp slot {name!r} not found in the serialized template")
+            self.stamp_offsets[name] = off
+            taken.append((off, off + 8))
+            pos = off + 8
+        self.array_slots = {}
+        pos = 0
+        needle = struct.pack("<d", _SENTINEL_D)
+        for name, (_, _, n) in arrays.items():
+            count = max(1, n)
+            off = probe.find(needle * count, pos)
+            if off < 0:
+                raise ValueError(f"CdrTemplate: array slot {name!r} not found in the serialized template")
+            self.array_slots[name] = (off, struct.Struct(f"<{count}d"), n)
+            taken.append((off, off + 8 * count))
+            pos = off + 8 * count
+        self.buf = bytearray(probe)
+        # The constant segments: everything outside the slots must match for a fast read.
+        taken.sort()
+        self.constant = []
+        prev = 0
+        for a, b in taken:
+            if a > prev:
+                self.constant.append((prev, bytes(probe[prev:a])))
+            prev = b
+        if prev < len(probe):
+            self.constant.append((prev, bytes(probe[prev:])))
+        self.size = len(probe)
+        self._stamp = struct.Struct("<iI")
+
+    def pack(self, stamps: dict, arrays: dict) -> bytes:
+        """Serialized bytes with ``stamps`` (name -> ns) and ``arrays`` (name -> values) written in."""
+        buf = self.buf
+        for name, ns in stamps.items():
+            sec, nsec = divmod(int(ns), 1_000_000_000)
+            self._stamp.pack_into(buf, self.stamp_offsets[name], sec, nsec)
+        for name, values in arrays.items():
+            off, st, n = self.array_slots[name]
+            if n:
+                st.pack_into(buf, off, *values)
+            else:
+                st.pack_into(buf, off, values)
+        return bytes(buf)
+
+    def matches(self, data: bytes) -> bool:
+        """True if ``data`` has this template's layout (so :meth:`unpack` reads it right)."""
+        if len(data) != self.size:
+            return False
+        for off, seg in self.constant:
+            if data[off:off + len(seg)] != seg:
+                return False
+        return True
+
+    def unpack(self, data: bytes) -> dict:
+        """Stamps (ns) and arrays (tuples; floats for length-0 slots) from matching ``data``."""
+        out = {}
+        for name, off in self.stamp_offsets.items():
+            sec, nsec = self._stamp.unpack_from(data, off)
+            out[name] = sec * 1_000_000_000 + nsec
+        for name, (off, st, n) in self.array_slots.items():
+            vals = st.unpack_from(data, off)
+            out[name] = vals if n else vals[0]
+        return out
+
+
+# ------------------------------------------------------------- the project's layouts
+def joint_state_template(names, fields=("position", "velocity", "effort")) -> CdrTemplate:
+    """sensor_msgs/JointState with ``names`` and a float64 slot of len(names) per field."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(names))
+    return CdrTemplate(msg, stamps={"stamp": lambda m: m.header.stamp},
+                       arrays={f: (lambda m: m, f, len(names)) for f in fields})
+
+
+def wrench_template(frame_id: str) -> CdrTemplate:
+    """geometry_msgs/WrenchStamped in ``frame_id`` with slots force.x and force.y (z and torque 0)."""
+    from geometry_msgs.msg import WrenchStamped
+
+    msg = WrenchStamped()
+    msg.header.frame_id = frame_id
+    return CdrTemplate(msg, stamps={"stamp": lambda m: m.header.stamp},
+                       arrays={"fx": (lambda m: m.wrench.force, "x", 0), "fy": (lambda m: m.wrench.force, "y", 0)})
+
+
+def odometry_template(frame_id: str, child_frame_id: str) -> CdrTemplate:
+    """nav_msgs/Odometry with slots for the planar position and linear velocity."""
+    from nav_msgs.msg import Odometry
+
+    msg = Odometry()
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    msg.pose.pose.orientation.w = 1.0
+    return CdrTemplate(msg, stamps={"stamp": lambda m: m.header.stamp},
+                       arrays={"x": (lambda m: m.pose.pose.position, "x", 0),
+                               "y": (lambda m: m.pose.pose.position, "y", 0),
+                               "vx": (lambda m: m.twist.twist.linear, "x", 0),
+                               "vy": (lambda m: m.twist.twist.linear, "y", 0)})
