@@ -23,8 +23,8 @@ and the bag):
 Variants (``--variant``, comma-separated): ``compose`` (plant, controller and reference as
 nodes of one process, ``run_all --compose``), ``processes`` (one process per node,
 run_all's default), each optionally with ``+rt`` (SCHED_FIFO for the 1 kHz processes)
-and ``+affinity`` (CPU pinning); ``both`` (the default) is ``compose,processes``. The
-headline figures are the first variant's.
+and ``+affinity`` (CPU pinning); ``both`` (the default) is ``processes+rt,compose+rt``
+(run_all's default, and with ``--compose``). The headline figures are the first variant's.
 Speed targets live here, never in unit tests.
 """
 
@@ -122,6 +122,8 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     if base == "compose":
         cmd.append("--compose")
     cmd += [f"--{lv}" for lv in levers]
+    if "rt" not in levers:
+        cmd.append("--no-rt")
     try:
         proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
         if proc.returncode != 0:
@@ -188,7 +190,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
-                    "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= compose,processes)")
+                    "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= processes+rt,compose+rt, "
+                    "run_all's default and its --compose)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
     args = ap.parse_args(argv)
@@ -196,7 +199,7 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(120, 200)))
-    variants = ["compose", "processes"] if args.variant == "both" else args.variant.split(",")
+    variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
     res = {"duration_s": args.duration, "variants": {}}
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)

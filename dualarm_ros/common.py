@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import signal
 import sys
 import time
@@ -230,6 +231,16 @@ def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
     pub.publish(msg)
 
 
+def recent(samples, n: int = 1000) -> list:
+    """The newest ``n`` entries of a deque, newest first: what the 1 Hz diagnostics summarise.
+
+    (Sorting a whole run's samples each second stalled the 1 kHz loop for tens of ms.)
+    """
+    import itertools
+
+    return list(itertools.islice(reversed(samples), n))
+
+
 def sent_counts(pairs) -> dict:
     """``{"sent: <topic>": "<n>"}`` for (publisher, messages sent) pairs: what a recorder
     compares its per-topic counts with."""
@@ -275,6 +286,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)
+        quiet_gc()
         spin_with_deadlines(rclpy, executor, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -293,6 +305,27 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
             node.destroy_node()
         shutdown_quietly()
     return code
+
+
+def quiet_gc() -> None:
+    """Keep Python's cyclic garbage collector out of the 1 kHz loop.
+
+    Everything built at start-up (modules, nodes, the model) is moved out of the
+    collector's reach (``gc.freeze``), so a full collection has little to traverse.
+    ``DUALARM_GC=off`` disables the collector altogether (the hot path makes no
+    reference cycles, so memory still stays flat), ``default`` leaves it alone; measured
+    in ``dualarm_ros.bench``.
+    """
+    import gc
+    import os
+
+    mode = os.environ.get("DUALARM_GC", "freeze")
+    if mode == "default":
+        return
+    gc.collect()
+    gc.freeze()
+    if mode == "off":
+        gc.disable()
 
 
 def shutdown_quietly() -> None:
@@ -418,17 +451,21 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         d = loop.next_deadline_ns()
                         if due is None or d < due:
                             due, first = d, loop
-                if first is not None and now >= due:
-                    # Take what has arrived first (a state that came just before the tick).
+                if first is not None and due - now <= WAKE_EARLY_NS:
+                    # Close to the deadline: take what has arrived (a state that came just
+                    # before the tick), then spin the last stretch (waking from a wait is
+                    # ~0.1 ms late here, a spin is on time) and fire.
                     if table:
                         wait_set.clear_entities()
                         for h in handles:
                             wait_set.add_subscription(h)
                         wait_set.wait(0)
                         _drain(table, wait_set.get_ready_entities("subscription"))
+                    while time.time_ns() < due:
+                        pass
                     first.fire()
                     continue
-                timeout = EXECUTOR_EVERY_NS if due is None else due - now
+                timeout = EXECUTOR_EVERY_NS if due is None else due - now - WAKE_EARLY_NS
                 if now >= next_exec and timeout > EXECUTOR_SLACK_NS:
                     executor.spin_once(timeout_sec=0.0)
                     next_exec = now + EXECUTOR_EVERY_NS
@@ -481,5 +518,8 @@ MAX_TAKE = 8
 
 #: How often the executor serves timers and services, and how much slack before the next
 #: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
-EXECUTOR_EVERY_NS = 5_000_000
-EXECUTOR_SLACK_NS = 300_000
+EXECUTOR_EVERY_NS = 20_000_000
+EXECUTOR_SLACK_NS = 600_000
+#: Wake this long before a deadline and spin the rest (measured wake-up lateness of an rcl
+#: wait on this machine: ~0.09 ms median, 0.36 ms p99).
+WAKE_EARLY_NS = int(os.environ.get("DUALARM_WAKE_EARLY_US", "150")) * 1000

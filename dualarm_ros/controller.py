@@ -48,7 +48,7 @@ from rclpy.serialization import deserialize_message
 from .cdr import joint_state_template, wrench_template
 
 from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, duration_to_ns, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
+                     declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
 STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
@@ -458,11 +458,11 @@ class ControllerNode(Node):
     # ----------------------------------------------------------- diagnostics
     def loop_stats(self) -> dict:
         """Rate and period error (ms) over the last window of ticks."""
-        w = list(self.tick_wall)
+        w = recent(self.tick_wall)[::-1]
         per = sorted(abs((b - a) - self.dt_ns) / 1e6 for a, b in zip(w, w[1:]))
-        comp = sorted(c / 1e6 for c in self.compute_ns)
-        age = sorted(a / 1e6 for a in self.state_age_ns)
-        arr = sorted(a / 1e6 for a in self.state_arrival_ns)
+        comp = sorted(c / 1e6 for c in recent(self.compute_ns))
+        age = sorted(a / 1e6 for a in recent(self.state_age_ns))
+        arr = sorted(a / 1e6 for a in recent(self.state_arrival_ns))
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] if v else float("nan")

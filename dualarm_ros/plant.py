@@ -54,7 +54,7 @@ from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
 from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, fatal, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
+                     declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
 class PlantNode(Node):
@@ -390,10 +390,10 @@ class PlantNode(Node):
 
     # ----------------------------------------------------------- diagnostics
     def publish_diagnostics(self) -> None:
-        lat = sorted(self.latency_ns)
-        cost = sorted(self.step_cost_ns)
-        late = sorted(self.tick_late_ns)
-        done = sorted(self.publish_done_ns)
+        lat = sorted(recent(self.latency_ns))
+        cost = sorted(recent(self.step_cost_ns))
+        late = sorted(recent(self.tick_late_ns))
+        done = sorted(recent(self.publish_done_ns))
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] / 1e6 if v else float("nan")

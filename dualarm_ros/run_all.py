@@ -274,9 +274,9 @@ def main(argv=None) -> int:
     ap.add_argument("--restart", action="append", choices=("controller", "reference", "record"), default=[],
                     metavar="NODE", help="restart this child when it dies (controller, reference or record; "
                                          "repeatable) instead of stopping the graph")
-    ap.add_argument("--rt", action="store_true",
-                    help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it "
-                         "(silently not otherwise)")
+    ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
+                    help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it, "
+                         "silently not otherwise (default on; --no-rt turns it off)")
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
