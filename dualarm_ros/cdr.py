@@ -19,12 +19,75 @@ from __future__ import annotations
 
 import struct
 
-from rclpy.serialization import serialize_message
 
 #: Sentinel values used to find a slot's bytes in the template (unlikely in real data).
 _SENTINEL_D = 1.2345678901234567e-299
 _SENTINEL_SEC = 0x2A3B4C5D
 _SENTINEL_NSEC = 0x1A2B3C4D
+
+
+_PRIM = {"double": "d", "float": "f", "int64": "q", "uint64": "Q", "int32": "i", "uint32": "I",
+         "int16": "h", "uint16": "H", "int8": "b", "uint8": "B", "octet": "B", "char": "B",
+         "byte": "B", "boolean": "?"}
+
+
+def encode(msg) -> bytes:
+    """Serialize a ROS 2 message to CDR (little endian, XCDR1), with zero padding.
+
+    Written here because ``rclpy.serialization.serialize_message`` returns, for some
+    layouts (a JointState with empty arrays), a buffer 8 bytes longer than the message,
+    with uninitialised padding, which strict readers such as ``rosbags`` refuse; and the
+    fast read below compares bytes outside the number slots, so the padding must be
+    deterministic. Covers what the project's messages use: primitives, strings,
+    sequences, fixed arrays and nested messages.
+
+    >>> from geometry_msgs.msg import WrenchStamped
+    >>> from rclpy.serialization import deserialize_message
+    >>> m = WrenchStamped(); m.header.frame_id = "world"; m.wrench.force.x = 1.5
+    >>> deserialize_message(encode(m), WrenchStamped).wrench.force.x
+    1.5
+    """
+    out = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation
+
+    def align(n):
+        pad = (-(len(out) - 4)) % n
+        out.extend(b"\x00" * pad)
+
+    def prim(code, value):
+        size = struct.calcsize(code)
+        align(size)
+        out.extend(struct.pack("<" + code, value))
+
+    def string(value):
+        data = value.encode() + b"\x00"
+        prim("I", len(data))
+        out.extend(data)
+
+    def one(kind, value):
+        if kind in _PRIM:
+            prim(_PRIM[kind], value)
+        elif kind == "string" or kind.startswith("string<"):
+            string(value)
+        else:
+            message(value)
+
+    def message(m):
+        for name, kind in m.get_fields_and_field_types().items():
+            value = getattr(m, name)
+            if kind.startswith("sequence<"):
+                inner = kind[len("sequence<"):-1].split(",")[0]
+                prim("I", len(value))
+                for v in value:
+                    one(inner, v)
+            elif kind.endswith("]") and "[" in kind:
+                inner = kind[:kind.index("[")]
+                for v in value:
+                    one(inner, v)
+            else:
+                one(kind, value)
+
+    message(msg)
+    return bytes(out)
 
 
 class CdrTemplate:
@@ -65,7 +128,7 @@ class CdrTemplate:
         for get, attr, n in arrays.values():
             owner = get(msg)
             setattr(owner, attr, [_SENTINEL_D] * n if n else _SENTINEL_D)
-        probe = serialize_message(msg)
+        probe = encode(msg)
         self.stamp_offsets = {}
         taken = []
         pos = 0

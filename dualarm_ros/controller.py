@@ -75,6 +75,7 @@ class ControllerNode(Node):
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
         self.wrench_delay = sc.sim.wrench_delay_steps
+        self.n_steps = int(round(sc.sim.duration / self.dt))
         self.epoch_ns = 0 if self.lockstep else self.get_parameter("epoch_ns").value
         self.epoch_known = self.lockstep or self.epoch_ns != 0
 
@@ -390,6 +391,8 @@ class ControllerNode(Node):
         with self.lock:
             self.compute(k, qs, qds, F_e, stamp_ns, now)
         self._set_status(DiagnosticStatus.OK, "running (lockstep)")
+        if k == self.n_steps:  # the plant's last state: report the final counts (recorders compare them)
+            self.publish_diagnostics()
 
     def wall_tick(self, k_tick: int, now_ns: int) -> None:
         """Tick ``k_tick`` opens: compute now if state k_tick is in, else as soon as it arrives.

@@ -15,7 +15,7 @@ leaves open say "our choice" and why.
 >>> ControllerParams(k_d=-1.0)
 Traceback (most recent call last):
 ...
-dualarm_sim.errors.ParameterError: controller.k_d = -1.0 is out of range: allowed [0, inf) N*s/m
+dualarm_sim.errors.ParameterError: controller.k_d = -1.0 is out of range: allowed [0, 2000] N*s/m
 """
 
 from __future__ import annotations

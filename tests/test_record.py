@@ -263,7 +263,10 @@ def test_zero_loss_on_a_10s_run(ros_env, tmp_path_factory):
     assert sorted(stamps["/joint_commands"]) == list(range(10001))
     for key, value in {**plant, **ctrl}.items():  # publishers that report per-topic sent counts
         if key.startswith("sent: "):
-            assert counts[key[6:]] == int(value), key
+            topic = key[6:]
+            # sent before the recorder matched (only /clock at t = 0): DDS numbered them
+            early = min(seqs[topic]) - 1 if topic in seqs else 0
+            assert counts[topic] == int(value) - early, key
 
 
 def _record_child(pid, timeout=20.0):
