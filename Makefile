@@ -30,6 +30,7 @@ reproduce: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m dualarm_sim.bench
+	$(PY) -m dualarm_ros.bench --duration 20 --json $(OUT)/bench/graph.json
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -172,7 +172,7 @@ rclpy.init(); n = Node("setter")
 cli = n.create_client(SetParameters, "/controller/set_parameters")
 assert cli.wait_for_service(timeout_sec=30)
 out = []
-for value in (0.5, -2.0):
+for value in (0.5, -2.0, 1e12):
     req = SetParameters.Request(parameters=[Parameter("controller.K_I", value=value).to_parameter_msg()])
     fut = cli.call_async(req); rclpy.spin_until_future_complete(n, fut, timeout_sec=10)
     r = fut.result().results[0]; out.append((r.successful, r.reason))
@@ -189,4 +189,5 @@ print(out)
     out = eval(res.stdout.strip().splitlines()[-1])
     assert out[0][0] is True
     assert out[1][0] is False and "K_I" in out[1][1] and "-2.0" in out[1][1]
-    assert out[2][0] is False and "controller.switching = 'tanh' is not allowed" in out[2][1]
+    assert out[2][0] is False and "K_I" in out[2][1] and "allowed [0, 100]" in out[2][1]  # absurd gain
+    assert out[3][0] is False and "controller.switching = 'tanh' is not allowed" in out[3][1]
