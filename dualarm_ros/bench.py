@@ -8,7 +8,8 @@ in the same invocation, and prints both side by side with their ratios.
 Measured for the graph (from the nodes' per-tick timing files, ``run_all --timing``,
 and the bag):
 
-- ``tick_ratio``: commands the controller sent / nominal ticks (duration / dt);
+- ``tick_ratio``: plant ticks in [0, duration) that got a command (from the bag) /
+  nominal ticks (duration / dt);
 - ``period_error_ms``: |t_k+1 - t_k - dt| of the controller's tick openings, p50, p99,
   p99.9, max;
 - ``latency_ms``: state -> command, measured by the plant: receipt of a command minus
@@ -68,6 +69,7 @@ def _bag_counts(bag: Path) -> dict:
 def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     """The bench figures of one run_all run whose --output, --timing and --record are in ``work``."""
     summary = json.loads((work / "out" / "summary.json").read_text())
+    epoch_ns = int(summary["epoch_ns"])
     plant = dict(np.load(work / "timing" / "plant.npz"))
     ctrl = dict(np.load(work / "timing" / "controller.npz"))
     ticks = ctrl["tick_wall_ns"].astype(np.int64)
@@ -84,8 +86,20 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     received_by_plant = int(plant["commands_accepted"][0]) + int(plant["commands_rejected"][0])
     per_topic["/joint_commands (plant)"] = {"sent": sent["/joint_commands"], "recorded": received_by_plant,
                                             "lost": max(0, sent["/joint_commands"] - received_by_plant)}
+    # Ticks achieved: distinct plant ticks in [0, duration) that got a command, as recorded.
+    from .bag import read_messages
+    from .cdr import joint_state_template
+    from .common import joint_names
+
+    tpl = joint_state_template(joint_names(k), ("effort",))
+    answered = set()
+    for _topic, _ty, _log, _pub, _seq, data in read_messages(work / "bag", topics=["/joint_commands"]):
+        if tpl.matches(data):
+            answered.add(int(round((tpl.unpack(data)["stamp"] - epoch_ns) / (dt * 1e9))))
+    n = int(round(nominal))
+    achieved = len([kk for kk in answered if 0 <= kk < n])
     return {
-        "tick_ratio": int(ctrl["commands_sent"][0]) / nominal,
+        "tick_ratio": achieved / nominal,
         "ticks_opened_ratio": int(ctrl["ticks"][0]) / nominal,
         "period_error_ms": _dist(period_err),
         "latency_ms": {k_: v for k_, v in _dist(plant["latency_ns"] / 1e6).items() if k_ != "p999"},

@@ -287,6 +287,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
         for node in nodes:
             executor.add_node(node)
         quiet_gc()
+        boost_loop_thread()
         spin_with_deadlines(rclpy, executor, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -305,6 +306,21 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
             node.destroy_node()
         shutdown_quietly()
     return code
+
+
+def boost_loop_thread() -> None:
+    """Under SCHED_FIFO (``run_all --rt``), put this thread one priority above the process's
+    DDS threads, which were started at the process's priority: the deadline loop then
+    never waits behind a DDS receive. A no-op otherwise (``DUALARM_RT_BOOST=0`` turns it off).
+    """
+    if os.environ.get("DUALARM_RT_BOOST", "1") == "0":
+        return
+    try:
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            prio = os.sched_getparam(0).sched_priority
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(prio + 1, os.sched_get_priority_max(os.SCHED_FIFO))))
+    except (OSError, AttributeError):
+        pass
 
 
 def quiet_gc() -> None:

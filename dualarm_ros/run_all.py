@@ -471,7 +471,7 @@ def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
 
 def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float) -> dict:
     arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
-    out = {"clock": args.clock, "duration_s": args.duration, "wall_time_s": wall,
+    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "wall_time_s": wall,
            "wall_s_per_sim_s": wall / max(args.duration, 1e-9), "ticks": int(arrays["t"].size)}
     if arrays["t"].size:
         out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
