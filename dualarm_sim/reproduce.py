@@ -67,6 +67,8 @@ ABLATIONS = {
                                     "controller.boundary_layer": 0.002},
     "internal force: instantaneous (no feed-forward)": {"controller.internal_force": "instantaneous"},
     "internal force: paper law, K_I = 0.5": {"controller.internal_force": "paper", "controller.K_I": 0.5},
+    # Not the published gain: what it takes to learn the unmodelled 9.8 N in time.
+    "adaptation gain Gamma = 0.002 (5x faster; not published)": {"controller.gamma": 0.002},
 }
 
 
