@@ -189,5 +189,7 @@ print(out)
     out = eval(res.stdout.strip().splitlines()[-1])
     assert out[0][0] is True
     assert out[1][0] is False and "K_I" in out[1][1] and "-2.0" in out[1][1]
-    assert out[2][0] is False and "K_I" in out[2][1] and "allowed [0, 100]" in out[2][1]  # absurd gain
+    # an absurd gain: refused by the descriptor's range (rclpy's wording names all three)
+    assert out[2][0] is False and "controller.K_I" in out[2][1] and "100" in out[2][1] \
+        and "1000000000000" in out[2][1], out[2]
     assert out[3][0] is False and "controller.switching = 'tanh' is not allowed" in out[3][1]
