@@ -8,7 +8,7 @@ OUT    ?= out
 
 # DDS stays on loopback for everything started from here; a user opts into
 # SUBNET explicitly (run_all --discovery subnet).
-export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_AUTOMATIC_DISCOVERY_RANGE = LOCALHOST
 
 .PHONY: run test venv reproduce bench clean
 

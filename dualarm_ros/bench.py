@@ -13,7 +13,7 @@ and the bag):
 - ``period_error_ms``: |t_k+1 - t_k - dt| of the controller's tick openings, p50, p99,
   p99.9, max;
 - ``latency_ms``: state -> command, measured by the plant: receipt of a command minus
-  the wall time the state it answers (its stamp) was published;
+  the wall time at which the state it answers (named by its stamp) was published;
 - ``state_age_ms`` and ``reference_age_ms``: at each computed tick, now minus the
   state's stamp, and now minus the receipt of the newest reference window (with the
   reference's lead ahead of the state);
@@ -186,6 +186,7 @@ def print_table(res: dict) -> None:
     print(_row("reference age p50 (ms), lead min", *[
         (_f(r["reference_age_ms"]["p50"], "{:.1f}") + ", " + _f(r["reference_lead_ms_min"], "{:.0f}"))
         if "reference_age_ms" in r else "n/a" for r in runs]))
+    print(_row("commands late (previous one held)", *[str(r.get("commands_late", "n/a")) for r in runs]))
     print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
     print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
     print(_row("MSE x2", *[_f(r["mse"][1], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
@@ -212,7 +213,7 @@ def main(argv=None) -> int:
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
-    env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(120, 200)))
+    env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
     variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
     res = {"duration_s": args.duration, "variants": {}}
     for v in variants:

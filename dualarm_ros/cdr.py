@@ -101,7 +101,7 @@ class CdrTemplate:
     stamps : dict name -> callable(msg) returning a builtin_interfaces/Time to locate
     arrays : dict name -> (callable(msg) returning the owner, attribute name, length)
         Float64 sequence fields (``("position", 4)``), or single float64 fields with
-        length 0 (``wrench.force.x``).
+        length 0 (``wrench.force.x``), **in the order they appear in the message**.
 
     Examples
     --------
@@ -205,6 +205,7 @@ def joint_state_template(names, fields=("position", "velocity", "effort")) -> Cd
     from sensor_msgs.msg import JointState
 
     msg = JointState(name=list(names))
+    fields = [f for f in ("position", "velocity", "effort") if f in fields]  # slots in message order
     return CdrTemplate(msg, stamps={"stamp": lambda m: m.header.stamp},
                        arrays={f: (lambda m: m, f, len(names)) for f in fields})
 

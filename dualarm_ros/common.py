@@ -263,6 +263,24 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
     return run_nodes([make_node], args, executor_factory)
 
 
+def apply_levers_from_env() -> None:
+    """``DUALARM_RT=<priority>`` (SCHED_FIFO) and ``DUALARM_CPUS=<i,j,...>`` (affinity), as
+    ``run_all --rt/--affinity`` set them for a child; silently nothing where not allowed.
+    Applied before rclpy starts its threads, so they inherit it."""
+    rt = os.environ.get("DUALARM_RT")
+    if rt:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt)))
+        except (OSError, AttributeError, ValueError):
+            pass
+    cpus = os.environ.get("DUALARM_CPUS")
+    if cpus:
+        try:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        except (OSError, AttributeError, ValueError):
+            pass
+
+
 def run_nodes(makers, args=None, executor_factory=None) -> int:
     """Create the nodes in one process, spin them on one thread, tear them down.
 
@@ -270,6 +288,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     a ROS component container does. Returns the process exit code: 0 on Ctrl-C, SIGTERM
     or external shutdown, else the first node's ``exit_code``.
     """
+    apply_levers_from_env()
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -415,10 +434,12 @@ class DeadlineLoop:
         self.k += 1
         if self.catch_up:
             return
+        # The newest tick whose deadline has passed: a tick that is only late fires (late);
+        # only ticks whose successor is also due are skipped.
         late = (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns
-        if late >= self.k:
-            self.missed += late - self.k + 1
-            self.k = late + 1
+        if late > self.k:
+            self.missed += late - self.k
+            self.k = late
 
     def stop(self) -> None:
         self.stopped = True
@@ -486,7 +507,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                     executor.spin_once(timeout_sec=0.0)
                     next_exec = now + EXECUTOR_EVERY_NS
                     continue
-                timeout = min(timeout, EXECUTOR_EVERY_NS)
+                timeout = min(timeout, MAX_WAIT_NS)
                 if not table:
                     time.sleep(timeout / NS_PER_S)
                     continue
@@ -536,6 +557,11 @@ MAX_TAKE = 8
 #: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
 EXECUTOR_EVERY_NS = 20_000_000
 EXECUTOR_SLACK_NS = 600_000
+#: The longest single wait. A message occasionally fails to wake a waiting rcl wait set
+#: here and is only seen by the next wait (measured: lockstep runs that took 20-120 ms per
+#: step when the wait lasted up to the 20 ms executor period); with deadlines every 1 ms
+#: the wall clock never waits longer anyway.
+MAX_WAIT_NS = 1_000_000
 #: Wake this long before a deadline and spin the rest (measured wake-up lateness of an rcl
 #: wait on this machine: ~0.09 ms median, 0.36 ms p99).
 WAKE_EARLY_NS = int(os.environ.get("DUALARM_WAKE_EARLY_US", "150")) * 1000

@@ -41,6 +41,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
                                     Measurement, ReferenceSample, make_controller)
+from dualarm_sim.errors import DualarmError
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 from rclpy.serialization import deserialize_message
@@ -337,7 +338,7 @@ class ControllerNode(Node):
         out = []
         for q in self.wrench:
             chosen = None
-            for kw, F in reversed(tuple(q)):  # a snapshot: the executor thread appends
+            for kw, F in reversed(q):  # one thread: no copy needed
                 if kw <= want:
                     chosen = (kw, F)
                     break
@@ -377,6 +378,19 @@ class ControllerNode(Node):
             self.ref_age_ns.append(now_ns - self.traj_received_ns)
             self.ref_lead_ns.append(int((self.traj.end_time - t) * NS_PER_S))
 
+    def _safe_compute(self, k, qs, qds, F_e, stamp_ns, now_ns) -> bool:
+        """compute(), with a state the model cannot use (singular, unreachable) rejected and
+        counted instead of stopping the node; the plant's watchdog covers the gap."""
+        try:
+            with self.lock:
+                self.compute(k, qs, qds, F_e, stamp_ns, now_ns)
+        except DualarmError as err:
+            self.k_done = k
+            self.rejected.add("state the model cannot use")
+            self._set_status(DiagnosticStatus.WARN, f"state refused by the model: {err}")
+            return False
+        return True
+
     def try_lockstep(self) -> None:
         st = self.state
         if st is None or st[0] <= self.k_done:
@@ -388,8 +402,8 @@ class ControllerNode(Node):
         now = time.time_ns()
         self.tick_wall.append(now)
         self.ticks += 1
-        with self.lock:
-            self.compute(k, qs, qds, F_e, stamp_ns, now)
+        if not self._safe_compute(k, qs, qds, F_e, stamp_ns, now):
+            return
         self._set_status(DiagnosticStatus.OK, "running (lockstep)")
         if k == self.n_steps:  # the plant's last state: report the final counts (recorders compare them)
             self.publish_diagnostics()
@@ -448,8 +462,8 @@ class ControllerNode(Node):
             self.no_reference += 1
             self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
             return
-        with self.lock:
-            self.compute(k, qs, qds, F_e, stamp_ns, now_ns)
+        if not self._safe_compute(k, qs, qds, F_e, stamp_ns, now_ns):
+            return
         cost = time.time_ns() - now_ns
         if cost > self.dt_ns:
             self.overruns += 1

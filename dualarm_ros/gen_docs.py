@@ -137,7 +137,7 @@ def capture_examples() -> dict:
     from .topic_docs import TOPICS
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(random.randrange(150, 199)))
+               ROS_DOMAIN_ID=str(random.randrange(90, 101)))
     ra = subprocess.Popen([sys.executable, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "30"],
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     out = {}

@@ -29,7 +29,7 @@ the project's bench measures the real graph:
 
 ``--json OUT`` writes those figures; :func:`run_baseline` returns them. Children are
 ``sys.executable`` processes with the parent's environment (``ROS_DOMAIN_ID`` inherited,
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set); they die with the parent.
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` always); they die with the parent.
 """
 
 from __future__ import annotations
@@ -270,7 +270,7 @@ def child_main(role: str, out: Path, spin: str) -> int:
 # ---------------------------------------------------------------------- the parent
 def _child_env(env: dict | None) -> dict:
     e = dict(os.environ if env is None else env)
-    e.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    e["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # a benchmark never leaves loopback
     e.setdefault("PYTHONUNBUFFERED", "1")
     return e
 

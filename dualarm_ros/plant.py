@@ -187,12 +187,15 @@ class PlantNode(Node):
             if k_cmd < self.k - self.timeout_steps:
                 self.rejected.add("stale stamp")
                 return
+            if self.cmd is not None and k_cmd < self.cmd[0]:
+                self.rejected.add("older than the held command")
+                return
         with self.lock:
             self.cmd = (k_cmd, taus)
         self.accepted += 1
         now = time.time_ns()
         self.last_cmd_wall = now
-        for k_pub, wall in reversed(tuple(self.published_wall)):  # snapshot: the loop thread appends
+        for k_pub, wall in reversed(self.published_wall):  # one thread: no copy needed
             if k_pub == k_cmd:
                 self.latency_ns.append(now - wall)
                 break

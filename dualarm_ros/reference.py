@@ -71,9 +71,11 @@ class ReferenceNode(Node):
         qos = qos_reference(sc.graph)
         self.pub_traj = self.create_publisher(JointTrajectory, "reference/trajectory", qos)
         self.pub_force = self.create_publisher(JointTrajectory, "reference/internal_force", qos)
-        self.next_first = 0      # the first knot not sent yet
+        # The first knot not sent yet: now, so a reference restarted mid-run (run_all
+        # --restart reference) streams on from the present instead of from t = 0.
+        self.next_first = max(0, self.now_tick())
         self.windows = 0
-        self.publish_window(0, self.horizon + 1)
+        self.publish_window(self.next_first, self.horizon + 1)
         # A wall-time deadline loop polls the node's time (sim or wall), so windows keep ahead
         # of a sim clock that runs faster than real time. (Not an executor timer: in one
         # process with the 1 kHz nodes the executor only runs between their ticks.) On the

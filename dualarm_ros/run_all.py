@@ -41,13 +41,16 @@ NODES = ("plant", "controller", "reference")
 EXIT_INTERRUPTED = 130
 
 
+try:  # loaded here, in the parent: a child must not dlopen between fork and exec
+    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
+except OSError:
+    _LIBC = None
+
+
 def _pdeathsig():
     """Children die with the launcher even if it is SIGKILLed (Linux prctl)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
+    if _LIBC is not None:
+        _LIBC.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 #: --rt: the 1 kHz processes get this SCHED_FIFO priority (the rest stay SCHED_OTHER).
@@ -55,31 +58,20 @@ RT_PRIORITY = 40
 RT_CHILDREN = ("plant", "controller", "graph")
 
 
-def child_setup(name: str, args):
-    """The function a child runs before exec: death signal, then the optional levers.
-
-    ``--rt``: SCHED_FIFO for the 1 kHz processes. ``--affinity``: the 1 kHz processes on
-    the last CPU, everything else on the others. Both fall back silently where the OS
-    does not allow them (no privilege, one CPU).
-    """
-    rt = getattr(args, "rt", False) and name in RT_CHILDREN and args.clock == "wall"
-    pin = getattr(args, "affinity", False)
-
-    def setup():
-        _pdeathsig()
-        if rt:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
-            except (OSError, AttributeError):
-                pass
-        if pin:
-            try:
-                cpus = sorted(os.sched_getaffinity(0))
-                if len(cpus) > 1:
-                    os.sched_setaffinity(0, cpus[-1:] if name in RT_CHILDREN else cpus[:-1])
-            except (OSError, AttributeError):
-                pass
-    return setup
+def child_env(name: str, args, env: dict) -> dict:
+    """The child's environment with the optional levers, which the child applies itself
+    (``dualarm_ros.common.apply_levers_from_env``): ``--rt`` SCHED_FIFO for the 1 kHz
+    processes on the wall clock; ``--affinity`` the 1 kHz processes on the last CPU and
+    everything else on the others."""
+    env = dict(env)
+    if getattr(args, "rt", False) and name in RT_CHILDREN and args.clock == "wall":
+        env["DUALARM_RT"] = str(RT_PRIORITY)
+    if getattr(args, "affinity", False):
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) > 1:
+            mine = cpus[-1:] if name in RT_CHILDREN else cpus[:-1]
+            env["DUALARM_CPUS"] = ",".join(str(c) for c in mine)
+    return env
 
 
 def build_env(args) -> dict:
@@ -271,9 +263,9 @@ def main(argv=None) -> int:
     ap.add_argument("--timing", type=Path, metavar="DIR",
                     help="plant and controller write their per-tick timing of the whole run to DIR/<node>.npz "
                          "(what dualarm_ros.bench reads)")
-    ap.add_argument("--restart", action="append", choices=("controller", "reference", "record"), default=[],
-                    metavar="NODE", help="restart this child when it dies (controller, reference or record; "
-                                         "repeatable) instead of stopping the graph")
+    ap.add_argument("--restart", action="append", choices=("controller", "reference"), default=[],
+                    metavar="NODE", help="restart this child when it dies (controller or reference; repeatable) "
+                                         "instead of stopping the graph")
     ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
                     help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it, "
                          "silently not otherwise (default on; --no-rt turns it off)")
@@ -333,7 +325,7 @@ def main(argv=None) -> int:
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
-            children[name] = subprocess.Popen(cmd, env=env, preexec_fn=child_setup(name, args))
+            children[name] = subprocess.Popen(cmd, env=child_env(name, args, env), preexec_fn=_pdeathsig)
         dt = sc.sim.dt
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
@@ -350,7 +342,11 @@ def main(argv=None) -> int:
                 if name in args.restart and sum(e["child"] == name for e in events) <= MAX_RESTARTS:
                     print(f"run_all: child '{name}' exited with code {p.returncode} at t = {t_plant:.3f} s; "
                           "restarting it", file=sys.stderr, flush=True)
-                    children[name] = subprocess.Popen(commands[name], env=env, preexec_fn=child_setup(name, args))
+                    children[name] = subprocess.Popen(commands[name], env=child_env(name, args, env),
+                                                      preexec_fn=_pdeathsig)
+                    if cpu0:  # this child's CPU share counts from its restart
+                        cpu0[name] = _cpu_ticks(children[name].pid)
+                        cpu0[f"_wall:{name}"] = time.monotonic()
                     ev["action"] = "restarted"
                 elif name == "record":
                     print(f"run_all: the recorder exited with code {p.returncode} at t = {t_plant:.3f} s; the "
@@ -514,10 +510,11 @@ def _cpu_ticks(pid: int) -> int | None:
 
 def cpu_percent(children: dict, cpu0: dict) -> dict:
     """CPU share of each child since it started, in percent of one core."""
-    elapsed = time.monotonic() - cpu0.get("_wall", time.monotonic())
+    now = time.monotonic()
     hz = os.sysconf("SC_CLK_TCK")
     out = {}
     for name, p in children.items():
+        elapsed = now - cpu0.get(f"_wall:{name}", cpu0.get("_wall", now))
         a, b = cpu0.get(name), _cpu_ticks(p.pid)
         if a is not None and b is not None and elapsed > 0:
             out[name] = round(100.0 * (b - a) / hz / elapsed, 1)

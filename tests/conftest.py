@@ -31,14 +31,14 @@ import random
 
 # Each test that starts ROS processes gets its own ROS_DOMAIN_ID, so tests (and parallel
 # CI jobs on one machine) never see each other; discovery stays on loopback.
-_DOMAINS = itertools.count(random.Random(os.getpid()).randrange(20, 120))
+_DOMAINS = itertools.count(random.Random(os.getpid()).randrange(1, 101))
 
 
 @pytest.fixture
 def ros_env():
     """Environment for child processes: a fresh ROS_DOMAIN_ID and loopback-only discovery."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(next(_DOMAINS) % 200 + 1)
+    env["ROS_DOMAIN_ID"] = str(next(_DOMAINS) % 101 + 1)  # 1-101: above, ports can clash with ephemeral ones
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"

@@ -84,10 +84,17 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     (ev,) = [e for e in summary["child_events"] if e["child"] == "controller"]
     assert ev["action"] == "restarted"
     assert 0 < ev["commanding_again_after_s"] < 8.0, ev
-    assert ev["recovery_time_s"] >= ev["commanding_again_after_s"], ev
+    assert ev["recovery_time_s"] < 8.0, ev
     plant = summary["plant_diagnostics"]
     assert int(plant["watchdog_engagements"]) >= 1
-    assert float(plant["hold_after_last_command_ms"]) <= 10.0 + 1e-6, plant
+    # The plant's own account: the hold began 10 ms of plant time after its last valid command.
+    assert abs(float(plant["hold_after_last_command_ms"]) - 10.0) < 1e-6, plant
+    # An independent observer: run_all's monitor saw the controller's last output shortly
+    # before the hold (it can miss the last few ms a SIGKILLed process had in flight).
+    hold_from = [float(t) for t in re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s", out)]
+    after = [h for h in hold_from if h > ev["last_command_s"] - 1e-9]
+    assert after, (hold_from, ev)
+    assert 0.010 <= min(after) - ev["last_command_s"] <= 0.05, (min(after), ev)
     moved = [float(m) for m in re.findall(r"the object moved ([0-9.]+) mm during it", out)]
     assert moved and max(moved) < 30.0, moved  # gravity compensation plus damping: it stays put
     assert plant["mode"] == "command"
@@ -123,6 +130,7 @@ print(json.dumps(seen[-1] if seen else None))
         procs["plant"].wait(10)
         time.sleep(0.5)
         after = subprocess.run([PY, "-c", code, "3"], env=ros_env, capture_output=True, text=True, timeout=60)
+        later = subprocess.run([PY, "-c", code, "2.5"], env=ros_env, capture_output=True, text=True, timeout=60)
     finally:
         for p in procs.values():
             if p.poll() is None:
@@ -137,9 +145,9 @@ print(json.dumps(seen[-1] if seen else None))
     assert b is not None and b[1] == 0 and int(b[3]["commands"]) > 1000, b
     assert a is not None and a[1] == 2, a  # DiagnosticStatus.ERROR
     assert "stale state" in a[2] and "not commanding" in a[2], a
-    commands_after = int(a[3]["commands"])
-    time.sleep(0)  # the controller kept running: its later report shows no new commands
-    assert commands_after - int(b[3]["commands"]) < 6000
+    c = json.loads(later.stdout.strip().splitlines()[-1])
+    assert c is not None and c[1] == 2 and int(c[3]["commands"]) == int(a[3]["commands"]), (a, c)  # no new commands
+    assert int(c[3]["ticks"]) > int(a[3]["ticks"])  # while its loop keeps running
     assert procs["controller"].returncode in (0, -signal.SIGINT)
 
 
@@ -193,6 +201,7 @@ def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_pat
     for reason in ("NaN or Inf effort", "effort length differs from name length", "unknown joint name",
                    "effort out of range", "stale stamp"):
         assert int(plant.get(f"rejected: {reason}", 0)) > 0, (reason, plant)
+    assert sent["rate_hz"] >= 5000, sent  # a flood, as meant (10 kHz requested)
     assert int(plant["commands_rejected"]) >= 0.5 * sent["sent"]
     # The flood costs CPU the loop needs (on two cores: the rogue, the plant rejecting, the
     # controller), so tracking degrades while it lasts; the graph must stay finite, alive

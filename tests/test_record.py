@@ -336,7 +336,7 @@ def test_sigkill_mid_run_then_repair(ros_env, tmp_path):
     assert "recorder exited with code -9" in out and "--repair" in out, out[-2000:]
     assert not (bag / "metadata.yaml").exists() and not summary_ok(bag / "bag_0.mcap")
 
-    rep = subprocess.run([PY, "-m", "dualarm_ros.record", "--repair", str(bag)], capture_output=True, text=True,
+    rep = subprocess.run([PY, "-m", "dualarm_ros.record", "--repair", str(bag)], env=ros_env, capture_output=True, text=True,
                          timeout=120)
     assert rep.returncode == 0, rep.stderr
     assert summary_ok(bag / "bag_0.mcap")
