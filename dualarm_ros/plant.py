@@ -57,6 +57,10 @@ from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, D
                      declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
+#: Lockstep start: how long every observer must have been matched before the first step (s).
+MATCH_SETTLE_S = 0.3
+
+
 class PlantNode(Node):
     def __init__(self):
         super().__init__("plant")
@@ -161,6 +165,7 @@ class PlantNode(Node):
         self.lock = threading.Lock()
         if self.lockstep:
             self.started = False
+            self.matched_since = None
             self.waiting_since = time.monotonic()
             self.free_running = False
             self.create_timer(0.01, self.lockstep_watch, clock=rclpy.clock.Clock())
@@ -370,10 +375,19 @@ class PlantNode(Node):
             # Until the first command: offer state 0 again every 0.1 s, so a controller that
             # matched late still gets it (it ignores duplicates).
             topic = "joint_commands" if self.command_interface == "joint_state" else "effort_controller/commands"
-            if (self.pub_js.get_subscription_count() >= max(1, self.observers)
-                    and self.pub_odom.get_subscription_count() >= self.observers
-                    and self.count_subscribers("controller/state") >= self.observers
-                    and self.count_publishers(topic) > 0
+            matched = (self.pub_js.get_subscription_count() >= max(1, self.observers)
+                       and self.pub_odom.get_subscription_count() >= self.observers
+                       and self.count_subscribers("controller/state") >= self.observers
+                       and self.count_publishers(topic) > 0)
+            if not matched:
+                self.matched_since = None
+                return
+            if self.matched_since is None:
+                self.matched_since = time.monotonic()
+            # DDS matching is not symmetric: our writers see a reader before that reader has
+            # matched them, and a reader drops what comes first (measured: a recorder or
+            # monitor missing the first ~50 states). So wait a moment after matching.
+            if (time.monotonic() - self.matched_since >= MATCH_SETTLE_S
                     and time.monotonic() - self.waiting_since > (0.1 if self.started else 0.0)):
                 self.started = True
                 self.publish(-1)

@@ -56,6 +56,51 @@ def lockstep_args(name, *extra):
             *sim, "--log-level", "warn", *extra]
 
 
+def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path):
+    """Lockstep, 10 s of the paper scenario: object position equal to dualarm_sim's to 1e-9 m
+    at every step."""
+    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "10",
+                          "--output", str(tmp_path)], env=ros_env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    run = np.load(tmp_path / "run.npz")
+    offline = simulate(load_scenario("paper").with_overrides({"sim.duration": 10.0}))
+    ticks = run["x_all_ticks"]
+    assert np.array_equal(ticks[:10000], np.arange(10000))  # every step seen, none missing
+    err = np.abs(run["x_all"][:10000] - offline.x).max()
+    assert err <= 1e-9, err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["internal_force_error_rms_N"] < 0.1
+    assert max(summary["mse"]) < 1e-8
+
+
+def test_topics_have_standard_types_and_flow(ros_env):
+    """Every topic with its standard type, and the 1 kHz streams flowing (sim clock)."""
+    procs = {n: start(lockstep_args(n), ros_env) for n in ("plant", "controller", "reference")}
+    try:
+        time.sleep(5)
+        seen = probe(ros_env, 4, "--rates")
+    finally:
+        stop(*procs.values())
+    types = seen["types"]
+    expected = {"/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometry_msgs/msg/WrenchStamped",
+                "/arm2/wrench": "geometry_msgs/msg/WrenchStamped", "/object/state": "nav_msgs/msg/Odometry",
+                "/joint_commands": "sensor_msgs/msg/JointState",
+                "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+                "/controller/state": "sensor_msgs/msg/JointState",
+                "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
+                "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
+                "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock"}
+    for topic, typ in expected.items():
+        assert types.get(topic) == [typ], (topic, types.get(topic))
+    # both 1 kHz streams flow to an outside subscriber ...
+    assert seen["counts"]["/joint_states"] > 100 and seen["counts"]["/joint_commands"] > 100
+    # ... and, lockstep, the plant made exactly one step per accepted command
+    plant = seen["diagnostics"]["dualarm/plant"]
+    assert int(plant["steps"]) > 100
+    assert 0 <= int(plant["steps"]) - int(plant["commands_accepted"]) <= 1
+
+
 def test_wall_clock_30s_run_tracks(ros_env, tmp_path):
     """A 30 s real-time run at 1 kHz tracks with MSE <= 1e-8 per axis, without divergence.
     (Loop timing is printed; its targets live in dualarm_ros.bench.)"""
