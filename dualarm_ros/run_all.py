@@ -191,8 +191,11 @@ class Monitor:
         try:
             spin_with_deadlines(self.rclpy, self.executor, [self.node], keep_going=lambda: self.running,
                                 shutdown=False)
-        except Exception:  # shutdown while spinning
-            pass
+        except Exception:
+            if self.running and self.rclpy.ok():  # not a shutdown while spinning: say what broke
+                import traceback
+
+                traceback.print_exc()
 
     def close(self) -> None:
         """Stop the executor thread before anything is destroyed (else rcl aborts at exit)."""
@@ -332,6 +335,7 @@ def main(argv=None) -> int:
               f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, clock {args.clock}, "
               f"{args.duration:g} s", flush=True)
         t_plant = 0.0
+        last_progress = time.monotonic() + args.startup + 30.0  # start-up and discovery first
         while stop["signal"] is None:
             mon.spin_for(0.1)
             for name, p in list(children.items()):
@@ -360,9 +364,15 @@ def main(argv=None) -> int:
                     break
             if failed:
                 break
+            if not mon.thread.is_alive():
+                failed = ("run_all monitor", "an error (above)")
+                break
             js = mon.latest("state")
             if js is not None:
-                t_plant = _t(js.header.stamp, epoch_ns)
+                t_new = _t(js.header.stamp, epoch_ns)
+                if t_new != t_plant:
+                    last_progress = time.monotonic()
+                t_plant = t_new
                 if not cpu0:
                     cpu0.update({name: _cpu_ticks(p.pid) for name, p in children.items()})
                     cpu0["_wall"] = time.monotonic()
@@ -373,6 +383,17 @@ def main(argv=None) -> int:
                 break
             if args.clock == "wall" and time.time_ns() > epoch_ns + (args.duration + 30) * 1e9:
                 failed = ("plant", "no progress")
+                break
+            if (args.clock == "sim" and mon.diag.get("dualarm/plant", (0, "", {}))[1] == "finished"
+                    and time.monotonic() - last_progress > 3.0):
+                # The plant is done but the monitor missed the last controller state(s): a
+                # complete run all the same (the summary covers the ticks it saw).
+                print(f"run_all: the plant finished; the monitor's last controller state is t = {t_plant:.3f} s",
+                      file=sys.stderr, flush=True)
+                break
+            if args.clock == "sim" and time.monotonic() - last_progress > SIM_STALL_S:
+                plant_msg = mon.diag.get("dualarm/plant", (0, "", {}))[1]
+                failed = ("graph", f"no progress for {SIM_STALL_S:g} s of wall time (plant: {plant_msg or '-'})")
                 break
     finally:
         cpu = cpu_percent(children, cpu0)
@@ -419,6 +440,8 @@ def main(argv=None) -> int:
 
 
 MAX_RESTARTS = 5
+#: Sim clock: stop with an error when plant time has not advanced for this long (wall s).
+SIM_STALL_S = 30.0
 #: |e| below which tracking counts as recovered after a restart (m).
 RECOVERED_M = 1e-3
 
