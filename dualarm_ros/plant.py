@@ -168,7 +168,10 @@ class PlantNode(Node):
             self.matched_since = None
             self.waiting_since = time.monotonic()
             self.free_running = False
-            self.create_timer(0.01, self.lockstep_watch, clock=rclpy.clock.Clock())
+            # A wall-time deadline loop, not an executor timer: the executor serves one callback
+            # per pass, and this one must not crowd out the diagnostics.
+            self.loop = DeadlineLoop(time.time_ns(), 10_000_000, 0, lambda k, now: self.lockstep_watch(),
+                                     "lockstep watch")
             self.publish_clock(0)
         else:
             self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
@@ -293,7 +296,9 @@ class PlantNode(Node):
                                    f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
         self.hold_steps += 1
         qs, qds = self.system.joint_state(self.x, self.xd)
-        return safe_hold_torques(self.system, qs, qds, self.scenario.graph.hold_damping)
+        g = self.scenario.graph
+        ramp = 1.0 if g.hold_ramp <= 0 else min(1.0, 0.1 + 0.9 * (k * self.dt - self.hold_started_s) / g.hold_ramp)
+        return safe_hold_torques(self.system, qs, qds, g.hold_damping * ramp)
 
     def hold_moved_m(self) -> float:
         """How far the object is from where the last safe hold began (m)."""

@@ -300,7 +300,11 @@ class GraphParams(Validated):
     watchdog_timeout: float = param(0.01, "s (plant time)", "without a valid command for this long the "
                                     "plant switches to the safe hold", lo=0.0, lo_open=True)
     hold_damping: float = param(50.0, "N*m*s/rad", "joint damping of the safe hold (gravity "
-                                "compensation plus damping)", lo=0.0)
+                                "compensation plus damping)", lo=0.0,
+                                source="our choice: stops the object within ~26 mm from 0.42 m/s")
+    hold_ramp: float = param(0.05, "s", "the safe hold's damping ramps from 10 % to full over this long, "
+                             "so a brief gap in commands barely disturbs the motion (a drive's soft stop)",
+                             lo=0.0)
     max_command_torque: float = param(1.0e4, "N*m", "the plant rejects commands beyond this magnitude",
                                       lo=0.0, lo_open=True)
     lockstep_timeout: float = param(1.0, "s (wall)", "sim clock: without a command for this long the "

@@ -86,6 +86,7 @@
     sim.min_sin_elbow: 0.001
     graph.watchdog_timeout: 0.01
     graph.hold_damping: 50.0
+    graph.hold_ramp: 0.05
     graph.max_command_torque: 10000.0
     graph.lockstep_timeout: 1.0
     graph.start_delay: 1.0
