@@ -156,10 +156,14 @@ def test_recorder_killed_graph_keeps_running_and_bag_is_recoverable(ros_env, tmp
     ra = launch(["--clock", "sim", "--duration", "4", "--record", str(bag), "--output", str(tmp_path / "out")],
                 ros_env)
     try:
+        rec = child_pid(ra.pid, "dualarm_ros.record")
         lines = read_until(ra, plant_time_reached(1), 120)
         time.sleep(1.5)  # past the first chunk
-        os.kill(child_pid(ra.pid, "dualarm_ros.record"), signal.SIGKILL)
+        alive = Path(f"/proc/{rec}").exists()
+        if alive:
+            os.kill(rec, signal.SIGKILL)
         out = "".join(lines) + finish(ra, 180)
+        assert alive, "the recorder was gone before it was killed:\n" + out[-3000:]
     finally:
         if ra.poll() is None:
             ra.kill()
