@@ -210,6 +210,7 @@ class PlantNode(Node):
             if k_pub < k_cmd:
                 break
         if self.lockstep and k_cmd == self.k and not self.finished:
+            self.waiting_since = time.monotonic()  # the last step a command caused
             self.step_and_publish()
 
     def _decode_efforts(self, names, efforts):
@@ -367,7 +368,6 @@ class PlantNode(Node):
         self.step()
         self.publish_clock(self.k)
         self.publish(self.k - 1)
-        self.waiting_since = time.monotonic()
         if self.k >= self.n_steps:
             self.finished = True
             self.publish_diagnostics()  # the final counts, for the recorder
@@ -405,7 +405,9 @@ class PlantNode(Node):
                 self.free_running = True
                 self.get_logger().warn(f"no command for {waited:.2f} s of wall time in lockstep; "
                                        "stepping on our own (watchdog applies)")
-            for _ in range(10):
+            for _ in range(10):  # ten periods per 10 ms watch: about real time
+                if self.finished:
+                    break
                 self.step_and_publish()
         elif self.free_running and waited < 0.02:
             self.free_running = False
