@@ -65,8 +65,9 @@ class ControllerNode(Node):
             description="compute as soon as state, wrench and reference for a tick are in "
                         "(sim clock), instead of on the wall-clock deadline loop", read_only=True))
         self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
-            description="wall time (ns) of plant time 0; 0 = take it from the first state "
-                        "(its stamp minus its tick)", read_only=True))
+            description="wall time (ns) of plant time 0, the same for every node (run_all passes "
+                        "it); 0 = take the first state received as plant time 0, which is right "
+                        "only when the controller starts before the plant", read_only=True))
         self.lockstep = self.get_parameter("lockstep").value
         self.ctrl = make_controller(sc)
         self.model = self.ctrl.model
