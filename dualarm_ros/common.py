@@ -376,8 +376,9 @@ def shutdown_quietly() -> None:
 def default_executor():
     """The executor class: ``DUALARM_EXECUTOR=single`` (default) or ``events``.
 
-    rclpy's EventsExecutor dispatches callbacks without rebuilding a wait set each time,
-    which is what keeps a Python node at 1 kHz (measured in ``dualarm_ros.bench``).
+    It serves only what is rare (parameter services, 1 Hz timers): the 1 kHz streams go
+    through :func:`spin_with_deadlines`. This rclpy's EventsExecutor ``spin()`` delivers
+    nothing, so ``single`` stays the default.
     """
     import os
 

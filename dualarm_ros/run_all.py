@@ -175,8 +175,6 @@ class Monitor:
         # and, with the graph competing for the CPU, lost part of a 1 kHz stream.
         from rclpy.executors import SingleThreadedExecutor
 
-        from .common import spin_with_deadlines
-
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         import threading
