@@ -97,6 +97,8 @@ class ControllerState:
     theta: list = field(default_factory=list)      # n lists of m weights (eq. 18-20)
     pred_hist: deque = field(default_factory=deque)  # predicted F_I of the last commands, newest last
     d_hat: list = field(default_factory=list)      # internal-force model error, flat 2k
+    obs_hist: deque = field(default_factory=deque)   # (S, M) of the last commands, newest last
+    load_hat: list = field(default_factory=lambda: [0.0, 0.0])  # load observer's estimate (N)
     mass_hat: float = 0.0                          # baseline: object-mass estimate
     ticks: int = 0
 
@@ -105,6 +107,8 @@ class ControllerState:
         self.theta = [[theta0] * n_sets for _ in range(n_axes)]
         self.pred_hist = deque([None] * max(delay, 1), maxlen=max(delay, 1))
         self.d_hat = [0.0] * (2 * k)
+        self.obs_hist = deque([None] * max(delay, 1), maxlen=max(delay, 1))
+        self.load_hat = [0.0, 0.0]
         self.mass_hat = mass0
         self.ticks = 0
 
@@ -216,6 +220,54 @@ class _ObjectSpaceController:
             F[i + 1] -= sy
         return F
 
+    def _drive(self, terms, xd, tau):
+        """(S0, S1, M11, M12, M22): the arms' drive on the object, for the load observer.
+
+        Per arm, in object coordinates (eqs. 1, 11, 14), M_i xddot + b_i = J_i^-T tau_i - F_e,i
+        with b_i = Ct_i xdot + gt_i + ft_i. Summed: M xddot = S - sum F_e, with
+        S = sum (J_i^-T tau_i - b_i) and M = sum M_i.
+        """
+        v0, v1 = xd[0], xd[1]
+        S0 = S1 = M11 = M12 = M22 = 0.0
+        for T, (t0, t1) in zip(terms, tau):
+            S0 += T[4] * t0 + T[6] * t1 - (T[11] * v0 + T[12] * v1 + T[15] + T[17])
+            S1 += T[5] * t0 + T[7] * t1 - (T[13] * v0 + T[14] * v1 + T[16] + T[18])
+            M11 += T[8]
+            M12 += T[9]
+            M22 += T[10]
+        return S0, S1, M11, M12, M22
+
+    def _observe_load(self, F_e, beta: float) -> None:
+        """Wrench-based load observer (ours, beyond the paper): update ``state.load_hat``.
+
+        The object obeys m xddot + m g e_y + f = sum F_e (eq. 14's object part), so with
+        xddot = M^-1 (S - sum F_e) from the arms' model (:meth:`_drive`, recorded when the
+        wrench sample's torque was commanded), the load the model leaves out is
+
+            Delta = sum F_e - m_model (xddot + g e_y) = (m - m_model)(xddot + g e_y) + f,
+
+        filtered as Delta_hat += beta (Delta - Delta_hat). It enters the position law (17)
+        beside F_hat. Exact arm models are assumed (the paper's premise); joint friction
+        the model lacks biases xddot and so Delta.
+        """
+        st = self.state
+        drive = st.obs_hist[0]
+        if drive is None:
+            return
+        S0, S1, M11, M12, M22 = drive
+        F0 = F1 = 0.0
+        for f0, f1 in F_e:
+            F0 += f0
+            F1 += f1
+        r0, r1 = S0 - F0, S1 - F1
+        det = M11 * M22 - M12 * M12
+        a0 = (M22 * r0 - M12 * r1) / det
+        a1 = (M11 * r1 - M12 * r0) / det
+        m = self.model.m_o
+        L = st.load_hat
+        L[0] += beta * (F0 - m * a0 - L[0])
+        L[1] += beta * (F1 - m * (a1 + self.model.g) - L[1])
+
     # F_I of the measured wrench (eq. 7): the plant model's own function.
     _measured_internal = staticmethod(MultiArmSystem.internal_force)
 
@@ -284,6 +336,14 @@ class FuzzySlidingModeController(_ObjectSpaceController):
         else:
             F_hat[0] = F_hat[1] = Fh0 = Fh1 = 0.0
 
+        # Load observer (ours): the unmodelled load, from the wrench, beside F_hat.
+        beta = p.load_observer
+        if beta > 0.0:
+            self._observe_load(meas.F_e, beta)
+            L0, L1 = st.load_hat
+            Fh0 += L0
+            Fh1 += L1
+
         # Position law (17).
         out.s[0], out.s[1] = s0, s1
         out.e[0], out.e[1] = e0, e1
@@ -319,7 +379,8 @@ class FuzzySlidingModeController(_ObjectSpaceController):
             tau_share = []
             for T in terms:
                 tau_share.append((T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1))
-            F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_hat)
+            F_all = (Fh0, Fh1)  # every uncertainty estimate the law compensates
+            F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_all)
             # Model error d: the measured wrench minus what the model predicted for it when
             # that torque was commanded (the sample is wrench_delay_steps old).
             pred_old = st.pred_hist[0]
@@ -339,8 +400,9 @@ class FuzzySlidingModeController(_ObjectSpaceController):
 
         taus = self._torques(terms, ta0, ta1, F_fr, p.torque_limit)
         if internal_force != "paper":
-            st.pred_hist.append(self._predict_internal(terms, Da, meas.xd, taus, F_hat)
+            st.pred_hist.append(self._predict_internal(terms, Da, meas.xd, taus, F_all)
                                 if out.saturated else F_Im)
+        st.obs_hist.append(self._drive(terms, meas.xd, taus) if beta > 0.0 else None)
         st.ticks += 1
         return taus
 

@@ -214,6 +214,11 @@ class ControllerParams(Validated):
     disturbance_filter: float = param(1.0, "1", "first-order filter coefficient alpha for the "
                                       "internal-force model-error estimate (1: no filtering)",
                                       lo=0.0, lo_open=True, hi=1.0)
+    load_observer: float = param(0.0, "1", "filter coefficient beta of the wrench-based load "
+                                 "observer: the object's unmodelled load (mass error, friction), "
+                                 "measured from the F/T wrenches and the arm model, is fed forward "
+                                 "in the position law; 0 disables it (as printed), 1 is unfiltered",
+                                 lo=0.0, hi=1.0, source="our choice, beyond the paper (README)")
     model_object_mass: float = param(0.0, "kg", "object mass the controller's model uses; 0 means "
                                      "the plant's true mass", lo=0.0)
 

@@ -45,6 +45,7 @@ PAPER_LITERAL = {
     "controller.adapt_gate": 0.0,
     "controller.internal_force": "paper",
     "controller.K_I": 5.0,
+    "controller.load_observer": 0.0,
 }
 
 #: The robustness study's plant: 3 kg object (the controller's model keeps 2 kg), 5x friction.
@@ -67,8 +68,11 @@ ABLATIONS = {
                                     "controller.boundary_layer": 0.002},
     "internal force: instantaneous (no feed-forward)": {"controller.internal_force": "instantaneous"},
     "internal force: paper law, K_I = 0.5": {"controller.internal_force": "paper", "controller.K_I": 0.5},
-    # Not the published gain: what it takes to learn the unmodelled 9.8 N in time.
-    "adaptation gain Gamma = 0.002 (5x faster; not published)": {"controller.gamma": 0.002},
+    "no load observer (the paper's structure)": {"controller.load_observer": 0.0},
+    "no load observer, no fuzzy estimate": {"controller.load_observer": 0.0, "controller.fuzzy": False},
+    # Not the published gain: what adaptation alone needs to learn the unmodelled 9.8 N in time.
+    "no load observer, Gamma = 0.002 (5x faster; not published)": {"controller.load_observer": 0.0,
+                                                                   "controller.gamma": 0.002},
 }
 
 

@@ -127,6 +127,38 @@ def test_baseline_adapts_object_mass(paper):
     assert abs(ctrl.state.mass_hat - 3.0) < abs(2.0 - 3.0) / 2
 
 
+ROBUST = {"object.mass": 3.0, "controller.model_object_mass": 2.0, "friction.viscous": 0.5,
+          "friction.coulomb": 0.5}
+
+
+def test_load_observer_measures_the_unmodelled_load(paper):
+    """From the wrench and the arm model alone, the observer recovers the load the model
+    leaves out: (m - m_model)(xddot + g e_y) + friction, to round-off (beta = 1)."""
+    sc = paper.with_overrides({**ROBUST, "controller.load_observer": 1.0})
+    plant, meas0, ref = _meas_and_ref(sc)
+    ctrl = FuzzySlidingModeController.from_scenario(sc)
+    tau = ctrl.update(0.0, 0.001, meas0, ref)
+    assert ctrl.state.load_hat == [0.0, 0.0]            # no wrench of a known torque yet
+    xdd, F_e = plant.accel_and_forces(meas0.x, meas0.xd, tau)
+    meas1 = Measurement(0.001, meas0.x, meas0.xd, meas0.q, meas0.qd, F_e)
+    ctrl.update(0.001, 0.001, meas1, ref)
+    f = plant.object_friction(meas0.xd)
+    g = sc.object.gravity
+    expected = [1.0 * xdd[0] + f[0], 1.0 * (xdd[1] + g) + f[1]]
+    assert abs(expected[1]) > 5.0                        # mostly the 1 kg of unmodelled weight
+    assert np.allclose(ctrl.state.load_hat, expected, rtol=0.0, atol=1e-9)
+
+
+def test_load_observer_meets_the_paper_claim_on_the_harder_plant(paper):
+    """3 kg object, 2 kg model, 5x friction: with the observer the MSE at t = 1 and 4 s stays
+    below the paper's nominal claim (5e-9 for x2); without it, it does not."""
+    on = simulate(short(paper, 4.5, **ROBUST))
+    off = simulate(short(paper, 4.5, **ROBUST, **{"controller.load_observer": 0.0}))
+    assert paper.controller.load_observer > 0.0
+    assert max(mse_at_instants(on.t, on.e)) < 5e-9
+    assert mse_at_instants(off.t, off.e)[1] > 5e-9
+
+
 def test_torque_limit_is_respected(paper):
     res = simulate(short(paper, 1.0, **{"controller.torque_limit": 30.0}))
     assert np.abs(res.tau).max() <= 30.0 + 1e-12

@@ -70,6 +70,7 @@
     controller.torque_limit: 0.0
     controller.internal_force: feedforward
     controller.disturbance_filter: 1.0
+    controller.load_observer: 0.5
     controller.model_object_mass: 0.0
     baseline.lambda_: 10.0
     baseline.k_d: 50.0

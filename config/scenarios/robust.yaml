@@ -63,6 +63,10 @@ controller:
   switching: sign                # paper eq. (17) as printed
   boundary_layer: 0.01           # m/s, used only with switching: saturation
   internal_force: feedforward    # our choice: keeps K_I = 5 stable with a one-period-old wrench
+  # Our choice, beyond the paper: the load the model leaves out (mass error, friction),
+  # measured from the F/T wrenches and the known arm model, fed forward beside F_hat, with
+  # a first-order filter of coefficient 0.5 per tick (README, "Load observer").
+  load_observer: 0.5             # 1, 0 = off (as printed)
   torque_limit: 0.0              # N*m, 0 = none (the paper gives none)
   model_object_mass: 2.0         # kg, the controller's model keeps the paper's 2 kg
 
