@@ -42,6 +42,9 @@ def qos_reference(graph) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock as rosgraph publishes it.
+#: Lockstep start: how long every observer must have been matched before the first step (s).
+MATCH_SETTLE_S = 0.3
+
 QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 

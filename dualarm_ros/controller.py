@@ -48,7 +48,7 @@ from rclpy.serialization import deserialize_message
 
 from .cdr import joint_state_template, wrench_template
 
-from .common import (publish_status, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (publish_status, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -68,7 +68,15 @@ class ControllerNode(Node):
             description="wall time (ns) of plant time 0, the same for every node (run_all passes "
                         "it); 0 = take the first state received as plant time 0, which is right "
                         "only when the controller starts before the plant", read_only=True))
+        self.declare_parameter("observers", 0, ParameterDescriptor(
+            description="lockstep: answer the first state only once controller/state has this "
+                        "many subscribers and joint_commands the plant plus the recorder, as "
+                        "this node's own writers see them (run_all counts its monitor and "
+                        "recorder), so no one misses the start", read_only=True))
         self.lockstep = self.get_parameter("lockstep").value
+        self.observers = self.get_parameter("observers").value
+        self.outputs_ready = not self.lockstep or self.observers == 0
+        self.outputs_matched_since = None
         self.ctrl = make_controller(sc)
         self.model = self.ctrl.model
         self.k_arms = self.model.k
@@ -117,7 +125,7 @@ class ControllerNode(Node):
         self.cmd_arr = Float64MultiArray()
         self.state_tpl = joint_state_template(
             list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
-            + [f"tau_{n}" for n in self.names], ("position",))
+            + [f"tau_{n}" for n in self.names] + ["load_hat_x", "load_hat_y"], ("position",))
         self.state_every = sc.graph.controller_state_every
 
         # The 1 kHz inputs arrive serialized; the plant's layout is read in place (cdr.py).
@@ -212,7 +220,11 @@ class ControllerNode(Node):
             self._start_loop()
         k = self._tick_of_ns(stamp)
         if self.state is not None and k == self.state[0]:
-            return  # the same state offered again (lockstep start-up): not an error
+            # The same state offered again (lockstep start-up): not an error, and the moment
+            # to see whether every observer has matched by now.
+            if not self.outputs_ready:
+                self.try_lockstep()
+            return
         if k < 0 or (self.state is not None and k < self.state[0]):
             self.rejected.add("stale stamp in joint_states")
             return
@@ -372,7 +384,7 @@ class ControllerNode(Node):
             o = self.ctrl.out
             self.pub_state.publish(self.state_tpl.pack({"stamp": stamp_ns}, {"position": (
                 o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
-                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat)}))
+                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat, *self.ctrl.state.load_hat)}))
             self.states_sent += 1
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)
@@ -392,9 +404,29 @@ class ControllerNode(Node):
             return False
         return True
 
+    def _outputs_matched(self) -> bool:
+        """Lockstep start: our own writers must see every observer for MATCH_SETTLE_S.
+
+        The plant checks the graph, but discovery is per process: a monitor the plant has
+        seen may not have matched this node's writers yet (measured: run_all's monitor
+        missing the first 3-4 s of /controller/state until the next participant
+        announcement). Checked on each offer of state 0 (every 0.1 s).
+        """
+        if (self.pub_state.get_subscription_count() >= self.observers
+                and self.pub_cmd.get_subscription_count() >= max(1, self.observers)):
+            now = time.monotonic()
+            if self.outputs_matched_since is None:
+                self.outputs_matched_since = now
+            self.outputs_ready = now - self.outputs_matched_since >= MATCH_SETTLE_S
+        else:
+            self.outputs_matched_since = None
+        return self.outputs_ready
+
     def try_lockstep(self) -> None:
         st = self.state
         if st is None or st[0] <= self.k_done:
+            return
+        if not self.outputs_ready and not self._outputs_matched():
             return
         k, qs, qds, stamp_ns = st
         F_e = self._wrench_for(k, exact=True)

@@ -53,12 +53,10 @@ from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
-from .common import (publish_status, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (publish_status, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
-#: Lockstep start: how long every observer must have been matched before the first step (s).
-MATCH_SETTLE_S = 0.3
 
 
 class PlantNode(Node):

@@ -92,9 +92,9 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
     if args.clock == "sim":
         # The plant is the clock source; the others follow /clock.
         params["lockstep"] = True
-        if name == "plant":
+        if name in ("plant", "controller"):
             params["observers"] = 1 + (1 if args.record else 0)
-        else:
+        if name != "plant":
             params["use_sim_time"] = True
     else:
         params["epoch_ns"] = int(epoch_ns)
@@ -440,6 +440,11 @@ def main(argv=None) -> int:
 MAX_RESTARTS = 5
 #: Sim clock: stop with an error when plant time has not advanced for this long (wall s).
 SIM_STALL_S = 30.0
+#: A restarted controller's pause in the controller-state stream is longer than this (s of
+#: plant time; a new process takes about a second), looked for from this long before the
+#: monitor noticed the death (s).
+DEATH_GAP_S = 0.1
+DEATH_LOOKBACK_S = 0.5
 #: |e| below which tracking counts as recovered after a restart (m).
 RECOVERED_M = 1e-3
 
@@ -447,21 +452,23 @@ RECOVERED_M = 1e-3
 def recovery(ev: dict, arrays: dict, dt: float) -> dict:
     """Add to a restart event: when commands resumed and when tracking recovered (plant time).
 
-    The gap is found in the controller-state stream: the last tick before the death was
-    noticed, the first tick after it, and the first tick from then on after which |e|
-    stays below :data:`RECOVERED_M` for 0.1 s.
+    The gap is found in the controller-state stream: the first pause longer than
+    :data:`DEATH_GAP_S` from shortly before the death was noticed (``died_at_s`` is the
+    monitor's plant time then, which can lag the controller's last ticks by tens of ms),
+    its last tick before and first tick after, and the first tick from then on after which
+    |e| stays below :data:`RECOVERED_M` for 0.1 s.
     """
     ev = dict(ev)
     t, e = arrays["t"], arrays["e"]
-    if t.size == 0:
+    if t.size < 2:
         return ev
-    before = t[t <= ev["died_at_s"] + 1e-9]
-    t_last = float(before[-1]) if before.size else 0.0
-    gaps = np.nonzero((t > t_last) & (np.diff(np.concatenate([[t_last], t])) > 1.5 * dt))[0]
-    after = np.nonzero(t > t_last + 1.5 * dt)[0]
-    if not after.size:
+    start = int(np.searchsorted(t, ev["died_at_s"] - DEATH_LOOKBACK_S))
+    big = np.nonzero(np.diff(t[start:]) > DEATH_GAP_S)[0]
+    if not big.size:
         return ev
-    i0 = int(gaps[0]) if gaps.size else int(after[0])
+    j = start + int(big[0])
+    t_last = float(t[j])
+    i0 = j + 1
     ev["last_command_s"] = t_last
     ev["commanding_again_after_s"] = float(t[i0] - t_last)
     bad = np.hypot(e[:, 0], e[:, 1]) >= RECOVERED_M

@@ -50,7 +50,7 @@ TOPICS = {
         rate="1 kHz (every graph.controller_state_every ticks)", qos=QOS_STREAM,
         units="m, m/s, N, m; see names",
         fields=[("header.stamp", "the state's stamp this tick used"),
-                ("name", "labels of the entries: e_x, e_y (x - x_d, m), s_x, s_y (sliding variable, m/s), F_hat_x, F_hat_y (fuzzy estimate, N), tau_a_x, tau_a_y (object-space command, N), x_d, y_d (m), then e_FI_arm<i>_f<x|y> (measured internal-force error F_I - F_Id of the wrench sample used, N), then tau_arm<i>_joint<j> (the command sent, N*m)"),
+                ("name", "labels of the entries: e_x, e_y (x - x_d, m), s_x, s_y (sliding variable, m/s), F_hat_x, F_hat_y (fuzzy estimate, N), tau_a_x, tau_a_y (object-space command, N), x_d, y_d (m), then e_FI_arm<i>_f<x|y> (measured internal-force error F_I - F_Id of the wrench sample used, N), then tau_arm<i>_joint<j> (the command sent, N*m), then load_hat_x, load_hat_y (the load observer's estimate, N; 0 when it is off)"),
                 ("position", "the values (a stamped named vector; velocity and effort are empty)")]),
     "/reference/trajectory": dict(
         type="trajectory_msgs/msg/JointTrajectory", pub="reference", sub="controller",

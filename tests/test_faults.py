@@ -100,6 +100,22 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     assert plant["mode"] == "command"
 
 
+def test_recovery_is_measured_from_the_controllers_last_tick_not_from_when_death_was_seen():
+    """run_all notices a death late (its plant time lags the stream by tens of ms): the
+    recovery figures still start at the controller's last tick before the pause."""
+    import numpy as np
+
+    from dualarm_ros.run_all import recovery
+
+    dt = 0.001
+    t = np.concatenate([np.arange(0, 4.339 + 1e-9, dt), np.arange(5.6, 8.0, dt)])
+    e = np.where((t > 5.6) & (t < 6.1), 5e-3, 1e-5)[:, None] * np.ones((1, 2))
+    ev = recovery({"child": "controller", "died_at_s": 4.288}, {"t": t, "e": e}, dt)
+    assert ev["last_command_s"] == pytest.approx(4.339)
+    assert ev["commanding_again_after_s"] == pytest.approx(5.6 - 4.339)
+    assert ev["recovery_time_s"] == pytest.approx(6.1 - 4.339, abs=2 * dt)
+
+
 def test_plant_killed_controller_stops_and_reports_error(ros_env):
     """Without the plant the controller sees its state go stale, stops commanding and
     reports ERROR on /diagnostics."""
@@ -153,7 +169,7 @@ print(json.dumps(seen[-1] if seen else None))
 
 def test_recorder_killed_graph_keeps_running_and_bag_is_recoverable(ros_env, tmp_path):
     bag = tmp_path / "bag"
-    ra = launch(["--clock", "sim", "--duration", "4", "--record", str(bag), "--output", str(tmp_path / "out")],
+    ra = launch(["--clock", "sim", "--duration", "8", "--record", str(bag), "--output", str(tmp_path / "out")],
                 ros_env)
     try:
         rec = child_pid(ra.pid, "dualarm_ros.record")
@@ -170,7 +186,7 @@ def test_recorder_killed_graph_keeps_running_and_bag_is_recoverable(ros_env, tmp
     assert "the recorder exited with code -9" in out and "the graph keeps running" in out, out[-3000:]
     assert ra.returncode == 1, out[-3000:]  # the run completed, but its recording did not
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["ticks"] >= 3990 and max(summary["mse"]) < 1e-8  # the graph ran to the end
+    assert summary["ticks"] >= 7990 and max(summary["mse"]) < 1e-8, out[-3000:]  # it ran to the end
     rep = subprocess.run([PY, "-m", "dualarm_ros.record", "--repair", str(bag)], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert rep.returncode == 0, rep.stdout + rep.stderr
