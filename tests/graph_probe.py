@@ -63,7 +63,10 @@ def main():
     ex.add_node(node)
     t0 = time.monotonic()
     sent = 0
-    while time.monotonic() - t0 < seconds:
+    # Discovery of a new participant occasionally waits for the next announcement (~3 s),
+    # so without the plant's diagnostics yet the probe listens up to 10 s longer.
+    while (time.monotonic() - t0 < seconds
+           or ("dualarm/plant" not in diag and time.monotonic() - t0 < seconds + 10.0)):
         ex.spin_once(timeout_sec=0.01)
         matched = bad and pub.get_subscription_count() > 0 and pub_js.get_subscription_count() > 0
         if matched and time.monotonic() - t0 > seconds / 3 and sent < 40:
