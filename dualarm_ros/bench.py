@@ -99,6 +99,7 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     n = int(round(nominal))
     achieved = len([kk for kk in answered if 0 <= kk < n])
     return {
+        "_epoch_ns": epoch_ns,
         "tick_ratio": achieved / nominal,
         "ticks_opened_ratio": int(ctrl["ticks"][0]) / nominal,
         "period_error_ms": _dist(period_err),
@@ -139,13 +140,52 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     if "rt" not in levers:
         cmd.append("--no-rt")
     try:
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
+        # A witness beside the graph: a sleeping loop that sees the machine stall (loop_floor).
+        # Above the graph's priorities, so only the machine can hold it up; it costs ~1 % of a core.
+        witness = subprocess.Popen([sys.executable, "-m", "dualarm_ros.loop_floor", "--json", "--priority", "90",
+                                    "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
+                                   stdout=subprocess.PIPE, text=True)
+        try:
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
+        finally:
+            witness.terminate()
+            seen, _ = witness.communicate(timeout=30)
         if proc.returncode != 0:
             raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
-        return graph_figures(work, sc.k, sc.sim.dt, duration)
+        fig = graph_figures(work, sc.k, sc.sim.dt, duration)
+        fig["machine_stalls"] = witness_figures(seen, fig.pop("_epoch_ns"), sc.sim.dt, duration)
+        return fig
     finally:
         if keep is None:
             shutil.rmtree(work, ignore_errors=True)
+
+
+#: The witness outlives run_all's start-up (discovery, graph.start_delay) and the run.
+WITNESS_EXTRA_S = 30.0
+
+
+def witness_figures(stdout: str, epoch_ns: int, dt: float, duration: float) -> dict:
+    """The witness's stalls inside the run's window [epoch, epoch + duration)."""
+    from .loop_floor import stall_figures
+
+    lines = [ln for ln in (stdout or "").splitlines() if ln.startswith("{")]
+    if not lines:  # terminated before it printed: rerun cannot help; say so
+        return {"stalls": None}
+    w = json.loads(lines[-1])
+    end = epoch_ns + int(duration * 1e9)
+    inside = [(t, late) for t, late in w["stall_list"] if epoch_ns <= t < end]
+    return stall_figures(inside, int(round(dt * 1e9)), int(round(duration / dt)))
+
+
+def floor(duration: float, env: dict) -> dict:
+    """The plain loop alone (loop_floor --spin): what this machine allows right now."""
+    out = subprocess.run([sys.executable, "-m", "dualarm_ros.loop_floor", "--json", "--spin", "--duration",
+                          str(duration)], env=env, capture_output=True, text=True, timeout=duration + 60)
+    f = json.loads(out.stdout.strip().splitlines()[-1])
+    f.pop("stall_list", None)
+    return {"tick_ratio": f["kept_ratio"], "period_error_ms": f["period_error_ms"], "lost_messages": 0,
+            "latency_ms": {}, "cpu_percent": {}, "machine_stalls": {k: f[k] for k in (
+                "stalls", "stalled_ms", "longest_stall_ms", "deadlines_lost_to_stalls", "stall_free_ratio")}}
 
 
 def ratios(project: dict, baseline: dict) -> dict:
@@ -170,12 +210,24 @@ def _f(v, fmt="{:.3f}") -> str:
 
 
 def print_table(res: dict) -> None:
-    cols = [name for name in res["variants"]] + (["naive baseline"] if res.get("baseline") else [])
-    runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else [])
+    cols = [name for name in res["variants"]] + (["naive baseline"] if res.get("baseline") else []) + (
+        ["plain loop alone"] if res.get("floor") else [])
+    runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else []) + (
+        [res["floor"]] if res.get("floor") else [])
     print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: ticks >= 99.9 %, "
           "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8")
     print(_row("", *cols))
     print(_row("ticks achieved / nominal", *[_f(100 * r["tick_ratio"], "{:.2f} %") for r in runs]))
+
+    def stalls(r, fmt):
+        m = r.get("machine_stalls") or {}
+        return fmt(m) if m.get("stalls") is not None else "n/a"
+
+    print(_row("machine stalls >= 1 ms: n, ms", *[stalls(r, lambda m: f"{m['stalls']}, {m['stalled_ms']:.0f}")
+                                                   for r in runs]))
+    print(_row("  longest (ms), ticks they cost", *[
+        stalls(r, lambda m: f"{m['longest_stall_ms']:.1f}, {100 * (1 - m['stall_free_ratio']):.2f} %")
+        for r in runs]))
     for q in ("p50", "p99", "p999", "max"):
         print(_row(f"tick-period error {q} (ms)", *[_f(r["period_error_ms"].get(q)) for r in runs]))
     for q in ("p50", "p99", "max"):
@@ -208,6 +260,7 @@ def main(argv=None) -> int:
                     "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= processes+rt,compose+rt, "
                     "run_all's default and its --compose)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
+    ap.add_argument("--no-floor", action="store_true", help="skip the plain loop alone (dualarm_ros.loop_floor)")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
     args = ap.parse_args(argv)
 
@@ -220,6 +273,9 @@ def main(argv=None) -> int:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
         res["variants"][v] = run_graph(args.duration, v, env, keep)
+    if not args.no_floor:
+        print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
+        res["floor"] = floor(args.duration, env)
     if not args.no_baseline:
         from .naive_baseline import run_baseline
 
@@ -235,6 +291,9 @@ def main(argv=None) -> int:
                                                    "cpu_percent") if key in b}
         res["ratios"] = out["ratios"] = ratios(head, b)
     out["variants"] = res["variants"]
+    out["machine_stalls"] = head.get("machine_stalls")
+    if res.get("floor"):
+        out["floor"] = res["floor"]
     print_table(res)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

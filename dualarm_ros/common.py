@@ -222,8 +222,9 @@ class Counter(dict):
         return sum(self.values())
 
 
-def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
-    """Publish one DiagnosticStatus with ``values`` and the rejected-input counts per reason."""
+def status_message(node, status, values: dict, rejected: Counter):
+    """A DiagnosticArray of one DiagnosticStatus with ``values`` and the rejected-input
+    counts per reason."""
     from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 
     for reason, n in sorted(rejected.items()):
@@ -231,7 +232,75 @@ def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = node.get_clock().now().to_msg()
-    pub.publish(msg)
+    return msg
+
+
+def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
+    """Publish :func:`status_message` on ``pub``."""
+    pub.publish(status_message(node, status, values, rejected))
+
+
+class IdleWork:
+    """Work a node does only when its next deadline is far away: jobs in arrival order.
+
+    A job is a callable; if it returns a generator, each ``next()`` is one step, and
+    :func:`spin_with_deadlines` runs one step at a time, only while at least
+    ``IDLE_SLACK_NS`` remain before the next deadline. So a job that costs 1 ms in all (the
+    1 Hz diagnostics: sorting, building and converting a message) never delays a tick,
+    provided no single step costs more than the slack. A node that is not spun by
+    :func:`spin_with_deadlines` (``attached`` false) runs each job at once.
+    """
+
+    def __init__(self):
+        from collections import deque
+
+        self.jobs = deque()      # [key, job], oldest first
+        self.keys = set()
+        self.attached = False
+        self._busy = False  # a job that, in a callback, asks for run_all() again: no re-entry
+
+    def add(self, job, key=None) -> None:
+        """Queue ``job``; with a ``key`` already queued (the previous 1 Hz diagnostics still
+        under way), nothing is added."""
+        if key is not None:
+            if key in self.keys:
+                return
+            self.keys.add(key)
+        self.jobs.append([key, job])
+        if not self.attached:
+            self.run_all()
+
+    def step(self) -> None:
+        """One step of the oldest job (nothing when called from inside a step)."""
+        import inspect
+
+        if self._busy:
+            return
+        self._busy = True
+        entry = self.jobs[0]
+        key, job = entry
+        done = True
+        try:
+            if inspect.isgenerator(job):
+                try:
+                    next(job)
+                    done = False
+                except StopIteration:
+                    pass
+            else:
+                out = job()
+                if inspect.isgenerator(out):
+                    entry[1] = out
+                    done = False
+        finally:  # a job that raised is dropped too; the error goes on to the caller
+            if done:
+                self.jobs.popleft()
+                self.keys.discard(key)
+            self._busy = False
+
+    def run_all(self) -> None:
+        while self.jobs and not self._busy:
+            self.step()
 
 
 def recent(samples, n: int = 1000) -> list:
@@ -470,6 +539,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     subs = [sub for node in nodes for sub in node.subscriptions]
+    idles = [node.idle for node in nodes if isinstance(getattr(node, "idle", None), IdleWork)]
+    for idle in idles:
+        idle.attached = True
     ctx = nodes[0].context
     with contextlib.ExitStack() as stack:
         for sub in subs:
@@ -507,6 +579,11 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                     first.fire()
                     continue
                 timeout = EXECUTOR_EVERY_NS if due is None else due - now - WAKE_EARLY_NS
+                if timeout > IDLE_SLACK_NS:
+                    busy = next((idle for idle in idles if idle.jobs), None)
+                    if busy is not None:
+                        busy.step()
+                        continue
                 if now >= next_exec and timeout > EXECUTOR_SLACK_NS:
                     executor.spin_once(timeout_sec=0.0)
                     next_exec = now + EXECUTOR_EVERY_NS
@@ -525,6 +602,8 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                 raise
             # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
         finally:
+            for idle in idles:
+                idle.attached = False
             if shutdown:
                 shutdown_quietly()
 
@@ -561,6 +640,9 @@ MAX_TAKE = 8
 #: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
 EXECUTOR_EVERY_NS = 20_000_000
 EXECUTOR_SLACK_NS = 600_000
+#: A step of a node's IdleWork runs only with this much time left before the next deadline
+#: (a step costs up to ~0.2 ms here).
+IDLE_SLACK_NS = int(os.environ.get("DUALARM_IDLE_SLACK_US", "400")) * 1000
 #: The longest single wait. A message occasionally fails to wake a waiting rcl wait set
 #: here and is only seen by the next wait (measured: lockstep runs that took 20-120 ms per
 #: step when the wait lasted up to the 20 ms executor period); with deadlines every 1 ms

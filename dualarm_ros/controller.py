@@ -48,7 +48,7 @@ from rclpy.serialization import deserialize_message
 
 from .cdr import joint_state_template, wrench_template
 
-from .common import (publish_status, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -136,14 +136,20 @@ class ControllerNode(Node):
             self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
                                      lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True)
         qos_ref = qos_reference(sc.graph)
-        self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, qos_ref)
-        self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, qos_ref)
+        # Reference windows come 0.2 s ahead: taken as bytes, decoded as idle work (a
+        # window's decode costs ~0.3 ms, which at the wrong moment delayed a tick).
+        self.idle = IdleWork()
+        self.create_subscription(JointTrajectory, "reference/trajectory",
+                                 lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True)
+        self.create_subscription(JointTrajectory, "reference/internal_force",
+                                 lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", QOS_STREAM)
         self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_STREAM)
                         if sc.graph.publish_multiarray else None)
         self.pub_state = self.create_publisher(JointState, "controller/state", QOS_STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+        self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"),
+                          clock=rclpy.clock.Clock())
         self.loop = None
         if not self.lockstep and self.epoch_known:
             self._start_loop()
@@ -272,6 +278,24 @@ class ControllerNode(Node):
             self.try_lockstep()
         elif self.pending is not None and self._inputs_in(self.pending):
             self.run_tick(time.time_ns())
+
+    def _defer(self, data: bytes, handler) -> None:
+        """Decode a reference window and hand it to ``handler``, as two steps of idle work."""
+        def job():
+            try:
+                msg = deserialize_message(data, JointTrajectory)
+            except Exception:  # bytes that do not decode: rejected and counted, as in _drain
+                self.rejected.add("undecodable reference window")
+                return
+            yield
+            handler(msg)
+
+        self.idle.add(job)
+
+    def _reference_now(self) -> None:
+        """A tick needs the reference and idle work still holds windows: apply them now."""
+        if self.idle.jobs:
+            self.idle.run_all()
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         if list(msg.joint_names) != ["object_x", "object_y"]:
@@ -430,6 +454,9 @@ class ControllerNode(Node):
             return
         k, qs, qds, stamp_ns = st
         F_e = self._wrench_for(k, exact=True)
+        if F_e is not None and (not self.traj.covers(k * self.dt) or self._force_at(k) is None):
+            self._reference_now()  # (which calls back here once a window is in)
+            return
         if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
             return
         now = time.time_ns()
@@ -491,6 +518,8 @@ class ControllerNode(Node):
         if k <= self.k_done:
             return
         F_e = self._wrench_for(k, exact=False)
+        if not self.traj.covers(k * self.dt) or self._force_at(k) is None:
+            self._reference_now()
         if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
             self.no_reference += 1
             self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
@@ -508,17 +537,29 @@ class ControllerNode(Node):
     # ----------------------------------------------------------- diagnostics
     def loop_stats(self) -> dict:
         """Rate and period error (ms) over the last window of ticks."""
+        steps = self._loop_stats_steps()
+        for out in steps:
+            if out is not None:
+                return out
+        return {}
+
+    def _loop_stats_steps(self):
+        """:meth:`loop_stats` in steps (a generator that yields None, then the dict)."""
         w = recent(self.tick_wall)[::-1]
         per = sorted(abs((b - a) - self.dt_ns) / 1e6 for a, b in zip(w, w[1:]))
+        yield
         comp = sorted(c / 1e6 for c in recent(self.compute_ns))
+        yield
         age = sorted(a / 1e6 for a in recent(self.state_age_ns))
+        yield
         arr = sorted(a / 1e6 for a in recent(self.state_arrival_ns))
+        yield
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] if v else float("nan")
 
         span = (w[-1] - w[0]) / NS_PER_S if len(w) > 1 else float("nan")
-        return {"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
+        yield {"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
                 "period_error_ms_p50": pct(per, 0.5), "period_error_ms_p99": pct(per, 0.99),
                 "period_error_ms_max": per[-1] if per else float("nan"),
                 "compute_ms_p50": pct(comp, 0.5), "compute_ms_p99": pct(comp, 0.99),
@@ -527,9 +568,18 @@ class ControllerNode(Node):
                 "state_arrival_ms_p50": pct(arr, 0.5), "state_arrival_ms_p99": pct(arr, 0.99)}
 
     def publish_diagnostics(self) -> None:
+        """Publish the diagnostics now (the final counts); the 1 Hz ones go through idle work."""
+        for _ in self.diagnostics_steps():
+            pass
+
+    def diagnostics_steps(self):
+        """The diagnostics in steps of at most ~0.2 ms each (a generator for :class:`IdleWork`)."""
+        stats = None
+        for stats in self._loop_stats_steps():
+            yield
         st = DiagnosticStatus(name="dualarm/controller", hardware_id="dualarm_sim",
                               level=self.status_level, message=self.status_msg)
-        values = {k: f"{v:.4f}" for k, v in self.loop_stats().items()}
+        values = {k: f"{v:.4f}" for k, v in stats.items()}
         values.update({"ticks": str(self.ticks), "commands": str(self.commands),
                        "last_tick": str(self.k_done), "overruns": str(self.overruns),
                        "missed_ticks": str(self.loop.missed if self.loop else 0),
@@ -538,7 +588,10 @@ class ControllerNode(Node):
                        "input_rejected": str(self.rejected.total)})
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
                                   + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
-        publish_status(self, self.pub_diag, st, values, self.rejected)
+        yield
+        msg = status_message(self, st, values, self.rejected)
+        yield
+        self.pub_diag.publish(msg)
 
     def stop(self) -> None:
         if self.loop is not None:

@@ -53,7 +53,7 @@ from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
-from .common import (publish_status, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
@@ -158,7 +158,8 @@ class PlantNode(Node):
         else:
             self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
                                      QOS_STREAM)
-        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+        self.idle = IdleWork()
+        self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"), clock=rclpy.clock.Clock())
 
         self.lock = threading.Lock()
         if self.lockstep:
@@ -412,10 +413,20 @@ class PlantNode(Node):
 
     # ----------------------------------------------------------- diagnostics
     def publish_diagnostics(self) -> None:
+        """Publish the diagnostics now (the final counts); the 1 Hz ones go through idle work."""
+        for _ in self.diagnostics_steps():
+            pass
+
+    def diagnostics_steps(self):
+        """The diagnostics in steps of at most ~0.2 ms each (a generator for :class:`IdleWork`)."""
         lat = sorted(recent(self.latency_ns))
+        yield
         cost = sorted(recent(self.step_cost_ns))
+        yield
         late = sorted(recent(self.tick_late_ns))
+        yield
         done = sorted(recent(self.publish_done_ns))
+        yield
 
         def pct(v, p):
             return v[min(len(v) - 1, int(p * len(v)))] / 1e6 if v else float("nan")
@@ -450,7 +461,10 @@ class PlantNode(Node):
         }
         values.update(sent_counts([(p, self.sent) for p in (self.pub_js, self.pub_odom, *self.pub_w)]
                                   + ([(self.pub_clock, self.clock_sent)] if self.pub_clock else [])))
-        publish_status(self, self.pub_diag, st, values, self.rejected)
+        yield
+        msg = status_message(self, st, values, self.rejected)
+        yield
+        self.pub_diag.publish(msg)
 
     def stop(self) -> None:
         loop = getattr(self, "loop", None)

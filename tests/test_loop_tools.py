@@ -1,0 +1,66 @@
+"""The loop's plumbing that needs no graph: idle work and the machine-floor loop."""
+
+import pytest
+
+from dualarm_ros.common import IdleWork
+from dualarm_ros.loop_floor import run, stall_figures
+
+
+def test_idle_work_runs_jobs_in_order_one_step_at_a_time():
+    idle = IdleWork()
+    idle.attached = True  # spun by spin_with_deadlines: nothing runs until a step
+    log = []
+
+    def steps():
+        log.append("a1")
+        yield
+        log.append("a2")
+        idle.run_all()  # asked again from inside a step: no re-entry
+        yield
+        log.append("a3")
+
+    idle.add(steps, "diag")
+    idle.add(steps, "diag")  # the same key still queued: not added twice
+    idle.add(lambda: log.append("b"))
+    assert log == []
+    idle.step()                        # turns the job into its generator
+    idle.step()
+    assert log == ["a1"]
+    while idle.jobs:
+        idle.step()
+    assert log == ["a1", "a2", "a3", "b"]
+    assert not idle.keys
+    idle.add(steps, "diag")            # the key is free again
+    assert len(idle.jobs) == 1
+
+
+def test_idle_work_drops_a_job_that_raises_and_runs_at_once_when_not_attached():
+    idle = IdleWork()
+    idle.attached = True
+    idle.add(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        idle.step()
+    assert not idle.jobs
+    free = IdleWork()                  # a node spun by someone else's executor
+    done = []
+    free.add(lambda: done.append(1))
+    assert done == [1] and not free.jobs
+
+
+def test_stall_figures_count_the_deadlines_a_stall_costs():
+    period = 1_000_000
+    stalls = [(0, 1_500_000), (5, 4_200_000)]  # (wall ns, lateness ns)
+    f = stall_figures(stalls, period, 1000)
+    assert f["stalls"] == 2 and f["deadlines_lost_to_stalls"] == 1 + 4
+    assert f["stalled_ms"] == pytest.approx(5.7) and f["longest_stall_ms"] == pytest.approx(4.2)
+    assert f["stall_free_ratio"] == pytest.approx(1 - 5 / 1000)
+    assert stall_figures([], period, 1000)["stall_free_ratio"] == 1.0
+
+
+def test_floor_loop_reports_consistent_figures():
+    out = run(0.2, spin=False)
+    assert out["deadlines"] == 200
+    assert 0.0 < out["kept_ratio"] <= 1.0
+    pe = out["period_error_ms"]
+    assert 0.0 <= pe["p50"] <= pe["p99"] <= pe["p999"] <= pe["max"]
+    assert out["stalls"] == len(out["stall_list"])
