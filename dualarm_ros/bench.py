@@ -200,7 +200,7 @@ def ratios(project: dict, baseline: dict) -> dict:
 
 
 def _row(name, *cells) -> str:
-    return f"  {name:34s}" + "".join(f"{c:>16s}" for c in cells)
+    return f"  {name:34s}" + "".join(f"{c:>18s}" for c in cells)
 
 
 def _f(v, fmt="{:.3f}") -> str:
@@ -243,8 +243,10 @@ def print_table(res: dict) -> None:
     print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
     print(_row("MSE x2", *[_f(r["mse"][1], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
     print(_row("watchdog engagements", *[str(r.get("watchdog_engagements", "n/a")) for r in runs]))
-    print(_row("CPU % (of one core)", *[
-        ", ".join(f"{k}={v:.0f}" for k, v in r["cpu_percent"].items()) for r in runs]))
+    names = sorted({k for r in runs for k in r["cpu_percent"]})
+    for i, name in enumerate(names):
+        print(_row("CPU, % of one core" if i == 0 else "", *[
+            f"{name} {r['cpu_percent'][name]:.0f}" if name in r["cpu_percent"] else "" for r in runs]))
     if res.get("ratios"):
         print("  ratios against the naive baseline (> 1: better than the baseline):")
         for k, v in res["ratios"].items():

@@ -256,6 +256,7 @@ class IdleWork:
 
         self.jobs = deque()      # [key, job], oldest first
         self.keys = set()
+        self.since_ns = 0        # when the queue last became non-empty (monotonic)
         self.attached = False
         self._busy = False  # a job that, in a callback, asks for run_all() again: no re-entry
 
@@ -266,6 +267,8 @@ class IdleWork:
             if key in self.keys:
                 return
             self.keys.add(key)
+        if not self.jobs:
+            self.since_ns = time.monotonic_ns()
         self.jobs.append([key, job])
         if not self.attached:
             self.run_all()
@@ -296,7 +299,12 @@ class IdleWork:
             if done:
                 self.jobs.popleft()
                 self.keys.discard(key)
+                self.since_ns = time.monotonic_ns()
             self._busy = False
+
+    def urgent(self, now_ns: int) -> bool:
+        """Whether the queue has waited longer than ``IDLE_MAX_WAIT_NS`` for a step."""
+        return bool(self.jobs) and now_ns - self.since_ns > IDLE_MAX_WAIT_NS
 
     def run_all(self) -> None:
         while self.jobs and not self._busy:
@@ -579,8 +587,12 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                     first.fire()
                     continue
                 timeout = EXECUTOR_EVERY_NS if due is None else due - now - WAKE_EARLY_NS
-                if timeout > IDLE_SLACK_NS:
-                    busy = next((idle for idle in idles if idle.jobs), None)
+                if timeout > IDLE_SLACK_NS // 2 and idles:
+                    # Half the slack will do for a queue that has waited too long (several
+                    # nodes in one process leave little room between their deadlines).
+                    mono = time.monotonic_ns()
+                    busy = next((idle for idle in idles if idle.jobs and (
+                        timeout > IDLE_SLACK_NS or idle.urgent(mono))), None)
                     if busy is not None:
                         busy.step()
                         continue
@@ -643,6 +655,8 @@ EXECUTOR_SLACK_NS = 600_000
 #: A step of a node's IdleWork runs only with this much time left before the next deadline
 #: (a step costs up to ~0.2 ms here).
 IDLE_SLACK_NS = int(os.environ.get("DUALARM_IDLE_SLACK_US", "400")) * 1000
+#: ... or half that, once the oldest queued job has waited this long.
+IDLE_MAX_WAIT_NS = 20_000_000
 #: The longest single wait. A message occasionally fails to wake a waiting rcl wait set
 #: here and is only seen by the next wait (measured: lockstep runs that took 20-120 ms per
 #: step when the wait lasted up to the 20 ms executor period); with deadlines every 1 ms
