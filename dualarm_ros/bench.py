@@ -141,19 +141,25 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
         cmd.append("--no-rt")
     try:
         # A witness beside the graph: a sleeping loop that sees the machine stall (loop_floor).
-        # Above the graph's priorities, so only the machine can hold it up; it costs ~1 % of a core.
-        witness = subprocess.Popen([sys.executable, "-m", "dualarm_ros.loop_floor", "--json", "--priority", "90",
-                                    "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
-                                   stdout=subprocess.PIPE, text=True)
+        # One per CPU, above the graph's priorities, so only the machine can hold them up
+        # (a virtual CPU the host deschedules); each costs ~1 % of a core.
+        witnesses = [subprocess.Popen([sys.executable, "-m", "dualarm_ros.loop_floor", "--json", "--priority", "90",
+                                       "--cpu", str(cpu), "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
+                                      stdout=subprocess.PIPE, text=True) for cpu in sorted(os.sched_getaffinity(0))]
         try:
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
         finally:
-            witness.terminate()
-            seen, _ = witness.communicate(timeout=30)
+            seen = []
+            for w in witnesses:
+                w.terminate()
+                seen.append(w.communicate(timeout=30)[0])
         if proc.returncode != 0:
             raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
         fig = graph_figures(work, sc.k, sc.sim.dt, duration)
-        fig["machine_stalls"] = witness_figures(seen, fig.pop("_epoch_ns"), sc.sim.dt, duration)
+        epoch_ns = fig.pop("_epoch_ns")
+        fig["machine_stalls"] = witness_figures(seen, epoch_ns, sc.sim.dt, duration)
+        plant_late = np.load(work / "timing" / "plant.npz")["tick_late_ns"]
+        fig["plant_late_ticks"] = attribute_late_ticks(plant_late, seen, epoch_ns, sc.sim.dt)
         return fig
     finally:
         if keep is None:
@@ -164,17 +170,53 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
 WITNESS_EXTRA_S = 30.0
 
 
-def witness_figures(stdout: str, epoch_ns: int, dt: float, duration: float) -> dict:
-    """The witness's stalls inside the run's window [epoch, epoch + duration)."""
+def witness_stalls(stdouts) -> list | None:
+    """The union of the witnesses' stalls, (wall_ns, late_ns); None if none reported."""
+    from .loop_floor import merge_stalls
+
+    lists = []
+    for out in stdouts:
+        lines = [ln for ln in (out or "").splitlines() if ln.startswith("{")]
+        if lines:
+            lists.append(json.loads(lines[-1])["stall_list"])
+    return merge_stalls(*lists) if lists else None
+
+
+def witness_figures(stdouts, epoch_ns: int, dt: float, duration: float) -> dict:
+    """The witnesses' stalls inside the run's window [epoch, epoch + duration)."""
     from .loop_floor import stall_figures
 
-    lines = [ln for ln in (stdout or "").splitlines() if ln.startswith("{")]
-    if not lines:  # terminated before it printed: rerun cannot help; say so
+    stalls = witness_stalls(stdouts)
+    if stalls is None:
         return {"stalls": None}
-    w = json.loads(lines[-1])
     end = epoch_ns + int(duration * 1e9)
-    inside = [(t, late) for t, late in w["stall_list"] if epoch_ns <= t < end]
+    inside = [(t, late) for t, late in stalls if epoch_ns <= t < end]
     return stall_figures(inside, int(round(dt * 1e9)), int(round(duration / dt)))
+
+
+def attribute_late_ticks(tick_late_ns, witness_stdouts, epoch_ns: int, dt: float,
+                         threshold_ns: int = 1_000_000, slack_ns: int = 500_000) -> dict:
+    """Plant ticks that started more than ``threshold_ns`` late (tick k is due at epoch + k dt;
+    it catches up, so index = k), and how many of them overlap a stall a witness saw on
+    any CPU (within ``slack_ns``): the plant's own lateness is what remains."""
+    seen = witness_stalls(witness_stdouts)
+    stalls = [(t - late - slack_ns, t + slack_ns) for t, late in (seen or [])]
+    late = np.asarray(tick_late_ns, dtype=np.int64)
+    period = int(round(dt * 1e9))
+    idx = np.nonzero(late > threshold_ns)[0]
+    during = 0
+    own = []
+    for k in idx:
+        a = epoch_ns + int(k) * period
+        b = a + int(late[k])
+        if any(s0 < b and a < s1 for s0, s1 in stalls):
+            during += 1
+        else:
+            own.append(int(late[k]))
+    return {"late_over_1ms": int(idx.size), "during_machine_stalls": during,
+            "max_ms": float(late.max() / 1e6) if late.size else float("nan"),
+            "max_outside_stalls_ms": float(max(own) / 1e6) if own else 0.0,
+            "witness": seen is not None}
 
 
 def floor(duration: float, env: dict) -> dict:
@@ -238,6 +280,14 @@ def print_table(res: dict) -> None:
     print(_row("reference age p50 (ms), lead min", *[
         (_f(r["reference_age_ms"]["p50"], "{:.1f}") + ", " + _f(r["reference_lead_ms_min"], "{:.0f}"))
         if "reference_age_ms" in r else "n/a" for r in runs]))
+    def plate(r, fmt):
+        p = r.get("plant_late_ticks")
+        return fmt(p) if p else "n/a"
+
+    print(_row("plant ticks > 1 ms late (in stalls)", *[
+        plate(r, lambda p: f"{p['late_over_1ms']} ({p['during_machine_stalls']})") for r in runs]))
+    print(_row("  plant late max, outside stalls", *[
+        plate(r, lambda p: f"{p['max_ms']:.1f}, {p['max_outside_stalls_ms']:.1f}") for r in runs]))
     print(_row("commands late (previous one held)", *[str(r.get("commands_late", "n/a")) for r in runs]))
     print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
     print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))

@@ -104,6 +104,19 @@ def _loop(duration: float, dt: float, spin: bool, wake_early_us: int, fifo: bool
             "stall_list": [[w, late] for w, late in stalls]}
 
 
+def merge_stalls(*lists) -> list:
+    """The union of several witnesses' (wall_ns at wake-up, late_ns) stalls, as the same
+    pairs: overlapping stalls (two CPUs held at once) count once."""
+    spans = sorted((t - late, t) for lst in lists for t, late in lst)
+    merged = []
+    for a, b in spans:
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return [(b, b - a) for a, b in merged]
+
+
 def stall_figures(stalls, period_ns: int, nominal: int) -> dict:
     """Figures of (wall_ns, late_ns) stalls: count, total and longest (ms), and the share of
     ``nominal`` deadlines they cost (each stall of L loses L // period of them)."""
@@ -121,7 +134,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     ap.add_argument("--priority", type=int, default=PRIORITY,
                     help=f"SCHED_FIFO priority (default {PRIORITY}, the graph's loop threads')")
+    ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall)")
     args = ap.parse_args(argv)
+    if args.cpu is not None:
+        try:
+            os.sched_setaffinity(0, {args.cpu})
+        except (OSError, AttributeError):
+            pass
     out = run(args.duration, spin=args.spin, priority=args.priority)
     if args.json:
         print(json.dumps(out), flush=True)
