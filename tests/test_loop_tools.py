@@ -3,7 +3,7 @@
 import pytest
 
 from dualarm_ros.common import IdleWork
-from dualarm_ros.loop_floor import run, stall_figures
+from dualarm_ros.loop_floor import merge_stalls, run, stall_figures
 
 
 def test_idle_work_runs_jobs_in_order_one_step_at_a_time():
@@ -64,3 +64,9 @@ def test_floor_loop_reports_consistent_figures():
     pe = out["period_error_ms"]
     assert 0.0 <= pe["p50"] <= pe["p99"] <= pe["p999"] <= pe["max"]
     assert out["stalls"] == len(out["stall_list"])
+
+
+def test_stalls_seen_on_two_cpus_at_once_count_once():
+    # (wall ns at wake-up, lateness ns): [5, 10] on one CPU overlaps [8, 12] on the other
+    merged = merge_stalls([(10, 5), (30, 3)], [(12, 4), (40, 2)])
+    assert merged == [(12, 7), (30, 3), (40, 2)]
