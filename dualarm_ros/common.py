@@ -32,9 +32,11 @@ from dualarm_sim.params import SECTIONS, ArmParams, Scenario, load_scenario, sce
 NS_PER_S = 1_000_000_000
 
 #: 1 kHz streams: reliable (compatible with the default QoS of `ros2 topic echo` and of
-#: `ros2 bag record`), keep-last 1000 (1 s), so a recorder can absorb a stall of the
-#: machine (with 100, one bench run with 136 ms of machine stalls lost 89 messages).
-QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+#: `ros2 bag record`), keep-last 300 (0.3 s), so a recorder can absorb a stall of the
+#: machine (with 100, one bench run with 136 ms of machine stalls lost 89 messages). Not
+#: deeper: with 1000, Fast DDS's publish blocks for 0.3-2 ms about every 0.76 s (measured
+#: with one bare publisher and subscriber; not with 100 or 300).
+QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 def qos_reference(graph) -> QoSProfile:
     """Reference windows: reliable and transient-local, deep enough that a late subscriber

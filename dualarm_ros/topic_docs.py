@@ -4,7 +4,7 @@
 message per topic with ``python -m dualarm_ros.topic echo --once`` and writes the pages.
 """
 
-QOS_STREAM = "reliable, volatile, keep last 1000, i.e. 1 s at 1 kHz for reliable repair after a stall (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`)"
+QOS_STREAM = "reliable, volatile, keep last 300, i.e. 0.3 s at 1 kHz for reliable repair after a stall (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`)"
 QOS_LATCHED = "reliable, transient local, keep last ceil(horizon / period) + 2 = 12 (a late subscriber still gets every knot ahead of now; `ros2 topic echo` adapts to it)"
 
 TOPICS = {
