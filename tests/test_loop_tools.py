@@ -70,3 +70,14 @@ def test_stalls_seen_on_two_cpus_at_once_count_once():
     # (wall ns at wake-up, lateness ns): [5, 10] on one CPU overlaps [8, 12] on the other
     merged = merge_stalls([(10, 5), (30, 3)], [(12, 4), (40, 2)])
     assert merged == [(12, 7), (30, 3), (40, 2)]
+
+
+def test_publish_bench_runs_and_reports(ros_env):
+    """The publish-cost benchmark runs end to end (figures only; no timing is asserted)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "dualarm_ros.bench_publish", "--duration", "1"], env=ros_env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "publish at 1 kHz, depth 300, 1000 publishes" in out.stdout, out.stdout
