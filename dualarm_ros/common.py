@@ -14,11 +14,13 @@ validated by the same dataclasses as in the library.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import os
 import signal
 import sys
 import time
+from collections import deque
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -255,8 +257,6 @@ class IdleWork:
     """
 
     def __init__(self):
-        from collections import deque
-
         self.jobs = deque()      # [key, job], oldest first
         self.keys = set()
         self.since_ns = 0        # when the queue last became non-empty (monotonic)
@@ -278,8 +278,6 @@ class IdleWork:
 
     def step(self) -> None:
         """One step of the oldest job (nothing when called from inside a step)."""
-        import inspect
-
         if self._busy:
             return
         self._busy = True
