@@ -227,6 +227,12 @@ class Counter(dict):
         return sum(self.values())
 
 
+def log_later(node, level: str, text: str) -> None:
+    """Log from the 1 kHz path as the node's idle work (:class:`IdleWork`): the first
+    warning of a run cost 17 ms inside a plant tick."""
+    node.idle.add(lambda: getattr(node.get_logger(), level)(text))
+
+
 def status_message(node, status, values: dict, rejected: Counter):
     """A DiagnosticArray of one DiagnosticStatus with ``values`` and the rejected-input
     counts per reason."""

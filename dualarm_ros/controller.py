@@ -48,7 +48,7 @@ from rclpy.serialization import deserialize_message
 
 from .cdr import joint_state_template, wrench_template
 
-from .common import (IdleWork, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, log_later, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -490,13 +490,13 @@ class ControllerNode(Node):
             self.pending = None
             if not self.stale:
                 self.stale = True
-                self.get_logger().error(f"state is {age / 1e6:.1f} ms old (> graph.state_timeout): "
+                log_later(self, "error", f"state is {age / 1e6:.1f} ms old (> graph.state_timeout): "
                                         "stopped commanding")
             self._set_status(DiagnosticStatus.ERROR, f"stale state ({age / 1e6:.0f} ms old): not commanding")
             return
         if self.stale:
             self.stale = False
-            self.get_logger().info("fresh state again: commanding")
+            log_later(self, "info", "fresh state again: commanding")
         if self._inputs_in(k_tick):
             self.run_tick(now_ns)
 

@@ -53,7 +53,7 @@ from dualarm_sim.model import MultiArmSystem, rk4_step
 from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
-from .common import (IdleWork, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, log_later, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
@@ -281,7 +281,7 @@ class PlantNode(Node):
         if cmd is not None and k - cmd[0] <= self.timeout_steps:
             if self.holding:
                 self.holding = False
-                self.get_logger().warn(f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold "
+                log_later(self, "warn", f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold "
                                        f"(the object moved {self.hold_moved_m() * 1e3:.2f} mm during it)")
             if cmd[0] < k:
                 self.late += 1
@@ -292,7 +292,7 @@ class PlantNode(Node):
             self.hold_from = self.x
             self.hold_started_s = k * self.dt
             self.last_command_s = None if cmd is None else cmd[0] * self.dt
-            self.get_logger().warn(f"no valid command for {self.timeout_steps} periods at t = "
+            log_later(self, "warn", f"no valid command for {self.timeout_steps} periods at t = "
                                    f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
         self.hold_steps += 1
         qs, qds = self.system.joint_state(self.x, self.xd)
