@@ -229,8 +229,27 @@ class Counter(dict):
 
 def log_later(node, level: str, text: str) -> None:
     """Log from the 1 kHz path as the node's idle work (:class:`IdleWork`): the first
-    warning of a run cost 17 ms inside a plant tick."""
-    node.idle.add(lambda: getattr(node.get_logger(), level)(text))
+    warning of a run cost 17 ms inside a plant tick. ``level``: info, warn or error.
+
+    rclpy ties a severity to each calling line ("Logger severity cannot be changed between
+    calls"), so each level logs from its own line.
+    """
+    node.idle.add(lambda: _LOG_AT[level](node.get_logger(), text))
+
+
+def _log_info(logger, text):
+    logger.info(text)
+
+
+def _log_warn(logger, text):
+    logger.warn(text)
+
+
+def _log_error(logger, text):
+    logger.error(text)
+
+
+_LOG_AT = {"info": _log_info, "warn": _log_warn, "error": _log_error}
 
 
 def status_message(node, status, values: dict, rejected: Counter):

@@ -81,3 +81,26 @@ def test_publish_bench_runs_and_reports(ros_env):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "publish at 1 kHz, depth 300, 1000 publishes" in out.stdout, out.stdout
+
+
+def test_log_later_logs_each_level_from_the_idle_queue(ros_env, monkeypatch):
+    """Several severities through one helper: rclpy refuses one call site with two."""
+    import rclpy
+
+    from dualarm_ros.common import log_later
+
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):  # this process's node, too
+        monkeypatch.setenv(key, ros_env[key])
+    rclpy.init()
+    try:
+        node = rclpy.create_node("log_later_probe")
+        node.idle = IdleWork()
+        node.idle.attached = True
+        for level in ("error", "info", "warn", "error", "info"):
+            log_later(node, level, f"log_later test: {level}")
+        assert len(node.idle.jobs) == 5
+        node.idle.run_all()  # raised ValueError when one lambda logged at every level
+        assert not node.idle.jobs
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
