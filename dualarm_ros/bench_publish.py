@@ -89,6 +89,8 @@ def publisher(depth: int, seconds: float, slow_ns: int) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench_publish", description=__doc__.split("\n")[0])
     ap.add_argument("--depth", type=int, default=300, help="history depth (default 300, the graph's)")
+    ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
+                    "record.DEPTH)")
     ap.add_argument("--duration", type=float, default=15.0, help="seconds of publishing (default 15)")
     ap.add_argument("--slow-us", type=float, default=300.0, help="list publishes slower than this (default 300)")
     ap.add_argument("--role", choices=("pub", "sub"), help=argparse.SUPPRESS)
@@ -99,8 +101,9 @@ def main(argv=None) -> int:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))
     os.environ.update(env)
+    sub_depth = args.depth if args.sub_depth is None else args.sub_depth
     sub = subprocess.Popen([sys.executable, "-m", "dualarm_ros.bench_publish", "--role", "sub", "--depth",
-                            str(args.depth), "--duration", str(args.duration + 35.0)], env=env,
+                            str(sub_depth), "--duration", str(args.duration + 35.0)], env=env,
                            stdout=subprocess.PIPE, text=True)
     try:
         out = publisher(args.depth, args.duration, int(args.slow_us * 1000))
@@ -108,7 +111,8 @@ def main(argv=None) -> int:
         sub.terminate()
         sub.communicate(timeout=30)
     c = out["cost_us"]
-    print(f"publish at 1 kHz, depth {args.depth}, {out['publishes']} publishes: p50 {c['p50']:.1f} us, "
+    print(f"publish at 1 kHz, depth {args.depth} (subscriber {sub_depth}), {out['publishes']} publishes: "
+          f"p50 {c['p50']:.1f} us, "
           f"p99 {c['p99']:.1f} us, p99.9 {c['p999']:.1f} us, max {out['max_us']:.0f} us")
     slow = out["slow"]
     print(f"slower than {args.slow_us:g} us: {len(slow)}" + (": " + ", ".join(

@@ -80,7 +80,7 @@ def test_publish_bench_runs_and_reports(ros_env):
     out = subprocess.run([sys.executable, "-m", "dualarm_ros.bench_publish", "--duration", "1"], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "publish at 1 kHz, depth 300, 1000 publishes" in out.stdout, out.stdout
+    assert "publish at 1 kHz, depth 300 (subscriber 300), 1000 publishes" in out.stdout, out.stdout
 
 
 def test_log_later_logs_each_level_from_the_idle_queue(ros_env, monkeypatch):
