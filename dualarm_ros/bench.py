@@ -119,7 +119,7 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     }
 
 
-def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None) -> dict:
+def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
     from dualarm_sim.params import load_scenario
 
@@ -140,12 +140,13 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     if "rt" not in levers:
         cmd.append("--no-rt")
     try:
-        # A witness beside the graph: a sleeping loop that sees the machine stall (loop_floor).
-        # One per CPU, above the graph's priorities, so only the machine can hold them up
-        # (a virtual CPU the host deschedules); each costs ~1 % of a core.
+        # With --witness: one per CPU, above the graph's priorities, so only the machine can
+        # hold them up (a virtual CPU the host deschedules). Each costs ~1 % of a core, but
+        # preempting the loops 2000 times a second shows in the graph's latency tail.
         witnesses = [subprocess.Popen([sys.executable, "-m", "dualarm_ros.loop_floor", "--json", "--priority", "90",
                                        "--cpu", str(cpu), "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
-                                      stdout=subprocess.PIPE, text=True) for cpu in sorted(os.sched_getaffinity(0))]
+                                      stdout=subprocess.PIPE, text=True)
+                     for cpu in (sorted(os.sched_getaffinity(0)) if witness else [])]
         try:
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
         finally:
@@ -313,6 +314,9 @@ def main(argv=None) -> int:
                     "run_all's default and its --compose)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
     ap.add_argument("--no-floor", action="store_true", help="skip the plain loop alone (dualarm_ros.loop_floor)")
+    ap.add_argument("--witness", action="store_true", help="run a stall witness per CPU beside the graph and "
+                    "attribute the plant's late ticks; it perturbs the graph (latency p99 0.83-0.84 ms without, "
+                    "1.09-1.21 ms with, in two pairs), so it is off by default")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
     args = ap.parse_args(argv)
 
@@ -324,7 +328,7 @@ def main(argv=None) -> int:
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v, env, keep)
+        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness)
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
         res["floor"] = floor(args.duration, env)
