@@ -286,9 +286,11 @@ def print_table(res: dict) -> None:
         return fmt(p) if p else "n/a"
 
     print(_row("plant ticks > 1 ms late (in stalls)", *[
-        plate(r, lambda p: f"{p['late_over_1ms']} ({p['during_machine_stalls']})") for r in runs]))
+        plate(r, lambda p: f"{p['late_over_1ms']} ({p['during_machine_stalls'] if p['witness'] else '-'})")
+        for r in runs]))
     print(_row("  plant late max, outside stalls", *[
-        plate(r, lambda p: f"{p['max_ms']:.1f}, {p['max_outside_stalls_ms']:.1f}") for r in runs]))
+        plate(r, lambda p: f"{p['max_ms']:.1f}, " + (f"{p['max_outside_stalls_ms']:.1f}" if p["witness"] else "-"))
+        for r in runs]))
     print(_row("commands late (previous one held)", *[str(r.get("commands_late", "n/a")) for r in runs]))
     print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
     print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
