@@ -83,9 +83,6 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     recorded = _bag_counts(work / "bag")
     per_topic = {t: {"sent": n, "recorded": recorded.get(t, 0), "lost": max(0, n - recorded.get(t, 0))}
                  for t, n in sent.items()}
-    received_by_plant = int(plant["commands_accepted"][0]) + int(plant["commands_rejected"][0])
-    per_topic["/joint_commands (plant)"] = {"sent": sent["/joint_commands"], "recorded": received_by_plant,
-                                            "lost": max(0, sent["/joint_commands"] - received_by_plant)}
     # Ticks achieved: distinct plant ticks in [0, duration) that got a command, as recorded.
     from .bag import read_messages
     from .cdr import joint_state_template
@@ -93,9 +90,21 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
 
     tpl = joint_state_template(joint_names(k), ("effort",))
     answered = set()
+    stamped = []
     for _topic, _ty, _log, _pub, _seq, data in read_messages(work / "bag", topics=["/joint_commands"]):
         if tpl.matches(data):
-            answered.add(int(round((tpl.unpack(data)["stamp"] - epoch_ns) / (dt * 1e9))))
+            kk = int(round((tpl.unpack(data)["stamp"] - epoch_ns) / (dt * 1e9)))
+            answered.add(kk)
+            stamped.append(kk)
+    # Commands the plant should have received: those recorded up to the newest tick it
+    # accepted one for. An answer to its last state can arrive after it stopped at the end
+    # of the run; that is not a loss.
+    last = int(plant["last_command_tick"][0]) if "last_command_tick" in plant else max(stamped, default=-1)
+    due = sum(1 for kk in stamped if kk <= last)
+    received_by_plant = int(plant["commands_accepted"][0]) + int(plant["commands_rejected"][0])
+    per_topic["/joint_commands (plant)"] = {"sent": due, "recorded": received_by_plant,
+                                            "lost": max(0, due - received_by_plant),
+                                            "after_the_plant_stopped": len(stamped) - due}
     n = int(round(nominal))
     achieved = len([kk for kk in answered if 0 <= kk < n])
     return {

@@ -109,6 +109,7 @@ class PlantNode(Node):
         self.cmd = None          # (k the command answers, taus)
         self.holding = False
         self.finished = False
+        self.last_cmd_k = -1     # the newest tick a command was accepted for (the bench's loss count)
 
         # Bookkeeping, reported on /diagnostics.
         self.rejected = Counter()
@@ -200,6 +201,7 @@ class PlantNode(Node):
         with self.lock:
             self.cmd = (k_cmd, taus)
         self.accepted += 1
+        self.last_cmd_k = max(self.last_cmd_k, k_cmd)
         now = time.time_ns()
         self.last_cmd_wall = now
         for k_pub, wall in reversed(self.published_wall):  # one thread: no copy needed
@@ -473,7 +475,7 @@ class PlantNode(Node):
         write_timing(self.timing_file, {
             "latency_ns": self.latency_ns, "tick_late_ns": self.tick_late_ns,
             "publish_done_ns": self.publish_done_ns, "step_cost_ns": self.step_cost_ns,
-            "sent": [self.sent], "commands_accepted": [self.accepted],
+            "sent": [self.sent], "commands_accepted": [self.accepted], "last_command_tick": [self.last_cmd_k],
             "commands_rejected": [self.rejected.total], "commands_late": [self.late],
             "watchdog_engagements": [self.hold_engagements], "hold_steps": [self.hold_steps]})
 
