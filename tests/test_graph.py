@@ -134,9 +134,10 @@ def test_watchdog_holds_when_controller_is_killed(ros_env):
     plant = after["diagnostics"]["dualarm/plant"]
     assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1
     assert after["finite"]
-    # the object stays near where it was (gravity compensation plus damping)
-    assert abs(after["object"]["x"] - before["object"]["x"]) < 0.3
-    assert abs(after["object"]["y"] - before["object"]["y"]) < 0.3
+    # The object stays near where the hold began (gravity compensation plus damping), by the
+    # plant's own account. (Comparing with the probe's earlier reading was ill-posed: the
+    # object tracks the 0.3 m cosine until the kill, up to 0.3 m/s.)
+    assert float(plant["hold_moved_mm"]) < 30.0, plant
 
 
 def test_bad_messages_are_rejected_and_counted(ros_env):
