@@ -132,7 +132,7 @@ def test_watchdog_holds_when_controller_is_killed(ros_env):
     finally:
         stop(*procs.values())
     plant = after["diagnostics"]["dualarm/plant"]
-    assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1
+    assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1, json.dumps(plant)
     assert after["finite"]
     # The object stays near where the hold began (gravity compensation plus damping), by the
     # plant's own account. (Comparing with the probe's earlier reading was ill-posed: the
