@@ -136,7 +136,8 @@ def cb(m):
                          {kv.key: kv.value for kv in st.values}))
 n.create_subscription(DiagnosticArray, "/diagnostics", cb, 10)
 end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)
+# a new participant's discovery can wait for the next announcement (~3 s): up to 10 s more
+while time.monotonic() < end or (not seen and time.monotonic() < end + 10.0): rclpy.spin_once(n, timeout_sec=0.1)
 print(json.dumps(seen[-1] if seen else None))
 '''
     try:
