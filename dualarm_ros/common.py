@@ -616,9 +616,8 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                 if timeout > IDLE_SLACK_NS // 2 and idles:
                     # Half the slack will do for a queue that has waited too long (several
                     # nodes in one process leave little room between their deadlines).
-                    mono = time.monotonic_ns()
                     busy = next((idle for idle in idles if idle.jobs and (
-                        timeout > IDLE_SLACK_NS or idle.urgent(mono))), None)
+                        timeout > IDLE_SLACK_NS or idle.urgent(time.monotonic_ns()))), None)
                     if busy is not None:
                         busy.step()
                         continue

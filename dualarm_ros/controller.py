@@ -292,10 +292,16 @@ class ControllerNode(Node):
 
         self.idle.add(job)
 
-    def _reference_now(self) -> None:
-        """A tick needs the reference and idle work still holds windows: apply them now."""
-        if self.idle.jobs:
-            self.idle.run_all()
+    def _reference_for(self, k: int) -> bool:
+        """Whether the reference (trajectory and F_Id) covers tick k. If not and idle work
+        still holds windows, they are applied now and it is asked again."""
+        t = k * self.dt
+        if self.traj.covers(t) and self._force_at(k) is not None:
+            return True
+        if not self.idle.jobs:
+            return False
+        self.idle.run_all()
+        return self.traj.covers(t) and self._force_at(k) is not None
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         if list(msg.joint_names) != ["object_x", "object_y"]:
@@ -454,10 +460,9 @@ class ControllerNode(Node):
             return
         k, qs, qds, stamp_ns = st
         F_e = self._wrench_for(k, exact=True)
-        if F_e is not None and (not self.traj.covers(k * self.dt) or self._force_at(k) is None):
-            self._reference_now()  # (which calls back here once a window is in)
+        if F_e is None or not self._reference_for(k):
             return
-        if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
+        if k <= self.k_done:  # computed already, from a window _reference_for just applied
             return
         now = time.time_ns()
         self.tick_wall.append(now)
@@ -518,9 +523,7 @@ class ControllerNode(Node):
         if k <= self.k_done:
             return
         F_e = self._wrench_for(k, exact=False)
-        if not self.traj.covers(k * self.dt) or self._force_at(k) is None:
-            self._reference_now()
-        if F_e is None or not self.traj.covers(k * self.dt) or self._force_at(k) is None:
+        if F_e is None or not self._reference_for(k):
             self.no_reference += 1
             self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
             return
