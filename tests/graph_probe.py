@@ -1,8 +1,10 @@
 """A test-side observer: listens to the graph for a while and prints what it saw as JSON.
 
-Usage: python tests/graph_probe.py SECONDS [--publish-bad] [--rates]
+Usage: python tests/graph_probe.py SECONDS [--publish-bad] [--rates] [--until-hold]
 Records topic types and the last plant and controller diagnostics (which carry the
-object position); with ``--rates`` also counts messages on two 1 kHz topics (raw). On two
+object position); with ``--rates`` also counts messages on two 1 kHz topics (raw); with
+``--until-hold`` it listens on (up to 10 s) until the plant reports its safe hold. The
+plant's diagnostics are also kept as a timeline, for a failing test to print. On two
 cores every extra 1 kHz subscriber costs the graph real CPU, so the probe keeps few.
 """
 
@@ -47,6 +49,7 @@ def main():
             node.create_subscription(types[topic], topic, counter(topic), qos, raw=True)
     diag = {}
     positions = []
+    timeline = []  # (seconds since start, mode, steps, commands accepted) per plant status
 
     def on_diag(m):
         for s in m.status:
@@ -56,6 +59,9 @@ def main():
             diag[s.name] = values
             if "object_x_m" in values:
                 positions.append((float(values["object_x_m"]), float(values["object_y_m"])))
+            if s.name == "dualarm/plant":
+                timeline.append((round(time.monotonic() - t0, 3), values.get("mode"), values.get("steps"),
+                                 values.get("commands_accepted")))
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
     pub = node.create_publisher(JointState, "/joint_commands", qos) if bad else None
     pub_js = node.create_publisher(JointState, "/joint_states", qos) if bad else None
@@ -65,8 +71,13 @@ def main():
     sent = 0
     # Discovery of a new participant occasionally waits for the next announcement (~3 s),
     # so without the plant's diagnostics yet the probe listens up to 10 s longer.
-    while (time.monotonic() - t0 < seconds
-           or ("dualarm/plant" not in diag and time.monotonic() - t0 < seconds + 10.0)):
+    until_hold = "--until-hold" in sys.argv
+
+    def waiting():
+        plant = diag.get("dualarm/plant")
+        return plant is None or (until_hold and plant.get("mode") != "hold")
+
+    while time.monotonic() - t0 < seconds or (waiting() and time.monotonic() - t0 < seconds + 10.0):
         ex.spin_once(timeout_sec=0.01)
         matched = bad and pub.get_subscription_count() > 0 and pub_js.get_subscription_count() > 0
         if matched and time.monotonic() - t0 > seconds / 3 and sent < 40:
@@ -85,7 +96,8 @@ def main():
     obj = {"x": positions[-1][0], "y": positions[-1][1]} if positions else {}
     finite = all(math.isfinite(v) for p in positions for v in p)
     out = {"counts": counts, "rates": rates, "types": {n: t for n, t in node.get_topic_names_and_types()},
-           "diagnostics": diag, "object": obj, "finite": finite and bool(positions), "bad_sent": sent}
+           "diagnostics": diag, "object": obj, "finite": finite and bool(positions), "bad_sent": sent,
+           "plant_timeline": timeline}
     print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()

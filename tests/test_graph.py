@@ -128,11 +128,14 @@ def test_watchdog_holds_when_controller_is_killed(ros_env):
         assert before["diagnostics"]["dualarm/plant"]["mode"] == "command"
         procs["controller"].send_signal(signal.SIGKILL)
         procs["controller"].wait(10)
-        after = probe(ros_env, 4)
+        # The hold must come (it does about 1 s after the kill: graph.lockstep_timeout, then
+        # 10 periods); the probe listens until it does, up to 14 s, and keeps the timeline.
+        after = probe(ros_env, 4, "--until-hold")
     finally:
         stop(*procs.values())
     plant = after["diagnostics"]["dualarm/plant"]
-    assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1, json.dumps(plant)
+    assert plant["mode"] == "hold" and int(plant["watchdog_engagements"]) == 1, \
+        json.dumps({"last": plant, "timeline": after["plant_timeline"]})
     assert after["finite"]
     # The object stays near where the hold began (gravity compensation plus damping), by the
     # plant's own account. (Comparing with the probe's earlier reading was ill-posed: the
