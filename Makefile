@@ -17,7 +17,7 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[plot,test]'
+	$(PY) -m pip install --quiet -e '.[plot,test,fast]'
 	touch $(STAMP)
 
 venv: $(STAMP)

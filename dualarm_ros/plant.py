@@ -49,7 +49,7 @@ from std_msgs.msg import Float64MultiArray
 from rclpy.serialization import deserialize_message
 
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.model import MultiArmSystem, rk4_step
+from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
@@ -312,13 +312,8 @@ class PlantNode(Node):
         """Integrate [t_k, t_k+1] with the selected torque; the wrench sample of tick k comes free."""
         tau = self.select_torque()
         t0 = time.perf_counter_ns()
-        x, xd = self.x, self.xd
-        F_e = None
         try:
-            for _ in range(self.substeps):
-                x, xd, F0 = rk4_step(self.system, x, xd, tau, self.h)
-                if F_e is None:
-                    F_e = F0
+            x, xd, F_e = self.system.step(self.x, self.xd, tau, self.h, self.substeps)
         except DualarmError as err:
             fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: {err}", code=3)
             raise

@@ -17,14 +17,15 @@ quantities for tests, docs and users.
 from __future__ import annotations
 
 import math
-from math import atan2, cos, sin, sqrt
 
 import numpy as np
 
 from .errors import WorkspaceError
+from .jit import inline
 from .params import ArmParams
 
 
+@inline
 def friction_force(v: float, viscous: float, coulomb: float, smoothing: float) -> float:
     """Viscous plus Coulomb friction b v + c sgn(v) of paper sec. 4 (sgn(0) = 0).
 
@@ -33,6 +34,170 @@ def friction_force(v: float, viscous: float, coulomb: float, smoothing: float) -
     if smoothing > 0.0:
         return viscous * v + coulomb * math.tanh(v / smoothing)
     return viscous * v + (coulomb if v > 0.0 else -coulomb if v < 0.0 else 0.0)
+
+
+# Status codes of the kernel-side kinematics (the Python side turns them into errors).
+IK_OK, IK_UNREACHABLE, IK_SINGULAR = 0, 1, 2
+IK_WHAT = {IK_UNREACHABLE: "cannot reach", IK_SINGULAR: "is singular at"}
+
+
+@inline
+def arm_terms(dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g):
+    """The sec. 4 terms of one arm from (c, s) of q1, q2, q1 + q2: the one home of those formulas.
+
+    D = [[l1^2 (m1 + m2) + l2^2 m2 + 2 l1 l2 m2 c2, l2^2 m2 + l1 l2 m2 c2], [., l2^2 m2]],
+    C = l1 l2 m2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]],
+    G = g [l1 (m1 + m2) c1 + l2 m2 c12, l2 m2 c12],
+    J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]] and Jdot = dJ/dt.
+    ``dyn`` holds the arm's constant products (:meth:`PlanarArm._precompute`).
+
+    Returns ``(D11, D12, D22, C11, C12, C21, C22, G1, G2, J11, J12, J21, J22, Jd11, Jd12,
+    Jd21, Jd22)``.
+    """
+    l1, l2, nl1, nl2, a, D22, D11_0, a2, l2m2, l1m12 = dyn
+    D12 = D22 + a * c2
+    D11 = D11_0 + a2 * c2
+    Cs = a * s2  # the paper's C_12
+    w12 = dq1 + dq2
+    G2 = l2m2 * g * c12
+    J12, J22 = nl2 * s12, l2 * c12
+    Jd12, Jd22 = nl2 * c12 * w12, nl2 * s12 * w12
+    return (D11, D12, D22, -Cs * dq2, -Cs * w12, Cs * dq1, 0.0, l1m12 * g * c1 + G2, G2,
+            nl1 * s1 + J12, J12, l1 * c1 + J22, J22,
+            nl1 * c1 * dq1 + Jd12, Jd12, nl1 * s1 * dq1 + Jd22, Jd22)
+
+
+@inline
+def arm_ik(ikc, px, py):
+    """Joint angles putting the end effector at (px, py) on the arm's elbow branch.
+
+    ``ikc`` = (bx, by, l1, l2, l1^2, l2^2, 2 l1 l2, sigma, min |sin q2|). Returns
+    ``(status, q1, q2)``, status one of IK_OK, IK_UNREACHABLE, IK_SINGULAR.
+    """
+    bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = ikc
+    dx, dy = px - bx, py - by
+    c2 = (dx * dx + dy * dy - l1l1 - l2l2) / l1l2x2
+    if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
+        return IK_UNREACHABLE, 0.0, 0.0
+    s2 = sigma * math.sqrt(1.0 - c2 * c2)
+    if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
+        return IK_SINGULAR, 0.0, 0.0
+    q2 = math.atan2(s2, c2)
+    q1 = math.atan2(dy, dx) - math.atan2(l2 * s2, l1 + l2 * c2)
+    return IK_OK, q1, q2
+
+
+@inline
+def arm_ik_trig(ikc, px, py):
+    """(status, c1, s1, c2, s2, c12, s12) of :func:`arm_ik`'s solution, without trigonometry."""
+    bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = ikc
+    dx, dy = px - bx, py - by
+    d2 = dx * dx + dy * dy
+    c2 = (d2 - l1l1 - l2l2) / l1l2x2
+    if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
+        return IK_UNREACHABLE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    s2 = sigma * math.sqrt(1.0 - c2 * c2)
+    if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
+        return IK_SINGULAR, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    k1, k2 = l1 + l2 * c2, l2 * s2  # q1 = atan2(dy, dx) - atan2(k2, k1), |(k1, k2)| = d
+    c1 = (dx * k1 + dy * k2) / d2
+    s1 = (dy * k1 - dx * k2) / d2
+    return IK_OK, c1, s1, c2, s2, (dx - l1 * c1) / l2, (dy - l1 * s1) / l2
+
+
+@inline
+def arm_joint_rates(l1, l2, c1, s1, c12, s12, vx, vy):
+    """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule, as a pair."""
+    J12, J22 = -l2 * s12, l2 * c12
+    J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+    det = J11 * J22 - J12 * J21
+    return (J22 * vx - J12 * vy) / det, (-J21 * vx + J11 * vy) / det
+
+
+@inline
+def arm_plant_terms(ikc, dyn, px, py, vx, vy, g, frj):
+    """What the plant's eq. (14) needs from one arm, for grasp point (px, py) at (vx, vy).
+
+    The vector form of :meth:`PlanarArm.object_terms`: instead of the matrix Ct it gives
+    the bias b = J^-T (C qdot + G + F_i - D J^-1 Jdot qdot) = Ct xdot + gt + ft directly,
+    which is all the plant integrates (the controller needs the matrix, for C_a xdot_r).
+    ``tests/test_model.py`` checks the two forms agree. ``frj`` = (on, viscous, coulomb,
+    smoothing) of joint friction F_i (on = 0.0 when friction acts on the object).
+
+    Returns
+    -------
+    tuple
+        ``(status, a, b, c, d, M11, M12, M22, b1, b2)`` with J^-1 = [[a, b], [c, d]];
+        status as in :func:`arm_ik` (the floats are zero unless it is IK_OK).
+    """
+    status, c1, s1, c2, s2, c12, s12 = arm_ik_trig(ikc, px, py)
+    if status != IK_OK:
+        return status, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    l1, l2 = ikc[2], ikc[3]
+    # J from the trig values alone, then qdot = J^-1 xdot (eq. 11).
+    J12, J22 = -l2 * s12, l2 * c12
+    J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
+    det = J11 * J22 - J12 * J21
+    a = J22 / det  # J^-1 = [[a, b], [c, d]]
+    b = -J12 / det
+    c = -J21 / det
+    d = J11 / det
+    dq1 = a * vx + b * vy
+    dq2 = c * vx + d * vy
+    (D11, D12, D22, C11, C12, C21, C22, G1, G2,
+     _, _, _, _, Jd11, Jd12, Jd21, Jd22) = arm_terms(dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g)
+    # h = C qdot + G + F_i - D J^-1 Jdot qdot, in joint space.
+    jd1 = Jd11 * dq1 + Jd12 * dq2
+    jd2 = Jd21 * dq1 + Jd22 * dq2
+    r1, r2 = a * jd1 + b * jd2, c * jd1 + d * jd2  # J^-1 Jdot qdot
+    h1 = C11 * dq1 + C12 * dq2 + G1 - (D11 * r1 + D12 * r2)
+    h2 = C21 * dq1 + C22 * dq2 + G2 - (D12 * r1 + D22 * r2)
+    if frj[0] != 0.0:
+        h1 += friction_force(dq1, frj[1], frj[2], frj[3])
+        h2 += friction_force(dq2, frj[1], frj[2], frj[3])
+    DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
+    DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
+    return (IK_OK, a, b, c, d, a * DJ11 + c * DJ21, a * DJ12 + c * DJ22, b * DJ12 + d * DJ22,
+            a * h1 + c * h2, b * h1 + d * h2)
+
+
+@inline
+def arm_object_terms(dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g, frj):
+    """One arm's terms in object coordinates, for eq. (14) (:meth:`PlanarArm.object_terms`).
+
+    M = J^-T D J^-1, Ct = J^-T (C - D J^-1 Jdot) J^-1, gt = J^-T G, ft = J^-T F_i, from
+    (c, s) of the arm's angles, its joint rates and ``frj`` as in :func:`arm_plant_terms`.
+    Returns ``(J11, J12, J21, J22, a, b, c, d, M11, M12, M22, Ct11, Ct12, Ct21, Ct22, gt1,
+    gt2, ft1, ft2, det)`` with J^-1 = [[a, b], [c, d]]; the caller checks ``det`` against
+    the singularity threshold (a non-finite or tiny det makes the rest meaningless).
+    """
+    (D11, D12, D22, C11, C12, C21, C22, G1, G2,
+     J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = arm_terms(dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g)
+    det = J11 * J22 - J12 * J21
+    dv = det if det != 0.0 else math.nan  # singular: NaN terms, not a ZeroDivisionError
+    a = J22 / dv  # J^-1 = [[a, b], [c, d]]
+    b = -J12 / dv
+    c = -J21 / dv
+    d = J11 / dv
+    DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
+    DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
+    M11 = a * DJ11 + c * DJ21
+    M12 = a * DJ12 + c * DJ22
+    M22 = b * DJ12 + d * DJ22
+    K11 = C11 - (DJ11 * Jd11 + DJ12 * Jd21)
+    K12 = C12 - (DJ11 * Jd12 + DJ12 * Jd22)
+    K21 = C21 - (DJ21 * Jd11 + DJ22 * Jd21)
+    K22 = C22 - (DJ21 * Jd12 + DJ22 * Jd22)
+    KJ11, KJ12 = K11 * a + K12 * c, K11 * b + K12 * d
+    KJ21, KJ22 = K21 * a + K22 * c, K21 * b + K22 * d
+    ft1 = ft2 = 0.0
+    if frj[0] != 0.0:
+        f1 = friction_force(dq1, frj[1], frj[2], frj[3])
+        f2 = friction_force(dq2, frj[1], frj[2], frj[3])
+        ft1, ft2 = a * f1 + c * f2, b * f1 + d * f2
+    return (J11, J12, J21, J22, a, b, c, d, M11, M12, M22,
+            a * KJ11 + c * KJ21, a * KJ12 + c * KJ22, b * KJ11 + d * KJ21, b * KJ12 + d * KJ22,
+            a * G1 + c * G2, b * G1 + d * G2, ft1, ft2, det)
 
 
 class PlanarArm:
@@ -64,7 +229,7 @@ class PlanarArm:
     def _precompute(self) -> None:
         """Per-arm constants of the hot path, so that no call rebuilds l1*l2*m2 and the like.
 
-        Each product is grouped exactly as the formulas in :meth:`_terms` and
+        Each product is grouped exactly as the formulas in :func:`arm_terms` and
         :meth:`ik_trig` evaluate it, so precomputing does not change a single bit.
         """
         l1, l2, m1, m2 = self.l1, self.l2, self.m1, self.m2
@@ -118,29 +283,14 @@ class PlanarArm:
         WorkspaceError
             If the point is outside the reachable annulus, or the solution is singular.
         """
-        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
-        dx, dy = px - bx, py - by
-        c2 = (dx * dx + dy * dy - l1l1 - l2l2) / l1l2x2
-        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
-            raise self.reach_error(px, py, "cannot reach")
-        s2 = sigma * sqrt(1.0 - c2 * c2)
-        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
-            raise self.reach_error(px, py, "is singular at")
-        q2 = atan2(s2, c2)
-        q1 = atan2(dy, dx) - atan2(l2 * s2, l1 + l2 * c2)
+        status, q1, q2 = arm_ik(self._ik, px, py)
+        if status != IK_OK:
+            raise self.reach_error(px, py, IK_WHAT[status])
         return q1, q2
 
     def _joint_rates(self, c1, s1, c12, s12, vx, vy):
-        """qdot = J^-1 xdot (eq. 11) from (c, s) of q1 and q1 + q2, by Cramer's rule, as a pair.
-
-        J is the Jacobian of :meth:`_terms`, built here alone: the rest of that function's
-        terms would be wasted on a caller that only needs the rates.
-        """
-        l1, l2 = self.l1, self.l2
-        J12, J22 = -l2 * s12, l2 * c12
-        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
-        det = J11 * J22 - J12 * J21
-        return (J22 * vx - J12 * vy) / det, (-J21 * vx + J11 * vy) / det
+        """qdot = J^-1 xdot (eq. 11): :func:`arm_joint_rates` with this arm's links."""
+        return arm_joint_rates(self.l1, self.l2, c1, s1, c12, s12, vx, vy)
 
     # ------------------------------------------------------------------ dynamics
     def terms(self, q1: float, q2: float, dq1: float, dq2: float, g: float):
@@ -159,100 +309,29 @@ class PlanarArm:
                            math.cos(q12), math.sin(q12), dq1, dq2, g)
 
     def _terms(self, c1, s1, c2, s2, c12, s12, dq1, dq2, g):
-        """:meth:`terms` from (c, s) of q1, q2, q1 + q2: the one home of the sec. 4 formulas.
-
-        D = [[l1^2 (m1 + m2) + l2^2 m2 + 2 l1 l2 m2 c2, l2^2 m2 + l1 l2 m2 c2], [., l2^2 m2]],
-        C = l1 l2 m2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]],
-        G = g [l1 (m1 + m2) c1 + l2 m2 c12, l2 m2 c12],
-        J = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]] and Jdot = dJ/dt.
-        The constant products come from :meth:`_precompute`.
-        """
-        l1, l2, nl1, nl2, a, D22, D11_0, a2, l2m2, l1m12 = self._dyn
-        D12 = D22 + a * c2
-        D11 = D11_0 + a2 * c2
-        Cs = a * s2  # the paper's C_12
-        w12 = dq1 + dq2
-        G2 = l2m2 * g * c12
-        J12, J22 = nl2 * s12, l2 * c12
-        Jd12, Jd22 = nl2 * c12 * w12, nl2 * s12 * w12
-        # (D11, D12, D22, C11, C12, C21, C22, G1, G2, J.., Jd..), built in one go.
-        return (D11, D12, D22, -Cs * dq2, -Cs * w12, Cs * dq1, 0.0, l1m12 * g * c1 + G2, G2,
-                nl1 * s1 + J12, J12, l1 * c1 + J22, J22,
-                nl1 * c1 * dq1 + Jd12, Jd12, nl1 * s1 * dq1 + Jd22, Jd22)
+        """:meth:`terms` from (c, s) of q1, q2, q1 + q2 (:func:`arm_terms`)."""
+        return arm_terms(self._dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g)
 
     def ik_trig(self, px: float, py: float):
         """(c1, s1, c2, s2, c12, s12) of the IK solution at (px, py), without trigonometry.
 
-        Same branch and errors as :meth:`ik`; the hot path uses this form.
+        Same branch and errors as :meth:`ik` (:func:`arm_ik_trig`).
         """
-        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
-        dx, dy = px - bx, py - by
-        d2 = dx * dx + dy * dy
-        c2 = (d2 - l1l1 - l2l2) / l1l2x2
-        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
-            raise self.reach_error(px, py, "cannot reach")
-        s2 = sigma * sqrt(1.0 - c2 * c2)
-        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
-            raise self.reach_error(px, py, "is singular at")
-        k1, k2 = l1 + l2 * c2, l2 * s2  # q1 = atan2(dy, dx) - atan2(k2, k1), |(k1, k2)| = d
-        c1 = (dx * k1 + dy * k2) / d2
-        s1 = (dy * k1 - dx * k2) / d2
-        return c1, s1, c2, s2, (dx - l1 * c1) / l2, (dy - l1 * s1) / l2
+        status, c1, s1, c2, s2, c12, s12 = arm_ik_trig(self._ik, px, py)
+        if status != IK_OK:
+            raise self.reach_error(px, py, IK_WHAT[status])
+        return c1, s1, c2, s2, c12, s12
 
     def plant_terms(self, px, py, vx, vy, g, friction=None):
-        """What the plant's eq. (14) needs from this arm, for grasp point (px, py) at (vx, vy).
+        """:func:`arm_plant_terms` for this arm: ``(a, b, c, d, M11, M12, M22, b1, b2)``.
 
-        The vector form of :meth:`object_terms`: instead of the matrix Ct it returns the
-        bias b = J^-T (C qdot + G + F_i - D J^-1 Jdot qdot) = Ct xdot + gt + ft directly,
-        which is all the plant integrates (the controller needs the matrix, for
-        C_a xdot_r). ``tests/test_model.py`` checks the two forms agree.
-
-        Returns
-        -------
-        tuple of 9 floats
-            ``(a, b, c, d, M11, M12, M22, b1, b2)`` with J^-1 = [[a, b], [c, d]].
+        ``friction`` is (viscous, coulomb, smoothing) of joint friction, or None.
         """
-        # The IK of ik_trig, inline: this runs k times per RK4 stage.
-        bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = self._ik
-        dx, dy = px - bx, py - by
-        d2 = dx * dx + dy * dy
-        c2 = (d2 - l1l1 - l2l2) / l1l2x2
-        if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
-            raise self.reach_error(px, py, "cannot reach")
-        s2 = sigma * sqrt(1.0 - c2 * c2)
-        if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
-            raise self.reach_error(px, py, "is singular at")
-        k1, k2 = l1 + l2 * c2, l2 * s2
-        c1 = (dx * k1 + dy * k2) / d2
-        s1 = (dy * k1 - dx * k2) / d2
-        c12 = (dx - l1 * c1) / l2
-        s12 = (dy - l1 * s1) / l2
-        # J from the trig values alone, then qdot = J^-1 xdot (eq. 11).
-        J12, J22 = -l2 * s12, l2 * c12
-        J11, J21 = -l1 * s1 + J12, l1 * c1 + J22
-        det = J11 * J22 - J12 * J21
-        a = J22 / det  # J^-1 = [[a, b], [c, d]]
-        b = -J12 / det
-        c = -J21 / det
-        d = J11 / det
-        dq1 = a * vx + b * vy
-        dq2 = c * vx + d * vy
-        (D11, D12, D22, C11, C12, C21, C22, G1, G2,
-         _, _, _, _, Jd11, Jd12, Jd21, Jd22) = self._terms(c1, s1, c2, s2, c12, s12, dq1, dq2, g)
-        # h = C qdot + G + F_i - D J^-1 Jdot qdot, in joint space.
-        jd1 = Jd11 * dq1 + Jd12 * dq2
-        jd2 = Jd21 * dq1 + Jd22 * dq2
-        r1, r2 = a * jd1 + b * jd2, c * jd1 + d * jd2  # J^-1 Jdot qdot
-        h1 = C11 * dq1 + C12 * dq2 + G1 - (D11 * r1 + D12 * r2)
-        h2 = C21 * dq1 + C22 * dq2 + G2 - (D12 * r1 + D22 * r2)
-        if friction is not None:
-            fv, fc, fs = friction
-            h1 += friction_force(dq1, fv, fc, fs)
-            h2 += friction_force(dq2, fv, fc, fs)
-        DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
-        DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
-        return (a, b, c, d, a * DJ11 + c * DJ21, a * DJ12 + c * DJ22, b * DJ12 + d * DJ22,
-                a * h1 + c * h2, b * h1 + d * h2)
+        frj = (0.0, 0.0, 0.0, 0.0) if friction is None else (1.0, *friction)
+        r = arm_plant_terms(self._ik, self._dyn, px, py, vx, vy, g, frj)
+        if r[0] != IK_OK:
+            raise self.reach_error(px, py, IK_WHAT[r[0]])
+        return r[1:]
 
     def object_terms_at_grasp(self, px, py, vx, vy, g, friction=None):
         """:meth:`object_terms` for the grasp point p_WG = (px, py) moving at (vx, vy).
@@ -285,38 +364,12 @@ class PlanarArm:
             gt1, gt2, ft1, ft2, det)`` with J^-1 = [[a, b], [c, d]],
             M = J^-T D J^-1, Ct = J^-T (C - D J^-1 Jdot) J^-1, gt = J^-T G, ft = J^-T F_i.
         """
-        c1, s1, c2, s2, c12, s12 = trig
-        (D11, D12, D22, C11, C12, C21, C22, G1, G2,
-         J11, J12, J21, J22, Jd11, Jd12, Jd21, Jd22) = self._terms(c1, s1, c2, s2, c12, s12, dq1, dq2, g)
-        det = J11 * J22 - J12 * J21
-        det_min = self._det_min
+        frj = (0.0, 0.0, 0.0, 0.0) if friction is None else (1.0, *friction)
+        T = arm_object_terms(self._dyn, *trig, dq1, dq2, g, frj)
+        det, det_min = T[19], self._det_min
         if not (det >= det_min or det <= -det_min):  # |det| < min_sin_elbow l1 l2, or NaN
             raise self.reach_error(*self._fk_trig(trig), "is singular at")
-        a = J22 / det  # J^-1 = [[a, b], [c, d]]
-        b = -J12 / det
-        c = -J21 / det
-        d = J11 / det
-        DJ11, DJ12 = D11 * a + D12 * c, D11 * b + D12 * d
-        DJ21, DJ22 = D12 * a + D22 * c, D12 * b + D22 * d
-        M11 = a * DJ11 + c * DJ21
-        M12 = a * DJ12 + c * DJ22
-        M22 = b * DJ12 + d * DJ22
-        K11 = C11 - (DJ11 * Jd11 + DJ12 * Jd21)
-        K12 = C12 - (DJ11 * Jd12 + DJ12 * Jd22)
-        K21 = C21 - (DJ21 * Jd11 + DJ22 * Jd21)
-        K22 = C22 - (DJ21 * Jd12 + DJ22 * Jd22)
-        KJ11, KJ12 = K11 * a + K12 * c, K11 * b + K12 * d
-        KJ21, KJ22 = K21 * a + K22 * c, K21 * b + K22 * d
-        if friction is None:
-            ft1 = ft2 = 0.0
-        else:
-            fv, fc, fs = friction
-            f1 = friction_force(dq1, fv, fc, fs)
-            f2 = friction_force(dq2, fv, fc, fs)
-            ft1, ft2 = a * f1 + c * f2, b * f1 + d * f2
-        return (J11, J12, J21, J22, a, b, c, d, M11, M12, M22,
-                a * KJ11 + c * KJ21, a * KJ12 + c * KJ22, b * KJ11 + d * KJ21, b * KJ12 + d * KJ22,
-                a * G1 + c * G2, b * G1 + d * G2, ft1, ft2, det)
+        return T
 
     def energy(self, q1: float, q2: float, dq1: float, dq2: float, g: float) -> float:
         """Kinetic plus potential energy of the arm (J); potential is zero at y = 0."""

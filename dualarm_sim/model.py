@@ -32,8 +32,11 @@ from math import cos, sin
 
 import numpy as np
 
-from .arm import PlanarArm, friction_force
+from . import jit
+from .arm import (IK_OK, IK_WHAT, PlanarArm, arm_ik, arm_joint_rates, arm_object_terms, arm_plant_terms,
+                  friction_force)
 from .errors import WorkspaceError
+from .jit import inline, kernel
 from .params import FrictionParams, ObjectParams, Scenario
 
 
@@ -69,8 +72,16 @@ class MultiArmSystem:
                           if friction.space == "joint" else None)
         self._fr_object = friction.space == "object" and (friction.viscous > 0.0 or friction.coulomb > 0.0)
         self._fr_object_args = (friction.viscous, friction.coulomb, friction.smoothing)
-        # What _accel needs per arm, bound once: it runs k times per RK4 stage.
-        self._plant_arms = [(arm.plant_terms, arm.rx, arm.ry) for arm in self.arms]
+        # The kernels' arguments, bound once: per arm (IK constants, dynamics constants, grasp
+        # offset), then m_o, g and the joint and object friction as (on, viscous, coulomb,
+        # smoothing).
+        fr = (friction.viscous, friction.coulomb, friction.smoothing)
+        self._kargs = (_arm_table(self.arms),
+                       float(self.m_o), float(self.g),
+                       (1.0 if self._fr_joint else 0.0, *fr), (1.0 if self._fr_object else 0.0, *fr))
+        self._buf = jit.scratch(4 + 11 * self.k)  # state, F_e, joint state, scratch: see the kernels
+        self._tbuf = jit.scratch(20 * self.k)  # the controller's terms (terms_from_joints)
+        self._tolist = (lambda b: b.tolist()) if jit.ENABLED else (lambda b: b)
 
     @classmethod
     def from_scenario(cls, sc: Scenario, object_mass: float | None = None) -> "MultiArmSystem":
@@ -83,14 +94,19 @@ class MultiArmSystem:
 
         Returns two lists of (q1, q2) and (dq1, dq2) tuples.
         """
-        x0, x1 = x
-        v0, v1 = xd
+        buf = self._buf
+        status, arm = closed_chain_joint_state(self._kargs[0], x[0], x[1], xd[0], xd[1], buf, 0)
+        if status != IK_OK:
+            a = self.arms[arm]
+            raise a.reach_error(x[0] + a.rx, x[1] + a.ry, IK_WHAT[status])
+        return self._joints(self._tolist(buf), 0)
+
+    def _joints(self, v, at: int):
+        """(qs, qds) lists from a kernel buffer's joint block starting at ``at``."""
         qs, qds = [], []
-        for arm in self.arms:
-            q1, q2 = arm.ik(x0 + arm.rx, x1 + arm.ry)
-            q12 = q1 + q2
-            qs.append((q1, q2))
-            qds.append(arm._joint_rates(cos(q1), sin(q1), cos(q12), sin(q12), v0, v1))
+        for i in range(at, at + 4 * self.k, 4):
+            qs.append((v[i], v[i + 1]))
+            qds.append((v[i + 2], v[i + 3]))
         return qs, qds
 
     # -------------------------------------------------------------- dynamics
@@ -107,13 +123,21 @@ class MultiArmSystem:
     def terms_from_joints(self, qs, qds, g: float | None = None) -> list[tuple]:
         """Every arm's object-space terms from measured joint angles and rates."""
         g = self.g if g is None else g
-        fr = self._joint_friction()
-        out = []
-        for arm, (q1, q2), (dq1, dq2) in zip(self.arms, qs, qds):
-            q12 = q1 + q2
-            trig = (cos(q1), sin(q1), cos(q2), sin(q2), cos(q12), sin(q12))
-            out.append(arm.object_terms(trig, dq1, dq2, g, fr))
-        return out
+        if not jit.ENABLED:  # Python: straight through the arms
+            fr = self._joint_friction()
+            out = []
+            for arm, (q1, q2), (dq1, dq2) in zip(self.arms, qs, qds):
+                q12 = q1 + q2
+                trig = (cos(q1), sin(q1), cos(q2), sin(q2), cos(q12), sin(q12))
+                out.append(arm.object_terms(trig, dq1, dq2, g, fr))
+            return out
+        buf = self._tbuf
+        arm = closed_chain_object_terms(self._kargs[0], float(g), self._kargs[3], tuple(qs), tuple(qds), buf)
+        if arm >= 0:
+            a = self.arms[arm]
+            raise a.reach_error(*a.fk(*qs[arm]), "is singular at")
+        v = buf.tolist()
+        return [tuple(v[i:i + 20]) for i in range(0, 20 * self.k, 20)]
 
     def object_friction(self, xd) -> tuple[float, float]:
         """Friction on the object coordinates (zero when it acts on the joints)."""
@@ -138,46 +162,48 @@ class MultiArmSystem:
             Object acceleration (m/s^2) from eq. (14).
         F_e : list of (float, float)
             Force each end effector applies to the object (N), from eq. (1); None when
-            ``forces`` is false (the inner RK4 stages skip it).
+            ``forces`` is false.
         """
-        if not forces:
-            return self._accel(x[0], x[1], xd[0], xd[1], tau, None), None
-        pre = []
-        xdd1, xdd2 = self._accel(x[0], x[1], xd[0], xd[1], tau, pre)
-        F_e = [(e1 - M11 * xdd1 - M12 * xdd2, e2 - M12 * xdd1 - M22 * xdd2)
-               for e1, e2, M11, M12, M22 in pre]
-        return (xdd1, xdd2), F_e
+        buf = self._buf
+        status, arm = closed_chain_forces(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), buf)
+        if status != IK_OK:
+            self._raise(status, arm, buf)
+        v = self._tolist(buf)
+        F_e = [(v[i], v[i + 1]) for i in range(4, 4 + 2 * self.k, 2)] if forces else None
+        return (v[0], v[1]), F_e
 
-    def _accel(self, x0, x1, v0, v1, tau, pre):
-        """xddot of eq. (14) at the object state (x0, x1, v0, v1), as a pair of floats.
+    def step(self, x, xd, tau, h: float, substeps: int = 1):
+        """``substeps`` classical Runge-Kutta steps of ``h`` seconds with torques held constant.
 
-        D_a xddot = sum (J_i^-T tau_i - b_i) - G_o - F_fric with D_a = m_o I + sum M_i.
-        Takes and returns flat floats, so the RK4 stages build no tuples. When ``pre``
-        is a list, each arm's (J^-T tau - b, M) is appended to it, which is what the
-        contact forces of :meth:`accel_and_forces` need.
+        Returns
+        -------
+        x_new, xd_new : (float, float)
+            The state after ``substeps * h`` seconds.
+        F_e : list of (float, float)
+            Contact forces at the start (the first stage; no extra cost).
         """
-        m_o, g = self.m_o, self.g
-        fr = self._fr_joint
-        A11, A12, A22 = m_o, 0.0, m_o
-        if self._fr_object:  # object_friction(), inline
-            fv, fc, fs = self._fr_object_args
-            r1 = -friction_force(v0, fv, fc, fs)
-            r2 = -friction_force(v1, fv, fc, fs) - m_o * g
-        else:
-            r1, r2 = 0.0, -m_o * g
-        for (plant_terms, rx, ry), (t1, t2) in zip(self._plant_arms, tau):
-            a, b, c, d, M11, M12, M22, b1, b2 = plant_terms(x0 + rx, x1 + ry, v0, v1, g, fr)
-            A11 += M11
-            A12 += M12
-            A22 += M22
-            e1 = a * t1 + c * t2 - b1  # J^-T tau - b
-            e2 = b * t1 + d * t2 - b2
-            r1 += e1
-            r2 += e2
-            if pre is not None:
-                pre.append((e1, e2, M11, M12, M22))
-        det = A11 * A22 - A12 * A12
-        return (A22 * r1 - A12 * r2) / det, (A11 * r2 - A12 * r1) / det
+        return self.advance(x, xd, tau, h, substeps)[:3]
+
+    def advance(self, x, xd, tau, h: float, substeps: int = 1):
+        """:meth:`step`, and the joint state at the new state, from the same kernel call.
+
+        Returns ``(x_new, xd_new, F_e, qs, qds)`` with ``qs, qds`` as from
+        :meth:`joint_state`, or both None when the new state is out of reach (the next
+        :meth:`joint_state` then raises the error, at the time it belongs to).
+        """
+        buf = self._buf
+        status, arm = closed_chain_step(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), h, substeps, buf)
+        if status != IK_OK and arm >= 0:
+            self._raise(status, arm, buf)
+        v = self._tolist(buf)
+        k2 = 4 + 2 * self.k
+        F_e = [(v[i], v[i + 1]) for i in range(4, k2, 2)]
+        qs, qds = self._joints(v, k2) if status == IK_OK else (None, None)
+        return (v[0], v[1]), (v[2], v[3]), F_e, qs, qds
+
+    def _raise(self, status, arm, buf):
+        """The kernels' IK failure (status, arm; the grasp point in buf[0:2]) as a WorkspaceError."""
+        raise self.arms[arm].reach_error(float(buf[0]), float(buf[1]), IK_WHAT[status])
 
     @staticmethod
     def internal_force(F_e):
@@ -234,23 +260,201 @@ def rk4_step(system: MultiArmSystem, x, xd, tau, h: float):
     F_e : list of (float, float)
         Contact forces at the start of the step (the first stage; no extra cost).
     """
-    accel = system._accel
-    x0, x1 = x
-    v0, v1 = xd
-    (a10, a11), F_e = system.accel_and_forces(x, xd, tau)
+    return system.step(x, xd, tau, h, 1)
+
+
+def _flat(tau) -> tuple:
+    """Torques as one flat tuple of 2k floats, the kernels' form."""
+    out = ()
+    for t0, t1 in tau:
+        out += (float(t0), float(t1))
+    return out
+
+
+def _arm_table(arms):
+    """The arms' constants as the kernels take them, one row per arm (:func:`_arm_row`).
+
+    Compiled: a (k, 21) numpy array (numba passes an array far faster than nested
+    tuples). Python: the rows already in the form :func:`_arm_row` returns.
+    """
+    if not jit.ENABLED:
+        return tuple((arm._ik, arm._dyn, arm.rx, arm.ry) for arm in arms)
+    return np.array([[float(v) for v in (*arm._ik, *arm._dyn, arm.rx, arm.ry)] for arm in arms])
+
+
+if jit.ENABLED:
+    @inline
+    def _arm_row(A, i):
+        """(IK constants, dynamics constants, rx, ry) of arm i from the table of :func:`_arm_table`."""
+        r = A[i]
+        return ((r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]),
+                (r[9], r[10], r[11], r[12], r[13], r[14], r[15], r[16], r[17], r[18]), r[19], r[20])
+else:
+    def _arm_row(A, i):
+        """(IK constants, dynamics constants, rx, ry) of arm i from the table of :func:`_arm_table`."""
+        return A[i]
+
+
+# ------------------------------------------------------------------ kernels
+# The plant's hot path, in the form jit.kernel compiles: tuples and floats in, a float
+# buffer out, IK failures as (status, arm) with the grasp point in buf[0:2]. Buffer
+# layout (k arms): [0:4] x, xdot (or xddot); [4:4 + 2k] F_e; [4 + 2k:4 + 6k] the joint
+# state, (q1, q2, dq1, dq2) per arm; [4 + 6k:4 + 11k] scratch for the contact forces.
+
+@inline
+def closed_chain_accel(arms, m_o, g, frj, fro, x0, x1, v0, v1, tau, buf, base):
+    """xddot of eq. (14) at the object state (x0, x1, v0, v1): ``(status, arm, xdd1, xdd2)``.
+
+    D_a xddot = sum (J_i^-T tau_i - b_i) - G_o - F_fric with D_a = m_o I + sum M_i.
+    When ``base >= 0``, each arm's (J^-T tau - b, M11, M12, M22) goes to buf[base + 5 i:],
+    which is what the contact forces need. On an IK failure the grasp point goes to
+    buf[0:2].
+    """
+    A11, A12, A22 = m_o, 0.0, m_o
+    if fro[0] != 0.0:  # friction on the object coordinates
+        r1 = -friction_force(v0, fro[1], fro[2], fro[3])
+        r2 = -friction_force(v1, fro[1], fro[2], fro[3]) - m_o * g
+    else:
+        r1, r2 = 0.0, -m_o * g
+    for i in range(len(arms)):
+        ikc, dyn, rx, ry = _arm_row(arms, i)
+        px, py = x0 + rx, x1 + ry
+        status, a, b, c, d, M11, M12, M22, b1, b2 = arm_plant_terms(ikc, dyn, px, py, v0, v1, g, frj)
+        if status != IK_OK:
+            buf[0] = px
+            buf[1] = py
+            return status, i, 0.0, 0.0
+        t1, t2 = tau[2 * i], tau[2 * i + 1]
+        A11 += M11
+        A12 += M12
+        A22 += M22
+        e1 = a * t1 + c * t2 - b1  # J^-T tau - b
+        e2 = b * t1 + d * t2 - b2
+        r1 += e1
+        r2 += e2
+        if base >= 0:
+            j = base + 5 * i
+            buf[j] = e1
+            buf[j + 1] = e2
+            buf[j + 2] = M11
+            buf[j + 3] = M12
+            buf[j + 4] = M22
+    det = A11 * A22 - A12 * A12
+    return IK_OK, -1, (A22 * r1 - A12 * r2) / det, (A11 * r2 - A12 * r1) / det
+
+
+@inline
+def _contact_forces(k, xdd1, xdd2, buf, base, to):
+    """F_e,i = J_i^-T tau_i - b_i - M_i xddot (eq. 1 in object coordinates) into buf[to:]."""
+    for i in range(k):
+        j = base + 5 * i
+        buf[to + 2 * i] = buf[j] - buf[j + 2] * xdd1 - buf[j + 3] * xdd2
+        buf[to + 2 * i + 1] = buf[j + 1] - buf[j + 3] * xdd1 - buf[j + 4] * xdd2
+
+
+@kernel
+def closed_chain_forces(arms, m_o, g, frj, fro, x0, x1, v0, v1, tau, buf):
+    """xddot into buf[0:2] and the contact forces into buf[4:4 + 2k]; returns (status, arm)."""
+    k = len(arms)
+    base = 4 + 6 * k
+    status, arm, a0, a1 = closed_chain_accel(arms, m_o, g, frj, fro, x0, x1, v0, v1, tau, buf, base)
+    if status == IK_OK:
+        buf[0] = a0
+        buf[1] = a1
+        _contact_forces(k, a0, a1, buf, base, 4)
+    return status, arm
+
+
+@kernel
+def closed_chain_step(arms, m_o, g, frj, fro, x0, x1, v0, v1, tau, h, substeps, buf):
+    """``substeps`` RK4 steps of eq. (14); returns (status, arm).
+
+    buf[0:4] gets the new (x, xdot), buf[4:4 + 2k] the contact forces at the start and
+    buf[4 + 2k:4 + 6k] the joint state at the new (x, xdot): (status, -1) when that one
+    is out of reach.
+    """
+    k = len(arms)
+    base = 4 + 6 * k
     hh = 0.5 * h
-    k2v0, k2v1 = v0 + hh * a10, v1 + hh * a11
-    a20, a21 = accel(x0 + hh * v0, x1 + hh * v1, k2v0, k2v1, tau, None)
-    k3v0, k3v1 = v0 + hh * a20, v1 + hh * a21
-    a30, a31 = accel(x0 + hh * k2v0, x1 + hh * k2v1, k3v0, k3v1, tau, None)
-    k4v0, k4v1 = v0 + h * a30, v1 + h * a31
-    a40, a41 = accel(x0 + h * k3v0, x1 + h * k3v1, k4v0, k4v1, tau, None)
     h6 = h / 6.0
-    nx0 = x0 + h6 * (v0 + 2.0 * k2v0 + 2.0 * k3v0 + k4v0)
-    nx1 = x1 + h6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1)
-    nv0 = v0 + h6 * (a10 + 2.0 * a20 + 2.0 * a30 + a40)
-    nv1 = v1 + h6 * (a11 + 2.0 * a21 + 2.0 * a31 + a41)
-    return (nx0, nx1), (nv0, nv1), F_e
+    for sub in range(substeps):
+        status, arm, a10, a11 = closed_chain_accel(arms, m_o, g, frj, fro, x0, x1, v0, v1, tau, buf,
+                                                   base if sub == 0 else -1)
+        if status != IK_OK:
+            return status, arm
+        if sub == 0:
+            _contact_forces(k, a10, a11, buf, base, 4)
+        k2v0, k2v1 = v0 + hh * a10, v1 + hh * a11
+        status, arm, a20, a21 = closed_chain_accel(arms, m_o, g, frj, fro, x0 + hh * v0, x1 + hh * v1,
+                                                   k2v0, k2v1, tau, buf, -1)
+        if status != IK_OK:
+            return status, arm
+        k3v0, k3v1 = v0 + hh * a20, v1 + hh * a21
+        status, arm, a30, a31 = closed_chain_accel(arms, m_o, g, frj, fro, x0 + hh * k2v0, x1 + hh * k2v1,
+                                                   k3v0, k3v1, tau, buf, -1)
+        if status != IK_OK:
+            return status, arm
+        k4v0, k4v1 = v0 + h * a30, v1 + h * a31
+        status, arm, a40, a41 = closed_chain_accel(arms, m_o, g, frj, fro, x0 + h * k3v0, x1 + h * k3v1,
+                                                   k4v0, k4v1, tau, buf, -1)
+        if status != IK_OK:
+            return status, arm
+        nx0 = x0 + h6 * (v0 + 2.0 * k2v0 + 2.0 * k3v0 + k4v0)
+        nx1 = x1 + h6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1)
+        v0 = v0 + h6 * (a10 + 2.0 * a20 + 2.0 * a30 + a40)
+        v1 = v1 + h6 * (a11 + 2.0 * a21 + 2.0 * a31 + a41)
+        x0, x1 = nx0, nx1
+    buf[0] = x0
+    buf[1] = x1
+    buf[2] = v0
+    buf[3] = v1
+    status, arm = _joint_state_into(arms, x0, x1, v0, v1, buf, 4 + 2 * k)
+    return status, -1
+
+
+@inline
+def _joint_state_into(arms, x0, x1, v0, v1, buf, at):
+    """(q1, q2, dq1, dq2) of arm i into buf[at + 4 i:at + 4 i + 4] (eq. 11); returns (status, arm)."""
+    for i in range(len(arms)):
+        ikc, dyn, rx, ry = _arm_row(arms, i)
+        status, q1, q2 = arm_ik(ikc, x0 + rx, x1 + ry)
+        if status != IK_OK:
+            return status, i
+        q12 = q1 + q2
+        dq1, dq2 = arm_joint_rates(ikc[2], ikc[3], math.cos(q1), math.sin(q1), math.cos(q12), math.sin(q12),
+                                   v0, v1)
+        j = at + 4 * i
+        buf[j] = q1
+        buf[j + 1] = q2
+        buf[j + 2] = dq1
+        buf[j + 3] = dq2
+    return IK_OK, -1
+
+
+@kernel
+def closed_chain_joint_state(arms, x0, x1, v0, v1, buf, at):
+    """:func:`_joint_state_into` as an entry point (:meth:`MultiArmSystem.joint_state`)."""
+    return _joint_state_into(arms, x0, x1, v0, v1, buf, at)
+
+
+@kernel
+def closed_chain_object_terms(arms, g, frj, qs, qds, buf):
+    """Each arm's :func:`~dualarm_sim.arm.arm_object_terms` from its joint state, into
+    buf[20 i:20 i + 20]; ``qs`` and ``qds`` hold (q1, q2) and (dq1, dq2) per arm. Returns
+    the first singular arm (|det J| below min_sin_elbow l1 l2, or NaN), or -1."""
+    for i in range(len(arms)):
+        ikc, dyn, rx, ry = _arm_row(arms, i)
+        q1, q2 = qs[i]
+        dq1, dq2 = qds[i]
+        q12 = q1 + q2
+        T = arm_object_terms(dyn, math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q12),
+                             math.sin(q12), dq1, dq2, g, frj)
+        det, det_min = T[19], ikc[8] * ikc[2] * ikc[3]  # min_sin_elbow l1 l2, as PlanarArm._det_min
+        if not (det >= det_min or det <= -det_min):
+            return i
+        for j in range(20):
+            buf[20 * i + j] = T[j]
+    return -1
 
 
 __all__ = ["MultiArmSystem", "friction_force", "rk4_step", "WorkspaceError"]

@@ -28,7 +28,7 @@ import numpy as np
 
 from .controller import Measurement, make_controller
 from .errors import SimulationDiverged, WorkspaceError
-from .model import MultiArmSystem, rk4_step
+from .model import MultiArmSystem
 from .params import Scenario
 from .reference import Reference
 
@@ -176,6 +176,7 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     update = ctrl.update
     sample = ref.sample
     joint_state = plant.joint_state
+    advance = plant.advance
     internal_force = plant.internal_force
     substeps = simp.substeps
     state_delay = simp.state_delay_steps > 0
@@ -183,9 +184,11 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     wall0 = _time.perf_counter()
     t = 0.0
     try:
+        qs = None
         for step in range(n):
             t = step * dt
-            qs, qds = joint_state(x, xd)
+            if qs is None:  # the step's kernel gave them, unless the state left the workspace
+                qs, qds = joint_state(x, xd)
             if state_delay:
                 state_hist.append((t, x, xd, qs, qds))
                 t_m, x_m, xd_m, q_m, qd_m = state_hist[0]
@@ -199,9 +202,7 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
             for t0, t1 in tau:
                 if not (isfinite(t0) and isfinite(t1)):
                     raise SimulationDiverged(t, f"controller returned a non-finite torque {tau}")
-            x_new, xd_new, F_e = rk4_step(plant, x, xd, tau, h)
-            for _ in range(substeps - 1):
-                x_new, xd_new, _F = rk4_step(plant, x_new, xd_new, tau, h)
+            x_new, xd_new, F_e, qs_new, qds_new = advance(x, xd, tau, h, substeps)
             F_I = internal_force(F_e)
             # Record the state at t with what was applied over [t, t + dt).
             rt = sample(t) if t_m != t else r
@@ -229,7 +230,7 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
             if not (isfinite(x_new[0]) and isfinite(x_new[1])
                     and isfinite(xd_new[0]) and isfinite(xd_new[1])):
                 raise SimulationDiverged(t + dt, f"object state became non-finite: x = {x_new}, xdot = {xd_new}")
-            x, xd = x_new, xd_new
+            x, xd, qs, qds = x_new, xd_new, qs_new, qds_new
     except WorkspaceError as err:
         res = rec.result(sc, _time.perf_counter() - wall0, k, theta_m, (t, str(err)))
         raise SimulationDiverged(t, str(err), res) from err

@@ -215,3 +215,40 @@ def test_singular_configuration_is_an_error():
     arm = PlanarArm(ArmParams(base=(0.0, 0.0)), index=0, min_sin_elbow=1e-3)
     with pytest.raises(WorkspaceError, match="singular"):
         arm.ik(2.0 - 1e-9, 0.0)
+
+
+def test_singular_measured_joints_are_an_error(paper):
+    """The controller's terms from measured joints refuse a stretched-out elbow (det J ~ 0)."""
+    m = MultiArmSystem.from_scenario(paper)
+    qs, qds = m.joint_state((0.8, 0.8), (0.0, 0.0))
+    qs[1] = (0.3, 0.0)  # q2 = 0: the arm is straight
+    with pytest.raises(WorkspaceError, match=r"arm 2 .* is singular at point"):
+        m.terms_from_joints(qs, qds)
+
+
+def test_compiled_kernels_match_their_python_form(any_k):
+    """With numba, the plant's kernels are compiled from the same source that runs as
+    Python without it: both forms give the same numbers (a compilation that reordered or
+    fused the arithmetic would show here)."""
+    from dualarm_sim import jit, model
+    if not jit.ENABLED:
+        pytest.skip(f"compiled kernels are off: {jit.REASON}")
+    m = MultiArmSystem.from_scenario(any_k)
+    arms, m_o, g, frj, fro = m._kargs
+    fro = (1.0, 0.3, 0.2, 0.0)  # object friction on, sign form
+    frj = (1.0, 0.2, 0.1, 0.05)  # and joint friction, smooth form
+    n = 4 + 11 * m.k
+    for x in workspace_points(10):
+        v = tuple(RNG.uniform(-0.3, 0.3, 2))
+        tau = tuple(RNG.uniform(-20.0, 20.0, 2 * m.k))
+        out_c, out_p = np.zeros(n), [0.0] * n
+        for substeps in (1, 3):
+            args = (arms, m_o, g, frj, fro, x[0], x[1], v[0], v[1], tau, 1e-3, substeps)
+            assert model.closed_chain_step(*args, out_c) == jit.python_form(model.closed_chain_step)(*args, out_p)
+            np.testing.assert_allclose(out_c[:4 + 6 * m.k], out_p[:4 + 6 * m.k], rtol=1e-13, atol=1e-13)
+        qs, qds = m._joints(out_c.tolist(), 4 + 2 * m.k)
+        qs, qds = tuple(qs), tuple(qds)
+        t_c, t_p = np.zeros(20 * m.k), [0.0] * (20 * m.k)
+        assert (model.closed_chain_object_terms(arms, g, frj, qs, qds, t_c)
+                == jit.python_form(model.closed_chain_object_terms)(arms, g, frj, qs, qds, t_p) == -1)
+        np.testing.assert_allclose(t_c, t_p, rtol=1e-13, atol=1e-13)
