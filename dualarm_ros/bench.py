@@ -128,7 +128,8 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     }
 
 
-def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False) -> dict:
+def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
+              sets=()) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
     from dualarm_sim.params import load_scenario
 
@@ -148,6 +149,8 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     cmd += [f"--{lv}" for lv in levers]
     if "rt" not in levers:
         cmd.append("--no-rt")
+    for assignment in sets:
+        cmd += ["--set", assignment]
     try:
         # With --witness: one per CPU, above the graph's priorities, so only the machine can
         # hold them up (a virtual CPU the host deschedules). Each costs ~1 % of a core, but
@@ -329,17 +332,20 @@ def main(argv=None) -> int:
                     "attribute the plant's late ticks; it perturbs the graph (latency p99 0.83-0.84 ms without, "
                     "1.09-1.21 ms with, in two pairs), so it is off by default")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter of the graph (run_all --set; repeatable), to measure a lever, "
+                         "e.g. graph.catch_up_wait=0")
     args = ap.parse_args(argv)
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
     variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
-    res = {"duration_s": args.duration, "variants": {}}
+    res = {"duration_s": args.duration, "variants": {}, "set": args.set}
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness)
+        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
         res["floor"] = floor(args.duration, env)

@@ -237,6 +237,24 @@ def log_later(node, level: str, text: str) -> None:
     node.idle.add(lambda: _LOG_AT[level](node.get_logger(), text))
 
 
+def log_startup(node, text: str) -> None:
+    """The node's start-up line, at INFO even under ``--log-level warn``.
+
+    A process's first log line costs 9-25 ms (rcl's logging sets itself up then: 12 ms
+    alone, 25 ms inside the plant's idle work at tick 1, where it stalled the loop), and
+    every later one about 0.3 ms. Logging this line before the loop starts pays that
+    cost outside of it. The logger's level is set back to inherited afterwards.
+    """
+    from rclpy.logging import LoggingSeverity
+
+    logger = node.get_logger()
+    logger.set_level(LoggingSeverity.INFO)
+    try:
+        logger.info(text)
+    finally:
+        logger.set_level(LoggingSeverity.UNSET)
+
+
 def _log_info(logger, text):
     logger.info(text)
 
@@ -518,12 +536,16 @@ class DeadlineLoop:
 
     With ``catch_up`` (the plant: its time must advance one period per period) missed
     ticks run back to back; otherwise (the controller) they are skipped and counted.
+    ``not_before()``, if given, may hold a tick back past its deadline: it returns a wall
+    time (ns) before which the tick must not fire, or 0 (the plant's paced catch-up).
     """
 
     def __init__(self, epoch_ns: int, period_ns: int, phase_ns: int, tick, name: str = "deadline",
-                 catch_up: bool = False, first_tick: int | None = None):
+                 catch_up: bool = False, first_tick: int | None = None, not_before=None):
         self.epoch_ns, self.period_ns, self.phase_ns = epoch_ns, period_ns, phase_ns
         self.tick = tick
+        self.not_before = not_before
+        self.held = False  # whether next_deadline_ns() returned a not_before() hold
         self.name = name
         self.catch_up = catch_up
         self.missed = 0
@@ -533,7 +555,14 @@ class DeadlineLoop:
         self.stopped = False
 
     def next_deadline_ns(self) -> int:
-        return self.epoch_ns + self.k * self.period_ns + self.phase_ns
+        due = self.epoch_ns + self.k * self.period_ns + self.phase_ns
+        self.held = False
+        if self.not_before is not None:
+            hold = self.not_before()
+            if hold > due:
+                self.held = True
+                return hold
+        return due
 
     def fire(self) -> None:
         """Run the due tick (the caller has slept to its deadline), then schedule the next."""
@@ -573,6 +602,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     subs = [sub for node in nodes for sub in node.subscriptions]
+    drained = [node.after_drain for node in nodes if callable(getattr(node, "after_drain", None))]
     idles = [node.idle for node in nodes if isinstance(getattr(node, "idle", None), IdleWork)]
     for idle in idles:
         idle.attached = True
@@ -598,6 +628,24 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         d = loop.next_deadline_ns()
                         if due is None or d < due:
                             due, first = d, loop
+                if first is not None and first.held:
+                    # A tick held back past its deadline (the plant waiting for a command
+                    # while it catches up): wait for messages until the hold ends, since the
+                    # awaited message ends it; no early wake-up and spin, no idle work.
+                    if due <= now:
+                        first.fire()
+                        continue
+                    if table:
+                        wait_set.clear_entities()
+                        for h in handles:
+                            wait_set.add_subscription(h)
+                        wait_set.wait(due - now)
+                        if _drain(table, wait_set.get_ready_entities("subscription")):
+                            for hook in drained:
+                                hook()
+                    else:
+                        time.sleep((due - now) / NS_PER_S)
+                    continue
                 if first is not None and due - now <= WAKE_EARLY_NS:
                     # Close to the deadline: take what has arrived (a state that came just
                     # before the tick), then spin the last stretch (waking from a wait is
@@ -607,7 +655,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         for h in handles:
                             wait_set.add_subscription(h)
                         wait_set.wait(0)
-                        _drain(table, wait_set.get_ready_entities("subscription"))
+                        if _drain(table, wait_set.get_ready_entities("subscription")):
+                            for hook in drained:
+                                hook()
                     while time.time_ns() < due:
                         pass
                     first.fire()
@@ -633,7 +683,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                 for h in handles:
                     wait_set.add_subscription(h)
                 wait_set.wait(timeout)
-                _drain(table, wait_set.get_ready_entities("subscription"))
+                if _drain(table, wait_set.get_ready_entities("subscription")):
+                    for hook in drained:
+                        hook()
         except Exception:
             if ctx.ok():
                 raise
@@ -645,15 +697,16 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                 shutdown_quietly()
 
 
-def _drain(table, ready) -> None:
+def _drain(table, ready) -> bool:
     """Take the messages of every ready subscription and call its callback.
 
     At most ``MAX_TAKE`` per subscription per pass: a flood on one topic (a rogue
     publisher at 10 kHz) then cannot hold the thread past a deadline; the rest waits in
-    the subscription's queue for the next pass.
+    the subscription's queue for the next pass. Returns whether anything was ready (then
+    the nodes' ``after_drain()`` hooks run: a node sees the whole pass before it acts).
     """
     if not ready:
-        return
+        return False
     for h, ptr, msg_type, raw, cb, (rejected, reason) in table:
         if ptr in ready:
             for _ in range(MAX_TAKE):
@@ -668,6 +721,7 @@ def _drain(table, ready) -> None:
                 if got is None:
                     break
                 cb(got[0])
+    return True
 
 
 MAX_TAKE = 8

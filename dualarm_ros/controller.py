@@ -48,7 +48,7 @@ from rclpy.serialization import deserialize_message
 
 from .cdr import joint_state_template, wrench_template
 
-from .common import (IdleWork, log_later, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, log_later, log_startup, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
                      stamp_to_ns, step_ns)
 
@@ -79,6 +79,10 @@ class ControllerNode(Node):
         self.outputs_matched_since = None
         self.ctrl = make_controller(sc)
         self.model = self.ctrl.model
+        try:
+            self.model.warm_up()  # kernels loaded now, not in the first ticks
+        except DualarmError:
+            pass  # a reference point the arms cannot hold: the first tick loads them instead
         self.k_arms = self.model.k
         self.names = joint_names(self.k_arms)
         self.name_index = {n: i for i, n in enumerate(self.names)}
@@ -118,6 +122,7 @@ class ControllerNode(Node):
         self.no_reference = 0
         self.stale_wrench = 0
         self.state_late = 0
+        self.late_answered = 0   # late states answered after the pass that brought them (after_drain)
         self.pending = None      # wall clock: the tick that opened and waits for its state
 
         # Pre-serialized outputs (cdr.py): the hot path writes numbers into fixed bytes.
@@ -153,7 +158,7 @@ class ControllerNode(Node):
         self.loop = None
         if not self.lockstep and self.epoch_known:
             self._start_loop()
-        self.get_logger().info(f"controller: {sc.method}, {self.k_arms} arms, internal force "
+        log_startup(self, f"controller: {sc.method}, {self.k_arms} arms, internal force "
                                f"'{sc.controller.internal_force}', "
                                f"{'lockstep' if self.lockstep else 'wall-clock deadline loop'}")
 
@@ -516,9 +521,27 @@ class ControllerNode(Node):
                 return False
         return True
 
-    def run_tick(self, now_ns: int) -> None:
-        """Compute and publish the command for the newest state (the pending tick's)."""
-        self.pending = None
+    def after_drain(self) -> None:
+        """After a pass over the inputs: answer a state whose tick has passed, if it is new.
+
+        Such a state is late: a newer tick is pending. After the machine stalled, the plant
+        catches up by publishing the missed states one by one and waiting briefly for each
+        answer (plant ``catch_up_hold``), so answering them, in turn, keeps the loop closed
+        through the catch-up. Only the newest state of a pass is answered, so a backlog
+        (this process stalled alone) costs one computation per pass, not one per state.
+        """
+        st, pending = self.state, self.pending
+        if (pending is None or st is None or st[0] >= pending or st[0] <= self.k_done
+                or self.lockstep or not self._inputs_in(st[0])):
+            return
+        self.late_answered += 1
+        self.run_tick(time.time_ns(), keep_pending=True)
+
+    def run_tick(self, now_ns: int, keep_pending: bool = False) -> None:
+        """Compute and publish the command for the newest state (the pending tick's, or with
+        ``keep_pending`` a late one, the pending tick still waiting for its own)."""
+        if not keep_pending:
+            self.pending = None
         k, qs, qds, stamp_ns = self.state
         if k <= self.k_done:
             return
@@ -588,6 +611,7 @@ class ControllerNode(Node):
                        "missed_ticks": str(self.loop.missed if self.loop else 0),
                        "skipped_no_reference_or_wrench": str(self.no_reference),
                        "stale_wrench": str(self.stale_wrench), "state_late": str(self.state_late),
+                       "late_states_answered": str(self.late_answered),
                        "input_rejected": str(self.rejected.total)})
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
                                   + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
@@ -604,7 +628,7 @@ class ControllerNode(Node):
             "state_arrival_ns": self.state_arrival_ns, "ref_age_ns": self.ref_age_ns,
             "ref_lead_ns": self.ref_lead_ns, "ticks": [self.ticks], "commands_sent": [self.commands],
             "states_sent": [self.states_sent], "missed_ticks": [self.loop.missed if self.loop else 0],
-            "state_late": [self.state_late], "input_rejected": [self.rejected.total]})
+            "state_late": [self.state_late], "late_states_answered": [self.late_answered], "input_rejected": [self.rejected.total]})
 
 
 def main(args=None) -> int:

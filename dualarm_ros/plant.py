@@ -53,7 +53,7 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.safety import safe_hold_torques
 
 from .cdr import joint_state_template, odometry_template, wrench_template
-from .common import (IdleWork, log_later, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
+from .common import (IdleWork, log_later, log_startup, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
                      declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
 
 
@@ -102,6 +102,7 @@ class PlantNode(Node):
             self.system.check_reachable(self.x)
         except DualarmError as err:
             raise SystemExit(fatal(self, f"initial state refused: {err}") or 2)
+        self.system.warm_up(self.x)  # kernels loaded now, not in the first ticks
         self.k = 0
         zero = [(0.0, 0.0)] * self.k_arms
         _, self.F_sample = self.system.accel_and_forces(self.x, self.xd, zero)  # wrench of tick -1
@@ -174,9 +175,10 @@ class PlantNode(Node):
                                      "lockstep watch")
             self.publish_clock(0)
         else:
+            self.catch_up_wait_ns = int(round(sc.graph.catch_up_wait * NS_PER_S))
             self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
-                                     catch_up=True, first_tick=0)
-        self.get_logger().info(
+                                     catch_up=True, first_tick=0, not_before=self.catch_up_hold)
+        log_startup(self,
             f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {self.substeps} RK4 substeps, "
             f"{'lockstep sim clock' if self.lockstep else f'wall clock, epoch {self.epoch_ns}'}")
 
@@ -288,6 +290,11 @@ class PlantNode(Node):
             if cmd[0] < k:
                 self.late += 1
             return cmd[1]
+        if cmd is None and k <= self.timeout_steps:
+            # Before the first command the drive holds (gravity compensation plus damping)
+            # without alarm: the watchdog counts from plant time 0, as from a command.
+            qs, qds = self.system.joint_state(self.x, self.xd)
+            return safe_hold_torques(self.system, qs, qds, self.scenario.graph.hold_damping)
         if not self.holding:
             self.holding = True
             self.hold_engagements += 1
@@ -353,6 +360,22 @@ class PlantNode(Node):
         self.clock_sent += 1
 
     # ------------------------------------------------------------ wall clock
+    def catch_up_hold(self) -> int:
+        """Paced catch-up: the wall time before which the next tick must not fire, or 0.
+
+        On time, the next deadline is a period after the state went out and this never
+        holds it back. Behind the wall clock (the machine stalled), missed ticks run back
+        to back, but each waits up to graph.catch_up_wait for the command answering the
+        state just published (the controller was stalled too and answers each in turn),
+        instead of integrating them all with one held command and tripping the watchdog.
+        Not while in the safe hold: without a controller the plant catches up at once.
+        """
+        cmd = self.cmd
+        if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
+            return 0
+        k_pub, wall = self.published_wall[-1]
+        return wall + self.catch_up_wait_ns if k_pub == self.k else 0
+
     def wall_tick(self, k: int, now_ns: int) -> None:
         self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))
         if k > 0:

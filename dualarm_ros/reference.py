@@ -36,7 +36,7 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-from .common import (NS_PER_S, Counter, DeadlineLoop, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
+from .common import (NS_PER_S, log_startup, Counter, DeadlineLoop, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
                      set_stamp, step_ns)
 
 
@@ -84,7 +84,7 @@ class ReferenceNode(Node):
                                  self.dt_ns // 2, lambda k, now: self.poll(), "reference")
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
-        self.get_logger().info(f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
+        log_startup(self, f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
                                f"every {self.every} periods")
 
     def now_tick(self) -> int:

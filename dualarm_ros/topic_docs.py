@@ -73,7 +73,7 @@ TOPICS = {
         fields=[("status[].name", "`dualarm/plant`, `dualarm/controller` or `dualarm/reference`"),
                 ("status[].level", "OK; plant WARN in safe hold; controller WARN without reference or wrench, ERROR on stale state (it then stops commanding)"),
                 ("status[].values (plant)", "sim_time_s, steps, object_x_m/y_m, mode (command or hold), watchdog_engagements, hold_steps, hold_moved_mm (object motion since the last hold began), hold_started_s, hold_after_last_command_ms, commands accepted / rejected / late, rejected counts per reason, latency_ms p50/p99/max (state publish to command receipt), step_cost_ms, tick_late_ms (tick start minus deadline), published_ms (last publish done minus deadline), `sent: <topic>` per published topic"),
-                ("status[].values (controller)", "rate_hz, period_error_ms p50/p99/max, compute_ms, state_age_ms, state_arrival_ms (receipt minus stamp), ticks, commands, overruns, missed_ticks, state_late, stale_wrench, input rejected per reason, `sent: <topic>`; loop statistics cover the last 1000 ticks"),
+                ("status[].values (controller)", "rate_hz, period_error_ms p50/p99/max, compute_ms, state_age_ms, state_arrival_ms (receipt minus stamp), ticks, commands, overruns, missed_ticks, state_late, late_states_answered (late states answered in a paced catch-up), stale_wrench, input rejected per reason, `sent: <topic>`; loop statistics cover the last 1000 ticks"),
                 ("status[].values (reference)", "windows, next_knot, horizon_s, `sent: <topic>`")]),
     "/clock": dict(
         type="rosgraph_msgs/msg/Clock", pub="plant (sim clock only)", sub="every node with use_sim_time",

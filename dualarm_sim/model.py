@@ -64,6 +64,7 @@ class MultiArmSystem:
         for arm in self.arms:
             arm.set_side(reference_point[0] + arm.rx)
         self.k = len(self.arms)
+        self.reference_point = (float(reference_point[0]), float(reference_point[1]))
         self.obj = obj
         self.m_o = obj.mass
         self.g = obj.gravity
@@ -200,6 +201,21 @@ class MultiArmSystem:
         F_e = [(v[i], v[i + 1]) for i in range(4, k2, 2)]
         qs, qds = self._joints(v, k2) if status == IK_OK else (None, None)
         return (v[0], v[1]), (v[2], v[3]), F_e, qs, qds
+
+    def warm_up(self, x=None) -> None:
+        """Call every kernel once, at ``x`` (default: the reference point), and discard the results.
+
+        With numba, a process's first call of each kernel loads it from the disk cache (or
+        compiles it), and the very first call also sets numba's dispatch up: about 0.2 s in
+        all. A real-time node calls this before its loop starts, so no tick pays for it.
+        """
+        x = self.reference_point if x is None else (float(x[0]), float(x[1]))
+        xd = (0.0, 0.0)
+        zero = [(0.0, 0.0)] * self.k
+        qs, qds = self.joint_state(x, xd)
+        self.accel_and_forces(x, xd, zero)
+        self.advance(x, xd, zero, 1e-4, 1)
+        self.terms_from_joints(qs, qds)
 
     def _raise(self, status, arm, buf):
         """The kernels' IK failure (status, arm; the grasp point in buf[0:2]) as a WorkspaceError."""

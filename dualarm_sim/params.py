@@ -321,6 +321,13 @@ class GraphParams(Validated):
     reference_period: float = param(0.02, "s", "how often the reference node sends a window of new knots "
                                     "(a window holds the knots of one period: small, so decoding it "
                                     "never delays a 1 kHz tick)", lo=0.001)
+    catch_up_wait: float = param(0.0006, "s (wall)", "wall clock: when the plant is behind the wall "
+                                 "clock (after the machine stalled), it waits up to this long for the "
+                                 "command answering each state before it steps on, so control stays in "
+                                 "the loop while it catches up (0: catch up with the held command)",
+                                 lo=0.0, hi=0.001,
+                                 source="our choice: above the median state-to-command latency (0.36 ms), "
+                                        "below one period, so catching up always gains time")
     controller_phase: float = param(0.0001, "s", "wall clock: controller tick k opens this long after "
                                     "plant period k starts and computes as soon as state k and its "
                                     "wrench sample are in", lo=0.0)

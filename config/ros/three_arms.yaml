@@ -93,6 +93,7 @@
     graph.start_delay: 1.0
     graph.reference_horizon: 0.2
     graph.reference_period: 0.02
+    graph.catch_up_wait: 0.0006
     graph.controller_phase: 0.0001
     graph.state_timeout: 0.05
     graph.controller_state_every: 1
