@@ -19,8 +19,8 @@ Timing. The object state is computed from the joint encoders
 the state's stamp**, never at the tick time, so state and reference are always paired.
 With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` after each
 plant period starts; in lockstep the controller computes as soon as the state, the wrench
-sample it needs and the reference for that time have all arrived. When the newest state
-is older than ``graph.state_timeout`` it stops commanding and reports ERROR.
+sample it needs and the reference for that time have all arrived. When no new state has
+arrived for ``graph.state_timeout`` it stops commanding and reports ERROR.
 """
 
 from __future__ import annotations
@@ -122,6 +122,7 @@ class ControllerNode(Node):
         self.no_reference = 0
         self.stale_wrench = 0
         self.state_late = 0
+        self.state_rx_ns = 0     # wall time the newest state arrived
         self.late_answered = 0   # late states answered after the pass that brought them (after_drain)
         self.pending = None      # wall clock: the tick that opened and waits for its state
 
@@ -242,6 +243,7 @@ class ControllerNode(Node):
         qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
         qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
         self.state = (k, qs, qds, stamp)
+        self.state_rx_ns = time.time_ns()
         if self.lockstep:
             self.try_lockstep()
             return
@@ -495,14 +497,18 @@ class ControllerNode(Node):
         st = self.state
         if st is None:
             return
-        age = now_ns - st[3]
+        # Stale means no new state for a while (the plant is gone or cut off), by arrival,
+        # not by stamp: a plant catching up after a stall sends states with old stamps,
+        # one by one, and waits for their answers.
+        age = now_ns - self.state_rx_ns
         if age > self.scenario.graph.state_timeout * NS_PER_S:
             self.pending = None
             if not self.stale:
                 self.stale = True
-                log_later(self, "error", f"state is {age / 1e6:.1f} ms old (> graph.state_timeout): "
+                log_later(self, "error", f"no new state for {age / 1e6:.1f} ms (> graph.state_timeout): "
                                         "stopped commanding")
-            self._set_status(DiagnosticStatus.ERROR, f"stale state ({age / 1e6:.0f} ms old): not commanding")
+            self._set_status(DiagnosticStatus.ERROR, f"stale state (none new for {age / 1e6:.0f} ms): "
+                                                     "not commanding")
             return
         if self.stale:
             self.stale = False

@@ -332,7 +332,7 @@ class GraphParams(Validated):
                                     "plant period k starts and computes as soon as state k and its "
                                     "wrench sample are in", lo=0.0)
     state_timeout: float = param(0.05, "s", "the controller stops commanding and reports ERROR when "
-                                 "its newest state is older than this", lo=0.0, lo_open=True)
+                                 "no new state has arrived for this long", lo=0.0, lo_open=True)
     controller_state_every: int = param(1, "ticks", "publish /controller/state every N ticks", lo=1,
                                         hi=1000)
     publish_multiarray: bool = param(True, "", "also publish std_msgs/Float64MultiArray efforts on "
