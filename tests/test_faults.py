@@ -100,6 +100,35 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     assert plant["mode"] == "command"
 
 
+def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
+    """Plant and controller both stopped for 60 ms (SIGSTOP, as when the machine stalls).
+    The plant catches up state by state, waiting up to graph.catch_up_wait for each answer,
+    and the controller answers each late state: the missed ticks get their own commands and
+    the watchdog (10 ms) does not engage. With graph.catch_up_wait = 0 the same stall
+    engaged it in 2 of 2 runs (the plant ran the missed ticks on the held command)."""
+    ra = launch(["--clock", "wall", "--duration", "7", "--output", str(tmp_path)], ros_env)
+    try:
+        lines = read_until(ra, plant_time_reached(3), 90)
+        t_seen = float(re.match(r"^t = +([0-9.]+) s", lines[-1]).group(1))
+        pids = [child_pid(ra.pid, f"dualarm_ros.{n}") for n in ("plant", "controller")]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.06)
+        for pid in pids:
+            os.kill(pid, signal.SIGCONT)
+        out = "".join(lines) + finish(ra, 120)
+    finally:
+        if ra.poll() is None:
+            ra.kill()
+    assert ra.returncode == 0, out[-3000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    ctrl = summary["controller_diagnostics"]
+    assert int(ctrl["late_states_answered"]) >= 40, ctrl  # of the ~60 states of the stall
+    # The progress line is at most ~1 s old when the stall begins: no hold began in that span.
+    holds = [float(t) for t in re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s", out)]
+    assert not [h for h in holds if t_seen <= h <= t_seen + 2.0], (t_seen, holds)
+
+
 def test_recovery_is_measured_from_the_controllers_last_tick_not_from_when_death_was_seen():
     """run_all notices a death late (its plant time lags the stream by tens of ms): the
     recovery figures still start at the controller's last tick before the pause."""

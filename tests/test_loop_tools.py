@@ -2,7 +2,7 @@
 
 import pytest
 
-from dualarm_ros.common import IdleWork
+from dualarm_ros.common import DeadlineLoop, IdleWork
 from dualarm_ros.loop_floor import merge_stalls, run, stall_figures
 
 
@@ -104,3 +104,18 @@ def test_log_later_logs_each_level_from_the_idle_queue(ros_env, monkeypatch):
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_deadline_loop_can_be_held_back_past_a_deadline():
+    """not_before() holds a tick past its deadline (the plant's paced catch-up), only when
+    it is later than the deadline, and says so in ``held``."""
+    hold = [0]
+    loop = DeadlineLoop(1_000, 100, 0, lambda k, now: None, catch_up=True, first_tick=3,
+                        not_before=lambda: hold[0])
+    assert loop.next_deadline_ns() == 1_300 and not loop.held
+    hold[0] = 1_250  # earlier than the deadline: no effect
+    assert loop.next_deadline_ns() == 1_300 and not loop.held
+    hold[0] = 1_360
+    assert loop.next_deadline_ns() == 1_360 and loop.held
+    hold[0] = 0
+    assert loop.next_deadline_ns() == 1_300 and not loop.held
