@@ -77,7 +77,7 @@ class ControllerNode(Node):
         self.observers = self.get_parameter("observers").value
         self.outputs_ready = not self.lockstep or self.observers == 0
         self.outputs_matched_since = None
-        self.ctrl = make_controller(sc)
+        self.ctrl = make_controller(sc, compiled=sc.graph.compiled_kernels)
         self.model = self.ctrl.model
         try:
             self.model.warm_up()  # kernels loaded now, not in the first ticks

@@ -77,7 +77,7 @@ class PlantNode(Node):
                         "so no one misses the start", read_only=True))
         self.lockstep = self.get_parameter("lockstep").value
         self.observers = self.get_parameter("observers").value
-        self.system = MultiArmSystem.from_scenario(sc)
+        self.system = MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels)
         self.k_arms = self.system.k
         self.names = joint_names(self.k_arms)
         self.name_index = {n: i for i, n in enumerate(self.names)}

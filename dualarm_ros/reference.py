@@ -56,7 +56,8 @@ class ReferenceNode(Node):
         self.lockstep = self.get_parameter("lockstep").value
         self.ref = Reference(sc.reference)
         try:
-            validate_trajectory(MultiArmSystem.from_scenario(sc), self.ref, sc.sim.duration)
+            validate_trajectory(MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels), self.ref,
+                                sc.sim.duration)
         except DualarmError as err:
             raise SystemExit(fatal(self, f"trajectory refused: {err}") or 2)
         self.dt = sc.sim.dt

@@ -125,12 +125,14 @@ class _ObjectSpaceController:
         self.reset()
 
     @staticmethod
-    def controller_model(sc: Scenario, model_object_mass: float = 0.0) -> MultiArmSystem:
-        """The controller's model: the arms as known, friction unknown, its own object mass."""
+    def controller_model(sc: Scenario, model_object_mass: float = 0.0,
+                         compiled: bool | None = None) -> MultiArmSystem:
+        """The controller's model: the arms as known, friction unknown, its own object mass.
+        ``compiled`` as in :class:`~dualarm_sim.model.MultiArmSystem`."""
         m = model_object_mass if model_object_mass > 0.0 else sc.object.mass
         return MultiArmSystem(sc.arms, sc.object.replace(mass=m),
                               FrictionParams(viscous=0.0, coulomb=0.0), sc.sim.min_sin_elbow,
-                              sc.reference.center)
+                              sc.reference.center, compiled)
 
     def _errors(self, meas: Measurement, ref: ReferenceSample, lam: float):
         """x_e, s, xdot_r, xddot_r of eqs. (15)-(16), flat:
@@ -289,8 +291,8 @@ class FuzzySlidingModeController(_ObjectSpaceController):
         super().__init__(model, wrench_delay_steps)
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> "FuzzySlidingModeController":
-        return cls(sc.controller, cls.controller_model(sc, sc.controller.model_object_mass),
+    def from_scenario(cls, sc: Scenario, compiled: bool | None = None) -> "FuzzySlidingModeController":
+        return cls(sc.controller, cls.controller_model(sc, sc.controller.model_object_mass, compiled),
                    sc.sim.wrench_delay_steps)
 
     def reset(self) -> None:
@@ -433,8 +435,8 @@ class AdaptivePositionController(_ObjectSpaceController):
         super().__init__(model, wrench_delay_steps)
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> "AdaptivePositionController":
-        return cls(sc.baseline, cls.controller_model(sc, sc.controller.model_object_mass),
+    def from_scenario(cls, sc: Scenario, compiled: bool | None = None) -> "AdaptivePositionController":
+        return cls(sc.baseline, cls.controller_model(sc, sc.controller.model_object_mass, compiled),
                    sc.sim.wrench_delay_steps)
 
     def reset(self) -> None:
@@ -466,8 +468,8 @@ class AdaptivePositionController(_ObjectSpaceController):
         return taus
 
 
-def make_controller(sc: Scenario):
-    """The controller a scenario asks for (``method``)."""
+def make_controller(sc: Scenario, compiled: bool | None = None):
+    """The controller a scenario asks for (``method``); ``compiled`` for its model's kernels."""
     if sc.method == "baseline":
-        return AdaptivePositionController.from_scenario(sc)
-    return FuzzySlidingModeController.from_scenario(sc)
+        return AdaptivePositionController.from_scenario(sc, compiled)
+    return FuzzySlidingModeController.from_scenario(sc, compiled)

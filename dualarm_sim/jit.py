@@ -51,10 +51,10 @@ def inline(fn):
     return register_jitable(fn)
 
 
-def scratch(n: int):
+def scratch(n: int, compiled: bool | None = None):
     """A float buffer of length ``n`` for a kernel's outputs: a numpy array for compiled
     kernels, a list for Python ones (element access on a list is what Python does fastest)."""
-    if ENABLED:
+    if ENABLED if compiled is None else compiled:
         import numpy as np
         return np.zeros(n)
     return [0.0] * n

@@ -56,10 +56,14 @@ class MultiArmSystem:
         Singularity threshold on |sin q_i2|.
     reference_point : (float, float)
         An object position used once to fix each arm's elbow branch ("up"/"down").
+    compiled : bool, optional
+        Run the kernels compiled (numba) or as Python; default: compiled when numba is
+        available (:mod:`dualarm_sim.jit`). The ROS nodes choose with
+        ``graph.compiled_kernels``.
     """
 
     def __init__(self, arms, obj: ObjectParams, friction: FrictionParams,
-                 min_sin_elbow: float = 1e-3, reference_point=(0.8, 0.8)):
+                 min_sin_elbow: float = 1e-3, reference_point=(0.8, 0.8), compiled: bool | None = None):
         self.arms = [PlanarArm(a, i, min_sin_elbow) for i, a in enumerate(arms)]
         for arm in self.arms:
             arm.set_side(reference_point[0] + arm.rx)
@@ -77,17 +81,23 @@ class MultiArmSystem:
         # offset), then m_o, g and the joint and object friction as (on, viscous, coulomb,
         # smoothing).
         fr = (friction.viscous, friction.coulomb, friction.smoothing)
-        self._kargs = (_arm_table(self.arms),
+        self.compiled = jit.ENABLED if compiled is None else bool(compiled) and jit.ENABLED
+        c = self.compiled
+        self._k_step, self._k_forces, self._k_joints, self._k_terms = (
+            f if c else jit.python_form(f) for f in (closed_chain_step, closed_chain_forces,
+                                                     closed_chain_joint_state, closed_chain_object_terms))
+        self._kargs = (_arm_table(self.arms, c),
                        float(self.m_o), float(self.g),
                        (1.0 if self._fr_joint else 0.0, *fr), (1.0 if self._fr_object else 0.0, *fr))
-        self._buf = jit.scratch(4 + 11 * self.k)  # state, F_e, joint state, scratch: see the kernels
-        self._tbuf = jit.scratch(20 * self.k)  # the controller's terms (terms_from_joints)
-        self._tolist = (lambda b: b.tolist()) if jit.ENABLED else (lambda b: b)
+        self._buf = jit.scratch(4 + 11 * self.k, c)  # state, F_e, joint state, scratch: see the kernels
+        self._tbuf = jit.scratch(20 * self.k, c)  # the controller's terms (terms_from_joints)
+        self._tolist = (lambda b: b.tolist()) if c else (lambda b: b)
 
     @classmethod
-    def from_scenario(cls, sc: Scenario, object_mass: float | None = None) -> "MultiArmSystem":
+    def from_scenario(cls, sc: Scenario, object_mass: float | None = None,
+                      compiled: bool | None = None) -> "MultiArmSystem":
         obj = sc.object if object_mass is None else sc.object.replace(mass=object_mass)
-        return cls(sc.arms, obj, sc.friction, sc.sim.min_sin_elbow, sc.reference.center)
+        return cls(sc.arms, obj, sc.friction, sc.sim.min_sin_elbow, sc.reference.center, compiled)
 
     # ------------------------------------------------------------ kinematics
     def joint_state(self, x, xd):
@@ -96,7 +106,7 @@ class MultiArmSystem:
         Returns two lists of (q1, q2) and (dq1, dq2) tuples.
         """
         buf = self._buf
-        status, arm = closed_chain_joint_state(self._kargs[0], x[0], x[1], xd[0], xd[1], buf, 0)
+        status, arm = self._k_joints(self._kargs[0], x[0], x[1], xd[0], xd[1], buf, 0)
         if status != IK_OK:
             a = self.arms[arm]
             raise a.reach_error(x[0] + a.rx, x[1] + a.ry, IK_WHAT[status])
@@ -124,7 +134,7 @@ class MultiArmSystem:
     def terms_from_joints(self, qs, qds, g: float | None = None) -> list[tuple]:
         """Every arm's object-space terms from measured joint angles and rates."""
         g = self.g if g is None else g
-        if not jit.ENABLED:  # Python: straight through the arms
+        if not self.compiled:  # Python: straight through the arms
             fr = self._joint_friction()
             out = []
             for arm, (q1, q2), (dq1, dq2) in zip(self.arms, qs, qds):
@@ -133,7 +143,7 @@ class MultiArmSystem:
                 out.append(arm.object_terms(trig, dq1, dq2, g, fr))
             return out
         buf = self._tbuf
-        arm = closed_chain_object_terms(self._kargs[0], float(g), self._kargs[3], tuple(qs), tuple(qds), buf)
+        arm = self._k_terms(self._kargs[0], float(g), self._kargs[3], tuple(qs), tuple(qds), buf)
         if arm >= 0:
             a = self.arms[arm]
             raise a.reach_error(*a.fk(*qs[arm]), "is singular at")
@@ -166,7 +176,7 @@ class MultiArmSystem:
             ``forces`` is false.
         """
         buf = self._buf
-        status, arm = closed_chain_forces(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), buf)
+        status, arm = self._k_forces(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), buf)
         if status != IK_OK:
             self._raise(status, arm, buf)
         v = self._tolist(buf)
@@ -193,7 +203,7 @@ class MultiArmSystem:
         :meth:`joint_state` then raises the error, at the time it belongs to).
         """
         buf = self._buf
-        status, arm = closed_chain_step(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), h, substeps, buf)
+        status, arm = self._k_step(*self._kargs, x[0], x[1], xd[0], xd[1], _flat(tau), h, substeps, buf)
         if status != IK_OK and arm >= 0:
             self._raise(status, arm, buf)
         v = self._tolist(buf)
@@ -287,15 +297,17 @@ def _flat(tau) -> tuple:
     return out
 
 
-def _arm_table(arms):
+def _arm_table(arms, compiled: bool):
     """The arms' constants as the kernels take them, one row per arm (:func:`_arm_row`).
 
     Compiled: a (k, 21) numpy array (numba passes an array far faster than nested
-    tuples). Python: the rows already in the form :func:`_arm_row` returns.
+    tuples). Python: tuples, as :func:`_arm_row` of this process reads them (the rows
+    themselves without numba, flat rows of 21 floats beside compiled kernels).
     """
     if not jit.ENABLED:
         return tuple((arm._ik, arm._dyn, arm.rx, arm.ry) for arm in arms)
-    return np.array([[float(v) for v in (*arm._ik, *arm._dyn, arm.rx, arm.ry)] for arm in arms])
+    rows = [tuple(float(v) for v in (*arm._ik, *arm._dyn, arm.rx, arm.ry)) for arm in arms]
+    return np.array(rows) if compiled else tuple(rows)
 
 
 if jit.ENABLED:

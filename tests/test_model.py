@@ -252,3 +252,18 @@ def test_compiled_kernels_match_their_python_form(any_k):
         assert (model.closed_chain_object_terms(arms, g, frj, qs, qds, t_c)
                 == jit.python_form(model.closed_chain_object_terms)(arms, g, frj, qs, qds, t_p) == -1)
         np.testing.assert_allclose(t_c, t_p, rtol=1e-13, atol=1e-13)
+
+
+def test_python_kernels_beside_compiled_ones_agree(any_k):
+    """A system built with compiled=False (what the ROS nodes use) next to a compiled one:
+    the same step, joint state and model terms."""
+    a = MultiArmSystem.from_scenario(any_k, compiled=False)
+    b = MultiArmSystem.from_scenario(any_k)
+    assert not a.compiled
+    x, v = (0.8, 0.85), (0.1, -0.05)
+    tau = [tuple(t) for t in RNG.uniform(-10.0, 10.0, (a.k, 2))]
+    ra, rb = a.advance(x, v, tau, 1e-3, 2), b.advance(x, v, tau, 1e-3, 2)
+    for pa, pb in zip(ra, rb):
+        np.testing.assert_allclose(np.array(pa, float), np.array(pb, float), rtol=1e-13, atol=1e-13)
+    qs, qds = ra[3], ra[4]
+    np.testing.assert_allclose(a.terms_from_joints(qs, qds), b.terms_from_joints(qs, qds), rtol=1e-13, atol=1e-13)
