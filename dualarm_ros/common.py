@@ -616,6 +616,17 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                   (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
                  for node in nodes for sub in node.subscriptions]
         handles = [t[0] for t in table]
+
+        def take(timeout_ns: int) -> None:
+            """Wait up to ``timeout_ns`` for input, take what is ready, then run the hooks."""
+            wait_set.clear_entities()
+            for h in handles:
+                wait_set.add_subscription(h)
+            wait_set.wait(timeout_ns)
+            if _drain(table, wait_set.get_ready_entities("subscription")):
+                for hook in drained:
+                    hook()
+
         next_exec = 0
         try:
             while ctx.ok() and (keep_going is None or keep_going()):
@@ -636,13 +647,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         first.fire()
                         continue
                     if table:
-                        wait_set.clear_entities()
-                        for h in handles:
-                            wait_set.add_subscription(h)
-                        wait_set.wait(due - now)
-                        if _drain(table, wait_set.get_ready_entities("subscription")):
-                            for hook in drained:
-                                hook()
+                        take(due - now)
                     else:
                         time.sleep((due - now) / NS_PER_S)
                     continue
@@ -651,13 +656,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                     # before the tick), then spin the last stretch (waking from a wait is
                     # ~0.1 ms late here, a spin is on time) and fire.
                     if table:
-                        wait_set.clear_entities()
-                        for h in handles:
-                            wait_set.add_subscription(h)
-                        wait_set.wait(0)
-                        if _drain(table, wait_set.get_ready_entities("subscription")):
-                            for hook in drained:
-                                hook()
+                        take(0)
                     while time.time_ns() < due:
                         pass
                     first.fire()
@@ -679,13 +678,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                 if not table:
                     time.sleep(timeout / NS_PER_S)
                     continue
-                wait_set.clear_entities()
-                for h in handles:
-                    wait_set.add_subscription(h)
-                wait_set.wait(timeout)
-                if _drain(table, wait_set.get_ready_entities("subscription")):
-                    for hook in drained:
-                        hook()
+                take(timeout)
         except Exception:
             if ctx.ok():
                 raise
