@@ -68,37 +68,46 @@ def arm_terms(dyn, c1, s1, c2, s2, c12, s12, dq1, dq2, g):
 
 
 @inline
-def arm_ik(ikc, px, py):
-    """Joint angles putting the end effector at (px, py) on the arm's elbow branch.
+def _elbow(ikc, px, py):
+    """The elbow of the IK solution at (px, py): ``(status, dx, dy, d2, c2, s2)``.
 
-    ``ikc`` = (bx, by, l1, l2, l1^2, l2^2, 2 l1 l2, sigma, min |sin q2|). Returns
-    ``(status, q1, q2)``, status one of IK_OK, IK_UNREACHABLE, IK_SINGULAR.
+    ``ikc`` = (bx, by, l1, l2, l1^2, l2^2, 2 l1 l2, sigma, min |sin q2|); (dx, dy) is the
+    point from the base, d2 its squared distance, (c2, s2) the cosine and sine of q2 on
+    the arm's branch. Status IK_UNREACHABLE outside the annulus (or NaN), IK_SINGULAR
+    with |s2| below min_sin_elbow.
     """
-    bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = ikc
-    dx, dy = px - bx, py - by
-    c2 = (dx * dx + dy * dy - l1l1 - l2l2) / l1l2x2
-    if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
-        return IK_UNREACHABLE, 0.0, 0.0
-    s2 = sigma * math.sqrt(1.0 - c2 * c2)
-    if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
-        return IK_SINGULAR, 0.0, 0.0
-    q2 = math.atan2(s2, c2)
-    q1 = math.atan2(dy, dx) - math.atan2(l2 * s2, l1 + l2 * c2)
-    return IK_OK, q1, q2
-
-
-@inline
-def arm_ik_trig(ikc, px, py):
-    """(status, c1, s1, c2, s2, c12, s12) of :func:`arm_ik`'s solution, without trigonometry."""
     bx, by, l1, l2, l1l1, l2l2, l1l2x2, sigma, min_s = ikc
     dx, dy = px - bx, py - by
     d2 = dx * dx + dy * dy
     c2 = (d2 - l1l1 - l2l2) / l1l2x2
     if not (c2 <= 1.0 and c2 >= -1.0):  # also catches NaN
-        return IK_UNREACHABLE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return IK_UNREACHABLE, dx, dy, d2, 0.0, 0.0
     s2 = sigma * math.sqrt(1.0 - c2 * c2)
     if -min_s < s2 < min_s:  # |s2| < min_sin_elbow
-        return IK_SINGULAR, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return IK_SINGULAR, dx, dy, d2, c2, 0.0
+    return IK_OK, dx, dy, d2, c2, s2
+
+
+@inline
+def arm_ik(ikc, px, py):
+    """Joint angles putting the end effector at (px, py) on the arm's elbow branch.
+
+    Returns ``(status, q1, q2)``, status as from :func:`_elbow`.
+    """
+    status, dx, dy, d2, c2, s2 = _elbow(ikc, px, py)
+    if status != IK_OK:
+        return status, 0.0, 0.0
+    l1, l2 = ikc[2], ikc[3]
+    return IK_OK, math.atan2(dy, dx) - math.atan2(l2 * s2, l1 + l2 * c2), math.atan2(s2, c2)
+
+
+@inline
+def arm_ik_trig(ikc, px, py):
+    """(status, c1, s1, c2, s2, c12, s12) of :func:`arm_ik`'s solution, without trigonometry."""
+    status, dx, dy, d2, c2, s2 = _elbow(ikc, px, py)
+    if status != IK_OK:
+        return status, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    l1, l2 = ikc[2], ikc[3]
     k1, k2 = l1 + l2 * c2, l2 * s2  # q1 = atan2(dy, dx) - atan2(k2, k1), |(k1, k2)| = d
     c1 = (dx * k1 + dy * k2) / d2
     s1 = (dy * k1 - dx * k2) / d2
@@ -118,10 +127,9 @@ def arm_joint_rates(l1, l2, c1, s1, c12, s12, vx, vy):
 def arm_plant_terms(ikc, dyn, px, py, vx, vy, g, frj):
     """What the plant's eq. (14) needs from one arm, for grasp point (px, py) at (vx, vy).
 
-    The vector form of :meth:`PlanarArm.object_terms`: instead of the matrix Ct it gives
-    the bias b = J^-T (C qdot + G + F_i - D J^-1 Jdot qdot) = Ct xdot + gt + ft directly,
-    which is all the plant integrates (the controller needs the matrix, for C_a xdot_r).
-    ``tests/test_model.py`` checks the two forms agree. ``frj`` = (on, viscous, coulomb,
+    The vector form of :func:`arm_object_terms`: instead of the matrix Ct it gives the
+    bias b = J^-T (C qdot + G + F_i - D J^-1 Jdot qdot) = Ct xdot + gt + ft directly,
+    which is all the plant integrates (the controller needs the matrix, for C_a xdot_r). ``frj`` = (on, viscous, coulomb,
     smoothing) of joint friction F_i (on = 0.0 when friction acts on the object).
 
     Returns
@@ -321,17 +329,6 @@ class PlanarArm:
         if status != IK_OK:
             raise self.reach_error(px, py, IK_WHAT[status])
         return c1, s1, c2, s2, c12, s12
-
-    def plant_terms(self, px, py, vx, vy, g, friction=None):
-        """:func:`arm_plant_terms` for this arm: ``(a, b, c, d, M11, M12, M22, b1, b2)``.
-
-        ``friction`` is (viscous, coulomb, smoothing) of joint friction, or None.
-        """
-        frj = (0.0, 0.0, 0.0, 0.0) if friction is None else (1.0, *friction)
-        r = arm_plant_terms(self._ik, self._dyn, px, py, vx, vy, g, frj)
-        if r[0] != IK_OK:
-            raise self.reach_error(px, py, IK_WHAT[r[0]])
-        return r[1:]
 
     def object_terms_at_grasp(self, px, py, vx, vy, g, friction=None):
         """:meth:`object_terms` for the grasp point p_WG = (px, py) moving at (vx, vy).
