@@ -129,7 +129,7 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
 
 
 def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
-              sets=()) -> dict:
+              sets=(), idle_poll: bool = False) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
     from dualarm_sim.params import load_scenario
 
@@ -149,6 +149,8 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     cmd += [f"--{lv}" for lv in levers]
     if "rt" not in levers:
         cmd.append("--no-rt")
+    if idle_poll:
+        cmd.append("--idle-poll")
     for assignment in sets:
         cmd += ["--set", assignment]
     try:
@@ -270,7 +272,8 @@ def print_table(res: dict) -> None:
     runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else []) + (
         [res["floor"]] if res.get("floor") else [])
     print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: ticks >= 99.9 %, "
-          "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8")
+          "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8; idle CPUs "
+          f"{'polling (PM QoS)' if res.get('idle_poll') else 'sleeping as usual'}")
     print(_row("", *cols))
     print(_row("ticks achieved / nominal", *[_f(100 * r["tick_ratio"], "{:.2f} %") for r in runs]))
 
@@ -335,17 +338,26 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter of the graph (run_all --set; repeatable), to measure a lever, "
                          "e.g. graph.catch_up_wait=0")
+    ap.add_argument("--idle-poll", action="store_true",
+                    help="hold the PM QoS request that keeps idle CPUs polling (run_all --idle-poll, "
+                         "dualarm_ros.pm_qos) for the whole invocation, so the graph, the plain loop and the "
+                         "baseline all run under it")
     args = ap.parse_args(argv)
+    from .pm_qos import hold_idle_poll
+
+    held = hold_idle_poll() if args.idle_poll else None  # released when the bench exits
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
     variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
-    res = {"duration_s": args.duration, "variants": {}, "set": args.set}
+    res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None}
+    sets = list(args.set)
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
+        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=sets,
+                                       idle_poll=args.idle_poll)
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
         res["floor"] = floor(args.duration, env)
@@ -358,6 +370,7 @@ def main(argv=None) -> int:
     out = {key: head[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages", "mse",
                                       "cpu_percent")}
     out["variant"] = variants[0]
+    out["idle_poll"] = res["idle_poll"]
     if res.get("baseline"):
         b = res["baseline"]
         out["baseline"] = {key: b[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages",

@@ -15,6 +15,7 @@ measures for the controller's tick openings:
 without it the loop only sleeps, costing almost no CPU, which makes it a *witness* that
 can run beside the graph and see the machine stall (a virtual machine whose virtual CPU is
 descheduled stalls every process on it). ``dualarm_ros.bench`` runs it both ways.
+``--idle-poll`` holds run_all's PM QoS request (:mod:`dualarm_ros.pm_qos`) meanwhile.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ import os
 import signal
 import sys
 import time
+
+from .pm_qos import hold_idle_poll, release
 
 #: The graph's loop threads run at run_all's RT_PRIORITY + 1 (common.boost_loop_thread).
 PRIORITY = 41
@@ -135,19 +138,26 @@ def main(argv=None) -> int:
     ap.add_argument("--priority", type=int, default=PRIORITY,
                     help=f"SCHED_FIFO priority (default {PRIORITY}, the graph's loop threads')")
     ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall)")
+    ap.add_argument("--idle-poll", action="store_true",
+                    help="hold the PM QoS request that keeps idle CPUs polling (dualarm_ros.pm_qos), as "
+                         "run_all does on the wall clock")
     args = ap.parse_args(argv)
+    held = hold_idle_poll() if args.idle_poll else None
     if args.cpu is not None:
         try:
             os.sched_setaffinity(0, {args.cpu})
         except (OSError, AttributeError):
             pass
     out = run(args.duration, spin=args.spin, priority=args.priority)
+    out["idle_poll"] = held is not None
+    release(held)
     if args.json:
         print(json.dumps(out), flush=True)
         return 0
     pe = out["period_error_ms"]
     print(f"plain 1 kHz loop, {args.duration:g} s, {'sleep + spin' if args.spin else 'sleep only'}, "
-          f"SCHED_FIFO {'on' if out['sched_fifo'] else 'refused'}")
+          f"SCHED_FIFO {'on' if out['sched_fifo'] else 'refused'}, idle CPUs "
+          f"{'polling (PM QoS)' if out['idle_poll'] else 'sleeping as usual'}")
     print(f"  deadlines kept       {100 * out['kept_ratio']:.2f} %")
     print(f"  period error (ms)    p50 {pe['p50']:.3f}  p99 {pe['p99']:.3f}  p99.9 {pe['p999']:.3f}  max {pe['max']:.3f}")
     print(f"  stalls >= 1 ms       {out['stalls']}, {out['stalled_ms']:.1f} ms in all, longest "

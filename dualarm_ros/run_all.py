@@ -11,6 +11,10 @@ end a summary with the same metrics as ``dualarm_sim`` (``dualarm_sim.metrics``)
   ``use_sim_time``, and the plant advances one period per command: deterministic, and as
   fast as the CPU allows.
 
+On the wall clock, the 1 kHz processes run SCHED_FIFO (``--rt``, default on) and, with
+``--idle-poll``, run_all holds the kernel's PM QoS request that keeps idle CPUs polling
+(:mod:`dualarm_ros.pm_qos`), each where the OS allows it and silently not otherwise.
+
 DDS discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
 ``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly. A child that
 dies makes the launcher stop the others and exit non-zero, naming the child and its exit
@@ -36,6 +40,8 @@ import numpy as np
 
 from dualarm_sim.metrics import summarize
 from dualarm_sim.params import load_scenario
+
+from .pm_qos import hold_idle_poll, release
 
 NODES = ("plant", "controller", "reference")
 EXIT_INTERRUPTED = 130
@@ -270,6 +276,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
                     help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it, "
                          "silently not otherwise (default on; --no-rt turns it off)")
+    ap.add_argument("--idle-poll", action="store_true",
+                    help="wall clock: for the run, ask the kernel to keep idle CPUs polling instead of sleeping "
+                         "(PM QoS, /dev/cpu_dma_latency = 0 us, as cyclictest does), so a loop's timer wake-up "
+                         "does not wait for a CPU to leave an idle state. Released when run_all exits; silently "
+                         "not where not permitted. Off by default: on this project's test VM it helped a lone "
+                         "loop but made the graph's late ticks worse (README, 'Where late ticks come from')")
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
@@ -291,6 +303,8 @@ def main(argv=None) -> int:
     env = build_env(args)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     epoch_ns = 0 if args.clock == "sim" else time.time_ns() + int(args.startup * 1e9)
+    # Held by this process until it exits (the children's loops benefit; nothing persists).
+    idle_poll = hold_idle_poll() if args.clock == "wall" and args.idle_poll else None
     children: dict[str, subprocess.Popen] = {}
     stop = {"signal": None}
 
@@ -331,7 +345,7 @@ def main(argv=None) -> int:
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
               f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, clock {args.clock}, "
-              f"{args.duration:g} s", flush=True)
+              f"{args.duration:g} s{', idle CPUs polling (PM QoS)' if idle_poll is not None else ''}", flush=True)
         t_plant = 0.0
         last_progress = time.monotonic() + args.startup + 30.0  # start-up and discovery first
         while stop["signal"] is None:
@@ -410,6 +424,8 @@ def main(argv=None) -> int:
         code = EXIT_INTERRUPTED
     summary = summarize_run(mon, sc, epoch_ns, args, wall)
     summary["cpu_percent"] = cpu
+    summary["idle_poll"] = idle_poll is not None
+    release(idle_poll)
     summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
                                else ev for ev in events]
     for ev in summary["child_events"]:

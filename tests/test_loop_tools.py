@@ -119,3 +119,35 @@ def test_deadline_loop_can_be_held_back_past_a_deadline():
     assert loop.next_deadline_ns() == 1_360 and loop.held
     hold[0] = 0
     assert loop.next_deadline_ns() == 1_300 and not loop.held
+
+
+def test_idle_poll_request_is_written_and_held_until_released(tmp_path):
+    """The PM QoS request is one native int32 (the kernel's format), kept open: the request
+    lasts while the descriptor does, and release() ends it."""
+    import os
+    import struct
+
+    from dualarm_ros.pm_qos import hold_idle_poll, release
+
+    dev = tmp_path / "cpu_dma_latency"
+    dev.write_bytes(b"\xff" * 4)
+    fd = hold_idle_poll(str(dev))
+    assert fd is not None
+    os.fstat(fd)  # still open: the request holds
+    assert dev.read_bytes() == struct.pack("i", 0)
+    release(fd)
+    with pytest.raises(OSError):
+        os.fstat(fd)
+    fd = hold_idle_poll(str(dev), latency_us=25)
+    assert struct.unpack("i", dev.read_bytes())[0] == 25
+    release(fd)
+    release(None)  # nothing held: a no-op
+
+
+def test_idle_poll_is_silently_not_done_where_not_permitted(tmp_path):
+    from dualarm_ros.pm_qos import hold_idle_poll
+
+    assert hold_idle_poll(str(tmp_path / "missing" / "cpu_dma_latency")) is None
+    assert hold_idle_poll(str(tmp_path)) is None  # a directory: not writable as a device
+    with pytest.raises(ValueError, match=r"latency_us = -1 .* >= 0"):
+        hold_idle_poll(str(tmp_path / "x"), latency_us=-1)
