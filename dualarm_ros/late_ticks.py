@@ -1,4 +1,4 @@
-"""Why the plant's ticks were late: ``sudo python -m dualarm_ros.late_ticks [--duration 30]``.
+"""Why the plant's ticks were late: ``python -m dualarm_ros.late_ticks [--duration 30]`` (as root).
 
 Runs the graph on the wall clock (``run_all --timing``) under the kernel's tracer (ftrace,
 ``/sys/kernel/tracing``: scheduler switches and wake-ups, timer starts and expiries, on
