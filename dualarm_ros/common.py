@@ -387,6 +387,14 @@ def run_node(make_node, args=None, executor_factory=None) -> int:
     return run_nodes([make_node], args, executor_factory)
 
 
+def dump_stacks_on_sigusr1() -> None:
+    """SIGUSR1 prints every thread's Python stack to stderr (faulthandler), and the process
+    goes on: how run_all shows where a child that does not stop is stuck."""
+    import faulthandler
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
 def apply_levers_from_env() -> None:
     """``DUALARM_RT=<priority>`` (SCHED_FIFO) and ``DUALARM_CPUS=<i,j,...>`` (affinity), as
     ``run_all --rt/--affinity`` set them for a child; silently nothing where not allowed.
@@ -413,6 +421,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     or external shutdown, else the first node's ``exit_code``.
     """
     apply_levers_from_env()
+    dump_stacks_on_sigusr1()
     import rclpy
     from rclpy.executors import ExternalShutdownException
 

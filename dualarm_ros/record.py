@@ -334,6 +334,9 @@ def main(argv=None) -> int:
 
     import rclpy
 
+    from .common import dump_stacks_on_sigusr1
+
+    dump_stacks_on_sigusr1()
     rclpy.init(args=["record"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     rec = None
     signals = {}

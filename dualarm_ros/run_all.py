@@ -410,8 +410,8 @@ def main(argv=None) -> int:
     finally:
         cpu = cpu_percent(children, cpu0)
         # The graph first, the recorder last, so it records everything the graph sent.
-        stop_children({n: p for n, p in children.items() if n != "record"})
-        stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
+        killed = stop_children({n: p for n, p in children.items() if n != "record"})
+        killed += stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
         shutil.rmtree(workdir, ignore_errors=True)
     wall = time.monotonic() - wall0
     code = 0
@@ -448,7 +448,9 @@ def main(argv=None) -> int:
         (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     for name, p in children.items():
         if p.returncode not in (0, None, -signal.SIGINT, -signal.SIGTERM) and not failed and code == 0:
-            print(f"run_all: child '{name}' exited with code {p.returncode}", file=sys.stderr)
+            how = " (it did not stop on SIGINT or SIGTERM and was killed; see its stacks above)" \
+                if name in killed else ""
+            print(f"run_all: child '{name}' exited with code {p.returncode}{how}", file=sys.stderr)
             code = 1
     return code
 
@@ -565,11 +567,18 @@ def cpu_percent(children: dict, cpu0: dict) -> dict:
     return out
 
 
-def stop_children(children: dict, timeout: float = 5.0) -> None:
-    """SIGINT every child, wait, then SIGTERM and SIGKILL the stubborn ones."""
+def stop_children(children: dict, timeout: float = 5.0) -> list[str]:
+    """SIGINT every child, wait, then SIGTERM and SIGKILL the stubborn ones.
+
+    A child still running ``timeout`` s after SIGINT is asked for its threads' stacks
+    first (SIGUSR1, :func:`dualarm_ros.common.dump_stacks_on_sigusr1`; they go to its
+    stderr), so the report says where it was stuck. Returns the names of the children
+    that had to be killed.
+    """
     for p in children.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
+    killed = []
     for sig in (signal.SIGTERM, signal.SIGKILL):
         deadline = time.monotonic() + timeout
         for p in children.values():
@@ -577,13 +586,25 @@ def stop_children(children: dict, timeout: float = 5.0) -> None:
                 p.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
-        alive = [p for p in children.values() if p.poll() is None]
+        alive = {n: p for n, p in children.items() if p.poll() is None}
         if not alive:
-            return
-        for p in alive:
+            return killed
+        for name, p in alive.items():
+            if sig == signal.SIGTERM:
+                print(f"run_all: child '{name}' (pid {p.pid}) did not stop within {timeout:g} s of SIGINT; "
+                      "its threads' stacks follow; sending SIGTERM", file=sys.stderr, flush=True)
+                p.send_signal(signal.SIGUSR1)
+            else:
+                print(f"run_all: child '{name}' (pid {p.pid}) did not stop on SIGTERM either; sending SIGKILL",
+                      file=sys.stderr, flush=True)
+                killed.append(name)
+        if sig == signal.SIGTERM:
+            time.sleep(0.5)  # the stacks are written before SIGTERM can end the process
+        for p in alive.values():
             p.send_signal(sig)
     for p in children.values():
         p.wait()
+    return killed
 
 
 if __name__ == "__main__":

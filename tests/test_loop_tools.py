@@ -151,3 +151,31 @@ def test_idle_poll_is_silently_not_done_where_not_permitted(tmp_path):
     assert hold_idle_poll(str(tmp_path)) is None  # a directory: not writable as a device
     with pytest.raises(ValueError, match=r"latency_us = -1 .* >= 0"):
         hold_idle_poll(str(tmp_path / "x"), latency_us=-1)
+
+
+def test_a_child_that_ignores_sigint_and_sigterm_shows_its_stacks_and_is_killed():
+    """run_all's stop: SIGINT, then (with the child's stacks asked for) SIGTERM, then SIGKILL."""
+    import subprocess
+    import sys
+
+    from dualarm_ros.run_all import stop_children
+
+    stubborn = ("import signal, time\n"
+                "from dualarm_ros.common import dump_stacks_on_sigusr1\n"
+                "dump_stacks_on_sigusr1()\n"
+                "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+                "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
+                "def stuck_here():\n"
+                "    while True:\n"
+                "        time.sleep(0.01)\n"
+                "print('ready', flush=True)\n"
+                "stuck_here()\n")
+    polite = "import time\ntry:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n    pass\n"
+    kids = {"stubborn": subprocess.Popen([sys.executable, "-c", stubborn], stdout=subprocess.PIPE,
+                                         stderr=subprocess.PIPE, text=True),
+            "polite": subprocess.Popen([sys.executable, "-c", polite])}
+    assert kids["stubborn"].stdout.readline().strip() == "ready"
+    assert stop_children(kids, timeout=1.0) == ["stubborn"]
+    assert kids["polite"].returncode == 0
+    assert kids["stubborn"].returncode == -9
+    assert "in stuck_here" in kids["stubborn"].stderr.read()
