@@ -369,12 +369,22 @@ class PlantNode(Node):
         state just published (the controller was stalled too and answers each in turn),
         instead of integrating them all with one held command and tripping the watchdog.
         Not while in the safe hold: without a controller the plant catches up at once.
+        A tick less than a period behind waits at most until half a period past its
+        deadline, leaving the other half for the loop's wake-up: a traced run had a tick
+        0.6 ms late held 0.6 ms more, then woken 0.3 ms late, so it started 1.2 ms late.
+        Only ticks a period or more behind are paced in full.
         """
         cmd = self.cmd
         if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
             return 0
         k_pub, wall = self.published_wall[-1]
-        return wall + self.catch_up_wait_ns if k_pub == self.k else 0
+        if k_pub != self.k:
+            return 0
+        hold = wall + self.catch_up_wait_ns
+        due = self.epoch_ns + (self.k + 1) * self.dt_ns  # the held tick is k + 1
+        if wall < due + self.dt_ns:  # less than a period behind: at most half a period more
+            return min(hold, due + self.dt_ns // 2)
+        return hold
 
     def wall_tick(self, k: int, now_ns: int) -> None:
         self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))

@@ -324,7 +324,8 @@ class GraphParams(Validated):
     catch_up_wait: float = param(0.0006, "s (wall)", "wall clock: when the plant is behind the wall "
                                  "clock (after the machine stalled), it waits up to this long for the "
                                  "command answering each state before it steps on, so control stays in "
-                                 "the loop while it catches up (0: catch up with the held command)",
+                                 "the loop while it catches up (0: catch up with the held command); a tick "
+                                 "less than a period late waits at most until half a period past its deadline",
                                  lo=0.0, hi=0.001,
                                  source="our choice: above the median state-to-command latency (0.36 ms), "
                                         "below one period, so catching up always gains time")

@@ -179,3 +179,32 @@ def test_a_child_that_ignores_sigint_and_sigterm_shows_its_stacks_and_is_killed(
     assert kids["polite"].returncode == 0
     assert kids["stubborn"].returncode == -9
     assert "in stuck_here" in kids["stubborn"].stderr.read()
+
+
+def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behind():
+    """PlantNode.catch_up_hold on a stand-in for the node: state k went out at ``wall``
+    and its command has not come; the next tick (k + 1) is due at epoch + (k + 1) dt."""
+    from types import SimpleNamespace
+
+    from dualarm_ros.plant import PlantNode
+
+    ms = 1_000_000
+    epoch, k = 5_000 * ms, 40
+    due_next = epoch + (k + 1) * ms
+
+    def hold(wall, cmd_k=k - 1, holding=False):
+        node = SimpleNamespace(holding=holding, cmd=(cmd_k, ()), k=k, published_wall=[(k, wall)],
+                               catch_up_wait_ns=600_000, epoch_ns=epoch, dt_ns=ms)
+        return PlantNode.catch_up_hold(node)
+
+    # On time (state out 0.3 ms into the period): the wait ends before the next deadline,
+    # so nothing is held back.
+    assert hold(due_next - 700_000) == due_next - 100_000
+    # Behind by less than a period: at most half a period past the deadline.
+    assert hold(due_next + 200_000) == due_next + 500_000
+    assert hold(due_next - 50_000) == due_next + 500_000
+    # A period or more behind (after a stall): the full wait, paced catch-up.
+    assert hold(due_next + 5 * ms) == due_next + 5 * ms + 600_000
+    # Answered already, or in the safe hold: no wait.
+    assert hold(due_next + 5 * ms, cmd_k=k) == 0
+    assert hold(due_next + 5 * ms, holding=True) == 0
