@@ -425,6 +425,7 @@ def main(argv=None) -> int:
     summary = summarize_run(mon, sc, epoch_ns, args, wall)
     summary["cpu_percent"] = cpu
     summary["idle_poll"] = idle_poll is not None
+    summary["killed_at_teardown"] = killed
     release(idle_poll)
     summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
                                else ev for ev in events]
@@ -446,13 +447,32 @@ def main(argv=None) -> int:
         arrays = summary.pop("_arrays")
         np.savez(args.output / "run.npz", **arrays)
         (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
-    for name, p in children.items():
-        if p.returncode not in (0, None, -signal.SIGINT, -signal.SIGTERM) and not failed and code == 0:
-            how = " (it did not stop on SIGINT or SIGTERM and was killed; see its stacks above)" \
-                if name in killed else ""
-            print(f"run_all: child '{name}' exited with code {p.returncode}{how}", file=sys.stderr)
-            code = 1
+    if not failed and code == 0:
+        code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
+        for line in lines:
+            print(line, file=sys.stderr)
     return code
+
+
+def teardown_verdict(returncodes: dict, killed: list) -> tuple[int, list[str]]:
+    """Exit code and messages for a run that completed, from how its children ended.
+
+    A child that exited with an error fails the run (1). One that hung while shutting
+    down after a complete run, and had to be killed (``stop_children``), does not: its
+    results are in, and the middleware's teardown is what hung (seen in rclpy's
+    ``destroy_node``). It is reported as a warning, with its stacks printed above.
+    """
+    code, lines = 0, []
+    for name, rc in returncodes.items():
+        if rc in (0, None, -signal.SIGINT, -signal.SIGTERM):
+            continue
+        if name in killed:
+            lines.append(f"run_all: WARNING: child '{name}' hung while shutting down (its stacks are above) and "
+                         "was killed; the run had completed, so its results stand")
+        else:
+            lines.append(f"run_all: child '{name}' exited with code {rc}")
+            code = 1
+    return code, lines
 
 
 MAX_RESTARTS = 5

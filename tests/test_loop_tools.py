@@ -208,3 +208,19 @@ def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behin
     # Answered already, or in the safe hold: no wait.
     assert hold(due_next + 5 * ms, cmd_k=k) == 0
     assert hold(due_next + 5 * ms, holding=True) == 0
+
+
+def test_a_child_killed_at_teardown_is_a_warning_and_an_error_exit_fails_the_run():
+    import signal
+
+    from dualarm_ros.run_all import teardown_verdict
+
+    ok = {"plant": 0, "controller": -signal.SIGINT, "reference": -signal.SIGTERM, "record": None}
+    assert teardown_verdict(ok, []) == (0, [])
+    code, lines = teardown_verdict({**ok, "plant": -signal.SIGKILL}, ["plant"])
+    assert code == 0 and lines and "WARNING: child 'plant' hung while shutting down" in lines[0]
+    code, lines = teardown_verdict({**ok, "controller": 3}, [])
+    assert code == 1 and lines == ["run_all: child 'controller' exited with code 3"]
+    # Killed by someone else (not by run_all's stop): still an error.
+    code, _ = teardown_verdict({**ok, "reference": -signal.SIGKILL}, [])
+    assert code == 1
