@@ -281,7 +281,8 @@ def main(argv=None) -> int:
                          "(PM QoS, /dev/cpu_dma_latency = 0 us, as cyclictest does), so a loop's timer wake-up "
                          "does not wait for a CPU to leave an idle state. Released when run_all exits; silently "
                          "not where not permitted. Off by default: on this project's test VM it helped a lone "
-                         "loop but made the graph's late ticks worse (README, 'Where late ticks come from')")
+                         "loop but made the graph's late ticks worse (README: 'Where the plant's late ticks "
+                         "come from')")
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
