@@ -251,9 +251,22 @@ def analyse(trace_lines, tid: int, tick_late_ns, epoch_ns: int, realtime_minus_m
     ticks_by_cause = collections.Counter()
     for r in rows:
         ticks_by_cause[r["cause"]] += r["late_ticks"]
+        r["cpu_did_not_run"] = cpu_did_not_run(r)
     return {"ticks": int(late.size), "late_ticks": int((late > threshold_ns).sum()),
             "episodes": len(rows), "by_cause": dict(by_cause), "late_ticks_by_cause": dict(ticks_by_cause),
+            "cpu_did_not_run": {"episodes": sum(r["cpu_did_not_run"] for r in rows),
+                                "late_ticks": sum(r["late_ticks"] for r in rows if r["cpu_did_not_run"])},
             "rows": rows}
+
+
+def cpu_did_not_run(row: dict) -> bool:
+    """Whether an episode's cause is the plant's CPU not running at all: a timer late on an
+    idle CPU, a wake-up an idle CPU did not switch to, or a CPU with no event while the
+    plant was on it. Only the host (a virtual CPU it took away) or hardware explains those."""
+    cause = row["cause"]
+    return (cause == "CPU stalled while running"
+            or (cause == "timer late" and row.get("cpu_was") == "idle")
+            or (cause == "waited for its CPU" and row.get("held_by", "").startswith("idle")))
 
 
 # ----------------------------------------------------------------------------- tracing
@@ -380,6 +393,9 @@ def _print(res: dict) -> None:
               + (f"; also {', '.join(r['also'])}" if r.get("also") else ""))
     print("  episodes by cause: " + ", ".join(f"{k} {v}" for k, v in sorted(res["by_cause"].items())))
     print("  late ticks by cause: " + ", ".join(f"{k} {v}" for k, v in sorted(res["late_ticks_by_cause"].items())))
+    gone = res["cpu_did_not_run"]
+    print(f"  the plant's CPU did not run: {gone['episodes']} of {res['episodes']} episodes, "
+          f"{gone['late_ticks']} of {res['late_ticks']} late ticks")
 
 
 def main(argv=None) -> int:

@@ -118,6 +118,10 @@ def test_late_ticks_group_into_episodes_and_each_is_explained():
     first = res["rows"][0]
     assert (first["tick"], first["late_ticks"], first["cause"]) == (10, 3, "timer late")
     assert res["late_ticks_by_cause"]["timer late"] == 3
+    # A timer late on an idle CPU: that CPU was not running. So was it for tick 30: the
+    # plant is on CPU 1 from 10.002 s on, and CPU 1 records nothing more.
+    assert res["rows"][1]["cause"] == "CPU stalled while running"
+    assert first["cpu_did_not_run"] and res["cpu_did_not_run"] == {"episodes": 2, "late_ticks": 4}
 
 
 def test_the_tick_that_lost_the_most_is_the_one_explained():
@@ -133,3 +137,5 @@ def test_the_tick_that_lost_the_most_is_the_one_explained():
     assert row["lost_ms"] == pytest.approx(29.8, abs=1e-6)
     assert row["cause"] == "waited for its CPU" and row["held_by"].startswith("drop-caches")
     assert row["by_ms"] == pytest.approx(29.5, abs=1e-6)
+    # A task held the CPU, which was running: not the host's doing.
+    assert not row["cpu_did_not_run"] and res["cpu_did_not_run"] == {"episodes": 0, "late_ticks": 0}
