@@ -70,9 +70,10 @@ class PlantLog:
 
     ``events``: (t_s, kind, cpu, info) in time order, kind one of ``in`` (switched in;
     info = the task it replaced), ``out`` (switched out; info = its state), ``wake``
-    (info = the task then on the target CPU), ``timer`` (one of its sleep timers expired;
-    info = (lateness_s, the task then on that CPU)). ``cpu_events``: per CPU, the times of
-    all its events (to find silent stretches).
+    (cpu = the target CPU; info = (the task then on it, (comm, pid) of the waker)),
+    ``timer`` (one of its sleep timers expired; info = (lateness_s, the task then on that
+    CPU)); a task is (comm, pid, prio). ``cpu_events``: per CPU, the times of all its
+    events (to find silent stretches).
     """
 
     def __init__(self, tid: int):
