@@ -153,8 +153,16 @@ class Monitor:
         import rclpy
         from rclpy.node import Node
 
-        from .common import QOS_STREAM
+        from rclpy.qos import QoSProfile
 
+        from .common import QOS_STREAM
+        from .record import DEPTH
+
+        # A reader queue as deep as the recorder's (1 s of a 1 kHz stream): the equivalence
+        # check needs every state, and this process competes for the CPU with the graph. With
+        # QOS_STREAM's 300, a loaded CI run once missed 91 of 10,000 object states.
+        qos = QoSProfile(history=QOS_STREAM.history, depth=DEPTH, reliability=QOS_STREAM.reliability,
+                         durability=QOS_STREAM.durability)
         self.rclpy = rclpy
         self.node = Node("run_all_monitor")
         if lockstep:
@@ -164,17 +172,15 @@ class Monitor:
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import JointState
 
-        # Two 1 kHz streams hold everything the summary needs (the commands are in
-        # /controller/state); fewer subscriptions leave the CPU to the graph.
         # /controller/state holds everything the summary needs (e, e_FI, the commands); the
         # object state is collected on the sim clock only, for the equivalence check. Fewer
         # 1 kHz subscriptions leave the CPU to the graph.
         self.raw = {"object": [], "state": []}
         self.types = {"object": Odometry, "state": JointState}
         if lockstep:
-            self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, QOS_STREAM,
+            self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, qos,
                                           raw=True)
-        self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, QOS_STREAM, raw=True)
+        self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, qos, raw=True)
         self.diag = {}
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
         # The nodes' lean loop in a thread: rclpy's executor alone costs ~200 µs per message

@@ -66,7 +66,9 @@ def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path):
     run = np.load(tmp_path / "run.npz")
     offline = simulate(load_scenario("paper").with_overrides({"sim.duration": 10.0}))
     ticks = run["x_all_ticks"]
-    assert np.array_equal(ticks[:10000], np.arange(10000))  # every step seen, none missing
+    missing = sorted(set(range(10000)) - set(ticks.tolist()))
+    assert np.array_equal(ticks[:10000], np.arange(10000)), (  # every step seen, none missing
+        f"{len(missing)} steps missing, first {missing[:5]}, last {missing[-5:]}")
     err = np.abs(run["x_all"][:10000] - offline.x).max()
     assert err <= 1e-9, err
     summary = json.loads((tmp_path / "summary.json").read_text())
