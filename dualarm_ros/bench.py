@@ -129,7 +129,7 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
 
 
 def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
-              sets=(), idle_poll: bool = False) -> dict:
+              sets=()) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
     from dualarm_sim.params import load_scenario
 
@@ -149,8 +149,6 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     cmd += [f"--{lv}" for lv in levers]
     if "rt" not in levers:
         cmd.append("--no-rt")
-    if idle_poll:
-        cmd.append("--idle-poll")
     for assignment in sets:
         cmd += ["--set", assignment]
     try:
@@ -345,19 +343,18 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from .pm_qos import hold_idle_poll
 
-    held = hold_idle_poll() if args.idle_poll else None  # released when the bench exits
+    # Held by the bench for all its runs (run_all need not ask again); released when it exits.
+    held = hold_idle_poll() if args.idle_poll else None
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
     variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
     res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None}
-    sets = list(args.set)
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
         keep = args.keep / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=sets,
-                                       idle_poll=args.idle_poll)
+        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
         res["floor"] = floor(args.duration, env)

@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall)")
     ap.add_argument("--idle-poll", action="store_true",
                     help="hold the PM QoS request that keeps idle CPUs polling (dualarm_ros.pm_qos), as "
-                         "run_all does on the wall clock")
+                         "run_all --idle-poll does")
     args = ap.parse_args(argv)
     held = hold_idle_poll() if args.idle_poll else None
     if args.cpu is not None:
