@@ -31,8 +31,8 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m dualarm_sim.bench
 	$(PY) -m dualarm_ros.bench --duration 20 --json $(OUT)/bench/graph.json
-	$(PY) -m dualarm_ros.bench_publish --depth 300
-	$(PY) -m dualarm_ros.bench_publish --depth 1000
+	$(PY) -m dualarm_ros.perf.bench_publish --depth 300
+	$(PY) -m dualarm_ros.perf.bench_publish --depth 1000
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -35,10 +35,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import summarize
+from dualarm_sim.metrics import percentile, summarize
 from dualarm_sim.model import MultiArmSystem
 
 from .bag import read_messages
+from .runtime.stamps import tick_of
 
 NS = 1_000_000_000
 STAMPED_STREAMS = ("/joint_states", "/object/state", "/joint_commands", "/controller/state")
@@ -49,15 +50,14 @@ def _ns(stamp) -> int:
 
 
 def _tick(ns: int, dt_ns: int) -> int:
-    k, rem = divmod(ns, dt_ns)
-    return k + (1 if rem > dt_ns // 2 else 0)
+    return tick_of(ns, 0, dt_ns)
 
 
 def load(bag_dir) -> dict:
     """Every message of the bag decoded: topic -> list of (log_ns, publish_ns, sequence, msg)."""
     from rclpy.serialization import deserialize_message
 
-    from .topic import get_message
+    from .runtime.messages import get_message
 
     classes, out = {}, {}
     for topic, type_name, log_ns, pub_ns, seq, data in read_messages(bag_dir):
@@ -68,13 +68,9 @@ def load(bag_dir) -> dict:
     return out
 
 
-def _pct(v, p) -> float:
-    return float(np.percentile(v, p)) if len(v) else float("nan")
-
-
 def _stats_ms(v_ns) -> dict:
-    v = np.asarray(v_ns, dtype=float) / 1e6
-    return {"n": int(v.size), "p50_ms": _pct(v, 50), "p99_ms": _pct(v, 99),
+    v = np.sort(np.asarray(v_ns, dtype=float)) / 1e6
+    return {"n": int(v.size), "p50_ms": percentile(v, 0.5), "p99_ms": percentile(v, 0.99),
             "max_ms": float(v.max()) if v.size else float("nan"), "mean_ms": float(v.mean()) if v.size else float("nan")}
 
 

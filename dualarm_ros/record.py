@@ -48,6 +48,8 @@ import threading
 import time
 from pathlib import Path
 
+from .runtime.rcl import SubscriptionWaitSet, taker
+from .runtime.topics import OBSERVER_DEPTH
 from .bag import CHUNK_BYTES, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
 #: The project's topics with their types (msg_docs/), in subscription order. The three the
@@ -68,7 +70,7 @@ WRENCH = re.compile(r"^/arm(\d+)/wrench$")
 WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 LATCHED = {"/reference/trajectory", "/reference/internal_force"}
 GATED = ("/controller/state", "/object/state", "/joint_states")
-DEPTH = 1000
+DEPTH = OBSERVER_DEPTH  # the deepest reader queue of the graph: 1 s of a 1 kHz stream
 
 
 def project_topics(arms: int) -> dict:
@@ -113,12 +115,9 @@ class Recorder:
 
     def __init__(self, bag: BagWriter, topics: list[str] | None, flush_interval: float,
                  coalesce: float = 0.002):
-        import rclpy
-        from rclpy.impl.implementation_singleton import rclpy_implementation
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        self.rclpy, self._rclpy = rclpy, rclpy_implementation
         self.bag = bag
         self.node = Node("recorder")
         self.node.declare_parameter("arms", 2)
@@ -153,7 +152,7 @@ class Recorder:
 
     # ------------------------------------------------------------ subscriptions
     def _subscribe(self, topic: str, type_name: str, record: bool = True) -> Sub:
-        from .topic import get_message
+        from .runtime.messages import get_message
 
         cls = get_message(type_name)
         pubs = self.node.get_publishers_info_by_topic(topic)
@@ -193,7 +192,6 @@ class Recorder:
 
     # -------------------------------------------------------------- receive loop
     def spin(self) -> None:
-        rclpy, _rclpy = self.rclpy, self._rclpy
         ctx = self.node.context
         next_discovery = 0.0
         self._ws = None
@@ -203,12 +201,8 @@ class Recorder:
                 self.discover()
                 next_discovery = now + 0.25
             if self._ws is None:
-                self._ws = _rclpy.WaitSet(len(self.subs), 0, 0, 0, 0, 0, ctx.handle)
-            ws = self._ws
-            ws.clear_entities()
-            for s in self.subs:
-                ws.add_subscription(s.handle)
-            ws.wait(50_000_000)  # GIL released; signals are handled within 50 ms
+                self._ws = SubscriptionWaitSet([s.handle for s in self.subs], ctx.handle)
+            self._ws.wait(50_000_000)  # GIL released; signals are handled within 50 ms
             if self.coalesce:
                 time.sleep(self.coalesce)  # let a burst arrive: one wake-up per batch, not per message
             self.drain()
@@ -217,7 +211,7 @@ class Recorder:
         batch = []
         use_sim = self.use_sim_time
         for s in self.subs:
-            take = s.handle.take_message
+            take = taker(s.handle)
             cls = s.cls
             while True:
                 r = take(cls, True)
@@ -334,7 +328,7 @@ def main(argv=None) -> int:
 
     import rclpy
 
-    from .common import dump_stacks_on_sigusr1
+    from .runtime.process import dump_stacks_on_sigusr1
 
     dump_stacks_on_sigusr1()
     rclpy.init(args=["record"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)

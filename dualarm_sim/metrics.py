@@ -16,6 +16,36 @@ PAPER_INSTANTS = tuple(float(t) for t in range(1, 29, 3))  # 1, 4, ..., 28 s
 PAPER_AMPLITUDE = 0.3
 
 
+def percentile(sorted_values, p: float) -> float:
+    """The ``p`` quantile (0 <= p <= 1) of values sorted ascending: element ``int(p * n)``
+    (the last for p = 1), NaN when there are none.
+
+    One definition for every figure the project reports (the nodes' 1 Hz diagnostics,
+    the bench, the analyzer), so a p99 means the same wherever it is printed. Works on a
+    list (the nodes use no numpy there) and on an array.
+
+    >>> percentile([1.0, 2.0, 3.0, 4.0], 0.5), percentile([1.0, 2.0, 3.0, 4.0], 0.99)
+    (3.0, 4.0)
+    >>> percentile([], 0.5)
+    nan
+    """
+    n = len(sorted_values)
+    if n == 0:
+        return float("nan")
+    return float(sorted_values[min(n - 1, int(p * n))])
+
+
+def distribution(values) -> dict:
+    """``p50``, ``p99``, ``p999`` and ``max`` of ``values`` (any order), by :func:`percentile`.
+
+    >>> distribution([3.0, 1.0, 2.0])
+    {'p50': 2.0, 'p99': 3.0, 'p999': 3.0, 'max': 3.0}
+    """
+    v = np.sort(np.asarray(values, dtype=float).ravel())
+    return {"p50": percentile(v, 0.5), "p99": percentile(v, 0.99), "p999": percentile(v, 0.999),
+            "max": float(v[-1]) if v.size else float("nan")}
+
+
 def _index_at(t: np.ndarray, when: float) -> int | None:
     i = int(np.searchsorted(t, when - 1e-9))
     return i if i < t.size else None

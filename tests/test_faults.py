@@ -72,7 +72,7 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
                 ros_env)
     try:
         lines = read_until(ra, plant_time_reached(4), 90)
-        os.kill(child_pid(ra.pid, "dualarm_ros.controller"), signal.SIGKILL)
+        os.kill(child_pid(ra.pid, "dualarm_ros.nodes.controller"), signal.SIGKILL)
         out = "".join(lines) + finish(ra, 120)
     finally:
         if ra.poll() is None:
@@ -110,7 +110,7 @@ def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
     try:
         lines = read_until(ra, plant_time_reached(3), 90)
         t_seen = float(re.match(r"^t = +([0-9.]+) s", lines[-1]).group(1))
-        pids = [child_pid(ra.pid, f"dualarm_ros.{n}") for n in ("plant", "controller")]
+        pids = [child_pid(ra.pid, f"dualarm_ros.nodes.{n}") for n in ("plant", "controller")]
         for pid in pids:
             os.kill(pid, signal.SIGSTOP)
         time.sleep(0.06)
@@ -149,7 +149,7 @@ def test_plant_killed_controller_stops_and_reports_error(ros_env):
     """Without the plant the controller sees its state go stale, stops commanding and
     reports ERROR on /diagnostics."""
     epoch = time.time_ns() + int(4e9)
-    procs = {n: subprocess.Popen([PY, "-m", f"dualarm_ros.{n}", "--ros-args", "-p", f"epoch_ns:={epoch}",
+    procs = {n: subprocess.Popen([PY, "-m", f"dualarm_ros.nodes.{n}", "--ros-args", "-p", f"epoch_ns:={epoch}",
                                   "--log-level", "error"], env=ros_env, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
              for n in ("plant", "controller", "reference")}

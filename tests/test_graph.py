@@ -45,14 +45,14 @@ def probe(env, seconds, *extra):
 
 
 def node_args(name, epoch_ns, *extra):
-    return ["-m", f"dualarm_ros.{name}", "--ros-args", "-p", f"epoch_ns:={epoch_ns}",
+    return ["-m", f"dualarm_ros.nodes.{name}", "--ros-args", "-p", f"epoch_ns:={epoch_ns}",
             "--log-level", "warn", *extra]
 
 
 def lockstep_args(name, *extra):
     """A node on the sim clock (the plant publishes /clock and waits for each command)."""
     sim = [] if name == "plant" else ["-p", "use_sim_time:=true"]
-    return ["-m", f"dualarm_ros.{name}", "--ros-args", "-p", "lockstep:=true", "-p", "sim.duration:=600.0",
+    return ["-m", f"dualarm_ros.nodes.{name}", "--ros-args", "-p", "lockstep:=true", "-p", "sim.duration:=600.0",
             *sim, "--log-level", "warn", *extra]
 
 
@@ -193,7 +193,7 @@ def children_of(pid, pattern, timeout=20.0):
 def test_launcher_names_a_child_that_dies(ros_env):
     ra = start(["-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "60"], ros_env)
     try:
-        kids = children_of(ra.pid, "dualarm_ros.controller")
+        kids = children_of(ra.pid, "dualarm_ros.nodes.controller")
         assert kids
         time.sleep(3)
         os.kill(int(kids[0]), signal.SIGKILL)
@@ -205,7 +205,7 @@ def test_launcher_names_a_child_that_dies(ros_env):
 
 
 def test_unreachable_reference_is_refused(ros_env):
-    out = subprocess.run([PY, "-m", "dualarm_ros.reference", "--ros-args", "-p", "reference.center:=[1.8, 0.8]"],
+    out = subprocess.run([PY, "-m", "dualarm_ros.nodes.reference", "--ros-args", "-p", "reference.center:=[1.8, 0.8]"],
                          env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert "trajectory refused: reference at t = 0.000 s" in out.stderr and "cannot reach point" in out.stderr

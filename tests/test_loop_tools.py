@@ -2,8 +2,9 @@
 
 import pytest
 
-from dualarm_ros.common import DeadlineLoop, IdleWork
-from dualarm_ros.loop_floor import merge_stalls, run, stall_figures
+from dualarm_ros.runtime.idle import IdleWork
+from dualarm_ros.runtime.loop import DeadlineLoop
+from dualarm_ros.perf.loop_floor import merge_stalls, run, stall_figures
 
 
 def test_idle_work_runs_jobs_in_order_one_step_at_a_time():
@@ -77,7 +78,7 @@ def test_publish_bench_runs_and_reports(ros_env):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "dualarm_ros.bench_publish", "--duration", "1"], env=ros_env,
+    out = subprocess.run([sys.executable, "-m", "dualarm_ros.perf.bench_publish", "--duration", "1"], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "publish at 1 kHz, depth 300 (subscriber 300), 1000 publishes" in out.stdout, out.stdout
@@ -87,7 +88,7 @@ def test_log_later_logs_each_level_from_the_idle_queue(ros_env, monkeypatch):
     """Several severities through one helper: rclpy refuses one call site with two."""
     import rclpy
 
-    from dualarm_ros.common import log_later
+    from dualarm_ros.runtime.idle import log_later
 
     for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):  # this process's node, too
         monkeypatch.setenv(key, ros_env[key])
@@ -127,7 +128,7 @@ def test_idle_poll_request_is_written_and_held_until_released(tmp_path):
     import os
     import struct
 
-    from dualarm_ros.pm_qos import hold_idle_poll, release
+    from dualarm_ros.runtime.pm_qos import hold_idle_poll, release
 
     dev = tmp_path / "cpu_dma_latency"
     dev.write_bytes(b"\xff" * 4)
@@ -145,7 +146,7 @@ def test_idle_poll_request_is_written_and_held_until_released(tmp_path):
 
 
 def test_idle_poll_is_silently_not_done_where_not_permitted(tmp_path):
-    from dualarm_ros.pm_qos import hold_idle_poll
+    from dualarm_ros.runtime.pm_qos import hold_idle_poll
 
     assert hold_idle_poll(str(tmp_path / "missing" / "cpu_dma_latency")) is None
     assert hold_idle_poll(str(tmp_path)) is None  # a directory: not writable as a device
@@ -161,7 +162,7 @@ def test_a_child_that_ignores_sigint_and_sigterm_shows_its_stacks_and_is_killed(
     from dualarm_ros.run_all import stop_children
 
     stubborn = ("import signal, time\n"
-                "from dualarm_ros.common import dump_stacks_on_sigusr1\n"
+                "from dualarm_ros.runtime.process import dump_stacks_on_sigusr1\n"
                 "dump_stacks_on_sigusr1()\n"
                 "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
                 "signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
@@ -186,7 +187,7 @@ def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behin
     and its command has not come; the next tick (k + 1) is due at epoch + (k + 1) dt."""
     from types import SimpleNamespace
 
-    from dualarm_ros.plant import PlantNode
+    from dualarm_ros.nodes.plant import PlantNode
 
     ms = 1_000_000
     epoch, k = 5_000 * ms, 40

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.ros
 
 def test_naive_baseline_reports_plausible_figures(ros_env, tmp_path):
     out = tmp_path / "baseline.json"
-    run = subprocess.run([sys.executable, "-m", "dualarm_ros.naive_baseline", "--duration", "2", "--json", str(out)],
+    run = subprocess.run([sys.executable, "-m", "dualarm_ros.perf.naive_baseline", "--duration", "2", "--json", str(out)],
                          env=ros_env, capture_output=True, text=True, timeout=45)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     assert "period error" in run.stdout
@@ -34,7 +34,7 @@ def test_naive_baseline_reports_plausible_figures(ros_env, tmp_path):
 
 
 def test_run_baseline_returns_the_same_figures(ros_env):
-    from dualarm_ros.naive_baseline import run_baseline
+    from dualarm_ros.perf.naive_baseline import run_baseline
 
     r = run_baseline(1.0, env=ros_env)
     assert r["details"]["controller_ticks"] > 0 and math.isfinite(r["latency_ms"]["p99"])

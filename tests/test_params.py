@@ -74,7 +74,7 @@ def test_schema_rows_cover_units_and_descriptions():
 
 
 def test_generated_params_files_and_parameter_page_are_up_to_date():
-    from dualarm_ros import gen_docs
+    from dualarm_ros.docgen import generate as gen_docs
 
     assert gen_docs.main(["--check"]) == 0
 

@@ -88,7 +88,7 @@ def _py_other(m):
 def rclpy_decoded(bag: Path) -> list:
     from rclpy.serialization import deserialize_message
 
-    from dualarm_ros.topic import get_message
+    from dualarm_ros.runtime.messages import get_message
 
     return [(topic, log, _py_rclpy(deserialize_message(data, get_message(ty))))
             for topic, ty, log, _pub, _seq, data in read_messages(bag)]
@@ -229,7 +229,7 @@ def test_zero_loss_on_a_10s_run(ros_env, tmp_path_factory):
     from rclpy.serialization import deserialize_message
 
     from diagnostic_msgs.msg import DiagnosticArray
-    from dualarm_ros.topic import get_message
+    from dualarm_ros.runtime.messages import get_message
 
     for topic, ty, _log, _pub, seq, data in read_messages(bag):
         seqs.setdefault(topic, []).append(seq)

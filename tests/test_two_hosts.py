@@ -15,7 +15,6 @@ namespace, this file is the observer: it prints every ``dualarm/plant`` and
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import shutil
@@ -28,17 +27,12 @@ from pathlib import Path
 
 import pytest
 
+from dualarm_ros.runtime.process import die_with_parent
+
 pytestmark = pytest.mark.ros
 PY = sys.executable
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
-
-
-def _pdeathsig():
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
 
 
 def _ip(*args, check=True):
@@ -82,7 +76,7 @@ class Hosts:
 
     def run(self, ns: str, args: list[str], env: dict, log: Path, **kw) -> subprocess.Popen:
         cmd = ["ip", "netns", "exec", ns, PY, *args]  # ip netns exec execs: the pid is Python's
-        p = subprocess.Popen(cmd, env=env, cwd=ROOT, stderr=log.open("w"), preexec_fn=_pdeathsig, **kw)
+        p = subprocess.Popen(cmd, env=env, cwd=ROOT, stderr=log.open("w"), preexec_fn=die_with_parent, **kw)
         self.procs.append(p)
         return p
 
@@ -176,9 +170,9 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     env = _ns_env(ros_env)
     epoch_ns = time.time_ns() + 8_000_000_000  # all three share plant time 0 on the wall clock
     common = ["--ros-args", "-p", "scenario:=paper", "-p", "sim.duration:=300.0", "-p", f"epoch_ns:={epoch_ns}"]
-    hosts.run(hosts.a, ["-m", "dualarm_ros.plant", *common], env, tmp_path / "plant.log")
+    hosts.run(hosts.a, ["-m", "dualarm_ros.nodes.plant", *common], env, tmp_path / "plant.log")
     for node in ("controller", "reference"):
-        hosts.run(hosts.b, ["-m", f"dualarm_ros.{node}", *common], env, tmp_path / f"{node}.log")
+        hosts.run(hosts.b, ["-m", f"dualarm_ros.nodes.{node}", *common], env, tmp_path / f"{node}.log")
     probe = hosts.run(hosts.a, [str(HERE), "probe", "120"], env, tmp_path / "probe.log",
                       stdout=subprocess.PIPE, text=True)
     st = Statuses(probe)

@@ -1,6 +1,6 @@
 """The controller node: the library's controller at 1 kHz, fed by the plant and the reference.
 
-``python -m dualarm_ros.controller --ros-args -p scenario:=paper [-p lockstep:=true]``
+``python -m dualarm_ros.nodes.controller --ros-args -p scenario:=paper [-p lockstep:=true]``
 
 Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` and
 ``/reference/internal_force``; publishes
@@ -42,15 +42,21 @@ from trajectory_msgs.msg import JointTrajectory
 from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
                                     Measurement, ReferenceSample, make_controller)
 from dualarm_sim.errors import DualarmError
+from dualarm_sim.metrics import percentile
 from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 from rclpy.serialization import deserialize_message
 
-from .cdr import joint_state_template, wrench_template
+from ..runtime.cdr import joint_state_template, wrench_template
 
-from .common import (IdleWork, log_later, log_startup, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_STREAM, qos_reference, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, duration_to_ns, recent, sent_counts, finite, write_timing, internal_force_names, joint_names, run_node, set_stamp,
-                     stamp_to_ns, step_ns)
+from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
+from ..runtime.idle import IdleWork, log_later, log_startup
+from ..runtime.loop import DeadlineLoop
+from ..runtime.parameters import ScenarioParameters
+from ..runtime.process import run_node
+from ..runtime.stamps import NS_PER_S, duration_to_ns, stamp_to_ns, step_ns, tick_of
+from ..runtime.timing import declare_timing_file, write_timing
+from ..runtime.topics import MATCH_SETTLE_S, QOS_STREAM, internal_force_names, joint_names, qos_reference
 
 STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
 
@@ -178,15 +184,8 @@ class ControllerNode(Node):
         self.get_logger().info("parameters changed at run time")
 
     # -------------------------------------------------------------- inputs
-    def _tick_of(self, stamp) -> int | None:
-        return self._tick_of_ns(stamp_to_ns(stamp))
-
     def _tick_of_ns(self, ns: int) -> int:
-        rel = ns - self.epoch_ns
-        k, rem = divmod(rel, self.dt_ns)
-        if rem > self.dt_ns // 2:
-            k += 1
-        return k
+        return tick_of(ns, self.epoch_ns, self.dt_ns)
 
     def on_state_raw(self, data: bytes) -> None:
         """/joint_states, serialized: the plant's own layout is read in place (cdr.py)."""
@@ -587,9 +586,7 @@ class ControllerNode(Node):
         arr = sorted(a / 1e6 for a in recent(self.state_arrival_ns))
         yield
 
-        def pct(v, p):
-            return v[min(len(v) - 1, int(p * len(v)))] if v else float("nan")
-
+        pct = percentile
         span = (w[-1] - w[0]) / NS_PER_S if len(w) > 1 else float("nan")
         yield {"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
                 "period_error_ms_p50": pct(per, 0.5), "period_error_ms_p99": pct(per, 0.99),

@@ -1,6 +1,6 @@
 """Plant, controller and reference as nodes of one process, on one thread.
 
-``python -m dualarm_ros.compose [--nodes plant,controller,reference] --ros-args ...``
+``python -m dualarm_ros.nodes.compose [--nodes plant,controller,reference] --ros-args ...``
 
 What a ROS component container does for C++ nodes: the graph seen from outside is the
 same (three nodes, the same topics, QoS and parameters), but messages between the nodes
@@ -33,10 +33,10 @@ def makers(names):
 def main(argv=None) -> int:
     from rclpy.utilities import remove_ros_args
 
-    from .common import run_nodes
+    from ..runtime.process import run_nodes
 
     argv = sys.argv if argv is None else argv
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.compose", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.nodes.compose", description=__doc__.split("\n\n")[0])
     ap.add_argument("--nodes", default=",".join(NODES),
                     help="comma-separated nodes to run in this process (default: all three)")
     args = ap.parse_args(remove_ros_args(argv)[1:])

@@ -1,4 +1,4 @@
-"""Why the plant's ticks were late: ``python -m dualarm_ros.late_ticks [--duration 30]`` (as root).
+"""Why the plant's ticks were late: ``python -m dualarm_ros.perf.late_ticks [--duration 30]`` (as root).
 
 Runs the graph on the wall clock (``run_all --timing``) under the kernel's tracer (ftrace,
 ``/sys/kernel/tracing``: scheduler switches and wake-ups, timer starts and expiries, on
@@ -345,8 +345,8 @@ def _children(parent: int) -> dict[str, int]:
         if int(stat.rsplit(")", 1)[1].split()[1]) != parent:
             continue
         for arg in cmd:
-            if arg.startswith(b"dualarm_ros."):
-                found[arg.decode()[len("dualarm_ros."):]] = int(d.name)
+            if arg.startswith(b"dualarm_ros."):  # dualarm_ros.nodes.plant -> plant
+                found[arg.decode().rsplit(".", 1)[-1]] = int(d.name)
     return found
 
 
@@ -405,7 +405,7 @@ def main(argv=None) -> int:
     if "--" in argv:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.late_ticks", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.late_ticks", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=30.0, help="seconds of wall-clock run (default 30)")
     ap.add_argument("--threshold", type=float, default=1.0, help="a tick this many ms late is late (default 1)")
     ap.add_argument("--out", type=Path, help="keep the trace (about 13 MB per second), the timing files and "

@@ -1,6 +1,6 @@
 """The plant node: integrates the closed chain (dualarm_sim) and publishes what sensors see.
 
-``python -m dualarm_ros.plant --ros-args -p scenario:=paper [-p lockstep:=true]``
+``python -m dualarm_ros.nodes.plant --ros-args -p scenario:=paper [-p lockstep:=true]``
 
 Publishes (topic names are defaults; remap with ``-r``):
 
@@ -30,7 +30,6 @@ so a run is deterministic and as fast as the CPU allows.
 
 from __future__ import annotations
 
-import statistics
 import sys
 import threading
 import time
@@ -49,12 +48,19 @@ from std_msgs.msg import Float64MultiArray
 from rclpy.serialization import deserialize_message
 
 from dualarm_sim.errors import DualarmError
+from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.safety import safe_hold_torques
 
-from .cdr import joint_state_template, odometry_template, wrench_template
-from .common import (IdleWork, log_later, log_startup, status_message, MATCH_SETTLE_S, NS_PER_S, QOS_CLOCK, QOS_STREAM, Counter, DeadlineLoop, ScenarioParameters,
-                     declare_timing_file, fatal, recent, sent_counts, finite, joint_names, write_timing, run_node, set_stamp, stamp_to_ns, step_ns)
+from ..runtime.cdr import joint_state_template, odometry_template, wrench_template
+from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
+from ..runtime.idle import IdleWork, log_later, log_startup
+from ..runtime.loop import DeadlineLoop
+from ..runtime.parameters import ScenarioParameters
+from ..runtime.process import fatal, run_node
+from ..runtime.stamps import NS_PER_S, set_stamp, stamp_to_ns, step_ns, tick_of
+from ..runtime.timing import declare_timing_file, write_timing
+from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, joint_names
 
 
 
@@ -187,10 +193,7 @@ class PlantNode(Node):
         """Validate a decoded command; hold it if valid, count it if not."""
         k_cmd = self.k if stamp_ns is None else None
         if stamp_ns is not None:
-            rel = stamp_ns - self.epoch_ns
-            k_cmd, rem = divmod(rel, self.dt_ns)
-            if rem > self.dt_ns // 2:
-                k_cmd += 1
+            k_cmd = tick_of(stamp_ns, self.epoch_ns, self.dt_ns)
             if k_cmd > self.k:
                 self.rejected.add("stamp in the future")
                 return
@@ -459,7 +462,7 @@ class PlantNode(Node):
         yield
 
         def pct(v, p):
-            return v[min(len(v) - 1, int(p * len(v)))] / 1e6 if v else float("nan")
+            return percentile(v, p) / 1e6
 
         st = DiagnosticStatus(name="dualarm/plant", hardware_id="dualarm_sim")
         if self.holding:

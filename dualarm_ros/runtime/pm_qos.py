@@ -21,7 +21,7 @@ not done, as SCHED_FIFO is.
 
 Measured on this project's 2-vCPU test VM (2026-12-14), where it is **off by default**:
 
-- a plain 1 kHz loop alone (``python -m dualarm_ros.loop_floor --spin --duration 15``,
+- a plain 1 kHz loop alone (``python -m dualarm_ros.perf.loop_floor --spin --duration 15``,
   SCHED_FIFO), two pairs: without the request 3 and 5 stalls of at least 1 ms (up to
   3.3 ms); with it 0 and 0 (period error max 0.43 and 0.34 ms);
 - the whole graph (``run_all --clock wall --duration 30``), three interleaved pairs: plant

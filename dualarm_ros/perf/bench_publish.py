@@ -1,10 +1,10 @@
-"""How long one rclpy ``publish`` takes at 1 kHz: ``python -m dualarm_ros.bench_publish``.
+"""How long one rclpy ``publish`` takes at 1 kHz: ``python -m dualarm_ros.perf.bench_publish``.
 
 One publisher process sends pre-serialized ``geometry_msgs/WrenchStamped`` at 1 kHz
 (sleeping to each deadline, SCHED_FIFO where allowed) to one subscriber process, with the
 graph's QoS (reliable, volatile, keep last ``--depth``), and prints the distribution of
 the time spent inside ``publish`` and every publish slower than ``--slow-us``. This is how
-the history depth of the 1 kHz topics was chosen (``dualarm_ros.common.QOS_STREAM``): at a
+the history depth of the 1 kHz topics was chosen (``dualarm_ros.runtime.topics.QOS_STREAM``): at a
 depth of 1000, publish blocked for 0.3-2 ms about every 0.76 s on this machine.
 
 Discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``); the domain is
@@ -20,6 +20,8 @@ import random
 import subprocess
 import sys
 import time
+
+from dualarm_sim.metrics import distribution
 
 
 def _qos(depth: int):
@@ -81,13 +83,12 @@ def publisher(depth: int, seconds: float, slow_ns: int) -> dict:
         cost[k] = time.perf_counter_ns() - a
     rclpy.try_shutdown()
     slow = [(int(k), float(cost[k] / 1e6)) for k in np.nonzero(cost > slow_ns)[0]]
-    return {"depth": depth, "publishes": n, "cost_us": {q: float(np.percentile(cost, p) / 1e3) for q, p in
-                                                        (("p50", 50), ("p99", 99), ("p999", 99.9))},
+    return {"depth": depth, "publishes": n, "cost_us": {q: v / 1e3 for q, v in distribution(cost).items() if q != "max"},
             "max_us": float(cost.max() / 1e3), "slow": slow}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench_publish", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.bench_publish", description=__doc__.split("\n")[0])
     ap.add_argument("--depth", type=int, default=300, help="history depth (default 300, the graph's)")
     ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
                     "record.DEPTH)")
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))
     os.environ.update(env)
     sub_depth = args.depth if args.sub_depth is None else args.sub_depth
-    sub = subprocess.Popen([sys.executable, "-m", "dualarm_ros.bench_publish", "--role", "sub", "--depth",
+    sub = subprocess.Popen([sys.executable, "-m", "dualarm_ros.perf.bench_publish", "--role", "sub", "--depth",
                             str(sub_depth), "--duration", str(args.duration + 35.0)], env=env,
                            stdout=subprocess.PIPE, text=True)
     try:

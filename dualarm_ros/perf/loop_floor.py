@@ -1,4 +1,4 @@
-"""What this machine allows a 1 kHz Python loop: ``python -m dualarm_ros.loop_floor``.
+"""What this machine allows a 1 kHz Python loop: ``python -m dualarm_ros.perf.loop_floor``.
 
 A plain loop with no ROS in it that sleeps until each 1 ms deadline, at the scheduling the
 graph's loops get (SCHED_FIFO, one priority above ``run_all --rt``'s, falling back
@@ -7,7 +7,7 @@ measures for the controller's tick openings:
 
 - period error |t_k+1 - t_k - dt| of its wake-ups: p50, p99, p99.9, max;
 - the share of deadlines it kept. A wake-up later than the next deadline skips the
-  deadlines that passed (as the graph's :class:`~dualarm_ros.common.DeadlineLoop` does), so
+  deadlines that passed (as the graph's :class:`~dualarm_ros.runtime.loop.DeadlineLoop` does), so
   ``1 - kept`` is the share of ticks that even this loop loses;
 - stalls: wake-ups at least 1 ms late (how many, their total and the longest).
 
@@ -15,7 +15,7 @@ measures for the controller's tick openings:
 without it the loop only sleeps, costing almost no CPU, which makes it a *witness* that
 can run beside the graph and see the machine stall (a virtual machine whose virtual CPU is
 descheduled stalls every process on it). ``dualarm_ros.bench`` runs it both ways.
-``--idle-poll`` holds run_all's PM QoS request (:mod:`dualarm_ros.pm_qos`) meanwhile.
+``--idle-poll`` holds run_all's PM QoS request (:mod:`dualarm_ros.runtime.pm_qos`) meanwhile.
 """
 
 from __future__ import annotations
@@ -27,7 +27,9 @@ import signal
 import sys
 import time
 
-from .pm_qos import hold_idle_poll, release
+from dualarm_sim.metrics import distribution
+
+from ..runtime.pm_qos import hold_idle_poll, release
 
 #: The graph's loop threads run at run_all's RT_PRIORITY + 1 (common.boost_loop_thread).
 PRIORITY = 41
@@ -94,15 +96,9 @@ def _loop(duration: float, dt: float, spin: bool, wake_early_us: int, fifo: bool
 
     w = np.asarray(wakes, dtype=np.int64)
     err = np.abs(np.diff(w) - period) / 1e6
-
-    def pct(p):
-        s = np.sort(err)
-        return float(s[min(s.size - 1, int(p * s.size))]) if s.size else float("nan")
-
     return {"duration_s": duration, "spin": spin, "sched_fifo": fifo, "deadlines": n,
             "kept_ratio": len(wakes) / n,
-            "period_error_ms": {"p50": pct(0.5), "p99": pct(0.99), "p999": pct(0.999),
-                                "max": float(err.max()) if err.size else float("nan")},
+            "period_error_ms": distribution(err),
             **stall_figures(stalls, period, n),
             "stall_list": [[w, late] for w, late in stalls]}
 
@@ -131,7 +127,7 @@ def stall_figures(stalls, period_ns: int, nominal: int) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.loop_floor", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.loop_floor", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
     ap.add_argument("--spin", action="store_true", help="wake early and spin, as the graph's loops do")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON line")
@@ -139,7 +135,7 @@ def main(argv=None) -> int:
                     help=f"SCHED_FIFO priority (default {PRIORITY}, the graph's loop threads')")
     ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall)")
     ap.add_argument("--idle-poll", action="store_true",
-                    help="hold the PM QoS request that keeps idle CPUs polling (dualarm_ros.pm_qos), as "
+                    help="hold the PM QoS request that keeps idle CPUs polling (dualarm_ros.runtime.pm_qos), as "
                          "run_all --idle-poll does")
     args = ap.parse_args(argv)
     held = hold_idle_poll() if args.idle_poll else None

@@ -1,4 +1,4 @@
-"""The naive baseline the benchmark compares the graph against: ``python -m dualarm_ros.naive_baseline``.
+"""The naive baseline the benchmark compares the graph against: ``python -m dualarm_ros.perf.naive_baseline``.
 
 A minimal two-node rclpy pair written the way most rclpy tutorials write it, with the
 graph's message types, rate and topology but no physics:
@@ -35,7 +35,6 @@ the project's bench measures the real graph:
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import math
 import os
@@ -47,6 +46,10 @@ import threading
 import time
 from pathlib import Path
 
+from dualarm_sim.metrics import distribution
+
+from ..runtime.process import cpu_ticks, die_with_parent
+
 PERIOD_NS = 1_000_000
 JOINTS = [f"arm{i}_joint{j}" for i in (1, 2) for j in (1, 2)]
 WRENCH_TOPICS = ("arm1/wrench", "arm2/wrench")
@@ -54,31 +57,6 @@ EXIT_INTERRUPTED = 130
 GRACE_S = 0.5        # both sides keep spinning this long after the window, for messages in flight
 READY_TIMEOUT_S = 30.0
 
-
-def _pdeathsig():
-    """Children die with the parent even if it is SIGKILLed (Linux prctl), as in run_all."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:
-        pass
-
-
-def _pct(sorted_values, p):
-    """The same percentile as the nodes' diagnostics: element int(p * n) of the sorted values."""
-    if not sorted_values:
-        return float("nan")
-    return sorted_values[min(len(sorted_values) - 1, int(p * len(sorted_values)))]
-
-
-def _cpu_ticks(pid: int) -> int | None:
-    """utime + stime of a process, in clock ticks (fields 14 and 15 of /proc/<pid>/stat)."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    fields = text[text.rindex(")") + 2:].split()  # the command name may contain spaces
-    return int(fields[11]) + int(fields[12])
 
 
 def _stamp_ns(stamp) -> int:
@@ -214,9 +192,7 @@ class _Window:
 
 
 def _periods(ticks_mono) -> dict:
-    err = sorted(abs((b - a) - PERIOD_NS) / 1e6 for a, b in zip(ticks_mono, ticks_mono[1:]))
-    return {"p50": _pct(err, 0.5), "p99": _pct(err, 0.99), "p999": _pct(err, 0.999),
-            "max": err[-1] if err else float("nan")}
+    return distribution([abs((b - a) - PERIOD_NS) / 1e6 for a, b in zip(ticks_mono, ticks_mono[1:])])
 
 
 def child_main(role: str, out: Path, spin: str) -> int:
@@ -257,9 +233,8 @@ def child_main(role: str, out: Path, spin: str) -> int:
                    "sent": node.sent, "received": node.received,
                    "window_ns": [window.start_ns, window.end_ns]}
         if role == "plant":
-            lat = sorted(v / 1e6 for v in node.latency_ns)
-            figures["latency_ms"] = {"p50": _pct(lat, 0.5), "p99": _pct(lat, 0.99),
-                                     "max": lat[-1] if lat else float("nan")}
+            lat = distribution([v / 1e6 for v in node.latency_ns])
+            figures["latency_ms"] = {k: lat[k] for k in ("p50", "p99", "max")}
         out.write_text(json.dumps(figures))
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
@@ -332,10 +307,10 @@ def run_baseline(duration: float, env: dict | None = None, spin: str = "executor
     child_env = _child_env(env)
     tmp = Path(tempfile.mkdtemp(prefix="naive_baseline_"))
     outs = {r: tmp / f"{r}.json" for r in ("plant", "controller")}
-    children = {r: subprocess.Popen([sys.executable, "-m", "dualarm_ros.naive_baseline", "--child", r,
+    children = {r: subprocess.Popen([sys.executable, "-m", "dualarm_ros.perf.naive_baseline", "--child", r,
                                      "--child-out", str(outs[r]), "--spin", spin],
                                     env=child_env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                    preexec_fn=_pdeathsig)
+                                    preexec_fn=die_with_parent)
                 for r in ("plant", "controller")}
     cpu = {}
     try:
@@ -346,14 +321,14 @@ def run_baseline(duration: float, env: dict | None = None, spin: str = "executor
             p.stdin.write(f"{start_ns} {end_ns}\n")
             p.stdin.flush()
         time.sleep(max(0.0, (start_ns - time.time_ns()) / 1e9))
-        cpu0 = {r: _cpu_ticks(p.pid) for r, p in children.items()}
+        cpu0 = {r: cpu_ticks(p.pid) for r, p in children.items()}
         t0 = time.monotonic()
         while time.time_ns() < end_ns and stop.get("signal") is None:
             time.sleep(min(0.05, max(0.0, (end_ns - time.time_ns()) / 1e9)))
         span = time.monotonic() - t0
         hz = os.sysconf("SC_CLK_TCK")
         for r, p in children.items():
-            c1 = _cpu_ticks(p.pid)
+            c1 = cpu_ticks(p.pid)
             cpu[r] = 100.0 * (c1 - cpu0[r]) / hz / span if c1 is not None and cpu0[r] is not None else float("nan")
         if stop.get("signal") is not None:
             raise KeyboardInterrupt
@@ -423,7 +398,7 @@ def print_table(r: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.naive_baseline", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.naive_baseline", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="measurement window (s of wall time, default 20)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--spin", choices=("executor", "global"), default="executor",

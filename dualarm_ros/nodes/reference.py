@@ -1,6 +1,6 @@
 """The reference node: streams x_d(t) and F_Id(t) ahead of time, as timed trajectory windows.
 
-``python -m dualarm_ros.reference --ros-args -p scenario:=paper``
+``python -m dualarm_ros.nodes.reference --ros-args -p scenario:=paper``
 
 - ``/reference/trajectory`` (trajectory_msgs/JointTrajectory): joints ``object_x`` and
   ``object_y``; ``header.stamp`` is plant time 0 (the epoch), and each point's
@@ -36,8 +36,13 @@ from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
-from .common import (NS_PER_S, log_startup, Counter, DeadlineLoop, publish_status, qos_reference, sent_counts, ScenarioParameters, fatal, internal_force_names, run_node,
-                     set_stamp, step_ns)
+from ..runtime.diagnostics import Counter, publish_status, sent_counts
+from ..runtime.idle import log_startup
+from ..runtime.loop import DeadlineLoop
+from ..runtime.parameters import ScenarioParameters
+from ..runtime.process import fatal, run_node
+from ..runtime.stamps import NS_PER_S, set_stamp, step_ns
+from ..runtime.topics import internal_force_names, qos_reference
 
 
 #: How often the reference node checks whether a window is due (wall time).

@@ -1,6 +1,6 @@
 """The text of the msg_docs/ pages, one per topic (the echo examples are captured live).
 
-``python -m dualarm_ros.gen_docs --capture`` runs the graph on the sim clock, captures one
+``python -m dualarm_ros.docgen --capture`` runs the graph on the sim clock, captures one
 message per topic with ``python -m dualarm_ros.topic echo --once`` and writes the pages.
 """
 

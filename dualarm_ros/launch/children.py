@@ -1,0 +1,179 @@
+"""The launcher's children: their commands, environment and parameters, and stopping them.
+
+Each node runs as a child process of ``sys.executable`` (the venv's Python, so the ROS
+wheels' environment carries over), started with :func:`~dualarm_ros.runtime.process.die_with_parent`,
+so a launcher that dies takes its children with it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ..runtime.process import cpu_ticks
+
+#: The graph's nodes, in start order.
+NODES = ("plant", "controller", "reference")
+
+#: --rt: the 1 kHz processes get this SCHED_FIFO priority (the rest stay SCHED_OTHER).
+RT_PRIORITY = 40
+
+
+RT_CHILDREN = ("plant", "controller", "graph")
+
+
+def child_env(name: str, args, env: dict) -> dict:
+    """The child's environment with the optional levers, which the child applies itself
+    (``dualarm_ros.runtime.process.apply_levers_from_env``): ``--rt`` SCHED_FIFO for the 1 kHz
+    processes on the wall clock; ``--affinity`` the 1 kHz processes on the last CPU and
+    everything else on the others."""
+    env = dict(env)
+    if getattr(args, "rt", False) and name in RT_CHILDREN and args.clock == "wall":
+        env["DUALARM_RT"] = str(RT_PRIORITY)
+    if getattr(args, "affinity", False):
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) > 1:
+            mine = cpus[-1:] if name in RT_CHILDREN else cpus[:-1]
+            env["DUALARM_CPUS"] = ",".join(str(c) for c in mine)
+    return env
+
+
+def build_env(args) -> dict:
+    env = dict(os.environ)
+    if args.discovery == "localhost":
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    else:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    if args.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def node_params(name: str, args, epoch_ns: int) -> dict:
+    """The parameters run_all gives node ``name`` (besides the user's --set and params file)."""
+    params = {"scenario": args.scenario, "sim.duration": float(args.duration)}
+    if args.clock == "sim":
+        # The plant is the clock source; the others follow /clock.
+        params["lockstep"] = True
+        if name in ("plant", "controller"):
+            params["observers"] = 1 + (1 if args.record else 0)
+        if name != "plant":
+            params["use_sim_time"] = True
+    else:
+        params["epoch_ns"] = int(epoch_ns)
+    if getattr(args, "timing", None) and name in ("plant", "controller"):
+        params["timing_file"] = str(Path(args.timing).resolve() / f"{name}.npz")
+    return params
+
+
+def _ros_value(v) -> str:
+    return ("true" if v else "false") if isinstance(v, bool) else str(v)
+
+
+def user_args(args) -> list[str]:
+    """--set items and the params file, then the log level: the same for every node."""
+    out = []
+    for item in args.set or []:
+        out += ["-p", item.replace("=", ":=", 1) if ":=" not in item else item]
+    if args.params_file:
+        out += ["--params-file", str(args.params_file)]
+    if not args.verbose:
+        out += ["--log-level", "warn"]
+    return out
+
+
+def node_command(name: str, args, epoch_ns: int) -> list[str]:
+    cmd = [sys.executable, "-m", f"dualarm_ros.nodes.{name}", "--ros-args"]
+    for key, value in node_params(name, args, epoch_ns).items():
+        cmd += ["-p", f"{key}:={_ros_value(value)}"]
+    return cmd + user_args(args)
+
+
+def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
+    """One process for the three nodes; node-specific parameters go in a params file."""
+    import yaml
+
+    sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in NODES}
+    path = workdir / "compose_params.yaml"
+    path.write_text(yaml.safe_dump(sections, sort_keys=False))
+    return [sys.executable, "-m", "dualarm_ros.nodes.compose", "--ros-args", "--params-file", str(path)] + user_args(args)
+
+
+def cpu_percent(children: dict, cpu0: dict) -> dict:
+    """CPU share of each child since it started, in percent of one core."""
+    now = time.monotonic()
+    hz = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for name, p in children.items():
+        elapsed = now - cpu0.get(f"_wall:{name}", cpu0.get("_wall", now))
+        a, b = cpu0.get(name), cpu_ticks(p.pid)
+        if a is not None and b is not None and elapsed > 0:
+            out[name] = round(100.0 * (b - a) / hz / elapsed, 1)
+    return out
+
+
+def stop_children(children: dict, timeout: float = 5.0) -> list[str]:
+    """SIGINT every child, wait, then SIGTERM and SIGKILL the stubborn ones.
+
+    A child still running ``timeout`` s after SIGINT is asked for its threads' stacks
+    first (SIGUSR1, :func:`dualarm_ros.runtime.process.dump_stacks_on_sigusr1`; they go to its
+    stderr), so the report says where it was stuck. Returns the names of the children
+    that had to be killed.
+    """
+    for p in children.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    killed = []
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        deadline = time.monotonic() + timeout
+        for p in children.values():
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        alive = {n: p for n, p in children.items() if p.poll() is None}
+        if not alive:
+            return killed
+        for name, p in alive.items():
+            if sig == signal.SIGTERM:
+                print(f"run_all: child '{name}' (pid {p.pid}) did not stop within {timeout:g} s of SIGINT; "
+                      "its threads' stacks follow; sending SIGTERM", file=sys.stderr, flush=True)
+                p.send_signal(signal.SIGUSR1)
+            else:
+                print(f"run_all: child '{name}' (pid {p.pid}) did not stop on SIGTERM either; sending SIGKILL",
+                      file=sys.stderr, flush=True)
+                killed.append(name)
+        if sig == signal.SIGTERM:
+            time.sleep(0.5)  # the stacks are written before SIGTERM can end the process
+        for p in alive.values():
+            p.send_signal(sig)
+    for p in children.values():
+        p.wait()
+    return killed
+
+
+def teardown_verdict(returncodes: dict, killed: list) -> tuple[int, list[str]]:
+    """Exit code and messages for a run that completed, from how its children ended.
+
+    A child that exited with an error fails the run (1). One that hung while shutting
+    down after a complete run, and had to be killed (``stop_children``), does not: its
+    results are in, and the middleware's teardown is what hung (seen in rclpy's
+    ``destroy_node``). It is reported as a warning, with its stacks printed above.
+    """
+    code, lines = 0, []
+    for name, rc in returncodes.items():
+        if rc in (0, None, -signal.SIGINT, -signal.SIGTERM):
+            continue
+        if name in killed:
+            lines.append(f"run_all: WARNING: child '{name}' hung while shutting down (its stacks are above) and "
+                         "was killed; the run had completed, so its results stand")
+        else:
+            lines.append(f"run_all: child '{name}' exited with code {rc}")
+            code = 1
+    return code, lines
+

@@ -1,0 +1,227 @@
+"""The launcher's view of the graph: a monitor node, the progress line and the summary.
+
+The monitor collects ``/controller/state`` (and, on the sim clock, ``/object/state``) as
+serialized bytes and decodes them once, at the end; the summary has the same metrics as
+the offline library (:func:`dualarm_sim.metrics.summarize`), plus what the nodes report on
+``/diagnostics``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from dualarm_sim.metrics import summarize
+
+from ..runtime.stamps import stamp_to_ns, step_ns, tick_of
+
+class Monitor:
+    """A node in the launcher: collects what the graph publishes, for progress and summary.
+
+    Subscriptions are raw (serialized bytes) so the launcher keeps up with 1 kHz in
+    lockstep; messages are decoded once, at the end.
+    """
+
+    def __init__(self, k: int, lockstep: bool):
+        import rclpy
+        from rclpy.node import Node
+
+        from rclpy.qos import QoSProfile
+
+        from ..runtime.topics import OBSERVER_DEPTH, QOS_STREAM
+
+        # A reader queue as deep as the recorder's (1 s of a 1 kHz stream): the equivalence
+        # check needs every state, and this process competes for the CPU with the graph. With
+        # QOS_STREAM's 300, a loaded CI run once missed 91 of 10,000 object states.
+        qos = QoSProfile(history=QOS_STREAM.history, depth=OBSERVER_DEPTH, reliability=QOS_STREAM.reliability,
+                         durability=QOS_STREAM.durability)
+        self.rclpy = rclpy
+        self.node = Node("run_all_monitor")
+        if lockstep:
+            from rclpy.parameter import Parameter
+            self.node.set_parameters([Parameter("use_sim_time", value=True)])
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+
+        # /controller/state holds everything the summary needs (e, e_FI, the commands); the
+        # object state is collected on the sim clock only, for the equivalence check. Fewer
+        # 1 kHz subscriptions leave the CPU to the graph.
+        self.raw = {"object": [], "state": []}
+        self.types = {"object": Odometry, "state": JointState}
+        if lockstep:
+            self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, qos,
+                                          raw=True)
+        self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, qos, raw=True)
+        self.diag = {}
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
+        # The nodes' lean loop in a thread: rclpy's executor alone costs ~200 µs per message
+        # and, with the graph competing for the CPU, lost part of a 1 kHz stream.
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        import threading
+
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        from ..runtime.loop import spin_with_deadlines
+
+        try:
+            spin_with_deadlines(self.rclpy, self.executor, [self.node], keep_going=lambda: self.running,
+                                shutdown=False)
+        except Exception:
+            if self.running and self.rclpy.ok():  # not a shutdown while spinning: say what broke
+                import traceback
+
+                traceback.print_exc()
+
+    def close(self) -> None:
+        """Stop the executor thread before anything is destroyed (else rcl aborts at exit)."""
+        self.running = False
+        self.thread.join()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+    def on_diag(self, msg) -> None:
+        for st in msg.status:
+            self.diag[st.name] = (st.level, st.message, {kv.key: kv.value for kv in st.values})
+
+    def spin_for(self, seconds: float) -> None:
+        time.sleep(seconds)
+
+    def latest(self, key):
+        from rclpy.serialization import deserialize_message
+
+        if not self.raw[key]:
+            return None
+        return deserialize_message(self.raw[key][-1], self.types[key])
+
+    def decode(self, key) -> list:
+        from rclpy.serialization import deserialize_message
+
+        t = self.types[key]
+        return [deserialize_message(b, t) for b in self.raw[key]]
+
+
+def plant_time(stamp, epoch_ns: int) -> float:
+    """Seconds of plant time of a stamp, on a graph whose plant time 0 is ``epoch_ns``."""
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec - epoch_ns) / 1e9
+
+
+def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
+    """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out."""
+    obj = mon.decode("object")
+    st = mon.decode("state")
+    dt_ns = step_ns(dt)
+    tick = lambda s: tick_of(stamp_to_ns(s), epoch_ns, dt_ns)  # noqa: E731
+    x = {tick(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y) for m in obj}
+    e, e_FI, tau = {}, {}, {}
+    for m in st:
+        kk = tick(m.header.stamp)
+        e[kk] = (m.position[0], m.position[1])
+        e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
+        tau[kk] = tuple(m.position[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
+    ticks = sorted(set(e) & set(e_FI) & set(tau))
+    return {"t": np.array([kk * dt for kk in ticks]),
+            "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
+            "tau": np.array([tau[kk] for kk in ticks]).reshape(len(ticks), k, 2),
+            "x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
+
+
+#: A restarted controller's pause in the controller-state stream is longer than this (s of
+#: plant time; a new process takes about a second), looked for from this long before the
+#: monitor noticed the death (s).
+DEATH_GAP_S = 0.1
+
+
+DEATH_LOOKBACK_S = 0.5
+
+
+#: |e| below which tracking counts as recovered after a restart (m).
+RECOVERED_M = 1e-3
+
+
+def recovery(ev: dict, arrays: dict, dt: float) -> dict:
+    """Add to a restart event: when commands resumed and when tracking recovered (plant time).
+
+    The gap is found in the controller-state stream: the first pause longer than
+    :data:`DEATH_GAP_S` from shortly before the death was noticed (``died_at_s`` is the
+    monitor's plant time then, which can lag the controller's last ticks by tens of ms),
+    its last tick before and first tick after, and the first tick from then on after which
+    |e| stays below :data:`RECOVERED_M` for 0.1 s.
+    """
+    ev = dict(ev)
+    t, e = arrays["t"], arrays["e"]
+    if t.size < 2:
+        return ev
+    start = int(np.searchsorted(t, ev["died_at_s"] - DEATH_LOOKBACK_S))
+    big = np.nonzero(np.diff(t[start:]) > DEATH_GAP_S)[0]
+    if not big.size:
+        return ev
+    j = start + int(big[0])
+    t_last = float(t[j])
+    i0 = j + 1
+    ev["last_command_s"] = t_last
+    ev["commanding_again_after_s"] = float(t[i0] - t_last)
+    bad = np.hypot(e[:, 0], e[:, 1]) >= RECOVERED_M
+    hold = int(round(0.1 / dt))
+    for i in range(i0, t.size - hold):
+        if not bad[i:i + hold].any():
+            ev["recovery_time_s"] = float(t[i] - t_last)
+            break
+    return ev
+
+
+def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
+    st = mon.latest("state")
+    e = efi = float("nan")
+    if st is not None:
+        e = math.hypot(st.position[0], st.position[1])
+        n = (len(st.position) - 10) // 2  # e_FI entries, then as many torques
+        efi = max(abs(v) for v in st.position[10:10 + n]) if n > 0 else float("nan")
+    rate = mon.diag.get("dualarm/controller", (0, "", {}))[2].get("rate_hz", "nan")
+    level = mon.diag.get("dualarm/plant", (0, "", {}))[1]
+    return (f"t = {t_plant:7.3f} s  |e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N  "
+            f"controller {float(rate):7.1f} Hz  plant: {level or '-'}  (wall {wall:6.1f} s)")
+
+
+def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float) -> dict:
+    arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "wall_time_s": wall,
+           "wall_s_per_sim_s": wall / max(args.duration, 1e-9), "ticks": int(arrays["t"].size)}
+    if arrays["t"].size:
+        out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
+    ctrl = mon.diag.get("dualarm/controller")
+    plant = mon.diag.get("dualarm/plant")
+    out["controller_diagnostics"] = ctrl[2] if ctrl else {}
+    out["plant_diagnostics"] = plant[2] if plant else {}
+    out["_arrays"] = {k: v for k, v in arrays.items()}
+    return out
+
+
+def print_summary(s: dict) -> None:
+    print("run_all summary:")
+    for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
+                "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm", "wall_s_per_sim_s"):
+        if key in s:
+            print(f"  {key:28s} {s[key]}")
+    c = s.get("controller_diagnostics") or {}
+    for key in ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max",
+                "compute_ms_p99", "overruns", "missed_ticks", "state_arrival_ms_p50", "state_arrival_ms_p99"):
+        if key in c:
+            print(f"  controller {key:19s} {c[key]}")
+    p = s.get("plant_diagnostics") or {}
+    for key in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
+                "commands_rejected", "commands_late", "tick_late_ms_p99", "tick_late_ms_max",
+                "published_ms_p50", "published_ms_p99"):
+        if key in p:
+            print(f"  plant {key:22s} {p[key]}")
+    sys.stdout.flush()
+

@@ -1,0 +1,378 @@
+"""The 1 kHz loop measured: ``python -m dualarm_ros.bench [--duration 20] [--json OUT]``.
+
+Runs the whole graph on the wall clock with the recorder on (``run_all --record``), on
+the paper scenario, then the naive baseline (:mod:`dualarm_ros.perf.naive_baseline`: a
+tutorial-style two-process rclpy pair with the same message types, rate and topology),
+in the same invocation, and prints both side by side with their ratios.
+
+Measured for the graph (from the nodes' per-tick timing files, ``run_all --timing``,
+and the bag):
+
+- ``tick_ratio``: plant ticks in [0, duration) that got a command (from the bag) /
+  nominal ticks (duration / dt);
+- ``period_error_ms``: |t_k+1 - t_k - dt| of the controller's tick openings, p50, p99,
+  p99.9, max;
+- ``latency_ms``: state -> command, measured by the plant: receipt of a command minus
+  the wall time at which the state it answers (named by its stamp) was published;
+- ``state_age_ms`` and ``reference_age_ms``: at each computed tick, now minus the
+  state's stamp, and now minus the receipt of the newest reference window (with the
+  reference's lead ahead of the state);
+- ``lost_messages``: per topic, messages the publisher reports sending minus messages
+  in the bag (and commands sent minus commands the plant received), summed;
+- ``mse`` [x1, x2] of the run, and ``cpu_percent`` per process (percent of one core).
+
+Variants (``--variant``, comma-separated): ``compose`` (plant, controller and reference as
+nodes of one process, ``run_all --compose``), ``processes`` (one process per node,
+run_all's default), each optionally with ``+rt`` (SCHED_FIFO for the 1 kHz processes)
+and ``+affinity`` (CPU pinning); ``both`` (the default) is ``processes+rt,compose+rt``
+(run_all's default, and with ``--compose``). The headline figures are the first variant's.
+Speed targets live here, never in unit tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_sim.metrics import distribution
+
+TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8}
+
+
+def _bag_counts(bag: Path) -> dict:
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+
+
+def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
+    """The bench figures of one run_all run whose --output, --timing and --record are in ``work``."""
+    summary = json.loads((work / "out" / "summary.json").read_text())
+    epoch_ns = int(summary["epoch_ns"])
+    plant = dict(np.load(work / "timing" / "plant.npz"))
+    ctrl = dict(np.load(work / "timing" / "controller.npz"))
+    ticks = ctrl["tick_wall_ns"].astype(np.int64)
+    period_err = np.abs(np.diff(ticks) - int(round(dt * 1e9))) / 1e6
+    nominal = duration / dt
+    sent_states = int(plant["sent"][0])
+    sent = {"/joint_states": sent_states, "/object/state": sent_states,
+            "/joint_commands": int(ctrl["commands_sent"][0]), "/controller/state": int(ctrl["states_sent"][0])}
+    for i in range(k):
+        sent[f"/arm{i + 1}/wrench"] = sent_states
+    recorded = _bag_counts(work / "bag")
+    per_topic = {t: {"sent": n, "recorded": recorded.get(t, 0), "lost": max(0, n - recorded.get(t, 0))}
+                 for t, n in sent.items()}
+    # Ticks achieved: distinct plant ticks in [0, duration) that got a command, as recorded.
+    from ..bag import read_messages
+    from ..runtime.cdr import joint_state_template
+    from ..runtime.topics import joint_names
+
+    tpl = joint_state_template(joint_names(k), ("effort",))
+    answered = set()
+    stamped = []
+    for _topic, _ty, _log, _pub, _seq, data in read_messages(work / "bag", topics=["/joint_commands"]):
+        if tpl.matches(data):
+            kk = int(round((tpl.unpack(data)["stamp"] - epoch_ns) / (dt * 1e9)))
+            answered.add(kk)
+            stamped.append(kk)
+    # Commands the plant should have received: those recorded up to the newest tick it
+    # accepted one for. An answer to its last state can arrive after it stopped at the end
+    # of the run; that is not a loss.
+    last = int(plant["last_command_tick"][0]) if "last_command_tick" in plant else max(stamped, default=-1)
+    due = sum(1 for kk in stamped if kk <= last)
+    received_by_plant = int(plant["commands_accepted"][0]) + int(plant["commands_rejected"][0])
+    per_topic["/joint_commands (plant)"] = {"sent": due, "recorded": received_by_plant,
+                                            "lost": max(0, due - received_by_plant),
+                                            "after_the_plant_stopped": len(stamped) - due}
+    n = int(round(nominal))
+    achieved = len([kk for kk in answered if 0 <= kk < n])
+    return {
+        "_epoch_ns": epoch_ns,
+        "tick_ratio": achieved / nominal,
+        "ticks_opened_ratio": int(ctrl["ticks"][0]) / nominal,
+        "period_error_ms": distribution(period_err),
+        "latency_ms": {k_: v for k_, v in distribution(plant["latency_ns"] / 1e6).items() if k_ != "p999"},
+        "state_age_ms": distribution(ctrl["state_age_ns"] / 1e6),
+        "reference_age_ms": distribution(ctrl["ref_age_ns"] / 1e6),
+        "reference_lead_ms_min": float(np.min(ctrl["ref_lead_ns"]) / 1e6) if ctrl["ref_lead_ns"].size else math.nan,
+        "plant_tick_late_ms": distribution(plant["tick_late_ns"] / 1e6),
+        "lost_messages": int(sum(v["lost"] for v in per_topic.values())),
+        "per_topic": per_topic,
+        "mse": summary.get("mse", [math.nan, math.nan]),
+        "internal_force_error_rms_N": summary.get("internal_force_error_rms_N", math.nan),
+        "watchdog_engagements": int(plant["watchdog_engagements"][0]),
+        "commands_late": int(plant["commands_late"][0]),
+        "state_late": int(ctrl["state_late"][0]),
+        "cpu_percent": summary.get("cpu_percent", {}),
+    }
+
+
+def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
+              sets=()) -> dict:
+    """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
+    from dualarm_sim.params import load_scenario
+
+    sc = load_scenario("paper")
+    work = Path(tempfile.mkdtemp(prefix="dualarm_bench_")) if keep is None else keep
+    work.mkdir(parents=True, exist_ok=True)
+    for sub in ("bag", "out", "timing"):
+        shutil.rmtree(work / sub, ignore_errors=True)
+    cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", str(duration),
+           "--record", str(work / "bag"), "--output", str(work / "out"), "--timing", str(work / "timing")]
+    base, *levers = variant.split("+")
+    if base not in ("compose", "processes") or any(lv not in ("rt", "affinity") for lv in levers):
+        raise SystemExit(f"bench: variant {variant!r} is not allowed: compose or processes, optionally "
+                         "followed by +rt and/or +affinity")
+    if base == "compose":
+        cmd.append("--compose")
+    cmd += [f"--{lv}" for lv in levers]
+    if "rt" not in levers:
+        cmd.append("--no-rt")
+    for assignment in sets:
+        cmd += ["--set", assignment]
+    try:
+        # With --witness: one per CPU, above the graph's priorities, so only the machine can
+        # hold them up (a virtual CPU the host deschedules). Each costs ~1 % of a core, but
+        # preempting the loops 2000 times a second shows in the graph's latency tail.
+        witnesses = [subprocess.Popen([sys.executable, "-m", "dualarm_ros.perf.loop_floor", "--json", "--priority", "90",
+                                       "--cpu", str(cpu), "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
+                                      stdout=subprocess.PIPE, text=True)
+                     for cpu in (sorted(os.sched_getaffinity(0)) if witness else [])]
+        try:
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
+        finally:
+            seen = []
+            for w in witnesses:
+                w.terminate()
+                seen.append(w.communicate(timeout=30)[0])
+        if proc.returncode != 0:
+            raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
+        fig = graph_figures(work, sc.k, sc.sim.dt, duration)
+        epoch_ns = fig.pop("_epoch_ns")
+        fig["machine_stalls"] = witness_figures(seen, epoch_ns, sc.sim.dt, duration)
+        plant_late = np.load(work / "timing" / "plant.npz")["tick_late_ns"]
+        fig["plant_late_ticks"] = attribute_late_ticks(plant_late, seen, epoch_ns, sc.sim.dt)
+        return fig
+    finally:
+        if keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+#: The witness outlives run_all's start-up (discovery, graph.start_delay) and the run.
+WITNESS_EXTRA_S = 30.0
+
+
+def witness_stalls(stdouts) -> list | None:
+    """The union of the witnesses' stalls, (wall_ns, late_ns); None if none reported."""
+    from .loop_floor import merge_stalls
+
+    lists = []
+    for out in stdouts:
+        lines = [ln for ln in (out or "").splitlines() if ln.startswith("{")]
+        if lines:
+            lists.append(json.loads(lines[-1])["stall_list"])
+    return merge_stalls(*lists) if lists else None
+
+
+def witness_figures(stdouts, epoch_ns: int, dt: float, duration: float) -> dict:
+    """The witnesses' stalls inside the run's window [epoch, epoch + duration)."""
+    from .loop_floor import stall_figures
+
+    stalls = witness_stalls(stdouts)
+    if stalls is None:
+        return {"stalls": None}
+    end = epoch_ns + int(duration * 1e9)
+    inside = [(t, late) for t, late in stalls if epoch_ns <= t < end]
+    return stall_figures(inside, int(round(dt * 1e9)), int(round(duration / dt)))
+
+
+def attribute_late_ticks(tick_late_ns, witness_stdouts, epoch_ns: int, dt: float,
+                         threshold_ns: int = 1_000_000, slack_ns: int = 500_000) -> dict:
+    """Plant ticks that started more than ``threshold_ns`` late (tick k is due at epoch + k dt;
+    it catches up, so index = k), and how many of them overlap a stall a witness saw on
+    any CPU (within ``slack_ns``): the plant's own lateness is what remains."""
+    seen = witness_stalls(witness_stdouts)
+    stalls = [(t - late - slack_ns, t + slack_ns) for t, late in (seen or [])]
+    late = np.asarray(tick_late_ns, dtype=np.int64)
+    period = int(round(dt * 1e9))
+    idx = np.nonzero(late > threshold_ns)[0]
+    during = 0
+    own = []
+    for k in idx:
+        a = epoch_ns + int(k) * period
+        b = a + int(late[k])
+        if any(s0 < b and a < s1 for s0, s1 in stalls):
+            during += 1
+        else:
+            own.append(int(late[k]))
+    return {"late_over_1ms": int(idx.size), "during_machine_stalls": during,
+            "max_ms": float(late.max() / 1e6) if late.size else float("nan"),
+            "max_outside_stalls_ms": float(max(own) / 1e6) if own else 0.0,
+            "witness": seen is not None}
+
+
+def floor(duration: float, env: dict) -> dict:
+    """The plain loop alone (loop_floor --spin): what this machine allows right now."""
+    out = subprocess.run([sys.executable, "-m", "dualarm_ros.perf.loop_floor", "--json", "--spin", "--duration",
+                          str(duration)], env=env, capture_output=True, text=True, timeout=duration + 60)
+    f = json.loads(out.stdout.strip().splitlines()[-1])
+    f.pop("stall_list", None)
+    return {"tick_ratio": f["kept_ratio"], "period_error_ms": f["period_error_ms"], "lost_messages": 0,
+            "latency_ms": {}, "cpu_percent": {}, "machine_stalls": {k: f[k] for k in (
+                "stalls", "stalled_ms", "longest_stall_ms", "deadlines_lost_to_stalls", "stall_free_ratio")}}
+
+
+def ratios(project: dict, baseline: dict) -> dict:
+    """baseline / project for errors and latency (> 1: we are better), project / baseline for ticks."""
+    def div(a, b):
+        return a / b if b and not math.isnan(b) and not math.isnan(a) else math.nan
+
+    return {"tick_ratio": div(project["tick_ratio"], baseline["tick_ratio"]),
+            "period_p99": div(baseline["period_error_ms"]["p99"], project["period_error_ms"]["p99"]),
+            "period_max": div(baseline["period_error_ms"]["max"], project["period_error_ms"]["max"]),
+            "latency_p99": div(baseline["latency_ms"]["p99"], project["latency_ms"]["p99"])}
+
+
+def _row(name, *cells) -> str:
+    return f"  {name:34s}" + "".join(f"{c:>18s}" for c in cells)
+
+
+def _f(v, fmt="{:.3f}") -> str:
+    if isinstance(v, (int, np.integer)):
+        return str(v)
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+
+
+def print_table(res: dict) -> None:
+    cols = [name for name in res["variants"]] + (["naive baseline"] if res.get("baseline") else []) + (
+        ["plain loop alone"] if res.get("floor") else [])
+    runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else []) + (
+        [res["floor"]] if res.get("floor") else [])
+    print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: ticks >= 99.9 %, "
+          "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8; idle CPUs "
+          f"{'polling (PM QoS)' if res.get('idle_poll') else 'sleeping as usual'}")
+    print(_row("", *cols))
+    print(_row("ticks achieved / nominal", *[_f(100 * r["tick_ratio"], "{:.2f} %") for r in runs]))
+
+    def stalls(r, fmt):
+        m = r.get("machine_stalls") or {}
+        return fmt(m) if m.get("stalls") is not None else "n/a"
+
+    print(_row("machine stalls >= 1 ms: n, ms", *[stalls(r, lambda m: f"{m['stalls']}, {m['stalled_ms']:.0f}")
+                                                   for r in runs]))
+    print(_row("  longest (ms), ticks they cost", *[
+        stalls(r, lambda m: f"{m['longest_stall_ms']:.1f}, {100 * (1 - m['stall_free_ratio']):.2f} %")
+        for r in runs]))
+    for q in ("p50", "p99", "p999", "max"):
+        print(_row(f"tick-period error {q} (ms)", *[_f(r["period_error_ms"].get(q)) for r in runs]))
+    for q in ("p50", "p99", "max"):
+        print(_row(f"state->command latency {q} (ms)", *[_f(r["latency_ms"].get(q)) for r in runs]))
+    print(_row("state age at tick p50/max (ms)", *[
+        (_f(r["state_age_ms"]["p50"]) + "/" + _f(r["state_age_ms"]["max"], "{:.1f}")) if "state_age_ms" in r
+        else "n/a" for r in runs]))
+    print(_row("reference age p50 (ms), lead min", *[
+        (_f(r["reference_age_ms"]["p50"], "{:.1f}") + ", " + _f(r["reference_lead_ms_min"], "{:.0f}"))
+        if "reference_age_ms" in r else "n/a" for r in runs]))
+    def plate(r, fmt):
+        p = r.get("plant_late_ticks")
+        return fmt(p) if p else "n/a"
+
+    print(_row("plant ticks > 1 ms late (in stalls)", *[
+        plate(r, lambda p: f"{p['late_over_1ms']} ({p['during_machine_stalls'] if p['witness'] else '-'})")
+        for r in runs]))
+    print(_row("  plant late max, outside stalls", *[
+        plate(r, lambda p: f"{p['max_ms']:.1f}, " + (f"{p['max_outside_stalls_ms']:.1f}" if p["witness"] else "-"))
+        for r in runs]))
+    print(_row("commands late (previous one held)", *[str(r.get("commands_late", "n/a")) for r in runs]))
+    print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
+    print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
+    print(_row("MSE x2", *[_f(r["mse"][1], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
+    print(_row("watchdog engagements", *[str(r.get("watchdog_engagements", "n/a")) for r in runs]))
+    names = sorted({k for r in runs for k in r["cpu_percent"]})
+    for i, name in enumerate(names):
+        print(_row("CPU, % of one core" if i == 0 else "", *[
+            f"{name} {r['cpu_percent'][name]:.0f}" if name in r["cpu_percent"] else "" for r in runs]))
+    if res.get("ratios"):
+        print("  ratios against the naive baseline (> 1: better than the baseline):")
+        for k, v in res["ratios"].items():
+            print(f"    {k:14s} {v:.2f}")
+    sys.stdout.flush()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
+    ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
+                    "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= processes+rt,compose+rt, "
+                    "run_all's default and its --compose)")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
+    ap.add_argument("--no-floor", action="store_true", help="skip the plain loop alone (dualarm_ros.perf.loop_floor)")
+    ap.add_argument("--witness", action="store_true", help="run a stall witness per CPU beside the graph and "
+                    "attribute the plant's late ticks; it perturbs the graph (latency p99 0.83-0.84 ms without, "
+                    "1.09-1.21 ms with, in two pairs), so it is off by default")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter of the graph (run_all --set; repeatable), to measure a lever, "
+                         "e.g. graph.catch_up_wait=0")
+    ap.add_argument("--idle-poll", action="store_true",
+                    help="hold the PM QoS request that keeps idle CPUs polling (run_all --idle-poll, "
+                         "dualarm_ros.runtime.pm_qos) for the whole invocation, so the graph, the plain loop and the "
+                         "baseline all run under it")
+    args = ap.parse_args(argv)
+    from ..runtime.pm_qos import hold_idle_poll
+
+    # Held by the bench for all its runs (run_all need not ask again); released when it exits.
+    held = hold_idle_poll() if args.idle_poll else None
+
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
+    env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
+    variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
+    res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None}
+    for v in variants:
+        print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
+        keep = args.keep / v if args.keep else None
+        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
+    if not args.no_floor:
+        print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
+        res["floor"] = floor(args.duration, env)
+    if not args.no_baseline:
+        from .naive_baseline import run_baseline
+
+        print(f"bench: naive baseline for {args.duration:g} s ...", flush=True)
+        res["baseline"] = run_baseline(args.duration, env)
+    head = res["variants"][variants[0]]
+    out = {key: head[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages", "mse",
+                                      "cpu_percent")}
+    out["variant"] = variants[0]
+    out["idle_poll"] = res["idle_poll"]
+    if res.get("baseline"):
+        b = res["baseline"]
+        out["baseline"] = {key: b[key] for key in ("tick_ratio", "period_error_ms", "latency_ms", "lost_messages",
+                                                   "cpu_percent") if key in b}
+        res["ratios"] = out["ratios"] = ratios(head, b)
+    out["variants"] = res["variants"]
+    out["machine_stalls"] = head.get("machine_stalls")
+    if res.get("floor"):
+        out["floor"] = res["floor"]
+    print_table(res)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

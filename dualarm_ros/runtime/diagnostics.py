@@ -1,0 +1,56 @@
+"""What a node reports about itself: rejected-input counts and the /diagnostics message."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+class Counter(dict):
+    """Per-reason counts of rejected input."""
+
+    def add(self, reason: str) -> None:
+        self[reason] = self.get(reason, 0) + 1
+
+    @property
+    def total(self) -> int:
+        return sum(self.values())
+
+
+def status_message(node, status, values: dict, rejected: Counter):
+    """A DiagnosticArray of one DiagnosticStatus with ``values`` and the rejected-input
+    counts per reason."""
+    from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+
+    for reason, n in sorted(rejected.items()):
+        values[f"rejected: {reason}"] = str(n)
+    status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
+    """Publish :func:`status_message` on ``pub``."""
+    pub.publish(status_message(node, status, values, rejected))
+
+
+def recent(samples, n: int = 1000) -> list:
+    """The newest ``n`` entries of a deque, newest first: what the 1 Hz diagnostics summarise.
+
+    (Sorting a whole run's samples each second stalled the 1 kHz loop for tens of ms.)
+    """
+    return list(itertools.islice(reversed(samples), n))
+
+
+def sent_counts(pairs) -> dict:
+    """``{"sent: <topic>": "<n>"}`` for (publisher, messages sent) pairs: what a recorder
+    compares its per-topic counts with."""
+    return {f"sent: {pub.topic_name}": str(n) for pub, n in pairs}
+
+
+def finite(values) -> bool:
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+

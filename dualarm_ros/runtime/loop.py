@@ -1,0 +1,230 @@
+"""The deadline loop: one thread per process waits on its inputs and fires its ticks.
+
+:class:`DeadlineLoop` is a node's drift-free schedule; :func:`spin_with_deadlines` runs
+every node of a process on one thread: it waits on a persistent rcl wait set
+(:mod:`dualarm_ros.runtime.rcl`) with the timeout set to the next deadline, drains what is
+ready, fires deadlines in time order, and fits the executor (parameters, 1 Hz timers) and
+the nodes' idle work (:mod:`dualarm_ros.runtime.idle`) into the slack between ticks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+
+from .idle import IDLE_SLACK_NS, IdleWork
+from .rcl import SubscriptionWaitSet, taker
+from .stamps import NS_PER_S
+
+def shutdown_quietly() -> None:
+    """rclpy.try_shutdown, tolerant of a signal handler that shut down concurrently."""
+    import rclpy
+
+    try:
+        rclpy.try_shutdown()
+    except Exception:  # "rcl_shutdown already called": someone else won the race
+        pass
+
+
+class DeadlineLoop:
+    """A drift-free periodic schedule on wall time: tick k is due at ``epoch_ns + k * period_ns + phase_ns``.
+
+    :func:`spin_with_deadlines` fires it between draining the node's subscriptions.
+
+    With ``catch_up`` (the plant: its time must advance one period per period) missed
+    ticks run back to back; otherwise (the controller) they are skipped and counted.
+    ``not_before()``, if given, may hold a tick back past its deadline: it returns a wall
+    time (ns) before which the tick must not fire, or 0 (the plant's paced catch-up).
+    """
+
+    def __init__(self, epoch_ns: int, period_ns: int, phase_ns: int, tick, name: str = "deadline",
+                 catch_up: bool = False, first_tick: int | None = None, not_before=None):
+        self.epoch_ns, self.period_ns, self.phase_ns = epoch_ns, period_ns, phase_ns
+        self.tick = tick
+        self.not_before = not_before
+        self.held = False  # whether next_deadline_ns() returned a not_before() hold
+        self.name = name
+        self.catch_up = catch_up
+        self.missed = 0
+        if first_tick is None:
+            first_tick = max(0, (time.time_ns() - epoch_ns - phase_ns) // period_ns + 1)
+        self.k = first_tick
+        self.stopped = False
+
+    def next_deadline_ns(self) -> int:
+        due = self.epoch_ns + self.k * self.period_ns + self.phase_ns
+        self.held = False
+        if self.not_before is not None:
+            hold = self.not_before()
+            if hold > due:
+                self.held = True
+                return hold
+        return due
+
+    def fire(self) -> None:
+        """Run the due tick (the caller has slept to its deadline), then schedule the next."""
+        self.tick(self.k, time.time_ns())
+        self.k += 1
+        if self.catch_up:
+            return
+        # The newest tick whose deadline has passed: a tick that is only late fires (late);
+        # only ticks whose successor is also due are skipped.
+        late = (time.time_ns() - self.epoch_ns - self.phase_ns) // self.period_ns
+        if late > self.k:
+            self.missed += late - self.k
+            self.k = late
+
+    def stop(self) -> None:
+        self.stopped = True
+
+
+def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool = True) -> None:
+    """One thread does everything: the 1 kHz streams, the nodes' deadlines, and the rest.
+
+    rclpy's executors cost about 200 µs of Python per received message on this machine
+    (a new wait set, a generator and a task per callback), which at three 1 kHz streams
+    is most of a core and made the deadline loop miss ticks. So the nodes'
+    subscriptions go into one persistent rcl wait set, waited on in C (GIL released)
+    with the timeout set to the next deadline; every ready subscription is drained with
+    ``take_message`` and its callback called directly. The executor still serves what
+    is rare (1 Hz timers, parameter services, the lockstep watch): ``spin_once(0)`` about
+    every ``EXECUTOR_EVERY_NS``, when the next deadline is far enough away.
+    Deadlines (``node.loop``, a :class:`DeadlineLoop`) fire in time order across nodes.
+
+    ``keep_going()`` (if given) is asked every iteration; ``shutdown`` says whether to
+    shut the context down on the way out (a node's process does; run_all's monitor not).
+    """
+    subs = [sub for node in nodes for sub in node.subscriptions]
+    drained = [node.after_drain for node in nodes if callable(getattr(node, "after_drain", None))]
+    idles = [node.idle for node in nodes if isinstance(getattr(node, "idle", None), IdleWork)]
+    for idle in idles:
+        idle.attached = True
+    ctx = nodes[0].context
+    with contextlib.ExitStack() as stack:
+        for sub in subs:
+            stack.enter_context(sub.handle)
+        stack.enter_context(ctx.handle)
+        wait_set = SubscriptionWaitSet([sub.handle for sub in subs], ctx.handle)
+        table = [(taker(sub.handle), sub.handle.pointer, sub.msg_type, sub.raw, sub.callback,
+                  (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
+                 for node in nodes for sub in node.subscriptions]
+
+        def take(timeout_ns: int) -> None:
+            """Wait up to ``timeout_ns`` for input, take what is ready, then run the hooks."""
+            if _drain(table, wait_set.wait(timeout_ns)):
+                for hook in drained:
+                    hook()
+
+        next_exec = 0
+        try:
+            while ctx.ok() and (keep_going is None or keep_going()):
+                now = time.time_ns()
+                due = None
+                first = None
+                for node in nodes:
+                    loop = getattr(node, "loop", None)
+                    if loop is not None and not loop.stopped:
+                        d = loop.next_deadline_ns()
+                        if due is None or d < due:
+                            due, first = d, loop
+                if first is not None and first.held:
+                    # A tick held back past its deadline (the plant waiting for a command
+                    # while it catches up): wait for messages until the hold ends, since the
+                    # awaited message ends it; no early wake-up and spin, no idle work.
+                    if due <= now:
+                        first.fire()
+                        continue
+                    if table:
+                        take(due - now)
+                    else:
+                        time.sleep((due - now) / NS_PER_S)
+                    continue
+                if first is not None and due - now <= WAKE_EARLY_NS:
+                    # Close to the deadline: take what has arrived (a state that came just
+                    # before the tick), then spin the last stretch (waking from a wait is
+                    # ~0.1 ms late here, a spin is on time) and fire.
+                    if table:
+                        take(0)
+                    while time.time_ns() < due:
+                        pass
+                    first.fire()
+                    continue
+                timeout = EXECUTOR_EVERY_NS if due is None else due - now - WAKE_EARLY_NS
+                if timeout > IDLE_SLACK_NS // 2 and idles:
+                    # Half the slack will do for a queue that has waited too long (several
+                    # nodes in one process leave little room between their deadlines).
+                    busy = next((idle for idle in idles if idle.jobs and (
+                        timeout > IDLE_SLACK_NS or idle.urgent(time.monotonic_ns()))), None)
+                    if busy is not None:
+                        busy.step()
+                        continue
+                if now >= next_exec and timeout > EXECUTOR_SLACK_NS:
+                    executor.spin_once(timeout_sec=0.0)
+                    next_exec = now + EXECUTOR_EVERY_NS
+                    continue
+                timeout = min(timeout, MAX_WAIT_NS)
+                if not table:
+                    time.sleep(timeout / NS_PER_S)
+                    continue
+                take(timeout)
+        except Exception:
+            if ctx.ok():
+                raise
+            # Ctrl-C or SIGTERM shut the context down mid-tick: a clean stop, not an error.
+        finally:
+            for idle in idles:
+                idle.attached = False
+            if shutdown:
+                shutdown_quietly()
+
+
+def _drain(table, ready) -> bool:
+    """Take the messages of every ready subscription and call its callback.
+
+    At most ``MAX_TAKE`` per subscription per pass: a flood on one topic (a rogue
+    publisher at 10 kHz) then cannot hold the thread past a deadline; the rest waits in
+    the subscription's queue for the next pass. Returns whether anything was ready (then
+    the nodes' ``after_drain()`` hooks run: a node sees the whole pass before it acts).
+    """
+    if not ready:
+        return False
+    for take, ptr, msg_type, raw, cb, (rejected, reason) in table:
+        if ptr in ready:
+            for _ in range(MAX_TAKE):
+                try:
+                    got = take(msg_type, raw)
+                except (RuntimeError, UnicodeDecodeError, ValueError):
+                    # Bytes that do not convert (seen when a publisher is SIGKILLed mid-write):
+                    # rejected and counted like any malformed input; the node keeps running.
+                    if rejected is not None:
+                        rejected.add(reason)
+                    continue
+                if got is None:
+                    break
+                cb(got[0])
+    return True
+
+
+MAX_TAKE = 8
+
+
+#: How often the executor serves timers and services, and how much slack before the next
+#: deadline it needs (a spin_once costs ~0.1-0.3 ms here).
+EXECUTOR_EVERY_NS = 20_000_000
+
+
+EXECUTOR_SLACK_NS = 600_000
+
+
+#: The longest single wait. A message occasionally fails to wake a waiting rcl wait set
+#: here and is only seen by the next wait (measured: lockstep runs that took 20-120 ms per
+#: step when the wait lasted up to the 20 ms executor period); with deadlines every 1 ms
+#: the wall clock never waits longer anyway.
+MAX_WAIT_NS = 1_000_000
+
+
+#: Wake this long before a deadline and spin the rest (measured wake-up lateness of an rcl
+#: wait on this machine: ~0.09 ms median, 0.36 ms p99).
+WAKE_EARLY_NS = int(os.environ.get("DUALARM_WAKE_EARLY_US", "150")) * 1000
+

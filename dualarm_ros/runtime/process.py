@@ -1,0 +1,189 @@
+"""Process set-up for a node: levers, the garbage collector, signals, parent death, main().
+
+A node's process applies the levers run_all asks for (SCHED_FIFO, affinity: environment
+variables the launcher sets), keeps the garbage collector out of the 1 kHz loop, prints its
+stacks on SIGUSR1, dies with its launcher, and runs its nodes on one thread
+(:func:`run_nodes`, :func:`dualarm_ros.runtime.loop.spin_with_deadlines`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+from pathlib import Path
+
+from .loop import shutdown_quietly, spin_with_deadlines
+
+def run_node(make_node, args=None, executor_factory=None) -> int:
+    """Create, spin and tear down one node, like ros2/examples' ``main``.
+
+    Returns the process exit code: 0 on Ctrl-C, SIGTERM or external shutdown.
+    """
+    return run_nodes([make_node], args, executor_factory)
+
+
+def dump_stacks_on_sigusr1() -> None:
+    """SIGUSR1 prints every thread's Python stack to stderr (faulthandler), and the process
+    goes on: how run_all shows where a child that does not stop is stuck."""
+    import faulthandler
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+def apply_levers_from_env() -> None:
+    """``DUALARM_RT=<priority>`` (SCHED_FIFO) and ``DUALARM_CPUS=<i,j,...>`` (affinity), as
+    ``run_all --rt/--affinity`` set them for a child; silently nothing where not allowed.
+    Applied before rclpy starts its threads, so they inherit it."""
+    rt = os.environ.get("DUALARM_RT")
+    if rt:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt)))
+        except (OSError, AttributeError, ValueError):
+            pass
+    cpus = os.environ.get("DUALARM_CPUS")
+    if cpus:
+        try:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(",")})
+        except (OSError, AttributeError, ValueError):
+            pass
+
+
+def run_nodes(makers, args=None, executor_factory=None) -> int:
+    """Create the nodes in one process, spin them on one thread, tear them down.
+
+    One node per process is the default graph; several (``dualarm_ros.nodes.compose``) is what
+    a ROS component container does. Returns the process exit code: 0 on Ctrl-C, SIGTERM
+    or external shutdown, else the first node's ``exit_code``.
+    """
+    apply_levers_from_env()
+    dump_stacks_on_sigusr1()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    if executor_factory is None:
+        executor_factory = default_executor()
+    # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
+    signal.signal(signal.SIGTERM, lambda *_: shutdown_quietly())
+    nodes = []
+    code = 0
+    try:
+        for make in makers:
+            nodes.append(make())
+        executor = executor_factory()
+        for node in nodes:
+            executor.add_node(node)
+        quiet_gc()
+        boost_loop_thread()
+        spin_with_deadlines(rclpy, executor, nodes)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
+        code = int(exc.code or 0)
+    except Exception:
+        # A node that already reported a fatal error and shut down exits with its code.
+        if not any(getattr(n, "exit_code", 0) for n in nodes):
+            raise
+    finally:
+        for node in nodes:
+            code = code or getattr(node, "exit_code", 0)
+            stop = getattr(node, "stop", None)
+            if stop:
+                stop()
+            node.destroy_node()
+        shutdown_quietly()
+    return code
+
+
+def boost_loop_thread() -> None:
+    """Under SCHED_FIFO (``run_all --rt``), put this thread one priority above the process's
+    DDS threads, which were started at the process's priority: the deadline loop then
+    never waits behind a DDS receive. A no-op otherwise (``DUALARM_RT_BOOST=0`` turns it off).
+    """
+    if os.environ.get("DUALARM_RT_BOOST", "1") == "0":
+        return
+    try:
+        if os.sched_getscheduler(0) == os.SCHED_FIFO:
+            prio = os.sched_getparam(0).sched_priority
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(prio + 1, os.sched_get_priority_max(os.SCHED_FIFO))))
+    except (OSError, AttributeError):
+        pass
+
+
+def quiet_gc() -> None:
+    """Keep Python's cyclic garbage collector out of the 1 kHz loop.
+
+    Everything built at start-up (modules, nodes, the model) is moved out of the
+    collector's reach (``gc.freeze``), so a full collection has little to traverse.
+    ``DUALARM_GC=off`` disables the collector altogether (the hot path makes no
+    reference cycles, so memory still stays flat), ``default`` leaves it alone; measured
+    in ``dualarm_ros.bench``.
+    """
+    import gc
+
+    mode = os.environ.get("DUALARM_GC", "freeze")
+    if mode == "default":
+        return
+    gc.collect()
+    gc.freeze()
+    if mode == "off":
+        gc.disable()
+
+
+def default_executor():
+    """The executor class: ``DUALARM_EXECUTOR=single`` (default) or ``events``.
+
+    It serves only what is rare (parameter services, 1 Hz timers): the 1 kHz streams go
+    through :func:`spin_with_deadlines`. This rclpy's EventsExecutor ``spin()`` delivers
+    nothing, so ``single`` stays the default.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    choice = os.environ.get("DUALARM_EXECUTOR", "single")
+    if choice == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor
+        except ImportError:  # older rclpy: fall back silently
+            pass
+    return SingleThreadedExecutor
+
+
+def fatal(node, message: str, code: int = 2) -> None:
+    """Log an error, mark the exit code and shut the process down."""
+    import rclpy
+
+    node.get_logger().fatal(message)
+    print(f"[{node.get_name()}] FATAL: {message}", file=sys.stderr, flush=True)
+    node.exit_code = code
+    shutdown_quietly()
+
+
+
+try:  # loaded at import, in the parent: a child must not dlopen between fork and exec
+    _LIBC = ctypes.CDLL("libc.so.6", use_errno=True)
+except OSError:
+    _LIBC = None
+
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent() -> None:
+    """``preexec_fn`` for a child process: SIGTERM it when its parent dies, whatever kills
+    the parent (SIGKILL included; Linux ``prctl(PR_SET_PDEATHSIG)``). Silently nothing
+    where there is no libc."""
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def cpu_ticks(pid: int) -> int | None:
+    """utime + stime of a process, in clock ticks (``os.sysconf("SC_CLK_TCK")`` a second);
+    None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return int(fields[11]) + int(fields[12])
