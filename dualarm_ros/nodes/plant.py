@@ -134,6 +134,8 @@ class PlantNode(Node):
         self.step_cost_ns = deque(maxlen=n_keep)
         self.tick_late_ns = deque(maxlen=n_keep)     # wall clock: tick start minus its deadline
         self.publish_done_ns = deque(maxlen=n_keep)  # wall clock: last publish done minus the deadline
+        self.late_ticks = deque(maxlen=n_keep)       # ticks whose period ran on a late (older) command
+        self.hold_ticks = deque(maxlen=n_keep)       # ticks whose period ran in the safe hold
         self.sent = 0                                # states (and wrench, odometry) published
         self.clock_sent = 0
         self.last_cmd_wall = None
@@ -292,6 +294,7 @@ class PlantNode(Node):
                                        f"(the object moved {self.hold_moved_m() * 1e3:.2f} mm during it)")
             if cmd[0] < k:
                 self.late += 1
+                self.late_ticks.append(k)
             return cmd[1]
         if cmd is None and k <= self.timeout_steps:
             # Before the first command the drive holds (gravity compensation plus damping)
@@ -307,6 +310,7 @@ class PlantNode(Node):
             log_later(self, "warn", f"no valid command for {self.timeout_steps} periods at t = "
                                    f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
         self.hold_steps += 1
+        self.hold_ticks.append(k)
         qs, qds = self.system.joint_state(self.x, self.xd)
         g = self.scenario.graph
         ramp = 1.0 if g.hold_ramp <= 0 else min(1.0, 0.1 + 0.9 * (k * self.dt - self.hold_started_s) / g.hold_ramp)
@@ -508,6 +512,7 @@ class PlantNode(Node):
             "publish_done_ns": self.publish_done_ns, "step_cost_ns": self.step_cost_ns,
             "sent": [self.sent], "commands_accepted": [self.accepted], "last_command_tick": [self.last_cmd_k],
             "commands_rejected": [self.rejected.total], "commands_late": [self.late],
+            "late_command_ticks": self.late_ticks, "hold_ticks": self.hold_ticks,
             "watchdog_engagements": [self.hold_engagements], "hold_steps": [self.hold_steps]})
 
 
