@@ -19,8 +19,9 @@ Subscribes to ``/joint_commands`` (sensor_msgs/JointState, effort field, stamp =
 it answers), or with ``command_interface:=multiarray`` to ``/effort_controller/commands``
 (std_msgs/Float64MultiArray, in ``/joint_states`` order, unstamped). The latest valid command is held (zero-order hold). Without a
 valid command for ``graph.watchdog_timeout`` of plant time the plant applies the safe hold
-(gravity compensation plus damping, :func:`dualarm_sim.safety.safe_hold_torques`),
-reports it, and resumes when commands return.
+(gravity compensation plus damping), reports it, and resumes when commands return: the
+library's :class:`dualarm_sim.safety.SafeHoldSupervisor` picks each period's torque, and
+this node logs its events as idle work.
 
 Clocks: wall (default) steps at ``epoch_ns + k dt`` of real time, integrating the period
 that just ended with the command that arrived during it; ``lockstep:=true`` publishes
@@ -50,7 +51,7 @@ from rclpy.serialization import deserialize_message
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.safety import safe_hold_torques
+from dualarm_sim.safety import SafeHoldSupervisor
 
 from ..runtime.cdr import joint_state_template, odometry_template, wrench_template
 from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
@@ -91,7 +92,6 @@ class PlantNode(Node):
         self.dt_ns = step_ns(self.dt)
         self.h = self.dt / sc.sim.substeps
         self.substeps = sc.sim.substeps
-        self.timeout_steps = max(1, int(round(sc.graph.watchdog_timeout / self.dt)))
         self.max_tau = sc.graph.max_command_torque
         self.n_steps = int(round(sc.sim.duration / self.dt))
         epoch = self.get_parameter("epoch_ns").value
@@ -114,19 +114,12 @@ class PlantNode(Node):
         _, self.F_sample = self.system.accel_and_forces(self.x, self.xd, zero)  # wrench of tick -1
         self.tau_applied = zero
         self.cmd = None          # (k the command answers, taus)
-        self.holding = False
         self.finished = False
         self.last_cmd_k = -1     # the newest tick a command was accepted for (the bench's loss count)
 
         # Bookkeeping, reported on /diagnostics.
         self.rejected = Counter()
         self.accepted = 0
-        self.late = 0
-        self.hold_engagements = 0
-        self.hold_steps = 0
-        self.hold_from = None        # object position when the last hold began
-        self.hold_started_s = None
-        self.last_command_s = None   # plant time of the state the last command before it answered
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
         self.timing_file = declare_timing_file(self)
         n_keep = self.n_steps + 2000 if self.timing_file else 5000  # the whole run for the bench
@@ -134,8 +127,9 @@ class PlantNode(Node):
         self.step_cost_ns = deque(maxlen=n_keep)
         self.tick_late_ns = deque(maxlen=n_keep)     # wall clock: tick start minus its deadline
         self.publish_done_ns = deque(maxlen=n_keep)  # wall clock: last publish done minus the deadline
-        self.late_ticks = deque(maxlen=n_keep)       # ticks whose period ran on a late (older) command
-        self.hold_ticks = deque(maxlen=n_keep)       # ticks whose period ran in the safe hold
+        # The watchdog: held command or safe hold, late commands and holds counted (with
+        # the ticks they ran in, the whole run for the timing file).
+        self.watchdog = SafeHoldSupervisor.from_scenario(self.system, sc, keep=n_keep)
         self.sent = 0                                # states (and wrench, odometry) published
         self.clock_sent = 0
         self.last_cmd_wall = None
@@ -199,7 +193,7 @@ class PlantNode(Node):
             if k_cmd > self.k:
                 self.rejected.add("stamp in the future")
                 return
-            if k_cmd < self.k - self.timeout_steps:
+            if k_cmd < self.k - self.watchdog.timeout_steps:
                 self.rejected.add("stale stamp")
                 return
             if self.cmd is not None and k_cmd < self.cmd[0]:
@@ -283,44 +277,24 @@ class PlantNode(Node):
 
     # -------------------------------------------------------------- physics
     def select_torque(self):
-        """The held command, or the safe hold when the watchdog has expired."""
+        """The held command, or the safe hold when the watchdog has expired; its events are
+        logged as idle work."""
         with self.lock:
             cmd = self.cmd
-        k = self.k
-        if cmd is not None and k - cmd[0] <= self.timeout_steps:
-            if self.holding:
-                self.holding = False
-                log_later(self, "warn", f"commands resumed at t = {k * self.dt:.3f} s; leaving safe hold "
-                                       f"(the object moved {self.hold_moved_m() * 1e3:.2f} mm during it)")
-            if cmd[0] < k:
-                self.late += 1
-                self.late_ticks.append(k)
-            return cmd[1]
-        if cmd is None and k <= self.timeout_steps:
-            # Before the first command the drive holds (gravity compensation plus damping)
-            # without alarm: the watchdog counts from plant time 0, as from a command.
-            qs, qds = self.system.joint_state(self.x, self.xd)
-            return safe_hold_torques(self.system, qs, qds, self.scenario.graph.hold_damping)
-        if not self.holding:
-            self.holding = True
-            self.hold_engagements += 1
-            self.hold_from = self.x
-            self.hold_started_s = k * self.dt
-            self.last_command_s = None if cmd is None else cmd[0] * self.dt
-            log_later(self, "warn", f"no valid command for {self.timeout_steps} periods at t = "
-                                   f"{k * self.dt:.3f} s: safe hold (gravity compensation + damping)")
-        self.hold_steps += 1
-        self.hold_ticks.append(k)
-        qs, qds = self.system.joint_state(self.x, self.xd)
-        g = self.scenario.graph
-        ramp = 1.0 if g.hold_ramp <= 0 else min(1.0, 0.1 + 0.9 * (k * self.dt - self.hold_started_s) / g.hold_ramp)
-        return safe_hold_torques(self.system, qs, qds, g.hold_damping * ramp)
+        wd = self.watchdog
+        tau = wd.select(self.k, cmd, self.x, self.xd)
+        if wd.state.event is not None:
+            log_later(self, "warn", wd.message())
+        return tau
+
+    @property
+    def holding(self) -> bool:
+        """In the safe hold (the watchdog expired, no command back yet)."""
+        return self.watchdog.state.holding
 
     def hold_moved_m(self) -> float:
         """How far the object is from where the last safe hold began (m)."""
-        if self.hold_from is None:
-            return 0.0
-        return ((self.x[0] - self.hold_from[0]) ** 2 + (self.x[1] - self.hold_from[1]) ** 2) ** 0.5
+        return self.watchdog.moved_m(self.x)
 
     def step(self) -> None:
         """Integrate [t_k, t_k+1] with the selected torque; the wrench sample of tick k comes free."""
@@ -469,7 +443,8 @@ class PlantNode(Node):
             return percentile(v, p) / 1e6
 
         st = DiagnosticStatus(name="dualarm/plant", hardware_id="dualarm_sim")
-        if self.holding:
+        wd = self.watchdog.state
+        if wd.holding:
             st.level, st.message = DiagnosticStatus.WARN, "safe hold: no valid command (watchdog)"
         elif self.finished:
             st.level, st.message = DiagnosticStatus.OK, "finished"
@@ -479,15 +454,15 @@ class PlantNode(Node):
         values = {
             "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k),
             "object_x_m": f"{self.x[0]:.6f}", "object_y_m": f"{self.x[1]:.6f}",
-            "mode": "hold" if self.holding else "command",
-            "watchdog_engagements": str(self.hold_engagements), "hold_steps": str(self.hold_steps),
+            "mode": "hold" if wd.holding else "command",
+            "watchdog_engagements": str(wd.engagements), "hold_steps": str(wd.hold_steps),
             "hold_moved_mm": f"{self.hold_moved_m() * 1e3:.3f}",
-            "hold_started_s": "" if self.hold_started_s is None else f"{self.hold_started_s:.3f}",
+            "hold_started_s": "" if wd.hold_started_s is None else f"{wd.hold_started_s:.3f}",
             # plant time from the end of the last commanded period to the hold
-            "hold_after_last_command_ms": "" if self.last_command_s is None or self.hold_started_s is None
-            else f"{(self.hold_started_s - self.last_command_s - self.dt) * 1e3:.1f}",
+            "hold_after_last_command_ms": "" if wd.last_command_s is None or wd.hold_started_s is None
+            else f"{(wd.hold_started_s - wd.last_command_s - self.dt) * 1e3:.1f}",
             "commands_accepted": str(self.accepted), "commands_rejected": str(self.rejected.total),
-            "commands_late": str(self.late),
+            "commands_late": str(wd.late),
             "latency_ms_p50": f"{pct(lat, 0.5):.4f}", "latency_ms_p99": f"{pct(lat, 0.99):.4f}",
             "latency_ms_max": f"{(lat[-1] / 1e6) if lat else float('nan'):.4f}",
             "step_cost_ms_p50": f"{pct(cost, 0.5):.4f}", "step_cost_ms_p99": f"{pct(cost, 0.99):.4f}",
@@ -507,13 +482,14 @@ class PlantNode(Node):
         loop = getattr(self, "loop", None)
         if loop is not None:
             loop.stop()
+        wd = self.watchdog.state
         write_timing(self.timing_file, {
             "latency_ns": self.latency_ns, "tick_late_ns": self.tick_late_ns,
             "publish_done_ns": self.publish_done_ns, "step_cost_ns": self.step_cost_ns,
             "sent": [self.sent], "commands_accepted": [self.accepted], "last_command_tick": [self.last_cmd_k],
-            "commands_rejected": [self.rejected.total], "commands_late": [self.late],
-            "late_command_ticks": self.late_ticks, "hold_ticks": self.hold_ticks,
-            "watchdog_engagements": [self.hold_engagements], "hold_steps": [self.hold_steps]})
+            "commands_rejected": [self.rejected.total], "commands_late": [wd.late],
+            "late_command_ticks": wd.late_ticks, "hold_ticks": wd.hold_ticks,
+            "watchdog_engagements": [wd.engagements], "hold_steps": [wd.hold_steps]})
 
 
 def main(args=None) -> int:
