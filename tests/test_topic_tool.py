@@ -12,7 +12,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections import OrderedDict
 from pathlib import Path
 
 import pytest
@@ -237,7 +236,8 @@ def test_echo_field_selects_submessage_or_scalar(publisher):
     r = tool(publisher, "echo", "/joint_states", "--once", "--field", "header.nope",
              "--timeout", "15")
     assert r.returncode == 1
-    assert "Invalid field 'header.nope'" in r.stderr and "Traceback" not in r.stderr
+    assert "--field header.nope: std_msgs/msg/Header has no field 'nope'" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 # ---------------------------------------------------------------------------------- hz
@@ -274,7 +274,7 @@ def test_signal_exits_cleanly_with_status_0(publisher, verb, sig):
     elif verb == "hz":
         argv, ready, stream = ["hz", "/joint_states"], r"^\tmin: ", "out"
     else:   # still waiting for a publisher that never comes
-        argv, ready, stream = ["echo", "/never_published"], r"does not appear to be published", "err"
+        argv, ready, stream = ["echo", "/never_published"], r"waiting for a publisher", "err"
     child = Child(TOOL + argv, publisher)
     try:
         child.wait_line(ready, timeout=15, stream=stream)
@@ -287,16 +287,51 @@ def test_signal_exits_cleanly_with_status_0(publisher, verb, sig):
         child.stop()
 
 
+def test_package_import_loads_nothing_slow():
+    # python -m imports the package before __main__ routes the signals: it must be quick
+    code = ("import sys, dualarm_ros.topic; "
+            "print(sorted(m for m in ('yaml', 'numpy', 'rclpy') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True, capture_output=True,
+                       timeout=30)
+    assert r.returncode == 0 and r.stdout == "[]\n", r.stderr
+
+
+# Runs the tool as python -m does, but sends SIGINT to itself the moment PyYAML starts
+# loading: one of the slow imports, before main() has installed any handler.
+EARLY_SIGINT = r"""
+import importlib.abc, os, runpy, signal, sys
+
+class SigintOnYaml(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "yaml":
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+
+sys.meta_path.insert(0, SigintOnYaml())
+sys.argv = ["dualarm_ros.topic", "list", "--spin-time", "10"]
+runpy.run_module("dualarm_ros.topic", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.ros
+def test_ctrl_c_during_the_slow_imports_exits_cleanly(ros_env):
+    r = subprocess.run([sys.executable, "-c", EARLY_SIGINT], env=ros_env, cwd=ROOT, text=True,
+                       capture_output=True, stdin=subprocess.DEVNULL, timeout=30)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "" and "Traceback" not in r.stderr, r.stderr
+
+
 # ---------------------------------------------------------------------------------- converter
 def test_message_to_yaml_converts_numpy_arrays_and_keeps_msg_order():
     from sensor_msgs.msg import Imu
-    from dualarm_ros.topic import message_to_ordereddict, message_to_yaml
+    from dualarm_ros.topic import message_to_data, message_to_yaml
 
     m = Imu()
     m.header.frame_id = "yes"                       # a YAML 1.1 boolean: must be quoted
     m.orientation_covariance[0] = 0.5              # float64[9] is a numpy array
-    d = message_to_ordereddict(m)
-    assert isinstance(d, OrderedDict)
+    d = message_to_data(m)
+    assert type(d) is dict and type(d["header"]) is dict
     assert list(d) == list(Imu.get_fields_and_field_types())
     assert d["orientation_covariance"] == [0.5] + [0.0] * 8
     assert all(type(v) is float for v in d["orientation_covariance"])

@@ -1,0 +1,74 @@
+"""The command line: one sub-command per verb module, and the exit statuses.
+
+>>> args = build_parser().parse_args(["echo", "/joint_states", "--once", "-l", "4"])
+>>> args.verb, args.topic_name, args.once, args.truncate_length, args.message_type
+('echo', '/joint_states', True, 4, None)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from . import echo, hz, stop
+from . import list as list_verb
+from .api import ToolError
+
+#: The verbs, each a module with ``HELP``, ``add_arguments(parser)`` and ``main(args)``.
+VERBS = {"list": list_verb, "echo": echo, "hz": hz}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m dualarm_ros.topic``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m dualarm_ros.topic",
+        description="List the topics of a ROS 2 graph, print their messages, measure their "
+                    "rates (in the output formats of ROS 2 Jazzy's ros2 topic).")
+    verbs = parser.add_subparsers(dest="verb", required=True, metavar="{list,echo,hz}")
+    for name, verb in VERBS.items():
+        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP))
+    return parser
+
+
+def _silence_stdout() -> None:
+    """After the reader of stdout went away: later writes (at exit) go nowhere."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the tool.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``); those from
+        ``--ros-args`` on go to rclpy.
+
+    Returns
+    -------
+    int
+        0 on success and after SIGINT or SIGTERM, 1 on an error (one line on stderr).
+        Usage errors exit with status 2 from argparse.
+    """
+    previous = stop.install()
+    try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+        args = build_parser().parse_args(argv[:split])
+        args.ros_args = argv[split:]
+        try:
+            return VERBS[args.verb].main(args)
+        except ToolError as e:
+            print(f"{args.verb}: {e}", file=sys.stderr)
+            return 1
+        except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
+            _silence_stdout()
+            return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        stop.restore(previous)
