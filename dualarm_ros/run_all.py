@@ -18,7 +18,10 @@ On the wall clock, the 1 kHz processes run SCHED_FIFO (``--rt``, default on) and
 DDS discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
 ``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly. A child that
 dies makes the launcher stop the others and exit non-zero, naming the child and its exit
-code. ``--output DIR`` writes ``summary.json`` and the collected arrays (``run.npz``).
+code. ``--output DIR`` writes ``summary.json`` and the collected arrays (``run.npz``);
+with ``--timing DIR`` as well, the summary also has the internal-force error over the
+ticks whose command arrived in time and the counts of late and held ticks, from the
+plant's timing file (:func:`dualarm_ros.launch.monitor.command_timing`).
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ from dualarm_sim.params import load_scenario
 
 from .launch.children import (NODES, child_env, build_env, compose_command, cpu_percent, node_command,
                               stop_children, teardown_verdict)
-from .launch.monitor import RECOVERED_M, Monitor, plant_time, print_summary, progress_line, recovery, summarize_run
+from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_time, print_summary, progress_line,
+                             recovery, summarize_run)
 from .runtime.pm_qos import hold_idle_poll, release
 from .runtime.process import cpu_ticks, die_with_parent
 
@@ -86,7 +90,8 @@ def main(argv=None) -> int:
     ap.add_argument("--verbose", action="store_true", help="children log at info level")
     ap.add_argument("--timing", type=Path, metavar="DIR",
                     help="plant and controller write their per-tick timing of the whole run to DIR/<node>.npz "
-                         "(what dualarm_ros.bench reads)")
+                         "(what dualarm_ros.bench reads); the summary then also has the internal-force error "
+                         "over ticks commanded in time and the counts of late and held ticks")
     ap.add_argument("--restart", action="append", choices=("controller", "reference"), default=[],
                     metavar="NODE", help="restart this child when it dies (controller or reference; repeatable) "
                                          "instead of stopping the graph")
@@ -140,6 +145,7 @@ def main(argv=None) -> int:
     if args.record:
         names.append("record")
     wall0 = time.monotonic()
+    started_ns = time.time_ns()  # a timing file older than this is not this run's
     failed = None
     workdir = Path(tempfile.mkdtemp(prefix="dualarm_run_all_"))
     cpu0 = {}  # CPU ticks per child once the loop runs (start-up excluded)
@@ -240,7 +246,12 @@ def main(argv=None) -> int:
     elif stop["signal"] is not None:
         print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
         code = EXIT_INTERRUPTED
-    summary = summarize_run(mon, sc, epoch_ns, args, wall)
+    # The children have stopped: the plant wrote its timing file (--timing) as it exited.
+    plant_timing = load_plant_timing(args.timing, started_ns)
+    if args.timing and plant_timing is None:
+        print(f"run_all: no plant timing file from this run in {args.timing} (the plant did not exit cleanly); "
+              "the summary has no in-time figures", file=sys.stderr, flush=True)
+    summary = summarize_run(mon, sc, epoch_ns, args, wall, plant_timing)
     summary["cpu_percent"] = cpu
     summary["idle_poll"] = idle_poll is not None
     summary["killed_at_teardown"] = killed

@@ -116,7 +116,14 @@ def plant_time(stamp, epoch_ns: int) -> float:
 
 
 def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
-    """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out."""
+    """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out.
+
+    Row i is plant tick ``ticks[i]`` (time ``t[i]``): the tracking error e of the state of
+    that tick, the torque tau commanded for the period [t, t + dt) that starts there, and
+    the internal-force error e_FI of that tick's wrench sample, which the plant takes at
+    the start of the period, with the period's torque applied (the controller reports it
+    one tick later: its wrench sample is a period old).
+    """
     obj = mon.decode("object")
     st = mon.decode("state")
     dt_ns = step_ns(dt)
@@ -129,7 +136,7 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
         e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
         tau[kk] = tuple(m.position[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
     ticks = sorted(set(e) & set(e_FI) & set(tau))
-    return {"t": np.array([kk * dt for kk in ticks]),
+    return {"ticks": np.array(ticks, dtype=np.int64), "t": np.array([kk * dt for kk in ticks]),
             "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
             "tau": np.array([tau[kk] for kk in ticks]).reshape(len(ticks), k, 2),
             "x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
@@ -179,6 +186,73 @@ def recovery(ev: dict, arrays: dict, dt: float) -> dict:
     return ev
 
 
+#: Ticks right after a late or held one that still count as disturbed by it. The
+#: controller's internal-force feed-forward corrects with the model error of the previous
+#: sample (the wrench measured minus the one predicted for the command it sent), so a
+#: period that ran on a held command corrupts the next command as well. Measured over
+#: two 30 s wall-clock runs (564 and 2567 late ticks): RMS e_FI 0.021 N on the late tick
+#: itself, 0.09 N on the next, 0.03 N two after, back to the 0.008 N of the rest by five
+#: after; the spikes of the tick after are the largest (0.33 N max against 0.23 N).
+LATE_AFTERMATH_TICKS = 1
+
+
+def in_time_mask(ticks, late_ticks, hold_ticks, after: int = LATE_AFTERMATH_TICKS) -> np.ndarray:
+    """Which of ``ticks`` count as commanded in time: neither the period itself nor any of
+    the ``after`` periods before it ran on a late (older, held) command or in the safe hold.
+
+    >>> in_time_mask([3, 4, 5, 6, 7, 9], late_ticks=[4], hold_ticks=[8]).tolist()
+    [True, False, False, True, True, False]
+    """
+    ticks = np.asarray(ticks, dtype=np.int64)
+    bad = np.union1d(np.asarray(late_ticks, dtype=np.int64), np.asarray(hold_ticks, dtype=np.int64))
+    disturbed = np.unique(np.concatenate([bad + j for j in range(after + 1)])) if bad.size else bad
+    return ~np.isin(ticks, disturbed)
+
+
+def _rms_max(v) -> tuple[float, float]:
+    v = np.asarray(v)
+    if not v.size:
+        return float("nan"), float("nan")
+    return float(np.sqrt(np.mean(v ** 2))), float(np.max(np.abs(v)))
+
+
+def command_timing(arrays: dict, plant_timing: dict, t0: float = 1.0) -> dict:
+    """The internal-force error over the ticks commanded in time, and over the others.
+
+    ``plant_timing`` is the plant's timing file (``run_all --timing``): its
+    ``late_command_ticks`` (periods that ran on an older command, the answer to their
+    state being late) and ``hold_ticks`` (periods in the safe hold). Ticks from ``t0`` on
+    (s, as :func:`dualarm_sim.metrics.internal_force_error`) are split by
+    :func:`in_time_mask`; the counts of late and held ticks are the plant's, whole run.
+    """
+    late = np.asarray(plant_timing.get("late_command_ticks", []), dtype=np.int64)
+    hold = np.asarray(plant_timing.get("hold_ticks", []), dtype=np.int64)
+    ticks, t, e_FI = arrays["ticks"], arrays["t"], arrays["e_FI"]
+    keep = t >= t0 - 1e-9
+    ok = in_time_mask(ticks, late, hold)
+    rms_in, max_in = _rms_max(e_FI[keep & ok])
+    rms_late, max_late = _rms_max(e_FI[keep & ~ok])
+    return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size),
+            "in_time_ticks": int(np.count_nonzero(keep & ok)),
+            "internal_force_error_in_time_rms_N": rms_in, "internal_force_error_in_time_max_N": max_in,
+            "late_affected_ticks": int(np.count_nonzero(keep & ~ok)),
+            "internal_force_error_late_rms_N": rms_late, "internal_force_error_late_max_N": max_late}
+
+
+def load_plant_timing(timing_dir, written_after_ns: int) -> dict | None:
+    """The plant's timing file in ``timing_dir``, if this run wrote it (newer than
+    ``written_after_ns``, wall ns): it is written when the plant exits."""
+    if timing_dir is None:
+        return None
+    from pathlib import Path
+
+    path = Path(timing_dir) / "plant.npz"
+    if not path.exists() or path.stat().st_mtime_ns < written_after_ns:
+        return None
+    with np.load(path) as f:
+        return {k: f[k] for k in f.files}
+
+
 def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
     st = mon.latest("state")
     e = efi = float("nan")
@@ -192,12 +266,17 @@ def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
             f"controller {float(rate):7.1f} Hz  plant: {level or '-'}  (wall {wall:6.1f} s)")
 
 
-def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float) -> dict:
+def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
+    """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
+    internal-force error over ticks commanded in time and the late ones apart
+    (:func:`command_timing`)."""
     arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
     out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "wall_time_s": wall,
            "wall_s_per_sim_s": wall / max(args.duration, 1e-9), "ticks": int(arrays["t"].size)}
     if arrays["t"].size:
         out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
+        if plant_timing is not None:
+            out.update(command_timing(arrays, plant_timing))
     ctrl = mon.diag.get("dualarm/controller")
     plant = mon.diag.get("dualarm/plant")
     out["controller_diagnostics"] = ctrl[2] if ctrl else {}
@@ -209,7 +288,10 @@ def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float) -> dict:
 def print_summary(s: dict) -> None:
     print("run_all summary:")
     for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
-                "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm", "wall_s_per_sim_s"):
+                "internal_force_error_max_N", "late_command_ticks", "hold_ticks", "in_time_ticks",
+                "internal_force_error_in_time_rms_N", "internal_force_error_in_time_max_N", "late_affected_ticks",
+                "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "chattering_Nm",
+                "effort_rms_Nm", "wall_s_per_sim_s"):
         if key in s:
             print(f"  {key:28s} {s[key]}")
     c = s.get("controller_diagnostics") or {}
