@@ -19,7 +19,17 @@ and the bag):
   reference's lead ahead of the state);
 - ``lost_messages``: per topic, messages the publisher reports sending minus messages
   in the bag (and commands sent minus commands the plant received), summed;
-- ``mse`` [x1, x2] of the run, and ``cpu_percent`` per process (percent of one core).
+- ``mse`` [x1, x2] of the run, and ``cpu_percent`` per process (percent of one core);
+- ``watchdog_engagements``, ``late_command_ticks`` and ``hold_ticks``: how often the
+  plant's watchdog engaged, and the periods that ran on a late (older, held) command or in
+  the safe hold (the plant's timing file);
+- ``internal_force_error_rms_N`` over every tick and over the ticks commanded in time
+  (:func:`dualarm_ros.launch.monitor.command_timing`): a late command spikes the internal
+  force, so the first holds its target only when nothing is late.
+
+The unit tests assert what holds on a loaded machine (tracking, the internal force on
+ticks commanded in time, fault handling); what only holds on a quiet one (every tick
+commanded, no watchdog engagement, rate, latency) is measured here, against ``TARGETS``.
 
 Variants (``--variant``, comma-separated): ``compose`` (plant, controller and reference as
 nodes of one process, ``run_all --compose``), ``processes`` (one process per node,
@@ -46,7 +56,18 @@ import numpy as np
 
 from dualarm_sim.metrics import distribution
 
-TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8}
+#: What the graph should achieve on this project's test machine, idle (printed, never asserted).
+TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8,
+           "watchdog_engagements": 0, "late_command_ticks": 0, "internal_force_rms_N": 0.1}
+
+
+def targets_line() -> str:
+    """The targets, in words, from :data:`TARGETS`."""
+    t = TARGETS
+    return (f"ticks >= {100 * t['tick_ratio']:g} %, period p99 <= {t['period_p99_ms']:g} ms, latency p99 <= "
+            f"{t['latency_p99_ms']:g} ms, {t['lost']} lost, MSE <= {t['mse']:g}, {t['watchdog_engagements']} watchdog "
+            f"engagements, {t['late_command_ticks']} late commands, internal-force error RMS <= "
+            f"{t['internal_force_rms_N']:g} N")
 
 
 def _bag_counts(bag: Path) -> dict:
@@ -111,6 +132,10 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
         "per_topic": per_topic,
         "mse": summary.get("mse", [math.nan, math.nan]),
         "internal_force_error_rms_N": summary.get("internal_force_error_rms_N", math.nan),
+        "internal_force_error_in_time_rms_N": summary.get("internal_force_error_in_time_rms_N", math.nan),
+        "internal_force_error_late_rms_N": summary.get("internal_force_error_late_rms_N", math.nan),
+        "late_command_ticks": int(np.asarray(plant.get("late_command_ticks", [])).size),
+        "hold_ticks": int(np.asarray(plant.get("hold_ticks", [])).size),
         "watchdog_engagements": int(plant["watchdog_engagements"][0]),
         "commands_late": int(plant["commands_late"][0]),
         "state_late": int(ctrl["state_late"][0]),
@@ -259,9 +284,8 @@ def print_table(res: dict) -> None:
         ["plain loop alone"] if res.get("floor") else [])
     runs = [res["variants"][n] for n in res["variants"]] + ([res["baseline"]] if res.get("baseline") else []) + (
         [res["floor"]] if res.get("floor") else [])
-    print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: ticks >= 99.9 %, "
-          "period p99 <= 0.2 ms, latency p99 <= 1 ms, 0 lost, MSE <= 1e-8; idle CPUs "
-          f"{'polling (PM QoS)' if res.get('idle_poll') else 'sleeping as usual'}")
+    print(f"dualarm_ros.bench: {res['duration_s']:g} s, wall clock, recorder on; targets: {targets_line()}; idle "
+          f"CPUs {'polling (PM QoS)' if res.get('idle_poll') else 'sleeping as usual'}")
     print(_row("", *cols))
     print(_row("ticks achieved / nominal", *[_f(100 * r["tick_ratio"], "{:.2f} %") for r in runs]))
 
@@ -295,9 +319,14 @@ def print_table(res: dict) -> None:
         plate(r, lambda p: f"{p['max_ms']:.1f}, " + (f"{p['max_outside_stalls_ms']:.1f}" if p["witness"] else "-"))
         for r in runs]))
     print(_row("commands late (previous one held)", *[str(r.get("commands_late", "n/a")) for r in runs]))
+    print(_row("periods in the safe hold", *[str(r.get("hold_ticks", "n/a")) for r in runs]))
     print(_row("lost messages", *[str(r["lost_messages"]) for r in runs]))
     print(_row("MSE x1", *[_f(r["mse"][0], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
     print(_row("MSE x2", *[_f(r["mse"][1], "{:.2e}") if "mse" in r else "n/a" for r in runs]))
+    print(_row("internal-force error RMS (N)", *[_f(r.get("internal_force_error_rms_N"), "{:.4f}") for r in runs]))
+    print(_row("  commanded in time, late (N)", *[
+        _f(r["internal_force_error_in_time_rms_N"], "{:.4f}") + ", " + _f(r["internal_force_error_late_rms_N"], "{:.3f}")
+        if "internal_force_error_in_time_rms_N" in r else "n/a" for r in runs]))
     print(_row("watchdog engagements", *[str(r.get("watchdog_engagements", "n/a")) for r in runs]))
     names = sorted({k for r in runs for k in r["cpu_percent"]})
     for i, name in enumerate(names):
