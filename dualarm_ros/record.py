@@ -50,7 +50,7 @@ from pathlib import Path
 
 from .runtime.rcl import SubscriptionWaitSet, taker
 from .runtime.topics import OBSERVER_DEPTH
-from .bag import CHUNK_BYTES, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
+from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
 #: The project's topics with their types (msg_docs/), in subscription order. The three the
 #: lockstep plant counts before it starts (/joint_states, /object/state, /controller/state)
@@ -292,7 +292,8 @@ def _parse(argv):
     ap.add_argument("--topics", nargs="+", metavar="T", help="record only these topics (default: all project topics)")
     ap.add_argument("--repair", type=Path, metavar="BAGDIR",
                     help="rebuild the MCAP summary (if missing) and metadata.yaml of a bag whose recorder was killed")
-    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd")
+    ap.add_argument("--compression", choices=tuple(COMPRESSION), default="zstd",
+                    help="MCAP chunk compression (default zstd)")
     ap.add_argument("--chunk-size", type=float, default=CHUNK_BYTES / 2**20, metavar="MiB",
                     help="uncompressed MiB per MCAP chunk (default %(default)g)")
     ap.add_argument("--flush-interval", type=float, default=1.0, metavar="S",

@@ -35,7 +35,7 @@ def encode(msg) -> bytes:
     """Serialize a ROS 2 message to CDR (little endian, XCDR1), with zero padding.
 
     Written here because ``rclpy.serialization.serialize_message`` returns, for some
-    layouts (a JointState with empty arrays), a buffer 8 bytes longer than the message,
+    layouts (a JointState with empty arrays), a buffer 4 or 8 bytes longer than the message,
     with uninitialised padding, which strict readers such as ``rosbags`` refuse; and the
     fast read below compares bytes outside the number slots, so the padding must be
     deterministic. Covers what the project's messages use: primitives, strings,
