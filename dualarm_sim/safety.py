@@ -37,7 +37,7 @@ def safe_hold_torques(model, qs, qds, damping: float):
     out = []
     for arm, (q1, q2), (dq1, dq2) in zip(model.arms, qs, qds):
         t = arm.terms(q1, q2, 0.0, 0.0, model.g)
-        G1, G2, J11, J12, J21, J22 = t[7], t[8], t[9], t[10], t[11], t[12]
+        G1, G2, J21, J22 = t[7], t[8], t[11], t[12]
         out.append((G1 + J21 * share - damping * dq1, G2 + J22 * share - damping * dq2))
     return out
 

@@ -5,7 +5,9 @@ Timing of one period k (t_k = k dt):
 
 1. the controller measures the state at t_{k - state_delay_steps} and the wrench sampled
    at tick k - wrench_delay_steps (right after that tick's command took effect), with
-   optional Gaussian noise; it evaluates the reference at the state's time;
+   optional Gaussian noise; it evaluates the reference at the state's time (the pairing
+   rule of :class:`~dualarm_sim.inputs.InputBuffer`, which the ROS controller node uses
+   too);
 2. it returns torques tau_k, held constant over [t_k, t_{k+1});
 3. the plant integrates; the contact forces at t_k under tau_k are recorded (and are
    the wrench sample of tick k).
@@ -21,13 +23,13 @@ from __future__ import annotations
 import math
 import random
 import time as _time
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from .controller import Measurement, make_controller
 from .errors import SimulationDiverged, WorkspaceError
+from .inputs import InputBuffer
 from .model import MultiArmSystem
 from .params import Scenario
 from .reference import Reference
@@ -159,8 +161,10 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     zero_tau = [(0.0, 0.0)] * k
     # Before t = 0 the arms hold the object with no torque: the first wrench sample.
     _, F_e0 = plant.accel_and_forces(x, xd, zero_tau)
-    wrench_hist = deque([F_e0] * simp.wrench_delay_steps, maxlen=simp.wrench_delay_steps)
-    state_hist = deque(maxlen=simp.state_delay_steps + 1)
+    # Rows are held no longer than the pairing needs (keep=1: the delay plus one), so they
+    # die young, as the garbage collector expects.
+    inputs = InputBuffer(k, simp.wrench_delay_steps, simp.state_delay_steps, keep=1)
+    inputs.add_wrenches(-1, F_e0)
     rec = _Recorder()
     R = rec.rows
     # Per-tick lookups hoisted out of the loop. The controller's ``out`` and ``state``
@@ -178,6 +182,8 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     joint_state = plant.joint_state
     advance = plant.advance
     internal_force = plant.internal_force
+    wrench_for, add_wrenches = inputs.wrench_for, inputs.add_wrenches
+    add_state, state_for = inputs.add_state, inputs.state_for
     substeps = simp.substeps
     state_delay = simp.state_delay_steps > 0
     div_error, div_force = simp.divergence_error, simp.divergence_force
@@ -190,11 +196,12 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
             if qs is None:  # the step's kernel gave them, unless the state left the workspace
                 qs, qds = joint_state(x, xd)
             if state_delay:
-                state_hist.append((t, x, xd, qs, qds))
-                t_m, x_m, xd_m, q_m, qd_m = state_hist[0]
+                add_state(step, (x, xd, qs, qds))
+                k_m, (x_m, xd_m, q_m, qd_m) = state_for(step)
+                t_m = k_m * dt
             else:
                 t_m, x_m, xd_m, q_m, qd_m = t, x, xd, qs, qds
-            F_m = wrench_hist[0]
+            F_m = wrench_for(step)
             if noisy:
                 x_m, xd_m, q_m, qd_m, F_m = _add_noise(rng, np_, nv, nw, x_m, xd_m, q_m, qd_m, F_m)
             r = sample(t_m)
@@ -225,7 +232,7 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
                     rec_theta(v)
             else:
                 rec_theta(no_theta)
-            wrench_hist.append(F_e)
+            add_wrenches(step, F_e)
             _check(t, x, rt, F_I, div_error, div_force)
             if not (isfinite(x_new[0]) and isfinite(x_new[1])
                     and isfinite(xd_new[0]) and isfinite(xd_new[1])):

@@ -17,6 +17,10 @@ Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` a
 Timing. The object state is computed from the joint encoders
 (:func:`dualarm_sim.sensing.object_state_from_joints`) and the reference is sampled **at
 the state's stamp**, never at the tick time, so state and reference are always paired.
+States and wrench samples are kept by tick and paired as offline
+(:class:`dualarm_sim.inputs.InputBuffer`: the wrench sample of tick k -
+``sim.wrench_delay_steps``); the reference windows are gathered by
+:class:`dualarm_sim.inputs.StreamedReference`.
 With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` after each
 plant period starts; in lockstep the controller computes as soon as the state, the wrench
 sample it needs and the reference for that time have all arrived. When no new state has
@@ -40,10 +44,10 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
-                                    Measurement, ReferenceSample, make_controller)
+                                    Measurement, make_controller)
 from dualarm_sim.errors import DualarmError
+from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer, StreamedReference
 from dualarm_sim.metrics import percentile
-from dualarm_sim.reference import SampledTrajectory
 from dualarm_sim.sensing import object_state_from_joints
 from rclpy.serialization import deserialize_message
 
@@ -94,15 +98,14 @@ class ControllerNode(Node):
         self.name_index = {n: i for i, n in enumerate(self.names)}
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
-        self.wrench_delay = sc.sim.wrench_delay_steps
         self.n_steps = int(round(sc.sim.duration / self.dt))
         self.epoch_ns = 0 if self.lockstep else self.get_parameter("epoch_ns").value
         self.epoch_known = self.lockstep or self.epoch_ns != 0
 
-        self.state = None        # (k, qs, qds)
-        self.wrench = [deque(maxlen=64) for _ in range(self.k_arms)]  # (k, (fx, fy)) per arm
-        self.traj = SampledTrajectory(self.dt)
-        self.force_ref = []      # [(k, values)], sorted
+        # States (k, (qs, qds, stamp)) and wrench samples by tick, paired as offline; the
+        # state's age here is the real transport's, so no state delay is added.
+        self.inputs = InputBuffer(self.k_arms, sc.sim.wrench_delay_steps, 0, keep=64)
+        self.reference = StreamedReference(self.dt)
         self.k_done = -1
         self.lock = threading.Lock()
         self.rejected = Counter()
@@ -126,7 +129,6 @@ class ControllerNode(Node):
         self.commands = 0
         self.overruns = 0
         self.no_reference = 0
-        self.stale_wrench = 0
         self.state_late = 0
         self.state_rx_ns = 0     # wall time the newest state arrived
         self.late_answered = 0   # late states answered after the pass that brought them (after_drain)
@@ -230,24 +232,24 @@ class ControllerNode(Node):
             self.epoch_known = True
             self._start_loop()
         k = self._tick_of_ns(stamp)
-        if self.state is not None and k == self.state[0]:
+        qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
+        qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
+        added = self.inputs.add_state(k, (qs, qds, stamp))
+        if added == DUPLICATE:
             # The same state offered again (lockstep start-up): not an error, and the moment
             # to see whether every observer has matched by now.
             if not self.outputs_ready:
                 self.try_lockstep()
             return
-        if k < 0 or (self.state is not None and k < self.state[0]):
+        if added == STALE:
             self.rejected.add("stale stamp in joint_states")
             return
-        qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
-        qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
-        self.state = (k, qs, qds, stamp)
         self.state_rx_ns = time.time_ns()
         if self.lockstep:
             self.try_lockstep()
             return
         self.state_arrival_ns.append(time.time_ns() - stamp)
-        if self.pending is not None and self._inputs_in(self.pending):
+        if self.pending is not None and self.inputs.ready(self.pending):
             self.run_tick(time.time_ns())
 
     def on_wrench_raw(self, i: int, data: bytes) -> None:
@@ -272,17 +274,15 @@ class ControllerNode(Node):
     def _store_wrench(self, i: int, stamp: int, fx: float, fy: float) -> None:
         if not self.epoch_known:
             return
-        k = self._tick_of_ns(stamp)
-        q = self.wrench[i]
-        if q and k == q[-1][0]:
+        added = self.inputs.add_wrench(i, self._tick_of_ns(stamp), (fx, fy))
+        if added == DUPLICATE:
             return  # offered again
-        if q and k < q[-1][0]:
+        if added == STALE:
             self.rejected.add("stale stamp in wrench")
             return
-        q.append((k, (fx, fy)))
         if self.lockstep:
             self.try_lockstep()
-        elif self.pending is not None and self._inputs_in(self.pending):
+        elif self.pending is not None and self.inputs.ready(self.pending):
             self.run_tick(time.time_ns())
 
     def _defer(self, data: bytes, handler) -> None:
@@ -302,12 +302,12 @@ class ControllerNode(Node):
         """Whether the reference (trajectory and F_Id) covers tick k. If not and idle work
         still holds windows, they are applied now and it is asked again."""
         t = k * self.dt
-        if self.traj.covers(t) and self._force_at(k) is not None:
+        if self.reference.covers(t):
             return True
         if not self.idle.jobs:
             return False
         self.idle.run_all()
-        return self.traj.covers(t) and self._force_at(k) is not None
+        return self.reference.covers(t)
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         if list(msg.joint_names) != ["object_x", "object_y"]:
@@ -338,7 +338,7 @@ class ControllerNode(Node):
         if first is None:
             return
         with self.lock:
-            self.traj.add_window(first, knots)
+            self.reference.add_trajectory(first, knots)
         self.traj_received_ns = time.time_ns()
         if self.lockstep:
             self.try_lockstep()
@@ -358,53 +358,19 @@ class ControllerNode(Node):
         if not entries:
             return
         with self.lock:
-            # A piecewise-constant profile: newer windows replace what they cover; a point
-            # equal to the one before it adds nothing; points superseded more than 2 s ago go.
-            merged = [e for e in self.force_ref if e[0] < entries[0][0]]
-            for e in entries:
-                if not merged or merged[-1][1] != e[1]:
-                    merged.append(e)
-            horizon = self.k_done - int(2.0 / self.dt)
-            while len(merged) > 1 and merged[1][0] <= horizon:
-                merged.pop(0)
-            self.force_ref = merged
+            # Newer windows replace what they cover; points superseded 2 s before the
+            # newest tick computed go.
+            self.reference.add_internal_force(entries, self.k_done)
         if self.lockstep:
             self.try_lockstep()
 
-    def _force_at(self, k: int):
-        val = None
-        for kk, v in self.force_ref:
-            if kk <= k:
-                val = v
-            else:
-                break
-        return val
-
     # ---------------------------------------------------------------- ticks
-    def _wrench_for(self, k: int, exact: bool):
-        """Per arm, the wrench sample of tick k - delay (or the newest older one)."""
-        want = k - self.wrench_delay
-        out = []
-        for q in self.wrench:
-            chosen = None
-            for kw, F in reversed(q):  # one thread: no copy needed
-                if kw <= want:
-                    chosen = (kw, F)
-                    break
-            if chosen is None or (exact and chosen[0] != want):
-                return None
-            if chosen[0] != want:
-                self.stale_wrench += 1
-            out.append(chosen[1])
-        return out
-
     def compute(self, k: int, qs, qds, F_e, stamp_ns: int, now_ns: int) -> None:
         t = k * self.dt
-        x_d, xd_d, xdd_d = self.traj.state(t)
-        F_Id = self._force_at(k)
+        ref = self.reference.sample(t)  # at the state's time
+        x_d = ref.x
         x, xd = object_state_from_joints(self.model, qs, qds)
         meas = Measurement(t, x, xd, qs, qds, F_e)
-        ref = ReferenceSample(x_d, xd_d, xdd_d, F_Id)
         t0 = time.perf_counter_ns()
         taus = self.ctrl.update(t, self.dt, meas, ref)
         self.compute_ns.append(time.perf_counter_ns() - t0)
@@ -425,7 +391,7 @@ class ControllerNode(Node):
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)
             self.ref_age_ns.append(now_ns - self.traj_received_ns)
-            self.ref_lead_ns.append(int((self.traj.end_time - t) * NS_PER_S))
+            self.ref_lead_ns.append(int((self.reference.covered_until - t) * NS_PER_S))
 
     def _safe_compute(self, k, qs, qds, F_e, stamp_ns, now_ns) -> bool:
         """compute(), with a state the model cannot use (singular, unreachable) rejected and
@@ -459,13 +425,13 @@ class ControllerNode(Node):
         return self.outputs_ready
 
     def try_lockstep(self) -> None:
-        st = self.state
+        st = self.inputs.newest_state
         if st is None or st[0] <= self.k_done:
             return
         if not self.outputs_ready and not self._outputs_matched():
             return
-        k, qs, qds, stamp_ns = st
-        F_e = self._wrench_for(k, exact=True)
+        k, (qs, qds, stamp_ns) = st
+        F_e = self.inputs.wrench_for(k, exact=True)
         if F_e is None or not self._reference_for(k):
             return
         if k <= self.k_done:  # computed already, from a window _reference_for just applied
@@ -490,11 +456,11 @@ class ControllerNode(Node):
         if self.pending is not None:
             # The last tick's inputs never all came: answer what is there, late.
             self.state_late += 1
-            if self.state is not None and self.state[0] > self.k_done:
+            st = self.inputs.newest_state
+            if st is not None and st[0] > self.k_done:
                 self.run_tick(now_ns)
         self.pending = k_tick
-        st = self.state
-        if st is None:
+        if self.inputs.newest_state is None:
             return
         # Stale means no new state for a while (the plant is gone or cut off), by arrival,
         # not by stamp: a plant catching up after a stall sends states with old stamps,
@@ -512,19 +478,8 @@ class ControllerNode(Node):
         if self.stale:
             self.stale = False
             log_later(self, "info", "fresh state again: commanding")
-        if self._inputs_in(k_tick):
+        if self.inputs.ready(k_tick):  # state k_tick (or newer) and the wrench it pairs with
             self.run_tick(now_ns)
-
-    def _inputs_in(self, k_tick: int) -> bool:
-        """State k_tick (or newer) and, for every arm, the wrench sample it pairs with."""
-        st = self.state
-        if st is None or st[0] < k_tick:
-            return False
-        want = st[0] - self.wrench_delay
-        for q in self.wrench:
-            if not q or q[-1][0] < want:
-                return False
-        return True
 
     def after_drain(self) -> None:
         """After a pass over the inputs: answer a state whose tick has passed, if it is new.
@@ -535,9 +490,9 @@ class ControllerNode(Node):
         through the catch-up. Only the newest state of a pass is answered, so a backlog
         (this process stalled alone) costs one computation per pass, not one per state.
         """
-        st, pending = self.state, self.pending
+        st, pending = self.inputs.newest_state, self.pending
         if (pending is None or st is None or st[0] >= pending or st[0] <= self.k_done
-                or self.lockstep or not self._inputs_in(st[0])):
+                or self.lockstep or not self.inputs.ready(st[0])):
             return
         self.late_answered += 1
         self.run_tick(time.time_ns(), keep_pending=True)
@@ -547,10 +502,10 @@ class ControllerNode(Node):
         ``keep_pending`` a late one, the pending tick still waiting for its own)."""
         if not keep_pending:
             self.pending = None
-        k, qs, qds, stamp_ns = self.state
+        k, (qs, qds, stamp_ns) = self.inputs.newest_state
         if k <= self.k_done:
             return
-        F_e = self._wrench_for(k, exact=False)
+        F_e = self.inputs.wrench_for(k, exact=False)
         if F_e is None or not self._reference_for(k):
             self.no_reference += 1
             self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
@@ -613,7 +568,7 @@ class ControllerNode(Node):
                        "last_tick": str(self.k_done), "overruns": str(self.overruns),
                        "missed_ticks": str(self.loop.missed if self.loop else 0),
                        "skipped_no_reference_or_wrench": str(self.no_reference),
-                       "stale_wrench": str(self.stale_wrench), "state_late": str(self.state_late),
+                       "stale_wrench": str(self.inputs.stale_wrench), "state_late": str(self.state_late),
                        "late_states_answered": str(self.late_answered),
                        "input_rejected": str(self.rejected.total)})
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
