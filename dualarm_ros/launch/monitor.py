@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from dualarm_sim.metrics import summarize
+from dualarm_sim.metrics import PAPER_INSTANTS, mse_at_instants, summarize
 
 from ..runtime.stamps import stamp_to_ns, step_ns, tick_of
 
@@ -196,6 +196,15 @@ def recovery(ev: dict, arrays: dict, dt: float) -> dict:
 LATE_AFTERMATH_TICKS = 1
 
 
+#: A paper instant (:data:`dualarm_sim.metrics.PAPER_INSTANTS`) this soon after a period
+#: in the safe hold (s of plant time) is left out of the in-time MSE: the hold lets the
+#: object drift, and tracking takes a while to come back. Measured: after a 16 ms hold at
+#: t = 0.84 s, |e| peaked at 1.4 mm 50 ms later, 0.1 mm after 0.5 s and the usual 0.03 mm
+#: after 1 s; that hold alone made the run's MSE 6.3e-8 (at t = 1 s). The instants are
+#: 3 s apart, so a hold shorter than 1 s costs at most one.
+HOLD_RECOVERY_S = 2.0
+
+
 def in_time_mask(ticks, late_ticks, hold_ticks, after: int = LATE_AFTERMATH_TICKS) -> np.ndarray:
     """Which of ``ticks`` count as commanded in time: neither the period itself nor any of
     the ``after`` periods before it ran on a late (older, held) command or in the safe hold.
@@ -216,14 +225,16 @@ def _rms_max(v) -> tuple[float, float]:
     return float(np.sqrt(np.mean(v ** 2))), float(np.max(np.abs(v)))
 
 
-def command_timing(arrays: dict, plant_timing: dict, t0: float = 1.0) -> dict:
-    """The internal-force error over the ticks commanded in time, and over the others.
+def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0) -> dict:
+    """The figures that a late command or the safe hold spoils, over the ticks they did not.
 
     ``plant_timing`` is the plant's timing file (``run_all --timing``): its
     ``late_command_ticks`` (periods that ran on an older command, the answer to their
-    state being late) and ``hold_ticks`` (periods in the safe hold). Ticks from ``t0`` on
-    (s, as :func:`dualarm_sim.metrics.internal_force_error`) are split by
-    :func:`in_time_mask`; the counts of late and held ticks are the plant's, whole run.
+    state being late) and ``hold_ticks`` (periods in the safe hold). The internal-force
+    error from ``t0`` on (s, as :func:`dualarm_sim.metrics.internal_force_error`) is split
+    by :func:`in_time_mask` into the ticks commanded in time and the others; the MSE at
+    the paper's instants is taken over the instants no hold came before within
+    :data:`HOLD_RECOVERY_S`. The counts of late and held ticks are the plant's, whole run.
     """
     late = np.asarray(plant_timing.get("late_command_ticks", []), dtype=np.int64)
     hold = np.asarray(plant_timing.get("hold_ticks", []), dtype=np.int64)
@@ -232,11 +243,17 @@ def command_timing(arrays: dict, plant_timing: dict, t0: float = 1.0) -> dict:
     ok = in_time_mask(ticks, late, hold)
     rms_in, max_in = _rms_max(e_FI[keep & ok])
     rms_late, max_late = _rms_max(e_FI[keep & ~ok])
+    t_hold = hold * dt
+    instants = [w for w in PAPER_INSTANTS if t.size and w <= t[-1] + 1e-9]
+    after_hold = [w for w in instants if np.any((t_hold <= w + 1e-9) & (t_hold >= w - HOLD_RECOVERY_S - 1e-9))]
+    kept = [w for w in instants if w not in after_hold]
     return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size),
             "in_time_ticks": int(np.count_nonzero(keep & ok)),
             "internal_force_error_in_time_rms_N": rms_in, "internal_force_error_in_time_max_N": max_in,
             "late_affected_ticks": int(np.count_nonzero(keep & ~ok)),
-            "internal_force_error_late_rms_N": rms_late, "internal_force_error_late_max_N": max_late}
+            "internal_force_error_late_rms_N": rms_late, "internal_force_error_late_max_N": max_late,
+            "mse_in_time": mse_at_instants(t, arrays["e"], kept), "mse_instants_in_time": len(kept),
+            "mse_instants_after_hold": after_hold}
 
 
 def load_plant_timing(timing_dir, written_after_ns: int) -> dict | None:
@@ -276,7 +293,7 @@ def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float, plant_timi
     if arrays["t"].size:
         out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
         if plant_timing is not None:
-            out.update(command_timing(arrays, plant_timing))
+            out.update(command_timing(arrays, plant_timing, sc.sim.dt))
     ctrl = mon.diag.get("dualarm/controller")
     plant = mon.diag.get("dualarm/plant")
     out["controller_diagnostics"] = ctrl[2] if ctrl else {}
@@ -290,7 +307,8 @@ def print_summary(s: dict) -> None:
     for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
                 "internal_force_error_max_N", "late_command_ticks", "hold_ticks", "in_time_ticks",
                 "internal_force_error_in_time_rms_N", "internal_force_error_in_time_max_N", "late_affected_ticks",
-                "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "chattering_Nm",
+                "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "mse_in_time",
+                "mse_instants_in_time", "mse_instants_after_hold", "chattering_Nm",
                 "effort_rms_Nm", "wall_s_per_sim_s"):
         if key in s:
             print(f"  {key:28s} {s[key]}")
