@@ -48,8 +48,12 @@ def main():
     node = Node("rogue")
     pub = node.create_publisher(JointState, topic, 100)
     msgs = bad_commands()
-    end = time.monotonic() + 20
-    while pub.get_subscription_count() == 0 and time.monotonic() < end:
+    # Discovery on a loaded machine can take long: wait for the plant, and say so if it never came.
+    end = time.monotonic() + 120
+    while pub.get_subscription_count() == 0:
+        if time.monotonic() > end:
+            print(f"rogue: no subscriber on {topic} within 120 s", file=sys.stderr, flush=True)
+            return 1
         time.sleep(0.05)
     period = 1.0 / rate
     sent = 0
@@ -66,7 +70,8 @@ def main():
     print(json.dumps({"sent": sent, "rate_hz": sent / span}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from graph_wait import child_pid, wait_for_bytes
+from graph_wait import run_all as launch
 
 from dualarm_ros.bag import read_messages, summary_ok
 
@@ -269,39 +271,17 @@ def test_zero_loss_on_a_10s_run(ros_env, tmp_path_factory):
             assert counts[topic] == int(value) - early, key
 
 
-def _record_child(pid, timeout=20.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        kids = subprocess.run(["pgrep", "-P", str(pid), "-f", "dualarm_ros.record"], capture_output=True,
-                              text=True).stdout.split()
-        if kids:
-            return int(kids[0])
-        time.sleep(0.2)
-    raise AssertionError("no recorder child")
-
-
-def _wait_for_bytes(path: Path, n: int, timeout: float = 60.0) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if path.exists() and path.stat().st_size > n:
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"{path} did not grow past {n} bytes")
-
-
 def test_sigint_mid_run_gives_a_complete_bag(ros_env, tmp_path):
     bag = tmp_path / "bag"
-    ra = subprocess.Popen([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "60", "--record",
-                           str(bag)], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          start_new_session=True)
+    ra = launch(["--clock", "sim", "--duration", "60", "--record", str(bag)], ros_env, start_new_session=True)
     try:
-        _wait_for_bytes(bag / "bag_0.mcap", 600_000)
+        wait_for_bytes(bag / "bag_0.mcap", 600_000)
         os.killpg(ra.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
-        out, _ = ra.communicate(timeout=60)
+        out = ra.finish(120)
     finally:
-        if ra.poll() is None:
+        if ra.proc.poll() is None:
             os.killpg(ra.pid, signal.SIGKILL)
-            ra.wait()
+            ra.proc.wait()
     assert ra.returncode == 130, out[-2000:]
     assert summary_ok(bag / "bag_0.mcap")
     md = metadata(bag)
@@ -318,21 +298,18 @@ def test_sigkill_mid_run_then_repair(ros_env, tmp_path):
     """After SIGKILL the bag has no summary and no metadata.yaml; --repair makes it readable
     by both readers, losing at most the open chunk (the last flush interval)."""
     bag = tmp_path / "bag"
-    ra = subprocess.Popen([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "60", "--record",
-                           str(bag)], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ra = launch(["--clock", "sim", "--duration", "60", "--record", str(bag)], ros_env)
     try:
-        rec = _record_child(ra.pid)
-        _wait_for_bytes(bag / "bag_0.mcap", 600_000)
-        time.sleep(0.5)
+        rec = child_pid(ra.pid, "dualarm_ros.record")
+        wait_for_bytes(bag / "bag_0.mcap", 600_000)
+        time.sleep(0.5)  # half a second more recording before the kill (not a readiness wait)
         killed_at = time.time_ns()
         os.kill(rec, signal.SIGKILL)
-        time.sleep(1.0)  # the launcher notices and keeps the graph running
-        ra.send_signal(signal.SIGINT)
-        out, _ = ra.communicate(timeout=60)
+        ra.wait_line(r"recorder exited with code -9", "the launcher noticing the recorder's death")
+        ra.proc.send_signal(signal.SIGINT)
+        out = ra.finish(120)
     finally:
-        if ra.poll() is None:
-            ra.kill()
-            ra.wait()
+        ra.kill()
     assert "recorder exited with code -9" in out and "--repair" in out, out[-2000:]
     assert not (bag / "metadata.yaml").exists() and not summary_ok(bag / "bag_0.mcap")
 

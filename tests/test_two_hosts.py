@@ -8,24 +8,22 @@ real hosts, which share no memory (measured: with the default transports it did 
 shared memory across the namespaces either; the cut engaged the watchdog the same way).
 
 The test skips, saying why, when network namespaces cannot be made (no ``ip``, not root,
-no CAP_NET_ADMIN). Run as ``python tests/test_two_hosts.py probe SECONDS`` inside a
-namespace, this file is the observer: it prints every ``dualarm/plant`` and
-``dualarm/controller`` diagnostics status as one JSON line.
+no CAP_NET_ADMIN). The observer is the tests' own (``tests/graph_probe.py``, read through
+``graph_wait.Observer``), run inside the plant's namespace.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
+from graph_wait import Observer
 
 from dualarm_ros.runtime.process import die_with_parent
 
@@ -124,40 +122,6 @@ def _ns_env(ros_env: dict) -> dict:
     return env
 
 
-class Statuses:
-    """The probe's JSON lines, read in a thread; ``latest(name)`` is the newest status of that name."""
-
-    def __init__(self, proc: subprocess.Popen):
-        self.lines: list[dict] = []
-        self.lock = threading.Lock()
-        threading.Thread(target=self._read, args=(proc,), daemon=True).start()
-
-    def _read(self, proc) -> None:
-        for line in proc.stdout:
-            try:
-                item = json.loads(line)
-            except ValueError:
-                continue
-            with self.lock:
-                self.lines.append(item)
-
-    def since(self, name: str, t: float) -> list[dict]:
-        with self.lock:
-            return [s for s in self.lines if s["name"] == name and s["t"] >= t]
-
-    def wait(self, name: str, pred, timeout: float, what: str, since: float = 0.0) -> dict:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            hits = [s for s in self.since(name, since) if pred(s)]
-            if hits:
-                return hits[0]
-            time.sleep(0.1)
-        seen = self.since(name, since)[-2:]
-        other = [s for s in self.since("dualarm/controller", since)]
-        raise AssertionError(f"{what}: not within {timeout:g} s; last {name} statuses: {seen}; "
-                             f"{len(other)} controller statuses, the last: {other[-1:]}")
-
-
 def _accepted(s) -> int:
     return int(s["values"]["commands_accepted"])
 
@@ -173,9 +137,9 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     hosts.run(hosts.a, ["-m", "dualarm_ros.nodes.plant", *common], env, tmp_path / "plant.log")
     for node in ("controller", "reference"):
         hosts.run(hosts.b, ["-m", f"dualarm_ros.nodes.{node}", *common], env, tmp_path / f"{node}.log")
-    probe = hosts.run(hosts.a, [str(HERE), "probe", "120"], env, tmp_path / "probe.log",
-                      stdout=subprocess.PIPE, text=True)
-    st = Statuses(probe)
+    st = Observer(env, "--max-seconds", "600", command_prefix=("ip", "netns", "exec", hosts.a), cwd=ROOT,
+                  log=(tmp_path / "probe.log").open("w"))
+    hosts.procs.append(st.proc)  # stopped with the nodes
 
     def logs() -> str:
         return "\n".join(f"--- {p.name}\n{p.read_text()[-1500:]}" for p in sorted(tmp_path.glob("*.log")))
@@ -184,10 +148,10 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     try:
         # 1. The loop runs across the link: commands accepted, mode "command".
         first = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command" and _accepted(s) > 500,
-                        40, "plant accepting commands from the other host")
+                        "plant accepting commands from the other host")
         run = st.wait("dualarm/plant",
                       lambda s: s["values"]["mode"] == "command" and _accepted(s) > _accepted(first),
-                      15, "commands keep coming", since=first["t"] + 0.01)
+                      "commands keep coming", 30, since=first["t"] + 0.01)
         v = run["values"]
         print(f"\ntwo hosts (veth, UDPv4): state->command latency at the plant p50 {v['latency_ms_p50']} ms, "
               f"p99 {v['latency_ms_p99']} ms, max {v['latency_ms_max']} ms; commands accepted "
@@ -203,10 +167,10 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
         t_cut = time.monotonic()
         hosts.set_link(False)
         hold = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold"
-                       and int(s["values"]["watchdog_engagements"]) > engaged_before, 10,
-                       "safe hold after the cut", since=t_cut + 0.05)
-        still = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold", 8,
-                        "still holding a second later", since=hold["t"] + 0.5)
+                       and int(s["values"]["watchdog_engagements"]) > engaged_before,
+                       "safe hold after the cut", 30, since=t_cut + 0.05)
+        still = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "hold",
+                        "still holding a second later", 30, since=hold["t"] + 0.5)
         assert _accepted(still) == _accepted(hold), "commands accepted while the link was down"
         print(f"link cut: safe hold, watchdog engagements {hold['values']['watchdog_engagements']}, "
               f"reported {hold['t'] - t_cut:.1f} s after the cut (diagnostics come at 1 Hz)")
@@ -215,7 +179,7 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
         t_up = time.monotonic()
         hosts.set_link(True)
         back = st.wait("dualarm/plant", lambda s: s["values"]["mode"] == "command"
-                       and _accepted(s) > _accepted(still) + 200, 25, "control resumed after the link came back",
+                       and _accepted(s) > _accepted(still) + 200, "control resumed after the link came back",
                        since=t_up)
         print(f"link restored: mode command again after {back['t'] - t_up:.1f} s, commands accepted "
               f"{still['values']['commands_accepted']} -> {back['values']['commands_accepted']}, latency p50 "
@@ -224,39 +188,3 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
         raise AssertionError(f"{err}\n{logs()}") from None
     for p in hosts.procs:
         assert p.poll() is None, f"a node exited early ({p.args[4:7]}, code {p.returncode})\n{logs()}"
-
-
-# ---------------------------------------------------------------------- the probe
-def probe(seconds: float) -> None:
-    """Print each plant and controller diagnostics status as a JSON line, for ``seconds``."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.node import Node
-
-    rclpy.init()
-    node = Node("two_hosts_probe")
-
-    def on_diag(msg):
-        for s in msg.status:
-            if s.name in ("dualarm/plant", "dualarm/controller"):
-                print(json.dumps({"t": time.monotonic(), "name": s.name, "message": s.message,
-                                  "values": {kv.key: kv.value for kv in s.values}}), flush=True)
-
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    end = time.monotonic() + seconds
-    try:
-        while rclpy.ok() and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
-if __name__ == "__main__" and len(sys.argv) >= 3 and sys.argv[1] == "probe":
-    probe(float(sys.argv[2]))
