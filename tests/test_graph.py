@@ -23,7 +23,7 @@ PY = sys.executable
 
 #: The internal-force error RMS of the offline simulation of the paper scenario is about
 #: 0.008 N (30 s); the graph on the sim clock equals it, and on the wall clock so do the
-#: ticks whose command arrived in time (measured 0.009-0.011 N).
+#: ticks whose command arrived in time (measured 0.008-0.011 N in nine 30 s runs, some loaded).
 OFFLINE_INTERNAL_FORCE_RMS_N = 0.1
 
 
