@@ -180,7 +180,7 @@ class ControllerParams(Validated):
                      source=f"{PAPER} sec. 4 (upper bound: our choice, far beyond any force here)")
     K_I: float = param(5.0, "1", "internal-force feedback gain K_I (eq. 23)", lo=0.0, hi=100.0,
                        source=f"{PAPER} sec. 4 (upper bound: our choice; in 'paper' mode only "
-                              "K_I < 1 is stable, see the README)")
+                              "K_I < 1 is stable, see docs/reproduction.md)")
     gamma: float = param(0.01, "1", "adaptation gain Gamma; the law uses Gamma^-1 (eq. 18)", lo=1e-5,
                          hi=1e6, source=f"{PAPER} sec. 4 (bounds: our choice; Gamma^-1 > 1e5 "
                                         "adapts faster than the 1 kHz loop can follow)")
@@ -218,7 +218,7 @@ class ControllerParams(Validated):
                                  "observer: the object's unmodelled load (mass error, friction), "
                                  "measured from the F/T wrenches and the arm model, is fed forward "
                                  "in the position law; 0 disables it (as printed), 1 is unfiltered",
-                                 lo=0.0, hi=1.0, source="our choice, beyond the paper (README)")
+                                 lo=0.0, hi=1.0, source="our choice, beyond the paper (docs/reproduction.md)")
     model_object_mass: float = param(0.0, "kg", "object mass the controller's model uses; 0 means "
                                      "the plant's true mass", lo=0.0)
 

@@ -6,7 +6,7 @@ Runs three scenarios on the paper's set-up (``config/scenarios/paper.yaml``):
   adaptation always on, and the internal-force law (23) on the wrench the F/T sensor
   measured one period earlier, K_I = 5. It diverges; that is a finding, reported.
 - ``proposed``: the paper's controller with the published gains, made to work by the
-  documented choices of the scenario file (see README, "Choices the paper leaves open").
+  documented choices of the scenario file (docs/reproduction.md, "Choices the paper leaves open").
 - ``baseline``: the comparison method (adaptive position control without friction
   compensation, :class:`~dualarm_sim.controller.AdaptivePositionController`).
 

@@ -319,3 +319,19 @@ print(json.dumps(out))
     assert out[2][0] is False and "controller.K_I" in out[2][1] and "100" in out[2][1] \
         and "1000000000000" in out[2][1], out[2]
     assert out[3][0] is False and "controller.switching = 'tanh' is not allowed" in out[3][1]
+
+
+def test_progress_line_takes_the_internal_force_error_by_name():
+    """/controller/state carries torques and the load estimate after e_FI: the progress
+    line's max|e_FI| must be the largest e_FI entry, not a torque."""
+    from types import SimpleNamespace
+
+    from dualarm_ros.launch.monitor import progress_line
+
+    names = ["e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d",
+             "e_FI_arm1_fx", "e_FI_arm1_fy", "e_FI_arm2_fx", "e_FI_arm2_fy",
+             "tau_arm1_joint1", "tau_arm1_joint2", "tau_arm2_joint1", "tau_arm2_joint2", "load_hat_x", "load_hat_y"]
+    values = [1e-5, 0, 0, 0, 0, 0, 0, 0, 1, 1, 0.007, -0.009, 0.002, 0.001, 15.0, 3.0, -4.0, 2.0, 0.1, 0.2]
+    state = SimpleNamespace(name=names, position=values)
+    line = progress_line(SimpleNamespace(latest=lambda key: state, diag={}), 1.0, 2.0)
+    assert "max|e_FI| = 9.000e-03 N" in line, line

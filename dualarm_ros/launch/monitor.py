@@ -275,8 +275,9 @@ def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
     e = efi = float("nan")
     if st is not None:
         e = math.hypot(st.position[0], st.position[1])
-        n = (len(st.position) - 10) // 2  # e_FI entries, then as many torques
-        efi = max(abs(v) for v in st.position[10:10 + n]) if n > 0 else float("nan")
+        # By name: /controller/state's entries after e_FI (torques, load estimate) are not forces.
+        efi = max((abs(v) for name, v in zip(st.name, st.position) if name.startswith("e_FI_")),
+                  default=float("nan"))
     rate = mon.diag.get("dualarm/controller", (0, "", {}))[2].get("rate_hz", "nan")
     level = mon.diag.get("dualarm/plant", (0, "", {}))[1]
     return (f"t = {t_plant:7.3f} s  |e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N  "
