@@ -329,6 +329,7 @@ def main(argv=None) -> int:
 
     import rclpy
 
+    from .runtime import lifeline
     from .runtime.process import dump_stacks_on_sigusr1
 
     dump_stacks_on_sigusr1()
@@ -343,6 +344,8 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    # Launched by run_all: stop (closing the bag) when run_all is gone, however it died.
+    lifeline.install("record", on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
     code = 0
     t0 = time.monotonic()
     try:

@@ -46,7 +46,8 @@ from .launch.children import (NODES, child_env, build_env, compose_command, cpu_
 from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_time, print_summary, progress_line,
                              recovery, summarize_run)
 from .runtime.pm_qos import hold_idle_poll, release
-from .runtime.process import cpu_ticks, die_with_parent
+from .runtime.lifeline import lifeline_for_children
+from .runtime.process import cpu_ticks
 
 EXIT_INTERRUPTED = 130
 
@@ -124,6 +125,9 @@ def main(argv=None) -> int:
         args.timing.mkdir(parents=True, exist_ok=True)
     sc = load_scenario(args.scenario)
     env = build_env(args)
+    # The children watch this pipe and stop when it closes: when run_all dies, however.
+    lifeline_fd, lifeline_env = lifeline_for_children()
+    env.update(lifeline_env)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
     epoch_ns = 0 if args.clock == "sim" else time.time_ns() + int(args.startup * 1e9)
     # Held by this process until it exits (the children's loops benefit; nothing persists).
@@ -164,7 +168,7 @@ def main(argv=None) -> int:
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
-            children[name] = subprocess.Popen(cmd, env=child_env(name, args, env), preexec_fn=die_with_parent)
+            children[name] = subprocess.Popen(cmd, env=child_env(name, args, env), pass_fds=(lifeline_fd,))
         dt = sc.sim.dt
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
@@ -183,7 +187,7 @@ def main(argv=None) -> int:
                     print(f"run_all: child '{name}' exited with code {p.returncode} at t = {t_plant:.3f} s; "
                           "restarting it", file=sys.stderr, flush=True)
                     children[name] = subprocess.Popen(commands[name], env=child_env(name, args, env),
-                                                      preexec_fn=die_with_parent)
+                                                      pass_fds=(lifeline_fd,))
                     if cpu0:  # this child's CPU share counts from its restart
                         cpu0[name] = cpu_ticks(children[name].pid)
                         cpu0[f"_wall:{name}"] = time.monotonic()

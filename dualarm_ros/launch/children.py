@@ -1,8 +1,8 @@
 """The launcher's children: their commands, environment and parameters, and stopping them.
 
 Each node runs as a child process of ``sys.executable`` (the venv's Python, so the ROS
-wheels' environment carries over), started with :func:`~dualarm_ros.runtime.process.die_with_parent`,
-so a launcher that dies takes its children with it.
+wheels' environment carries over) and holds the read end of the launcher's lifeline
+(:mod:`dualarm_ros.runtime.lifeline`), so a launcher that dies takes its children with it.
 """
 
 from __future__ import annotations

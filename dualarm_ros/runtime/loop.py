@@ -14,6 +14,7 @@ import os
 import time
 
 from .idle import IDLE_SLACK_NS, IdleWork
+from .lifeline import stop_requested
 from .rcl import SubscriptionWaitSet, taker
 from .stamps import NS_PER_S
 
@@ -92,7 +93,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     every ``EXECUTOR_EVERY_NS``, when the next deadline is far enough away.
     Deadlines (``node.loop``, a :class:`DeadlineLoop`) fire in time order across nodes.
 
-    ``keep_going()`` (if given) is asked every iteration; ``shutdown`` says whether to
+    The loop ends when the context shuts down, when the process is asked to stop
+    (:func:`dualarm_ros.runtime.lifeline.stop_requested`: a signal, or the launcher gone),
+    or when ``keep_going()`` (if given, asked every iteration) says so; ``shutdown`` says whether to
     shut the context down on the way out (a node's process does; run_all's monitor not).
     """
     subs = [sub for node in nodes for sub in node.subscriptions]
@@ -118,7 +121,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
 
         next_exec = 0
         try:
-            while ctx.ok() and (keep_going is None or keep_going()):
+            while ctx.ok() and not stop_requested() and (keep_going is None or keep_going()):
                 now = time.time_ns()
                 due = None
                 first = None

@@ -14,6 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
+from . import lifeline
 from .loop import shutdown_quietly, spin_with_deadlines
 
 def run_node(make_node, args=None, executor_factory=None) -> int:
@@ -59,14 +60,16 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     """
     apply_levers_from_env()
     dump_stacks_on_sigusr1()
+    # SIGINT and SIGTERM set a flag the loop reads (a clean stop, exit code 0); the
+    # process also stops when its launcher is gone (lifeline.py).
+    name = Path(sys.argv[0]).stem or "node"
+    lifeline.install(name)
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     if executor_factory is None:
         executor_factory = default_executor()
-    # SIGTERM behaves like Ctrl-C: a clean shutdown, exit code 0.
-    signal.signal(signal.SIGTERM, lambda *_: shutdown_quietly())
     nodes = []
     code = 0
     try:
@@ -87,6 +90,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
         if not any(getattr(n, "exit_code", 0) for n in nodes):
             raise
     finally:
+        lifeline.say_if_orphaned(name)
         for node in nodes:
             code = code or getattr(node, "exit_code", 0)
             stop = getattr(node, "stop", None)
@@ -172,9 +176,11 @@ _PR_SET_PDEATHSIG = 1
 
 
 def die_with_parent() -> None:
-    """``preexec_fn`` for a child process: SIGTERM it when its parent dies, whatever kills
-    the parent (SIGKILL included; Linux ``prctl(PR_SET_PDEATHSIG)``). Silently nothing
-    where there is no libc."""
+    """``preexec_fn`` for a child process that is not one of ours (a test's helper, a
+    baseline): SIGTERM it when its parent dies, whatever kills the parent (SIGKILL
+    included; Linux ``prctl(PR_SET_PDEATHSIG)``). Silently nothing where there is no libc.
+    Our nodes need no preexec_fn: they watch their launcher themselves
+    (:mod:`dualarm_ros.runtime.lifeline`)."""
     if _LIBC is not None:
         _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
