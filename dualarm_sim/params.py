@@ -24,7 +24,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping
 
 from .errors import ParameterError
 
@@ -65,7 +65,10 @@ def param(default: Any, units: str, description: str, *, lo=None, hi=None, lo_op
 def _check_number(name: str, value: Any, spec: Spec) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ParameterError(f"{name} = {value!r} is not a number: allowed {spec.range_text()} {spec.units}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond any float (YAML ints have no bound)
+        raise ParameterError(f"{name} = {value!r} is out of range: allowed {spec.range_text()} {spec.units}") from None
     if not math.isfinite(v):
         raise ParameterError(f"{name} = {value!r} is not finite: allowed {spec.range_text()} {spec.units}")
     below = spec.lo is not None and (v < spec.lo or (spec.lo_open and v == spec.lo))
@@ -99,7 +102,8 @@ def check_value(name: str, value: Any, spec: Spec, default: Any) -> Any:
             raise ParameterError(f"{name} = {value!r} is not a string")
         return value
     if isinstance(default, int) and not isinstance(default, bool):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or float(value) != int(value):
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or (isinstance(value, float) and not value.is_integer())):  # inf and NaN too
             raise ParameterError(f"{name} = {value!r} is not an integer: allowed {spec.range_text()} {spec.units}")
         _check_number(name, value, spec)
         return int(value)
@@ -191,7 +195,8 @@ class ControllerParams(Validated):
                                  "input units", "membership centres NB NS ZO PS PB (sec. 4)",
                                  source=f"{PAPER} sec. 4")
     fuzzy_width: float = param(math.pi / 24, "input units", "Gaussian membership width (sec. 4)",
-                               lo=0.0, lo_open=True, source=f"{PAPER} sec. 4")
+                               lo=1e-6, source=f"{PAPER} sec. 4 (lower bound: our choice; at 1e-309 "
+                                               "squaring the scaled distance overflowed)")
     theta0: float = param(0.1, "N", "initial value of every fuzzy weight (sec. 4)",
                           source=f"{PAPER} sec. 4")
     adapt: bool = param(True, "", "run the adaptive law (18); false freezes the weights")
@@ -416,10 +421,23 @@ SECTIONS: dict[str, type] = {
 }
 
 
+def _mapping(data, where: str, what: str) -> dict:
+    """``data`` as a dict, or a ParameterError naming ``where`` (a YAML list or scalar there)."""
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{where} = {data!r} is not a mapping: allowed a mapping of {what}")
+    return dict(data)
+
+
+def _unknown(keys, known) -> list[str]:
+    return sorted(str(k) for k in keys if k not in known)  # keys of any type, named as text
+
+
 def _build(cls: type, data: dict | None, where: str):
-    data = dict(data or {})
+    data = _mapping(data, where, "parameter names to values")
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
+    unknown = _unknown(data, names)
     if unknown:
         raise ParameterError(f"{where}: unknown parameter(s) {', '.join(unknown)}; allowed "
                              f"{', '.join(sorted(n for n in names if n != 'SECTION'))}")
@@ -435,13 +453,16 @@ def _build(cls: type, data: dict | None, where: str):
 
 def scenario_from_dict(data: dict, name: str = "scenario") -> Scenario:
     """Build a validated :class:`Scenario` from a mapping (the YAML layout of ``config/``)."""
-    data = dict(data)
+    data = _mapping(data, f"scenario {name!r}", "sections (arms, controller, ...)")
     known = set(SECTIONS) | {"arms", "name", "method", "description"}
-    unknown = sorted(set(data) - known)
+    unknown = _unknown(data, known)
     if unknown:
         raise ParameterError(f"{name}: unknown section(s) {', '.join(unknown)}; allowed "
                              f"{', '.join(sorted(known))}")
-    arms = tuple(_build(ArmParams, a, f"arms[{i}]") for i, a in enumerate(data.get("arms") or []))
+    arms = data.get("arms") or []
+    if not isinstance(arms, (list, tuple)):
+        raise ParameterError(f"arms = {arms!r} is not a list: allowed a list of at least 2 arms")
+    arms = tuple(_build(ArmParams, a, f"arms[{i}]") for i, a in enumerate(arms))
     sections = {s: _build(cls, data.get(s), s) for s, cls in SECTIONS.items()}
     return Scenario(name=str(data.get("name", name)), arms=arms, method=data.get("method", "fuzzy_smc"),
                     description=str(data.get("description", "")), **sections)
@@ -461,8 +482,11 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         avail = sorted(q.stem for q in (CONFIG_DIR / "scenarios").glob("*.yaml"))
         raise ParameterError(f"scenario {str(path_or_name)!r} not found (looked for {p}); "
                              f"available: {', '.join(avail)}")
-    with p.open() as fh:
-        data = yaml.safe_load(fh) or {}
+    try:
+        with p.open(encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise ParameterError(f"scenario file {str(p)!r} is not valid YAML: {err}") from None
     return scenario_from_dict(data, name=p.stem)
 
 
