@@ -121,9 +121,20 @@ class ScenarioParameters:
         if not changed:
             return SetParametersResult(successful=True)
         try:
-            self._pending = read_scenario(self.node, self._base, changed)
+            pending = read_scenario(self.node, self._base, changed)
         except ParameterError as err:
             return SetParametersResult(successful=False, reason=str(err))
+        for name in changed:
+            # A vector sizes state that lives on (7 fuzzy centres against 5 adaptive
+            # weights raised IndexError in the next tick): its length is fixed at start-up.
+            section, _, field = name.partition(".")
+            old = getattr(getattr(self.scenario, section, None), field, None)
+            new = getattr(getattr(pending, section, None), field, None)
+            if isinstance(old, tuple) and len(new) != len(old):
+                return SetParametersResult(successful=False, reason=(
+                    f"{name} = {list(new)!r} has length {len(new)}: allowed length {len(old)} "
+                    "while the node runs"))
+        self._pending = pending
         return SetParametersResult(successful=True)
 
     def _apply(self, params) -> None:
