@@ -43,3 +43,22 @@ def ros_env():
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+@pytest.fixture(scope="module")
+def ros_domain_module():
+    """A ROS_DOMAIN_ID of its own for a module that runs nodes inside the pytest process
+    (from the same sequence as ``ros_env``)."""
+    return next(_DOMAINS) % 101 + 1
+
+
+# ----------------------------------------------------------- property-based tests
+# One Hypothesis profile for every property test: a bounded budget that fits a loaded
+# 2-core CI machine, no timing failures, and in CI (CI set) the same examples on every run
+# with no example database written.
+from hypothesis import settings
+
+settings.register_profile(
+    "dualarm", deadline=None, max_examples=200, derandomize=bool(os.environ.get("CI")),
+    **({"database": None} if os.environ.get("CI") else {}))
+settings.load_profile("dualarm")

@@ -1,0 +1,356 @@
+"""Property-based fuzzing of the input path: the in-place CDR readers, the schema and the
+scenario loader (the node callbacks are in ``test_fuzz_nodes.py``).
+
+What is claimed, each over random and mutated input:
+
+- a template's fast read (:meth:`CdrTemplate.matches` then :meth:`CdrTemplate.unpack`,
+  the only way the nodes call it) either says "not my layout" or returns exactly what
+  rclpy's full decoder reads from the same bytes, and it takes exactly its own layout;
+- a parameter value or a scenario mapping either loads, or is refused with
+  :class:`ParameterError` naming the parameter; never another exception;
+- a scenario file, however mangled, loads or is refused with :class:`ParameterError`.
+
+The budget is the ``dualarm`` Hypothesis profile in ``conftest.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+from pathlib import Path
+
+import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message
+
+from dualarm_ros.runtime.cdr import encode, joint_state_template, wrench_template
+from dualarm_ros.runtime.stamps import stamp_to_ns
+from dualarm_ros.runtime.topics import joint_names
+from dualarm_sim.errors import ParameterError
+from dualarm_sim.params import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, load_scenario,
+                                scenario_from_dict, scenario_to_dict)
+
+# ------------------------------------------------------------------ strategies
+#: Floats a hostile sender would pick, and every other float (NaN payloads included).
+EXTREME = [math.nan, math.inf, -math.inf, 1.7976931348623157e308, -1.7976931348623157e308,
+           5e-324, -0.0, 1e4, math.nextafter(1e4, math.inf)]
+floats = st.one_of(st.sampled_from(EXTREME), st.floats(),
+                   st.integers(0, 2**64 - 1).map(lambda b: struct.unpack("<d", b.to_bytes(8, "little"))[0]))
+sec32 = st.one_of(st.sampled_from([0, 1, -1, 2**31 - 1, -2**31]), st.integers(-2**31, 2**31 - 1))
+nsec32 = st.one_of(st.sampled_from([0, 999_999_999, 1_000_000_000, 2**32 - 1]), st.integers(0, 2**32 - 1))
+
+
+def _same(a: float, b: float) -> bool:
+    """Equal bit for bit (NaN payloads and the sign of zero included)."""
+    return struct.pack("<d", a) == struct.pack("<d", b)
+
+
+@st.composite
+def mutated(draw, data: bytes) -> bytes:
+    """``data`` after 1-4 mutations: bit flips, byte overwrites, truncation, extension,
+    and 4-byte length fields (a CDR string or sequence length) set to other counts."""
+    b = bytearray(data)
+    # Aligned uint32 words small enough to be a count: the string and sequence lengths.
+    lengths = [o for o in range(4, len(b) - 3, 4) if struct.unpack_from("<I", b, o)[0] <= 1024]
+    for _ in range(draw(st.integers(1, 4))):
+        kind = draw(st.sampled_from(["flip", "byte", "truncate", "extend", "length", "word"]))
+        if kind in ("flip", "byte") and b:
+            i = draw(st.integers(0, len(b) - 1))
+            b[i] = b[i] ^ (1 << draw(st.integers(0, 7))) if kind == "flip" else draw(st.integers(0, 255))
+        elif kind == "truncate":
+            del b[draw(st.integers(0, len(b))):]
+        elif kind == "extend":
+            b += draw(st.binary(min_size=1, max_size=16))
+        elif kind == "length" and lengths:
+            o = draw(st.sampled_from(lengths))
+            n = struct.unpack_from("<I", b, o)[0] if o + 4 <= len(b) else 0
+            new = draw(st.sampled_from([0, 1, n - 1, n + 1, n + 8, 2**31, 2**32 - 1]))
+            if o + 4 <= len(b):
+                struct.pack_into("<I", b, o, new % 2**32)
+        elif kind == "word" and len(b) >= 8:
+            o = draw(st.integers(0, (len(b) - 4) // 4)) * 4
+            struct.pack_into("<I", b, o, draw(st.integers(0, 2**32 - 1)))
+    return bytes(b)
+
+
+# -------------------------------------------------------------- the CDR readers
+READER_EXAMPLES = settings(max_examples=150)  # per template: four of them
+
+
+def _js_fields(msg, fields):
+    return {f: tuple(getattr(msg, f)) for f in fields}
+
+
+#: The templates the nodes read input with, and how to read the same values from a
+#: message rclpy decoded: plant commands (effort only), controller joint states (2 and 3
+#: arms) and wrenches.
+READERS = {
+    "commands": (joint_state_template(joint_names(2), ("effort",)), lambda m: _js_fields(m, ["effort"])),
+    "joint_states": (joint_state_template(joint_names(2)),
+                     lambda m: _js_fields(m, ["position", "velocity", "effort"])),
+    "joint_states_k3": (joint_state_template(joint_names(3)),
+                        lambda m: _js_fields(m, ["position", "velocity", "effort"])),
+    "wrench": (wrench_template("world"), lambda m: {"fx": m.wrench.force.x, "fy": m.wrench.force.y}),
+}
+
+
+def check_fast_read(tpl, decode_values, data: bytes) -> bool:
+    """The fast read's contract, as the nodes use it: ``matches`` is a bool and, when it
+    is True, the bytes are a valid message and ``unpack`` reads what rclpy reads."""
+    ok = tpl.matches(data)
+    assert ok is True or ok is False
+    if not ok:
+        return False
+    fast = tpl.unpack(data)
+    msg = deserialize_message(data, tpl.msg_type)  # must not raise: the fast path took it
+    assert fast["stamp"] == stamp_to_ns(msg.header.stamp)
+    for name, want in decode_values(msg).items():
+        got = fast[name]
+        if isinstance(want, tuple):
+            assert len(got) == len(want) and all(map(_same, got, want)), (name, got, want)
+        else:
+            assert _same(got, want), (name, got, want)
+    return True
+
+
+@st.composite
+def packed(draw, reader: str):
+    """A valid message in the template's layout, with any stamp and any numbers."""
+    tpl, _ = READERS[reader]
+    sec, nsec = draw(sec32), draw(nsec32)
+    arrays = {name: (tuple(draw(floats) for _ in range(n)) if n else draw(floats))
+              for name, (_, _, n) in tpl.array_slots.items()}
+    data = bytearray(tpl.pack({"stamp": 0}, arrays))
+    struct.pack_into("<iI", data, tpl.stamp_offsets["stamp"], sec, nsec)
+    return bytes(data), sec * 1_000_000_000 + nsec, arrays
+
+
+@pytest.mark.parametrize("reader", list(READERS))
+@READER_EXAMPLES
+@given(data=st.data())
+def test_fast_read_of_a_valid_message_is_exact(reader, data):
+    tpl, decode_values = READERS[reader]
+    raw, stamp, arrays = data.draw(packed(reader))
+    assert check_fast_read(tpl, decode_values, raw)
+    got = tpl.unpack(raw)
+    assert got["stamp"] == stamp
+    for name, want in arrays.items():
+        assert all(map(_same, got[name], want)) if isinstance(want, tuple) else _same(got[name], want)
+
+
+@pytest.mark.parametrize("reader", list(READERS))
+@READER_EXAMPLES
+@given(data=st.data())
+def test_fast_read_of_mutated_bytes_rejects_or_agrees_with_rclpy(reader, data):
+    tpl, decode_values = READERS[reader]
+    raw, _, _ = data.draw(packed(reader))
+    check_fast_read(tpl, decode_values, data.draw(mutated(raw)))
+
+
+@pytest.mark.parametrize("reader", list(READERS))
+@READER_EXAMPLES
+@given(raw=st.binary(max_size=400))
+def test_fast_read_of_random_bytes_rejects_or_agrees_with_rclpy(reader, raw):
+    tpl, decode_values = READERS[reader]
+    check_fast_read(tpl, decode_values, raw)
+
+
+# Names the plant and the controller could meet: their own, near misses, anything (no
+# NUL: a CDR string ends at the first one, in rclpy as in encode; no lone surrogate: not UTF-8).
+NAME = st.one_of(st.sampled_from(joint_names(3) + ["arm1_joint", "arm1_joint1 ", "ARM1_JOINT1", ""]),
+                 st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=14))
+
+
+@given(names=st.one_of(st.just(joint_names(2)), st.permutations(joint_names(2)), st.lists(NAME, max_size=5)),
+       frame=st.sampled_from(["", "world", "w"]), data=st.data())
+def test_fast_read_takes_exactly_its_layout(names, frame, data):
+    """A JointState of any names, frame and array lengths: the fast read takes it exactly
+    when it is the template's layout (names, frame id and every length), and then reads
+    rclpy's values; encode is what rclpy decodes."""
+    from sensor_msgs.msg import JointState
+
+    lengths = data.draw(st.lists(st.sampled_from([len(names), 0, 4, 5]), min_size=3, max_size=3))
+    msg = JointState(name=names, **{f: [data.draw(floats) for _ in range(n)]
+                                    for f, n in zip(("position", "velocity", "effort"), lengths)})
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = data.draw(sec32), data.draw(st.integers(0, 2**32 - 1))
+    raw = encode(msg)
+    back = deserialize_message(raw, JointState)
+    assert list(back.name) == names and back.header == msg.header
+    assert all(len(getattr(back, f)) == n for f, n in zip(("position", "velocity", "effort"), lengths))
+    for reader, fields in (("commands", ("effort",)), ("joint_states", ("position", "velocity", "effort"))):
+        tpl, decode_values = READERS[reader]
+        layout = (names == joint_names(2) and frame == ""
+                  and all(n == (4 if f in fields else 0) for f, n in zip(("position", "velocity", "effort"), lengths)))
+        assert check_fast_read(tpl, decode_values, raw) == layout, reader
+
+
+# ------------------------------------------------------------------- the schema
+#: Any value a YAML file, a --set or a Python caller could hand a parameter.
+SCALAR = st.one_of(st.none(), st.booleans(), st.integers(), st.sampled_from([10**400, -10**400, 2**63]),
+                   floats, st.text(max_size=8), st.sampled_from(["up", "sign", "paper", "cosine", "1.0", "nan"]))
+ANY = st.recursive(SCALAR, lambda inner: st.one_of(
+    st.lists(inner, max_size=7), st.dictionaries(st.one_of(st.text(max_size=6), st.integers()), inner, max_size=3)),
+    max_leaves=12)
+NEAR = st.one_of(ANY, st.lists(floats, min_size=1, max_size=7), st.integers(-3, 1100))
+
+#: (section, class, field, spec, default) for every parameter of the schema.
+FIELDS = [(s, cls, f.name, f.metadata["spec"], f.default if f.default is not dataclasses.MISSING else f.default_factory())
+          for s, cls in [("arm", ArmParams), *SECTIONS.items()] for f in dataclasses.fields(cls) if "spec" in f.metadata]
+
+
+def _valid(value, spec, default) -> bool:
+    """What the schema promises a stored value is."""
+    if spec.choices is not None:
+        return value in spec.choices
+    if isinstance(default, (bool, str)):
+        return type(value) is type(default)
+    values = value if isinstance(default, tuple) else (value,)
+    if isinstance(default, tuple) and (type(value) is not tuple
+                                       or spec.length is not None and len(value) != spec.length):
+        return False
+    if isinstance(default, int) and type(value) is not int:
+        return False
+    return all(type(v) in (int, float) and math.isfinite(v)
+               and (spec.lo is None or v > spec.lo or (v == spec.lo and not spec.lo_open))
+               and (spec.hi is None or v <= spec.hi) for v in values)
+
+
+@settings(max_examples=300)
+@given(field=st.sampled_from(FIELDS), value=NEAR)
+@example(field=next(f for f in FIELDS if f[2] == "substeps"), value=math.inf)     # OverflowError
+@example(field=next(f for f in FIELDS if f[2] == "substeps"), value=math.nan)     # ValueError
+@example(field=next(f for f in FIELDS if f[2] == "k_d"), value=10**400)           # OverflowError
+def test_a_parameter_value_is_stored_valid_or_refused_by_name(field, value):
+    section, cls, name, spec, default = field
+    try:
+        obj = cls(**{name: value})
+    except ParameterError as err:
+        assert str(err).startswith(f"{section}.{name}"), str(err)
+        return
+    stored = getattr(obj, name)
+    assert _valid(stored, spec, default), (value, stored)
+    assert cls(**{name: stored}) == obj  # the stored form validates to itself
+
+
+SCENARIOS = sorted(p.stem for p in (CONFIG_DIR / "scenarios").glob("*.yaml"))
+LOADED = {name: load_scenario(name) for name in SCENARIOS}  # parsed once: YAML is the slow part
+TOP_KEYS = ["name", "description", "method", "arms", *SECTIONS]
+
+
+@st.composite
+def scenario_edit(draw):
+    """One edit of a config scenario's mapping: (the mapping, where it was edited)."""
+    d = scenario_to_dict(LOADED[draw(st.sampled_from(SCENARIOS))])
+    where = draw(st.sampled_from(["top", "section", "arm", "arms", "whole"]))
+    if where == "whole":
+        return draw(ANY), None
+    if where == "top":
+        key = draw(st.one_of(st.sampled_from(TOP_KEYS), st.text(max_size=6), st.integers()))
+        if draw(st.booleans()):
+            d.pop(key, None)
+        else:
+            d[key] = draw(ANY)
+        return d, str(key)
+    if where == "arms":
+        d["arms"] = draw(st.one_of(ANY, st.lists(st.sampled_from(d["arms"]), max_size=4)))
+        return d, "arms"
+    block, label = ((d["arms"][i := draw(st.integers(0, len(d["arms"]) - 1))], f"arms[{i}]") if where == "arm"
+                    else (d[s := draw(st.sampled_from(list(SECTIONS)))], s))
+    key = draw(st.one_of(st.sampled_from(sorted(block)), st.text(max_size=6), st.integers()))
+    if draw(st.booleans()):
+        block.pop(key, None)
+    else:
+        block[key] = draw(NEAR)
+    return d, label
+
+
+def _names_a_place(msg: str) -> bool:
+    """A refusal names where: a parameter, a section, the arms, the method or the mapping."""
+    return any(w in msg for w in ["arms", "method", "scenario", "reference.F_Id", *SECTIONS])
+
+
+@settings(max_examples=200)
+@given(edit=scenario_edit())
+@example(edit=([1], None))                                # TypeError from dict()
+@example(edit=({"controller": "abc"}, "controller"))      # ValueError from dict()
+@example(edit=({"arms": 5}, "arms"))                      # TypeError: not iterable
+@example(edit=({"controller": {1: 2}}, "controller"))     # TypeError from ", ".join
+def test_a_scenario_mapping_loads_or_is_refused_by_name(edit):
+    data, where = edit
+    try:
+        sc = scenario_from_dict(data)
+    except ParameterError as err:
+        assert _names_a_place(str(err)), str(err)
+        if where is not None and where not in ("name", "description", "method", "arms"):
+            assert where in str(err) or "reference.F_Id" in str(err) or "arms" in str(err), (where, str(err))
+        return
+    assert isinstance(sc, Scenario) and sc.k >= 2
+    assert scenario_from_dict(scenario_to_dict(sc), name=sc.name) == sc
+
+
+@settings(max_examples=200)
+@given(key=st.one_of(st.sampled_from([f"{s}.{f[2]}" for f in FIELDS if (s := f[0]) != "arm"]),
+                     st.sampled_from(["controller.", ".K_I", "arms.base", "controller.SECTION", "K_I"]),
+                     st.text(max_size=12)),
+       value=NEAR)
+def test_an_override_applies_or_is_refused_by_name(key, value):
+    try:
+        sc = LOADED["paper"].with_overrides({key: value})
+    except ParameterError as err:
+        assert key in str(err) or str(err).startswith(key.partition(".")[0]), (key, str(err))
+        return
+    section, _, name = key.partition(".")
+    _, _, _, spec, default = next(f for f in FIELDS if f[0] == section and f[2] == name)
+    assert _valid(getattr(getattr(sc, section), name), spec, default)
+
+
+# ------------------------------------------------------------- scenario files
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fuzz")
+
+
+@st.composite
+def mangled_file(draw) -> bytes:
+    """A config scenario file after edits of its text: lines dropped, doubled or cut,
+    characters inserted, or its bytes mutated."""
+    text = (CONFIG_DIR / "scenarios" / f"{draw(st.sampled_from(SCENARIOS))}.yaml").read_text()
+    lines = text.splitlines(keepends=True)
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(["drop", "double", "cut", "insert", "indent"]))
+        i = draw(st.integers(0, len(lines) - 1))
+        if kind == "drop":
+            del lines[i]
+        elif kind == "double":
+            lines.insert(i, lines[i])
+        elif kind == "cut":
+            lines[i] = lines[i][:draw(st.integers(0, len(lines[i])))]
+        elif kind == "insert":
+            j = draw(st.integers(0, len(lines[i])))
+            lines[i] = lines[i][:j] + draw(st.sampled_from([":", "-", "[", "{", "'", "&a", "*a", "!!python/none",
+                                                             "\t", " ", "1e999", "~", "\x07"])) + lines[i][j:]
+        else:
+            lines[i] = "  " + lines[i]
+        if not lines:
+            lines = [""]
+    data = "".join(lines).encode()
+    return draw(mutated(data)) if draw(st.booleans()) else data
+
+
+@settings(max_examples=150)
+@given(content=mangled_file())
+@example(content=b"- a list\n")                  # TypeError from dict()
+@example(content=b"controller: {k_d: 1\n")       # yaml.ParserError
+@example(content=b"name: \xff\n")                # UnicodeDecodeError
+def test_a_mangled_scenario_file_loads_or_is_refused(content, scratch):
+    path = scratch / "mangled.yaml"
+    path.write_bytes(content)
+    try:
+        sc = load_scenario(path)
+    except ParameterError as err:
+        assert _names_a_place(str(err)), str(err)
+        return
+    assert isinstance(sc, Scenario) and sc.k >= 2
