@@ -54,6 +54,14 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     moved = [float(m) for m in re.findall(r"the object moved ([0-9.]+) mm during it", out)]
     assert moved and max(moved) < 30.0, moved  # gravity compensation plus damping: it stays put
     assert plant["mode"] == "command"
+    # The plant followed the new controller: a hand-over after the old one's silence (a
+    # SIGKILLed participant stays in the graph until its lease expires), logged with the gap.
+    assert re.search(r"hand-over: commands now from /controller .*which sent nothing for more than", out), out[-3000:]
+    assert plant["source handovers: controller"] == "1", plant
+    gap_ms = float(plant["last handover gap ms: controller"])
+    print(f"hand-over on restart: {gap_ms:.0f} ms from the last command of the old controller to the first "
+          f"of the new (commanding again after {ev['commanding_again_after_s']:.3f} s of plant time)")
+    assert 0 < gap_ms < 8000, plant
 
 
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
@@ -196,10 +204,14 @@ def test_recorder_killed_graph_keeps_running_and_bag_is_recoverable(ros_env, tmp
         assert n > 1000 and n == reader.message_count
 
 
+FOREIGN_COMMANDS = "from a controller other than the one followed"
+
+
 def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_path):
     """A flood of malformed and out-of-range commands on the command topic (10 kHz asked
-    for 5 s): the plant rejects and counts them, stays finite, and the real controller
-    keeps the object on track. The flood's rate and the loop's timing under it are printed
+    for 5 s) from a process that is not the controller the plant follows: the plant
+    rejects and counts them, stays finite, and the real controller keeps the object on
+    track. The flood's rate and the loop's timing under it are printed
     (targets live in the bench)."""
     ra = run_all(["--clock", "wall", "--duration", "20", "--output", str(tmp_path)], ros_env)
     try:
@@ -221,9 +233,10 @@ def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_pat
           f"controller {ctrl['rate_hz']} Hz, period error p99 {ctrl['period_error_ms_p99']} ms; "
           f"latency p99 {plant['latency_ms_p99']} ms; MSE {summary['mse']}")
     assert ra.returncode == 0, out[-3000:]
-    for reason in ("NaN or Inf effort", "effort length differs from name length", "unknown joint name",
-                   "effort out of range", "stale stamp"):
-        assert int(plant.get(f"rejected: {reason}", 0)) > 0, (reason, plant)
+    # Not the controller the plant follows: every one of them is rejected as such, before
+    # any check of its contents (those checks are fuzzed in test_fuzz*.py), and named.
+    assert int(plant.get(f"rejected: {FOREIGN_COMMANDS}", 0)) == int(plant["commands_rejected"]), plant
+    assert "rejecting commands on /joint_commands from /rogue" in out, out[-3000:]
     # A flood: more bad commands than the controller's own 1 kHz stream over the 5 s. (Its
     # rate, 10 kHz asked, depends on the CPU the rogue gets, and is printed above.)
     assert sent["sent"] >= 5000, sent

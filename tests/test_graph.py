@@ -215,30 +215,37 @@ def test_watchdog_holds_when_controller_is_killed(ros_env, tmp_path):
     assert float(plant["hold_moved_mm"]) < 30.0, plant
 
 
-REJECTED = ("NaN or Inf effort", "effort length differs from name length", "unknown joint name",
-            "effort out of range", "stale stamp")
+FOLLOW = {"plant": ["-p", "follow.controller:=/controller"],
+          "controller": ["-p", "follow.plant:=/plant", "-p", "follow.reference:=/reference"], "reference": []}
 
 
-def test_bad_messages_are_rejected_and_counted(ros_env, tmp_path):
+def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path):
+    """The probe publishes malformed and out-of-range commands and non-finite joint states
+    while plant, controller and reference run as run_all starts them (each following the
+    others by name). The plant and the controller reject every one of the probe's messages
+    as not from the source they follow, before looking at its contents (those checks are
+    fuzzed on the nodes' callbacks in test_fuzz_nodes.py), and the loop keeps running."""
     obs = Observer(ros_env, "--publish-bad")
-    procs = {n: start(lockstep_args(n), ros_env, tmp_path / f"{n}.log") for n in ("plant", "controller", "reference")}
+    procs = {n: start(lockstep_args(n, *FOLLOW[n]), ros_env, tmp_path / f"{n}.log")
+             for n in ("plant", "controller", "reference")}
     try:
         plant_commanded(obs, 100)
-        # The probe sends bad messages until stopped; each kind must show in the counts.
-        plant = obs.wait("dualarm/plant", lambda s: all(int(s["values"].get(f"rejected: {r}", 0)) > 0 for r in REJECTED),
-                         "the plant counting every kind of bad command")["values"]
-        ctrl = obs.wait("dualarm/controller",
-                        lambda s: int(s["values"].get("rejected: NaN or Inf in joint_states", 0)) > 0,
-                        "the controller counting the non-finite joint states")["values"]
+        plant = obs.wait("dualarm/plant", lambda s: int(s["values"].get(
+            "rejected: from a controller other than the one followed", 0)) > 0,
+            "the plant rejecting the probe's commands")["values"]
+        ctrl = obs.wait("dualarm/controller", lambda s: int(s["values"].get(
+            "rejected: from a plant other than the one followed", 0)) > 0,
+            "the controller rejecting the probe's joint states")["values"]
         last = plant_commanded(obs, 0, "the plant still commanded after the bad messages", since=time.monotonic())
     finally:
         obs.stop()
         stop(*procs.values())
     sent = obs.latest("_graph")["bad_sent"]
     assert sent > 0
-    for reason in REJECTED:
-        assert int(plant.get(f"rejected: {reason}", 0)) > 0, (reason, plant)
-    assert int(ctrl.get("rejected: NaN or Inf in joint_states", 0)) > 0, ctrl
+    assert plant["commands_rejected"] == plant["rejected: from a controller other than the one followed"], plant
+    assert "/graph_probe" in plant["other sources: controller"], plant
+    assert plant["source: controller"].startswith("/controller "), plant
+    assert "/graph_probe" in ctrl["other sources: plant"], ctrl
     assert finite_positions(obs) and last["values"]["mode"] == "command"
     for p in procs.values():
         assert p.poll() is None or p.returncode == 0

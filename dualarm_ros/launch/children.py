@@ -57,6 +57,9 @@ def build_env(args) -> dict:
 def node_params(name: str, args, epoch_ns: int) -> dict:
     """The parameters run_all gives node ``name`` (besides the user's --set and params file)."""
     params = {"scenario": args.scenario, "sim.duration": float(args.duration)}
+    # Each node follows the sources run_all launched (runtime/sources.py), by node name.
+    params.update({"plant": {"follow.controller": "/controller"},
+                   "controller": {"follow.plant": "/plant", "follow.reference": "/reference"}}.get(name, {}))
     if args.clock == "sim":
         # The plant is the clock source; the others follow /clock.
         params["lockstep"] = True

@@ -57,6 +57,7 @@ from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_m
 from ..runtime.idle import IdleWork, log_later, log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
+from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import run_node
 from ..runtime.stamps import NS_PER_S, duration_to_ns, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
@@ -145,18 +146,25 @@ class ControllerNode(Node):
         # The 1 kHz inputs arrive serialized; the plant's layout is read in place (cdr.py).
         self.js_tpl = joint_state_template(self.names, ("position", "velocity", "effort"))
         self.w_tpl = wrench_template("world")
-        self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)
+        plant_subs = [self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)]
         for i in range(self.k_arms):
-            self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
-                                     lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True)
+            plant_subs.append(self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
+                                                       lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True))
         qos_ref = qos_reference(sc.graph)
         # Reference windows come 0.2 s ahead: taken as bytes, decoded as idle work (a
         # window's decode costs ~0.3 ms, which at the wrong moment delayed a tick).
         self.idle = IdleWork()
-        self.create_subscription(JointTrajectory, "reference/trajectory",
-                                 lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True)
-        self.create_subscription(JointTrajectory, "reference/internal_force",
-                                 lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)
+        ref_subs = [self.create_subscription(JointTrajectory, "reference/trajectory",
+                                             lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True),
+                    self.create_subscription(JointTrajectory, "reference/internal_force",
+                                             lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)]
+        # One plant's states and wrenches, one reference (sources.py).
+        self.source_gates = {}
+        for group, what, subs in (("plant", "states and wrenches", plant_subs),
+                                  ("reference", "reference windows", ref_subs)):
+            gate = SourceGate(self, group, what, [sub.topic_name for sub in subs], self.rejected, SOURCE_TIMEOUT_S,
+                              declare_follow(self, group))
+            self.source_gates.update({sub: gate for sub in subs})
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", QOS_STREAM)
         self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_STREAM)
                         if sc.graph.publish_multiarray else None)
@@ -573,6 +581,8 @@ class ControllerNode(Node):
                        "input_rejected": str(self.rejected.total)})
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
                                   + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
+        for gate in set(self.source_gates.values()):
+            values.update(gate.diagnostics())
         yield
         msg = status_message(self, st, values, self.rejected)
         yield

@@ -58,6 +58,7 @@ from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_m
 from ..runtime.idle import IdleWork, log_later, log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
+from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
 from ..runtime.stamps import NS_PER_S, set_stamp, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
@@ -158,10 +159,13 @@ class PlantNode(Node):
             raise SystemExit(fatal(self, f"command_interface = {self.command_interface!r} is not allowed: "
                                          "one of 'joint_state', 'multiarray'") or 2)
         if self.command_interface == "joint_state":
-            self.create_subscription(JointState, "joint_commands", self.on_command_raw, QOS_STREAM, raw=True)
+            sub = self.create_subscription(JointState, "joint_commands", self.on_command_raw, QOS_STREAM, raw=True)
         else:
-            self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
-                                     QOS_STREAM)
+            sub = self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
+                                           QOS_STREAM)
+        # One controller at a time (sources.py).
+        self.source_gates = {sub: SourceGate(self, "controller", "commands", [sub.topic_name], self.rejected,
+                                             SOURCE_TIMEOUT_S, declare_follow(self, "controller"))}
         self.idle = IdleWork()
         self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"), clock=rclpy.clock.Clock())
 
@@ -473,6 +477,8 @@ class PlantNode(Node):
         }
         values.update(sent_counts([(p, self.sent) for p in (self.pub_js, self.pub_odom, *self.pub_w)]
                                   + ([(self.pub_clock, self.clock_sent)] if self.pub_clock else [])))
+        for gate in set(self.source_gates.values()):
+            values.update(gate.diagnostics())
         yield
         msg = status_message(self, st, values, self.rejected)
         yield

@@ -15,7 +15,7 @@ import time
 
 from .idle import IDLE_SLACK_NS, IdleWork
 from .lifeline import stop_requested
-from .rcl import SubscriptionWaitSet, taker
+from .rcl import SourceTaker, SubscriptionWaitSet, taker
 from .stamps import NS_PER_S
 
 def shutdown_quietly() -> None:
@@ -109,9 +109,12 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
             stack.enter_context(sub.handle)
         stack.enter_context(ctx.handle)
         wait_set = SubscriptionWaitSet([sub.handle for sub in subs], ctx.handle)
-        table = [(taker(sub.handle), sub.handle.pointer, sub.msg_type, sub.raw, sub.callback,
-                  (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
+        table = [(_taker(sub, getattr(node, "source_gates", {}).get(sub)), sub.handle.pointer, sub.msg_type,
+                  sub.raw, sub.callback, (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
                  for node in nodes for sub in node.subscriptions]
+        for sub in subs:
+            # Served here only: the executor would take their messages without the gates.
+            sub.callback_group = LOOP_ONLY
 
         def take(timeout_ns: int) -> None:
             """Wait up to ``timeout_ns`` for input, take what is ready, then run the hooks."""
@@ -205,11 +208,62 @@ def _drain(table, ready) -> bool:
                     continue
                 if got is None:
                     break
+                if got is SKIP:
+                    continue
                 cb(got[0])
     return True
 
 
 MAX_TAKE = 8
+
+#: What a gated take returns for a message its gate rejected (counted there).
+SKIP = ("skip", None)
+
+
+class _LoopOnly:
+    """A callback group the executor never serves (``can_execute`` is false): the loop's
+    subscriptions are drained by :func:`spin_with_deadlines` alone."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+    def has_entity(self, entity) -> bool:
+        return True
+
+    def add_entity(self, entity) -> None:
+        pass
+
+
+LOOP_ONLY = _LoopOnly()
+
+
+def _taker(sub, gate):
+    """``take(msg_type, raw) -> (message, info) | SKIP | None`` for one subscription: rclpy's
+    own take, or, for a subscription behind a :class:`~dualarm_ros.runtime.sources.SourceGate`,
+    one that reads the writer's GID and asks the gate first."""
+    if gate is None:
+        return taker(sub.handle)
+    from rclpy.serialization import deserialize_message
+
+    st = SourceTaker(sub.handle)
+    take, admit, mono = st.take, gate.admit, time.monotonic_ns
+
+    def gated(msg_type, raw):
+        data = take()
+        if data is None:
+            return None
+        if not admit(st.gid, mono()):
+            return SKIP
+        return (data if raw else deserialize_message(data, msg_type)), None
+
+    gated.source_taker = st  # keeps its buffer alive with the closure
+    return gated
 
 
 #: How often the executor serves timers and services, and how much slack before the next

@@ -91,6 +91,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
             raise
     finally:
         lifeline.say_if_orphaned(name)
+        lifeline.arm_grace()  # a teardown that hangs (seen in destroy_node) cannot keep it alive
         for node in nodes:
             code = code or getattr(node, "exit_code", 0)
             stop = getattr(node, "stop", None)

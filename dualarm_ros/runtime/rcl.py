@@ -78,3 +78,106 @@ def taker(subscription_handle):
     message is the serialized CDR ``bytes``. Bind it once, outside the hot loop.
     """
     return subscription_handle.take_message
+
+
+# ------------------------------------------------------------------ who sent a message
+# rclpy's ``take_message`` returns the message info without the publisher's GID, which
+# the middleware fills in (rmw_message_info_t.publisher_gid). rcl's own
+# ``rcl_take_serialized_message`` returns it, so the sources the loop follows
+# (runtime/sources.py) take their messages through it with ctypes. The structures below
+# are rcutils' and rmw's, as in the Jazzy headers (rmw/types.h: RMW_GID_STORAGE_SIZE 16).
+import ctypes  # noqa: E402
+
+GID_SIZE = 16
+_TAKE_FAILED = 401  # RCL_RET_SUBSCRIPTION_TAKE_FAILED: nothing to take
+
+
+class _Allocator(ctypes.Structure):
+    _fields_ = [("allocate", ctypes.c_void_p), ("deallocate", ctypes.c_void_p),
+                ("reallocate", ctypes.c_void_p), ("zero_allocate", ctypes.c_void_p),
+                ("state", ctypes.c_void_p)]
+
+
+class _Uint8Array(ctypes.Structure):
+    _fields_ = [("buffer", ctypes.POINTER(ctypes.c_uint8)), ("buffer_length", ctypes.c_size_t),
+                ("buffer_capacity", ctypes.c_size_t), ("allocator", _Allocator)]
+
+
+class _Gid(ctypes.Structure):
+    _fields_ = [("implementation_identifier", ctypes.c_char_p), ("data", ctypes.c_uint8 * GID_SIZE)]
+
+
+class _MessageInfo(ctypes.Structure):
+    _fields_ = [("source_timestamp", ctypes.c_int64), ("received_timestamp", ctypes.c_int64),
+                ("publication_sequence_number", ctypes.c_uint64),
+                ("reception_sequence_number", ctypes.c_uint64),
+                ("publisher_gid", _Gid), ("from_intra_process", ctypes.c_bool)]
+
+
+_libs = {}
+
+
+def _rcl():
+    if not _libs:
+        rcl = ctypes.CDLL("librcl.so")
+        rcutils = ctypes.CDLL("librcutils.so")
+        rcutils.rcutils_get_default_allocator.restype = _Allocator
+        rcutils.rcutils_uint8_array_init.argtypes = [ctypes.POINTER(_Uint8Array), ctypes.c_size_t,
+                                                     ctypes.POINTER(_Allocator)]
+        rcutils.rcutils_uint8_array_fini.argtypes = [ctypes.POINTER(_Uint8Array)]
+        take = rcl.rcl_take_serialized_message
+        take.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Uint8Array), ctypes.POINTER(_MessageInfo),
+                         ctypes.c_void_p]
+        take.restype = ctypes.c_int
+        _libs.update(rcl=rcl, rcutils=rcutils, take=take)
+    return _libs
+
+
+class SourceTaker:
+    """Takes a subscription's messages as CDR bytes, with the publisher's GID.
+
+    ``take()`` returns the bytes or None; :attr:`gid` is then the 16-byte GID of the
+    writer that sent them (Fast DDS: its GUID, the first 12 bytes the participant's
+    prefix). One buffer, grown by the middleware when a message needs it, reused.
+    Use it while the subscription handle is held (``with handle:``).
+    """
+
+    __slots__ = ("_ptr", "_arr", "_info", "_arr_p", "_info_p", "_take", "_gid", "_fini")
+
+    def __init__(self, subscription_handle, capacity: int = 4096):
+        libs = _rcl()
+        self._ptr = subscription_handle.pointer
+        self._arr = _Uint8Array()
+        alloc = libs["rcutils"].rcutils_get_default_allocator()
+        if libs["rcutils"].rcutils_uint8_array_init(ctypes.byref(self._arr), capacity, ctypes.byref(alloc)) != 0:
+            raise MemoryError("rcutils_uint8_array_init failed")
+        self._info = _MessageInfo()
+        self._arr_p = ctypes.pointer(self._arr)
+        self._info_p = ctypes.pointer(self._info)
+        self._take = libs["take"]
+        self._gid = self._info.publisher_gid.data
+        self._fini = libs["rcutils"].rcutils_uint8_array_fini
+
+    def take(self):
+        rc = self._take(self._ptr, self._arr_p, self._info_p, None)
+        if rc == 0:
+            return ctypes.string_at(self._arr.buffer, self._arr.buffer_length)
+        if rc == _TAKE_FAILED:
+            return None
+        raise RuntimeError(f"rcl_take_serialized_message returned {rc}")
+
+    @property
+    def gid(self) -> bytes:
+        """The GID of the last message's writer."""
+        return bytes(self._gid)
+
+    @property
+    def sequence_number(self) -> int:
+        """The last message's publication sequence number (per writer)."""
+        return self._info.publication_sequence_number
+
+    def __del__(self):
+        try:
+            self._fini(self._arr_p)
+        except Exception:
+            pass
