@@ -17,18 +17,18 @@ end-of-file: the child logs it and stops. ``PR_SET_PDEATHSIG`` (set by the child
 then the parent's pid checked, which closes the race with a launcher that died first) is
 the second line. Its signal is SIGUSR2, not SIGTERM: the kernel sends it once for each of
 the launcher's threads the child is handed to as they die (measured: two or three
-SIGTERMs per child), and a second SIGTERM ends a process at once. Either way a stopping process that has not exited within
-:data:`GRACE_S` (a middleware teardown that hangs) ends with ``os._exit``.
+SIGTERMs per child), and a second SIGTERM ends a process at once. Either way a stopping
+process that has not exited within :data:`GRACE_S` (a middleware teardown that hangs)
+is ended by the kernel.
 
-One daemon thread blocks in ``select`` on the lifeline and a self-pipe: no polling, no
-wake-ups, nothing for the 1 kHz loop to share its CPU with.
+One daemon thread blocks in ``read`` on the lifeline: no polling, no wake-ups, nothing
+for the 1 kHz loop to share its CPU with.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
-import select
 import signal
 import sys
 import threading
@@ -37,11 +37,12 @@ import threading
 LIFELINE_ENV = "DUALARM_LIFELINE_FD"
 LAUNCHER_ENV = "DUALARM_LAUNCHER_PID"
 
-#: How long a process that was asked to stop may take to exit before it is ended.
-GRACE_S = 8.0
+#: How long a process that was asked to stop may take to exit before the kernel ends it
+#: (``alarm(2)``: SIGALRM's default action needs no Python thread, so it also ends a
+#: teardown spinning in C with the GIL held, as rclpy's ``destroy_node`` was seen to).
+GRACE_S = 8
 
-_state = {"stop": False, "signals": 0, "why": None}
-_wake = {"w": None}
+_state = {"stop": False, "signals": 0, "why": None, "said": False}
 
 
 def stop_requested() -> bool:
@@ -50,16 +51,20 @@ def stop_requested() -> bool:
 
 
 def request_stop(why: str) -> None:
-    """Ask the process to stop (lock-free: safe in a signal handler and from any thread)."""
+    """Ask the process to stop, and give it :data:`GRACE_S` to do so.
+
+    Lock-free: safe in a signal handler and from any thread.
+    """
     if not _state["stop"]:
         _state["why"] = why
         _state["stop"] = True
-    w = _wake["w"]
-    if w is not None:
-        try:
-            os.write(w, b"s")
-        except OSError:
-            pass
+        arm_grace()
+
+
+def arm_grace() -> None:
+    """End the process (SIGALRM, default action) :data:`GRACE_S` from now unless it has
+    exited; a teardown calls it too, so a hang there cannot keep the process alive."""
+    signal.alarm(GRACE_S)  # SIGALRM's disposition is the default (install() sees to it)
 
 
 def _on_signal(signum, _frame) -> None:
@@ -74,25 +79,25 @@ def _on_signal(signum, _frame) -> None:
 
 
 def install(name: str, on_stop=None, signals: bool = True) -> None:
-    """SIGINT/SIGTERM set the stop flag; watch the launcher; enforce the grace period.
+    """SIGINT/SIGTERM set the stop flag; the launcher's death does too.
 
-    ``on_stop`` (if given) is called from the watcher thread once a stop is requested (a
-    recorder sets its own stop flag with it); ``signals=False`` leaves the signal handlers
-    to the caller. Call once, early in ``main``.
+    ``on_stop`` (if given) is called from the watcher thread when the launcher is gone (a
+    recorder sets its own stop flag with it); ``signals=False`` leaves the signal
+    handlers to the caller. Call once, early in ``main``, from the main thread.
     """
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
     if signals:
         signal.signal(signal.SIGINT, _on_signal)
         signal.signal(signal.SIGTERM, _on_signal)
-    r, w = os.pipe()
-    _wake["w"] = w
     fd = _lifeline_fd()
     if _LIBC is not None and os.environ.get(LAUNCHER_ENV):
-        signal.signal(PDEATH_SIGNAL, lambda *_: request_stop("launcher gone"))
+        signal.signal(PDEATH_SIGNAL, lambda *_: _launcher_died(name, None))
         _LIBC.prctl(_PR_SET_PDEATHSIG, PDEATH_SIGNAL)
         if str(os.getppid()) != os.environ[LAUNCHER_ENV]:
-            request_stop("launcher gone before start")
-    threading.Thread(target=_watch, args=(name, fd, r, on_stop), name="dualarm-lifeline",
-                     daemon=True).start()
+            _launcher_died(name, None)
+    if fd is not None:
+        threading.Thread(target=_watch, args=(name, fd, on_stop), name="dualarm-lifeline",
+                         daemon=True).start()
 
 
 def _lifeline_fd() -> int | None:
@@ -107,45 +112,27 @@ def _lifeline_fd() -> int | None:
     return fd
 
 
-def _watch(name: str, fd: int | None, wake_r: int, on_stop) -> None:
-    fds = [wake_r] + ([fd] if fd is not None else [])
-    while True:
-        if _state["stop"]:
-            break
-        ready, _, _ = select.select(fds, [], [])
-        if (fd in ready and os.read(fd, 1) == b"") or _state["why"] == "launcher gone":
-            # The lifeline closed, or the parent-death signal came first.
-            request_stop("launcher gone")
-            _state["why"] = "launcher gone"
-            say_if_orphaned(name)
-            break
-        if wake_r in ready:
-            os.read(wake_r, 64)
+def _launcher_died(name: str, on_stop) -> None:
+    request_stop("launcher gone")
+    _state["why"] = "launcher gone"
     if on_stop is not None:
         on_stop()
-    # The process has GRACE_S to exit by itself (the wake pipe is read again so a later
-    # request does not spin this loop).
-    select.select([], [], [], GRACE_S)
-    print(f"[{name}] still running {GRACE_S:g} s after it was asked to stop "
-          f"({_state['why']}); ending it", file=sys.stderr, flush=True)
-    os._exit(0 if _state["why"] in ("SIGINT", "SIGTERM") else 3)
+
+
+def _watch(name: str, fd: int, on_stop) -> None:
+    while os.read(fd, 1) != b"":  # nothing is ever written: this returns at end-of-file
+        pass
+    _launcher_died(name, on_stop)
+    say_if_orphaned(name)
 
 
 def say_if_orphaned(name: str) -> None:
     """Log (once) that the launcher is gone, if it is: from the watcher, or from ``main``
-    on its way out when the signal's stop won the race."""
-    if (_state["why"] in ("launcher gone", "launcher gone before start") or _launcher_gone()) \
-            and not _state.get("said"):
+    on its way out when the parent-death signal's stop won the race."""
+    if _state["why"] == "launcher gone" and not _state["said"]:
         _state["said"] = True
         print(f"[{name}] the launcher (pid {os.environ.get(LAUNCHER_ENV, '?')}) is gone; stopping",
               file=sys.stderr, flush=True)
-
-
-def _launcher_gone() -> bool:
-    # (Not proof alone: while the launcher's threads die one by one, its children are
-    # handed between them and getppid() still names the dying launcher.)
-    pid = os.environ.get(LAUNCHER_ENV)
-    return bool(pid) and str(os.getppid()) != pid
 
 
 def lifeline_for_children() -> tuple[int, dict]:
