@@ -200,12 +200,12 @@ def main(argv=None) -> int:
                     dead[name] = children.pop(name)
                 else:
                     ev["action"] = "stopped the graph"
-                    failed = (name, p.returncode)
+                    failed = f"child '{name}' exited with code {p.returncode}"
                     break
             if failed:
                 break
             if not mon.thread.is_alive():
-                failed = ("run_all monitor", "an error (above)")
+                failed = "run_all's monitor failed with the error above"
                 break
             js = mon.latest("state")
             if js is not None:
@@ -222,7 +222,8 @@ def main(argv=None) -> int:
             if t_plant >= args.duration - 1e-9:
                 break
             if args.clock == "wall" and time.time_ns() > epoch_ns + (args.duration + 30) * 1e9:
-                failed = ("plant", "no progress")
+                failed = (f"the plant made no progress: plant time {t_plant:.3f} s, {args.duration + 30:g} s "
+                          "after the run should have started")
                 break
             if (args.clock == "sim" and mon.diag.get("dualarm/plant", (0, "", {}))[1] == "finished"
                     and time.monotonic() - last_progress > 3.0):
@@ -233,7 +234,8 @@ def main(argv=None) -> int:
                 break
             if args.clock == "sim" and time.monotonic() - last_progress > SIM_STALL_S:
                 plant_msg = mon.diag.get("dualarm/plant", (0, "", {}))[1]
-                failed = ("graph", f"no progress for {SIM_STALL_S:g} s of wall time (plant: {plant_msg or '-'})")
+                failed = (f"the graph made no progress for {SIM_STALL_S:g} s of wall time at plant time "
+                          f"{t_plant:.3f} s (plant: {plant_msg or '-'})")
                 break
     finally:
         cpu = cpu_percent(children, cpu0)
@@ -244,8 +246,7 @@ def main(argv=None) -> int:
     wall = time.monotonic() - wall0
     code = 0
     if failed:
-        print(f"run_all: child '{failed[0]}' exited with code {failed[1]}; stopped the others",
-              file=sys.stderr, flush=True)
+        print(f"run_all: {failed}; stopped the others", file=sys.stderr, flush=True)
         code = 1
     elif stop["signal"] is not None:
         print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)

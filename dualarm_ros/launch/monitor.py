@@ -247,7 +247,9 @@ def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0)
     instants = [w for w in PAPER_INSTANTS if t.size and w <= t[-1] + 1e-9]
     after_hold = [w for w in instants if np.any((t_hold <= w + 1e-9) & (t_hold >= w - HOLD_RECOVERY_S - 1e-9))]
     kept = [w for w in instants if w not in after_hold]
-    return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size),
+    # A safe hold is a run of consecutive held ticks: one warning in the plant's log each.
+    holds = int(np.count_nonzero(np.diff(np.sort(hold)) != 1)) + 1 if hold.size else 0
+    return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size), "safe_holds": holds,
             "in_time_ticks": int(np.count_nonzero(keep & ok)),
             "internal_force_error_in_time_rms_N": rms_in, "internal_force_error_in_time_max_N": max_in,
             "late_affected_ticks": int(np.count_nonzero(keep & ~ok)),
@@ -299,6 +301,9 @@ def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float, plant_timi
     plant = mon.diag.get("dualarm/plant")
     out["controller_diagnostics"] = ctrl[2] if ctrl else {}
     out["plant_diagnostics"] = plant[2] if plant else {}
+    if "safe_holds" not in out and plant:
+        # No timing file: the plant's last 1 s report (it misses a hold in the last second).
+        out["safe_holds"] = int(plant[2].get("watchdog_engagements", 0))
     out["_arrays"] = {k: v for k, v in arrays.items()}
     return out
 
@@ -306,7 +311,7 @@ def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float, plant_timi
 def print_summary(s: dict) -> None:
     print("run_all summary:")
     for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
-                "internal_force_error_max_N", "late_command_ticks", "hold_ticks", "in_time_ticks",
+                "internal_force_error_max_N", "safe_holds", "late_command_ticks", "hold_ticks", "in_time_ticks",
                 "internal_force_error_in_time_rms_N", "internal_force_error_in_time_max_N", "late_affected_ticks",
                 "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "mse_in_time",
                 "mse_instants_in_time", "mse_instants_after_hold", "chattering_Nm",

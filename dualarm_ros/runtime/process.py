@@ -14,7 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
-from . import lifeline
+from . import lifeline, transport
 from .loop import shutdown_quietly, spin_with_deadlines
 
 def run_node(make_node, args=None, executor_factory=None) -> int:
@@ -64,6 +64,11 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     # process also stops when its launcher is gone (lifeline.py).
     name = Path(sys.argv[0]).stem or "node"
     lifeline.install(name)
+    try:
+        transport.apply_loop_transport()  # before rclpy.init: the middleware reads it there
+    except transport.TransportError as err:
+        print(f"[{name}] {err}", file=sys.stderr, flush=True)
+        return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException
 

@@ -1,0 +1,143 @@
+"""The loop's DDS transport: UDP on loopback, no shared memory, so no observer can stall it.
+
+Under ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` rmw_fastrtps (Jazzy) gives every
+participant a shared-memory transport next to UDP, and Fast DDS then sends to same-host
+readers through shared memory. When such a reader dies or is stopped (a recorder
+SIGKILLed, a ``topic echo`` suspended with Ctrl-Z), Fast DDS's port watchdog marks its
+port bad after 1 s, and the next send to it reopens the port *inside* ``publish``,
+waiting 2 s on the port's named mutex: the plant stops for 2 s at a time, again and
+again, until the reader's participant times out (measured: MSE 0.15 m² instead of 3e-10
+after a SIGKILLed recorder; the same path makes ``destroy_node`` hang at teardown). UDP
+has no such wait: a datagram to a dead or full socket is dropped, never waited for.
+
+So the loop's processes (plant, controller, reference; not the observers) replace
+rmw's LOCALHOST set-up with a Fast DDS profile that is the same minus shared memory,
+and stricter: one UDPv4 transport bound to 127.0.0.1 only (rmw's LOCALHOST binds its
+UDP sockets on every interface), discovery by unicast to 127.0.0.1 (the same initial
+peers and ``maxInitialPeersRange`` of 32 as rmw's LOCALHOST), no multicast at all. The
+graph is unchanged for every other process: a tool under LOCALHOST (ours, or the real
+``ros2 topic echo``) discovers the loop's nodes and receives from them over UDP.
+
+With ``SUBNET`` the loop's processes keep Fast DDS's built-in transports minus shared
+memory (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``). ``DUALARM_TRANSPORT=middleware`` leaves
+everything to the middleware (shared memory included), as does a Fast DDS profile of
+the user's own (``FASTRTPS_DEFAULT_PROFILES_FILE``) or another RMW implementation.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+#: ``DUALARM_TRANSPORT``: ``udp`` (default) or ``middleware``.
+TRANSPORT_ENV = "DUALARM_TRANSPORT"
+MODES = ("udp", "middleware")
+
+#: The Fast DDS profile used in place of rmw's LOCALHOST set-up.
+LOOPBACK_UDP_PROFILE = """\
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- dualarm: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST without shared memory
+     (dualarm_ros/runtime/transport.py says why). Everything on 127.0.0.1, no multicast. -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>dualarm_udp_loopback</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+        <maxInitialPeersRange>32</maxInitialPeersRange>
+        <sendBufferSize>4194304</sendBufferSize>
+        <receiveBufferSize>4194304</receiveBufferSize>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="dualarm_udp_loopback" is_default_profile="true">
+      <rtps>
+        <userTransports><transport_id>dualarm_udp_loopback</transport_id></userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+        <builtin>
+          <metatrafficUnicastLocatorList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </metatrafficUnicastLocatorList>
+          <initialPeersList>
+            <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+          </initialPeersList>
+        </builtin>
+      </rtps>
+    </participant>
+    <data_writer profile_name="dualarm_stream_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
+  </profiles>
+</dds>
+"""
+
+
+class TransportError(ValueError):
+    """``DUALARM_TRANSPORT`` holds a value that is not one of :data:`MODES`."""
+
+
+def loop_transport(env=None) -> dict:
+    """The environment entries that give this process the loop's transport (empty: none).
+
+    >>> loop_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
+    {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
+    >>> loop_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "DUALARM_TRANSPORT": "middleware"})
+    {}
+    >>> sorted(loop_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}))
+    ['DUALARM_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE']
+    """
+    env = os.environ if env is None else env
+    mode = env.get(TRANSPORT_ENV, "udp") or "udp"
+    if mode not in MODES:
+        raise TransportError(f"{TRANSPORT_ENV} = {mode!r} is not allowed: one of {', '.join(MODES)}")
+    if mode == "middleware" or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return {}
+    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        return {}
+    rng = (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "").upper()
+    if rng == "LOCALHOST" and not env.get("ROS_STATIC_PEERS"):
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+                "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_file()),
+                "DUALARM_DISCOVERY_RANGE": "LOCALHOST"}
+    if rng == "SUBNET" and not env.get("FASTDDS_BUILTIN_TRANSPORTS"):
+        return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+    return {}
+
+
+def apply_loop_transport() -> str:
+    """Set this process's environment for the loop's transport, before ``rclpy.init``.
+
+    Returns a short description for the start-up log ("" when the middleware's own
+    set-up is kept).
+    """
+    extra = loop_transport()
+    os.environ.update(extra)
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in extra:
+        return "UDPv4 on 127.0.0.1 only, no shared memory"
+    if extra:
+        return "UDPv4, no shared memory"
+    return ""
+
+
+def profile_file() -> Path:
+    """:data:`LOOPBACK_UDP_PROFILE` as a file (written once per user, replaced atomically)."""
+    d = Path(tempfile.gettempdir()) / f"dualarm-{os.getuid()}"
+    d.mkdir(mode=0o700, exist_ok=True)
+    st = d.stat()
+    if st.st_uid != os.getuid() or st.st_mode & 0o077:
+        # Someone else's directory (or one others can write) could swap the profile.
+        raise TransportError(f"{d} is not a private directory of this user (owner uid {st.st_uid}, "
+                             f"mode {st.st_mode & 0o777:o}); remove it or set {TRANSPORT_ENV}=middleware")
+    path = d / "fastdds_loopback_udp.xml"
+    try:
+        if path.read_text() == LOOPBACK_UDP_PROFILE:
+            return path
+    except OSError:
+        pass
+    tmp = d / f".fastdds_loopback_udp.{os.getpid()}.xml"
+    tmp.write_text(LOOPBACK_UDP_PROFILE)
+    os.replace(tmp, path)
+    return path
