@@ -59,7 +59,10 @@ def parameters_page() -> str:
              "an invalid value is refused with a reason naming the parameter, its value and the range.",
              "", "Node-only parameters: `scenario` (name or YAML path), `method` (`fuzzy_smc` or",
              "`baseline`), `lockstep`, `epoch_ns`, and on the plant `command_interface` and",
-             "`observers`.", "",
+             "`observers`. Read-only, the node name of each source a node follows (SECURITY.md):",
+             "`follow.controller` on the plant, `follow.plant` and `follow.reference` on the",
+             "controller (run_all sets `/controller`, `/plant`, `/reference`; `''` follows the first",
+             "source heard).", "",
              "| parameter | default | units | allowed | source | description |",
              "|---|---|---|---|---|---|"]
     for name, default, spec in schema_rows():
