@@ -51,6 +51,16 @@ from .runtime.process import cpu_ticks
 
 EXIT_INTERRUPTED = 130
 
+#: Printed to stderr once at start with ``--discovery subnet`` (SECURITY.md says why).
+SUBNET_WARNING = ("run_all: WARNING: --discovery subnet: DDS discovery and data go to every host on the local "
+                  "network, unencrypted and unauthenticated (these ROS 2 wheels have no DDS security); anyone "
+                  "there can read the topics, publish to them and change the controller's gains. See SECURITY.md.")
+
+
+def discovery_warning(args) -> str | None:
+    """The warning ``run_all`` prints for these arguments' discovery range (None: none)."""
+    return SUBNET_WARNING if getattr(args, "discovery", "localhost") == "subnet" else None
+
 
 
 
@@ -113,6 +123,9 @@ def main(argv=None) -> int:
                     help="run plant, controller and reference as nodes of one process on one thread "
                          "(like a component container); the graph seen from outside is the same")
     args = ap.parse_args(argv)
+    warning = discovery_warning(args)
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
 
     if args.record:
         import importlib.util

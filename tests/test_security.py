@@ -1,0 +1,43 @@
+"""The threat model's promises that can be checked without starting ROS: run_all warns about
+SUBNET, once and before anything starts, and SECURITY.md covers every topic of the graph."""
+
+import argparse
+import pathlib
+import re
+
+import pytest
+
+from dualarm_ros import run_all
+from dualarm_sim.errors import ParameterError
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def test_the_warning_is_given_for_subnet_only():
+    text = run_all.discovery_warning(argparse.Namespace(discovery="subnet"))
+    assert text == run_all.SUBNET_WARNING
+    for words in ("--discovery subnet", "every host on the local network", "unencrypted", "unauthenticated",
+                  "no DDS security", "SECURITY.md"):
+        assert words in text
+    assert run_all.discovery_warning(argparse.Namespace(discovery="localhost")) is None
+
+
+@pytest.mark.parametrize("discovery, warned", [("subnet", True), ("localhost", False)])
+def test_run_all_prints_it_once_to_stderr_before_anything_starts(capsys, discovery, warned):
+    # A scenario that does not exist stops run_all before any child or rclpy starts.
+    with pytest.raises(ParameterError, match="not found"):
+        run_all.main(["--discovery", discovery, "--scenario", str(ROOT / "no_such_scenario.yaml")])
+    out, err = capsys.readouterr()
+    assert err.count(run_all.SUBNET_WARNING) == (1 if warned else 0)
+    assert run_all.SUBNET_WARNING not in out
+
+
+def test_security_md_covers_every_topic_and_the_readme_links_it():
+    security = (ROOT / "SECURITY.md").read_text()
+    topics = re.findall(r"\[`(/[^`]+)`\]", (ROOT / "msg_docs" / "README.md").read_text())
+    assert "/joint_commands" in topics and len(topics) >= 10
+    missing = [t for t in topics if f"`{t}`" not in security]
+    assert missing == [], f"SECURITY.md does not list {missing}"
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("## Network safety", 1)[1].split("\n## ", 1)[0]
+    assert "(SECURITY.md)" in section
