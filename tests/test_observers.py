@@ -8,8 +8,8 @@ of 15,000 ticks after a SIGKILL; the controller logging ``no new state for 2001 
 The loop's processes now use UDP on loopback (``dualarm_ros.runtime.transport``), where a
 datagram to a dead or full socket is dropped, never waited for.
 
-What is asserted is the stall's signature, not the machine's timing: every tick ran, no
-tick began anywhere near the 2 s the middleware waited, the controller never lost the
+What is asserted is the stall's signature, not the machine's timing: the plant ran to the
+end, no tick began anywhere near the 2 s the middleware waited, the controller never lost the
 state, and the tracking at the paper's instants (those no safe hold came shortly before)
 is nominal. Safe holds are counted in the summary from the plant's own timing file.
 """
@@ -59,7 +59,9 @@ def test_a_recorder_that_dies_or_stalls_does_not_hold_the_loop_back(ros_env, tmp
         assert code == 1 and "the recorder exited with code -9" in out, out[-3000:]
     else:
         assert code == 0, out[-3000:]
-    assert s["ticks"] >= 0.99 * DURATION * 1000, s["ticks"]
+    # The plant's own account: it reached the end (its last 1 s report). (The monitor's
+    # tick count is an observer's, which may lose messages on a loaded machine.)
+    assert float(plant["sim_time_s"]) >= DURATION - 1.5, plant
     assert "no new state for" not in out, out[-3000:]
     # The middleware's wait was 2000 ms per send; the longest machine stall measured on
     # this VM was 73 ms.

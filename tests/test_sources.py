@@ -182,3 +182,16 @@ def test_gate_follows_an_unnamed_source_on_trust_then_lets_a_stranger_go():
     assert any("not /controller: no longer followed" in m for m in node.logged), node.logged
     assert not gate.admit(gid(5), 1)                   # the intruder, named: refused
     assert gate.admit(gid(1), 2)                       # the expected controller
+
+
+def test_gate_lets_go_of_a_source_the_graph_never_names(monkeypatch):
+    """A bare DDS writer (no ROS node) followed on trust is let go after VERIFY_S."""
+    import dualarm_ros.runtime.sources as sources
+
+    monkeypatch.setattr(sources, "VERIFY_S", 0.0)
+    node, rejected = FakeNode(), Counter()
+    gate = SourceGate(node, "controller", "commands", ["/joint_commands"], rejected, timeout_s=10.0,
+                      expect="/controller")
+    assert gate.admit(gid(6), 0)
+    assert gate.followed is None and gate.gone, "not let go"
+    assert any("has not named in 0 s" in m for m in node.logged), node.logged

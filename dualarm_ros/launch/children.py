@@ -32,6 +32,12 @@ def child_env(name: str, args, env: dict) -> dict:
     processes on the wall clock; ``--affinity`` the 1 kHz processes on the last CPU and
     everything else on the others."""
     env = dict(env)
+    if args.clock == "sim":
+        # The lockstep waits for its slowest path anyway, and a recording must be complete:
+        # shared memory does not drop a message a busy observer has not read yet; UDP on a
+        # loaded machine did (/clock, kept 1 deep). The wall clock takes UDP, so no observer
+        # can hold the loop back (runtime/transport.py).
+        env.setdefault("DUALARM_TRANSPORT", "middleware")
     if getattr(args, "rt", False) and name in RT_CHILDREN and args.clock == "wall":
         env["DUALARM_RT"] = str(RT_PRIORITY)
     if getattr(args, "affinity", False):

@@ -116,6 +116,13 @@ class ScenarioParameters:
         node.add_post_set_parameters_callback(self._apply)
 
     def _validate(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "use_sim_time" and p.value != self.node.get_parameter("use_sim_time").value:
+                # rclpy leaves it writable; switching clocks mid-run made a sim-clock
+                # reference build one window of ~1.8e12 knots (memory growing ~65 MB/s).
+                return SetParametersResult(successful=False, reason=(
+                    f"use_sim_time = {p.value!r}: it cannot change while the node runs (allowed: "
+                    f"{self.node.get_parameter('use_sim_time').value!r}, as started)"))
         changed = {p.name: (list(p.value) if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist")
                             else p.value) for p in params if p.name in self._names}
         if not changed:

@@ -43,6 +43,9 @@ PREFIX = 12
 #: watchdog has held it safe for all but its first 10 ms.
 SOURCE_TIMEOUT_S = 0.5
 
+#: How long a source followed on trust may stay unnamed in the graph (s).
+VERIFY_S = 5.0
+
 #: How often, at most, the followed source's presence in the graph is checked while other
 #: sources are being rejected (a graph query costs tens to hundreds of µs: idle work).
 CHECK_EVERY_NS = 200_000_000
@@ -145,19 +148,27 @@ class SourceGate:
     def _verify(self, p: bytes):
         """Generator: once the graph names source ``p`` (followed on trust), let it go if it
         is not the expected node."""
-        until = time.monotonic() + 5.0
-        while self.followed == p and time.monotonic() < until:
+        until = time.monotonic() + VERIFY_S
+        while self.followed == p:
             name = self.lookup(p)
             if name:
                 self._names[p] = (tuple(name.split(", ")), time.monotonic_ns())
                 if self.expect not in name.split(", "):
-                    self.followed, self.gone = None, True
-                    log_later(self.node, "warn", f"{self.what} came from {name} (participant {_hex(p)}), not "
-                                                 f"{self.expect}: no longer followed")
+                    self._let_go(p, f"{self.what} came from {name} (participant {_hex(p)}), not {self.expect}")
+                return
+            if time.monotonic() > until:
+                # A writer the graph never names (no ROS node: a bare DDS participant).
+                self._let_go(p, f"{self.what} came from participant {_hex(p)}, which the graph has not named "
+                                f"in {VERIFY_S:g} s (expected {self.expect})")
                 return
             t = time.monotonic() + 0.05
             while time.monotonic() < t:
                 yield
+
+    def _let_go(self, p: bytes, why: str) -> None:
+        self.followed, self.gone = None, True
+        self._names[p] = (("?",), time.monotonic_ns())
+        log_later(self.node, "warn", f"{why}: no longer followed")
 
     def _follow(self, p: bytes, now_ns: int) -> None:
         old, old_label, gone = self.followed, self.label, self.gone

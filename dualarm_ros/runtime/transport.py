@@ -18,6 +18,11 @@ peers and ``maxInitialPeersRange`` of 32 as rmw's LOCALHOST), no multicast at al
 graph is unchanged for every other process: a tool under LOCALHOST (ours, or the real
 ``ros2 topic echo``) discovers the loop's nodes and receives from them over UDP.
 
+run_all's sim clock (the lockstep) sets ``DUALARM_TRANSPORT=middleware`` for its children:
+the lockstep runs at the pace of its slowest path anyway, and its recording must be
+complete, which shared memory gives a busy observer and UDP on a loaded machine did not
+(the recorder lost 76 of 10,000 ``/clock`` messages, a topic kept one deep).
+
 With ``SUBNET`` the loop's processes keep Fast DDS's built-in transports minus shared
 memory (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``). ``DUALARM_TRANSPORT=middleware`` leaves
 everything to the middleware (shared memory included), as does a Fast DDS profile of
@@ -27,6 +32,7 @@ the user's own (``FASTRTPS_DEFAULT_PROFILES_FILE``) or another RMW implementatio
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -125,19 +131,27 @@ def apply_loop_transport() -> str:
 def profile_file() -> Path:
     """:data:`LOOPBACK_UDP_PROFILE` as a file (written once per user, replaced atomically)."""
     d = Path(tempfile.gettempdir()) / f"dualarm-{os.getuid()}"
-    d.mkdir(mode=0o700, exist_ok=True)
-    st = d.stat()
-    if st.st_uid != os.getuid() or st.st_mode & 0o077:
+    try:
+        d.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    st = os.lstat(d)  # not stat(): a symlink planted in its place is refused, not followed
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
         # Someone else's directory (or one others can write) could swap the profile.
         raise TransportError(f"{d} is not a private directory of this user (owner uid {st.st_uid}, "
-                             f"mode {st.st_mode & 0o777:o}); remove it or set {TRANSPORT_ENV}=middleware")
+                             f"mode {st.st_mode & 0o777:o}, {'a directory' if stat.S_ISDIR(st.st_mode) else 'not a directory'}); "
+                             f"remove it or set {TRANSPORT_ENV}=middleware")
     path = d / "fastdds_loopback_udp.xml"
     try:
-        if path.read_text() == LOOPBACK_UDP_PROFILE:
-            return path
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+        with os.fdopen(fd) as f:
+            if f.read() == LOOPBACK_UDP_PROFILE:
+                return path
     except OSError:
         pass
     tmp = d / f".fastdds_loopback_udp.{os.getpid()}.xml"
-    tmp.write_text(LOOPBACK_UDP_PROFILE)
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(LOOPBACK_UDP_PROFILE)
     os.replace(tmp, path)
     return path
