@@ -134,6 +134,11 @@ class PlantNode(Node):
         self.sent = 0                                # states (and wrench, odometry) published
         self.clock_sent = 0
         self.last_cmd_wall = None
+        # Wall times (ns) of the lockstep phases, for the bench's start-up and run figures
+        # (dualarm_ros.perf.lockstep): state 0 first offered, first command, last step.
+        self.offered_wall_ns = 0
+        self.first_cmd_wall_ns = 0
+        self.finished_wall_ns = 0
 
         # Pre-serialized messages (cdr.py): the hot path writes numbers into fixed bytes.
         self.js_tpl = joint_state_template(self.names)
@@ -209,6 +214,8 @@ class PlantNode(Node):
         self.last_cmd_k = max(self.last_cmd_k, k_cmd)
         now = time.time_ns()
         self.last_cmd_wall = now
+        if not self.first_cmd_wall_ns:
+            self.first_cmd_wall_ns = now
         for k_pub, wall in reversed(self.published_wall):  # one thread: no copy needed
             if k_pub == k_cmd:
                 self.latency_ns.append(now - wall)
@@ -384,6 +391,7 @@ class PlantNode(Node):
         self.publish(self.k - 1)
         if self.k >= self.n_steps:
             self.finished = True
+            self.finished_wall_ns = time.time_ns()
             self.publish_diagnostics()  # the final counts, for the recorder
             self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
 
@@ -409,6 +417,8 @@ class PlantNode(Node):
             if (time.monotonic() - self.matched_since >= MATCH_SETTLE_S
                     and time.monotonic() - self.waiting_since > (0.1 if self.started else 0.0)):
                 self.started = True
+                if not self.offered_wall_ns:
+                    self.offered_wall_ns = time.time_ns()
                 self.publish(-1)
                 self.waiting_since = time.monotonic()
             return
@@ -495,7 +505,9 @@ class PlantNode(Node):
             "sent": [self.sent], "commands_accepted": [self.accepted], "last_command_tick": [self.last_cmd_k],
             "commands_rejected": [self.rejected.total], "commands_late": [wd.late],
             "late_command_ticks": wd.late_ticks, "hold_ticks": wd.hold_ticks,
-            "watchdog_engagements": [wd.engagements], "hold_steps": [wd.hold_steps]})
+            "watchdog_engagements": [wd.engagements], "hold_steps": [wd.hold_steps],
+            "clock_sent": [self.clock_sent], "steps": [self.k], "offered_wall_ns": [self.offered_wall_ns],
+            "first_command_wall_ns": [self.first_cmd_wall_ns], "finished_wall_ns": [self.finished_wall_ns]})
 
 
 def main(args=None) -> int:

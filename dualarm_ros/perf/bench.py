@@ -340,7 +340,15 @@ def print_table(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0])
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--lockstep" in argv:  # the sim clock's wall time: dualarm_ros.perf.lockstep
+        from .lockstep import main as lockstep_main
+
+        argv.remove("--lockstep")
+        return lockstep_main(argv)
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0],
+                                 epilog="--lockstep [options]: the sim clock's wall time instead "
+                                        "(python -m dualarm_ros.bench --lockstep --help)")
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "

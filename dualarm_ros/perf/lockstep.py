@@ -1,0 +1,218 @@
+"""The sim clock measured: ``python -m dualarm_ros.bench --lockstep [--duration 10] [--repeat 3]``.
+
+Runs ``run_all --clock sim`` (the lockstep graph, paper scenario) as a user does and times
+the whole process from outside, start-up and teardown included, for each variant in turn
+(``--variant``, comma-separated; runs interleaved, ``A B A B ...``, so a drift of the
+machine's speed hits every variant alike):
+
+- ``processes``: run_all's default, one process per node;
+- ``compose``: ``run_all --compose``, the three nodes in one process;
+- either with ``+record`` (``run_all --record DIR``, the recorder on every topic).
+
+Per run, from the outside and from the plant's timing file (``run_all --timing``):
+
+- ``wall_s``: launch of run_all to its exit;
+- ``startup_s``: launch to the first command the plant accepted (``first_command_wall_ns``);
+  ``offered_s``: launch to the moment the plant offered state 0 (every observer matched);
+- ``run_s``: first command to the last step; ``steps_per_s`` over it;
+- ``teardown_s``: the last step to run_all's exit (stopping the children, the summary,
+  the bag's close);
+- ``max_error_m`` (``--check``): max |x - x_offline| of the object position over every
+  step, against ``dualarm_sim.simulate`` of the same scenario (the lockstep must be exact);
+- ``lost`` (with the recorder): per topic, messages sent (the publishers' counts) minus
+  messages recorded, less those sent before the recorder matched (only ``/clock`` at t = 0
+  can be).
+
+Medians over the runs are printed per variant, with the ratio of each variant's median
+wall time to the first variant's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _bag_stats(bag: Path) -> tuple[dict, dict]:
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
+    stats = json.loads(meta["custom_data"]["dualarm.recorder_stats"])
+    return counts, stats
+
+
+def loss(work: Path, k: int) -> dict:
+    """Per topic: sent (the publishers' own counts), recorded, early (before the recorder
+    matched: DDS numbered them), lost = sent - early - recorded."""
+    plant = dict(np.load(work / "timing" / "plant.npz"))
+    ctrl = dict(np.load(work / "timing" / "controller.npz"))
+    n = int(plant["sent"][0])
+    sent = {"/joint_states": n, "/object/state": n, "/joint_commands": int(ctrl["commands_sent"][0]),
+            "/controller/state": int(ctrl["states_sent"][0])}
+    sent.update({f"/arm{i + 1}/wrench": n for i in range(k)})
+    if "clock_sent" in plant:
+        sent["/clock"] = int(plant["clock_sent"][0])
+    counts, stats = _bag_stats(work / "bag")
+    out = {}
+    for topic, s in sent.items():
+        rec = counts.get(topic, 0)
+        first = (stats.get(topic) or {}).get("first_seq") or 1
+        early = max(0, int(first) - 1)
+        out[topic] = {"sent": s, "recorded": rec, "early": early, "lost": s - early - rec,
+                      "seq_gaps": (stats.get(topic) or {}).get("seq_gaps")}
+    return out
+
+
+class Killed(RuntimeError):
+    """run_all got SIGKILL from outside (a shared machine): the run is repeated, not counted."""
+
+
+def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep: Path | None = None,
+             extra=()) -> dict:
+    """One ``run_all --clock sim`` run of ``variant``; its figures."""
+    from dualarm_sim.params import load_scenario
+
+    base, *opts = variant.split("+")
+    if base not in ("processes", "compose") or any(o not in ("record",) for o in opts):
+        raise SystemExit(f"bench --lockstep: variant {variant!r} is not allowed: processes or compose, "
+                         "optionally +record")
+    sc = load_scenario("paper")
+    work = Path(tempfile.mkdtemp(prefix="dualarm_lockstep_")) if keep is None else keep
+    work.mkdir(parents=True, exist_ok=True)
+    for sub in ("bag", "out", "timing"):
+        shutil.rmtree(work / sub, ignore_errors=True)
+    cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", f"{duration:g}",
+           "--output", str(work / "out"), "--timing", str(work / "timing")]
+    if base == "compose":
+        cmd.append("--compose")
+    if "record" in opts:
+        cmd += ["--record", str(work / "bag")]
+    for assignment in sets:
+        cmd += ["--set", assignment]
+    cmd += list(extra)
+    try:
+        t0 = time.time_ns()
+        m0 = time.monotonic()
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration * 10 + 120)
+        wall = time.monotonic() - m0
+        t_exit = t0 + int(wall * 1e9)
+        if proc.returncode == -9:
+            raise Killed(f"run_all was killed (SIGKILL) from outside after {wall:.1f} s")
+        if proc.returncode != 0:
+            raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stdout[-1500:]}\n{proc.stderr[-2500:]}")
+        plant = dict(np.load(work / "timing" / "plant.npz"))
+        first = int(plant["first_command_wall_ns"][0])
+        fin = int(plant["finished_wall_ns"][0])
+        steps = int(plant["steps"][0])
+        fig = {"variant": variant, "wall_s": wall, "startup_s": (first - t0) / 1e9,
+               "offered_s": (int(plant["offered_wall_ns"][0]) - t0) / 1e9,
+               "run_s": (fin - first) / 1e9, "teardown_s": (t_exit - fin) / 1e9, "steps": steps,
+               "steps_per_s": steps / max((fin - first) / 1e9, 1e-9)}
+        if check is not None:
+            run = np.load(work / "out" / "run.npz")
+            ticks = run["x_all_ticks"]
+            n = check.x.shape[0]
+            fig["all_steps_seen"] = bool(np.array_equal(ticks[:n], np.arange(n)))
+            fig["max_error_m"] = float(np.abs(run["x_all"][:n] - check.x).max()) if fig["all_steps_seen"] else math.nan
+        if "record" in opts:
+            per = loss(work, sc.k)
+            fig["lost"] = int(sum(max(0, v["lost"]) for v in per.values()))
+            fig["seq_gaps"] = int(sum(v["seq_gaps"] or 0 for v in per.values()))
+            fig["per_topic"] = per
+        fig["cpu_percent"] = json.loads((work / "out" / "summary.json").read_text()).get("cpu_percent", {})
+        return fig
+    finally:
+        if keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+KEYS = ("wall_s", "startup_s", "offered_s", "run_s", "teardown_s", "steps_per_s")
+
+
+def medians(runs: list[dict]) -> dict:
+    out = {k: float(np.median([r[k] for r in runs])) for k in KEYS}
+    out["n"] = len(runs)
+    for k in ("max_error_m", "lost", "seq_gaps"):
+        vals = [r[k] for r in runs if k in r]
+        if vals:
+            out[f"{k}_worst"] = max(vals)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench --lockstep", description=__doc__.split("\n")[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per variant, interleaved (default 3)")
+    ap.add_argument("--variant", default="processes+record,processes",
+                    help="comma-separated: processes or compose, optionally +record (default "
+                         "processes+record,processes)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a parameter of the graph (run_all --set; repeatable)")
+    ap.add_argument("--check", action="store_true",
+                    help="compare every step's object position with dualarm_sim.simulate (the offline simulation)")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's outputs in DIR/<variant>-<i>")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="write every run's figures and the medians here")
+    args = ap.parse_args(argv)
+
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
+    env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))
+    offline = None
+    if args.check:
+        from dualarm_sim.params import load_scenario
+        from dualarm_sim.simulate import simulate
+
+        offline = simulate(load_scenario("paper").with_overrides({"sim.duration": args.duration}))
+    variants = args.variant.split(",")
+    runs = {v: [] for v in variants}
+    for i in range(args.repeat):
+        for v in variants:
+            keep = args.keep / f"{v}-{i}" if args.keep else None
+            for attempt in range(3):
+                try:
+                    r = run_once(v, args.duration, env, args.set, offline, keep)
+                    break
+                except Killed as err:
+                    print(f"lockstep {v}: {err}; run again", file=sys.stderr, flush=True)
+            else:
+                raise SystemExit("bench --lockstep: run_all killed from outside three times in a row")
+            runs[v].append(r)
+            extra = ""
+            if "max_error_m" in r:
+                extra += f"  max|x - offline| {r['max_error_m']:.1e} m"
+            if "lost" in r:
+                extra += f"  lost {r['lost']}"
+            print(f"lockstep {v:18s} run {i + 1}: wall {r['wall_s']:6.2f} s  start-up {r['startup_s']:5.2f} s  "
+                  f"run {r['run_s']:5.2f} s ({r['steps_per_s']:6.0f} steps/s)  teardown {r['teardown_s']:5.2f} s"
+                  + extra, flush=True)
+    med = {v: medians(rs) for v, rs in runs.items()}
+    first = med[variants[0]]["wall_s"]
+    print(f"lockstep, {args.duration:g} s simulated, medians of {args.repeat} (wall includes start-up and teardown):")
+    print(f"  {'variant':20s}{'wall s':>9s}{'ratio':>7s}{'start-up s':>12s}{'offered s':>11s}{'run s':>8s}"
+          f"{'steps/s':>9s}{'teardown s':>12s}{'max err m':>11s}{'lost':>6s}")
+    for v in variants:
+        m = med[v]
+        print(f"  {v:20s}{m['wall_s']:9.2f}{m['wall_s'] / first:7.2f}{m['startup_s']:12.2f}{m['offered_s']:11.2f}"
+              f"{m['run_s']:8.2f}{m['steps_per_s']:9.0f}{m['teardown_s']:12.2f}"
+              f"{m.get('max_error_m_worst', math.nan):11.1e}{m.get('lost_worst', ''):>6}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
+                                        indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
