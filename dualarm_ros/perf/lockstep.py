@@ -75,19 +75,25 @@ def loss(work: Path, k: int) -> dict:
     return out
 
 
+#: What a variant can add to ``run_all --clock sim``: the recorder, ``--affinity`` (plant and
+#: controller on the last CPU, the rest on the others), Fast DDS's asynchronous publication
+#: (``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``: a DDS thread sends, not the caller).
+OPTIONS = ("record", "affinity", "async")
+
+
 class Killed(RuntimeError):
     """run_all got SIGKILL from outside (a shared machine): the run is repeated, not counted."""
 
 
 def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep: Path | None = None,
-             extra=()) -> dict:
-    """One ``run_all --clock sim`` run of ``variant``; its figures."""
+             extra=(), tree: Path | None = None) -> dict:
+    """One ``run_all --clock sim`` run of ``variant`` (of the checkout ``tree``, default this one); its figures."""
     from dualarm_sim.params import load_scenario
 
     base, *opts = variant.split("+")
-    if base not in ("processes", "compose") or any(o not in ("record",) for o in opts):
+    if base not in ("processes", "compose") or any(o not in OPTIONS for o in opts):
         raise SystemExit(f"bench --lockstep: variant {variant!r} is not allowed: processes or compose, "
-                         "optionally +record")
+                         f"optionally followed by any of {', '.join('+' + o for o in OPTIONS)}")
     sc = load_scenario("paper")
     work = Path(tempfile.mkdtemp(prefix="dualarm_lockstep_")) if keep is None else keep
     work.mkdir(parents=True, exist_ok=True)
@@ -99,13 +105,20 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
         cmd.append("--compose")
     if "record" in opts:
         cmd += ["--record", str(work / "bag")]
+    if "affinity" in opts:
+        cmd.append("--affinity")
+    if "async" in opts:
+        env = dict(env, RMW_FASTRTPS_PUBLICATION_MODE="ASYNCHRONOUS")
     for assignment in sets:
         cmd += ["--set", assignment]
     cmd += list(extra)
     try:
         t0 = time.time_ns()
         m0 = time.monotonic()
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration * 10 + 120)
+        if tree is not None:  # another checkout of the project (A/B across commits)
+            env = dict(env, PYTHONPATH=str(tree))
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration * 10 + 120,
+                              cwd=tree)
         wall = time.monotonic() - m0
         t_exit = t0 + int(wall * 1e9)
         if proc.returncode == -9:
@@ -131,7 +144,12 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
             fig["lost"] = int(sum(max(0, v["lost"]) for v in per.values()))
             fig["seq_gaps"] = int(sum(v["seq_gaps"] or 0 for v in per.values()))
             fig["per_topic"] = per
-        fig["cpu_percent"] = json.loads((work / "out" / "summary.json").read_text()).get("cpu_percent", {})
+        summary = json.loads((work / "out" / "summary.json").read_text())
+        fig["cpu_percent"] = cpu = summary.get("cpu_percent", {})
+        # CPU per step (µs) of each child, from its share over the run (run_all measures it
+        # from the first state on, so start-up is left out and the run's end is in)
+        span = fig["run_s"] + fig["teardown_s"]
+        fig["cpu_us_per_step"] = {n: pct / 100 * span / max(steps, 1) * 1e6 for n, pct in cpu.items()}
         return fig
     finally:
         if keep is None:
@@ -144,6 +162,9 @@ KEYS = ("wall_s", "startup_s", "offered_s", "run_s", "teardown_s", "steps_per_s"
 def medians(runs: list[dict]) -> dict:
     out = {k: float(np.median([r[k] for r in runs])) for k in KEYS}
     out["n"] = len(runs)
+    names = sorted({n for r in runs for n in r.get("cpu_us_per_step", {})})
+    out["cpu_us_per_step"] = {n: float(np.median([r["cpu_us_per_step"][n] for r in runs if n in r["cpu_us_per_step"]]))
+                              for n in names}
     for k in ("max_error_m", "lost", "seq_gaps"):
         vals = [r[k] for r in runs if k in r]
         if vals:
@@ -162,6 +183,9 @@ def main(argv=None) -> int:
                     help="a parameter of the graph (run_all --set; repeatable)")
     ap.add_argument("--check", action="store_true",
                     help="compare every step's object position with dualarm_sim.simulate (the offline simulation)")
+    ap.add_argument("--tree", type=Path, action="append", default=[], metavar="DIR",
+                    help="run the graph of this checkout of the project (repeatable: each variant runs in each "
+                         "tree in turn, labelled variant@DIR's name), to compare commits")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's outputs in DIR/<variant>-<i>")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write every run's figures and the medians here")
     args = ap.parse_args(argv)
@@ -175,20 +199,27 @@ def main(argv=None) -> int:
         from dualarm_sim.simulate import simulate
 
         offline = simulate(load_scenario("paper").with_overrides({"sim.duration": args.duration}))
-    variants = args.variant.split(",")
+    trees = args.tree or [None]
+    labels = {}
+    for v in args.variant.split(","):
+        for t in trees:
+            labels[v if t is None else f"{v}@{t.name}"] = (v, t)
+    variants = list(labels)
     runs = {v: [] for v in variants}
     for i in range(args.repeat):
-        for v in variants:
-            keep = args.keep / f"{v}-{i}" if args.keep else None
+        for label in variants:
+            v, tree = labels[label]
+            keep = args.keep / f"{label}-{i}" if args.keep else None
             for attempt in range(3):
                 try:
-                    r = run_once(v, args.duration, env, args.set, offline, keep)
+                    r = run_once(v, args.duration, env, args.set, offline, keep, tree=tree)
                     break
                 except Killed as err:
                     print(f"lockstep {v}: {err}; run again", file=sys.stderr, flush=True)
             else:
                 raise SystemExit("bench --lockstep: run_all killed from outside three times in a row")
-            runs[v].append(r)
+            runs[label].append(r)
+            v = label
             extra = ""
             if "max_error_m" in r:
                 extra += f"  max|x - offline| {r['max_error_m']:.1e} m"
@@ -206,7 +237,8 @@ def main(argv=None) -> int:
         m = med[v]
         print(f"  {v:20s}{m['wall_s']:9.2f}{m['wall_s'] / first:7.2f}{m['startup_s']:12.2f}{m['offered_s']:11.2f}"
               f"{m['run_s']:8.2f}{m['steps_per_s']:9.0f}{m['teardown_s']:12.2f}"
-              f"{m.get('max_error_m_worst', math.nan):11.1e}{m.get('lost_worst', ''):>6}")
+              f"{m.get('max_error_m_worst', math.nan):11.1e}{m.get('lost_worst', ''):>6}  CPU us/step: "
+              + ", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
