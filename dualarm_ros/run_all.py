@@ -141,7 +141,8 @@ def main(argv=None) -> int:
     # The children watch this pipe and stop when it closes: when run_all dies, however.
     lifeline_fd, lifeline_env = lifeline_for_children()
     env.update(lifeline_env)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
+                                           "FASTRTPS_DEFAULT_PROFILES_FILE") if k in env})
     epoch_ns = 0 if args.clock == "sim" else time.time_ns() + int(args.startup * 1e9)
     # Held by this process until it exits (the children's loops benefit; nothing persists).
     idle_poll = hold_idle_poll() if args.clock == "wall" and args.idle_poll else None

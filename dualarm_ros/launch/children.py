@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from ..runtime.process import cpu_ticks
+from ..runtime.transport import discovery_profile
 
 #: The graph's nodes, in start order.
 NODES = ("plant", "controller", "reference")
@@ -50,6 +51,9 @@ def child_env(name: str, args, env: dict) -> dict:
 
 def build_env(args) -> dict:
     env = dict(os.environ)
+    # Longer initial discovery announcements for every child and the monitor (the loop's
+    # processes on the wall clock replace it with their own profile, which has them too).
+    env.update(discovery_profile(env))
     if args.discovery == "localhost":
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     else:

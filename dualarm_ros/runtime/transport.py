@@ -62,6 +62,10 @@ LOOPBACK_UDP_PROFILE = """\
         <userTransports><transport_id>dualarm_udp_loopback</transport_id></userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
         <builtin>
+          <discovery_config>
+            <!-- 80 announcements 50 ms apart (4 s), not Fast DDS's 5 x 0.1 s: DISCOVERY_PROFILE -->
+            <initialAnnouncements><count>80</count><period><sec>0</sec><nanosec>50000000</nanosec></period></initialAnnouncements>
+          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </metatrafficUnicastLocatorList>
@@ -76,6 +80,34 @@ LOOPBACK_UDP_PROFILE = """\
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
       </times>
     </data_writer>
+  </profiles>
+</dds>
+"""
+
+
+#: The profile every other dualarm process gets (run_all's monitor and children on the sim
+#: clock, the recorder, the topic tool), unless the user has one: it changes only how long
+#: a new participant announces itself, 80 times 50 ms apart (4 s) instead of Fast DDS's 5
+#: times 0.1 s. A participant that came up after another had finished its 0.5 s of
+#: announcements was often not discovered by it until the next periodic announcement (3 s
+#: later), in some runs not for 8 s. Measured with two processes started 1.5 s apart (6
+#: pairs each): Fast DDS's defaults matched after 0.01 s in 4 pairs and not within 5.5 s in
+#: 2; 4 s of announcements after 0.005-0.006 s in all 6.
+DISCOVERY_PROFILE = """\
+<?xml version="1.0" encoding="UTF-8" ?>
+<!-- dualarm: longer initial discovery announcements, nothing else
+     (dualarm_ros/runtime/transport.py says why). -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <participant profile_name="dualarm_discovery" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <initialAnnouncements><count>80</count><period><sec>0</sec><nanosec>50000000</nanosec></period></initialAnnouncements>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
   </profiles>
 </dds>
 """
@@ -101,7 +133,7 @@ def loop_transport(env=None) -> dict:
         raise TransportError(f"{TRANSPORT_ENV} = {mode!r} is not allowed: one of {', '.join(MODES)}")
     if mode == "middleware" or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
         return {}
-    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+    if _users_profile(env):
         return {}
     rng = (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "").upper()
     if rng == "LOCALHOST" and not env.get("ROS_STATIC_PEERS"):
@@ -111,6 +143,22 @@ def loop_transport(env=None) -> dict:
     if rng == "SUBNET" and not env.get("FASTDDS_BUILTIN_TRANSPORTS"):
         return {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     return {}
+
+
+def _users_profile(env) -> bool:
+    """Whether the user set a Fast DDS profile of their own (ours live in :func:`private_dir`)."""
+    mine = str(private_dir(create=False))
+    return any(env.get(k) and not env[k].startswith(mine + os.sep)
+               for k in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"))
+
+
+def discovery_profile(env=None) -> dict:
+    """The environment entry for :data:`DISCOVERY_PROFILE` (empty when the user has a
+    profile, or another RMW)."""
+    env = os.environ if env is None else env
+    if _users_profile(env) or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return {}
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile_file("fastdds_discovery.xml", DISCOVERY_PROFILE))}
 
 
 def apply_loop_transport() -> str:
@@ -128,30 +176,37 @@ def apply_loop_transport() -> str:
     return ""
 
 
-def profile_file() -> Path:
-    """:data:`LOOPBACK_UDP_PROFILE` as a file (written once per user, replaced atomically)."""
+def private_dir(create: bool = True) -> Path:
+    """``$TMPDIR/dualarm-<uid>``, this user's own (checked: see :func:`profile_file`)."""
     d = Path(tempfile.gettempdir()) / f"dualarm-{os.getuid()}"
-    try:
-        d.mkdir(mode=0o700)
-    except FileExistsError:
-        pass
-    st = os.lstat(d)  # not stat(): a symlink planted in its place is refused, not followed
-    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
-        # Someone else's directory (or one others can write) could swap the profile.
-        raise TransportError(f"{d} is not a private directory of this user (owner uid {st.st_uid}, "
-                             f"mode {st.st_mode & 0o777:o}, {'a directory' if stat.S_ISDIR(st.st_mode) else 'not a directory'}); "
-                             f"remove it or set {TRANSPORT_ENV}=middleware")
-    path = d / "fastdds_loopback_udp.xml"
+    if create:
+        try:
+            d.mkdir(mode=0o700)
+        except FileExistsError:
+            pass
+        st = os.lstat(d)  # not stat(): a symlink planted in its place is refused, not followed
+        if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o077:
+            # Someone else's directory (or one others can write) could swap the profile.
+            kind = "a directory" if stat.S_ISDIR(st.st_mode) else "not a directory"
+            raise TransportError(f"{d} is not a private directory of this user (owner uid {st.st_uid}, "
+                                 f"mode {st.st_mode & 0o777:o}, {kind}); remove it or set {TRANSPORT_ENV}=middleware")
+    return d
+
+
+def profile_file(name: str = "fastdds_loopback_udp.xml", text: str = LOOPBACK_UDP_PROFILE) -> Path:
+    """``text`` as the file ``name`` in :func:`private_dir` (written once, replaced atomically)."""
+    d = private_dir()
+    path = d / name
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
         with os.fdopen(fd) as f:
-            if f.read() == LOOPBACK_UDP_PROFILE:
+            if f.read() == text:
                 return path
     except OSError:
         pass
-    tmp = d / f".fastdds_loopback_udp.{os.getpid()}.xml"
+    tmp = d / f".{name}.{os.getpid()}"
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
     with os.fdopen(fd, "w") as f:
-        f.write(LOOPBACK_UDP_PROFILE)
+        f.write(text)
     os.replace(tmp, path)
     return path
