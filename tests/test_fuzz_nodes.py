@@ -14,8 +14,17 @@ with the right values), or rejects it and counts it in the node's ``rejected`` c
 under a reason. The controller's documented no-ops (the newest state or wrench offered
 again, an empty reference window) count as neither.
 
-Tests marked xfail(strict) are bugs in the node modules, each with its minimal failing
-example; when one is fixed the test passes and the marker must go.
+Some of the controller's rules are about time: a state or wrench stamped more than
+graph.state_timeout ahead of the present is refused, and so is a reference window wholly
+at or before the newest tick computed or starting more than graph.reference_horizon plus
+one graph.reference_period ahead. The present is the wall clock's tick (never behind the
+newest tick computed), read by the oracles just before and just after the callback: an
+example whose verdict differs between the two readings (its stamp on the boundary at the
+instant the node read) is discarded. Some stamps are drawn relative to the present, so
+those boundaries are exercised wherever the run's clock is.
+
+A test marked xfail(strict) is a bug in the node modules, with its minimal failing
+example; when it is fixed the test passes and the marker must go.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from dualarm_ros.runtime.stamps import duration_to_ns, set_stamp, stamp_to_ns, t
 from dualarm_ros.runtime.topics import internal_force_names, joint_names
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.inputs import StreamedReference
+from dualarm_sim.params import load_scenario
 
 from test_fuzz import FIELDS, floats, mutated, nsec32, sec32
 
@@ -61,7 +71,7 @@ def nodes(ros_domain_module):
                    domain_id=ros_domain_module)
         try:
             plant, ctrl = PlantNode(), ControllerNode()
-            assert plant.epoch_ns == ctrl.epoch_ns == EPOCH and ctrl.dt_ns == DT_NS
+            assert plant.epoch_ns == ctrl.epoch_ns == EPOCH and ctrl.dt_ns == DT_NS and ctrl.scenario.graph == _GRAPH
             yield plant, ctrl
             plant.destroy_node()
             ctrl.destroy_node()
@@ -102,11 +112,14 @@ NAME_LISTS = st.one_of(st.permutations(NAMES), st.just(NAMES), st.lists(NAME, ma
                        st.lists(st.text(max_size=8), max_size=5))
 
 
-def _values(draw, n: int, sane=(-50.0, 50.0)):
-    """n numbers: mostly ordinary, sometimes hostile; sometimes of another length."""
+def _values(draw, n: int, sane=(-50.0, 50.0), hostile: bool = True):
+    """n numbers: mostly ordinary, sometimes hostile; sometimes of another length (not
+    ``hostile``: n ordinary ones)."""
+    ordinary = st.floats(*sane)
+    if not hostile:
+        return [draw(ordinary) for _ in range(n)]
     if draw(st.integers(0, 4)) == 0:
         n = draw(st.integers(0, 7))
-    ordinary = st.floats(*sane)
     return [draw(st.one_of(ordinary, ordinary, ordinary, floats)) for _ in range(n)]
 
 
@@ -116,6 +129,46 @@ def _permutation_of(names, expected) -> bool:
 
 def _finite(vals) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+def _ticks(seconds: float) -> int:
+    """A duration of the schema (s) in control periods, rounded up, in integers."""
+    return -(-round(seconds * 1e9) // DT_NS)
+
+
+def now_tick() -> int:
+    return tick_of(time.time_ns(), EPOCH, DT_NS)
+
+
+def judged(ctrl, oracle, call):
+    """Run ``call`` between two readings of the controller's present (the wall clock's tick,
+    never behind its newest tick computed) and return ``oracle(present)``; an example the
+    oracle judges differently at the two readings is discarded."""
+    k_done = ctrl.k_done
+    before = max(now_tick(), k_done)
+    call()
+    after = max(now_tick(), k_done)
+    want = oracle(before)
+    if after != before:
+        assume(oracle(after) == want)
+    return want
+
+
+def restamp_near_present(msg, shift) -> None:
+    """With ``shift`` (ticks, jitter ns) set the stamp that far from the present."""
+    if shift is not None:
+        set_stamp(msg.header.stamp, EPOCH + (now_tick() + shift[0]) * DT_NS + shift[1])
+
+
+_GRAPH = load_scenario("paper").graph  # the nodes' scenario
+#: How far ahead of the present the controller takes a stamp (states, wrenches) and the
+#: start of a reference window (ticks).
+BOUNDS = (_ticks(_GRAPH.state_timeout), _ticks(_GRAPH.reference_horizon) + _ticks(_GRAPH.reference_period))
+#: Stamps near the present (ticks from it, jitter ns), on either side of the bounds, or
+#: None: left as drawn.
+NEAR_PRESENT = st.one_of(st.none(), near_ticks(-100, 300),
+                         st.tuples(st.sampled_from(BOUNDS), st.integers(-2, 2)).map(sum)
+                         .flatmap(lambda k: near_ticks(k, k)))
 
 
 # ==================================================================== the plant
@@ -222,17 +275,19 @@ def state_message(draw, names=NAME_LISTS):
     from sensor_msgs.msg import JointState
 
     names = list(draw(names))
-    msg = JointState(name=names, position=_values(draw, len(names)), velocity=_values(draw, len(names)),
-                     effort=_values(draw, len(names)))
+    hostile = draw(st.booleans())  # or only the names and the stamp may be wrong
+    msg = JointState(name=names, position=_values(draw, len(names), hostile=hostile),
+                     velocity=_values(draw, len(names), hostile=hostile), effort=_values(draw, len(names)))
     set_stamp(msg.header.stamp, draw(stamp_ns(-5, 100)))
     return msg
 
 
-def expect_state(ctrl, msg):
+def expect_state(ctrl, msg, present: int):
     """The oracle: the (tick, positions, velocities) the controller must store, or None.
 
     Valid: the controller's joint names, each once, with as many finite positions and
-    velocities (efforts are not used), stamped at a tick >= 0.
+    velocities (efforts are not used), stamped at a tick >= 0 and at most
+    graph.state_timeout ahead of the present tick.
     """
     names = list(msg.name)
     if not (_permutation_of(names, NAMES) and len(set(names)) == len(NAMES)
@@ -241,7 +296,7 @@ def expect_state(ctrl, msg):
     if not (_finite(msg.position) and _finite(msg.velocity)):
         return None
     k = tick_of(stamp_to_ns(msg.header.stamp), ctrl.epoch_ns, ctrl.dt_ns)
-    if k < 0:
+    if k < 0 or k > present + _ticks(ctrl.scenario.graph.state_timeout):
         return None
     pos, vel = dict(zip(names, msg.position)), dict(zip(names, msg.velocity))
     return k, [(pos[NAMES[2 * i]], pos[NAMES[2 * i + 1]]) for i in range(2)], \
@@ -257,11 +312,9 @@ def check_state(ctrl, data: bytes) -> None:
         msg = deserialize_message(data, JointState)
     except Exception:
         msg = None
-    # Known names with one twice: test_controller_refuses_duplicate_joint_names' (xfail) business.
-    assume(msg is None or not (len(msg.name) == len(NAMES) > len(set(msg.name)) and set(msg.name) <= set(NAMES)))
-    want = None if msg is None else expect_state(ctrl, msg)
     rejected = ctrl.rejected.total
-    ctrl.on_state_raw(data)
+    want = judged(ctrl, lambda present: None if msg is None else expect_state(ctrl, msg, present),
+                  lambda: ctrl.on_state_raw(data))
     if want is None:
         assert ctrl.rejected.total == rejected + 1 and ctrl.inputs.newest_state is None
     else:
@@ -272,14 +325,16 @@ def check_state(ctrl, data: bytes) -> None:
 
 
 @NODE_EXAMPLES
-@given(msg=state_message())
-def test_controller_stores_a_valid_state_and_counts_any_other(ctrl, msg):
+@given(msg=state_message(), shift=NEAR_PRESENT)
+def test_controller_stores_a_valid_state_and_counts_any_other(ctrl, msg, shift):
+    restamp_near_present(msg, shift)
     check_state(ctrl, encode(msg))
 
 
 @NODE_EXAMPLES
-@given(msg=state_message(st.just(NAMES)), data=st.data())
-def test_controller_fast_path_and_mutated_states(ctrl, msg, data):
+@given(msg=state_message(st.just(NAMES)), shift=NEAR_PRESENT, data=st.data())
+def test_controller_fast_path_and_mutated_states(ctrl, msg, shift, data):
+    restamp_near_present(msg, shift)
     raw = encode(msg)
     check_state(ctrl, raw)
     check_state(ctrl, data.draw(mutated(raw)))
@@ -305,15 +360,16 @@ def test_controller_ignores_the_newest_state_offered_again(ctrl):
     assert ctrl.rejected.total == rejected and ctrl.inputs.newest_state[0] == 0
 
 
-@pytest.mark.xfail(strict=True, reason="controller.on_state does not check for duplicate joint names: "
-                   "['arm1_joint1', 'arm1_joint1', 'arm2_joint1', 'arm2_joint2'] is stored, arm1_joint2 := 0.0")
 @NODE_EXAMPLES
 @given(msg=state_message(st.permutations(NAMES + NAMES).map(lambda n: n[:4])))
 @example(msg=None)
 def test_controller_refuses_duplicate_joint_names(ctrl, msg):
+    """Found by the fuzzing: [arm1_joint1, arm1_joint1, arm2_joint1, arm2_joint2] was
+    stored, with arm1_joint2 silently 0.0."""
     from sensor_msgs.msg import JointState
 
-    if msg is None:
+    minimal = msg is None
+    if minimal:
         msg = JointState(name=[NAMES[0], NAMES[0], NAMES[2], NAMES[3]], position=[0.5, 1.0, 2.5, -1.0],
                          velocity=[0.0] * 4, effort=[0.0] * 4)
         set_stamp(msg.header.stamp, EPOCH)
@@ -321,14 +377,17 @@ def test_controller_refuses_duplicate_joint_names(ctrl, msg):
     ctrl.inputs.reset()
     ctrl.pending = None
     rejected = ctrl.rejected.total
+    duplicates = ctrl.rejected.get("duplicate joint name in joint_states", 0)
     ctrl.on_state_raw(encode(msg))
     assert ctrl.rejected.total == rejected + 1 and ctrl.inputs.newest_state is None
+    if minimal:  # nothing else wrong with it
+        assert ctrl.rejected["duplicate joint name in joint_states"] == duplicates + 1
 
 
-@pytest.mark.xfail(strict=True, reason="the controller takes a state or wrench stamped any time ahead; "
-                   "one stamped a day ahead makes every on-time one after it 'stale'")
 @pytest.mark.parametrize("stream", ["joint_states", "wrench"])
 def test_controller_refuses_stamps_from_the_future(ctrl, stream):
+    """Found by the fuzzing: one sample stamped a day ahead, once taken, made every on-time
+    one after it 'stale'."""
     ahead = EPOCH + 86_400 * 1_000_000_000
     ctrl.inputs.reset()
     ctrl.pending = None
@@ -349,6 +408,37 @@ def test_controller_refuses_stamps_from_the_future(ctrl, stream):
         taken = ctrl.inputs.newest_state is not None and ctrl.inputs.newest_state[0] == 5
     assert taken, "the on-time sample after one stamped a day ahead was refused as stale"
     assert ctrl.rejected.total == rejected + 1, "the sample a day ahead was not counted"
+    assert ctrl.rejected[f"future stamp in {stream}"] >= 1
+
+
+def test_lockstep_bounds_stamps_by_the_newest_state_and_the_wall_time_since(ctrl):
+    """In lockstep the plant steps once per command, or on its own at about real time: a
+    state far beyond the newest is refused, one after as much wall time as it is ahead is
+    taken (a stream that moved on while the controller was stopped), and before any state
+    nothing bounds the first."""
+    def send(k):
+        ctrl.on_state_raw(ctrl.js_tpl.pack({"stamp": EPOCH + k * DT_NS}, {
+            "position": (0.5, 1.0, 2.5, -1.0), "velocity": (0.0,) * 4, "effort": (0.0,) * 4}))
+
+    ahead = _ticks(ctrl.scenario.graph.state_timeout)
+    ctrl.inputs.reset()
+    ctrl.pending = None
+    lockstep, ctrl.lockstep = ctrl.lockstep, True
+    try:
+        rejected = ctrl.rejected.total
+        send(100_000)  # nothing held: the start, or a controller restarted mid-run
+        assert ctrl.inputs.newest_state[0] == 100_000 and ctrl.rejected.total == rejected
+        send(100_000 + 5000)  # 5 s ahead, at once
+        assert ctrl.inputs.newest_state[0] == 100_000 and ctrl.rejected.total == rejected + 1
+        send(100_000 + ahead)  # within graph.state_timeout: taken
+        assert ctrl.inputs.newest_state[0] == 100_000 + ahead
+        ctrl.state_rx_ns -= 5 * 1_000_000_000  # as if it came 5 s ago
+        send(100_000 + ahead + 5000)
+        assert ctrl.inputs.newest_state[0] == 100_000 + ahead + 5000
+        assert ctrl.rejected.total == rejected + 1
+    finally:
+        ctrl.lockstep = lockstep
+        ctrl.inputs.reset()
 
 
 # ---------------------------------------------------------------- wrenches
@@ -365,6 +455,16 @@ def wrench_message(draw):
     return msg
 
 
+def expect_wrench(ctrl, msg, present: int):
+    """The oracle: the tick of the sample to take, or None. Valid: a finite force, stamped
+    at most graph.state_timeout ahead of the present tick (any tick before it)."""
+    f = msg.wrench.force
+    k = tick_of(stamp_to_ns(msg.header.stamp), EPOCH, DT_NS)
+    if not _finite((f.x, f.y, f.z)) or k > present + _ticks(ctrl.scenario.graph.state_timeout):
+        return None
+    return k
+
+
 def check_wrench(ctrl, arm: int, data: bytes) -> None:
     """A taken sample completes the row of its tick with the other arm's (so the buffer
     shows it); a refused one is counted."""
@@ -374,12 +474,11 @@ def check_wrench(ctrl, arm: int, data: bytes) -> None:
     ctrl.pending = None
     try:
         msg = deserialize_message(data, WrenchStamped)
-        f = msg.wrench.force
-        want = tick_of(stamp_to_ns(msg.header.stamp), EPOCH, DT_NS) if _finite((f.x, f.y, f.z)) else None
     except Exception:
-        msg = want = None
+        msg = None
     rejected = ctrl.rejected.total
-    ctrl.on_wrench_raw(arm, data)
+    want = judged(ctrl, lambda present: None if msg is None else expect_wrench(ctrl, msg, present),
+                  lambda: ctrl.on_wrench_raw(arm, data))
     if want is None:
         assert ctrl.rejected.total == rejected + 1
         return
@@ -393,8 +492,9 @@ def check_wrench(ctrl, arm: int, data: bytes) -> None:
 
 
 @NODE_EXAMPLES
-@given(msg=wrench_message(), arm=st.integers(0, 1), data=st.data())
-def test_controller_wrench_taken_or_counted(ctrl, msg, arm, data):
+@given(msg=wrench_message(), arm=st.integers(0, 1), shift=NEAR_PRESENT, data=st.data())
+def test_controller_wrench_taken_or_counted(ctrl, msg, arm, shift, data):
+    restamp_near_present(msg, shift)
     raw = encode(msg)
     check_wrench(ctrl, arm, raw)
     check_wrench(ctrl, arm, data.draw(mutated(raw)))
@@ -404,38 +504,48 @@ def test_controller_wrench_taken_or_counted(ctrl, msg, arm, data):
 # ------------------------------------------------------------ reference windows
 @st.composite
 def window(draw, force: bool):
-    """A reference window (JointTrajectory) as the reference node sends it, or one with
-    hostile names, lengths, values or times (negative, off the grid, out of order)."""
+    """A reference window (JointTrajectory) as the reference node sends it (only its
+    stamp and ticks drawn), or one with hostile names, lengths, values or times (negative,
+    off the grid, out of order)."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     names = F_NAMES if force else ["object_x", "object_y"]
+    hostile = draw(st.booleans())
     msg = JointTrajectory(joint_names=draw(st.one_of(st.just(names), st.just(names), st.lists(NAME, max_size=5),
-                                                     st.permutations(names))))
+                                                     st.permutations(names))) if hostile else names)
     set_stamp(msg.header.stamp, draw(st.one_of(st.just(EPOCH), stamp_ns(-3000, 3000))))
     first = draw(st.integers(-50, 300))
     n = draw(st.integers(0, 6))
     order = list(range(n))
-    if draw(st.integers(0, 3)) == 0:
+    if hostile and draw(st.integers(0, 3)) == 0:
         order = draw(st.permutations(order))
     for j in order:
         ns = (first + j) * DT_NS
-        if draw(st.integers(0, 9)) == 0:
+        if hostile and draw(st.integers(0, 9)) == 0:
             ns = draw(st.one_of(st.integers(-10**12, 10**12), st.sampled_from([ns + 1, ns - DT_NS // 2, -1])))
         p = JointTrajectoryPoint()
         p.time_from_start.sec, p.time_from_start.nanosec = divmod(ns, 1_000_000_000)
         assume(-2**31 <= p.time_from_start.sec < 2**31)
         if force:
-            p.effort = _values(draw, len(F_NAMES))
+            p.effort = _values(draw, len(F_NAMES), hostile=hostile)
         else:
-            p.positions, p.velocities, p.accelerations = (_values(draw, 2) for _ in range(3))
+            p.positions, p.velocities, p.accelerations = (_values(draw, 2, hostile=hostile) for _ in range(3))
         msg.points.append(p)
     return msg
 
 
-def expect_trajectory(ctrl, msg):
+def _window_in_time(ctrl, first: int, last: int, present: int) -> bool:
+    """A window's ticks not all at or before the newest tick computed, and its first no
+    more than graph.reference_horizon plus one graph.reference_period ahead of the present."""
+    g = ctrl.scenario.graph
+    return last > ctrl.k_done and first <= present + _ticks(g.reference_horizon) + _ticks(g.reference_period)
+
+
+def expect_trajectory(ctrl, msg, present: int):
     """The oracle: (first tick, knots) to hold, "empty" for a window with no points, or
     None to reject. Valid: names object_x, object_y; per point two finite positions,
-    velocities and accelerations; times on the control grid, consecutive ticks."""
+    velocities and accelerations; times on the control grid, consecutive ticks, in time
+    (:func:`_window_in_time`)."""
     if list(msg.joint_names) != ["object_x", "object_y"]:
         return None
     if not msg.points:
@@ -453,12 +563,16 @@ def expect_trajectory(ctrl, msg):
         knots.append(tuple(tuple(a) for a in arrays))
     if ticks != list(range(ticks[0], ticks[0] + len(ticks))):
         return None
+    if not _window_in_time(ctrl, ticks[0], ticks[-1], present):
+        return None
     return ticks[0], knots
 
 
-def expect_force(ctrl, msg):
+def expect_force(ctrl, msg, present: int):
     """The oracle: the last F_Id point's (tick, values), "empty", or None to reject.
-    Valid: the arms' internal-force names in order; per point 2k finite efforts."""
+    Valid: the arms' internal-force names in order; per point 2k finite efforts; the
+    points' ticks strictly rising (each holds until the next), the window in time
+    (:func:`_window_in_time`)."""
     if list(msg.joint_names) != F_NAMES:
         return None
     if not msg.points:
@@ -466,7 +580,12 @@ def expect_force(ctrl, msg):
     if any(len(p.effort) != len(F_NAMES) or not _finite(p.effort) for p in msg.points):
         return None
     base = stamp_to_ns(msg.header.stamp) - ctrl.epoch_ns
-    return (base + duration_to_ns(msg.points[-1].time_from_start)) // ctrl.dt_ns, tuple(msg.points[-1].effort)
+    ticks = [(base + duration_to_ns(p.time_from_start)) // ctrl.dt_ns for p in msg.points]
+    if any(b <= a for a, b in zip(ticks, ticks[1:])):
+        return None
+    if not _window_in_time(ctrl, ticks[0], ticks[-1], present):
+        return None
+    return ticks[-1], tuple(msg.points[-1].effort)
 
 
 def check_window(ctrl, data: bytes, force: bool) -> None:
@@ -477,11 +596,11 @@ def check_window(ctrl, data: bytes, force: bool) -> None:
     try:
         msg = deserialize_message(data, JointTrajectory)
     except Exception:
-        want = None
-    else:
-        want = (expect_force if force else expect_trajectory)(ctrl, msg)
+        msg = None
     rejected = ctrl.rejected.total
-    ctrl._defer(data, ctrl.on_force_ref if force else ctrl.on_trajectory)
+    want = judged(ctrl, lambda present: None if msg is None else
+                  (expect_force if force else expect_trajectory)(ctrl, msg, present),
+                  lambda: ctrl._defer(data, ctrl.on_force_ref if force else ctrl.on_trajectory))
     assert not ctrl.idle.jobs  # not spun by the loop: idle work runs at once
     if want is None:
         assert ctrl.rejected.total == rejected + 1
@@ -497,12 +616,19 @@ def check_window(ctrl, data: bytes, force: bool) -> None:
 
 
 @NODE_EXAMPLES
-@given(force=st.booleans(), data=st.data())
-def test_reference_window_taken_or_counted(ctrl, force, data):
+@given(force=st.booleans(), k_done=st.integers(-1, 300), shift=NEAR_PRESENT, data=st.data())
+def test_reference_window_taken_or_counted(ctrl, force, k_done, shift, data):
+    """With the newest tick computed anywhere the windows' ticks fall, and the stamp
+    sometimes near the present."""
     msg = data.draw(window(force))
+    restamp_near_present(msg, shift)
     raw = encode(msg)
-    check_window(ctrl, raw, force)
-    check_window(ctrl, data.draw(mutated(raw)), force)
+    k_done, ctrl.k_done = ctrl.k_done, k_done
+    try:
+        check_window(ctrl, raw, force)
+        check_window(ctrl, data.draw(mutated(raw)), force)
+    finally:
+        ctrl.k_done = k_done
 
 
 @NODE_EXAMPLES
@@ -536,32 +662,130 @@ def _force_bytes(points, stamp: int = EPOCH) -> bytes:
     return encode(msg)
 
 
-@pytest.mark.xfail(strict=True, reason="on_trajectory takes a window wholly in the past or far ahead of "
-                   "the ticks computed, and SampledTrajectory.add_window then drops the knots held")
-@pytest.mark.parametrize("first", [-100_000, 100_000], ids=["past", "future"])
-def test_a_stale_or_far_reference_window_is_refused_and_keeps_the_held_one(ctrl, first):
+@pytest.mark.parametrize("where", ["past", "future"])
+@pytest.mark.parametrize("force", [False, True], ids=["trajectory", "internal_force"])
+def test_a_stale_or_far_reference_window_is_refused_and_keeps_the_held_one(ctrl, where, force):
+    """Found by the fuzzing (the trajectory, 100000 ticks either side): merged, such a
+    window dropped the knots held for the ticks to come."""
+    A, B = (5.0, 5.0, -5.0, -5.0), (7.0, 7.0, -7.0, -7.0)
     ctrl.reference = StreamedReference(ctrl.dt)
     ctrl._defer(_trajectory_bytes(0, 300), ctrl.on_trajectory)  # ticks 0-299 held
+    ctrl._defer(_force_bytes([(0, A)]), ctrl.on_force_ref)     # F_Id = A from tick 0
     k_done, ctrl.k_done = ctrl.k_done, 100
     try:
+        first = -100_000 if where == "past" else max(now_tick(), 100) + 100_000
         rejected = ctrl.rejected.total
-        ctrl._defer(_trajectory_bytes(first, 20), ctrl.on_trajectory)
+        if force:
+            ctrl._defer(_force_bytes([(first, B)]), ctrl.on_force_ref)
+        else:
+            ctrl._defer(_trajectory_bytes(first, 20), ctrl.on_trajectory)
         assert ctrl.reference.trajectory.covers(0.2), "the window held for ticks 100-299 was dropped"
+        assert ctrl.reference.internal_force(0.2) == A
         assert ctrl.rejected.total == rejected + 1
+        assert ctrl.rejected["stale reference window" if where == "past" else "reference window too far ahead"] >= 1
     finally:
         ctrl.k_done = k_done
 
 
-@pytest.mark.xfail(strict=True, reason="on_force_ref takes F_Id points out of time order; "
-                   "StreamedReference.internal_force then answers with the wrong point")
+def test_a_reference_window_as_the_reference_node_sends_it_is_taken(ctrl):
+    """The bounds leave the reference's own windows alone: the first one (ticks 0 to the
+    horizon, before any tick is computed), and one starting a horizon and a period ahead."""
+    g = ctrl.scenario.graph
+    horizon, period = _ticks(g.reference_horizon), _ticks(g.reference_period)
+    ctrl.reference = StreamedReference(ctrl.dt)
+    k_done, ctrl.k_done = ctrl.k_done, -1
+    try:
+        rejected = ctrl.rejected.total
+        ctrl._defer(_trajectory_bytes(0, horizon + 1), ctrl.on_trajectory)
+        assert ctrl.reference.trajectory.first == 0
+        ahead = now_tick() + horizon + period  # the bound itself (the node reads the clock later)
+        ctrl._defer(_trajectory_bytes(ahead, period), ctrl.on_trajectory)
+        ctrl._defer(_force_bytes([(ahead, (5.0, 5.0, -5.0, -5.0))]), ctrl.on_force_ref)
+        assert ctrl.reference.trajectory.first == ahead and ctrl.reference.force[-1][0] == ahead
+        assert ctrl.rejected.total == rejected
+    finally:
+        ctrl.k_done = k_done
+
+
+class _FrozenClock:
+    """The controller module's ``time`` with the wall clock stopped at ``ns``."""
+
+    def __init__(self, ns: int):
+        self.ns = ns
+
+    def time_ns(self) -> int:
+        return self.ns
+
+    def __getattr__(self, name):
+        return getattr(time, name)
+
+
+def test_the_time_bounds_are_exact(ctrl, monkeypatch):
+    """With the clock stopped at tick P: a state or wrench up to graph.state_timeout ahead
+    is taken, one a tick later refused; a window may start up to graph.reference_horizon
+    plus one graph.reference_period ahead and must reach past the newest tick computed;
+    F_Id points at one tick are refused."""
+    import dualarm_ros.nodes.controller as node_module
+
+    g = ctrl.scenario.graph
+    P, k_done = 5000, 100
+    ahead, window_ahead = _ticks(g.state_timeout), _ticks(g.reference_horizon) + _ticks(g.reference_period)
+    monkeypatch.setattr(node_module, "time", _FrozenClock(EPOCH + P * DT_NS))
+    monkeypatch.setattr(ctrl, "k_done", k_done)
+    monkeypatch.setattr(ctrl, "pending", None)
+    A = (5.0, 5.0, -5.0, -5.0)
+
+    def refused(send) -> bool:
+        ctrl.inputs.reset()
+        ctrl.reference = StreamedReference(ctrl.dt)
+        rejected = ctrl.rejected.total
+        send()
+        assert not ctrl.idle.jobs
+        return ctrl.rejected.total == rejected + 1
+
+    def state(k):
+        return lambda: ctrl.on_state_raw(ctrl.js_tpl.pack({"stamp": EPOCH + k * DT_NS}, {
+            "position": (0.5, 1.0, 2.5, -1.0), "velocity": (0.0,) * 4, "effort": (0.0,) * 4}))
+
+    def wrench(k):
+        return lambda: ctrl.on_wrench_raw(0, ctrl.w_tpl.pack({"stamp": EPOCH + k * DT_NS}, {"fx": 1.0, "fy": 9.8}))
+
+    def trajectory(first, n=20):
+        return lambda: ctrl._defer(_trajectory_bytes(first, n), ctrl.on_trajectory)
+
+    def force(*ticks):
+        return lambda: ctrl._defer(_force_bytes([(k, A) for k in ticks]), ctrl.on_force_ref)
+
+    assert not refused(state(P + ahead)) and refused(state(P + ahead + 1))
+    assert not refused(wrench(P + ahead)) and refused(wrench(P + ahead + 1))
+    assert not refused(trajectory(P + window_ahead)) and refused(trajectory(P + window_ahead + 1))
+    assert not refused(force(P + window_ahead)) and refused(force(P + window_ahead + 1))
+    assert not refused(trajectory(k_done - 18)) and refused(trajectory(k_done - 19))  # last k_done + 1, k_done
+    assert not refused(force(k_done - 5, k_done + 1)) and refused(force(k_done - 5, k_done))
+    assert refused(force(k_done + 5, k_done + 5))
+    # The present is never behind the newest tick computed (a plant clock a little ahead).
+    ctrl.k_done = P + 30
+    assert not refused(trajectory(P + 30 + window_ahead)) and refused(trajectory(P + 30 + window_ahead + 1))
+    for reason, n in (("future stamp in joint_states", 1), ("future stamp in wrench", 1),
+                      ("reference window too far ahead", 2), ("stale reference window", 2),
+                      ("F_Id points out of time order", 1)):
+        assert ctrl.rejected[reason] >= n, reason
+
+
 def test_internal_force_points_out_of_order_are_refused(ctrl):
+    """Found by the fuzzing: taken, [(10, A), (5, B)] made F_Id at tick 12 B, not A."""
     ctrl.reference = StreamedReference(ctrl.dt)
     A, B = (5.0, 5.0, -5.0, -5.0), (7.0, 7.0, -7.0, -7.0)
-    rejected = ctrl.rejected.total
-    ctrl._defer(_force_bytes([(10, A), (5, B)]), ctrl.on_force_ref)  # B from tick 5, A from 10
-    taken = ctrl.rejected.total == rejected
-    assert not taken or ctrl.reference.internal_force(0.012) == A, \
-        f"F_Id at tick 12 is {ctrl.reference.internal_force(0.012)}, not the newer point's {A}"
+    k_done, ctrl.k_done = ctrl.k_done, -1
+    try:
+        rejected = ctrl.rejected.total
+        ctrl._defer(_force_bytes([(10, A), (5, B)]), ctrl.on_force_ref)  # B from tick 5, A from 10
+        assert ctrl.rejected.total == rejected + 1 and not ctrl.reference.force
+        assert ctrl.rejected["F_Id points out of time order"] >= 1
+        ctrl._defer(_force_bytes([(5, B), (10, A)]), ctrl.on_force_ref)
+        assert ctrl.reference.internal_force(0.012) == A and ctrl.reference.internal_force(0.007) == B
+    finally:
+        ctrl.k_done = k_done
 
 
 # --------------------------------------------------- a state that computes a tick
@@ -570,10 +794,10 @@ def _ready_for_tick_1(ctrl) -> None:
     the weights adapt), F_Id from tick 0, wrench row of tick 0, no state held, tick 1
     pending: the next state of tick 1 computes and publishes a command."""
     ctrl.reference = StreamedReference(ctrl.dt)
+    ctrl.k_done = -1  # first: windows at or before the newest tick computed are stale
     ctrl._defer(_trajectory_bytes(0, 300, x_d=ctrl.scenario.initial.x), ctrl.on_trajectory)
     ctrl._defer(_force_bytes([(0, (5.0, 5.0, -5.0, -5.0))]), ctrl.on_force_ref)
     ctrl.inputs.reset()
-    ctrl.k_done = -1
     for arm in (0, 1):
         ctrl.on_wrench_raw(arm, ctrl.w_tpl.pack({"stamp": EPOCH}, {"fx": 0.0, "fy": 9.8}))
     ctrl.pending = 1
@@ -612,31 +836,106 @@ BIG = st.one_of(st.floats(allow_nan=False, allow_infinity=False),
                 st.sampled_from([1.7976931348623157e308, -1.7976931348623157e308, 1e300, 1e200, 5e-324]))
 
 
-@pytest.mark.xfail(strict=True, reason="a finite but huge joint state raises out of on_state_raw: "
-                   "q1 + q2 overflows to -inf and math.cos raises ValueError in arm.terms; "
-                   "ControllerNode._safe_compute catches DualarmError only")
 @TICK_EXAMPLES
 @given(position=st.lists(BIG, min_size=4, max_size=4), velocity=st.lists(BIG, min_size=4, max_size=4))
 @example(position=[-1e308] * 4, velocity=[0.0] * 4)
 def test_a_huge_finite_state_computes_or_is_counted(ctrl, position, velocity):
+    """Found by the fuzzing: q = -1e308 made q1 + q2 overflow and math.cos raise out of
+    on_state_raw. Whatever the numbers, a command within graph.max_command_torque is
+    published or the state is counted."""
     try:
+        commands = ctrl.commands
         compute_tick_1(ctrl, position, velocity)
+        if ctrl.commands > commands:
+            cmd = last_command(ctrl)
+            assert _finite(cmd) and max(map(abs, cmd)) <= ctrl.scenario.graph.max_command_torque, cmd
     finally:
         ctrl.ctrl.reset()
 
 
-@pytest.mark.xfail(strict=True, reason="one finite state with a huge joint rate (1e300 rad/s) turns the "
-                   "load observer's estimate into NaN: every command after it is NaN, for good")
+def _memory(ctrl):
+    """The controller's memory, copied (adaptive weights, histories, estimates)."""
+    import copy
+
+    return copy.deepcopy(vars(ctrl.ctrl.state))
+
+
 @TICK_EXAMPLES
 @given(velocity=st.lists(BIG, min_size=4, max_size=4))
 @example(velocity=[1e300, 0.0, 0.0, 0.0])
+@example(velocity=[1e100, 0.0, 0.0, 0.0])  # finite torques and weights, all far out of range
 def test_a_hostile_state_leaves_the_next_command_finite(plant, ctrl, velocity):
-    """Whatever one state does (computed or refused), the next ordinary state gets a
-    finite command."""
+    """Found by the fuzzing: one joint rate of 1e300 rad/s turned the load observer's
+    estimate NaN, and every command after it. Whatever one state does (computed, or
+    refused: the controller's memory then as new), the next ordinary state gets a finite
+    command."""
     try:
+        ctrl.ctrl.reset()
+        fresh, rejected = _memory(ctrl), ctrl.rejected.total
         compute_tick_1(ctrl, _grasp_joints(plant), velocity)
+        if ctrl.rejected.total > rejected:
+            assert _memory(ctrl) == fresh
+        commands = ctrl.commands
         compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
-        assert _finite(last_command(ctrl)), last_command(ctrl)
+        assert ctrl.commands == commands + 1 and _finite(last_command(ctrl)), last_command(ctrl)
+    finally:
+        ctrl.ctrl.reset()
+
+
+def test_an_update_stopped_part_way_leaves_a_memory_as_new(plant, ctrl, monkeypatch):
+    """An arithmetic error after the weights and histories moved on: the state is counted
+    as one the model cannot use and the memory starts again; the next tick commands."""
+    real = ctrl.ctrl.update
+
+    def broken(*args):
+        real(*args)
+        ctrl.ctrl.state.theta[0][0] = 1e9
+        raise ValueError("math domain error")
+
+    try:
+        ctrl.ctrl.reset()
+        fresh, n = _memory(ctrl), ctrl.rejected.get("state the model cannot use", 0)
+        monkeypatch.setattr(ctrl.ctrl, "update", broken)
+        compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
+        assert ctrl.rejected["state the model cannot use"] == n + 1 and _memory(ctrl) == fresh
+        monkeypatch.undo()
+        commands = ctrl.commands
+        compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
+        assert ctrl.commands == commands + 1 and _finite(last_command(ctrl))
+    finally:
+        ctrl.ctrl.reset()
+
+
+@pytest.mark.parametrize("tau", [1e4, -1e4, math.nextafter(1e4, math.inf), -math.nextafter(1e4, math.inf),
+                                 -1e300, math.inf, math.nan])
+def test_the_controller_publishes_a_torque_exactly_when_the_plant_would_take_it(plant, ctrl, monkeypatch, tau):
+    """No command the plant would refuse (not finite, beyond graph.max_command_torque), and
+    none it would take held back."""
+    monkeypatch.setattr(ctrl.ctrl, "update", lambda *args: [(0.0, tau), (1.0, -1.0)])
+    try:
+        commands = ctrl.commands
+        compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
+        assert (ctrl.commands == commands + 1) == (abs(tau) <= plant.max_tau)  # a NaN: neither
+    finally:
+        ctrl.ctrl.reset()
+
+
+@pytest.mark.parametrize("weight, reason", [(math.nan, "non-finite torque computed"),
+                                            (1e12, "torque out of range computed")])
+def test_a_memory_the_plant_would_refuse_commands_from_is_reset(plant, ctrl, weight, reason):
+    """Weights that make the torque non-finite or beyond graph.max_command_torque (the
+    plant would refuse it): the tick is not published but counted, the memory starts
+    again, and the next tick commands."""
+    try:
+        ctrl.ctrl.reset()
+        fresh = _memory(ctrl)
+        for row in ctrl.ctrl.state.theta:
+            row[:] = [weight] * len(row)  # F_hat of that size
+        commands, n = ctrl.commands, ctrl.rejected.get(reason, 0)
+        compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
+        assert ctrl.commands == commands and ctrl.rejected[reason] == n + 1 and _memory(ctrl) == fresh
+        compute_tick_1(ctrl, _grasp_joints(plant), [0.0] * 4)
+        assert ctrl.commands == commands + 1 and _finite(last_command(ctrl))
     finally:
         ctrl.ctrl.reset()
 

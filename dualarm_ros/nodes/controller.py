@@ -25,6 +25,8 @@ With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` 
 plant period starts; in lockstep the controller computes as soon as the state, the wrench
 sample it needs and the reference for that time have all arrived. When no new state has
 arrived for ``graph.state_timeout`` it stops commanding and reports ERROR.
+Refused and counted, besides malformed input: samples stamped over ``graph.state_timeout``
+ahead, reference windows wholly past or too far ahead, torques the plant would refuse.
 """
 
 from __future__ import annotations
@@ -102,6 +104,9 @@ class ControllerNode(Node):
         self.n_steps = int(round(sc.sim.duration / self.dt))
         self.epoch_ns = 0 if self.lockstep else self.get_parameter("epoch_ns").value
         self.epoch_known = self.lockstep or self.epoch_ns != 0
+        g = sc.graph  # how far ahead (ticks) an input may be stamped, the most a torque may be
+        self.sample_ahead, self.max_tau = -(-step_ns(g.state_timeout) // self.dt_ns), g.max_command_torque
+        self.window_ahead = max(2, round(g.reference_horizon / self.dt)) + max(1, round(g.reference_period / self.dt))
 
         # States (k, (qs, qds, stamp)) and wrench samples by tick, paired as offline; the
         # state's age here is the real transport's, so no state delay is added.
@@ -197,6 +202,15 @@ class ControllerNode(Node):
     def _tick_of_ns(self, ns: int) -> int:
         return tick_of(ns, self.epoch_ns, self.dt_ns)
 
+    def _ahead(self, k: int, margin: int) -> bool:
+        """Whether tick k is over ``margin`` ahead of the present: now's tick (or the newest
+        computed, if later); in lockstep, none before a state, then the newest state's plus the
+        wall time since (a plant without commands steps on at about real time)."""
+        if not self.lockstep:
+            return self.epoch_known and k > max(self._tick_of_ns(time.time_ns()), self.k_done) + margin
+        st = self.inputs.newest_state
+        return st is not None and k > st[0] + (time.time_ns() - self.state_rx_ns) // self.dt_ns + margin
+
     def on_state_raw(self, data: bytes) -> None:
         """/joint_states, serialized: the plant's own layout is read in place (cdr.py)."""
         if self.js_tpl.matches(data):
@@ -220,14 +234,17 @@ class ControllerNode(Node):
         if len(msg.name) != n or len(msg.position) != n or len(msg.velocity) != n:
             self.rejected.add("wrong array lengths in joint_states")
             return
-        pos = [0.0] * n
-        vel = [0.0] * n
+        pos, vel, seen = [0.0] * n, [0.0] * n, 0  # seen: a bit per joint
         for name, p, v in zip(msg.name, msg.position, msg.velocity):
             i = self.name_index.get(name)
             if i is None:
                 self.rejected.add("unknown joint name in joint_states")
                 return
             pos[i], vel[i] = p, v
+            seen |= 1 << i
+        if seen != (1 << n) - 1:  # n known names: one came twice
+            self.rejected.add("duplicate joint name in joint_states")
+            return
         if not (finite(pos) and finite(vel)):
             self.rejected.add("NaN or Inf in joint_states")
             return
@@ -240,6 +257,9 @@ class ControllerNode(Node):
             self.epoch_known = True
             self._start_loop()
         k = self._tick_of_ns(stamp)
+        if self._ahead(k, self.sample_ahead):  # taken, it would make every on-time state stale
+            self.rejected.add("future stamp in joint_states")
+            return
         qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k_arms)]
         qds = [(vel[2 * i], vel[2 * i + 1]) for i in range(self.k_arms)]
         added = self.inputs.add_state(k, (qs, qds, stamp))
@@ -282,7 +302,10 @@ class ControllerNode(Node):
     def _store_wrench(self, i: int, stamp: int, fx: float, fy: float) -> None:
         if not self.epoch_known:
             return
-        added = self.inputs.add_wrench(i, self._tick_of_ns(stamp), (fx, fy))
+        if self._ahead(k := self._tick_of_ns(stamp), self.sample_ahead):
+            self.rejected.add("future stamp in wrench")
+            return
+        added = self.inputs.add_wrench(i, k, (fx, fy))
         if added == DUPLICATE:
             return  # offered again
         if added == STALE:
@@ -343,7 +366,7 @@ class ControllerNode(Node):
                 return
             knots.append(((p.positions[0], p.positions[1]), (p.velocities[0], p.velocities[1]),
                           (p.accelerations[0], p.accelerations[1])))
-        if first is None:
+        if first is None or not self._window_in_time(first, first + len(knots) - 1):
             return
         with self.lock:
             self.reference.add_trajectory(first, knots)
@@ -362,8 +385,12 @@ class ControllerNode(Node):
             if len(p.effort) != len(names) or not finite(p.effort):
                 self.rejected.add("bad effort array in reference/internal_force")
                 return
-            entries.append(((base + duration_to_ns(p.time_from_start)) // self.dt_ns, tuple(p.effort)))
-        if not entries:
+            k = (base + duration_to_ns(p.time_from_start)) // self.dt_ns
+            if entries and k <= entries[-1][0]:  # each point holds until the next
+                self.rejected.add("F_Id points out of time order")
+                return
+            entries.append((k, tuple(p.effort)))
+        if not entries or not self._window_in_time(entries[0][0], entries[-1][0]):
             return
         with self.lock:
             # Newer windows replace what they cover; points superseded 2 s before the
@@ -372,8 +399,17 @@ class ControllerNode(Node):
         if self.lockstep:
             self.try_lockstep()
 
+    def _window_in_time(self, first: int, last: int) -> bool:
+        """Merge a window of ticks first..last? Not one wholly past or far ahead: counted, as merged
+        it would replace the knots held for the ticks to come."""
+        reason = ("stale reference window" if last <= self.k_done else "reference window too far ahead"
+                  if self._ahead(first, self.window_ahead) else None)
+        if reason:
+            self.rejected.add(reason)
+        return not reason
+
     # ---------------------------------------------------------------- ticks
-    def compute(self, k: int, qs, qds, F_e, stamp_ns: int, now_ns: int) -> None:
+    def compute(self, k: int, qs, qds, F_e, stamp_ns: int, now_ns: int) -> bool:
         t = k * self.dt
         ref = self.reference.sample(t)  # at the state's time
         x_d = ref.x
@@ -383,6 +419,10 @@ class ControllerNode(Node):
         taus = self.ctrl.update(t, self.dt, meas, ref)
         self.compute_ns.append(time.perf_counter_ns() - t0)
         flat = [v for tau in taus for v in tau]
+        if not finite(flat) or max(flat) > self.max_tau or min(flat) < -self.max_tau:  # the plant would refuse it
+            why = "non-finite torque computed" if not finite(flat) else "torque out of range computed"
+            self._refuse(k, why, f"{why}; controller memory reset", True)
+            return False
         self.pub_cmd.publish(self.cmd_tpl.pack({"stamp": stamp_ns}, {"effort": flat}))
         if self.pub_arr is not None:
             self.cmd_arr.data = flat
@@ -400,19 +440,26 @@ class ControllerNode(Node):
             self.state_age_ns.append(now_ns - stamp_ns)
             self.ref_age_ns.append(now_ns - self.traj_received_ns)
             self.ref_lead_ns.append(int((self.reference.covered_until - t) * NS_PER_S))
+        return True
+
+    def _refuse(self, k: int, reason: str, detail: str, reset: bool) -> None:
+        """Tick k is not commanded (the plant's watchdog covers it); counted under ``reason``."""
+        if reset:  # the memory that made it may be what fails (a NaN estimate, weights far out)
+            self.ctrl.reset()
+        self.k_done = k
+        self.rejected.add(reason)
+        self._set_status(DiagnosticStatus.WARN, f"tick {k} not commanded: {detail}")
 
     def _safe_compute(self, k, qs, qds, F_e, stamp_ns, now_ns) -> bool:
-        """compute(), with a state the model cannot use (singular, unreachable) rejected and
-        counted instead of stopping the node; the plant's watchdog covers the gap."""
+        """compute(), with a state the model cannot use (singular, unreachable, numbers its
+        arithmetic cannot take) rejected and counted instead of stopping the node."""
         try:
             with self.lock:
-                self.compute(k, qs, qds, F_e, stamp_ns, now_ns)
-        except DualarmError as err:
-            self.k_done = k
-            self.rejected.add("state the model cannot use")
-            self._set_status(DiagnosticStatus.WARN, f"state refused by the model: {err}")
+                return self.compute(k, qs, qds, F_e, stamp_ns, now_ns)
+        except (DualarmError, ArithmeticError, ValueError) as err:  # the last two may stop an update part-way
+            self._refuse(k, "state the model cannot use", f"state refused by the model: {err}",
+                         not isinstance(err, DualarmError))
             return False
-        return True
 
     def _outputs_matched(self) -> bool:
         """Lockstep start: our own writers must see every observer for MATCH_SETTLE_S.
@@ -531,11 +578,7 @@ class ControllerNode(Node):
     # ----------------------------------------------------------- diagnostics
     def loop_stats(self) -> dict:
         """Rate and period error (ms) over the last window of ticks."""
-        steps = self._loop_stats_steps()
-        for out in steps:
-            if out is not None:
-                return out
-        return {}
+        return next((out for out in self._loop_stats_steps() if out is not None), {})
 
     def _loop_stats_steps(self):
         """:meth:`loop_stats` in steps (a generator that yields None, then the dict)."""
