@@ -53,7 +53,7 @@ from dualarm_sim.metrics import percentile
 from dualarm_sim.sensing import object_state_from_joints
 from rclpy.serialization import deserialize_message
 
-from ..runtime.cdr import joint_state_template, wrench_template
+from ..runtime.cdr import float64_multiarray_template, joint_state_template, wrench_template
 
 from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
 from ..runtime.idle import IdleWork, log_later, log_startup
@@ -142,7 +142,7 @@ class ControllerNode(Node):
 
         # Pre-serialized outputs (cdr.py): the hot path writes numbers into fixed bytes.
         self.cmd_tpl = joint_state_template(self.names, ("effort",))
-        self.cmd_arr = Float64MultiArray()
+        self.cmd_arr_tpl = float64_multiarray_template(len(self.names))
         self.state_tpl = joint_state_template(
             list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
             + [f"tau_{n}" for n in self.names] + ["load_hat_x", "load_hat_y"], ("position",))
@@ -425,8 +425,7 @@ class ControllerNode(Node):
             return False
         self.pub_cmd.publish(self.cmd_tpl.pack({"stamp": stamp_ns}, {"effort": flat}))
         if self.pub_arr is not None:
-            self.cmd_arr.data = flat
-            self.pub_arr.publish(self.cmd_arr)
+            self.pub_arr.publish(self.cmd_arr_tpl.pack({}, {"data": flat}))
             self.arr_sent += 1
         self.commands += 1
         self.k_done = k

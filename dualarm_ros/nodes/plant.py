@@ -53,14 +53,14 @@ from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.safety import SafeHoldSupervisor
 
-from ..runtime.cdr import joint_state_template, odometry_template, wrench_template
+from ..runtime.cdr import clock_template, joint_state_template, odometry_template, wrench_template
 from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
 from ..runtime.idle import IdleWork, log_later, log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
-from ..runtime.stamps import NS_PER_S, set_stamp, stamp_to_ns, step_ns, tick_of
+from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, joint_names
 
@@ -145,7 +145,7 @@ class PlantNode(Node):
         self.odom_tpl = odometry_template("world", "object")
         self.w_tpl = wrench_template("world")
         self.cmd_tpl = joint_state_template(self.names, ("effort",))
-        self.clock_msg = Clock()
+        self.clock_tpl = clock_template()
 
         self.pub_js = self.create_publisher(JointState, "joint_states", QOS_STREAM)
         self.pub_w = [self.create_publisher(WrenchStamped, f"arm{i + 1}/wrench", QOS_STREAM)
@@ -347,8 +347,7 @@ class PlantNode(Node):
             self.publish_done_ns.append(time.time_ns() - ns)
 
     def publish_clock(self, k: int) -> None:
-        set_stamp(self.clock_msg.clock, self.epoch_ns + k * self.dt_ns)
-        self.pub_clock.publish(self.clock_msg)
+        self.pub_clock.publish(self.clock_tpl.pack({"clock": self.epoch_ns + k * self.dt_ns}, {}))
         self.clock_sent += 1
 
     # ------------------------------------------------------------ wall clock

@@ -232,3 +232,18 @@ def odometry_template(frame_id: str, child_frame_id: str) -> CdrTemplate:
                                "y": (lambda m: m.pose.pose.position, "y", 0),
                                "vx": (lambda m: m.twist.twist.linear, "x", 0),
                                "vy": (lambda m: m.twist.twist.linear, "y", 0)})
+
+
+def clock_template() -> CdrTemplate:
+    """rosgraph_msgs/Clock with its one stamp slot, ``clock`` (the lockstep plant's /clock)."""
+    from rosgraph_msgs.msg import Clock
+
+    return CdrTemplate(Clock(), stamps={"clock": lambda m: m.clock})
+
+
+def float64_multiarray_template(n: int) -> CdrTemplate:
+    """std_msgs/Float64MultiArray with an empty layout and a ``data`` slot of ``n`` values
+    (ros2_control's effort command)."""
+    from std_msgs.msg import Float64MultiArray
+
+    return CdrTemplate(Float64MultiArray(), arrays={"data": (lambda m: m, "data", n)})
