@@ -44,6 +44,12 @@ def main():
     seconds = float(sys.argv[1])
     rate = float(sys.argv[2]) if len(sys.argv) > 2 else 10000.0
     topic = sys.argv[3] if len(sys.argv) > 3 else "/joint_commands"
+    # The loop's UDP transport, not rmw's shared memory: over shared memory a reader that
+    # falls behind (run_all's monitor, on a loaded machine) made the rogue's own publish
+    # wait 2 s at a time (docs/performance.md, transports), and the flood never ended.
+    from dualarm_ros.runtime.transport import apply_loop_transport
+
+    apply_loop_transport()
     rclpy.init()
     node = Node("rogue")
     pub = node.create_publisher(JointState, topic, 100)

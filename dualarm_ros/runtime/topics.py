@@ -32,8 +32,11 @@ OBSERVER_DEPTH = 1000
 MATCH_SETTLE_S = 0.3
 
 
-#: /clock as rosgraph publishes it.
-QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+#: /clock as rosgraph publishes it (reliable, volatile), but kept as deep as the streams on
+#: the writer's side: kept 1 deep, a recorder that fell behind for a moment in a fast
+#: lockstep lost 21-76 of 10,000 that the middleware could not repair. (A reader's depth is
+#: its own: ros2's default readers match it unchanged.)
+QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
