@@ -242,7 +242,13 @@ def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path)
         stop(*procs.values())
     sent = obs.latest("_graph")["bad_sent"]
     assert sent > 0
-    assert plant["commands_rejected"] == plant["rejected: from a controller other than the one followed"], plant
+    # Rejected as a stranger, before any check of its contents, except while it was followed
+    # on trust: heard first, before the graph had named it (sources.py); then the plant said
+    # it let the probe go.
+    content = int(plant["commands_rejected"]) - int(plant["rejected: from a controller other than the one followed"])
+    if content:
+        log = (tmp_path / "plant.log").read_text()
+        assert "/graph_probe" in log and "not /controller: no longer followed" in log, (plant, log[-2000:])
     assert "/graph_probe" in plant["other sources: controller"], plant
     assert plant["source: controller"].startswith("/controller "), plant
     assert "/graph_probe" in ctrl["other sources: plant"], ctrl
