@@ -182,7 +182,9 @@ def teardown_verdict(returncodes: dict, killed: list) -> tuple[int, list[str]]:
     for name, rc in returncodes.items():
         if rc in (0, None, -signal.SIGINT, -signal.SIGTERM):
             continue
-        if name in killed:
+        if name in killed or rc == -signal.SIGALRM:
+            # SIGALRM: its own grace timer ended it (runtime/lifeline.py) after it hung in the
+            # teardown, as a SIGKILL from here would have.
             lines.append(f"run_all: WARNING: child '{name}' hung while shutting down (its stacks are above) and "
                          "was killed; the run had completed, so its results stand")
         else:

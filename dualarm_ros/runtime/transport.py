@@ -86,8 +86,8 @@ LOOPBACK_UDP_PROFILE = """\
 
 
 #: The profile every other dualarm process gets (run_all's monitor and children on the sim
-#: clock, the recorder, the topic tool), unless the user has one: it changes only how long
-#: a new participant announces itself, 80 times 50 ms apart (4 s) instead of Fast DDS's 5
+#: clock, the recorder, the topic tool), unless the user has one: it changes the writers'
+#: heartbeat to 50 ms (as in the loop's profile) and how long a new participant announces itself, 80 times 50 ms apart (4 s) instead of Fast DDS's 5
 #: times 0.1 s. A participant that came up after another had finished its 0.5 s of
 #: announcements was often not discovered by it until the next periodic announcement (3 s
 #: later), in some runs not for 8 s. Measured with two processes started 1.5 s apart (6
@@ -108,6 +108,13 @@ DISCOVERY_PROFILE = """\
         </builtin>
       </rtps>
     </participant>
+    <!-- 50 ms heartbeats (Fast DDS: 3 s), so a sample a busy reader missed is repaired while
+         the writer's 300-deep history still holds it. -->
+    <data_writer profile_name="dualarm_stream_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
 """
