@@ -25,7 +25,8 @@ number, which makes every lost message visible.
 
 Why no executor: rclpy's executors cost about 200 us of CPU per message; this node waits on
 an rcl wait set, drains every subscription in a batch, and hands the bytes to a writer
-thread (the MCAP encoding and zstd compression). Subscriptions are reliable, keep-last 1000.
+thread (the MCAP encoding and zstd compression). Subscriptions are reliable, keep all (a sample
+stays queued until taken; on the sim clock the graph waits for a recorder that falls behind).
 
 Reliability: SIGINT/SIGTERM finish the bag (MCAP summary, ``metadata.yaml``). The open
 chunk is closed every ``--flush-interval`` s (and at ``--chunk-size``), so after a SIGKILL
@@ -49,7 +50,7 @@ import time
 from pathlib import Path
 
 from .runtime.rcl import SubscriptionWaitSet, taker
-from .runtime.topics import OBSERVER_DEPTH
+from .runtime.topics import OBSERVER_DEPTH, observer_qos
 from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
 #: The project's topics with their types (msg_docs/), in subscription order. The three the
@@ -116,7 +117,7 @@ class Recorder:
     def __init__(self, bag: BagWriter, topics: list[str] | None, flush_interval: float,
                  coalesce: float = 0.002):
         from rclpy.node import Node
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.qos import DurabilityPolicy
 
         self.bag = bag
         self.node = Node("recorder")
@@ -125,9 +126,7 @@ class Recorder:
         self.only = set(topics) if topics else None
         self.flush_interval = flush_interval
         self.coalesce = coalesce
-        self.qos = {d: QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                                  reliability=ReliabilityPolicy.RELIABLE, durability=d)
-                    for d in (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL)}
+        self.qos = {d: observer_qos(d) for d in (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL)}
         self._Durability = DurabilityPolicy
         self.subs: list[Sub] = []
         self.by_topic: dict[str, Sub] = {}

@@ -4,7 +4,7 @@
 message per topic with ``python -m dualarm_ros.topic echo --once`` and writes the pages.
 """
 
-QOS_STREAM = "reliable, volatile, keep last 300, i.e. 0.3 s at 1 kHz for reliable repair after a stall (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`)"
+QOS_STREAM = "reliable, volatile, keep last 300, i.e. 0.3 s at 1 kHz for reliable repair after a stall (compatible with the defaults of `ros2 topic echo`, `ros2 topic hz` and `ros2 bag record`); on the sim clock keep all, so a keep-all reader (the recorder, run_all's monitor) that falls behind loses nothing: the graph waits for it"
 QOS_LATCHED = "reliable, transient local, keep last ceil(horizon / period) + 2 = 12 (a late subscriber still gets every knot ahead of now; `ros2 topic echo` adapts to it)"
 
 TOPICS = {
@@ -77,6 +77,6 @@ TOPICS = {
                 ("status[].values (reference)", "windows, next_knot, horizon_s, `sent: <topic>`")]),
     "/clock": dict(
         type="rosgraph_msgs/msg/Clock", pub="plant (sim clock only)", sub="every node with use_sim_time",
-        rate="one per plant step, as fast as lockstep runs", qos="reliable, volatile, keep last 1",
+        rate="one per plant step, as fast as lockstep runs", qos="reliable, volatile, keep all (the recorder gets every step's clock; use_sim_time subscribers take the newest)",
         units="s", fields=[("clock", "plant time; advances by one control period per step")]),
 }

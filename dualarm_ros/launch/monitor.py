@@ -29,15 +29,12 @@ class Monitor:
         import rclpy
         from rclpy.node import Node
 
-        from rclpy.qos import QoSProfile
+        from ..runtime.topics import observer_qos
 
-        from ..runtime.topics import OBSERVER_DEPTH, QOS_STREAM
-
-        # A reader queue as deep as the recorder's (1 s of a 1 kHz stream): the equivalence
-        # check needs every state, and this process competes for the CPU with the graph. With
-        # QOS_STREAM's 300, a loaded CI run once missed 91 of 10,000 object states.
-        qos = QoSProfile(history=QOS_STREAM.history, depth=OBSERVER_DEPTH, reliability=QOS_STREAM.reliability,
-                         durability=QOS_STREAM.durability)
+        # Keep all, as the recorder: the equivalence check needs every state, and this process
+        # competes for the CPU with the graph (with a keep-last 300 queue, a loaded CI run once
+        # missed 91 of 10,000 object states; on the sim clock the graph now waits for it).
+        qos = observer_qos()
         self.rclpy = rclpy
         self.node = Node("run_all_monitor")
         if lockstep:

@@ -63,7 +63,8 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import run_node
 from ..runtime.stamps import NS_PER_S, duration_to_ns, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.topics import MATCH_SETTLE_S, QOS_STREAM, internal_force_names, joint_names, qos_reference
+from ..runtime.topics import (MATCH_SETTLE_S, QOS_STREAM, internal_force_names, joint_names, publish_waiting,
+                              qos_reference, stream_qos)
 
 STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
 
@@ -170,10 +171,15 @@ class ControllerNode(Node):
             gate = SourceGate(self, group, what, [sub.topic_name for sub in subs], self.rejected, SOURCE_TIMEOUT_S,
                               declare_follow(self, group))
             self.source_gates.update({sub: gate for sub in subs})
-        self.pub_cmd = self.create_publisher(JointState, "joint_commands", QOS_STREAM)
-        self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", QOS_STREAM)
+        qos = stream_qos(self.lockstep)  # keep all on the sim clock: no observer loses a tick
+        self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
+        self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", qos)
                         if sc.graph.publish_multiarray else None)
-        self.pub_state = self.create_publisher(JointState, "controller/state", QOS_STREAM)
+        self.pub_state = self.create_publisher(JointState, "controller/state", qos)
+        if self.lockstep:  # a full keep-all queue makes publish wait, not fail
+            for pub in (self.pub_cmd, self.pub_arr, self.pub_state):
+                if pub is not None:
+                    publish_waiting(pub, self.context)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"),
                           clock=rclpy.clock.Clock())

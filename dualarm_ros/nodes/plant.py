@@ -62,7 +62,7 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, joint_names
+from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, joint_names, publish_waiting, stream_qos
 
 
 
@@ -147,12 +147,16 @@ class PlantNode(Node):
         self.cmd_tpl = joint_state_template(self.names, ("effort",))
         self.clock_tpl = clock_template()
 
-        self.pub_js = self.create_publisher(JointState, "joint_states", QOS_STREAM)
-        self.pub_w = [self.create_publisher(WrenchStamped, f"arm{i + 1}/wrench", QOS_STREAM)
+        qos = stream_qos(self.lockstep)  # keep all on the sim clock: no observer loses a step
+        self.pub_js = self.create_publisher(JointState, "joint_states", qos)
+        self.pub_w = [self.create_publisher(WrenchStamped, f"arm{i + 1}/wrench", qos)
                       for i in range(self.k_arms)]
-        self.pub_odom = self.create_publisher(Odometry, "object/state", QOS_STREAM)
+        self.pub_odom = self.create_publisher(Odometry, "object/state", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.pub_clock = self.create_publisher(Clock, "/clock", QOS_CLOCK) if self.lockstep else None
+        if self.lockstep:  # a full keep-all queue makes publish wait, not fail
+            for pub in (self.pub_js, *self.pub_w, self.pub_odom, self.pub_clock):
+                publish_waiting(pub, self.context)
         self.declare_parameter("command_interface", "joint_state", ParameterDescriptor(
             description="which command stream drives the plant: joint_state (stamped "
                         "sensor_msgs/JointState on joint_commands) or multiarray (ros2_control's "

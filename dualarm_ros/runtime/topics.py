@@ -14,6 +14,23 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
+#: The same streams on the sim clock (lockstep): reliable, keep all. A writer keeps every
+#: sample until every reliable reader has it, and a keep-all reader (the recorder, run_all's
+#: monitor: :data:`QOS_OBSERVER`) keeps every sample until it is taken, so an observer that
+#: falls behind a graph running faster than real time loses nothing: once Fast DDS's
+#: resource limit is reached (about 10,000 samples unacknowledged), publish waits for it
+#: (:func:`publish_waiting`). Keep-last readers (``ros2 topic echo``) are not waited for.
+#: Measured with one writer at 4,300 messages/s and a reader stalling 0.3 s every 2,000:
+#: keep last 300 / 1000 lost 2,626 of 20,000; keep all on both sides lost none, at the same
+#: rate (longest publish 3.1 ms).
+QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=300,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def stream_qos(lockstep: bool) -> QoSProfile:
+    """The 1 kHz streams' QoS: :data:`QOS_LOCKSTEP` on the sim clock, else :data:`QOS_STREAM`."""
+    return QOS_LOCKSTEP if lockstep else QOS_STREAM
+
 
 def qos_reference(graph) -> QoSProfile:
     """Reference windows: reliable and transient-local, deep enough that a late subscriber
@@ -25,19 +42,53 @@ def qos_reference(graph) -> QoSProfile:
 
 #: Reader depth of the observers that must not lose a message (the recorder, run_all's
 #: monitor): 1 s of a 1 kHz stream, since they compete with the graph for the CPU (with
-#: 300, a loaded CI run once missed 91 of 10,000 object states).
+#: 300, a loaded CI run once missed 91 of 10,000 object states). Their readers keep all
+#: (:data:`QOS_OBSERVER`), so this is only the depth they ask for.
 OBSERVER_DEPTH = 1000
+
+
+def observer_qos(durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """The readers of the observers that must not lose a message: reliable, keep all (a
+    sample stays until it is taken; on the sim clock the graph then waits for them, see
+    :data:`QOS_LOCKSTEP`)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=OBSERVER_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 #: Lockstep start: how long every observer must have been matched before the first step (s).
 MATCH_SETTLE_S = 0.3
 
 
-#: /clock as rosgraph publishes it (reliable, volatile), but kept as deep as the streams on
-#: the writer's side: kept 1 deep, a recorder that fell behind for a moment in a fast
-#: lockstep lost 21-76 of 10,000 that the middleware could not repair. (A reader's depth is
-#: its own: ros2's default readers match it unchanged.)
-QOS_CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: /clock, published by the lockstep plant only: reliable like rosgraph's, but keep all
+#: (:data:`QOS_LOCKSTEP`), so the recorder gets every step's clock however far it lags.
+#: rclpy's use_sim_time subscribers (best effort, depth 1) take the newest.
+QOS_CLOCK = QOS_LOCKSTEP
+
+
+def publish_waiting(pub, context) -> None:
+    """Make ``pub.publish`` wait for a keep-all writer's readers instead of failing.
+
+    Fast DDS blocks a keep-all write for at most 100 ms when a reader's queue is full, then
+    rcl raises ``RCLError`` ("cannot publish data") and the sample is not sent. The wrapped
+    publish tries again until the sample goes out or ``context`` shuts down (a reader that
+    died is dropped by DDS after its lease). The normal path is the plain publish.
+    """
+    from rclpy._rclpy_pybind11 import RCLError
+
+    plain = pub.publish
+
+    def publish(msg) -> None:
+        try:
+            plain(msg)
+        except RCLError:
+            while context.ok():
+                try:
+                    plain(msg)
+                    return
+                except RCLError:
+                    pass
+            raise
+
+    pub.publish = publish
 
 
 def joint_names(k: int) -> list[str]:
