@@ -36,10 +36,9 @@ class Monitor:
         # missed 91 of 10,000 object states; on the sim clock the graph now waits for it).
         qos = observer_qos()
         self.rclpy = rclpy
+        # No use_sim_time, even on the sim clock: the monitor reads stamps, never its own
+        # clock, and a /clock subscription would add a delivery to this process at every step.
         self.node = Node("run_all_monitor")
-        if lockstep:
-            from rclpy.parameter import Parameter
-            self.node.set_parameters([Parameter("use_sim_time", value=True)])
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import JointState

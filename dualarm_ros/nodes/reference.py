@@ -41,6 +41,7 @@ from ..runtime.idle import log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.process import fatal, run_node
+from ..runtime.rcl import refresh_sim_time
 from ..runtime.stamps import NS_PER_S, set_stamp, step_ns
 from ..runtime.topics import internal_force_names, qos_reference
 
@@ -95,6 +96,7 @@ class ReferenceNode(Node):
 
     def now_tick(self) -> int:
         if self.lockstep:
+            refresh_sim_time(self)  # the lean loop takes /clock only on demand (rcl.clock_subscription)
             return self.get_clock().now().nanoseconds // self.dt_ns
         return (time.time_ns() - self.epoch_ns) // self.dt_ns
 

@@ -24,7 +24,10 @@ def status_message(node, status, values: dict, rejected: Counter):
     for reason, n in sorted(rejected.items()):
         values[f"rejected: {reason}"] = str(n)
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    from .rcl import refresh_sim_time
+
     msg = DiagnosticArray(status=[status])
+    refresh_sim_time(node)  # the lean loop takes /clock only on demand
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
 

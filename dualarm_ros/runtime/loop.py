@@ -15,7 +15,7 @@ import time
 
 from .idle import IDLE_SLACK_NS, IdleWork
 from .lifeline import stop_requested
-from .rcl import SourceTaker, SubscriptionWaitSet, taker
+from .rcl import SourceTaker, SubscriptionWaitSet, clock_subscription, taker
 from .stamps import NS_PER_S
 
 def shutdown_quietly() -> None:
@@ -98,7 +98,11 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     or when ``keep_going()`` (if given, asked every iteration) says so; ``shutdown`` says whether to
     shut the context down on the way out (a node's process does; run_all's monitor not).
     """
-    subs = [sub for node in nodes for sub in node.subscriptions]
+    # /clock (use_sim_time) is left to the executor and to refresh_sim_time(): in lockstep it
+    # comes every step, and a wake-up plus a Python callback per step in every node that
+    # follows it cost more than the step itself (rcl.clock_subscription).
+    clocks = {id(c) for c in (clock_subscription(node) for node in nodes) if c is not None}
+    subs = [sub for node in nodes for sub in node.subscriptions if id(sub) not in clocks]
     drained = [node.after_drain for node in nodes if callable(getattr(node, "after_drain", None))]
     idles = [node.idle for node in nodes if isinstance(getattr(node, "idle", None), IdleWork)]
     for idle in idles:
@@ -111,7 +115,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
         wait_set = SubscriptionWaitSet([sub.handle for sub in subs], ctx.handle)
         table = [(_taker(sub, getattr(node, "source_gates", {}).get(sub)), sub.handle.pointer, sub.msg_type,
                   sub.raw, sub.callback, (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
-                 for node in nodes for sub in node.subscriptions]
+                 for node in nodes for sub in node.subscriptions if id(sub) not in clocks]
         for sub in subs:
             # Served here only: the executor would take their messages without the gates.
             sub.callback_group = LOOP_ONLY

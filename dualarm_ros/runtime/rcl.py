@@ -181,3 +181,32 @@ class SourceTaker:
             self._fini(self._arr_p)
         except Exception:
             pass
+
+
+def clock_subscription(node):
+    """The ``/clock`` subscription rclpy's TimeSource made for ``use_sim_time``, or None.
+
+    The lean loop leaves it out of its wait set (:func:`dualarm_ros.runtime.loop.spin_with_deadlines`):
+    in lockstep /clock comes once per step, and taking each one costs a wake-up and a Python
+    callback in every node that follows it. The executor still serves it between ticks, and a
+    node that needs the time now calls :func:`refresh_sim_time`.
+    """
+    return getattr(getattr(node, "_time_source", None), "_clock_sub", None)
+
+
+def refresh_sim_time(node) -> None:
+    """Apply the newest ``/clock`` waiting in the node's use_sim_time subscription (if any) to
+    the node's clock, as rclpy's TimeSource would have on receipt. (Private rclpy API: the
+    TimeSource's subscription and its callback.)"""
+    sub = clock_subscription(node)
+    if sub is None:
+        return
+    newest = None
+    with sub.handle:
+        while True:
+            got = sub.handle.take_message(sub.msg_type, False)
+            if got is None:
+                break
+            newest = got[0]
+    if newest is not None:
+        node._time_source.clock_callback(newest)
