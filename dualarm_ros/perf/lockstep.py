@@ -159,6 +159,40 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
 KEYS = ("wall_s", "startup_s", "offered_s", "run_s", "teardown_s", "steps_per_s")
 
 
+def other_graphs() -> list[int]:
+    """PIDs of project processes (``dualarm_ros``) that are not this bench or its children."""
+    mine = {os.getpid()}
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{d}/cmdline").read_bytes().replace(b"\0", b" ")
+            ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if b"dualarm_ros" in cmd and int(d) not in mine and ppid not in mine:
+            out.append(int(d))
+    return out
+
+
+def wait_idle(limit_s: float, quiet_s: float = 2.0) -> float:
+    """On a shared machine: wait until no other project process has run for ``quiet_s``
+    (another graph's SCHED_FIFO loops take the CPUs from a lockstep run), at most ``limit_s``.
+    Returns the seconds waited."""
+    t0 = time.monotonic()
+    quiet_since = None
+    while time.monotonic() - t0 < limit_s:
+        if other_graphs():
+            quiet_since = None
+        elif quiet_since is None:
+            quiet_since = time.monotonic()
+        elif time.monotonic() - quiet_since >= quiet_s:
+            break
+        time.sleep(0.2)
+    return time.monotonic() - t0
+
+
 def medians(runs: list[dict]) -> dict:
     out = {k: float(np.median([r[k] for r in runs])) for k in KEYS}
     out["n"] = len(runs)
@@ -186,6 +220,9 @@ def main(argv=None) -> int:
     ap.add_argument("--tree", type=Path, action="append", default=[], metavar="DIR",
                     help="run the graph of this checkout of the project (repeatable: each variant runs in each "
                          "tree in turn, labelled variant@DIR's name), to compare commits")
+    ap.add_argument("--wait-idle", type=float, default=0.0, metavar="S",
+                    help="before each run, wait (at most S s) until no other project process has run for 2 s "
+                         "(a shared machine: other graphs take the CPUs); the wait is reported per run")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's outputs in DIR/<variant>-<i>")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write every run's figures and the medians here")
     args = ap.parse_args(argv)
@@ -211,8 +248,11 @@ def main(argv=None) -> int:
             v, tree = labels[label]
             keep = args.keep / f"{label}-{i}" if args.keep else None
             for attempt in range(3):
+                waited = wait_idle(args.wait_idle) if args.wait_idle else 0.0
+                busy = bool(args.wait_idle and other_graphs())
                 try:
                     r = run_once(v, args.duration, env, args.set, offline, keep, tree=tree)
+                    r["waited_idle_s"], r["machine_busy_at_start"] = waited, busy
                     break
                 except Killed as err:
                     print(f"lockstep {v}: {err}; run again", file=sys.stderr, flush=True)
@@ -225,6 +265,8 @@ def main(argv=None) -> int:
                 extra += f"  max|x - offline| {r['max_error_m']:.1e} m"
             if "lost" in r:
                 extra += f"  lost {r['lost']}"
+            if args.wait_idle:
+                extra += f"  (waited {r['waited_idle_s']:.0f} s{', machine busy' if r['machine_busy_at_start'] else ''})"
             print(f"lockstep {v:18s} run {i + 1}: wall {r['wall_s']:6.2f} s  start-up {r['startup_s']:5.2f} s  "
                   f"run {r['run_s']:5.2f} s ({r['steps_per_s']:6.0f} steps/s)  teardown {r['teardown_s']:5.2f} s"
                   + extra, flush=True)
