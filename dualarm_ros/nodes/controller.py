@@ -467,12 +467,12 @@ class ControllerNode(Node):
             return False
 
     def _outputs_matched(self) -> bool:
-        """Lockstep start: our own writers must see every observer for MATCH_SETTLE_S.
+        """Lockstep start: our own writers must see every observer (for MATCH_SETTLE_S).
 
         The plant checks the graph, but discovery is per process: a monitor the plant has
         seen may not have matched this node's writers yet (measured: run_all's monitor
         missing the first 3-4 s of /controller/state until the next participant
-        announcement). Checked on each offer of state 0 (every 0.1 s).
+        announcement). Checked on each offer of state 0 (every topics.REOFFER_S).
         """
         if (self.pub_state.get_subscription_count() >= self.observers
                 and self.pub_cmd.get_subscription_count() >= max(1, self.observers)):

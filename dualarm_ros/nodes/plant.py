@@ -62,7 +62,8 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, joint_names, publish_waiting, stream_qos
+from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names, publish_waiting,
+                              stream_qos)
 
 
 
@@ -402,8 +403,8 @@ class PlantNode(Node):
         if self.finished:
             return
         if self.k == 0:
-            # Until the first command: offer state 0 again every 0.1 s, so a controller that
-            # matched late still gets it (it ignores duplicates).
+            # Until the first command: offer state 0 again every REOFFER_S, for a controller
+            # whose own writers had not seen every observer yet (it ignores duplicates).
             topic = "joint_commands" if self.command_interface == "joint_state" else "effort_controller/commands"
             matched = (self.pub_js.get_subscription_count() >= max(1, self.observers)
                        and self.pub_odom.get_subscription_count() >= self.observers
@@ -414,11 +415,10 @@ class PlantNode(Node):
                 return
             if self.matched_since is None:
                 self.matched_since = time.monotonic()
-            # DDS matching is not symmetric: our writers see a reader before that reader has
-            # matched them, and a reader drops what comes first (measured: a recorder or
-            # monitor missing the first ~50 states). So wait a moment after matching.
+            # DDS matching is not symmetric (topics.MATCH_SETTLE_S): the keep-all streams make
+            # a reader that matched us late get state 0 all the same.
             if (time.monotonic() - self.matched_since >= MATCH_SETTLE_S
-                    and time.monotonic() - self.waiting_since > (0.1 if self.started else 0.0)):
+                    and time.monotonic() - self.waiting_since > (REOFFER_S if self.started else 0.0)):
                 self.started = True
                 if not self.offered_wall_ns:
                     self.offered_wall_ns = time.time_ns()

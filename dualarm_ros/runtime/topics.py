@@ -55,7 +55,17 @@ def observer_qos(durability=DurabilityPolicy.VOLATILE) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 #: Lockstep start: how long every observer must have been matched before the first step (s).
-MATCH_SETTLE_S = 0.3
+#: DDS matching is not symmetric: a writer sees a reader before that reader has matched it.
+#: With keep-last streams a volatile reader that matched late started past the first samples
+#: (measured: a recorder or monitor missing the first ~50 states), hence a 0.3 s wait. With
+#: the keep-all lockstep streams (:data:`QOS_LOCKSTEP`) a reader gets every sample written
+#: after the writer saw it (12 of 12 trials from sequence 1 with the writer publishing the
+#: moment it saw the reader; keep last: one of 6 started at 23), so no wait is needed.
+MATCH_SETTLE_S = 0.0
+
+#: Lockstep start: the plant offers state 0 again this often until the first command, for a
+#: controller whose own writers had not yet seen every observer (s).
+REOFFER_S = 0.02
 
 
 #: /clock, published by the lockstep plant only: reliable like rosgraph's, but keep all
