@@ -36,6 +36,7 @@ class Monitor:
         # missed 91 of 10,000 object states; on the sim clock the graph now waits for it).
         qos = observer_qos()
         self.rclpy = rclpy
+        self.k = k
         # No use_sim_time, even on the sim clock: the monitor reads stamps, never its own
         # clock, and a /clock subscription would add a delivery to this process at every step.
         self.node = Node("run_all_monitor")
@@ -105,6 +106,37 @@ class Monitor:
         t = self.types[key]
         return [deserialize_message(b, t) for b in self.raw[key]]
 
+    def stamped(self, key) -> list:
+        """``(stamp_ns, values)`` of every message collected on ``key``: the object position
+        (x, y) of /object/state, the ``position`` entries of /controller/state.
+
+        The graph's own layout is read in place (:mod:`dualarm_ros.runtime.cdr`, about 1.5 us
+        a message), anything else decoded in full: ``deserialize_message`` of an Odometry
+        costs about 75 us here, which made 0.75 s of a 10 s lockstep run's teardown.
+        """
+        from rclpy.serialization import deserialize_message
+
+        from ..runtime.cdr import joint_state_template, odometry_template
+        from ..runtime.topics import controller_state_names
+
+        if key == "object":
+            tpl = odometry_template("world", "object")
+            fast = lambda v: (v["x"], v["y"])  # noqa: E731
+            slow = lambda m: (m.pose.pose.position.x, m.pose.pose.position.y)  # noqa: E731
+        else:
+            tpl = joint_state_template(controller_state_names(self.k), ("position",))
+            fast = lambda v: v["position"]  # noqa: E731
+            slow = lambda m: tuple(m.position)  # noqa: E731
+        out = []
+        for b in self.raw[key]:
+            if tpl.matches(b):
+                v = tpl.unpack(b)
+                out.append((v["stamp"], fast(v)))
+            else:
+                m = deserialize_message(b, self.types[key])
+                out.append((stamp_to_ns(m.header.stamp), slow(m)))
+        return out
+
 
 def plant_time(stamp, epoch_ns: int) -> float:
     """Seconds of plant time of a stamp, on a graph whose plant time 0 is ``epoch_ns``."""
@@ -120,17 +152,15 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
     the start of the period, with the period's torque applied (the controller reports it
     one tick later: its wrench sample is a period old).
     """
-    obj = mon.decode("object")
-    st = mon.decode("state")
     dt_ns = step_ns(dt)
-    tick = lambda s: tick_of(stamp_to_ns(s), epoch_ns, dt_ns)  # noqa: E731
-    x = {tick(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y) for m in obj}
+    tick = lambda ns: tick_of(ns, epoch_ns, dt_ns)  # noqa: E731
+    x = {tick(ns): xy for ns, xy in mon.stamped("object")}
     e, e_FI, tau = {}, {}, {}
-    for m in st:
-        kk = tick(m.header.stamp)
-        e[kk] = (m.position[0], m.position[1])
-        e_FI[kk - 1] = tuple(m.position[10:10 + 2 * k])  # measured sample of tick kk - 1
-        tau[kk] = tuple(m.position[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
+    for ns, pos in mon.stamped("state"):
+        kk = tick(ns)
+        e[kk] = (pos[0], pos[1])
+        e_FI[kk - 1] = tuple(pos[10:10 + 2 * k])  # measured sample of tick kk - 1
+        tau[kk] = tuple(pos[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
     ticks = sorted(set(e) & set(e_FI) & set(tau))
     return {"ticks": np.array(ticks, dtype=np.int64), "t": np.array([kk * dt for kk in ticks]),
             "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),

@@ -63,10 +63,10 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import run_node
 from ..runtime.stamps import NS_PER_S, duration_to_ns, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_STREAM, internal_force_names, joint_names, publish_waiting,
-                              qos_reference, stream_qos)
+from ..runtime.topics import (CONTROLLER_STATE_FIELDS, MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
+                              internal_force_names, joint_names, publish_waiting, qos_reference, stream_qos)
 
-STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
+STATE_FIELDS = CONTROLLER_STATE_FIELDS
 
 
 class ControllerNode(Node):
@@ -144,9 +144,7 @@ class ControllerNode(Node):
         # Pre-serialized outputs (cdr.py): the hot path writes numbers into fixed bytes.
         self.cmd_tpl = joint_state_template(self.names, ("effort",))
         self.cmd_arr_tpl = float64_multiarray_template(len(self.names))
-        self.state_tpl = joint_state_template(
-            list(STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(self.k_arms)]
-            + [f"tau_{n}" for n in self.names] + ["load_hat_x", "load_hat_y"], ("position",))
+        self.state_tpl = joint_state_template(controller_state_names(self.k_arms), ("position",))
         self.state_every = sc.graph.controller_state_every
 
         # The 1 kHz inputs arrive serialized; the plant's layout is read in place (cdr.py).
