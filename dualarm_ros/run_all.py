@@ -119,13 +119,17 @@ def main(argv=None) -> int:
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
-    ap.add_argument("--compose", action="store_true",
+    ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=None,
                     help="run plant, controller and reference as nodes of one process on one thread "
-                         "(like a component container); the graph seen from outside is the same")
+                         "(like a component container); the graph seen from outside is the same. Default: "
+                         "on the sim clock (its nodes take turns, so separate processes only add the "
+                         "transport between them), off on the wall clock and with --restart")
     args = ap.parse_args(argv)
     warning = discovery_warning(args)
     if warning:
         print(warning, file=sys.stderr, flush=True)
+    if args.compose is None:
+        args.compose = args.clock == "sim" and not args.restart
 
     if args.record:
         import importlib.util
@@ -155,10 +159,6 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
 
-    import rclpy
-
-    rclpy.init(args=["--ros-args", "--log-level", "warn"], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    mon = Monitor(sc.k, args.clock == "sim")
     names = ["graph"] if args.compose else list(NODES)
     if args.record:
         names.append("record")
@@ -183,6 +183,13 @@ def main(argv=None) -> int:
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
             children[name] = subprocess.Popen(cmd, env=child_env(name, args, env), pass_fds=(lifeline_fd,))
+        # The monitor comes up while the children import (their start-up is the longer; the
+        # lockstep plant waits for the monitor's subscriptions in any case).
+        import rclpy
+
+        rclpy.init(args=["--ros-args", "--log-level", "warn"],
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        mon = Monitor(sc.k, args.clock == "sim")
         dt = sc.sim.dt
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
