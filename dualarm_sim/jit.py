@@ -13,12 +13,17 @@ Python forms agree to the last bits that matter, 1e-13), the same errors.
   in place when a kernel calls it (``numba.extending.register_jitable``). The controller
   keeps calling these helpers from Python at Python speed, with no dispatch cost.
 
+numba is imported only when a kernel first runs compiled (:func:`kernel` returns a kernel
+that compiles, or loads from the cache, on its first call): a process that only runs the
+Python form (the ROS nodes, ``graph.compiled_kernels`` false) never imports it.
+
 ``DUALARM_JIT=0`` in the environment turns compilation off (the Python path), for
 debugging or comparison: ``DUALARM_JIT=0 python -m dualarm_sim.bench``.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 
 ENABLED = False
@@ -26,29 +31,74 @@ REASON = "numba is not installed (pip install 'dualarm[fast]')"
 
 if os.environ.get("DUALARM_JIT", "1").strip() == "0":
     REASON = "turned off by DUALARM_JIT=0"
-else:
+elif importlib.util.find_spec("numba") is not None:
+    # numba itself is imported only when a kernel is first run compiled (_numba): the ROS
+    # nodes run the Python form, and importing numba cost them 0.13-0.46 s of start-up.
+    ENABLED = True
     try:
+        from importlib.metadata import version
+
+        REASON = f"numba {version('numba')}"
+    except Exception:  # metadata missing: still usable
+        REASON = "numba"
+
+#: Helpers marked :func:`inline` before numba was imported; registered with it on import.
+_PENDING: list = []
+_NUMBA = None
+
+
+def _numba():
+    """numba, imported on first use, with every helper marked :func:`inline` registered."""
+    global _NUMBA
+    if _NUMBA is None:
         import numba
-        from numba.extending import register_jitable
-    except ImportError:
-        pass
-    else:
-        ENABLED = True
-        REASON = f"numba {numba.__version__}"
+
+        _NUMBA = numba
+    from numba.extending import register_jitable
+
+    while _PENDING:
+        register_jitable(_PENDING.pop(0))
+    return _NUMBA
+
+
+class _Kernel:
+    """A kernel compiled on its first call (numba.njit, cached on disk); ``py_func`` is the
+    Python function, as on a numba dispatcher."""
+
+    def __init__(self, fn):
+        self.py_func = fn
+        self._dispatcher = None
+        self.__name__, self.__qualname__ = fn.__name__, fn.__qualname__
+        self.__doc__, self.__module__ = fn.__doc__, fn.__module__
+
+    def dispatcher(self):
+        """The numba dispatcher (importing numba and compiling or loading from the cache)."""
+        if self._dispatcher is None:
+            self._dispatcher = _numba().njit(cache=True)(self.py_func)
+        return self._dispatcher
+
+    def __call__(self, *args):
+        return self.dispatcher()(*args)
 
 
 def kernel(fn):
     """An entry point: compiled (nopython, cached) when numba is available, else ``fn``."""
     if not ENABLED:
         return fn
-    return numba.njit(cache=True)(fn)
+    return _Kernel(fn)
 
 
 def inline(fn):
     """A helper that kernels call: ``fn`` itself for Python callers, compiled inside kernels."""
     if not ENABLED:
         return fn
-    return register_jitable(fn)
+    if _NUMBA is None:
+        _PENDING.append(fn)  # registered when numba is imported, before any kernel compiles
+    else:
+        from numba.extending import register_jitable
+
+        register_jitable(fn)
+    return fn
 
 
 def scratch(n: int, compiled: bool | None = None):
@@ -65,4 +115,9 @@ def python_form(fn):
     return getattr(fn, "py_func", fn)
 
 
-__all__ = ["ENABLED", "REASON", "kernel", "inline", "scratch", "python_form"]
+def compiled_form(fn):
+    """The compiled kernel itself (a numba dispatcher), for callers that call it often."""
+    return fn.dispatcher() if isinstance(fn, _Kernel) else fn
+
+
+__all__ = ["ENABLED", "REASON", "kernel", "inline", "scratch", "python_form", "compiled_form"]

@@ -84,7 +84,7 @@ class MultiArmSystem:
         self.compiled = jit.ENABLED if compiled is None else bool(compiled) and jit.ENABLED
         c = self.compiled
         self._k_step, self._k_forces, self._k_joints, self._k_terms = (
-            f if c else jit.python_form(f) for f in (closed_chain_step, closed_chain_forces,
+            jit.compiled_form(f) if c else jit.python_form(f) for f in (closed_chain_step, closed_chain_forces,
                                                      closed_chain_joint_state, closed_chain_object_terms))
         self._kargs = (_arm_table(self.arms, c),
                        float(self.m_o), float(self.g),
