@@ -41,10 +41,10 @@ import numpy as np
 
 from dualarm_sim.params import load_scenario
 
-from .launch.children import (NODES, child_env, build_env, compose_command, cpu_percent, node_command,
-                              stop_children, teardown_verdict)
-from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_time, print_summary, progress_line,
-                             recovery, summarize_run)
+from .launch.children import (NODES, child_env, build_env, collected_path, compose_command, cpu_percent,
+                              node_command, stop_children, teardown_verdict)
+from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, print_summary,
+                             progress_line, recovery, summarize_run)
 from .runtime.pm_qos import hold_idle_poll, release
 from .runtime.lifeline import lifeline_for_children
 from .runtime.process import cpu_ticks
@@ -170,6 +170,7 @@ def main(argv=None) -> int:
     commands: dict[str, list[str]] = {}
     events: list[dict] = []  # children that died and what run_all did about it
     dead: dict[str, subprocess.Popen] = {}
+    collected = None  # where the composed graph writes the states it collected (sim clock)
     try:
         for name in names:
             if name == "graph":
@@ -189,7 +190,10 @@ def main(argv=None) -> int:
 
         rclpy.init(args=["--ros-args", "--log-level", "warn"],
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        mon = Monitor(sc.k, args.clock == "sim")
+        # On the sim clock the composed graph collects the states in its own process.
+        here = not (args.compose and args.clock == "sim")
+        mon = Monitor(sc.k, args.clock == "sim", collect=here)
+        collected = None if here else collected_path(workdir)
         dt = sc.sim.dt
         last_print = time.monotonic()
         print(f"run_all: {', '.join(names)} on ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, "
@@ -229,12 +233,13 @@ def main(argv=None) -> int:
                 failed = "run_all's monitor failed with the error above"
                 break
             js = mon.latest("state")
-            if js is not None:
-                t_new = plant_time(js.header.stamp, epoch_ns)
+            if js is not None or collected is not None:
+                # plant time of the newest state, or the plant's own (1 Hz and at its end)
+                t_new = plant_time(js.header.stamp, epoch_ns) if js is not None else plant_sim_time(mon)
                 if t_new != t_plant:
                     last_progress = time.monotonic()
                 t_plant = t_new
-                if not cpu0:
+                if not cpu0 and (js is not None or t_plant > 0):
                     cpu0.update({name: cpu_ticks(p.pid) for name, p in children.items()})
                     cpu0["_wall"] = time.monotonic()
             if time.monotonic() - last_print >= 1.0:
@@ -263,6 +268,9 @@ def main(argv=None) -> int:
         # The graph first, the recorder last, so it records everything the graph sent.
         killed = stop_children({n: p for n, p in children.items() if n != "record"})
         killed += stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
+        if collected is not None and not mon.load(collected):
+            print("run_all: the graph's process wrote no collected states (it did not stop cleanly); the "
+                  "summary has none", file=sys.stderr, flush=True)
         shutil.rmtree(workdir, ignore_errors=True)
     wall = time.monotonic() - wall0
     code = 0

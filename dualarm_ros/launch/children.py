@@ -107,14 +107,22 @@ def node_command(name: str, args, epoch_ns: int) -> list[str]:
     return cmd + user_args(args)
 
 
+def collected_path(workdir: Path) -> Path:
+    """Where the composed graph writes the states it collected for run_all (sim clock)."""
+    return workdir / "collected.npz"
+
+
 def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
-    """One process for the three nodes; node-specific parameters go in a params file."""
+    """One process for the three nodes; node-specific parameters go in a params file. On the
+    sim clock it also collects the states run_all summarises (:func:`collected_path`)."""
     import yaml
 
     sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in NODES}
     path = workdir / "compose_params.yaml"
     path.write_text(yaml.safe_dump(sections, sort_keys=False))
-    return [sys.executable, "-m", "dualarm_ros.nodes.compose", "--ros-args", "--params-file", str(path)] + user_args(args)
+    collect = ["--collect", str(collected_path(workdir))] if args.clock == "sim" else []
+    return ([sys.executable, "-m", "dualarm_ros.nodes.compose"] + collect + ["--ros-args", "--params-file", str(path)]
+            + user_args(args))
 
 
 def cpu_percent(children: dict, cpu0: dict) -> dict:

@@ -25,7 +25,9 @@ class Monitor:
     lockstep; messages are decoded once, at the end.
     """
 
-    def __init__(self, k: int, lockstep: bool):
+    def __init__(self, k: int, lockstep: bool, collect: bool = True):
+        """``collect=False``: no 1 kHz subscriptions here; the composed graph process collects
+        the states itself (:func:`collector_node`) and :meth:`load` reads them after it stopped."""
         import rclpy
         from rclpy.node import Node
 
@@ -49,10 +51,13 @@ class Monitor:
         # 1 kHz subscriptions leave the CPU to the graph.
         self.raw = {"object": [], "state": []}
         self.types = {"object": Odometry, "state": JointState}
-        if lockstep:
-            self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, qos,
+        self.collecting = collect
+        if collect:
+            if lockstep:
+                self.node.create_subscription(Odometry, "object/state", self.raw["object"].append, qos,
+                                              raw=True)
+            self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, qos,
                                           raw=True)
-        self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, qos, raw=True)
         self.diag = {}
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
         # The nodes' lean loop in a thread: rclpy's executor alone costs ~200 µs per message
@@ -85,6 +90,16 @@ class Monitor:
         self.thread.join()
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
+
+    def load(self, path) -> bool:
+        """Take the states a :func:`collector_node` wrote to ``path``; False if there is no file
+        (the graph's process did not stop cleanly)."""
+        got = load_collected(path)
+        if got is None:
+            return False
+        for key, msgs in got.items():
+            self.raw[key] = msgs
+        return True
 
     def on_diag(self, msg) -> None:
         for st in msg.status:
@@ -136,6 +151,67 @@ class Monitor:
                 m = deserialize_message(b, self.types[key])
                 out.append((stamp_to_ns(m.header.stamp), slow(m)))
         return out
+
+
+def collector_node(path):
+    """run_all's collection of /object/state and /controller/state, as a node of the composed
+    graph process (``python -m dualarm_ros.nodes.compose --collect PATH``, what run_all does
+    on the sim clock): the streams reach it within the process, and its ``stop()`` writes
+    them to ``PATH`` for run_all's summary (:meth:`Monitor.load`).
+
+    Why: a message to another process wakes that process's sleeping reader, which cost the
+    graph about 100 us per message here; with run_all's monitor subscribed from its own
+    process, /object/state and /controller/state took 33 % of the composed graph's CPU
+    (py-spy). Keep-all readers, as the monitor's (:func:`dualarm_ros.runtime.topics.observer_qos`).
+    """
+    from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from ..runtime.topics import observer_qos
+
+    node = Node("run_all_collector")
+    raw = {"object": [], "state": []}
+    qos = observer_qos()
+    node.create_subscription(Odometry, "object/state", raw["object"].append, qos, raw=True)
+    node.create_subscription(JointState, "controller/state", raw["state"].append, qos, raw=True)
+    node.stop = lambda: save_collected(path, raw)  # run_nodes calls stop() before destroying it
+    return node
+
+
+def save_collected(path, raw: dict) -> None:
+    """Serialized messages per key as an .npz (bytes concatenated, with their offsets), atomically."""
+    import os
+
+    arrays = {}
+    for key, msgs in raw.items():
+        arrays[f"{key}_offsets"] = np.cumsum([0] + [len(b) for b in msgs], dtype=np.int64)
+        arrays[f"{key}_bytes"] = np.frombuffer(b"".join(msgs), dtype=np.uint8)
+    tmp = f"{path}.tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def load_collected(path) -> dict | None:
+    """What :func:`save_collected` wrote: key -> list of serialized messages; None if no file."""
+    from pathlib import Path
+
+    if not Path(path).exists():
+        return None
+    with np.load(path) as f:
+        out = {}
+        for name in f.files:
+            if name.endswith("_offsets"):
+                key = name[:-len("_offsets")]
+                off, data = f[name], f[f"{key}_bytes"].tobytes()
+                out[key] = [data[a:b] for a, b in zip(off[:-1], off[1:])]
+        return out
+
+
+def plant_sim_time(mon: Monitor) -> float:
+    """The plant's time by its own diagnostics (``sim_time_s``; 1 Hz, and at the end of a
+    lockstep run), 0 before the first."""
+    return float(mon.diag.get("dualarm/plant", (0, "", {}))[2].get("sim_time_s", 0.0))
 
 
 def plant_time(stamp, epoch_ns: int) -> float:
@@ -301,7 +377,11 @@ def load_plant_timing(timing_dir, written_after_ns: int) -> dict | None:
 def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
     st = mon.latest("state")
     e = efi = float("nan")
-    if st is not None:
+    if st is None:  # states collected in the graph's process: the controller's 1 Hz figures
+        c = mon.diag.get("dualarm/controller", (0, "", {}))[2]
+        e = float(c.get("tracking_error_m", "nan"))
+        efi = float(c.get("internal_force_error_max_N", "nan"))
+    else:
         e = math.hypot(st.position[0], st.position[1])
         # By name: /controller/state's entries after e_FI (torques, load estimate) are not forces.
         efi = max((abs(v) for name, v in zip(st.name, st.position) if name.startswith("e_FI_")),

@@ -1,6 +1,6 @@
 """Plant, controller and reference as nodes of one process, on one thread.
 
-``python -m dualarm_ros.nodes.compose [--nodes plant,controller,reference] --ros-args ...``
+``python -m dualarm_ros.nodes.compose [--nodes plant,controller,reference] [--collect PATH] --ros-args ...``
 
 What a ROS component container does for C++ nodes: the graph seen from outside is the
 same (three nodes, the same topics, QoS and parameters), but messages between the nodes
@@ -39,8 +39,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dualarm_ros.nodes.compose", description=__doc__.split("\n\n")[0])
     ap.add_argument("--nodes", default=",".join(NODES),
                     help="comma-separated nodes to run in this process (default: all three)")
+    ap.add_argument("--collect", metavar="PATH",
+                    help="also collect /object/state and /controller/state in this process and write them "
+                         "to PATH (.npz) at exit: run_all's summary on the sim clock "
+                         "(dualarm_ros.launch.monitor.collector_node)")
     args = ap.parse_args(remove_ros_args(argv)[1:])
-    return run_nodes(makers([n for n in args.nodes.split(",") if n]), argv)
+    nodes = makers([n for n in args.nodes.split(",") if n])
+    if args.collect:
+        from ..launch.monitor import collector_node
+
+        nodes.append(lambda: collector_node(args.collect))
+    return run_nodes(nodes, argv)
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ ahead, reference windows wholly past or too far ahead, torques the plant would r
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -625,6 +626,10 @@ class ControllerNode(Node):
                        "stale_wrench": str(self.inputs.stale_wrench), "state_late": str(self.state_late),
                        "late_states_answered": str(self.late_answered),
                        "input_rejected": str(self.rejected.total)})
+        o = getattr(self.ctrl, "out", None)
+        if o is not None and self.commands:  # the newest tick's figures (run_all's progress line)
+            values["tracking_error_m"] = f"{math.hypot(o.e[0], o.e[1]):.6e}"
+            values["internal_force_error_max_N"] = f"{max((abs(v) for v in o.e_FI), default=float('nan')):.6e}"
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
                                   + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
         for gate in set(self.source_gates.values()):
