@@ -62,10 +62,12 @@ from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import run_node
-from ..runtime.stamps import NS_PER_S, duration_to_ns, stamp_to_ns, step_ns, tick_of
+from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from .reference_windows import WindowRefused, internal_force_window, trajectory_window
 from ..runtime.timing import declare_timing_file, write_timing
+from ..runtime.rcl import publish_waiting
 from ..runtime.topics import (CONTROLLER_STATE_FIELDS, MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
-                              internal_force_names, joint_names, publish_waiting, qos_reference, stream_qos)
+                              internal_force_names, joint_names, qos_reference, stream_qos)
 
 STATE_FIELDS = CONTROLLER_STATE_FIELDS
 
@@ -346,31 +348,11 @@ class ControllerNode(Node):
         return self.reference.covers(t)
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
-        if list(msg.joint_names) != ["object_x", "object_y"]:
-            self.rejected.add("unknown joint names in reference/trajectory")
+        try:
+            first, knots = trajectory_window(msg, self.epoch_ns, self.dt_ns)
+        except WindowRefused as e:
+            self.rejected.add(str(e))
             return
-        base = stamp_to_ns(msg.header.stamp) - self.epoch_ns
-        knots = []
-        first = None
-        for j, p in enumerate(msg.points):
-            if len(p.positions) != 2 or len(p.velocities) != 2 or len(p.accelerations) != 2:
-                self.rejected.add("wrong array lengths in reference/trajectory")
-                return
-            vals = (*p.positions, *p.velocities, *p.accelerations)
-            if not finite(vals):
-                self.rejected.add("NaN or Inf in reference/trajectory")
-                return
-            idx, rem = divmod(base + duration_to_ns(p.time_from_start), self.dt_ns)
-            if rem:
-                self.rejected.add("reference knots off the control grid")
-                return
-            if first is None:
-                first = idx
-            elif idx != first + j:
-                self.rejected.add("reference knots not consecutive")
-                return
-            knots.append(((p.positions[0], p.positions[1]), (p.velocities[0], p.velocities[1]),
-                          (p.accelerations[0], p.accelerations[1])))
         if first is None or not self._window_in_time(first, first + len(knots) - 1):
             return
         with self.lock:
@@ -380,21 +362,11 @@ class ControllerNode(Node):
             self.try_lockstep()
 
     def on_force_ref(self, msg: JointTrajectory) -> None:
-        names = internal_force_names(self.k_arms)
-        if list(msg.joint_names) != names:
-            self.rejected.add("unknown joint names in reference/internal_force")
+        try:
+            entries = internal_force_window(msg, internal_force_names(self.k_arms), self.epoch_ns, self.dt_ns)
+        except WindowRefused as e:
+            self.rejected.add(str(e))
             return
-        base = stamp_to_ns(msg.header.stamp) - self.epoch_ns
-        entries = []
-        for p in msg.points:
-            if len(p.effort) != len(names) or not finite(p.effort):
-                self.rejected.add("bad effort array in reference/internal_force")
-                return
-            k = (base + duration_to_ns(p.time_from_start)) // self.dt_ns
-            if entries and k <= entries[-1][0]:  # each point holds until the next
-                self.rejected.add("F_Id points out of time order")
-                return
-            entries.append((k, tuple(p.effort)))
         if not entries or not self._window_in_time(entries[0][0], entries[-1][0]):
             return
         with self.lock:

@@ -62,7 +62,8 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names, publish_waiting,
+from ..runtime.rcl import publish_waiting
+from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names,
                               stream_qos)
 
 

@@ -210,3 +210,30 @@ def refresh_sim_time(node) -> None:
             newest = got[0]
     if newest is not None:
         node._time_source.clock_callback(newest)
+
+
+def publish_waiting(pub, context) -> None:
+    """Make ``pub.publish`` wait for a keep-all writer's readers instead of failing.
+
+    Fast DDS blocks a keep-all write for at most 100 ms when a reader's queue is full, then
+    rcl raises ``RCLError`` ("cannot publish data") and the sample is not sent. The wrapped
+    publish tries again until the sample goes out or ``context`` shuts down (a reader that
+    died is dropped by DDS after its lease). The normal path is the plain publish.
+    """
+    from rclpy._rclpy_pybind11 import RCLError  # private: rclpy exports no name for it
+
+    plain = pub.publish
+
+    def publish(msg) -> None:
+        try:
+            plain(msg)
+        except RCLError:
+            while context.ok():
+                try:
+                    plain(msg)
+                    return
+                except RCLError:
+                    pass
+            raise
+
+    pub.publish = publish

@@ -19,7 +19,7 @@ QOS_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=300,
 #: monitor: :data:`QOS_OBSERVER`) keeps every sample until it is taken, so an observer that
 #: falls behind a graph running faster than real time loses nothing: once Fast DDS's
 #: resource limit is reached (about 10,000 samples unacknowledged), publish waits for it
-#: (:func:`publish_waiting`). Keep-last readers (``ros2 topic echo``) are not waited for.
+#: (:func:`dualarm_ros.runtime.rcl.publish_waiting`). Keep-last readers (``ros2 topic echo``) are not waited for.
 #: Measured with one writer at 4,300 messages/s and a reader stalling 0.3 s every 2,000:
 #: keep last 300 / 1000 lost 2,626 of 20,000; keep all on both sides lost none, at the same
 #: rate (longest publish 3.1 ms).
@@ -72,33 +72,6 @@ REOFFER_S = 0.02
 #: (:data:`QOS_LOCKSTEP`), so the recorder gets every step's clock however far it lags.
 #: rclpy's use_sim_time subscribers (best effort, depth 1) take the newest.
 QOS_CLOCK = QOS_LOCKSTEP
-
-
-def publish_waiting(pub, context) -> None:
-    """Make ``pub.publish`` wait for a keep-all writer's readers instead of failing.
-
-    Fast DDS blocks a keep-all write for at most 100 ms when a reader's queue is full, then
-    rcl raises ``RCLError`` ("cannot publish data") and the sample is not sent. The wrapped
-    publish tries again until the sample goes out or ``context`` shuts down (a reader that
-    died is dropped by DDS after its lease). The normal path is the plain publish.
-    """
-    from rclpy._rclpy_pybind11 import RCLError
-
-    plain = pub.publish
-
-    def publish(msg) -> None:
-        try:
-            plain(msg)
-        except RCLError:
-            while context.ok():
-                try:
-                    plain(msg)
-                    return
-                except RCLError:
-                    pass
-            raise
-
-    pub.publish = publish
 
 
 def joint_names(k: int) -> list[str]:
