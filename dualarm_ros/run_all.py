@@ -123,7 +123,8 @@ def main(argv=None) -> int:
                     help="run plant, controller and reference as nodes of one process on one thread "
                          "(like a component container); the graph seen from outside is the same. Default: "
                          "on the sim clock (its nodes take turns, so separate processes only add the "
-                         "transport between them), off on the wall clock and with --restart")
+                         "transport between them), off on the wall clock and with --restart; --no-compose: one "
+                         "process per node")
     args = ap.parse_args(argv)
     warning = discovery_warning(args)
     if warning:

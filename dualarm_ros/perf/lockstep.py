@@ -85,6 +85,13 @@ class Killed(RuntimeError):
     """run_all got SIGKILL from outside (a shared machine): the run is repeated, not counted."""
 
 
+def _run_all_text(tree: Path | None) -> str:
+    """run_all's source (of ``tree``, default this checkout), for the options it knows."""
+    root = Path(__file__).resolve().parents[2] if tree is None else Path(tree)
+    path = root / "dualarm_ros" / "run_all.py"
+    return path.read_text() if path.exists() else ""
+
+
 def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep: Path | None = None,
              extra=(), tree: Path | None = None) -> dict:
     """One ``run_all --clock sim`` run of ``variant`` (of the checkout ``tree``, default this one); its figures."""
@@ -103,6 +110,8 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
            "--output", str(work / "out"), "--timing", str(work / "timing")]
     if base == "compose":
         cmd.append("--compose")
+    elif "--no-compose" in _run_all_text(tree):  # composed by default on the sim clock
+        cmd.append("--no-compose")
     if "record" in opts:
         cmd += ["--record", str(work / "bag")]
     if "affinity" in opts:
