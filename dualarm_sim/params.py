@@ -471,6 +471,11 @@ def scenario_from_dict(data: dict, name: str = "scenario") -> Scenario:
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
 
+def bundled_scenarios() -> list[str]:
+    """The names of the scenarios shipped with the project (``load_scenario(name)``)."""
+    return sorted(q.stem for q in (CONFIG_DIR / "scenarios").glob("*.yaml"))
+
+
 def load_scenario(path_or_name: str | Path) -> Scenario:
     """Load a scenario YAML file; a bare name looks in ``config/scenarios/<name>.yaml``."""
     import yaml
@@ -479,7 +484,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     if not p.suffix:
         p = CONFIG_DIR / "scenarios" / f"{path_or_name}.yaml"
     if not p.is_file():
-        avail = sorted(q.stem for q in (CONFIG_DIR / "scenarios").glob("*.yaml"))
+        avail = bundled_scenarios()
         raise ParameterError(f"scenario {str(path_or_name)!r} not found (looked for {p}); "
                              f"available: {', '.join(avail)}")
     try:
