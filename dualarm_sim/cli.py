@@ -11,8 +11,9 @@ the graph's (``dualarm_ros.run_all``, ``analyze``, ``record``, ``param``, ``topi
 >>> add_output(ap, "demo")
 >>> ap.parse_args([]).output
 PosixPath('out/demo')
->>> "Examples:" in ap.format_help() and "(default: out/demo)" in ap.format_help()
-True
+>>> text = " ".join(ap.format_help().split())
+>>> "Examples: dualarm-demo -o out/x" in text, "(default: out/demo)" in text
+(True, True)
 """
 
 from __future__ import annotations
