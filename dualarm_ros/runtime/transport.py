@@ -40,6 +40,21 @@ from pathlib import Path
 TRANSPORT_ENV = "DUALARM_TRANSPORT"
 MODES = ("udp", "middleware")
 
+#: Shared by both profiles below: how long a new participant announces itself (80 times
+#: 50 ms apart, 4 s, instead of Fast DDS's 5 times 0.1 s) ...
+_ANNOUNCEMENTS = """\
+            <initialAnnouncements><count>80</count><period><sec>0</sec><nanosec>50000000</nanosec></period></initialAnnouncements>
+"""
+
+#: ... and a 50 ms heartbeat for every writer (Fast DDS: 3 s).
+_WRITER_HEARTBEAT = """\
+    <data_writer profile_name="dualarm_stream_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+      </times>
+    </data_writer>
+"""
+
 #: The Fast DDS profile used in place of rmw's LOCALHOST set-up.
 LOOPBACK_UDP_PROFILE = """\
 <?xml version="1.0" encoding="UTF-8" ?>
@@ -64,8 +79,7 @@ LOOPBACK_UDP_PROFILE = """\
         <builtin>
           <discovery_config>
             <!-- 80 announcements 50 ms apart (4 s), not Fast DDS's 5 x 0.1 s: DISCOVERY_PROFILE -->
-            <initialAnnouncements><count>80</count><period><sec>0</sec><nanosec>50000000</nanosec></period></initialAnnouncements>
-          </discovery_config>
+{announcements}          </discovery_config>
           <metatrafficUnicastLocatorList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </metatrafficUnicastLocatorList>
@@ -75,14 +89,9 @@ LOOPBACK_UDP_PROFILE = """\
         </builtin>
       </rtps>
     </participant>
-    <data_writer profile_name="dualarm_stream_writer" is_default_profile="true">
-      <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
-      </times>
-    </data_writer>
-  </profiles>
+{writer}  </profiles>
 </dds>
-"""
+""".format(announcements=_ANNOUNCEMENTS, writer=_WRITER_HEARTBEAT)
 
 
 #: The profile every other dualarm process gets (run_all's monitor and children on the sim
@@ -103,21 +112,15 @@ DISCOVERY_PROFILE = """\
       <rtps>
         <builtin>
           <discovery_config>
-            <initialAnnouncements><count>80</count><period><sec>0</sec><nanosec>50000000</nanosec></period></initialAnnouncements>
-          </discovery_config>
+{announcements}          </discovery_config>
         </builtin>
       </rtps>
     </participant>
     <!-- 50 ms heartbeats (Fast DDS: 3 s), so a sample a busy reader missed is repaired while
          the writer's 300-deep history still holds it. -->
-    <data_writer profile_name="dualarm_stream_writer" is_default_profile="true">
-      <times>
-        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
-      </times>
-    </data_writer>
-  </profiles>
+{writer}  </profiles>
 </dds>
-"""
+""".format(announcements=_ANNOUNCEMENTS, writer=_WRITER_HEARTBEAT)
 
 
 class TransportError(ValueError):
