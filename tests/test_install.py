@@ -72,6 +72,34 @@ def test_the_license_is_an_spdx_string():
     assert PYPROJECT["project"]["license"] == "Apache-2.0"
 
 
+def test_this_checkout_uses_its_own_config_directory():
+    """An editable install (``make venv``) or a source tree finds the tree's config/."""
+    import dualarm_sim
+    from dualarm_sim.params import CONFIG_DIR
+
+    if not Path(dualarm_sim.__file__).is_relative_to(ROOT):
+        pytest.skip(f"dualarm_sim is imported from {dualarm_sim.__file__}, not from this tree")
+    assert CONFIG_DIR == ROOT / "config"
+
+
+def test_an_uninstalled_source_tree_finds_config_beside_the_packages(tmp_path):
+    """With no dualarm_config importable (the tree on sys.path, nothing installed), the
+    tree's config/ is used: the editable finder of this venv is taken away first."""
+    code = ("import importlib.util, json, sys\n"
+            "sys.meta_path[:] = [f for f in sys.meta_path if not getattr(f, '__module__', '').startswith('__editable__')]\n"
+            f"sys.path.insert(0, {str(ROOT)!r})\n"
+            "if importlib.util.find_spec('dualarm_config') is not None:\n"
+            "    print(json.dumps(None)); sys.exit()\n"
+            "from dualarm_sim.params import CONFIG_DIR, load_scenario\n"
+            "print(json.dumps([str(CONFIG_DIR), load_scenario('paper').name]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout)
+    if got is None:
+        pytest.skip("dualarm_config is installed in this environment (not editable): no uninstalled tree to try")
+    assert got == [str(ROOT / "config"), "paper"]
+
+
 # --------------------------------------------------------------------------- slow
 
 
@@ -152,3 +180,18 @@ def test_each_installed_console_script_answers_help(installed, script, tmp_path,
     assert out.returncode == 0, f"{script} --help exited {out.returncode}:\n{out.stderr[-3000:]}"
     assert out.stdout.startswith("usage:"), out.stdout[:500]
     assert "Traceback" not in out.stderr, out.stderr[-3000:]
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_the_installed_dualarm_run_runs_the_graph_from_another_directory(installed, tmp_path, ros_env):
+    """The launcher's children (``python -m dualarm_ros.nodes...``) come from the install too."""
+    target, _ = installed
+    out_dir = tmp_path / "run"
+    params = target / "dualarm_config" / "ros" / "three_arms.yaml"
+    cmd = [str(target / "bin" / "dualarm-run"), "--clock", "sim", "--duration", "1", "--scenario", "three_arms",
+           "--params-file", str(params), "--output", str(out_dir)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                         env=_outside(target, ros_env))
+    assert out.returncode == 0, f"{' '.join(cmd)} exited {out.returncode}:\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
+    assert (out_dir / "summary.json").is_file() and (out_dir / "run.npz").is_file()
