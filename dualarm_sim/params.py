@@ -21,7 +21,9 @@ dualarm_sim.errors.ParameterError: controller.k_d = -1.0 is out of range: allowe
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Mapping
@@ -395,17 +397,15 @@ class Scenario:
         return dataclasses.replace(self, **changes)
 
     def with_overrides(self, overrides: dict[str, Any]) -> "Scenario":
-        """Apply dotted overrides such as ``{"controller.K_I": 0.5, "sim.duration": 2}``."""
+        """Apply dotted overrides such as ``{"controller.K_I": 0.5, "arm1.base": [0, 0]}``.
+
+        Names are the ROS parameter names (:func:`parameter_names`): ``<section>.<name>``,
+        ``arm<i>.<name>`` (``i`` from 1) and ``method``. The first bad one raises
+        :class:`ParameterError`; :func:`check_overrides` reports every one.
+        """
         sc = self
         for key, value in overrides.items():
-            section, _, name = key.partition(".")
-            if section not in SECTIONS or not name:
-                raise ParameterError(f"{key} is not a parameter: allowed <section>.<name> with section "
-                                     f"one of {', '.join(SECTIONS)}")
-            block = getattr(sc, section)
-            if name not in {f.name for f in dataclasses.fields(block)}:
-                raise ParameterError(f"{key} is not a parameter of section {section!r}")
-            sc = sc.replace(**{section: block.replace(**{name: value})})
+            sc = _override(sc, key, value)
         return sc
 
 
@@ -434,21 +434,101 @@ def _unknown(keys, known) -> list[str]:
     return sorted(str(k) for k in keys if k not in known)  # keys of any type, named as text
 
 
+def suggest(name: str, known) -> str:
+    """``"; did you mean a, b?"`` with the valid names nearest to ``name`` (difflib), or ""."""
+    by_lower = {str(k).lower(): str(k) for k in known}
+    low = str(name).lower()
+    near = difflib.get_close_matches(low, list(by_lower), n=3, cutoff=0.6)
+    if near:  # only the nearest: a long shared prefix makes every field of a section "close"
+        best = difflib.SequenceMatcher(None, low, near[0]).ratio()
+        near = [n for n in near if difflib.SequenceMatcher(None, low, n).ratio() >= best - 0.05]
+    return f"; did you mean {', '.join(by_lower[n] for n in near)}?" if near else ""
+
+
+def _unknown_text(unknown: list[str], known) -> str:
+    """Unknown names, each with its nearest valid names."""
+    return ", ".join(f"{u}{suggest(u, known)}" for u in unknown)
+
+
 def _build(cls: type, data: dict | None, where: str):
     data = _mapping(data, where, "parameter names to values")
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = _unknown(data, names)
     if unknown:
-        raise ParameterError(f"{where}: unknown parameter(s) {', '.join(unknown)}; allowed "
-                             f"{', '.join(sorted(n for n in names if n != 'SECTION'))}")
+        raise ParameterError(f"{where}: unknown parameter(s) {_unknown_text(unknown, names)} (allowed "
+                             f"{', '.join(sorted(n for n in names if n != 'SECTION'))})")
     try:
         obj = cls(**data)
     except ParameterError as exc:
-        msg = str(exc)  # name the place in the file, e.g. "arms[1].base"
-        if cls.SECTION and msg.startswith(cls.SECTION + ".") and where != cls.SECTION:
-            msg = where + msg[len(cls.SECTION):]
-        raise ParameterError(msg) from None
+        raise ParameterError(_rename(str(exc), cls.SECTION, where)) from None
     return obj
+
+
+def _rename(msg: str, section: str, where: str) -> str:
+    """A field's message named by its place, e.g. "arm.base = ..." as "arms[1].base = ..."."""
+    if section and msg.startswith(section + ".") and where != section:
+        return where + msg[len(section):]
+    return msg
+
+
+_ARM = re.compile(r"arm([1-9][0-9]*)$")
+
+
+def parameter_names(k: int) -> list[str]:
+    """Every override name of a scenario with ``k`` arms: ``method``, ``<section>.<name>``
+    and ``arm<i>.<name>`` (``i`` = 1..k), as the ROS nodes declare them."""
+    names = ["method"] + [f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)]
+    return names + [f"arm{i}.{f.name}" for i in range(1, k + 1) for f in dataclasses.fields(ArmParams)]
+
+
+def _override(sc: "Scenario", key: str, value: Any) -> "Scenario":
+    """``sc`` with the one override ``key = value``, validated; or a ParameterError."""
+    if key == "method":
+        return sc.replace(method=value)
+    section, _, name = str(key).partition(".")
+    arm = _ARM.match(section)
+    if arm and int(arm.group(1)) <= sc.k and name in {f.name for f in dataclasses.fields(ArmParams)}:
+        i = int(arm.group(1)) - 1
+        try:
+            new = sc.arms[i].replace(**{name: value})
+        except ParameterError as exc:
+            raise ParameterError(_rename(str(exc), ArmParams.SECTION, section)) from None
+        return sc.replace(arms=sc.arms[:i] + (new,) + sc.arms[i + 1:])
+    block = getattr(sc, section, None) if section in SECTIONS else None
+    if block is None or name not in {f.name for f in dataclasses.fields(block)}:
+        raise ParameterError(f"{key} is not a parameter{suggest(key, parameter_names(sc.k))}")
+    return sc.replace(**{section: block.replace(**{name: value})})
+
+
+def check_overrides(sc: "Scenario", overrides: dict[str, Any]) -> tuple["Scenario", list[str]]:
+    """Apply every override that is valid; return the scenario and one message per bad one."""
+    errors = []
+    for key, value in overrides.items():
+        try:
+            sc = _override(sc, key, value)
+        except ParameterError as exc:
+            errors.append(str(exc))
+    return sc, errors
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"controller.K_I=0.5"`` (or ``:=``) as ``("controller.K_I", 0.5)``; the value is read
+    as YAML, as ROS reads ``-p name:=value`` (``60`` an int, ``[0, 1]`` a list, ``up`` a string).
+
+    >>> parse_override("controller.k_d=60")
+    ('controller.k_d', 60)
+    """
+    import yaml
+
+    name, sep, raw = str(text).replace(":=", "=", 1).partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ParameterError(f"--set {text!r} has no '=': allowed NAME=VALUE, e.g. controller.K_I=0.5")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw  # not YAML: the text itself, which the schema then judges
+    return name, value
 
 
 def scenario_from_dict(data: dict, name: str = "scenario") -> Scenario:
@@ -457,8 +537,8 @@ def scenario_from_dict(data: dict, name: str = "scenario") -> Scenario:
     known = set(SECTIONS) | {"arms", "name", "method", "description"}
     unknown = _unknown(data, known)
     if unknown:
-        raise ParameterError(f"{name}: unknown section(s) {', '.join(unknown)}; allowed "
-                             f"{', '.join(sorted(known))}")
+        raise ParameterError(f"{name}: unknown section(s) {_unknown_text(unknown, known)} (allowed "
+                             f"{', '.join(sorted(known))})")
     arms = data.get("arms") or []
     if not isinstance(arms, (list, tuple)):
         raise ParameterError(f"arms = {arms!r} is not a list: allowed a list of at least 2 arms")
