@@ -7,19 +7,128 @@ gives the defaults and the number of arms; then ``<section>.<name>`` for every f
 descriptor holding its description, units, range and source. One params file (with the
 ``/**:`` wildcard) therefore configures the whole graph, and a value set at run time is
 validated by the same dataclasses as in the library.
+
+Whole numbers are accepted for float parameters everywhere (``-p controller.k_d:=60``, a
+params file, a live set): they are converted to the declared type before rclpy checks it
+(:func:`coerce`). A start-up override that the schema refuses, or that names no parameter,
+raises :class:`ParameterError` with one line per bad value, before the node runs; a live
+set of an undeclared name is refused naming it and its nearest valid names; an accepted
+live set is logged at info level with its old and new value.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterNotDeclaredException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import SECTIONS, ArmParams, Scenario, load_scenario, scenario_from_dict, scenario_to_dict
+from dualarm_sim.params import (SECTIONS, ArmParams, Scenario, check_overrides, load_scenario, parameter_names,
+                                scenario_from_dict, scenario_to_dict, suggest)
+
+#: Parameters the nodes declare besides the scenario (and rclpy's own): a start-up override
+#: of one of these names is no misspelling even in a process whose node does not declare it
+#: (``run_all --set`` reaches every node).
+NODE_PARAMETERS = ("scenario", "method", "lockstep", "epoch_ns", "observers", "command_interface",
+                   "follow.controller", "follow.plant", "follow.reference", "timing_file", "use_sim_time",
+                   "start_type_description_service")
+#: rclpy's QoS overrides (``qos_overrides./topic.publisher.depth``) are no misspelling either.
+NODE_PARAMETER_PREFIXES = ("qos_overrides.",)
+
+_T = Parameter.Type
+
+
+def _plain(value):
+    """A parameter value as the schema takes it (arrays as lists)."""
+    return list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+
+
+def coerce(param: Parameter, type_) -> Parameter:
+    """``param`` converted to the declared ``type_`` where that loses nothing: a whole number
+    for a double (``60`` for ``60.0``), an integral double for an integer, an integer array
+    for a double array. Anything else is returned as it is, for rclpy and the schema to judge."""
+    t, v = param.type_, param.value
+    try:
+        type_ = _T(type_)
+    except ValueError:
+        return param
+    if type_ == _T.DOUBLE and t == _T.INTEGER:
+        return Parameter(param.name, _T.DOUBLE, float(v))
+    if type_ == _T.INTEGER and t == _T.DOUBLE and float(v).is_integer():
+        return Parameter(param.name, _T.INTEGER, int(v))
+    if type_ == _T.DOUBLE_ARRAY and t == _T.INTEGER_ARRAY:
+        return Parameter(param.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
+    return param
+
+
+def _schema_type(value) -> _T:
+    """The ROS type :func:`_declare` gives a schema value."""
+    if isinstance(value, tuple):
+        return _T.DOUBLE_ARRAY
+    return _T.from_parameter_value(value)
+
+
+def check_start_overrides(node, base: Scenario) -> None:
+    """Validate the node's start-up overrides of scenario parameters against the schema and
+    convert whole numbers to the declared type, before anything is declared.
+
+    Raises ParameterError with one line per bad override: a value the schema refuses (its
+    name, value, units and allowed range) or a name in a scenario section that is no
+    parameter (with the nearest valid names).
+    """
+    overrides = node._parameter_overrides  # rclpy keeps them there; there is no public getter
+    known = parameter_names(base.k)
+    defaults = {n: v for n, v in _schema_defaults(base)}
+    values, errors = {}, []
+    for name, p in overrides.items():
+        if name in defaults:
+            p = overrides[name] = coerce(p, _schema_type(defaults[name]))
+            values[name] = _plain(p.value)
+        elif name == "method":
+            values[name] = p.value
+        elif "." in name and (name.partition(".")[0] in SECTIONS or re.fullmatch(r"arm[0-9]+", name.partition(".")[0])):
+            errors.append(f"{name} is not a parameter{suggest(name, known)}")
+    errors += check_overrides(base, values)[1]
+    if errors:
+        raise ParameterError("\n".join(errors))
+
+
+def _schema_defaults(base: Scenario):
+    """``(ROS name, value in base)`` for every scenario parameter."""
+    for section in SECTIONS:
+        for f in _fields(SECTIONS[section]):
+            yield f"{section}.{f.name}", getattr(getattr(base, section), f.name)
+    for i, arm in enumerate(base.arms):
+        for f in _fields(ArmParams):
+            yield f"arm{i + 1}.{f.name}", getattr(arm, f.name)
+
+
+def undeclared_overrides(nodes) -> list[str]:
+    """One line per start-up override that no node of this process declared and that is not
+    one of the graph's other parameters (:data:`NODE_PARAMETERS`): a misspelt name, which
+    rclpy would ignore silently."""
+    declared = set().union(*(n._parameters for n in nodes)) if nodes else set()
+    given = set().union(*(n._parameter_overrides for n in nodes)) if nodes else set()
+    unknown = sorted(n for n in given - declared - set(NODE_PARAMETERS)
+                     if not n.startswith(NODE_PARAMETER_PREFIXES))
+    return [f"{n} is not a parameter{suggest(n, declared)}" for n in unknown]
+
+
+class UndeclaredParameter(ParameterNotDeclaredException):
+    """A live set of a name the node does not declare; ``str()`` names it (rclpy's own
+    message listed none) and its nearest valid names. The parameter services return
+    ``str()`` of a ParameterNotDeclaredException as the set's reason."""
+
+    def __init__(self, name: str, node) -> None:
+        super().__init__([name])
+        self.text = f"{name} is not a parameter of {node.get_fully_qualified_name()}{suggest(name, node._parameters)}"
+
+    def __str__(self) -> str:
+        return self.text
 
 def _descriptor(name: str, spec, read_only: bool) -> ParameterDescriptor:
     text = spec.description
@@ -65,6 +174,7 @@ def declare_scenario(node, dynamic_sections: tuple[str, ...] = ()) -> Scenario:
                     "control without friction compensation)", read_only=True,
         additional_constraints="one of 'fuzzy_smc', 'baseline'"))
     base = load_scenario(node.get_parameter("scenario").value)
+    check_start_overrides(node, base)
     for section in SECTIONS:
         for f in _fields(SECTIONS[section]):
             _declare(node, f"{section}.{f.name}", getattr(getattr(base, section), f.name),
@@ -80,7 +190,7 @@ def _value(node, name: str):
         v = node.get_parameter(name).value
     except ParameterUninitializedException:
         return []
-    return list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v
+    return _plain(v)
 
 
 def read_scenario(node, base: Scenario, changed: dict | None = None) -> Scenario:
@@ -111,11 +221,29 @@ class ScenarioParameters:
         self._base = self.scenario
         self._names = {n for n in node._parameters if "." in n or n == "method"}
         self._pending = None
+        self._old = {}
         self._on_change = on_change
+        node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
 
+    def _coerce(self, params) -> list:
+        """Before rclpy checks types: refuse an undeclared name by name, and convert whole
+        numbers to the declared type (``ros2 param set /controller controller.k_d 60``)."""
+        node = self.node
+        out = []
+        for p in params:
+            if p.name not in node._parameters:
+                if not node._allow_undeclared_parameters:
+                    raise UndeclaredParameter(p.name, node)
+                out.append(p)
+                continue
+            out.append(coerce(p, node._descriptors[p.name].type))
+        return out
+
     def _validate(self, params) -> SetParametersResult:
+        # Declarations come here too: only a change of a declared value is logged.
+        self._old = {p.name: _value(self.node, p.name) for p in params if p.name in self.node._parameters}
         for p in params:
             if p.name == "use_sim_time" and p.value != self.node.get_parameter("use_sim_time").value:
                 # rclpy leaves it writable; switching clocks mid-run made a sim-clock
@@ -145,6 +273,11 @@ class ScenarioParameters:
         return SetParametersResult(successful=True)
 
     def _apply(self, params) -> None:
+        for p in params:
+            if p.name in self._old:
+                self.node.get_logger().info(f"parameter {p.name} set: {self._old[p.name]!r} -> "
+                                            f"{_plain(p.value)!r}")
+        self._old = {}
         if self._pending is None or not any(p.name in self._names for p in params):
             return
         self.scenario, self._pending = self._pending, None

@@ -72,14 +72,26 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    bad = malformed_param_args(sys.argv if args is None else args)
+    if bad:
+        return config_error(name, bad)
+    try:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as err:  # a malformed --ros-args (e.g. -p without :=): rcl's parser says why
+        return config_error(name, f"the ROS arguments were not understood: {_first_line(err)}")
     if executor_factory is None:
         executor_factory = default_executor()
     nodes = []
     code = 0
     try:
-        for make in makers:
-            nodes.append(make())
+        try:
+            for make in makers:
+                nodes.append(make())
+            check_overrides_declared(nodes)
+        except _config_errors() as err:  # evaluated only when something was raised
+            # A configuration error is the user's: one line each, exit 2, no traceback.
+            code = config_error(name, str(err))
+            return code
         executor = executor_factory()
         for node in nodes:
             executor.add_node(node)
@@ -105,6 +117,50 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
             node.destroy_node()
         shutdown_quietly()
     return code
+
+
+def _config_errors() -> tuple:
+    """The exceptions that mean a bad configuration: the schema's and rclpy's parameter errors."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, ParameterException
+
+    from dualarm_sim.errors import ParameterError
+
+    return (ParameterError, ParameterException, InvalidParameterTypeException, InvalidParameterValueException)
+
+
+def check_overrides_declared(nodes) -> None:
+    """Raise ParameterError naming every start-up override no node here declares (misspelt)."""
+    from dualarm_sim.errors import ParameterError
+
+    from .parameters import undeclared_overrides
+
+    lines = undeclared_overrides(nodes)
+    if lines:
+        raise ParameterError("\n".join(lines))
+
+
+def malformed_param_args(argv) -> str | None:
+    """The message for a ``-p NAME`` without ``:=VALUE`` in ``argv``'s ROS arguments, or None
+    (rcl's own is a lexer error over two lines)."""
+    argv = list(argv or [])
+    for i, tok in enumerate(argv[:-1]):
+        if tok in ("-p", "--param") and ":=" not in argv[i + 1]:
+            return f"-p {argv[i + 1]!r} has no ':=': allowed -p NAME:=VALUE, e.g. -p controller.K_I:=0.5"
+    if argv and argv[-1] in ("-p", "--param"):
+        return f"{argv[-1]} without NAME:=VALUE: allowed -p NAME:=VALUE, e.g. -p controller.K_I:=0.5"
+    return None
+
+
+def _first_line(err) -> str:
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__
+
+
+def config_error(name: str, message: str) -> int:
+    """Print a configuration error, one line per problem, prefixed with the process name; 2."""
+    for line in message.strip().splitlines() or ["bad configuration"]:
+        print(f"[{name}] {line}", file=sys.stderr, flush=True)
+    return 2
 
 
 def boost_loop_thread() -> None:
