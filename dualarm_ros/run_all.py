@@ -16,9 +16,16 @@ On the wall clock, the 1 kHz processes run SCHED_FIFO (``--rt``, default on) and
 (:mod:`dualarm_ros.runtime.pm_qos`), each where the OS allows it and silently not otherwise.
 
 DDS discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
-``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly. A child that
-dies makes the launcher stop the others and exit non-zero, naming the child and its exit
-code. ``--output DIR`` writes ``summary.json`` and the collected arrays (``run.npz``);
+``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly.
+
+Before anything starts, the scenario, the ``--params-file`` and every ``--set`` are checked
+against the one schema (:mod:`dualarm_sim.params`), and ``--record DIR`` must be a new or
+empty, writable directory: each error is one line naming the parameter, its value, units
+and allowed range (a misspelt name gets the nearest valid names), and run_all exits with
+code 2. A child that dies makes the launcher stop the others and exit non-zero, naming
+the child, its exit code and its last stderr lines; during start-up that includes the
+recorder, which the lockstep plant would otherwise wait for.
+``--output DIR`` (default ``out/run_all``) gets ``summary.json`` and the collected arrays (``run.npz``);
 with ``--timing DIR`` as well, the summary also has the internal-force error over the
 ticks whose command arrived in time and the counts of late and held ticks, from the
 plant's timing file (:func:`dualarm_ros.launch.monitor.command_timing`).
@@ -39,10 +46,12 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.params import load_scenario
+from dualarm_sim.cli import add_output, add_scenario, parser, wrote
+from dualarm_sim.errors import ParameterError
+from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
 from .launch.children import (NODES, child_env, build_env, collected_path, compose_command, cpu_percent,
-                              node_command, stop_children, teardown_verdict)
+                              death_report, finish_tees, node_command, spawn, stop_children, teardown_verdict)
 from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, print_summary,
                              progress_line, recovery, summarize_run)
 from .runtime.pm_qos import hold_idle_poll, release
@@ -62,41 +71,30 @@ def discovery_warning(args) -> str | None:
     return SUBNET_WARNING if getattr(args, "discovery", "localhost") == "subnet" else None
 
 
+EXAMPLES = [
+    "python -m dualarm_ros.run_all --clock sim --duration 10",
+    "python -m dualarm_ros.run_all --scenario circle --set controller.K_I=0.5 -o out/circle",
+    "python -m dualarm_ros.run_all --clock sim --record out/bag --params-file my_gains.yaml",
+]
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.run_all", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=30.0, help="plant time to run (s, default 30)")
-    ap.add_argument("--clock", choices=("wall", "sim"), default="wall")
-    ap.add_argument("--scenario", default="paper", help="scenario name or YAML path (default paper)")
-    ap.add_argument("--params-file", type=Path, help="ROS 2 params file passed to every node")
+def build_parser() -> argparse.ArgumentParser:
+    """run_all's command line (:mod:`dualarm_sim.cli`: defaults in help, examples at the end)."""
+    ap = parser("python -m dualarm_ros.run_all", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--duration", type=float, default=30.0, help="plant time to run (s)")
+    ap.add_argument("--clock", choices=("wall", "sim"), default="wall",
+                    help="wall: real time; sim: lockstep on the plant's /clock, as fast as the CPU allows")
+    add_scenario(ap)
+    ap.add_argument("--params-file", type=Path, help="ROS 2 params file passed to every node "
+                    "(checked against the schema before anything starts)")
     ap.add_argument("--set", action="append", metavar="NAME=VALUE",
                     help="override a parameter on every node, e.g. controller.K_I=0.5 (repeatable)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph (default: inherited)")
     ap.add_argument("--discovery", choices=("localhost", "subnet"), default="localhost",
-                    help="DDS discovery range (default localhost; subnet for multi-host use)")
-    ap.add_argument("--record", type=Path, metavar="DIR", help="record the run to a rosbag2 MCAP bag in DIR")
-    ap.add_argument("--output", type=Path, metavar="DIR", help="write summary.json and run.npz here")
+                    help="DDS discovery range (subnet for multi-host use)")
+    ap.add_argument("--record", type=Path, metavar="DIR",
+                    help="record the run to a rosbag2 MCAP bag in DIR (a new or empty directory)")
+    add_output(ap, "run_all", help="directory summary.json and run.npz are written to")
     ap.add_argument("--startup", type=float, default=4.0, help="wall seconds allowed for start-up (wall clock)")
     ap.add_argument("--verbose", action="store_true", help="children log at info level")
     ap.add_argument("--timing", type=Path, metavar="DIR",
@@ -108,14 +106,13 @@ def main(argv=None) -> int:
                                          "instead of stopping the graph")
     ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
                     help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it, "
-                         "silently not otherwise (default on; --no-rt turns it off)")
+                         "silently not otherwise (--no-rt turns it off)")
     ap.add_argument("--idle-poll", action="store_true",
                     help="wall clock: for the run, ask the kernel to keep idle CPUs polling instead of sleeping "
                          "(PM QoS, /dev/cpu_dma_latency = 0 us, as cyclictest does), so a loop's timer wake-up "
                          "does not wait for a CPU to leave an idle state. Released when run_all exits; silently "
                          "not where not permitted. Off by default: on this project's test VM it helped a lone "
-                         "loop but made the graph's late ticks worse (README: 'Where the plant's late ticks "
-                         "come from')")
+                         "loop but made the graph's late ticks worse (docs/performance.md)")
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
@@ -125,7 +122,93 @@ def main(argv=None) -> int:
                          "on the sim clock (its nodes take turns, so separate processes only add the "
                          "transport between them), off on the wall clock and with --restart; --no-compose: one "
                          "process per node")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _flatten(data, prefix: str = "") -> dict:
+    """A params file's nested ``ros__parameters`` as dotted names (``controller: {K_I: 1}``)."""
+    out = {}
+    for key, value in (data or {}).items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def params_file_values(path: Path) -> tuple[dict, list[str]]:
+    """The parameters in a ROS 2 params file, by dotted name (every node section merged), and
+    one line per problem with the file itself."""
+    import yaml
+
+    if not path.is_file():
+        return {}, [f"--params-file {str(path)!r} does not exist: allowed a ROS 2 params file (YAML)"]
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (yaml.YAMLError, UnicodeDecodeError, OSError) as err:
+        return {}, [f"--params-file {str(path)!r} is not valid YAML: {' '.join(str(err).split())}"]
+    hint = "allowed <node or /**>: {ros__parameters: {NAME: VALUE}}"
+    if not isinstance(data, dict):
+        return {}, [f"--params-file {str(path)!r} is not a mapping of node names: {hint}"]
+    values, errors = {}, []
+    for node, section in data.items():
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters", {}), dict) \
+                or set(section) - {"ros__parameters"}:
+            errors.append(f"--params-file {str(path)!r}: section {node!r} has no ros__parameters mapping: {hint}")
+            continue
+        values.update(_flatten(section.get("ros__parameters")))
+    return values, errors
+
+
+def check_config(args):
+    """The scenario, the params file and every --set checked against the one schema, before
+    anything starts: ``(scenario, [])`` or ``(None, one line per error)``."""
+    from .runtime.parameters import NODE_PARAMETER_PREFIXES, NODE_PARAMETERS
+
+    try:
+        sc = load_scenario(args.scenario)
+    except ParameterError as err:
+        return None, [str(err)]
+    errors, given = [], []
+    if args.params_file:
+        values, file_errors = params_file_values(args.params_file)
+        errors += file_errors
+        given += [(f"--params-file {args.params_file}: ", values)]
+    sets = {}
+    for item in args.set or []:
+        try:
+            name, value = parse_override(item)
+        except ParameterError as err:
+            errors.append(str(err))
+            continue
+        sets[name] = value
+    given += [("--set ", sets)]
+    schema = set(parameter_names(sc.k))
+    known = schema | set(NODE_PARAMETERS)
+    for where, values in given:
+        for name in values:
+            if name not in known and not name.startswith(NODE_PARAMETER_PREFIXES):
+                errors.append(f"{where}{name} is not a parameter{suggest(name, known)}")
+        errors += [where + e for e in check_overrides(sc, {n: v for n, v in values.items() if n in schema})[1]]
+    return (None, errors) if errors else (sc, [])
+
+
+def check_record_dir(path: Path) -> str | None:
+    """Why a bag cannot be recorded at ``path`` (exists and not empty, not writable, no
+    space), or None; the directory is created, so the recorder finds it new and empty."""
+    from .bag.errors import BagError
+    from .bag.writer import preflight
+
+    try:
+        preflight(path)
+    except BagError as err:
+        return f"--record: {err}"
+    return None
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     warning = discovery_warning(args)
     if warning:
         print(warning, file=sys.stderr, flush=True)
@@ -139,9 +222,15 @@ def main(argv=None) -> int:
             print("run_all: --record needs the recorder (dualarm_ros.record), which is not part of this "
                   "version yet", file=sys.stderr)
             return 2
+    sc, errors = check_config(args)
+    if not errors and args.record:
+        errors = [e for e in [check_record_dir(args.record)] if e]
+    if errors:  # before anything starts: one line each, exit 2
+        for line in errors:
+            print(f"run_all: {line}", file=sys.stderr, flush=True)
+        return 2
     if args.timing:
         args.timing.mkdir(parents=True, exist_ok=True)
-    sc = load_scenario(args.scenario)
     env = build_env(args)
     # The children watch this pipe and stop when it closes: when run_all dies, however.
     lifeline_fd, lifeline_env = lifeline_for_children()
@@ -184,7 +273,7 @@ def main(argv=None) -> int:
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
-            children[name] = subprocess.Popen(cmd, env=child_env(name, args, env), pass_fds=(lifeline_fd,))
+            children[name] = spawn(cmd, child_env(name, args, env), (lifeline_fd,))
         # The monitor comes up while the children import (their start-up is the longer; the
         # lockstep plant waits for the monitor's subscriptions in any case).
         import rclpy
@@ -212,12 +301,17 @@ def main(argv=None) -> int:
                 if name in args.restart and sum(e["child"] == name for e in events) <= MAX_RESTARTS:
                     print(f"run_all: child '{name}' exited with code {p.returncode} at t = {t_plant:.3f} s; "
                           "restarting it", file=sys.stderr, flush=True)
-                    children[name] = subprocess.Popen(commands[name], env=child_env(name, args, env),
-                                                      pass_fds=(lifeline_fd,))
+                    children[name] = spawn(commands[name], child_env(name, args, env), (lifeline_fd,))
                     if cpu0:  # this child's CPU share counts from its restart
                         cpu0[name] = cpu_ticks(children[name].pid)
                         cpu0[f"_wall:{name}"] = time.monotonic()
                     ev["action"] = "restarted"
+                elif not cpu0:
+                    # During start-up a dead child is a failed start (the lockstep plant would
+                    # wait for its subscriptions): stop with its reason, do not wait.
+                    ev["action"] = "stopped the graph"
+                    failed = death_report(name, p, " during start-up")
+                    break
                 elif name == "record":
                     print(f"run_all: the recorder exited with code {p.returncode} at t = {t_plant:.3f} s; the "
                           f"graph keeps running. Recover the bag with: python -m dualarm_ros.record --repair "
@@ -226,7 +320,7 @@ def main(argv=None) -> int:
                     dead[name] = children.pop(name)
                 else:
                     ev["action"] = "stopped the graph"
-                    failed = f"child '{name}' exited with code {p.returncode}"
+                    failed = death_report(name, p)
                     break
             if failed:
                 break
@@ -269,6 +363,7 @@ def main(argv=None) -> int:
         # The graph first, the recorder last, so it records everything the graph sent.
         killed = stop_children({n: p for n, p in children.items() if n != "record"})
         killed += stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
+        finish_tees(list(children.values()) + list(dead.values()))
         if collected is not None and not mon.load(collected):
             print("run_all: the graph's process wrote no collected states (it did not stop cleanly); the "
                   "summary has none", file=sys.stderr, flush=True)
@@ -306,15 +401,15 @@ def main(argv=None) -> int:
     except Exception:
         pass
     print_summary(summary)
-    if args.output:
-        args.output.mkdir(parents=True, exist_ok=True)
-        arrays = summary.pop("_arrays")
-        np.savez(args.output / "run.npz", **arrays)
-        (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    args.output.mkdir(parents=True, exist_ok=True)
+    arrays = summary.pop("_arrays")
+    np.savez(args.output / "run.npz", **arrays)
+    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
         for line in lines:
             print(line, file=sys.stderr)
+    print(wrote("run_all", args.output), flush=True)
     return code
 
 

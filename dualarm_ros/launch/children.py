@@ -7,10 +7,12 @@ wheels' environment carries over) and holds the read end of the launcher's lifel
 
 from __future__ import annotations
 
+import collections
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -123,6 +125,66 @@ def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
     collect = ["--collect", str(collected_path(workdir))] if args.clock == "sim" else []
     return ([sys.executable, "-m", "dualarm_ros.nodes.compose"] + collect + ["--ros-args", "--params-file", str(path)]
             + user_args(args))
+
+
+#: How many of a child's last stderr lines a failure report quotes.
+STDERR_TAIL_LINES = 5
+
+
+def spawn(cmd: list[str], env: dict, pass_fds=()) -> subprocess.Popen:
+    """Start a child whose stderr still reaches the user live, line by line, and whose last
+    lines are kept (``p.stderr_tail``) so that a child that dies can be reported with its
+    reason (:func:`death_report`)."""
+    p = subprocess.Popen(cmd, env=env, pass_fds=pass_fds, stderr=subprocess.PIPE)
+    p.stderr_tail = collections.deque(maxlen=STDERR_TAIL_LINES)
+    p.stderr_tee = threading.Thread(target=_tee, args=(p.stderr, p.stderr_tail), daemon=True,
+                                    name=f"stderr-{p.pid}")
+    p.stderr_tee.start()
+    return p
+
+
+def _tee(pipe, tail) -> None:
+    """Copy a child's stderr to ours as it comes, keeping its last lines in ``tail``."""
+    out = getattr(sys.stderr, "buffer", None)
+    for line in iter(pipe.readline, b""):
+        text = line.decode("utf-8", "replace").rstrip()
+        if text:
+            tail.append(text)
+        try:
+            if out is not None:
+                out.write(line)
+                out.flush()
+            else:
+                print(text, file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # our stderr is gone: keep draining the child's
+            pass
+    pipe.close()
+
+
+def finish_tees(children, timeout: float = 2.0) -> None:
+    """Wait briefly for the stopped children's last stderr lines to be copied."""
+    deadline = time.monotonic() + timeout
+    for p in children:
+        tee = getattr(p, "stderr_tee", None)
+        if tee is not None:
+            tee.join(max(0.0, deadline - time.monotonic()))
+
+
+def death_report(name: str, p: subprocess.Popen, when: str = "") -> str:
+    """Why child ``name`` stopped (``when``: e.g. " during start-up"): its exit code (or
+    signal) and its last stderr lines."""
+    rc = p.returncode
+    how = f"exited with code {rc}"
+    if rc is not None and rc < 0:
+        try:
+            how = f"was killed by {signal.Signals(-rc).name}"
+        except ValueError:
+            pass
+    tee = getattr(p, "stderr_tee", None)
+    if tee is not None:
+        tee.join(1.0)  # its last words are still in the pipe
+    tail = list(getattr(p, "stderr_tail", ()))
+    return f"child '{name}' {how}{when}" + (f"; its last stderr: {' | '.join(tail)}" if tail else "")
 
 
 def cpu_percent(children: dict, cpu0: dict) -> dict:
