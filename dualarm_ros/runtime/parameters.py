@@ -58,7 +58,7 @@ def coerce(param: Parameter, type_) -> Parameter:
         return param
     if type_ == _T.DOUBLE and t == _T.INTEGER:
         return Parameter(param.name, _T.DOUBLE, float(v))
-    if type_ == _T.INTEGER and t == _T.DOUBLE and float(v).is_integer():
+    if type_ == _T.INTEGER and t == _T.DOUBLE and float(v).is_integer() and -2**63 <= v < 2**63:
         return Parameter(param.name, _T.INTEGER, int(v))
     if type_ == _T.DOUBLE_ARRAY and t == _T.INTEGER_ARRAY:
         return Parameter(param.name, _T.DOUBLE_ARRAY, [float(x) for x in v])
