@@ -971,6 +971,22 @@ def parameter_change(draw):
     return section, name, draw(_typed(spec, default))
 
 
+def _as_declared(value, sent, declared):
+    """The value and type the node judges: a whole number sent for a double is taken as that
+    double (and an integral double for an integer, an integer list for a double list), as
+    ``ros2 param set /controller controller.k_d 60`` expects."""
+    from rclpy.parameter import Parameter
+
+    T = Parameter.Type
+    if declared == T.DOUBLE.value and sent == T.INTEGER:
+        return float(value), T.DOUBLE
+    if declared == T.INTEGER.value and sent == T.DOUBLE and float(value).is_integer() and -2**63 <= value < 2**63:
+        return int(value), T.INTEGER
+    if declared == T.DOUBLE_ARRAY.value and sent == T.INTEGER_ARRAY:
+        return [float(v) for v in value], T.DOUBLE_ARRAY
+    return value, sent
+
+
 @NODE_EXAMPLES
 @given(change=parameter_change())
 @example(change=("controller", "fuzzy_centers", [-0.5, -0.3, -0.1, 0.0, 0.1, 0.3, 0.5]))  # IndexError next tick
@@ -986,7 +1002,8 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
     before = ctrl.params.scenario
     declared = ctrl.describe_parameter(full)
     result = ctrl.set_parameters([param])[0]
-    if declared.read_only or param.type_.value != declared.type:
+    value, sent_type = _as_declared(value, param.type_, declared.type)
+    if declared.read_only or sent_type.value != declared.type:
         event("refused by rclpy: read-only or another type")
         assert not result.successful
         assert ctrl.params.scenario == before
