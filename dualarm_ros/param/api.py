@@ -1,0 +1,280 @@
+"""What the verbs share: the session node, the parameter service calls, values and types.
+
+Every verb runs one :class:`Session`: its own rclpy context with one hidden node
+(``_dualarm_param_<pid>``) and a single-threaded executor, which calls the target node's
+standard parameter services through rclpy's ``AsyncParameterClient``.  There is no daemon
+with a warm graph cache, so a verb first waits (at most ``--timeout`` s) for the node to
+appear in the graph.  rclpy is imported only when a session starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import os
+import time
+
+from ..topic.stop import POLL_S, STOP
+
+#: Seconds a verb waits for its node to appear in the graph.  Fast DDS on loopback was
+#: measured to need up to ~2.6 s to discover a running participant.
+DEFAULT_TIMEOUT = 5.0
+
+#: Seconds a service call may take once the node's services are there (the 1 kHz nodes
+#: answer in the slack between ticks; a loaded CI machine is slow).
+SERVICE_TIMEOUT = 20.0
+
+#: ros2param's names of the parameter types (``ros2param.api.get_parameter_type_string``).
+TYPE_NAMES = {0: "not set", 1: "boolean", 2: "integer", 3: "double", 4: "string", 5: "byte array",
+              6: "boolean array", 7: "integer array", 8: "double array", 9: "string array"}
+
+
+class ParamError(RuntimeError):
+    """A failure the user gets as one line on stderr, with exit status ``code``.
+
+    ``code`` is 1 when the node refused or lacks what was asked, 2 when it is not there.
+    """
+
+    def __init__(self, message: str, code: int = 1):
+        super().__init__(message)
+        self.code = code
+
+
+def absolute_node_name(name: str) -> str:
+    """``name`` with a leading ``/``, as ros2node's ``get_absolute_node_name``.
+
+    >>> absolute_node_name("controller"), absolute_node_name("/arm/controller")
+    ('/controller', '/arm/controller')
+    """
+    return name if name.startswith("/") else "/" + name
+
+
+def nearest(name: str, names, n: int = 3) -> str:
+    """``'; nearest: a, b'`` for the names closest to ``name``, or ``''``.
+
+    >>> nearest("controller.K_l", ["controller.K_I", "controller.k_d", "sim.dt"])
+    '; nearest: controller.K_I, controller.k_d'
+    """
+    close = difflib.get_close_matches(name, list(names), n=n, cutoff=0.6)
+    return "; nearest: " + ", ".join(close) if close else ""
+
+
+def type_name(parameter_type: int) -> str:
+    """ros2param's name of a ``rcl_interfaces/msg/ParameterType`` value.
+
+    >>> type_name(3), type_name(8)
+    ('double', 'double array')
+    """
+    return TYPE_NAMES[int(parameter_type)]
+
+
+# ----------------------------------------------------------------------- values
+def parse_value(text: str):
+    """A ``ParameterValue`` from the command line, read as YAML the way ros2param reads it.
+
+    >>> v = parse_value("[0.3, 0.4]"); type_name(v.type), list(v.double_array_value)
+    ('double array', [0.3, 0.4])
+    >>> type_name(parse_value("60").type), type_name(parse_value("abc").type)
+    ('integer', 'string')
+    """
+    from rclpy.parameter import get_parameter_value
+
+    return get_parameter_value(string_value=text)
+
+
+def coerce(value, declared_type: int):
+    """``value`` with whole numbers made floats when the parameter is a double (array).
+
+    ros2param sends ``60`` as an integer, which a double parameter refuses; a user who
+    types ``60`` for a gain means 60.0.
+
+    >>> type_name(coerce(parse_value("60"), 3).type), coerce(parse_value("60"), 3).double_value
+    ('double', 60.0)
+    >>> list(coerce(parse_value("[1, 2]"), 8).double_array_value)
+    [1.0, 2.0]
+    >>> type_name(coerce(parse_value("60"), 2).type)
+    'integer'
+    """
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+
+    if declared_type == ParameterType.PARAMETER_DOUBLE and value.type == ParameterType.PARAMETER_INTEGER:
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value.integer_value))
+    if (declared_type == ParameterType.PARAMETER_DOUBLE_ARRAY
+            and value.type == ParameterType.PARAMETER_INTEGER_ARRAY):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                              double_array_value=[float(v) for v in value.integer_array_value])
+    return value
+
+
+def python_value(value):
+    """A ``ParameterValue`` as plain Python (arrays as lists, so that YAML can write them).
+
+    >>> python_value(parse_value("[0.3, 0.4]")), python_value(parse_value("true"))
+    ([0.3, 0.4], True)
+    """
+    from rclpy.parameter import parameter_value_to_python
+
+    v = parameter_value_to_python(value)
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return list(v) if isinstance(v, (list, tuple)) else v
+
+
+# ----------------------------------------------------------------------- the session
+class Session:
+    """One rclpy context, one hidden node and its executor, for one verb.
+
+    Parameters
+    ----------
+    ros_args : list of str
+        ``--ros-args ...`` as given on the command line (may be empty).
+    timeout : float
+        Seconds to wait for a node to appear in the graph.
+    """
+
+    def __init__(self, ros_args: list[str], timeout: float = DEFAULT_TIMEOUT):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.signals import SignalHandlerOptions
+
+        self._rclpy = rclpy
+        self.timeout = timeout
+        self.context = Context()
+        rclpy.init(args=["dualarm_param", *ros_args], context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = self.executor = None
+        self._clients: dict = {}
+        try:
+            self.node = rclpy.create_node(
+                f"_dualarm_param_{os.getpid()}", context=self.context, start_parameter_services=False,
+                parameter_overrides=[Parameter("start_type_description_service", value=False)],
+                automatically_declare_parameters_from_overrides=True)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down; safe to call twice."""
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=0.5)
+            self.executor = None
+        if self.node is not None:
+            self.node.destroy_node()
+            self.node = None
+        self._rclpy.try_shutdown(context=self.context)
+
+    # ------------------------------------------------------------------- the graph
+    def node_names(self, include_hidden: bool = False) -> list[str]:
+        """The full names of the nodes in the graph, sorted (not this tool's own)."""
+        names = set()
+        for name, ns in self.node.get_node_names_and_namespaces():
+            if include_hidden or not name.startswith("_"):
+                names.add(ns.rstrip("/") + "/" + name)
+        names.discard(self.node.get_fully_qualified_name())
+        return sorted(names)
+
+    def _wait(self, done, seconds: float) -> bool:
+        """Spin until ``done()``, ``seconds`` passed or a stop request; whether ``done()``."""
+        end = time.monotonic() + seconds
+        while not STOP.is_set() and not done():
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.executor.spin_once(timeout_sec=min(POLL_S, left))
+        return bool(done())
+
+    def wait_for_node(self, node_name: str) -> str:
+        """The absolute name of ``node_name`` once it is in the graph.
+
+        Raises
+        ------
+        ParamError
+            (code 2) after :attr:`timeout` s without it.
+        """
+        full = absolute_node_name(node_name)
+        if self._wait(lambda: full in self.node_names(include_hidden=True), self.timeout):
+            return full
+        if STOP.is_set():
+            raise KeyboardInterrupt
+        seen = self.node_names()
+        raise ParamError(f"node {full} not found in the graph after {self.timeout:g} s (nodes seen: "
+                         f"{', '.join(seen) if seen else 'none'}; same ROS_DOMAIN_ID and "
+                         f"ROS_AUTOMATIC_DISCOVERY_RANGE?)", code=2)
+
+    # ------------------------------------------------------------------- services
+    def _client(self, node_name: str):
+        from rclpy.parameter_client import AsyncParameterClient
+
+        if node_name not in self._clients:
+            client = AsyncParameterClient(self.node, node_name)
+            if not self._wait(client.services_are_ready, self.timeout):
+                if STOP.is_set():
+                    raise KeyboardInterrupt
+                raise ParamError(f"node {node_name} offers no parameter services after {self.timeout:g} s", code=2)
+            self._clients[node_name] = client
+        return self._clients[node_name]
+
+    def _result(self, future, node_name: str, what: str):
+        if not self._wait(future.done, SERVICE_TIMEOUT):
+            if STOP.is_set():
+                raise KeyboardInterrupt
+            raise ParamError(f"{node_name}/{what} did not answer within {SERVICE_TIMEOUT:g} s", code=2)
+        if future.result() is None:
+            raise ParamError(f"calling {node_name}/{what} failed: {future.exception()}")
+        return future.result()
+
+    def list_names(self, node_name: str, prefixes: list[str] | None = None) -> list[str]:
+        """The names of the parameters ``node_name`` declares, sorted."""
+        future = self._client(node_name).list_parameters(prefixes=prefixes or [])
+        return sorted(self._result(future, node_name, "list_parameters").result.names)
+
+    def get_values(self, node_name: str, names: list[str]) -> list:
+        """The ``ParameterValue`` of each name; empty if one of them is not declared."""
+        future = self._client(node_name).get_parameters(names)
+        return list(self._result(future, node_name, "get_parameters").values)
+
+    def describe(self, node_name: str, names: list[str]) -> list:
+        """The ``ParameterDescriptor`` of each name; empty if one of them is not declared."""
+        future = self._client(node_name).describe_parameters(names)
+        return list(self._result(future, node_name, "describe_parameters").descriptors)
+
+    def set_values(self, node_name: str, parameters: list) -> list:
+        """Set ``rcl_interfaces/msg/Parameter`` messages; each one's ``SetParametersResult``."""
+        future = self._client(node_name).set_parameters(parameters)
+        return list(self._result(future, node_name, "set_parameters").results)
+
+    def undeclared(self, node_name: str, name: str) -> ParamError:
+        """The error for a parameter ``name`` that ``node_name`` does not declare."""
+        return ParamError(f"parameter {name!r} is not declared by {node_name}"
+                          + nearest(name, self.list_names(node_name)))
+
+
+# ----------------------------------------------------------------------- argument types
+def positive_seconds(text: str) -> float:
+    """argparse type: a duration in seconds, greater than 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r} s is not a positive duration")
+    return value
+
+
+def add_node_arguments(parser: argparse.ArgumentParser, node_optional: bool = False) -> None:
+    """``NODE`` and ``--timeout``, which every verb takes."""
+    parser.add_argument("node_name", metavar="NODE", nargs="?" if node_optional else None,
+                        help="name of the ROS node, with or without the leading /"
+                             + (" (all nodes if omitted)" if node_optional else ""))
+    parser.add_argument("--timeout", metavar="S", type=positive_seconds, default=DEFAULT_TIMEOUT,
+                        help="wait S seconds for the node to appear in the graph")

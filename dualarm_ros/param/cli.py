@@ -1,0 +1,85 @@
+"""The command line: one sub-command per verb module, and the exit statuses.
+
+>>> args = build_parser().parse_args(["set", "controller", "controller.K_I", "0.6"])
+>>> args.verb, args.node_name, args.parameter_name, args.value, args.timeout
+('set', 'controller', 'controller.K_I', '0.6', 5.0)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from dualarm_sim.cli import parser as cli_parser
+
+from ..topic import stop
+from . import describe, dump, get
+from . import list as list_verb
+from . import set as set_verb
+from .api import ParamError
+
+#: The verbs, each a module with ``HELP``, ``EXAMPLES``, ``add_arguments(parser)`` and ``main(args)``.
+VERBS = {"list": list_verb, "get": get, "set": set_verb, "describe": describe, "dump": dump}
+
+PROG = "python -m dualarm_ros.param"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m dualarm_ros.param`` (also ``dualarm-param``)."""
+    ap = cli_parser(PROG, "List, get, set, describe and dump the parameters of running nodes, on "
+                          "the standard parameter services (the output formats of ROS 2 Jazzy's "
+                          "ros2 param; the real ros2 param works on the same nodes).",
+                    ["python -m dualarm_ros.param list /controller",
+                     "python -m dualarm_ros.param set /controller controller.K_I 0.6",
+                     "python -m dualarm_ros.param dump /controller > controller.yaml"])
+    verbs = ap.add_subparsers(dest="verb", required=True, metavar="{" + ",".join(VERBS) + "}")
+    for name, verb in VERBS.items():
+        sub = verbs.add_parser(name, help=verb.HELP, description=verb.HELP, formatter_class=ap.formatter_class,
+                               epilog="Examples:\n" + "\n".join(f"  {e}" for e in verb.EXAMPLES))
+        verb.add_arguments(sub)
+    return ap
+
+
+def _silence_stdout() -> None:
+    """After the reader of stdout went away: later writes (at exit) go nowhere."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the tool.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``); those from
+        ``--ros-args`` on go to rclpy.
+
+    Returns
+    -------
+    int
+        0 on success and after SIGINT or SIGTERM; 1 when the node refused or lacks what
+        was asked; 2 when the node is not in the graph (and on usage errors, from argparse).
+        Every error is one line on stderr.
+    """
+    previous = stop.install()
+    try:
+        argv = list(sys.argv[1:] if argv is None else argv)
+        split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+        args = build_parser().parse_args(argv[:split])
+        args.ros_args = argv[split:]
+        try:
+            return VERBS[args.verb].main(args)
+        except ParamError as e:
+            print(f"{args.verb}: {e}", file=sys.stderr)
+            return e.code
+        except BrokenPipeError:
+            _silence_stdout()
+            return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        stop.restore(previous)
