@@ -1,6 +1,6 @@
 """Offline analysis of a recording: the library's metrics, loop timing and message loss.
 
-``python -m dualarm_ros.analyze BAG --out DIR [--no-figures] [--no-csv]``
+``python -m dualarm_ros.analyze BAG [-o DIR] [--dt S] [--no-figures] [--no-csv]``
 
 Decodes the bag (``mcap`` reader, ``rclpy.serialization.deserialize_message``) and lays
 the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulate` does:
@@ -11,6 +11,12 @@ the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulat
 - ``e_FI = F_I - F_Id``: F_I by eq. (7) (:meth:`MultiArmSystem.internal_force`) from the
   ``/arm<i>/wrench`` samples of each tick, F_Id from ``/reference/internal_force``.
 
+The control period is the spacing of the ``/joint_states`` stamps (their median
+difference), unless ``--dt`` gives it. Parameter changes (``changed_parameters`` and
+``deleted_parameters`` of ``/parameter_events``) are listed with their times: plant time
+(the event's stamp minus the plant's epoch) when the bag holds the reference (which gives
+the epoch), else bag time (log time minus the bag's start).
+
 The metrics are :func:`dualarm_sim.metrics.summarize` (MSE at the paper's instants,
 settling, RMSE, internal-force error, chattering, effort), under the keys of the
 reproduction's per-scenario summary. Loop timing uses the DDS times the recorder kept: the
@@ -20,7 +26,7 @@ the same stamp. Loss: per topic the DDS sequence gaps (single-publisher topics),
 ticks missing between the first and last stamp of the 1 kHz streams, and the recorder's
 own counts (``custom_data``).
 
-Writes ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
+Writes (``DIR`` defaults to ``out/analyze``) ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
 :func:`dualarm_sim.figures.paper_figures`) and one CSV per topic (``DIR/csv/``).
 """
 
@@ -174,6 +180,53 @@ def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> di
     return out
 
 
+def bag_period(msgs: dict) -> float | None:
+    """The control period (s): the median spacing of the ``/joint_states`` stamps, or None.
+
+    The median, so that a lost message (a double spacing) does not move it; rounded to
+    the nanosecond, as the stamps are.
+    """
+    stamps = sorted({_ns(m.header.stamp) for _, _, _, m in msgs.get("/joint_states", [])})
+    if len(stamps) < 2:
+        return None
+    return int(np.median(np.diff(stamps))) / NS
+
+
+def parameter_changes(msgs: dict, epoch_ns: int | None, bag_start_ns: int) -> list[dict]:
+    """Every parameter set or deleted during the recording, in time order.
+
+    Each change: ``node``, ``name``, ``value`` (None when deleted), ``time_s`` and
+    ``time_base`` -- ``"plant"`` (event stamp minus ``epoch_ns``) when the epoch is
+    known, else ``"bag"`` (log time minus ``bag_start_ns``).  Declarations at start-up
+    (``new_parameters``) are not changes and are left out.
+    """
+    from .param.api import python_value
+
+    out = []
+    for log_ns, _pub, _seq, m in msgs.get("/parameter_events", []):
+        if epoch_ns is not None:
+            base, t = "plant", (_ns(m.stamp) - epoch_ns) / NS
+        else:
+            base, t = "bag", (log_ns - bag_start_ns) / NS
+        for p in m.changed_parameters:
+            out.append({"time_s": t, "time_base": base, "node": m.node, "name": p.name,
+                        "value": python_value(p.value)})
+        for p in m.deleted_parameters:
+            out.append({"time_s": t, "time_base": base, "node": m.node, "name": p.name, "value": None})
+    return sorted(out, key=lambda c: c["time_s"])
+
+
+def format_change(c: dict) -> str:
+    """One line of the report for a parameter change.
+
+    >>> format_change({"time_s": 2.5, "time_base": "plant", "node": "/controller",
+    ...                "name": "controller.K_I", "value": 0.6})
+    't = 2.500 s (plant time): /controller controller.K_I = 0.6'
+    """
+    what = "deleted" if c["value"] is None else f"= {c['value']}"
+    return f"t = {c['time_s']:.3f} s ({c['time_base']} time): {c['node']} {c['name']} {what}"
+
+
 def _finite(v):
     if isinstance(v, list):
         return [_finite(x) for x in v]
@@ -182,18 +235,26 @@ def _finite(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def analyze(bag_dir, dt: float = 0.001, epoch_ns: int | None = None) -> tuple[dict, dict, dict]:
-    """(summary, tick arrays, decoded messages) of the bag at ``bag_dir``."""
+def analyze(bag_dir, dt: float | None = None, epoch_ns: int | None = None) -> tuple[dict, dict, dict]:
+    """(summary, tick arrays, decoded messages) of the bag at ``bag_dir``.
+
+    ``dt`` (s) overrides the control period found in the bag (:func:`bag_period`); with
+    neither, 1 ms.
+    """
     import yaml
 
     bag_dir = Path(bag_dir)
     metadata = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     msgs = load(bag_dir)
+    ref = msgs.get("/reference/trajectory")
     if epoch_ns is None:  # plant time 0: the reference's header stamp (the epoch)
-        ref = msgs.get("/reference/trajectory")
         epoch_ns = _ns(ref[0][3].header.stamp) if ref else 0
+    found = bag_period(msgs)
+    dt_source = "--dt" if dt is not None else "/joint_states stamps" if found else "default (no /joint_states)"
+    dt = dt if dt is not None else found if found else 0.001
     arr = tick_arrays(msgs, dt, epoch_ns)
-    summary = {"bag": str(bag_dir), "dt_s": dt, "epoch_ns": epoch_ns, "ticks": int(arr["t"].size),
+    summary = {"bag": str(bag_dir), "dt_s": dt, "dt_source": dt_source, "epoch_ns": epoch_ns,
+               "ticks": int(arr["t"].size),
                "duration_s": float(arr["t"][-1] + dt) if arr["t"].size else 0.0}
     if arr["t"].size:
         summary.update(summarize(arr["t"], arr["e"], arr["e_FI"], arr["tau"]))
@@ -205,6 +266,8 @@ def analyze(bag_dir, dt: float = 0.001, epoch_ns: int | None = None) -> tuple[di
         summary["recorder"] = json.loads(custom["dualarm.recorder_stats"])
     summary["bag_message_count"] = metadata["message_count"]
     summary["bag_duration_s"] = metadata["duration"]["nanoseconds"] / NS
+    summary["parameter_changes"] = parameter_changes(
+        msgs, epoch_ns if ref else None, metadata["starting_time"]["nanoseconds_since_epoch"])
     return _finite(summary), arr, msgs
 
 
@@ -281,13 +344,17 @@ def _fmt(v):
 
 def markdown(s: dict) -> str:
     lines = [f"# Analysis of `{s['bag']}`", "",
-             f"{s['ticks']} control ticks ({s['duration_s']:g} s of plant time, dt {s['dt_s'] * 1e3:g} ms); "
+             f"{s['ticks']} control ticks ({s['duration_s']:g} s of plant time, dt {s['dt_s'] * 1e3:g} ms "
+             f"from {s.get('dt_source', '--dt')}); "
              f"{s['bag_message_count']} messages over {s['bag_duration_s']:.3f} s of log time.", "",
              "## Metrics (dualarm_sim.metrics)", "", "| metric | value |", "|---|---|"]
     for key in ("mse", "settling_time_s", "rmse_m", "internal_force_error_rms_N", "internal_force_error_max_N",
                 "chattering_Nm", "effort_rms_Nm"):
         if key in s:
             lines.append(f"| {key} | {_fmt(s[key])} |")
+    changes = s.get("parameter_changes") or []
+    lines += ["", "## Parameter changes (/parameter_events)", ""]
+    lines += [f"- {format_change(c)}" for c in changes] or ["None during the recording."]
     lt = s["loop_timing"]
     lines += ["", "## Loop timing (DDS publish/receive times)", "", "| quantity | n | p50 (ms) | p99 (ms) | max (ms) |",
               "|---|---|---|---|---|"]
@@ -311,31 +378,65 @@ def markdown(s: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+class _DeprecatedOut(argparse.Action):
+    """``--out DIR``: the old name of ``--output``, kept so that old scripts run."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print("analyze: --out is deprecated; use --output (-o)", file=sys.stderr)
+        namespace.output = values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m dualarm_ros.analyze``."""
+    from dualarm_sim.cli import add_output, parser
+
+    ap = parser("python -m dualarm_ros.analyze", __doc__.split("\n")[0],
+                ["python -m dualarm_ros.analyze out/bag",
+                 "python -m dualarm_ros.analyze out/bag -o out/analysis --no-csv",
+                 "python -m dualarm_ros.analyze out/bag --dt 0.002   # override the period found in the bag"])
+    ap.add_argument("bag", type=Path, metavar="BAG", help="bag directory (metadata.yaml + .mcap)")
+    add_output(ap, "analyze")
+    ap.add_argument("--out", type=Path, action=_DeprecatedOut, help=argparse.SUPPRESS)
+    ap.add_argument("--dt", type=float, default=None, metavar="S",
+                    help="control period of the run (s), overriding the one found in the bag "
+                         "(default: the spacing of the /joint_states stamps)")
+    ap.add_argument("--no-figures", action="store_true", help="do not draw the paper's figures")
+    ap.add_argument("--no-csv", action="store_true", help="do not write one CSV per topic")
+    return ap
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.analyze", description=__doc__.split("\n")[0])
-    ap.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap)")
-    ap.add_argument("--out", type=Path, required=True, help="output directory")
-    ap.add_argument("--dt", type=float, default=0.001, help="control period of the run (s, default 0.001)")
-    ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--no-csv", action="store_true")
-    args = ap.parse_args(argv)
+    from dualarm_sim.cli import wrote
+
+    args = build_parser().parse_args(argv)
+    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
+        print(f"analyze: --dt = {args.dt!r}: allowed a control period > 0 s", file=sys.stderr)
+        return 2
     if not (args.bag / "metadata.yaml").exists():
         print(f"analyze: {args.bag}: no metadata.yaml (a killed recording? run "
               f"`python -m dualarm_ros.record --repair {args.bag}` first)", file=sys.stderr)
         return 2
     summary, arr, msgs = analyze(args.bag, args.dt)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (args.out / "summary.md").write_text(markdown(summary))
+    out = args.output
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.md").write_text(markdown(summary))
     written = ["summary.json", "summary.md"]
     if not args.no_figures and arr["t"].size:
         from dualarm_sim.figures import paper_figures
 
-        written += [p.name for p in paper_figures({"recorded": arr}, args.out)]
+        written += [p.name for p in paper_figures({"recorded": arr}, out)]
     if not args.no_csv:
-        written += [f"csv/{p.name}" for p in write_csvs(msgs, args.out / "csv")]
-    print(f"analyze: {summary['ticks']} ticks; mse {_fmt(summary.get('mse'))}; wrote "
-          f"{', '.join(written[:6])}{' ...' if len(written) > 6 else ''} to {args.out}")
+        written += [f"csv/{p.name}" for p in write_csvs(msgs, out / "csv")]
+    print(f"analyze: {summary['ticks']} ticks, dt {summary['dt_s'] * 1e3:g} ms (from {summary['dt_source']}); "
+          f"mse {_fmt(summary.get('mse'))}")
+    changes = summary["parameter_changes"]
+    print(f"analyze: {len(changes)} parameter change{'s' if len(changes) != 1 else ''}"
+          + (":" if changes else ""))
+    for c in changes:
+        print(f"  {format_change(c)}")
+    print(f"analyze: wrote {', '.join(written[:6])}{' ...' if len(written) > 6 else ''}")
+    print(wrote("analyze", out))
     return 0
 
 

@@ -11,7 +11,8 @@ Records serialized CDR bytes exactly as received (``raw``: no decode, no re-enco
 Topics: all the project's topics by default (``/joint_states``, ``/arm<i>/wrench``,
 ``/object/state``, ``/joint_commands``, ``/effort_controller/commands``,
 ``/controller/state``, ``/reference/trajectory``, ``/reference/internal_force``,
-``/diagnostics``, ``/clock``); ``--topics`` records a subset. The fixed ones are subscribed
+``/diagnostics``, ``/clock``, ``/parameter_events``, so every live parameter change is in
+the bag); ``--topics`` records a subset. The fixed ones are subscribed
 at start-up, before any publisher exists, so the first message is never missed (the
 lockstep plant waits for the recorder's subscriptions, ``observers``); further
 ``/arm<i>/wrench`` topics are picked up from the graph. A topic enters the bag with its
@@ -58,6 +59,7 @@ from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, 
 #: come last, so every other subscription is announced before the plant can start.
 PROJECT_TOPICS = {
     "/clock": "rosgraph_msgs/msg/Clock",
+    "/parameter_events": "rcl_interfaces/msg/ParameterEvent",   # every node's declarations and sets
     "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
     "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
@@ -286,19 +288,25 @@ class Recorder:
 
 
 def _parse(argv):
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.record", description=__doc__.split("\n")[0])
-    ap.add_argument("dir", nargs="?", type=Path, help="bag directory to create (must not exist or be empty)")
-    ap.add_argument("--topics", nargs="+", metavar="T", help="record only these topics (default: all project topics)")
+    from dualarm_sim.cli import parser
+
+    ap = parser("python -m dualarm_ros.record", __doc__.split("\n")[0],
+                ["python -m dualarm_ros.record out/bag --ros-args -p use_sim_time:=true",
+                 "python -m dualarm_ros.record out/bag --topics /joint_states /parameter_events",
+                 "python -m dualarm_ros.record --repair out/bag"])
+    ap.add_argument("dir", nargs="?", type=Path, metavar="DIR",
+                    help="bag directory to create (must not exist or be empty)")
+    ap.add_argument("--topics", nargs="+", metavar="T",
+                    help="record only these topics (default: all project topics and /parameter_events)")
     ap.add_argument("--repair", type=Path, metavar="BAGDIR",
                     help="rebuild the MCAP summary (if missing) and metadata.yaml of a bag whose recorder was killed")
-    ap.add_argument("--compression", choices=tuple(COMPRESSION), default="zstd",
-                    help="MCAP chunk compression (default zstd)")
+    ap.add_argument("--compression", choices=tuple(COMPRESSION), default="zstd", help="MCAP chunk compression")
     ap.add_argument("--chunk-size", type=float, default=CHUNK_BYTES / 2**20, metavar="MiB",
-                    help="uncompressed MiB per MCAP chunk (default %(default)g)")
+                    help="uncompressed MiB per MCAP chunk")
     ap.add_argument("--flush-interval", type=float, default=1.0, metavar="S",
-                    help="close the open chunk at least this often, bounding what a SIGKILL loses (default 1 s)")
-    ap.add_argument("--min-free-mb", type=float, default=MIN_FREE_BYTES / 2**20,
-                    help="refuse to start with less free space on the bag's file system (default %(default)g MiB)")
+                    help="close the open chunk at least every S seconds, bounding what a SIGKILL loses")
+    ap.add_argument("--min-free-mb", type=float, default=MIN_FREE_BYTES / 2**20, metavar="MiB",
+                    help="refuse to start with less free space on the bag's file system")
     return ap.parse_args(argv)
 
 
