@@ -33,7 +33,8 @@ TYPES = {"/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometr
          "/controller/state": "sensor_msgs/msg/JointState",
          "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
          "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
-         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock"}
+         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock",
+         "/parameter_events": "rcl_interfaces/msg/ParameterEvent"}
 
 
 def run_all(env, *args, timeout=300):
@@ -80,6 +81,8 @@ def _py_other(m):
     if dataclasses.is_dataclass(m):  # rosbags: fields only (ROS field names are lower case, constants upper)
         return {f.name: _py_other(getattr(m, f.name)) for f in dataclasses.fields(m)
                 if f.name != "__msgtype__" and not f.name.isupper()}
+    if isinstance(m, (bytes, bytearray)):  # mcap_ros2: byte[] (ParameterValue.byte_array_value)
+        return list(m)
     if hasattr(m, "__slots__") and not isinstance(m, (int, float, str)):
         return {f: _py_other(getattr(m, f)) for f in m.__slots__}
     if isinstance(m, (list, tuple, np.ndarray)):
@@ -194,7 +197,7 @@ def test_analysis_equals_offline_simulation(ros_env, tmp_path_factory, tmp_path)
     from dualarm_sim.simulate import simulate
 
     bag = recording_10s(ros_env, tmp_path_factory)
-    out = subprocess.run([PY, "-m", "dualarm_ros.analyze", str(bag), "--out", str(tmp_path)], capture_output=True,
+    out = subprocess.run([PY, "-m", "dualarm_ros.analyze", str(bag), "--output", str(tmp_path)], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     got = json.loads((tmp_path / "summary.json").read_text())
