@@ -345,9 +345,9 @@ VARIANTS = variants()
 
 def echo_text(msg, field, kwargs) -> str:
     """What ``echo`` of the package under test writes for ``msg``."""
-    from dualarm_ros.topic.echo import format_echo, parse_field, select_field
-    value = msg if field is None else select_field(msg, parse_field(field))
-    return format_echo(value, **kwargs)
+    from dualarm_ros.topic.echo import format_echo, parse_field, select_typed_field
+    value, type_string = (msg, None) if field is None else select_typed_field(msg, parse_field(field))
+    return format_echo(value, type_string, **kwargs)
 
 
 # ----------------------------------------------------------------------- hz and QoS
@@ -443,7 +443,8 @@ def test_goldens_hold_the_awkward_values():
     assert "nanosec: 4294967295\n" in text["clock.default.txt"]
     assert "- '...'\n" in text["controller_state_long.default.txt"]
     assert "frame_id: " + "f" * 128 + "...\n" in text["controller_state_long.default.txt"]
-    assert text["joint_states.field_position.txt"].startswith("array('d', [")
+    # an array field is YAML, as inside the whole message (not Python's array('d', [...]))
+    assert text["joint_states.field_position.txt"].startswith("- 0.7420282581774988\n- -0.0\n- 1.0e-05\n")
     assert text["empty.default.txt"] == "{}\n---\n"
     # the goldens are YAML where they should be: loading gives the values back
     loaded = yaml.safe_load(js.split("---\n")[0])

@@ -240,6 +240,27 @@ def test_echo_field_selects_submessage_or_scalar(publisher):
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.ros
+def test_echo_field_prints_an_array_as_yaml(publisher):
+    """``--field position`` prints ``- 1.0`` lines, as the field reads in the whole message."""
+    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "position",
+             "--timeout", "15")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "- 1.0\n- -0.5\n---\n"
+    assert "array(" not in r.stdout
+    assert yaml.safe_load(r.stdout.split("---\n")[0]) == [1.0, -0.5]
+
+    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "velocity",
+             "--flow-style", "--timeout", "15")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "[0.25, 1.0e-05]\n---\n"
+
+    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "name",
+             "--no-arr", "--timeout", "15")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "'<sequence type: string, length: 2>'\n---\n"
+
+
 # ---------------------------------------------------------------------------------- hz
 @pytest.mark.ros
 def test_hz_prints_the_two_line_report(publisher):

@@ -36,8 +36,9 @@ import importlib
 _EXPORTS = {
     "main": "cli", "build_parser": "cli",
     "message_to_yaml": "to_yaml", "message_to_data": "to_yaml", "parse_type": "to_yaml",
-    "FieldType": "to_yaml",
-    "format_echo": "echo", "select_field": "echo", "parse_field": "echo",
+    "FieldType": "to_yaml", "field_to_yaml": "to_yaml",
+    "format_echo": "echo", "select_field": "echo", "select_typed_field": "echo",
+    "parse_field": "echo",
     "DEFAULT_TRUNCATE_LENGTH": "echo",
     "RateMonitor": "hz", "rate_report": "hz", "DEFAULT_WINDOW_SIZE": "hz",
     "choose_qos": "api", "Session": "api", "ToolError": "api", "DEFAULT_SPIN_TIME": "api",

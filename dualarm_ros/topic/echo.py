@@ -5,12 +5,14 @@ it, followed by a line ``---``: the text of the Jazzy ``ros2 topic echo``.  Arra
 sequences and strings longer than ``--truncate-length`` (default 128) are cut, unless
 ``--full-length`` is given.
 
-``--field a.b`` prints one field.  A message field is printed as YAML like a whole
-message; any other value (a number, a string, an array) as Python's ``str`` shows it,
-as the Jazzy tool does (its ``echo.py`` prints ``submsg`` itself when it has no
-``__slots__``): ``--field position`` of a JointState prints ``array('d', [1.0, 2.0])``,
-``--field pose.covariance`` of an Odometry prints the numpy array.  The options of the
-YAML text (``--no-arr``, ``--flow-style``, ...) then do nothing.
+``--field a.b`` prints one field.  A message, an array or a sequence is printed as YAML,
+as the same field reads inside the whole message's text: ``--field position`` of a
+JointState prints ``- 1.0`` lines (``[1.0, 2.0]`` with ``--flow-style``), and the YAML
+options (``--no-arr``, ``--truncate-length``, ...) apply.  A single number or string is
+printed as Python's ``str`` shows it, as the Jazzy ``ros2 topic echo`` does (``3.25``).
+The Jazzy tool prints an array field as Python shows it (``array('d', [1.0, 2.0])``,
+its ``echo.py`` prints ``submsg`` itself when it has no ``__slots__``); that is not YAML,
+so this tool does not follow it there.
 
 Without ``TYPE`` the type is read from the graph, waiting up to ``--timeout`` seconds
 (without it, until a stop) for a publisher.  The QoS adapts to the publishers found
@@ -37,7 +39,7 @@ from .api import (
     positive_seconds,
 )
 from .stop import STOP
-from .to_yaml import message_to_yaml
+from .to_yaml import field_to_yaml, message_to_yaml, parse_type
 
 HELP = "Print the messages of a topic as YAML documents"
 
@@ -120,7 +122,17 @@ def select_field(msg: Any, path: list[str]) -> Any:
     dualarm_ros.topic.api.ToolError: --field secs: builtin_interfaces/msg/Time has no field \
 'secs' (it has sec, nanosec)
     """
-    value = msg
+    return select_typed_field(msg, path)[0]
+
+
+def select_typed_field(msg: Any, path: list[str]) -> tuple[Any, str]:
+    """The value at ``path`` in ``msg`` and its type string (``sequence<double>``, ...).
+
+    >>> from sensor_msgs.msg import JointState
+    >>> select_typed_field(JointState(position=[1.0]), ["position"])
+    (array('d', [1.0]), 'sequence<double>')
+    """
+    value, type_string = msg, ""
     for depth, part in enumerate(path):
         if not hasattr(value, "get_fields_and_field_types"):
             raise ToolError(f"--field {'.'.join(path)}: {'.'.join(path[:depth])!r} is not a "
@@ -129,25 +141,31 @@ def select_field(msg: Any, path: list[str]) -> Any:
         if part not in fields:
             raise ToolError(f"--field {'.'.join(path)}: {_type_name(value)} has no field "
                             f"{part!r} (it has {', '.join(fields)})")
-        value = getattr(value, part)
-    return value
+        value, type_string = getattr(value, part), fields[part]
+    return value, type_string
 
 
-def format_echo(value: Any, *, truncate_length: int | None = DEFAULT_TRUNCATE_LENGTH,
-                no_arr: bool = False, no_str: bool = False, flow_style: bool = False) -> str:
+def format_echo(value: Any, type_string: str | None = None, *,
+                truncate_length: int | None = DEFAULT_TRUNCATE_LENGTH, no_arr: bool = False,
+                no_str: bool = False, flow_style: bool = False) -> str:
     """The text ``echo`` writes for a message, or for the value ``--field`` selected.
 
     Parameters
     ----------
     value
         A message, or any field value.
+    type_string : str, optional
+        The field's type (:func:`select_typed_field`); an array or a sequence is
+        printed as YAML only when it is given.
     truncate_length, no_arr, no_str, flow_style
-        As in :func:`~dualarm_ros.topic.to_yaml.message_to_yaml`; only for messages.
+        As in :func:`~dualarm_ros.topic.to_yaml.message_to_yaml`; for messages,
+        arrays and sequences.
 
     Returns
     -------
     str
-        A message as YAML, anything else as ``str`` shows it; then a line ``---``.
+        A message, an array or a sequence as YAML, a single value as ``str`` shows
+        it; then a line ``---``.
 
     Examples
     --------
@@ -157,14 +175,21 @@ def format_echo(value: Any, *, truncate_length: int | None = DEFAULT_TRUNCATE_LE
     nanosec: 4
     ---
     >>> from sensor_msgs.msg import JointState
-    >>> print(format_echo(JointState(position=[1.0, -0.5]).position), end="")
-    array('d', [1.0, -0.5])
+    >>> print(format_echo(*select_typed_field(JointState(position=[1.0, -0.5]), ["position"])), end="")
+    - 1.0
+    - -0.5
+    ---
+    >>> print(format_echo(*select_typed_field(Time(sec=3), ["sec"])), end="")
+    3
     ---
     """
-    if not hasattr(value, "get_fields_and_field_types"):
-        return str(value) + "\n---\n"
-    return message_to_yaml(value, truncate_length=truncate_length, no_arr=no_arr,
-                           no_str=no_str, flow_style=flow_style) + "---\n"
+    options = {"truncate_length": truncate_length, "no_arr": no_arr, "no_str": no_str,
+               "flow_style": flow_style}
+    if hasattr(value, "get_fields_and_field_types"):
+        return message_to_yaml(value, **options) + "---\n"
+    if type_string and parse_type(type_string).container is not None:
+        return field_to_yaml(value, type_string, **options) + "---\n"
+    return str(value) + "\n---\n"
 
 
 # ----------------------------------------------------------------------- the verb
@@ -184,8 +209,9 @@ class _Printer:
         if self.error is not None or (self.once and self.printed):
             return
         try:
-            value = msg if self.path is None else select_field(msg, self.path)
-            sys.stdout.write(format_echo(value, **self.options))
+            value, type_string = (msg, None) if self.path is None else \
+                select_typed_field(msg, self.path)
+            sys.stdout.write(format_echo(value, type_string, **self.options))
             sys.stdout.flush()
         except BrokenPipeError as e:    # raised again outside the executor, in main()
             self.error = e

@@ -265,5 +265,45 @@ def message_to_yaml(msg: Any, *, truncate_length: int | None = None, no_arr: boo
     data: [0.10000000149011612, 2.0]
     """
     data = message_to_data(msg, truncate_length=truncate_length, no_arr=no_arr, no_str=no_str)
+    return _dump(data, flow_style)
+
+
+def _dump(data: Any, flow_style: bool) -> str:
     return yaml.dump(data, Dumper=_EchoDumper, default_flow_style=flow_style, sort_keys=False,
                      allow_unicode=True, width=sys.maxsize)
+
+
+def field_to_yaml(value: Any, type_string: str, *, truncate_length: int | None = None,
+                  no_arr: bool = False, no_str: bool = False, flow_style: bool = False) -> str:
+    """The YAML text of one field's value, as it reads inside :func:`message_to_yaml`'s text.
+
+    An array or a sequence is a YAML sequence (``- 1.0`` lines, or ``[1.0, 2.0]`` with
+    ``flow_style``), a message a mapping, a sequence of messages a sequence of mappings.
+
+    Parameters
+    ----------
+    value
+        The field's value, as the message holds it (``array.array``, numpy array, list,
+        message, number, string).
+    type_string : str
+        Its type as ``get_fields_and_field_types()`` gives it (``double[36]``, ...).
+    truncate_length, no_arr, no_str, flow_style
+        As in :func:`message_to_yaml`.
+
+    Returns
+    -------
+    str
+        One YAML document, ending with a newline.
+
+    Examples
+    --------
+    >>> from array import array
+    >>> print(field_to_yaml(array("d", [1.0, -0.5, 1e-05]), "sequence<double>"), end="")
+    - 1.0
+    - -0.5
+    - 1.0e-05
+    >>> print(field_to_yaml([], "sequence<double>"), end="")
+    []
+    """
+    data = _Walk(truncate_length, no_arr, no_str).field(value, parse_type(type_string))
+    return _dump(data, flow_style)
