@@ -11,6 +11,8 @@ import argparse
 import os
 import sys
 
+from dualarm_sim.cli import parser as command_parser
+
 from . import echo, hz, stop
 from . import list as list_verb
 from .api import ToolError
@@ -21,13 +23,16 @@ VERBS = {"list": list_verb, "echo": echo, "hz": hz}
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m dualarm_ros.topic``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m dualarm_ros.topic",
-        description="List the topics of a ROS 2 graph, print their messages, measure their "
-                    "rates (in the output formats of ROS 2 Jazzy's ros2 topic).")
+    parser = command_parser(
+        "python -m dualarm_ros.topic",
+        "List the topics of a ROS 2 graph, print their messages, measure their rates (in the "
+        "output formats of ROS 2 Jazzy's ros2 topic).",
+        [echo.EXAMPLES[1], list_verb.EXAMPLES[0], hz.EXAMPLES[0]])
     verbs = parser.add_subparsers(dest="verb", required=True, metavar="{list,echo,hz}")
     for name, verb in VERBS.items():
-        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP))
+        sub = command_parser(f"{parser.prog} {name}", verb.HELP, verb.EXAMPLES)
+        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP,
+                                            epilog=sub.epilog, formatter_class=sub.formatter_class))
     return parser
 
 

@@ -43,6 +43,13 @@ from .to_yaml import field_to_yaml, message_to_yaml, parse_type
 
 HELP = "Print the messages of a topic as YAML documents"
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.topic echo /joint_states --once',
+    'python -m dualarm_ros.topic echo /joint_states --field position --once',
+    'python -m dualarm_ros.topic echo /controller/state --field header.stamp --timeout 5',
+]
+
 #: Strings, arrays and sequences longer than this are cut unless ``--full-length``.
 DEFAULT_TRUNCATE_LENGTH = 128
 
@@ -62,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"subscription queue depth (default: {DEFAULT_QOS_DEPTH})")
     parser.add_argument("--field", default=None,
                         help="print only this field; a.b for field b of field a, "
-                             "e.g. header.stamp")
+                             "e.g. header.stamp (default: the whole message)")
     parser.add_argument("--full-length", "-f", action="store_true",
                         help="print strings and arrays whole, however long")
     parser.add_argument("--truncate-length", "-l", metavar="N", type=nonnegative_int,
@@ -78,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--once", action="store_true", help="exit after the first message")
     parser.add_argument("--timeout", metavar="S", type=positive_seconds, default=None,
                         help="give up waiting after S seconds: for a publisher (without "
-                             "TYPE) and, again, for messages")
+                             "TYPE) and, again, for messages (default: wait until Ctrl-C)")
     parser.add_argument("--spin-time", metavar="S", type=positive_seconds,
                         default=DEFAULT_SPIN_TIME,
                         help="with TYPE: wait up to S seconds for a publisher before choosing "

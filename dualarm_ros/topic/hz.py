@@ -26,6 +26,12 @@ from .stop import POLL_S, STOP
 
 HELP = "Print the rate at which a topic's messages arrive"
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.topic hz /joint_states',
+    'python -m dualarm_ros.topic hz /controller/state --window 1000 --count 3',
+]
+
 #: Intervals the statistics cover unless ``--window`` says otherwise (as in Jazzy).
 DEFAULT_WINDOW_SIZE = 10000
 #: Queue depth of the raw subscription: deep enough to ride out a scheduling hiccup.
@@ -42,9 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="compute the statistics over the last N intervals "
                              "(default: %(default)s)")
     parser.add_argument("--count", metavar="N", type=positive_int, default=None,
-                        help="exit after N reports")
+                        help="exit after N reports (default: report until Ctrl-C)")
     parser.add_argument("--timeout", metavar="S", type=positive_seconds, default=None,
-                        help="give up after S seconds (status 1 if --count was not reached)")
+                        help="give up after S seconds, status 1 if --count was not reached "
+                             "(default: no limit)")
 
 
 def rate_report(intervals_ns) -> str:

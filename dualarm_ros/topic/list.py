@@ -15,6 +15,12 @@ from .stop import STOP
 
 HELP = "List the topics of the graph"
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.topic list -t',
+    'python -m dualarm_ros.topic list --count-topics',
+]
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-t", "--show-types", action="store_true",
