@@ -1,4 +1,4 @@
-"""Reproduce the paper's results: ``python -m dualarm_sim.reproduce --out DIR [--duration 30]``.
+"""Reproduce the paper's results: ``python -m dualarm_sim.reproduce [-o DIR] [--duration 30]``.
 
 Runs three scenarios on the paper's set-up (``config/scenarios/paper.yaml``):
 
@@ -14,8 +14,9 @@ It also sweeps K_I for the paper-literal internal-force law, to show the stable 
 0 <= K_I < 1 derived in :mod:`dualarm_sim.controller`. ``--study robustness`` adds the
 3 kg object / 2 kg model / 5x friction study and its ablation table.
 
-Writes ``summary.json``, ``summary.md`` and the paper's Figs. 3-6 as PNG files to DIR,
-prints the table, and exits 0 even when paper-literal diverges.
+Writes ``summary.json``, ``summary.md`` and the paper's Figs. 3-6 as PNG files to DIR
+(default ``out/reproduce``), prints the table and, last, the directory; exits 0 even when
+paper-literal diverges.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from .errors import SimulationDiverged
+from . import cli
+from .errors import DualarmError, SimulationDiverged
 from .metrics import summarize_result
 from .params import Scenario, load_scenario
 from .simulate import simulate
@@ -159,17 +161,45 @@ def markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_sim.reproduce", description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--duration", type=float, default=30.0, help="simulated seconds (default 30)")
-    ap.add_argument("--scenario", default="paper", help="scenario name or YAML path (default paper)")
-    ap.add_argument("--study", action="append", default=[], choices=["robustness"],
-                    help="extra studies to run")
-    ap.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
-    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    args = ap.parse_args(argv)
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_sim.reproduce",
+    "python -m dualarm_sim.reproduce --duration 5 -o /tmp/repro",
+    "python -m dualarm_sim.reproduce --duration 30 --study robustness --jobs 2",
+]
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m dualarm_sim.reproduce``."""
+    ap = cli.parser("python -m dualarm_sim.reproduce",
+                    "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper-literal, proposed "
+                    "and baseline runs, a K_I sweep, summary tables and Figs. 3-6.", EXAMPLES)
+    cli.add_output(ap, "reproduce", help="directory for summary.json, summary.md and the figures")
+    ap.add_argument("--out", dest="output", type=Path, help=argparse.SUPPRESS)   # deprecated alias
+    ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
+    cli.add_scenario(ap)
+    ap.add_argument("--study", action="append", default=[], choices=["robustness"],
+                    help="an extra study to run (repeatable; default: none)")
+    ap.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel processes")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if not args.duration > 0.0:
+        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
+    if args.jobs < 1:
+        ap.error(f"--jobs = {args.jobs} is out of range: allowed >= 1")
+    try:
+        return _reproduce(args)
+    except DualarmError as err:         # a bad scenario: one line, no traceback
+        print(f"reproduce: {err}", file=sys.stderr)
+        return 2
+
+
+def _reproduce(args: argparse.Namespace) -> int:
     base = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
     runs = {
         "paper_literal": variant(base, PAPER_LITERAL, name="paper_literal"),
@@ -199,18 +229,19 @@ def main(argv=None) -> int:
         summary["robustness"] = {k.split(":", 1)[1]: v[0] for k, v in results.items()
                                  if k.startswith("rob:")}
         summary["choices"]["robust_plant"] = ROBUST_PLANT
-    out = Path(args.out)
+    out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     md = markdown(summary)
     (out / "summary.md").write_text(md)
     if not args.no_figures:
-        from .figures import paper_figures
+        from .figures import figure_info, paper_figures
 
         figs = {k: results[k][1] for k in ("proposed", "baseline") if results[k][1] is not None}
-        paper_figures(figs, out)
+        paper_figures(figs, out, figure_info(base, "offline simulation", source=str(args.scenario)))
     print(md)
-    print(f"wrote {out / 'summary.json'}, {out / 'summary.md'}" + ("" if args.no_figures else " and fig3-6 PNGs"))
+    print(f"wrote summary.json, summary.md{'' if args.no_figures else ' and fig3-6 PNGs'}")
+    print(cli.wrote("reproduce", out))
     return 0
 
 
