@@ -26,11 +26,11 @@ run: $(STAMP)
 	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 --output $(OUT)/run_all
 
 reproduce: $(STAMP)
-	$(PY) -m dualarm_sim.reproduce --out $(OUT)/reproduce --duration 30 --study robustness
+	$(PY) -m dualarm_sim.reproduce --output $(OUT)/reproduce --duration 30 --study robustness
 
 bench: $(STAMP)
-	$(PY) -m dualarm_sim.bench
-	$(PY) -m dualarm_ros.bench --duration 20 --json $(OUT)/bench/graph.json
+	$(PY) -m dualarm_sim.bench --output $(OUT)/bench
+	$(PY) -m dualarm_ros.bench --duration 20 --output $(OUT)/bench
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 300
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 1000
 

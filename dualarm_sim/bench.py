@@ -1,4 +1,4 @@
-"""Speed of the offline simulation: ``python -m dualarm_sim.bench [--json OUT]``.
+"""Speed of the offline simulation: ``python -m dualarm_sim.bench [-o DIR]``.
 
 Runs the paper scenario (30 s by default) a few times and prints the median wall time,
 microseconds per control step (controller plus plant) and the real-time factor. This is
@@ -7,7 +7,7 @@ a benchmark that prints figures; no test asserts on speed.
 The plant's kernels are compiled with numba when it is installed (``dualarm_sim.jit``;
 ``DUALARM_JIT=0`` turns that off). A short warm-up run first loads them (or compiles
 them, on the first run in a checkout); its wall time is reported as ``warmup_s``, apart
-from the timed runs.
+from the timed runs. The figures are written to ``DIR/sim.json`` (default ``out/bench``).
 """
 
 from __future__ import annotations
@@ -17,24 +17,51 @@ import json
 import statistics
 import sys
 import time
+from pathlib import Path
 
-from . import jit
+from . import cli, jit
+from .errors import DualarmError
 from .params import load_scenario
 from .simulate import simulate
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_sim.bench",
+    "python -m dualarm_sim.bench --duration 5 --repeat 1",
+    "python -m dualarm_sim.bench --scenario three_arms -o /tmp/bench",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m dualarm_sim.bench``."""
+    ap = cli.parser("python -m dualarm_sim.bench",
+                    "Time the offline simulation: wall time, microseconds per control step and the "
+                    "real-time factor (median of a few runs, after a warm-up).", EXAMPLES)
+    cli.add_output(ap, "bench", help="directory for sim.json (the figures)")
+    cli.add_scenario(ap)
+    ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs; the median is reported")
+    ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON here (default: only DIR/sim.json)")
+    return ap
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_sim.bench", description=__doc__.split("\n")[0])
-    ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--duration", type=float, default=30.0)
-    ap.add_argument("--repeat", type=int, default=3, help="runs; the median is reported (default 3)")
-    ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON")
+    ap = build_parser()
     args = ap.parse_args(argv)
-    sc = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
+    if not args.duration > 0.0:
+        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
+    if args.repeat < 1:
+        ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
+    try:
+        sc = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
+    except DualarmError as err:
+        print(f"bench: {err}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     simulate(sc.with_overrides({"sim.duration": 0.01}))  # loads (or compiles) the kernels
     warmup = time.perf_counter() - t0
-    walls = [simulate(sc).wall_time for _ in range(max(1, args.repeat))]
+    walls = [simulate(sc).wall_time for _ in range(args.repeat)]
     wall = statistics.median(walls)
     steps = int(round(args.duration / sc.sim.dt))
     out = {"wall_time_s": wall, "us_per_step": wall / steps * 1e6,
@@ -48,10 +75,11 @@ def main(argv=None) -> int:
     print(f"  wall time        {wall:8.3f} s")
     print(f"  per control step {out['us_per_step']:8.1f} us (controller + plant)")
     print(f"  real-time factor {out['real_time_factor']:8.1f} x")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
+    text = json.dumps(out, indent=2) + "\n"
+    for path in [args.output / "sim.json"] + ([Path(args.json)] if args.json else []):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    print(cli.wrote("bench", args.output))
     return 0
 
 

@@ -1,4 +1,8 @@
-"""The 1 kHz loop measured: ``python -m dualarm_ros.bench [--duration 20] [--json OUT]``.
+"""The 1 kHz loop measured: ``python -m dualarm_ros.bench [--duration 20] [-o DIR]``.
+
+Writes the figures to ``DIR/graph.json`` (default ``out/bench``; ``--json OUT`` also
+writes them to OUT) and, with ``--keep``, each run's bag, outputs and timing to
+``DIR/<variant>``.
 
 Runs the whole graph on the wall clock with the recorder on (``run_all --record``), on
 the paper scenario, then the naive baseline (:mod:`dualarm_ros.perf.naive_baseline`: a
@@ -41,7 +45,6 @@ Speed targets live here, never in unit tests.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -54,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_sim import cli
 from dualarm_sim.metrics import distribution
 
 #: What the graph should achieve on this project's test machine, idle (printed, never asserted).
@@ -339,6 +343,14 @@ def print_table(res: dict) -> None:
     sys.stdout.flush()
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_ros.bench --duration 20",
+    "python -m dualarm_ros.bench --variant processes+rt --no-baseline -o /tmp/bench --keep",
+    "python -m dualarm_ros.bench --lockstep --duration 10 --repeat 3",
+]
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--lockstep" in argv:  # the sim clock's wall time: dualarm_ros.perf.lockstep
@@ -346,11 +358,13 @@ def main(argv=None) -> int:
 
         argv.remove("--lockstep")
         return lockstep_main(argv)
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench", description=__doc__.split("\n")[0],
-                                 epilog="--lockstep [options]: the sim clock's wall time instead "
-                                        "(python -m dualarm_ros.bench --lockstep --help)")
-    ap.add_argument("--duration", type=float, default=20.0, help="seconds of wall-clock run per variant (default 20)")
-    ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
+    ap = cli.parser("python -m dualarm_ros.bench",
+                    "Measure the graph's 1 kHz loop on the wall clock, beside a plain loop and a naive "
+                    "rclpy baseline. --lockstep [options]: the sim clock's wall time instead "
+                    "(python -m dualarm_ros.bench --lockstep --help).", EXAMPLES)
+    cli.add_output(ap, "bench", help="directory for graph.json (the figures) and, with --keep, each run's files")
+    ap.add_argument("--duration", type=float, default=20.0, metavar="S", help="seconds of wall-clock run per variant")
+    ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON here (default: only DIR/graph.json)")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
                     "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= processes+rt,compose+rt, "
                     "run_all's default and its --compose)")
@@ -359,15 +373,21 @@ def main(argv=None) -> int:
     ap.add_argument("--witness", action="store_true", help="run a stall witness per CPU beside the graph and "
                     "attribute the plant's late ticks; it perturbs the graph (latency p99 0.83-0.84 ms without, "
                     "1.09-1.21 ms with, in two pairs), so it is off by default")
-    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag, outputs and timing in DIR/<variant>")
+    ap.add_argument("--keep", nargs="?", const=True, default=False, metavar="DIR",
+                    help="keep each run's bag, outputs and timing in OUTPUT/<variant> (--keep DIR, the old "
+                         "form, is -o DIR --keep)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter of the graph (run_all --set; repeatable), to measure a lever, "
-                         "e.g. graph.catch_up_wait=0")
+                         "e.g. graph.catch_up_wait=0 (default: none)")
     ap.add_argument("--idle-poll", action="store_true",
                     help="hold the PM QoS request that keeps idle CPUs polling (run_all --idle-poll, "
                          "dualarm_ros.runtime.pm_qos) for the whole invocation, so the graph, the plain loop and the "
                          "baseline all run under it")
     args = ap.parse_args(argv)
+    if not args.duration > 0.0:
+        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
+    if isinstance(args.keep, str):      # the old --keep DIR
+        args.output, args.keep = Path(args.keep), True
     from ..runtime.pm_qos import hold_idle_poll
 
     # Held by the bench for all its runs (run_all need not ask again); released when it exits.
@@ -380,7 +400,7 @@ def main(argv=None) -> int:
     res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None}
     for v in variants:
         print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
-        keep = args.keep / v if args.keep else None
+        keep = args.output / v if args.keep else None
         res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
@@ -405,9 +425,11 @@ def main(argv=None) -> int:
     if res.get("floor"):
         out["floor"] = res["floor"]
     print_table(res)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2, default=float) + "\n")
+    text = json.dumps(out, indent=2, default=float) + "\n"
+    for path in [args.output / "graph.json"] + ([args.json] if args.json else []):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    print(cli.wrote("bench", args.output))
     return 0
 
 

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from dualarm_sim import cli
 from dualarm_sim.metrics import distribution
 
 
@@ -87,13 +88,20 @@ def publisher(depth: int, seconds: float, slow_ns: int) -> dict:
             "max_us": float(cost.max() / 1e3), "slow": slow}
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.perf.bench_publish --depth 300',
+    'python -m dualarm_ros.perf.bench_publish --depth 1000 --duration 5',
+]
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.bench_publish", description=__doc__.split("\n")[0])
-    ap.add_argument("--depth", type=int, default=300, help="history depth (default 300, the graph's)")
+    ap = cli.parser("python -m dualarm_ros.perf.bench_publish", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--depth", type=int, default=300, help="history depth (the graph's)")
     ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
-                    "record.DEPTH)")
-    ap.add_argument("--duration", type=float, default=15.0, help="seconds of publishing (default 15)")
-    ap.add_argument("--slow-us", type=float, default=300.0, help="list publishes slower than this (default 300)")
+                    "record.DEPTH; default: --depth)")
+    ap.add_argument("--duration", type=float, default=15.0, help="seconds of publishing")
+    ap.add_argument("--slow-us", type=float, default=300.0, help="list publishes slower than this")
     ap.add_argument("--role", choices=("pub", "sub"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.role == "sub":

@@ -50,6 +50,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_sim import cli
+
 TRACEFS = Path("/sys/kernel/tracing")
 EVENTS = ("sched:sched_switch", "sched:sched_wakeup", "timer:hrtimer_start", "timer:hrtimer_expire_entry")
 #: Lateness of a timer, a wake-up or a silent CPU that counts as a cause (s).
@@ -399,22 +401,32 @@ def _print(res: dict) -> None:
           f"{gone['late_ticks']} of {res['late_ticks']} late ticks")
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.perf.late_ticks --duration 30',
+    'python -m dualarm_ros.perf.late_ticks --duration 10 --threshold 0.5 -o /tmp/late',
+    'python -m dualarm_ros.perf.late_ticks --json',
+]
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = []
     if "--" in argv:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.late_ticks", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=30.0, help="seconds of wall-clock run (default 30)")
-    ap.add_argument("--threshold", type=float, default=1.0, help="a tick this many ms late is late (default 1)")
-    ap.add_argument("--out", type=Path, help="keep the trace (about 13 MB per second), the timing files and "
-                                             "late_ticks.json here (default: a temporary directory, trace deleted)")
+    ap = cli.parser("python -m dualarm_ros.perf.late_ticks", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--duration", type=float, default=30.0, help="seconds of wall-clock run")
+    ap.add_argument("--threshold", type=float, default=1.0, help="a tick this many ms late is late")
+    ap.add_argument("-o", "--output", type=Path, metavar="DIR",
+                    help="keep the trace (about 13 MB per second), the timing files and late_ticks.json here "
+                         "(default: a temporary directory, trace deleted)")
+    ap.add_argument("--out", dest="output", type=Path, help=argparse.SUPPRESS)   # deprecated alias
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     args = ap.parse_args(argv)
     if args.threshold <= 0:
         ap.error(f"--threshold = {args.threshold} is not allowed: a lateness > 0 ms")
-    out = args.out or Path(tempfile.mkdtemp(prefix="dualarm_late_ticks_"))
+    out = args.output or Path(tempfile.mkdtemp(prefix="dualarm_late_ticks_"))
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
@@ -451,13 +463,13 @@ def main(argv=None) -> int:
     name_owners(res, owners)
     res["run_all"] = cmd[2:]
     (out / "late_ticks.json").write_text(json.dumps(res, indent=2) + "\n")
-    if args.out is None:
+    if args.output is None:
         (out / "trace.txt").unlink()  # hundreds of MB; kept only with --out
     if args.json:
         print(json.dumps(res))
     else:
         _print(res)
-        print(f"  {'trace, ' if args.out else ''}timing and late_ticks.json in {out}")
+        print(f"  {'trace, ' if args.output else ''}timing and late_ticks.json in {out}")
     return 0
 
 

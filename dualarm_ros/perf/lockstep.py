@@ -29,7 +29,6 @@ wall time to the first variant's.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -42,6 +41,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from dualarm_sim import cli
 
 
 def _bag_stats(bag: Path) -> tuple[dict, dict]:
@@ -215,26 +216,48 @@ def medians(runs: list[dict]) -> dict:
     return out
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_ros.bench --lockstep",
+    "python -m dualarm_ros.bench --lockstep --duration 10 --repeat 3 --check",
+    "python -m dualarm_ros.bench --lockstep --variant processes --keep -o /tmp/lockstep",
+]
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.bench --lockstep", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per variant, interleaved (default 3)")
+    ap = cli.parser("python -m dualarm_ros.bench --lockstep",
+                    "Measure the sim clock's wall time: run_all --clock sim (the lockstep graph, paper "
+                    "scenario) timed from outside, start-up and teardown included.", EXAMPLES)
+    cli.add_output(ap, "bench", help="directory for lockstep.json (every run's figures and the medians) and, "
+                   "with --keep, each run's outputs")
+    ap.add_argument("--duration", type=float, default=10.0, metavar="S", help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3, metavar="N", help="runs per variant, interleaved")
     ap.add_argument("--variant", default="processes+record,processes",
-                    help="comma-separated: processes or compose, optionally +record (default "
-                         "processes+record,processes)")
+                    help="comma-separated: processes or compose, optionally +record")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="a parameter of the graph (run_all --set; repeatable)")
+                    help="a parameter of the graph (run_all --set; repeatable; default: none)")
     ap.add_argument("--check", action="store_true",
                     help="compare every step's object position with dualarm_sim.simulate (the offline simulation)")
     ap.add_argument("--tree", type=Path, action="append", default=[], metavar="DIR",
                     help="run the graph of this checkout of the project (repeatable: each variant runs in each "
-                         "tree in turn, labelled variant@DIR's name), to compare commits")
+                         "tree in turn, labelled variant@DIR's name), to compare commits (default: this one)")
     ap.add_argument("--wait-idle", type=float, default=0.0, metavar="S",
                     help="before each run, wait (at most S s) until no other project process has run for 2 s "
-                         "(a shared machine: other graphs take the CPUs); the wait is reported per run")
-    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's outputs in DIR/<variant>-<i>")
-    ap.add_argument("--json", type=Path, metavar="OUT", help="write every run's figures and the medians here")
+                         "(a shared machine: other graphs take the CPUs); the wait is reported per run (default: 0, no wait)")
+    ap.add_argument("--keep", nargs="?", const=True, default=False, metavar="DIR",
+                    help="keep each run's outputs in OUTPUT/<variant>-<i> (--keep DIR, the old form, is "
+                         "-o DIR --keep)")
+    ap.add_argument("--json", type=Path, metavar="OUT",
+                    help="also write every run's figures and the medians here (default: only DIR/lockstep.json)")
     args = ap.parse_args(argv)
+    for name in ("duration", "wait_idle"):
+        if getattr(args, name) < 0.0 or (name == "duration" and args.duration == 0.0):
+            ap.error(f"--{name.replace('_', '-')} = {getattr(args, name):g} s is out of range: allowed "
+                     f"{'> 0' if name == 'duration' else '>= 0'} s")
+    if args.repeat < 1:
+        ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
+    if isinstance(args.keep, str):      # the old --keep DIR
+        args.output, args.keep = Path(args.keep), True
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
@@ -255,7 +278,7 @@ def main(argv=None) -> int:
     for i in range(args.repeat):
         for label in variants:
             v, tree = labels[label]
-            keep = args.keep / f"{label}-{i}" if args.keep else None
+            keep = args.output / f"{label}-{i}" if args.keep else None
             for attempt in range(3):
                 waited = wait_idle(args.wait_idle) if args.wait_idle else 0.0
                 busy = bool(args.wait_idle and other_graphs())
@@ -290,10 +313,12 @@ def main(argv=None) -> int:
               f"{m['run_s']:8.2f}{m['steps_per_s']:9.0f}{m['teardown_s']:12.2f}"
               f"{m.get('max_error_m_worst', math.nan):11.1e}{m.get('lost_worst', ''):>6}  CPU us/step: "
               + ", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
-                                        indent=2, default=float) + "\n")
+    text = json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
+                      indent=2, default=float) + "\n"
+    for path in [args.output / "lockstep.json"] + ([args.json] if args.json else []):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    print(cli.wrote("bench --lockstep", args.output))
     return 0
 
 

@@ -27,6 +27,7 @@ import signal
 import sys
 import time
 
+from dualarm_sim import cli
 from dualarm_sim.metrics import distribution
 
 from ..runtime.pm_qos import hold_idle_poll, release
@@ -126,14 +127,21 @@ def stall_figures(stalls, period_ns: int, nominal: int) -> dict:
             "stall_free_ratio": 1.0 - lost / nominal if nominal else float("nan")}
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.perf.loop_floor --duration 20',
+    'python -m dualarm_ros.perf.loop_floor --spin --cpu 1 --json',
+]
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.loop_floor", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
+    ap = cli.parser("python -m dualarm_ros.perf.loop_floor", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds")
     ap.add_argument("--spin", action="store_true", help="wake early and spin, as the graph's loops do")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     ap.add_argument("--priority", type=int, default=PRIORITY,
-                    help=f"SCHED_FIFO priority (default {PRIORITY}, the graph's loop threads')")
-    ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall)")
+                    help="SCHED_FIFO priority, the graph's loop threads'")
+    ap.add_argument("--cpu", type=int, help="pin to this CPU (a witness per CPU sees each one stall; default: not pinned)")
     ap.add_argument("--idle-poll", action="store_true",
                     help="hold the PM QoS request that keeps idle CPUs polling (dualarm_ros.runtime.pm_qos), as "
                          "run_all --idle-poll does")

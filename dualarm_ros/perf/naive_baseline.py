@@ -46,6 +46,7 @@ import threading
 import time
 from pathlib import Path
 
+from dualarm_sim import cli
 from dualarm_sim.metrics import distribution
 
 from ..runtime.process import cpu_ticks, die_with_parent
@@ -397,12 +398,19 @@ def print_table(r: dict) -> None:
     sys.stdout.flush()
 
 
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    'python -m dualarm_ros.perf.naive_baseline --duration 20',
+    'python -m dualarm_ros.perf.naive_baseline --spin global --json /tmp/baseline.json',
+]
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dualarm_ros.perf.naive_baseline", description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=20.0, help="measurement window (s of wall time, default 20)")
+    ap = cli.parser("python -m dualarm_ros.perf.naive_baseline", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--duration", type=float, default=20.0, help="measurement window (s of wall time)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--spin", choices=("executor", "global"), default="executor",
-                    help="executor: one SingleThreadedExecutor, spin_once() in a loop (default); "
+                    help="executor: one SingleThreadedExecutor, spin_once() in a loop; "
                          "global: rclpy.spin_once(node), a new wait set per call")
     ap.add_argument("--child", choices=("plant", "controller"), help=argparse.SUPPRESS)
     ap.add_argument("--child-out", type=Path, help=argparse.SUPPRESS)

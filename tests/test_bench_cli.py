@@ -1,0 +1,75 @@
+"""The command lines of the benches and tools read alike (dualarm_sim.cli).
+
+Each ``--help`` ends with two or three examples and shows the defaults; the benches
+take ``-o/--output DIR`` (default ``out/bench``) and print that directory last; bad
+input is one line naming the option, its value and the allowed range. No speed is
+asserted anywhere here.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+COMMANDS = [
+    ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_ros.bench"],
+    ["dualarm_ros.bench", "--lockstep"], ["dualarm_ros.perf.late_ticks"],
+    ["dualarm_ros.perf.bench_publish"], ["dualarm_ros.perf.loop_floor"],
+    ["dualarm_ros.perf.naive_baseline"], ["dualarm_ros.topic"], ["dualarm_ros.topic", "echo"],
+    ["dualarm_ros.topic", "hz"], ["dualarm_ros.topic", "list"],
+]
+
+
+def run(module, *args, cwd=ROOT, timeout=300):
+    return subprocess.run([sys.executable, "-m", *module, *args], cwd=cwd, text=True,
+                          capture_output=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=[" ".join(c) for c in COMMANDS])
+def test_help_ends_with_two_or_three_examples(command):
+    r = run(command, "--help", timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.rstrip().splitlines()
+    assert "Examples:" in lines, r.stdout
+    examples = lines[lines.index("Examples:") + 1:]
+    assert 2 <= len(examples) <= 3
+    assert all(e.startswith("  python -m " + command[0]) for e in examples), examples
+
+
+@pytest.mark.parametrize("command", [["dualarm_sim.bench"], ["dualarm_ros.bench"],
+                                     ["dualarm_ros.bench", "--lockstep"]])
+def test_benches_take_output_with_a_default(command):
+    text = " ".join(run(command, "--help", timeout=120).stdout.split())
+    assert "-o DIR, --output DIR" in text and "(default: out/bench)" in text
+
+
+def test_sim_bench_writes_its_figures_and_says_where(tmp_path):
+    r = run(["dualarm_sim.bench"], "--duration", "0.05", "--repeat", "1", "-o", str(tmp_path / "b"))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.rstrip().splitlines()[-1] == f"bench: outputs in {(tmp_path / 'b').resolve()}"
+    figures = json.loads((tmp_path / "b" / "sim.json").read_text())
+    assert figures["scenario"] == "paper" and len(figures["runs_wall_time_s"]) == 1
+
+
+@pytest.mark.parametrize("command, args, line", [
+    (["dualarm_sim.bench"], ["--duration", "0"], "--duration = 0 s is out of range: allowed > 0 s"),
+    (["dualarm_sim.bench"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
+    (["dualarm_ros.bench"], ["--duration", "-1"], "--duration = -1 s is out of range: allowed > 0 s"),
+    (["dualarm_ros.bench", "--lockstep"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
+])
+def test_bad_bench_input_is_one_line(command, args, line):
+    r = run(command, *args, timeout=120)
+    assert r.returncode == 2
+    assert line in r.stderr and "Traceback" not in r.stderr
+
+
+def test_sim_bench_unknown_scenario_names_the_bundled_ones():
+    r = run(["dualarm_sim.bench"], "--scenario", "nope", "--duration", "0.05")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "nope" in r.stderr and "paper" in r.stderr
