@@ -55,7 +55,7 @@ BAD_SETS = {
     "not a number": (["--set", "controller.k_d=fast"],
                      ["controller.k_d = 'fast' is not a number: allowed [0, 2000] N*s/m"]),
     "no such arm": (["--set", "arm3.base=[0, 0]"], ["arm3.base is not a parameter; did you mean arm2.base"]),
-    "unknown scenario": (["--scenario", "nope"], ["scenario 'nope' not found", "available: ", "paper"]),
+    "unknown scenario": (["--scenario", "nope"], ["scenario 'nope' not found", "bundled name: ", "paper"]),
 }
 
 

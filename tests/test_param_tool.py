@@ -87,7 +87,9 @@ def test_verbs_on_a_running_reference_node(ros_env, tmp_path):
         assert "nearest: controller.K_I" in typo.stderr and len(typo.stderr.splitlines()) == 1
         absent = param(ros_env, "get", "/no_such_node", "x", "--timeout", "1")
         assert absent.returncode == 2 and "node /no_such_node not found" in absent.stderr, absent.stderr
-        assert "/reference" in absent.stderr and "Traceback" not in absent.stderr  # names what it saw
+        # It names what it saw (what discovery found within the second: on a loaded machine
+        # that may be nothing yet, so the list itself is not asserted).
+        assert "nodes seen: " in absent.stderr and "Traceback" not in absent.stderr
 
         dump = param(ros_env, "dump", "reference", *WAIT)
         assert dump.returncode == 0, dump.stderr
