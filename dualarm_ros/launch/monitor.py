@@ -1,22 +1,22 @@
-"""The launcher's view of the graph: a monitor node, the progress line and the summary.
+"""The launcher's view of the graph: a monitor node and the arrays the summary is made of.
 
 The monitor collects ``/controller/state`` (and, on the sim clock, ``/object/state``) as
-serialized bytes and decodes them once, at the end; the summary has the same metrics as
-the offline library (:func:`dualarm_sim.metrics.summarize`), plus what the nodes report on
-``/diagnostics``.
+serialized bytes and decodes them once, at the end, taking every field by its name in the
+message's ``name`` list; it also keeps what the nodes report on ``/diagnostics`` and the
+live parameter changes on ``/parameter_events`` (:class:`~dualarm_ros.launch.events.EventLog`).
+The progress line and the summary are in :mod:`dualarm_ros.launch.summary`.
 """
 
 from __future__ import annotations
 
-import math
-import sys
 import time
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_INSTANTS, mse_at_instants, summarize
+from dualarm_sim.metrics import PAPER_INSTANTS, mse_at_instants
 
 from ..runtime.stamps import stamp_to_ns, step_ns, tick_of
+from .events import EventLog
 
 class Monitor:
     """A node in the launcher: collects what the graph publishes, for progress and summary.
@@ -39,6 +39,7 @@ class Monitor:
         qos = observer_qos()
         self.rclpy = rclpy
         self.k = k
+        self.lockstep = lockstep
         # No use_sim_time, even on the sim clock: the monitor reads stamps, never its own
         # clock, and a /clock subscription would add a delivery to this process at every step.
         self.node = Node("run_all_monitor")
@@ -59,7 +60,13 @@ class Monitor:
             self.node.create_subscription(JointState, "controller/state", self.raw["state"].append, qos,
                                           raw=True)
         self.diag = {}
+        self.log = EventLog()
         self.node.create_subscription(DiagnosticArray, "diagnostics", self.on_diag, 10)
+        from rcl_interfaces.msg import ParameterEvent
+        from rclpy.qos import qos_profile_parameter_events
+
+        self.node.create_subscription(ParameterEvent, "/parameter_events", self.on_parameter_event,
+                                      qos_profile_parameter_events)
         # The nodes' lean loop in a thread: rclpy's executor alone costs ~200 µs per message
         # and, with the graph competing for the CPU, lost part of a 1 kHz stream.
         from rclpy.executors import SingleThreadedExecutor
@@ -102,8 +109,21 @@ class Monitor:
         return True
 
     def on_diag(self, msg) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
         for st in msg.status:
-            self.diag[st.name] = (st.level, st.message, {kv.key: kv.value for kv in st.values})
+            values = {kv.key: kv.value for kv in st.values}
+            self.diag[st.name] = (st.level, st.message, values)
+            self.log.status(stamp, st.name, st.level, st.message, values)
+
+    def on_parameter_event(self, msg) -> None:
+        """Live changes only: ``new_parameters`` are the declarations of a node starting up."""
+        from rclpy.parameter import parameter_value_to_python
+
+        if msg.node == self.node.get_fully_qualified_name():
+            return
+        for p in msg.changed_parameters:
+            self.log.parameter_change(stamp_to_ns(msg.stamp), msg.node, p.name,
+                                      parameter_value_to_python(p.value))
 
     def spin_for(self, seconds: float) -> None:
         time.sleep(seconds)
@@ -122,8 +142,9 @@ class Monitor:
         return [deserialize_message(b, t) for b in self.raw[key]]
 
     def stamped(self, key) -> list:
-        """``(stamp_ns, values)`` of every message collected on ``key``: the object position
-        (x, y) of /object/state, the ``position`` entries of /controller/state.
+        """``(stamp_ns, values, names)`` of every message collected on ``key``: the object
+        position (x, y) of /object/state (names ``x``, ``y``), the ``position`` entries of
+        /controller/state with the message's ``name`` list.
 
         The graph's own layout is read in place (:mod:`dualarm_ros.runtime.cdr`, about 1.5 us
         a message), anything else decoded in full: ``deserialize_message`` of an Odometry
@@ -136,20 +157,22 @@ class Monitor:
 
         if key == "object":
             tpl = odometry_template("world", "object")
+            names = ("x", "y")
             fast = lambda v: (v["x"], v["y"])  # noqa: E731
-            slow = lambda m: (m.pose.pose.position.x, m.pose.pose.position.y)  # noqa: E731
+            slow = lambda m: ((m.pose.pose.position.x, m.pose.pose.position.y), names)  # noqa: E731
         else:
-            tpl = joint_state_template(controller_state_names(self.k), ("position",))
+            names = tuple(controller_state_names(self.k))
+            tpl = joint_state_template(list(names), ("position",))
             fast = lambda v: v["position"]  # noqa: E731
-            slow = lambda m: tuple(m.position)  # noqa: E731
+            slow = lambda m: (tuple(m.position), tuple(m.name))  # noqa: E731
         out = []
         for b in self.raw[key]:
             if tpl.matches(b):
                 v = tpl.unpack(b)
-                out.append((v["stamp"], fast(v)))
+                out.append((v["stamp"], fast(v), names))
             else:
                 m = deserialize_message(b, self.types[key])
-                out.append((stamp_to_ns(m.header.stamp), slow(m)))
+                out.append((stamp_to_ns(m.header.stamp), *slow(m)))
         return out
 
 
@@ -219,6 +242,34 @@ def plant_time(stamp, epoch_ns: int) -> float:
     return (stamp.sec * 1_000_000_000 + stamp.nanosec - epoch_ns) / 1e9
 
 
+def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
+    """Where the tracking error e, the internal-force error e_FI and the commanded torques
+    are in a /controller/state ``name`` list of ``k`` arms (by name: the message grew
+    fields before, the load estimate after the torques, and may grow again).
+
+    >>> from dualarm_ros.runtime.topics import controller_state_names
+    >>> i_e, i_FI, i_tau = state_fields(controller_state_names(2), 2)
+    >>> i_e, i_FI, i_tau
+    ([0, 1], [10, 11, 12, 13], [14, 15, 16, 17])
+    >>> state_fields(["e_x"], 2)
+    Traceback (most recent call last):
+    ...
+    ValueError: /controller/state has no e_y (its names: e_x)
+    """
+    from ..runtime.topics import internal_force_names, joint_names
+
+    where = {n: i for i, n in enumerate(names)}
+
+    def at(wanted):
+        missing = [n for n in wanted if n not in where]
+        if missing:
+            raise ValueError(f"/controller/state has no {', '.join(missing)} (its names: {', '.join(names)})")
+        return [where[n] for n in wanted]
+
+    return (at(["e_x", "e_y"]), at([f"e_FI_{n}" for n in internal_force_names(k)]),
+            at([f"tau_{n}" for n in joint_names(k)]))
+
+
 def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
     """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out.
 
@@ -230,13 +281,17 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
     """
     dt_ns = step_ns(dt)
     tick = lambda ns: tick_of(ns, epoch_ns, dt_ns)  # noqa: E731
-    x = {tick(ns): xy for ns, xy in mon.stamped("object")}
+    x = {tick(ns): xy for ns, xy, _ in mon.stamped("object")}
     e, e_FI, tau = {}, {}, {}
-    for ns, pos in mon.stamped("state"):
+    fields = {}  # the message's name list -> where e, e_FI and tau are in it
+    for ns, pos, names in mon.stamped("state"):
+        if names not in fields:
+            fields[names] = state_fields(names, k)
+        i_e, i_FI, i_tau = fields[names]
         kk = tick(ns)
-        e[kk] = (pos[0], pos[1])
-        e_FI[kk - 1] = tuple(pos[10:10 + 2 * k])  # measured sample of tick kk - 1
-        tau[kk] = tuple(pos[10 + 2 * k:10 + 4 * k])  # commanded for [t, t + dt)
+        e[kk] = tuple(pos[i] for i in i_e)
+        e_FI[kk - 1] = tuple(pos[i] for i in i_FI)  # measured sample of tick kk - 1
+        tau[kk] = tuple(pos[i] for i in i_tau)  # commanded for [t, t + dt)
     ticks = sorted(set(e) & set(e_FI) & set(tau))
     return {"ticks": np.array(ticks, dtype=np.int64), "t": np.array([kk * dt for kk in ticks]),
             "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
@@ -374,66 +429,11 @@ def load_plant_timing(timing_dir, written_after_ns: int) -> dict | None:
         return {k: f[k] for k in f.files}
 
 
-def progress_line(mon: Monitor, t_plant: float, wall: float) -> str:
-    st = mon.latest("state")
-    e = efi = float("nan")
-    if st is None:  # states collected in the graph's process: the controller's 1 Hz figures
-        c = mon.diag.get("dualarm/controller", (0, "", {}))[2]
-        e = float(c.get("tracking_error_m", "nan"))
-        efi = float(c.get("internal_force_error_max_N", "nan"))
-    else:
-        e = math.hypot(st.position[0], st.position[1])
-        # By name: /controller/state's entries after e_FI (torques, load estimate) are not forces.
-        efi = max((abs(v) for name, v in zip(st.name, st.position) if name.startswith("e_FI_")),
-                  default=float("nan"))
-    rate = mon.diag.get("dualarm/controller", (0, "", {}))[2].get("rate_hz", "nan")
-    level = mon.diag.get("dualarm/plant", (0, "", {}))[1]
-    return (f"t = {t_plant:7.3f} s  |e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N  "
-            f"controller {float(rate):7.1f} Hz  plant: {level or '-'}  (wall {wall:6.1f} s)")
+def __getattr__(name: str):
+    """The progress line and the summary, in :mod:`dualarm_ros.launch.summary` (which imports
+    this module), still importable from here."""
+    if name in ("print_summary", "progress_line", "summarize_run"):
+        from . import summary
 
-
-def summarize_run(mon: Monitor, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
-    """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
-    internal-force error over ticks commanded in time and the late ones apart
-    (:func:`command_timing`)."""
-    arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
-    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "wall_time_s": wall,
-           "wall_s_per_sim_s": wall / max(args.duration, 1e-9), "ticks": int(arrays["t"].size)}
-    if arrays["t"].size:
-        out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"]))
-        if plant_timing is not None:
-            out.update(command_timing(arrays, plant_timing, sc.sim.dt))
-    ctrl = mon.diag.get("dualarm/controller")
-    plant = mon.diag.get("dualarm/plant")
-    out["controller_diagnostics"] = ctrl[2] if ctrl else {}
-    out["plant_diagnostics"] = plant[2] if plant else {}
-    if "safe_holds" not in out and plant:
-        # No timing file: the plant's last 1 s report (it misses a hold in the last second).
-        out["safe_holds"] = int(plant[2].get("watchdog_engagements", 0))
-    out["_arrays"] = {k: v for k, v in arrays.items()}
-    return out
-
-
-def print_summary(s: dict) -> None:
-    print("run_all summary:")
-    for key in ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N",
-                "internal_force_error_max_N", "safe_holds", "late_command_ticks", "hold_ticks", "in_time_ticks",
-                "internal_force_error_in_time_rms_N", "internal_force_error_in_time_max_N", "late_affected_ticks",
-                "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "mse_in_time",
-                "mse_instants_in_time", "mse_instants_after_hold", "chattering_Nm",
-                "effort_rms_Nm", "wall_s_per_sim_s"):
-        if key in s:
-            print(f"  {key:28s} {s[key]}")
-    c = s.get("controller_diagnostics") or {}
-    for key in ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max",
-                "compute_ms_p99", "overruns", "missed_ticks", "state_arrival_ms_p50", "state_arrival_ms_p99"):
-        if key in c:
-            print(f"  controller {key:19s} {c[key]}")
-    p = s.get("plant_diagnostics") or {}
-    for key in ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
-                "commands_rejected", "commands_late", "tick_late_ms_p99", "tick_late_ms_max",
-                "published_ms_p50", "published_ms_p99"):
-        if key in p:
-            print(f"  plant {key:22s} {p[key]}")
-    sys.stdout.flush()
-
+        return getattr(summary, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

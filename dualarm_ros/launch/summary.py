@@ -1,0 +1,417 @@
+"""What ``run_all`` says about a run: the progress line while it runs, the summary at its end.
+
+The summary (printed, and ``summary.json`` with ``--output``) says what each figure is:
+its units and the part of the run it covers (the tracking and internal-force errors from
+t = 1 s on, :data:`METRIC_T0_S`, as :func:`dualarm_sim.metrics.summarize`), the scenario
+and every override, each live parameter change and each WARN or ERROR the nodes reported
+on ``/diagnostics``, with its plant time, and only the figures that mean something on the
+clock used: no loop timing on the sim clock, where the plant waits for every command.
+``summary.json`` also has what it takes to run the same thing again (``command``,
+``scenario``, ``overrides``, ``clock``, ``duration_s``, ``version``).
+
+The last line printed is the verdict: ``OK``, ``WARN`` (warnings, listed above),
+``ERROR`` (an error during the run, or a child that died) or ``INCOMPLETE`` (the plant did
+not reach the duration), and where the outputs are.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize
+
+from .monitor import collect, command_timing
+
+#: The errors are summarised from this plant time on (s): the first second is the
+#: transient from the initial state (dualarm_sim.metrics' ``t0``).
+METRIC_T0_S = 1.0
+
+#: Units of the summary's figures.
+UNITS = {
+    "ticks": "plant periods", "mse": "m^2 (x, y)", "rmse_m": "m (x, y)", "settling_time_s": "s (x, y)",
+    "internal_force_error_rms_N": "N", "internal_force_error_max_N": "N", "chattering_Nm": "N*m",
+    "effort_rms_Nm": "N*m", "safe_holds": "holds", "late_command_ticks": "plant periods",
+    "hold_ticks": "plant periods", "in_time_ticks": "plant periods",
+    "internal_force_error_in_time_rms_N": "N", "internal_force_error_in_time_max_N": "N",
+    "late_affected_ticks": "plant periods", "internal_force_error_late_rms_N": "N",
+    "internal_force_error_late_max_N": "N", "mse_in_time": "m^2 (x, y)", "mse_instants_in_time": "instants",
+    "mse_instants_after_hold": "s", "wall_time_s": "s", "wall_s_per_sim_s": "wall s per plant s",
+}
+
+#: The order the figures are printed in.
+FIGURES = ("ticks", "mse", "rmse_m", "settling_time_s", "internal_force_error_rms_N", "internal_force_error_max_N",
+           "chattering_Nm", "effort_rms_Nm", "safe_holds", "late_command_ticks", "hold_ticks", "in_time_ticks",
+           "internal_force_error_in_time_rms_N", "internal_force_error_in_time_max_N", "late_affected_ticks",
+           "internal_force_error_late_rms_N", "internal_force_error_late_max_N", "mse_in_time",
+           "mse_instants_in_time", "mse_instants_after_hold")
+
+#: The nodes' figures that describe real-time loop timing: reported on the wall clock
+#: only (on the sim clock the plant waits for each command, so they measure nothing).
+CONTROLLER_WALL = ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max", "overruns",
+                   "missed_ticks", "state_age_ms_p50", "state_age_ms_max", "state_arrival_ms_p50",
+                   "state_arrival_ms_p99", "state_late", "late_states_answered")
+PLANT_WALL = ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "commands_late", "tick_late_ms_p50",
+              "tick_late_ms_p99", "tick_late_ms_max", "published_ms_p50", "published_ms_p99",
+              "wall_minus_plant_time_ms")
+
+#: Printed from the nodes' last reports, per clock.
+CONTROLLER_SHOWN = {"wall": ("rate_hz", "period_error_ms_p50", "period_error_ms_p99", "period_error_ms_max",
+                             "compute_ms_p99", "overruns", "missed_ticks", "state_arrival_ms_p50",
+                             "state_arrival_ms_p99", "input_rejected"),
+                    "sim": ("compute_ms_p99", "input_rejected")}
+PLANT_SHOWN = {"wall": ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
+                        "commands_rejected", "commands_late", "tick_late_ms_p99", "tick_late_ms_max",
+                        "published_ms_p50", "published_ms_p99"),
+               "sim": ("steps", "watchdog_engagements", "commands_rejected")}
+
+
+# ------------------------------------------------------------------ progress line
+def state_figures(names, values) -> tuple[float, float]:
+    """|e| (m) and max |e_FI| (N) of one /controller/state, each taken by its name.
+
+    >>> state_figures(["e_x", "e_y", "e_FI_arm1_fx", "tau_arm1_joint1"], [3e-3, 4e-3, -0.2, 15.0])
+    (0.005, 0.2)
+    """
+    got = dict(zip(names, values))
+    e = math.hypot(got.get("e_x", math.nan), got.get("e_y", math.nan))
+    efi = max((abs(v) for n, v in got.items() if n.startswith("e_FI_")), default=math.nan)
+    return e, efi
+
+
+def progress_line(mon, t_plant: float, wall: float) -> str:
+    """The line run_all prints about once a second: plant time, the newest tracking and
+    internal-force errors, the controller's rate and the plant's status; before the first
+    figures arrive, what it waits for."""
+    ctrl = mon.diag.get("dualarm/controller")
+    plant = mon.diag.get("dualarm/plant")
+    st = mon.latest("state") if getattr(mon, "collecting", True) else None
+    if st is not None:
+        e, efi = state_figures(st.name, st.position)
+    elif ctrl is not None and "tracking_error_m" in ctrl[2]:
+        # The composed graph collects the states itself: the controller's 1 Hz figures.
+        e = float(ctrl[2]["tracking_error_m"])
+        efi = float(ctrl[2].get("internal_force_error_max_N", "nan"))
+    else:
+        e = efi = None
+    if e is None:
+        what = ("the first /controller/state" if getattr(mon, "collecting", True)
+                else "the controller's first figures on /diagnostics")
+        figures = f"waiting for {what}"
+    else:
+        figures = f"|e| = {e:9.3e} m  max|e_FI| = {efi:8.3e} N"
+    if ctrl is None:
+        rate = "controller: not heard yet"
+    elif getattr(mon, "lockstep", False):
+        rate = f"controller {ctrl[1] or '-'}"
+    else:
+        rate = f"controller {float(ctrl[2].get('rate_hz', 'nan')):7.1f} Hz"
+    level = plant[1] if plant is not None else "not heard yet"
+    return f"t = {t_plant:7.3f} s  {figures}  {rate}  plant: {level or '-'}  (wall {wall:6.1f} s)"
+
+
+# ------------------------------------------------------------------ what was run
+def project_version() -> str:
+    """The installed distribution's version, else the package's ``__version__``, else "unknown"."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("dualarm")
+    except metadata.PackageNotFoundError:
+        import dualarm_ros
+
+        return str(getattr(dualarm_ros, "__version__", "unknown"))
+
+
+def _sha256(path: Path) -> str | None:
+    import hashlib
+
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _is_path(arg) -> bool:
+    p = Path(str(arg))
+    return bool(p.suffix) or p.is_file()
+
+
+def bundled_scenario_file(name: str) -> Path | None:
+    """Where the bundled scenario ``name`` is, if it can be found."""
+    from dualarm_sim import params
+
+    finder = getattr(params, "scenario_file", None)
+    if callable(finder):
+        try:
+            return Path(finder(name))
+        except Exception:  # noqa: BLE001 - a finder we do not know: no file, the name still says it
+            return None
+    config = getattr(params, "CONFIG_DIR", None)
+    if config is not None and (Path(config) / "scenarios" / f"{name}.yaml").is_file():
+        return Path(config) / "scenarios" / f"{name}.yaml"
+    return None
+
+
+def scenario_source(arg, sc) -> dict:
+    """The scenario's name, file (absolute) and the file's SHA-256, and whether it is bundled."""
+    bundled = not _is_path(arg)
+    path = bundled_scenario_file(str(arg)) if bundled else Path(str(arg)).resolve()
+    return {"name": sc.name, "argument": str(arg), "bundled": bundled,
+            "file": str(path) if path is not None else None,
+            "sha256": _sha256(path) if path is not None else None}
+
+
+def overrides(args) -> dict:
+    """Every ``--set NAME=VALUE`` (as given) and the params file (absolute, with its SHA-256)."""
+    pf = getattr(args, "params_file", None)
+    path = Path(pf).resolve() if pf else None
+    return {"set": list(getattr(args, "set", None) or []), "params_file": str(path) if path else None,
+            "params_file_sha256": _sha256(path) if path else None}
+
+
+#: run_all's options that change what a run does, as (attribute, option).
+RERUN_OPTIONS = (("clock", "--clock"), ("duration", "--duration"), ("scenario", "--scenario"),
+                 ("params_file", "--params-file"), ("set", "--set"), ("restart", "--restart"),
+                 ("compose", "--compose"), ("rt", "--rt"), ("idle_poll", "--idle-poll"),
+                 ("affinity", "--affinity"), ("discovery", "--discovery"), ("timing", "--timing"),
+                 ("record", "--record"), ("output", "--output"))
+
+
+def rerun_command(args) -> str:
+    """The command line that runs the same thing again (paths absolute).
+
+    >>> from types import SimpleNamespace
+    >>> rerun_command(SimpleNamespace(clock="sim", duration=2.0, scenario="paper", set=["controller.K_I=0.5"],
+    ...                               compose=True, rt=True, output=None))
+    'python -m dualarm_ros.run_all --clock sim --duration 2 --scenario paper --set controller.K_I=0.5 --compose'
+    """
+    cmd = ["python", "-m", "dualarm_ros.run_all"]
+    for attr, opt in RERUN_OPTIONS:
+        v = getattr(args, attr, None)
+        if v is None or v is False or v == []:
+            if v is False and attr in ("compose", "rt"):
+                cmd.append("--no-" + opt[2:])
+            continue
+        if v is True:
+            if attr != "rt":  # on by default
+                cmd.append(opt)
+        elif isinstance(v, (list, tuple)):
+            for item in v:
+                cmd += [opt, str(item)]
+        elif isinstance(v, float):
+            cmd += [opt, f"{v:g}"]
+        elif isinstance(v, Path) or (attr == "scenario" and _is_path(v)):
+            cmd += [opt, str(Path(v).resolve())]
+        else:
+            cmd += [opt, str(v)]
+    return shlex.join(cmd)
+
+
+def run_context(args, sc) -> dict:
+    """What was run: enough to run it again."""
+    out_dir = getattr(args, "output", None)
+    record = getattr(args, "record", None)
+    return {"scenario": scenario_source(getattr(args, "scenario", sc.name), sc), "overrides": overrides(args),
+            "clock": args.clock, "duration_s": args.duration, "version": project_version(),
+            "command": rerun_command(args),
+            "outputs": {"dir": str(Path(out_dir).resolve()) if out_dir else None,
+                        "files": ["summary.json", "run.npz"] if out_dir else [],
+                        "record": str(Path(record).resolve()) if record else None}}
+
+
+# ------------------------------------------------------------------ what happened
+def timeline(log, epoch_ns: int) -> dict:
+    """The monitor's events and parameter changes, in plant time (``t_s``; negative: before
+    the plant's time 0, during start-up)."""
+    def t(ns):
+        return round((ns - epoch_ns) / 1e9, 6)
+
+    events = []
+    for ev in log.events:
+        e = {"t_s": t(ev["stamp_ns"]), "level": ev["level"], "source": ev["source"], "message": ev["message"]}
+        if "until_ns" in ev:
+            e["until_s"] = t(ev["until_ns"])
+        events.append(e)
+    changes = [{"t_s": t(c["stamp_ns"]), "node": c["node"], "name": c["name"], "value": c["value"]}
+               for c in log.parameter_changes]
+    return {"events": events, "events_dropped": log.dropped, "parameter_changes": changes}
+
+
+def for_clock(values: dict, clock: str, wall_only) -> dict:
+    """A node's last report without the loop-timing figures on the sim clock."""
+    return dict(values) if clock == "wall" else {k: v for k, v in values.items() if k not in wall_only}
+
+
+def windows(t: np.ndarray, duration: float) -> dict:
+    """The part of the run each figure covers."""
+    instants = [w for w in PAPER_INSTANTS if t.size and w <= t[-1] + 1e-9]
+    after = f"t >= {METRIC_T0_S:g} s (to {duration:g} s)"
+    band = f"{0.02 * PAPER_AMPLITUDE * 1e3:g} mm"
+    return {"mse": "|e|^2 per axis at t = " + (", ".join(f"{w:g}" for w in instants) or "none") + " s (the "
+                   "paper's instants 1, 4, ..., 28 s within the run)",
+            "rmse_m": after, "settling_time_s": f"whole run: the last time |e| per axis exceeds {band}",
+            "internal_force_error_rms_N": after + ", every arm and component",
+            "internal_force_error_max_N": after + ", every arm and component",
+            "in_time": after + ", ticks commanded in time / late or held (the plant's timing file)",
+            "chattering_Nm": "whole run: mean |tau(k) - tau(k-1)| per period and joint",
+            "effort_rms_Nm": "whole run: RMS joint torque",
+            "ticks": "whole run: plant periods the monitor saw a controller state for",
+            "controller_diagnostics": "the controller's last report: rates and percentiles over its last "
+                                      "1000 ticks, counts over the whole run",
+            "plant_diagnostics": "the plant's last report: percentiles over its last 1000 steps, counts over "
+                                 "the whole run",
+            "wall_time_s": "launcher start to end, including start-up and teardown"}
+
+
+def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
+    """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
+    internal-force error over ticks commanded in time and the late ones apart
+    (:func:`command_timing`)."""
+    arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": int(arrays["t"].size)}
+    ctx = run_context(args, sc)
+    out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
+    if arrays["t"].size:
+        out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"], t0=METRIC_T0_S))
+        if plant_timing is not None:
+            out.update(command_timing(arrays, plant_timing, sc.sim.dt, t0=METRIC_T0_S))
+    ctrl = mon.diag.get("dualarm/controller")
+    plant = mon.diag.get("dualarm/plant")
+    out["controller_diagnostics"] = for_clock(ctrl[2], args.clock, CONTROLLER_WALL) if ctrl else {}
+    out["plant_diagnostics"] = for_clock(plant[2], args.clock, PLANT_WALL) if plant else {}
+    if "safe_holds" not in out and plant:
+        # No timing file: the plant's last 1 s report (it misses a hold in the last second).
+        out["safe_holds"] = int(plant[2].get("watchdog_engagements", 0))
+    last_state = arrays["t"][-1] + 2 * sc.sim.dt if arrays["t"].size else 0.0  # rows end a tick early
+    plant_t = float(plant[2].get("sim_time_s", 0.0)) if plant else 0.0
+    out["plant_time_reached_s"] = round(max(last_state, plant_t), 6)
+    out["wall_time_s"] = wall
+    out["wall_time_includes_startup"] = True
+    if args.clock == "sim":  # on the wall clock it is 1 plus start-up: no figure
+        out["wall_s_per_sim_s"] = wall / max(args.duration, 1e-9)
+    out.update(timeline(mon.log, epoch_ns))
+    out["metric_window_s"] = [METRIC_T0_S, args.duration]
+    out["units"] = {k: v for k, v in UNITS.items() if k in out}
+    out["windows"] = windows(arrays["t"], args.duration)
+    out["scenario_values"] = _scenario_values(sc)
+    out["_arrays"] = {k: v for k, v in arrays.items()}
+    return out
+
+
+def _scenario_values(sc) -> dict:
+    from dualarm_sim.params import scenario_to_dict
+
+    return scenario_to_dict(sc)
+
+
+# ------------------------------------------------------------------ printing
+def verdict(s: dict) -> tuple[str, str]:
+    """``(level, last line)`` of a summary: ERROR, INCOMPLETE, WARN or OK, and where the outputs are.
+
+    Errors are the nodes' ERROR reports and children that died (``child_events``, added by
+    run_all); a restarted child is a warning.
+    """
+    events, child = s.get("events", []), s.get("child_events", [])
+    errors = [e for e in events if e["level"] == "ERROR"] + [c for c in child if c.get("action") != "restarted"]
+    # A WARN before plant time 0 is start-up (a node waiting for the others): listed, not counted.
+    warns = [e for e in events if e["level"] != "ERROR" and e["t_s"] >= 0.0]
+    warns += [c for c in child if c.get("action") == "restarted"]
+    reached, duration = s.get("plant_time_reached_s", 0.0), s.get("duration_s", 0.0)
+    where = s.get("outputs", {}).get("dir")
+    tail = f"outputs in {where}" if where else "no outputs written (--output DIR keeps them)"
+    n_w = f"{len(warns)} warning{'s' if len(warns) != 1 else ''}"
+    if errors:
+        first = errors[0]
+        what = (f"t = {first['t_s']:.3f} s {first['source']}: {first['message']}" if "t_s" in first
+                else f"child '{first['child']}' exited with code {first['exit_code']} ({first.get('action')})")
+        return "ERROR", (f"run_all: ERROR: {len(errors)} error{'s' if len(errors) != 1 else ''} during the run "
+                         f"(first: {what}), {n_w}, listed above; {tail}")
+    if reached + 1e-6 < duration - 0.01:
+        return "INCOMPLETE", (f"run_all: INCOMPLETE: the plant reached t = {reached:.3f} s of {duration:g} s, "
+                              f"{n_w}; {tail}")
+    if warns:
+        return "WARN", f"run_all: completed {duration:g} s on the {s.get('clock')} clock with {n_w}, listed above; {tail}"
+    return "OK", (f"run_all: OK: {duration:g} s on the {s.get('clock')} clock, no warnings or errors during the "
+                  f"run; {tail}")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def _window_of(key: str, w: dict) -> str:
+    if key in w:
+        return w[key]
+    if "in_time" in key or "late" in key or key in ("hold_ticks", "mse_instants_after_hold"):
+        return w["in_time"] if key.startswith("internal_force") else "whole run (the plant's timing file)"
+    return "whole run" if key == "safe_holds" else ""
+
+
+def summary_lines(s: dict) -> list[str]:
+    """The printed summary, line by line; the last is the :func:`verdict`."""
+    sc, ov = s.get("scenario", {}), s.get("overrides", {})
+    lines = [f"run_all summary: scenario {sc.get('name')} ({sc.get('file') or 'file not found'}), clock "
+             f"{s['clock']}, {s['duration_s']:g} s of plant time, dualarm {s.get('version')}"]
+    sets = ov.get("set") or []
+    lines.append(f"  overrides: {' '.join('--set ' + x for x in sets) or 'no --set'}; params file: "
+                 f"{ov.get('params_file') or 'none'}")
+    changes = s.get("parameter_changes", [])
+    lines.append("  live parameter changes: " + ("none" if not changes else f"{len(changes)}"))
+    lines += [f"    t = {c['t_s']:8.3f} s  {c['node']}  {c['name']} = {_fmt(c['value'])}" for c in changes]
+    w = s.get("windows", {})
+    lines.append(f"  figures (errors over t >= {s.get('metric_window_s', [METRIC_T0_S])[0]:g} s unless said):")
+    for key in FIGURES:
+        if key in s:
+            lines.append(f"    {key:36s} {_fmt(s[key]):30s} {UNITS.get(key, ''):14s} {_window_of(key, w)}")
+    clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
+    for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
+        d = s.get(f"{node}_diagnostics") or {}
+        got = [f"{k} {d[k]}" for k in shown if k in d]
+        if got:
+            lines.append(f"  {node} (its last report): " + ", ".join(got))
+    lines.append(_wall_line(s))
+    lines += _event_lines(s)
+    lines.append(verdict(s)[1])
+    return lines
+
+
+def _wall_line(s: dict) -> str:
+    text = f"  wall time {s.get('wall_time_s', float('nan')):.1f} s, including start-up and teardown"
+    if "wall_s_per_sim_s" in s:
+        text += f" ({s['wall_s_per_sim_s']:.2f} wall s per plant s)"
+    return text
+
+
+def _event_lines(s: dict) -> list[str]:
+    events = s.get("events", [])
+    child = s.get("child_events", [])
+    if not events and not child:
+        return ["  warnings and errors: none"]
+    lines = [f"  warnings and errors ({len(events) + len(child)}; t < 0: during start-up):"]
+    for e in events:
+        until = f" (until t = {e['until_s']:.3f} s)" if "until_s" in e else ""
+        lines.append(f"    t = {e['t_s']:8.3f} s  {e['level']:5s} {e['source']}: {e['message']}{until}")
+    if s.get("events_dropped"):
+        lines.append(f"    ... and {s['events_dropped']} more, not kept")
+    for c in child:
+        level = "WARN" if c.get("action") == "restarted" else "ERROR"
+        lines.append(f"    t = {c.get('died_at_s', 0.0):8.3f} s  {level:5s} child '{c['child']}' exited with code "
+                     f"{c['exit_code']}: {c.get('action')}")
+    return lines
+
+
+def print_summary(s: dict) -> None:
+    """Print :func:`summary_lines`; the verdict also goes into the summary (``verdict``)."""
+    s["verdict"], s["verdict_line"] = verdict(s)
+    for line in summary_lines(s):
+        print(line)
+    sys.stdout.flush()
