@@ -51,8 +51,9 @@ class EventLog:
     """The WARN/ERROR statuses, rejected-input counts and live parameter changes of a run.
 
     ``events``: dicts with ``stamp_ns``, ``source`` (the status name, e.g.
-    ``dualarm/controller``), ``level`` (``WARN``, ``ERROR``, ``STALE``), ``message`` and,
-    once the status went back to OK or changed, ``until_ns``.
+    ``dualarm/controller``), ``level`` (``WARN``, ``ERROR``, ``STALE``), ``message``, the
+    ``last_message`` of the same kind if it changed, and, once the status went back to OK or
+    changed, ``until_ns``.
     ``parameter_changes``: dicts with ``stamp_ns``, ``node``, ``name`` and ``value``.
     """
 
@@ -71,10 +72,17 @@ class EventLog:
         return event
 
     def status(self, stamp_ns: int, source: str, level, message: str, values: dict) -> None:
-        """One DiagnosticStatus as reported at ``stamp_ns``."""
+        """One DiagnosticStatus as reported at ``stamp_ns``.
+
+        A report of the same level whose message differs only in its numbers ("none new
+        for 730 ms", then "for 1732 ms") continues the event in force (its ``last_message``).
+        """
         n = level_number(level)
         cur = self._open.get(source)
-        if cur is not None and (n == 0 or (cur["level"], cur["message"]) != (level_name(n), message)):
+        if cur is not None and n > 0 and cur["level"] == level_name(n) and same_kind(cur["message"], message):
+            if message != cur["message"]:
+                cur["last_message"] = message
+        elif cur is not None:
             cur["until_ns"] = int(stamp_ns)
             del self._open[source]
             cur = None
@@ -96,12 +104,26 @@ class EventLog:
         if total > before:
             self._rejected[(source, reason)] = total
             self._add({"stamp_ns": int(stamp_ns), "source": source, "level": "WARN",
-                       "message": f"rejected input: {reason}: {total - before} ({total} in all)"})
+                       "message": f"rejected input: {reason}: {total - before} ({total} in all)", "count": total})
 
     def parameter_change(self, stamp_ns: int, node: str, name: str, value) -> None:
         """A parameter ``name`` of ``node`` set to ``value`` while the graph ran."""
         self.parameter_changes.append({"stamp_ns": int(stamp_ns), "node": node, "name": name,
                                        "value": plain(value)})
+
+
+def same_kind(a: str, b: str) -> bool:
+    """Two status messages that differ in their numbers only.
+
+    >>> same_kind("stale state (none new for 730 ms)", "stale state (none new for 1732 ms)")
+    True
+    >>> same_kind("tick 12 not commanded: stale stamp", "tick 40 not commanded: torque out of range computed")
+    False
+    """
+    import re
+
+    digits = re.compile(r"[-+]?[0-9][0-9.e+-]*")
+    return digits.sub("#", a) == digits.sub("#", b)
 
 
 def plain(value):

@@ -108,10 +108,15 @@ def progress_line(mon, t_plant: float, wall: float) -> str:
         rate = "controller: not heard yet"
     elif getattr(mon, "lockstep", False):
         rate = f"controller {ctrl[1] or '-'}"
+    elif math.isfinite(rate_hz := float(ctrl[2].get("rate_hz", "nan"))):
+        rate = f"controller {rate_hz:7.1f} Hz"
     else:
-        rate = f"controller {float(ctrl[2].get('rate_hz', 'nan')):7.1f} Hz"
+        rate = f"controller {ctrl[1] or 'starting'}"
     level = plant[1] if plant is not None else "not heard yet"
-    return f"t = {t_plant:7.3f} s  {figures}  {rate}  plant: {level or '-'}  (wall {wall:6.1f} s)"
+    log = getattr(mon, "log", None)
+    n = len(log.parameter_changes) if log is not None else 0
+    changed = f"  {n} live parameter change{'s' if n != 1 else ''}" if n else ""
+    return f"t = {t_plant:7.3f} s  {figures}  {rate}  plant: {level or '-'}{changed}  (wall {wall:6.1f} s)"
 
 
 # ------------------------------------------------------------------ what was run
@@ -234,6 +239,10 @@ def timeline(log, epoch_ns: int) -> dict:
     events = []
     for ev in log.events:
         e = {"t_s": t(ev["stamp_ns"]), "level": ev["level"], "source": ev["source"], "message": ev["message"]}
+        if "count" in ev:
+            e["count"] = ev["count"]
+        if "last_message" in ev:
+            e["last_message"] = ev["last_message"]
         if "until_ns" in ev:
             e["until_s"] = t(ev["until_ns"])
         events.append(e)
@@ -247,17 +256,27 @@ def for_clock(values: dict, clock: str, wall_only) -> dict:
     return dict(values) if clock == "wall" else {k: v for k, v in values.items() if k not in wall_only}
 
 
-def windows(t: np.ndarray, duration: float) -> dict:
-    """The part of the run each figure covers."""
+def windows(t: np.ndarray) -> dict:
+    """The part of the run each figure covers (``t``: plant time of the summarised ticks, s)."""
     instants = [w for w in PAPER_INSTANTS if t.size and w <= t[-1] + 1e-9]
-    after = f"t >= {METRIC_T0_S:g} s (to {duration:g} s)"
+    after = f"t >= {METRIC_T0_S:g} s" + (f" (to {t[-1]:.3f} s, the last tick summarised)" if t.size else "")
     band = f"{0.02 * PAPER_AMPLITUDE * 1e3:g} mm"
     return {"mse": "|e|^2 per axis at t = " + (", ".join(f"{w:g}" for w in instants) or "none") + " s (the "
                    "paper's instants 1, 4, ..., 28 s within the run)",
             "rmse_m": after, "settling_time_s": f"whole run: the last time |e| per axis exceeds {band}",
             "internal_force_error_rms_N": after + ", every arm and component",
             "internal_force_error_max_N": after + ", every arm and component",
-            "in_time": after + ", ticks commanded in time / late or held (the plant's timing file)",
+            "internal_force_error_in_time_rms_N": after + ", ticks commanded in time (the plant's timing file)",
+            "internal_force_error_in_time_max_N": after + ", ticks commanded in time (the plant's timing file)",
+            "internal_force_error_late_rms_N": after + ", late or held ticks and the one after each",
+            "internal_force_error_late_max_N": after + ", late or held ticks and the one after each",
+            "in_time_ticks": after, "late_affected_ticks": after,
+            "mse_in_time": "the paper's instants within the run that no safe hold came shortly before",
+            "mse_instants_in_time": "the paper's instants within the run that no safe hold came shortly before",
+            "mse_instants_after_hold": "the paper's instants a safe hold came shortly before",
+            "late_command_ticks": "whole run (the plant's timing file)",
+            "hold_ticks": "whole run (the plant's timing file)",
+            "safe_holds": "whole run",
             "chattering_Nm": "whole run: mean |tau(k) - tau(k-1)| per period and joint",
             "effort_rms_Nm": "whole run: RMS joint torque",
             "ticks": "whole run: plant periods the monitor saw a controller state for",
@@ -287,7 +306,7 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     if "safe_holds" not in out and plant:
         # No timing file: the plant's last 1 s report (it misses a hold in the last second).
         out["safe_holds"] = int(plant[2].get("watchdog_engagements", 0))
-    last_state = arrays["t"][-1] + 2 * sc.sim.dt if arrays["t"].size else 0.0  # rows end a tick early
+    last_state = arrays["t"][-1] + sc.sim.dt if arrays["t"].size else 0.0  # rows end a tick before the last state
     plant_t = float(plant[2].get("sim_time_s", 0.0)) if plant else 0.0
     out["plant_time_reached_s"] = round(max(last_state, plant_t), 6)
     out["wall_time_s"] = wall
@@ -295,9 +314,9 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     if args.clock == "sim":  # on the wall clock it is 1 plus start-up: no figure
         out["wall_s_per_sim_s"] = wall / max(args.duration, 1e-9)
     out.update(timeline(mon.log, epoch_ns))
-    out["metric_window_s"] = [METRIC_T0_S, args.duration]
+    out["metric_window_s"] = [METRIC_T0_S, float(arrays["t"][-1]) if arrays["t"].size else None]
     out["units"] = {k: v for k, v in UNITS.items() if k in out}
-    out["windows"] = windows(arrays["t"], args.duration)
+    out["windows"] = windows(arrays["t"])
     out["scenario_values"] = _scenario_values(sc)
     out["_arrays"] = {k: v for k, v in arrays.items()}
     return out
@@ -348,14 +367,6 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _window_of(key: str, w: dict) -> str:
-    if key in w:
-        return w[key]
-    if "in_time" in key or "late" in key or key in ("hold_ticks", "mse_instants_after_hold"):
-        return w["in_time"] if key.startswith("internal_force") else "whole run (the plant's timing file)"
-    return "whole run" if key == "safe_holds" else ""
-
-
 def summary_lines(s: dict) -> list[str]:
     """The printed summary, line by line; the last is the :func:`verdict`."""
     sc, ov = s.get("scenario", {}), s.get("overrides", {})
@@ -371,7 +382,7 @@ def summary_lines(s: dict) -> list[str]:
     lines.append(f"  figures (errors over t >= {s.get('metric_window_s', [METRIC_T0_S])[0]:g} s unless said):")
     for key in FIGURES:
         if key in s:
-            lines.append(f"    {key:36s} {_fmt(s[key]):30s} {UNITS.get(key, ''):14s} {_window_of(key, w)}")
+            lines.append(f"    {key:36s} {_fmt(s[key]):30s} {UNITS.get(key, ''):14s} {w.get(key, '')}")
     clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
     for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
         d = s.get(f"{node}_diagnostics") or {}
@@ -396,10 +407,13 @@ def _event_lines(s: dict) -> list[str]:
     child = s.get("child_events", [])
     if not events and not child:
         return ["  warnings and errors: none"]
-    lines = [f"  warnings and errors ({len(events) + len(child)}; t < 0: during start-up):"]
+    lines = [f"  warnings and errors ({len(events) + len(child)}; t: plant time of the nodes' 1 Hz report that "
+             "first had it, t < 0: during start-up):"]
     for e in events:
-        until = f" (until t = {e['until_s']:.3f} s)" if "until_s" in e else ""
-        lines.append(f"    t = {e['t_s']:8.3f} s  {e['level']:5s} {e['source']}: {e['message']}{until}")
+        until = (f" (until t = {e['until_s']:.3f} s)" if "until_s" in e
+                 else "" if "count" in e else " (still at the end)")
+        last = f"; last: {e['last_message']}" if "last_message" in e else ""
+        lines.append(f"    t = {e['t_s']:8.3f} s  {e['level']:5s} {e['source']}: {e['message']}{last}{until}")
     if s.get("events_dropped"):
         lines.append(f"    ... and {s['events_dropped']} more, not kept")
     for c in child:
