@@ -409,17 +409,19 @@ def _event_lines(s: dict) -> list[str]:
         return ["  warnings and errors: none"]
     lines = [f"  warnings and errors ({len(events) + len(child)}; t: plant time of the nodes' 1 Hz report that "
              "first had it, t < 0: during start-up):"]
+    timed = []
     for e in events:
         until = (f" (until t = {e['until_s']:.3f} s)" if "until_s" in e
                  else "" if "count" in e else " (still at the end)")
         last = f"; last: {e['last_message']}" if "last_message" in e else ""
-        lines.append(f"    t = {e['t_s']:8.3f} s  {e['level']:5s} {e['source']}: {e['message']}{last}{until}")
-    if s.get("events_dropped"):
-        lines.append(f"    ... and {s['events_dropped']} more, not kept")
+        timed.append((e["t_s"], f"{e['level']:5s} {e['source']}: {e['message']}{last}{until}"))
     for c in child:
         level = "WARN" if c.get("action") == "restarted" else "ERROR"
-        lines.append(f"    t = {c.get('died_at_s', 0.0):8.3f} s  {level:5s} child '{c['child']}' exited with code "
-                     f"{c['exit_code']}: {c.get('action')}")
+        timed.append((c.get("died_at_s", 0.0), f"{level:5s} child '{c['child']}' exited with code {c['exit_code']}: "
+                                               f"{c.get('action')}"))
+    lines += [f"    t = {t:8.3f} s  {text}" for t, text in sorted(timed, key=lambda x: x[0])]
+    if s.get("events_dropped"):
+        lines.append(f"    ... and {s['events_dropped']} more, not kept")
     return lines
 
 
