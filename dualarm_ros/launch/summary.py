@@ -316,7 +316,7 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     out.update(timeline(mon.log, epoch_ns))
     out["metric_window_s"] = [METRIC_T0_S, float(arrays["t"][-1]) if arrays["t"].size else None]
     out["units"] = {k: v for k, v in UNITS.items() if k in out}
-    out["windows"] = windows(arrays["t"])
+    out["windows"] = {k: v for k, v in windows(arrays["t"]).items() if k in out}
     out["scenario_values"] = _scenario_values(sc)
     out["_arrays"] = {k: v for k, v in arrays.items()}
     return out
