@@ -176,9 +176,9 @@ def test_summary_lists_errors_warnings_and_parameter_changes_with_their_times(tm
     assert any("t =   -0.500 s  WARN  dualarm/controller: waiting for wrench" in ln for ln in lines), lines
     assert any("rejected input: stale stamp: 3" in ln for ln in lines), lines
     last = lines[-1]
-    assert last.startswith("run_all: ERROR: 1 error during the run (first: t = 1.500 s dualarm/controller: "
-                           "stale state"), last
-    assert "1 warning," in last and str((tmp_path / "out").resolve()) in last, last  # start-up WARN not counted
+    assert last.startswith(f"run_all: outputs in {(tmp_path / 'out').resolve()}; ERROR: 1 error during the run "
+                           "(first: t = 1.500 s dualarm/controller: stale state"), last
+    assert "1 warning," in last, last  # the start-up WARN is listed, not counted
     assert s["verdict"] == "ERROR" and s["verdict_line"] == last
     assert "nan" not in "\n".join(lines)
 
@@ -186,7 +186,7 @@ def test_summary_lists_errors_warnings_and_parameter_changes_with_their_times(tm
 def test_verdict_of_a_clean_an_unfinished_and_a_restarted_run(tmp_path):
     s = summarize_run(FakeMonitor(diag=DIAG), load_scenario("paper"), 0, run_args(tmp_path), 4.0)
     level, line = verdict(s)
-    assert level == "OK" and line.startswith("run_all: OK: 2 s on the sim clock, no warnings or errors"), line
+    assert level == "OK" and line.endswith("; OK: 2 s on the sim clock, no warnings or errors during the run"), line
     short = summarize_run(FakeMonitor(ticks=700), load_scenario("paper"), 0, run_args(tmp_path), 4.0)
     level, line = verdict(short)
     assert level == "INCOMPLETE" and "the plant reached t = 0.699 s of 2 s" in line, line
@@ -226,7 +226,7 @@ def test_a_real_run_summary_is_truthful_and_reruns_the_same(ros_env, tmp_path):
     last = res.stdout.strip().splitlines()[-1]
     assert last == s["verdict_line"], last
     assert s["verdict"] == "OK" and not [e for e in s["events"] if e["level"] == "ERROR"]
-    assert s["plant_time_reached_s"] >= 2.0 and str(out_dir.resolve()) in last, last
+    assert s["plant_time_reached_s"] >= 2.0 and last.startswith(f"run_all: outputs in {out_dir.resolve()}; OK: "), last
     assert "nan" not in res.stdout
     # The command it carries runs the same thing: on the sim clock, the same figures.
     again = shlex.split(s["command"])
@@ -274,7 +274,7 @@ def test_a_live_parameter_change_and_an_interrupted_run_are_in_the_summary(ros_e
     assert 1.0 <= change["t_s"] <= s["plant_time_reached_s"], (change, s["plant_time_reached_s"])
     assert f"controller.K_I = 0.7" in out
     last = out.strip().splitlines()[-1]
-    assert last.startswith("run_all: INCOMPLETE: the plant reached t = ") and "of 600 s" in last, last
+    assert "; INCOMPLETE: the plant reached t = " in last and "of 600 s" in last, last
     assert "rate_hz" in s["controller_diagnostics"]  # wall clock: the loop timing is kept
 
 

@@ -9,9 +9,9 @@ clock used: no loop timing on the sim clock, where the plant waits for every com
 ``summary.json`` also has what it takes to run the same thing again (``command``,
 ``scenario``, ``overrides``, ``clock``, ``duration_s``, ``version``).
 
-The last line printed is the verdict: ``OK``, ``WARN`` (warnings, listed above),
-``ERROR`` (an error during the run, or a child that died) or ``INCOMPLETE`` (the plant did
-not reach the duration), and where the outputs are.
+The last line printed says where the outputs are and the verdict: ``OK``, ``WARN``
+(warnings, listed above), ``ERROR`` (an error during the run, or a child that died) or
+``INCOMPLETE`` (the plant did not reach the duration).
 """
 
 from __future__ import annotations
@@ -330,11 +330,15 @@ def _scenario_values(sc) -> dict:
 
 # ------------------------------------------------------------------ printing
 def verdict(s: dict) -> tuple[str, str]:
-    """``(level, last line)`` of a summary: ERROR, INCOMPLETE, WARN or OK, and where the outputs are.
+    """``(level, last line)`` of a summary: ERROR, INCOMPLETE, WARN or OK.
 
-    Errors are the nodes' ERROR reports and children that died (``child_events``, added by
-    run_all); a restarted child is a warning.
+    The line is :func:`dualarm_sim.cli.wrote`'s ("run_all: outputs in DIR", what every
+    command ends with) followed by the verdict, so the last line says both. Errors are the
+    nodes' ERROR reports and children that died (``child_events``, added by run_all); a
+    restarted child is a warning.
     """
+    from dualarm_sim.cli import wrote
+
     events, child = s.get("events", []), s.get("child_events", [])
     errors = [e for e in events if e["level"] == "ERROR"] + [c for c in child if c.get("action") != "restarted"]
     # A WARN before plant time 0 is start-up (a node waiting for the others): listed, not counted.
@@ -342,21 +346,21 @@ def verdict(s: dict) -> tuple[str, str]:
     warns += [c for c in child if c.get("action") == "restarted"]
     reached, duration = s.get("plant_time_reached_s", 0.0), s.get("duration_s", 0.0)
     where = s.get("outputs", {}).get("dir")
-    tail = f"outputs in {where}" if where else "no outputs written (--output DIR keeps them)"
+    head = wrote("run_all", where) if where else "run_all: no outputs written (--output DIR keeps them)"
     n_w = f"{len(warns)} warning{'s' if len(warns) != 1 else ''}"
     if errors:
         first = errors[0]
         what = (f"t = {first['t_s']:.3f} s {first['source']}: {first['message']}" if "t_s" in first
                 else f"child '{first['child']}' exited with code {first['exit_code']} ({first.get('action')})")
-        return "ERROR", (f"run_all: ERROR: {len(errors)} error{'s' if len(errors) != 1 else ''} during the run "
-                         f"(first: {what}), {n_w}, listed above; {tail}")
-    if reached + 1e-6 < duration - 0.01:
-        return "INCOMPLETE", (f"run_all: INCOMPLETE: the plant reached t = {reached:.3f} s of {duration:g} s, "
-                              f"{n_w}; {tail}")
-    if warns:
-        return "WARN", f"run_all: completed {duration:g} s on the {s.get('clock')} clock with {n_w}, listed above; {tail}"
-    return "OK", (f"run_all: OK: {duration:g} s on the {s.get('clock')} clock, no warnings or errors during the "
-                  f"run; {tail}")
+        level, body = "ERROR", (f"{len(errors)} error{'s' if len(errors) != 1 else ''} during the run "
+                                f"(first: {what}), {n_w}, listed above")
+    elif reached + 1e-6 < duration - 0.01:
+        level, body = "INCOMPLETE", f"the plant reached t = {reached:.3f} s of {duration:g} s, {n_w}"
+    elif warns:
+        level, body = "WARN", f"{duration:g} s on the {s.get('clock')} clock with {n_w}, listed above"
+    else:
+        level, body = "OK", f"{duration:g} s on the {s.get('clock')} clock, no warnings or errors during the run"
+    return level, f"{head}; {level}: {body}"
 
 
 def _fmt(v) -> str:
@@ -425,9 +429,12 @@ def _event_lines(s: dict) -> list[str]:
     return lines
 
 
-def print_summary(s: dict) -> None:
-    """Print :func:`summary_lines`; the verdict also goes into the summary (``verdict``)."""
+def print_summary(s: dict, last_line: bool = True) -> None:
+    """Print :func:`summary_lines`, the verdict last unless ``last_line`` is False (the caller
+    prints ``s["verdict_line"]`` itself, after writing the outputs); the verdict also goes
+    into the summary (``verdict``, ``verdict_line``)."""
     s["verdict"], s["verdict_line"] = verdict(s)
-    for line in summary_lines(s):
+    lines = summary_lines(s)
+    for line in lines if last_line else lines[:-1]:
         print(line)
     sys.stdout.flush()
