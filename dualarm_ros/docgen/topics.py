@@ -75,6 +75,13 @@ TOPICS = {
                 ("status[].values (plant)", "sim_time_s, steps, object_x_m/y_m, mode (command or hold), watchdog_engagements, hold_steps, hold_moved_mm (object motion since the last hold began), hold_started_s, hold_after_last_command_ms, commands accepted / rejected / late, rejected counts per reason, latency_ms p50/p99/max (state publish to command receipt), step_cost_ms, tick_late_ms (tick start minus deadline), published_ms (last publish done minus deadline), `sent: <topic>` per published topic"),
                 ("status[].values (controller)", "rate_hz, period_error_ms p50/p99/max, compute_ms, state_age_ms, state_arrival_ms (receipt minus stamp), ticks, commands, overruns, missed_ticks, state_late, late_states_answered (late states answered in a paced catch-up), stale_wrench, tracking_error_m and internal_force_error_max_N (the newest tick), input rejected per reason, `sent: <topic>`; loop statistics cover the last 1000 ticks"),
                 ("status[].values (reference)", "windows, next_knot, horizon_s, `sent: <topic>`")]),
+    "/viz/markers": dict(
+        type="visualization_msgs/msg/MarkerArray", pub="viz", sub="RViz, Foxglove (3D panel), recorder",
+        rate="30 Hz of plant time (viz rate_hz) on either clock: a state is drawn when its stamp reaches the next multiple of 1/rate_hz",
+        qos="reliable, volatile, keep last 10", units="m; frame `world` (there is no /tf: tf2_msgs is not on the package index, so every marker is in `world`); force arrows 0.02 m per N",
+        fields=[("markers[].header.stamp", "the stamp of the /joint_states message drawn"),
+                ("markers[].ns, id", "`bases`, `links` (one LINE_STRIP per arm, id = arm - 1), `joints`, `object` (a CUBE spanning the grasp points), `grasps`, `force` (ARROW per arm: F_e_i at its grasp point), `F_Id` (fainter ARROW per arm), `reference path` (x_d over the last 6.3 s and the window ahead), `x_d`; ids are stable, so a display updates in place"),
+                ("markers[].points / pose", "forward kinematics of the joint states (eq. 8) with the scenario's geometry: agrees with /object/state to rounding")]),
     "/clock": dict(
         type="rosgraph_msgs/msg/Clock", pub="plant (sim clock only)", sub="every node with use_sim_time",
         rate="one per plant step, as fast as lockstep runs", qos="reliable, volatile, keep all (the recorder gets every step's clock; use_sim_time subscribers take the newest)",

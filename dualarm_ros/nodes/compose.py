@@ -22,11 +22,12 @@ def makers(names):
     from .controller import ControllerNode
     from .plant import PlantNode
     from .reference import ReferenceNode
+    from .viz import VizNode
 
-    table = {"plant": PlantNode, "controller": ControllerNode, "reference": ReferenceNode}
+    table = {"plant": PlantNode, "controller": ControllerNode, "reference": ReferenceNode, "viz": VizNode}
     unknown = [n for n in names if n not in table]
     if unknown:
-        raise SystemExit(f"compose: unknown node(s) {unknown}; allowed: {', '.join(NODES)}")
+        raise SystemExit(f"compose: unknown node(s) {unknown}; allowed: {', '.join(table)}")
     return [table[n] for n in names]
 
 
@@ -38,7 +39,8 @@ def main(argv=None) -> int:
     argv = sys.argv if argv is None else argv
     ap = argparse.ArgumentParser(prog="python -m dualarm_ros.nodes.compose", description=__doc__.split("\n\n")[0])
     ap.add_argument("--nodes", default=",".join(NODES),
-                    help="comma-separated nodes to run in this process (default: all three)")
+                    help="comma-separated nodes to run in this process: plant, controller, reference, viz "
+                         "(default: the first three)")
     ap.add_argument("--collect", metavar="PATH",
                     help="also collect /object/state and /controller/state in this process and write them "
                          "to PATH (.npz) at exit: run_all's summary on the sim clock "

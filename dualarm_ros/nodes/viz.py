@@ -1,0 +1,165 @@
+"""The viz node: the cell as a 3D scene on ``/viz/markers``, for RViz, Foxglove and bags.
+
+``python -m dualarm_ros.nodes.viz --ros-args -p scenario:=paper [-p rate_hz:=30.0]``
+
+Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` and
+``/reference/internal_force``; publishes ``/viz/markers`` (visualization_msgs/MarkerArray,
+frame ``world``; the markers are listed in :mod:`dualarm_ros.nodes.markers`) at
+``rate_hz`` of **plant time** on either clock: a state is drawn when its stamp reaches the
+next multiple of 1/rate_hz s, and the markers carry that state's stamp. The geometry is the
+scenario's (:mod:`dualarm_sim.scene`): the arms by forward kinematics of the joint states,
+the object where the joints put it.
+
+Not the plant: the 1 kHz loop publishes no markers. On the sim clock run_all runs this node
+inside the composed graph's process (messages between its nodes stay in-process); on the
+wall clock as a process of its own.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.scene import object_box, scene_at
+
+from ..runtime.cdr import joint_state_template, wrench_template
+from ..runtime.diagnostics import finite
+from ..runtime.idle import log_startup
+from ..runtime.parameters import ScenarioParameters
+from ..runtime.process import run_node
+from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns
+from ..runtime.topics import QOS_STREAM, internal_force_names, joint_names, qos_reference
+from .reference_windows import WindowRefused, internal_force_window, trajectory_window
+
+#: The drawn reference path: x_d from this long ago ... (s)
+PATH_BEHIND_S = 6.3
+#: ... to the end of the newest window, one point every this many ticks.
+PATH_EVERY_TICKS = 20
+
+
+class VizNode(Node):
+    def __init__(self):
+        super().__init__("viz")
+        self.params = ScenarioParameters(self)
+        sc = self.params.scenario
+        self.declare_parameter("rate_hz", 30.0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+            description="markers per second of plant time (Hz, > 0 and at most 1/sim.dt)"))
+        rate = float(self.get_parameter("rate_hz").value)
+        self.dt_ns = step_ns(sc.sim.dt)
+        if not (rate > 0.0 and rate <= NS_PER_S / self.dt_ns):
+            raise SystemExit(f"viz: rate_hz = {rate!r} Hz is out of range: (0, {NS_PER_S / self.dt_ns:g}] "
+                             "(at most one scene per control period)")
+        self.every_ns = max(self.dt_ns, int(round(NS_PER_S / rate / self.dt_ns)) * self.dt_ns)
+        self.model = MultiArmSystem.from_scenario(sc, compiled=False)
+        self.k = sc.k
+        self.box = object_box(sc)
+        self.names = joint_names(self.k)
+        self.js_tpl = joint_state_template(self.names)
+        self.w_tpl = wrench_template("world")
+        self.forces = np.full(2 * self.k, np.nan)
+        self.epoch_ns = None  # plant time 0 on the ROS clock: the reference's windows carry it
+        self.x_d = {}         # tick -> (x, y) of the windows received
+        self.F_Id = deque()   # (tick, values), in time order
+        self.next_ns = None
+        self.drawn = 0
+        self.rejected = 0
+        self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)
+        for i in range(self.k):
+            self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
+                                     lambda data, i=i: self.on_wrench_raw(i, data), QOS_STREAM, raw=True)
+        qos = qos_reference(sc.graph)
+        self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, qos)
+        self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, qos)
+        self.pub = self.create_publisher(MarkerArray, "viz/markers", 10)
+        log_startup(self, f"viz: {self.k} arms, /viz/markers every {self.every_ns / 1e6:g} ms of plant time")
+
+    # ------------------------------------------------------------------ inputs
+    def on_wrench_raw(self, i: int, data: bytes) -> None:
+        if not self.w_tpl.matches(data):
+            self.rejected += 1
+            return
+        v = self.w_tpl.unpack(data)
+        if finite((v["fx"], v["fy"])):
+            self.forces[2 * i:2 * i + 2] = v["fx"], v["fy"]
+
+    def on_trajectory(self, msg: JointTrajectory) -> None:
+        epoch = stamp_to_ns(msg.header.stamp)
+        try:
+            first, knots = trajectory_window(msg, epoch, self.dt_ns)
+        except WindowRefused:
+            self.rejected += 1
+            return
+        self.epoch_ns = epoch
+        for j, (x, _v, _a) in enumerate(knots):
+            self.x_d[first + j] = x
+
+    def on_force_ref(self, msg: JointTrajectory) -> None:
+        try:
+            entries = internal_force_window(msg, internal_force_names(self.k), stamp_to_ns(msg.header.stamp),
+                                            self.dt_ns)
+        except WindowRefused:
+            self.rejected += 1
+            return
+        for tick, values in entries:
+            while self.F_Id and self.F_Id[-1][0] >= tick:  # a newer window replaces what it covers
+                self.F_Id.pop()
+            self.F_Id.append((tick, values))
+
+    def on_state_raw(self, data: bytes) -> None:
+        if not self.js_tpl.matches(data):
+            self.rejected += 1
+            return
+        v = self.js_tpl.unpack(data)
+        stamp = v["stamp"]
+        if self.next_ns is not None and stamp < self.next_ns:
+            return
+        pos = v["position"]
+        if not finite(pos):
+            self.rejected += 1
+            return
+        self.next_ns = (stamp // self.every_ns + 1) * self.every_ns
+        self.draw(stamp, pos)
+
+    # ------------------------------------------------------------------ output
+    def _reference_at(self, tick: int):
+        """x_d at ``tick``, the drawn path around it, and F_Id in force at ``tick``."""
+        x_d = self.x_d.get(tick)
+        for old in [t for t in self.x_d if t < tick - int(PATH_BEHIND_S * NS_PER_S / self.dt_ns)]:
+            del self.x_d[old]
+        ticks = sorted(t for t in self.x_d if t % PATH_EVERY_TICKS == 0)
+        path = np.array([self.x_d[t] for t in ticks]) if len(ticks) > 1 else None
+        while len(self.F_Id) > 1 and self.F_Id[1][0] <= tick:
+            self.F_Id.popleft()
+        F_Id = self.F_Id[0][1] if self.F_Id and self.F_Id[0][0] <= tick else None
+        return x_d, path, F_Id
+
+    def draw(self, stamp_ns: int, pos) -> None:
+        from .markers import scene_markers
+
+        qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k)]
+        x_d, path, F_Id = (None, None, None)
+        if self.epoch_ns is not None:
+            x_d, path, F_Id = self._reference_at((stamp_ns - self.epoch_ns) // self.dt_ns)
+        forces = None if np.isnan(self.forces).any() else self.forces
+        t = (stamp_ns - (self.epoch_ns or 0)) / NS_PER_S
+        scene = scene_at(self.model, qs, t=t, forces=forces, F_Id=F_Id, x_d=x_d)
+        self.pub.publish(scene_markers(scene, self.box, stamp_ns, path))
+        self.drawn += 1
+
+
+def main(args=None) -> int:
+    return run_node(VizNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

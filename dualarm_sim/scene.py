@@ -1,0 +1,118 @@
+"""What a picture of the cell shows: the arms, the object, the forces, the reference.
+
+One geometry for every way the cell is drawn: the ROS ``viz`` node's 3D markers, the
+animation of a recorded run and the animation of an offline result. A :class:`Scene` is
+computed from the joint angles by forward kinematics (eq. 8) and from the scenario's
+geometry (k arms, any link lengths, grasp offsets), so what is drawn is what the plant
+integrates; nothing is drawn from a second model.
+
+The object of the paper is a point mass (sec. 4); it is drawn as a box spanning its grasp
+points (:func:`object_box`), centred on x, with the grasp points marked on its sides.
+
+>>> from dualarm_sim.params import load_scenario
+>>> from dualarm_sim.model import MultiArmSystem
+>>> sc = load_scenario("paper")
+>>> model = MultiArmSystem.from_scenario(sc)
+>>> qs = [arm.ik(1.0 + arm.rx, 1.0 + arm.ry) for arm in model.arms]
+>>> s = scene_at(model, qs)
+>>> s.object_xy.round(12).tolist(), s.grasps.round(12).tolist()
+([1.0, 1.0], [[0.8, 1.0], [1.2, 1.0]])
+>>> object_box(sc)
+(0.4, 0.2)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Drawn length of a force arrow, per newton (m/N): 5 N is drawn 0.1 m long.
+FORCE_SCALE_M_PER_N = 0.02
+
+
+@dataclass
+class Scene:
+    """The cell at one instant, in the world frame (m, N).
+
+    Attributes
+    ----------
+    t : float
+        Plant time of the state drawn (s).
+    bases, elbows, tips : (k, 2) arrays
+        Each arm's base, elbow and end effector (forward kinematics, eq. 8).
+    object_xy : (2,) array
+        The object's position x, from the joints (:mod:`dualarm_sim.sensing`).
+    grasps : (k, 2) array
+        The grasp points x + r_OG_i (eq. 8): the tips, for a rigid grasp.
+    forces : (k, 2) array or None
+        The force each end effector applies to the object, F_e_i (eq. 1).
+    F_Id : (k, 2) array or None
+        The desired internal force per arm (eq. 14's F_Id, arranged per arm).
+    x_d : (2,) array or None
+        The desired object position at ``t``.
+    """
+
+    t: float
+    bases: np.ndarray
+    elbows: np.ndarray
+    tips: np.ndarray
+    object_xy: np.ndarray
+    grasps: np.ndarray
+    forces: np.ndarray | None = None
+    F_Id: np.ndarray | None = None
+    x_d: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def k(self) -> int:
+        return len(self.bases)
+
+
+def scene_at(model, qs, t: float = 0.0, forces=None, F_Id=None, x_d=None) -> Scene:
+    """The :class:`Scene` of joint angles ``qs`` ((q1, q2) per arm, rad) of ``model``.
+
+    ``forces`` and ``F_Id`` are flat ``[f1x, f1y, f2x, f2y, ...]`` (N) or per-arm pairs;
+    ``x_d`` the desired position (m). Any of them may be None (not drawn).
+    """
+    k = model.k
+    bases = np.empty((k, 2))
+    elbows = np.empty((k, 2))
+    tips = np.empty((k, 2))
+    obj = np.zeros(2)
+    for i, (arm, (q1, q2)) in enumerate(zip(model.arms, qs)):
+        bases[i] = arm.bx, arm.by
+        elbows[i] = arm.bx + arm.l1 * math.cos(q1), arm.by + arm.l1 * math.sin(q1)
+        tips[i] = arm.fk(q1, q2)
+        obj += tips[i] - (arm.rx, arm.ry)
+    obj /= k
+    grasps = obj + np.array([(arm.rx, arm.ry) for arm in model.arms])
+    return Scene(t=float(t), bases=bases, elbows=elbows, tips=tips, object_xy=obj, grasps=grasps,
+                 forces=_per_arm(forces, k, "forces"), F_Id=_per_arm(F_Id, k, "F_Id"),
+                 x_d=None if x_d is None else np.asarray(x_d, dtype=float).reshape(2))
+
+
+def _per_arm(values, k: int, what: str):
+    if values is None:
+        return None
+    a = np.asarray(values, dtype=float)
+    if a.size != 2 * k:
+        raise ValueError(f"{what} has {a.size} values; a scene of {k} arms needs {2 * k} (x, y per arm)")
+    return a.reshape(k, 2)
+
+
+def object_box(sc) -> tuple[float, float]:
+    """The drawn object's width and height (m): the span of the grasp points, and half of
+    it in the other direction (at least 0.1 m each), from the scenario's grasp offsets."""
+    offs = np.array([a.grasp_offset for a in sc.arms], dtype=float)
+    span = offs.max(axis=0) - offs.min(axis=0)
+    w = max(float(span[0]), 0.1)
+    h = max(float(span[1]), 0.5 * w, 0.1)
+    return round(w, 12), round(h, 12)
+
+
+def arrow(start, force, scale: float = FORCE_SCALE_M_PER_N) -> tuple[np.ndarray, np.ndarray]:
+    """The start and end point (m) of a force arrow drawn at ``start``."""
+    s = np.asarray(start, dtype=float)
+    return s, s + scale * np.asarray(force, dtype=float)
