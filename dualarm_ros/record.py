@@ -63,6 +63,7 @@ PROJECT_TOPICS = {
     "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
     "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/viz/markers": "visualization_msgs/msg/MarkerArray",        # the 3D scene (viz node), for Foxglove
     "/joint_commands": "sensor_msgs/msg/JointState",
     "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
     "/controller/state": "sensor_msgs/msg/JointState",

@@ -122,6 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "on the sim clock (its nodes take turns, so separate processes only add the "
                          "transport between them), off on the wall clock and with --restart; --no-compose: one "
                          "process per node")
+    ap.add_argument("--viz", action=argparse.BooleanOptionalAction, default=True,
+                    help="run the viz node: the arms, the object and the forces as a 3D scene on "
+                         "/viz/markers (visualization_msgs/MarkerArray) for RViz and Foxglove, 30 Hz of plant "
+                         "time; in the composed graph's process on the sim clock")
     return ap
 
 
@@ -250,6 +254,8 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
 
     names = ["graph"] if args.compose else list(NODES)
+    if args.viz and not args.compose:
+        names.append("viz")
     if args.record:
         names.append("record")
     wall0 = time.monotonic()

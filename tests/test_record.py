@@ -34,7 +34,7 @@ TYPES = {"/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometr
          "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
          "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
          "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock",
-         "/parameter_events": "rcl_interfaces/msg/ParameterEvent"}
+         "/parameter_events": "rcl_interfaces/msg/ParameterEvent", "/viz/markers": "visualization_msgs/msg/MarkerArray"}
 
 
 def run_all(env, *args, timeout=300):

@@ -69,6 +69,8 @@ def build_env(args) -> dict:
 def node_params(name: str, args, epoch_ns: int) -> dict:
     """The parameters run_all gives node ``name`` (besides the user's --set and params file)."""
     params = {"scenario": args.scenario, "sim.duration": float(args.duration)}
+    if name == "viz":  # an observer: it draws the states' stamps, on either clock
+        return params
     # Each node follows the sources run_all launched (runtime/sources.py), by node name.
     params.update({"plant": {"follow.controller": "/controller"},
                    "controller": {"follow.plant": "/plant", "follow.reference": "/reference"}}.get(name, {}))
@@ -119,12 +121,13 @@ def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
     sim clock it also collects the states run_all summarises (:func:`collected_path`)."""
     import yaml
 
-    sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in NODES}
+    nodes = list(NODES) + (["viz"] if getattr(args, "viz", False) else [])
+    sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in nodes}
     path = workdir / "compose_params.yaml"
     path.write_text(yaml.safe_dump(sections, sort_keys=False))
     collect = ["--collect", str(collected_path(workdir))] if args.clock == "sim" else []
-    return ([sys.executable, "-m", "dualarm_ros.nodes.compose"] + collect + ["--ros-args", "--params-file", str(path)]
-            + user_args(args))
+    return ([sys.executable, "-m", "dualarm_ros.nodes.compose", "--nodes", ",".join(nodes)] + collect
+            + ["--ros-args", "--params-file", str(path)] + user_args(args))
 
 
 #: How many of a child's last stderr lines a failure report quotes.

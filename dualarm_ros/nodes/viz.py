@@ -67,6 +67,8 @@ class VizNode(Node):
         self.js_tpl = joint_state_template(self.names)
         self.w_tpl = wrench_template("world")
         self.forces = np.full(2 * self.k, np.nan)
+        self.force_stamps = np.full(self.k, -1, dtype=np.int64)
+        self.pending = None   # (stamp, positions) due to be drawn once its wrench samples are in
         self.epoch_ns = None  # plant time 0 on the ROS clock: the reference's windows carry it
         self.x_d = {}         # tick -> (x, y) of the windows received
         self.F_Id = deque()   # (tick, values), in time order
@@ -89,8 +91,9 @@ class VizNode(Node):
             self.rejected += 1
             return
         v = self.w_tpl.unpack(data)
-        if finite((v["fx"], v["fy"])):
+        if finite((v["fx"], v["fy"])) and v["stamp"] >= self.force_stamps[i]:
             self.forces[2 * i:2 * i + 2] = v["fx"], v["fy"]
+            self.force_stamps[i] = v["stamp"]
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         epoch = stamp_to_ns(msg.header.stamp)
@@ -128,7 +131,17 @@ class VizNode(Node):
             self.rejected += 1
             return
         self.next_ns = (stamp // self.every_ns + 1) * self.every_ns
-        self.draw(stamp, pos)
+        if self.pending is not None:  # its wrench samples never came: drawn with the newest
+            self.draw(*self.pending)
+        self.pending = (stamp, pos)
+        self.after_drain()
+
+    def after_drain(self) -> None:
+        """Draw the pending state once every arm's wrench sample of its stamp is in (the
+        loop calls this after each pass over the subscriptions)."""
+        if self.pending is not None and self.force_stamps.min() >= self.pending[0]:
+            self.draw(*self.pending)
+            self.pending = None
 
     # ------------------------------------------------------------------ output
     def _reference_at(self, tick: int):

@@ -34,7 +34,7 @@ from dualarm_sim.params import (SECTIONS, ArmParams, Scenario, check_overrides, 
 #: of one of these names is no misspelling even in a process whose node does not declare it
 #: (``run_all --set`` reaches every node).
 NODE_PARAMETERS = ("scenario", "method", "lockstep", "epoch_ns", "observers", "command_interface",
-                   "follow.controller", "follow.plant", "follow.reference", "timing_file", "use_sim_time",
+                   "follow.controller", "follow.plant", "follow.reference", "timing_file", "use_sim_time", "rate_hz",
                    "start_type_description_service")
 #: rclpy's QoS overrides (``qos_overrides./topic.publisher.depth``) are no misspelling either.
 NODE_PARAMETER_PREFIXES = ("qos_overrides.",)

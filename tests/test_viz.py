@@ -1,0 +1,102 @@
+"""The viz node's 3D scene, recorded and checked against the states it draws.
+
+run_all starts the viz node by default (in the composed graph's process on the sim clock,
+as a process of its own on the wall clock); the recorder records ``/viz/markers``. Every
+recorded scene must be the scenario's geometry at one recorded state: the object box where
+``/object/state`` has the object, each link as long as the scenario says, each arm's end
+effector on its grasp point, to 1 mm.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message
+
+from dualarm_ros.bag import read_messages
+from dualarm_sim.params import load_scenario
+
+pytestmark = pytest.mark.ros
+PY = sys.executable
+MM = 1e-3
+
+
+def _stamp(h) -> int:
+    return h.stamp.sec * 10**9 + h.stamp.nanosec
+
+
+def _record(env, tmp_path: Path, *args) -> Path:
+    bag = tmp_path / "bag"
+    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--record", str(bag), "--output", str(tmp_path / "run"),
+                          *args], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return bag
+
+
+def _decoded(bag: Path):
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
+
+    types = {"/viz/markers": MarkerArray, "/object/state": Odometry, "/joint_states": JointState}
+    out = {t: [] for t in types}
+    for topic, _ty, _log, _pub, _seq, data in read_messages(bag, topics=list(types)):
+        out[topic].append(deserialize_message(data, types[topic]))
+    return out
+
+
+def _check_scenes(msgs, sc):
+    odom = {_stamp(m.header): (m.pose.pose.position.x, m.pose.pose.position.y) for m in msgs["/object/state"]}
+    joints = {_stamp(m.header): list(m.position) for m in msgs["/joint_states"]}
+    scenes = msgs["/viz/markers"]
+    assert scenes, "no /viz/markers recorded"
+    for arr in scenes:
+        by = {(m.ns, m.id): m for m in arr.markers}
+        stamp = _stamp(arr.markers[0].header)
+        assert {_stamp(m.header) for m in arr.markers} == {stamp} and {m.header.frame_id for m in arr.markers} == {"world"}
+        assert stamp in odom and stamp in joints, "a scene stamped with no recorded state"
+        obj = by[("object", 0)].pose.position
+        assert np.hypot(obj.x - odom[stamp][0], obj.y - odom[stamp][1]) < MM
+        grasps = [(p.x, p.y) for p in by[("grasps", 0)].points]
+        for i, arm in enumerate(sc.arms):
+            base, elbow, tip = [(p.x, p.y) for p in by[("links", i)].points]
+            assert np.allclose(base, arm.base, atol=MM)
+            assert abs(np.hypot(*np.subtract(elbow, base)) - arm.link_lengths[0]) < MM
+            assert abs(np.hypot(*np.subtract(tip, elbow)) - arm.link_lengths[1]) < MM
+            assert np.hypot(*np.subtract(tip, grasps[i])) < MM  # a rigid grasp
+            assert np.hypot(tip[0] - arm.grasp_offset[0] - odom[stamp][0], tip[1] - arm.grasp_offset[1] - odom[stamp][1]) < MM
+            # the joint angles drawn are the recorded ones: q1 is the first link's direction
+            q1 = joints[stamp][2 * i]
+            assert np.allclose(np.subtract(elbow, base), arm.link_lengths[0] * np.array([np.cos(q1), np.sin(q1)]),
+                               atol=MM)
+            assert ("force", i) in by and ("F_Id", i) in by
+        assert ("x_d", 0) in by and len(by[("reference path", 0)].points) > 10
+    return sorted(_stamp(a.markers[0].header) for a in scenes)
+
+
+def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
+    sc = load_scenario("paper")
+    msgs = _decoded(_record(ros_env, tmp_path, "--clock", "sim", "--duration", "3"))
+    stamps = _check_scenes(msgs, sc)
+    # 30 Hz of plant time: one scene per 33 ms of stamps (the lockstep sends every state), t = 0 to 3 s
+    gaps = np.diff(stamps)
+    assert set(gaps.tolist()) == {33_000_000}, sorted(set(gaps.tolist()))
+    assert 85 <= len(stamps) <= 92
+    # F_Id drawn as the scenario's: arm 1 (5, 5) N, 0.02 m per N
+    f = next(m for m in msgs["/viz/markers"][-1].markers if (m.ns, m.id) == ("F_Id", 0))
+    assert np.allclose([f.points[1].x - f.points[0].x, f.points[1].y - f.points[0].y], [0.1, 0.1], atol=1e-9)
+
+
+def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):
+    sc = load_scenario("three_arms")
+    msgs = _decoded(_record(ros_env, tmp_path, "--clock", "wall", "--duration", "3", "--scenario", "three_arms"))
+    stamps = _check_scenes(msgs, sc)
+    assert len(msgs["/viz/markers"][0].markers) == 4 + 3 * sc.k + 2  # bases, joints, object, grasps; per arm a link, a force, F_Id; path, x_d
+    assert len(stamps) >= 30  # a loaded machine may drop a few; 3 s of plant time at 30 Hz is 90
+
+
+def test_no_viz_leaves_the_scene_out(ros_env, tmp_path):
+    bag = _record(ros_env, tmp_path, "--clock", "sim", "--duration", "1", "--no-viz")
+    assert not list(read_messages(bag, topics=["/viz/markers"]))
