@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.cli import add_output, add_scenario, parser, wrote
+from dualarm_sim.cli import add_output, add_scenario, parser
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
@@ -406,16 +406,20 @@ def main(argv=None) -> int:
         rclpy.try_shutdown()
     except Exception:
         pass
-    print_summary(summary)
+    print_summary(summary, last_line=False)
     args.output.mkdir(parents=True, exist_ok=True)
     arrays = summary.pop("_arrays")
     np.savez(args.output / "run.npz", **arrays)
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
         for line in lines:
             print(line, file=sys.stderr)
-    print(wrote("run_all", args.output), flush=True)
+        if code and summary.get("verdict") in ("OK", "WARN"):  # the run was fine, its teardown not
+            summary["verdict"] = "ERROR"
+            summary["verdict_line"] = (summary["verdict_line"].split("; ", 1)[0]
+                                       + f"; ERROR at teardown: {'; '.join(lines) or f'exit code {code}'}")
+    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    print(summary["verdict_line"], flush=True)  # "run_all: outputs in DIR; OK: ..." (launch/summary.verdict)
     return code
 
 
