@@ -23,7 +23,7 @@ against the one schema (:mod:`dualarm_sim.params`), and ``--record DIR`` must be
 empty, writable directory: each error is one line naming the parameter, its value, units
 and allowed range (a misspelt name gets the nearest valid names), and run_all exits with
 code 2. A child that dies makes the launcher stop the others and exit non-zero, naming
-the child, its exit code and its last stderr lines; during start-up that includes the
+the child, its exit code and the lines it reported; during start-up that includes the
 recorder, which the lockstep plant would otherwise wait for.
 ``--output DIR`` (default ``out/run_all``) gets ``summary.json`` and the collected arrays (``run.npz``);
 with ``--timing DIR`` as well, the summary also has the internal-force error over the

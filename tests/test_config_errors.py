@@ -139,11 +139,11 @@ def test_run_all_takes_whole_numbers_for_float_parameters(ros_env, tmp_path):
 @pytest.mark.ros
 def test_a_child_that_dies_during_start_up_stops_the_run_with_its_reason(ros_env, tmp_path):
     """The graph's process refuses a node parameter run_all does not type-check: run_all
-    stops at once, naming the child, its exit code and its last stderr line."""
+    stops at once, naming the child, its exit code and the line it reported."""
     out = run_all(["--set", "lockstep=maybe", "-o", str(tmp_path / "out")], ros_env, timeout=600)
     assert out.returncode != 0
     assert "Traceback" not in out.stderr, out.stderr
-    assert "exited with code 2 during start-up; its last stderr:" in out.stderr, out.stderr
+    assert "exited with code 2 during start-up; it said:" in out.stderr, out.stderr
     assert "'lockstep' to 'maybe'" in out.stderr, out.stderr
 
 

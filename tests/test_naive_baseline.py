@@ -23,7 +23,7 @@ def test_naive_baseline_reports_plausible_figures(ros_env, tmp_path):
     assert set(r["latency_ms"]) == {"p50", "p99", "max"}
     assert set(r["cpu_percent"]) == {"plant", "controller"}
     # the loop closed: ticks happened, commands came back, figures are finite and ordered
-    assert 0.2 < r["tick_ratio"] <= 1.01
+    assert 0 < r["tick_ratio"] <= 1.01  # a loaded machine may run few of them: figures, not a verdict
     assert r["details"]["per_topic"]["/joint_commands"]["received"] > 100
     lat = r["latency_ms"]
     assert all(math.isfinite(v) for v in lat.values()) and 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1000

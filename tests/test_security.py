@@ -8,7 +8,6 @@ import re
 import pytest
 
 from dualarm_ros import run_all
-from dualarm_sim.errors import ParameterError
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
@@ -25,9 +24,9 @@ def test_the_warning_is_given_for_subnet_only():
 @pytest.mark.parametrize("discovery, warned", [("subnet", True), ("localhost", False)])
 def test_run_all_prints_it_once_to_stderr_before_anything_starts(capsys, discovery, warned):
     # A scenario that does not exist stops run_all before any child or rclpy starts.
-    with pytest.raises(ParameterError, match="not found"):
-        run_all.main(["--discovery", discovery, "--scenario", str(ROOT / "no_such_scenario.yaml")])
+    assert run_all.main(["--discovery", discovery, "--scenario", str(ROOT / "no_such_scenario.yaml")]) == 2
     out, err = capsys.readouterr()
+    assert "not found" in err and "Traceback" not in err
     assert err.count(run_all.SUBNET_WARNING) == (1 if warned else 0)
     assert run_all.SUBNET_WARNING not in out
 

@@ -7,12 +7,10 @@ wheels' environment carries over) and holds the read end of the launcher's lifel
 
 from __future__ import annotations
 
-import collections
 import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -135,47 +133,44 @@ STDERR_TAIL_LINES = 5
 
 
 def spawn(cmd: list[str], env: dict, pass_fds=()) -> subprocess.Popen:
-    """Start a child whose stderr still reaches the user live, line by line, and whose last
-    lines are kept (``p.stderr_tail``) so that a child that dies can be reported with its
-    reason (:func:`death_report`)."""
-    p = subprocess.Popen(cmd, env=env, pass_fds=pass_fds, stderr=subprocess.PIPE)
-    p.stderr_tail = collections.deque(maxlen=STDERR_TAIL_LINES)
-    p.stderr_tee = threading.Thread(target=_tee, args=(p.stderr, p.stderr_tail), daemon=True,
-                                    name=f"stderr-{p.pid}")
-    p.stderr_tee.start()
+    """Start a child whose stderr is the user's (inherited: it reaches the user live and
+    survives the launcher), and whose fatal and configuration lines are also written to a
+    file of its own (``runtime.process.say``), so that a child that dies can be reported
+    with its reason (:func:`death_report`)."""
+    import tempfile
+
+    from ..runtime.process import ERROR_FILE_ENV
+
+    fd, path = tempfile.mkstemp(prefix="dualarm-child-", suffix=".err")
+    os.close(fd)
+    p = subprocess.Popen(cmd, env=dict(env, **{ERROR_FILE_ENV: path}), pass_fds=pass_fds)
+    p.error_file = path
     return p
 
 
-def _tee(pipe, tail) -> None:
-    """Copy a child's stderr to ours as it comes, keeping its last lines in ``tail``."""
-    out = getattr(sys.stderr, "buffer", None)
-    for line in iter(pipe.readline, b""):
-        text = line.decode("utf-8", "replace").rstrip()
-        if text:
-            tail.append(text)
-        try:
-            if out is not None:
-                out.write(line)
-                out.flush()
-            else:
-                print(text, file=sys.stderr, flush=True)
-        except (OSError, ValueError):  # our stderr is gone: keep draining the child's
-            pass
-    pipe.close()
+def _last_words(p) -> list[str]:
+    path = getattr(p, "error_file", None)
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            return [line.rstrip() for line in f if line.strip()][-STDERR_TAIL_LINES:]
+    except (OSError, TypeError):
+        return []
 
 
 def finish_tees(children, timeout: float = 2.0) -> None:
-    """Wait briefly for the stopped children's last stderr lines to be copied."""
-    deadline = time.monotonic() + timeout
+    """Remove the stopped children's error files (their contents were reported)."""
     for p in children:
-        tee = getattr(p, "stderr_tee", None)
-        if tee is not None:
-            tee.join(max(0.0, deadline - time.monotonic()))
+        path = getattr(p, "error_file", None)
+        if path:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
 
 
 def death_report(name: str, p: subprocess.Popen, when: str = "") -> str:
     """Why child ``name`` stopped (``when``: e.g. " during start-up"): its exit code (or
-    signal) and its last stderr lines."""
+    signal) and the last lines it reported (``runtime.process.say``)."""
     rc = p.returncode
     how = f"exited with code {rc}"
     if rc is not None and rc < 0:
@@ -183,11 +178,8 @@ def death_report(name: str, p: subprocess.Popen, when: str = "") -> str:
             how = f"was killed by {signal.Signals(-rc).name}"
         except ValueError:
             pass
-    tee = getattr(p, "stderr_tee", None)
-    if tee is not None:
-        tee.join(1.0)  # its last words are still in the pipe
-    tail = list(getattr(p, "stderr_tail", ()))
-    return f"child '{name}' {how}{when}" + (f"; its last stderr: {' | '.join(tail)}" if tail else "")
+    tail = _last_words(p)
+    return f"child '{name}' {how}{when}" + (f"; it said: {' | '.join(tail)}" if tail else "")
 
 
 def cpu_percent(children: dict, cpu0: dict) -> dict:

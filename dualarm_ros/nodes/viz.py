@@ -28,6 +28,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from dualarm_sim.errors import ParameterError
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.scene import object_box, scene_at
 
@@ -57,8 +58,8 @@ class VizNode(Node):
         rate = float(self.get_parameter("rate_hz").value)
         self.dt_ns = step_ns(sc.sim.dt)
         if not (rate > 0.0 and rate <= NS_PER_S / self.dt_ns):
-            raise SystemExit(f"viz: rate_hz = {rate!r} Hz is out of range: (0, {NS_PER_S / self.dt_ns:g}] "
-                             "(at most one scene per control period)")
+            raise ParameterError(f"rate_hz = {rate!r} Hz is out of range: allowed (0, {NS_PER_S / self.dt_ns:g}] Hz "
+                                 "(at most one scene per control period)")
         self.every_ns = max(self.dt_ns, int(round(NS_PER_S / rate / self.dt_ns)) * self.dt_ns)
         self.model = MultiArmSystem.from_scenario(sc, compiled=False)
         self.k = sc.k

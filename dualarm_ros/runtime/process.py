@@ -67,7 +67,7 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     try:
         transport.apply_loop_transport()  # before rclpy.init: the middleware reads it there
     except transport.TransportError as err:
-        print(f"[{name}] {err}", file=sys.stderr, flush=True)
+        say(f"[{name}] {err}")
         return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -101,7 +101,9 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:  # a node that decides to stop (e.g. refused reference)
-        code = int(exc.code or 0)
+        if isinstance(exc.code, str):
+            say(exc.code)
+        code = exc.code if isinstance(exc.code, int) else (1 if exc.code else 0)
     except Exception:
         # A node that already reported a fatal error and shut down exits with its code.
         if not any(getattr(n, "exit_code", 0) for n in nodes):
@@ -156,10 +158,29 @@ def _first_line(err) -> str:
     return text[0] if text else type(err).__name__
 
 
+#: A launcher's file for the child's last words (run_all: launch/children.spawn): the lines
+#: :func:`say` prints go there too, so a child that stops during start-up is reported with
+#: its reason while its stderr stays the user's own (no pipe through the launcher, which a
+#: launcher's death would cut).
+ERROR_FILE_ENV = "DUALARM_ERROR_FILE"
+
+
+def say(line: str) -> None:
+    """Print a fatal or configuration line to stderr, and to the launcher's error file."""
+    print(line, file=sys.stderr, flush=True)
+    path = os.environ.get(ERROR_FILE_ENV)
+    if path:
+        try:
+            with open(path, "a", encoding="utf-8") as f:
+                f.write(line + "\n")
+        except OSError:
+            pass
+
+
 def config_error(name: str, message: str) -> int:
     """Print a configuration error, one line per problem, prefixed with the process name; 2."""
     for line in message.strip().splitlines() or ["bad configuration"]:
-        print(f"[{name}] {line}", file=sys.stderr, flush=True)
+        say(f"[{name}] {line}")
     return 2
 
 
@@ -223,7 +244,7 @@ def fatal(node, message: str, code: int = 2) -> None:
     import rclpy
 
     node.get_logger().fatal(message)
-    print(f"[{node.get_name()}] FATAL: {message}", file=sys.stderr, flush=True)
+    say(f"[{node.get_name()}] FATAL: {message}")
     node.exit_code = code
     shutdown_quietly()
 
