@@ -393,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = parser("python -m dualarm_ros.analyze", __doc__.split("\n")[0],
                 ["python -m dualarm_ros.analyze out/bag",
                  "python -m dualarm_ros.analyze out/bag -o out/analysis --no-csv",
-                 "python -m dualarm_ros.analyze out/bag --dt 0.002   # override the period found in the bag"])
+                 "python -m dualarm_ros.analyze out/bag --animate   # also out/analyze/run.gif"])
     ap.add_argument("bag", type=Path, metavar="BAG", help="bag directory (metadata.yaml + .mcap)")
     add_output(ap, "analyze")
     ap.add_argument("--out", type=Path, action=_DeprecatedOut, help=argparse.SUPPRESS)
@@ -402,6 +402,12 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default: the spacing of the /joint_states stamps)")
     ap.add_argument("--no-figures", action="store_true", help="do not draw the paper's figures")
     ap.add_argument("--no-csv", action="store_true", help="do not write one CSV per topic")
+    ap.add_argument("--animate", nargs="?", const="run.gif", default=None, metavar="FILE",
+                    help="also write an animation of the run (arms, object, forces, reference; .gif, or .mp4 "
+                         "where ffmpeg is installed), FILE relative to the output directory (default when "
+                         "given without FILE: run.gif)")
+    ap.add_argument("--scenario", default="paper", metavar="NAME|PATH",
+                    help="the geometry to animate when the bag has no /plant parameters on /parameter_events")
     return ap
 
 
@@ -428,6 +434,17 @@ def main(argv=None) -> int:
         written += [p.name for p in paper_figures({"recorded": arr}, out)]
     if not args.no_csv:
         written += [f"csv/{p.name}" for p in write_csvs(msgs, out / "csv")]
+    if args.animate and arr["t"].size:
+        from .animate import animate_bag
+
+        try:
+            anim = animate_bag(msgs, arr, summary["dt_s"], summary["epoch_ns"], out / args.animate, args.scenario)
+        except (ValueError, OSError) as err:
+            print(f"analyze: --animate: {err}", file=sys.stderr)
+            return 2
+        written.append(Path(anim["path"]).name)
+        print(f"analyze: animation {anim['path']}: {anim['frames']} frames, {anim['bytes'] / 1e6:.1f} MB, "
+              f"made in {anim['seconds']:.1f} s (scenario {anim['scenario']})")
     print(f"analyze: {summary['ticks']} ticks, dt {summary['dt_s'] * 1e3:g} ms (from {summary['dt_source']}); "
           f"mse {_fmt(summary.get('mse'))}")
     changes = summary["parameter_changes"]

@@ -128,9 +128,11 @@ def animate(panels, box, out, path=None, fps: int = 20, suptitle: str = "") -> d
         raise ValueError(f"animate: every panel needs the same number of scenes (> 0); got "
                          f"{[len(sc) for _, sc in panels]}")
     lo, hi = _limits(panels, box)
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.9), squeeze=False)
     if suptitle:
-        fig.suptitle(suptitle, fontsize=9)
+        import textwrap
+
+        fig.suptitle("\n".join(textwrap.wrap(suptitle, 70 * len(panels))), fontsize=8)
     drawn = [_Panel(ax, title, scenes[0], box, path, lo, hi) for ax, (title, scenes) in zip(axes[0], panels)]
     fig.tight_layout()
 

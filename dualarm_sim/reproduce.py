@@ -166,6 +166,7 @@ EXAMPLES = [
     "python -m dualarm_sim.reproduce",
     "python -m dualarm_sim.reproduce --duration 5 -o /tmp/repro",
     "python -m dualarm_sim.reproduce --duration 30 --study robustness --jobs 2",
+    "python -m dualarm_sim.reproduce --duration 10 --animate   # also out/reproduce/animation.gif",
 ]
 
 
@@ -182,6 +183,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="an extra study to run (repeatable; default: none)")
     ap.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel processes")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--animate", nargs="?", const="animation.gif", default=None, metavar="FILE",
+                    help="also animate the proposed controller and the baseline side by side (.gif, or .mp4 "
+                         "where ffmpeg is installed), FILE relative to the output directory (default when given "
+                         "without FILE: animation.gif)")
     return ap
 
 
@@ -197,6 +202,27 @@ def main(argv=None) -> int:
     except DualarmError as err:         # a bad scenario: one line, no traceback
         print(f"reproduce: {err}", file=sys.stderr)
         return 2
+
+
+def animate_runs(proposed: Scenario, baseline: Scenario, path, source: str) -> dict:
+    """The proposed controller and the baseline side by side (:mod:`dualarm_sim.animation`),
+    simulated again here (the study's runs return metrics and arrays, not states)."""
+    from .animation import animate, frame_indices, scenes_of_result
+    from .model import MultiArmSystem
+    from .scene import object_box
+    from .simulate import simulate
+
+    panels = []
+    for title, sc in (("proposed (fuzzy SMC)", proposed), ("baseline", baseline)):
+        res = simulate(sc)
+        idx = frame_indices(res.t.size, sc.sim.dt)
+        panels.append((title, scenes_of_result(res, MultiArmSystem.from_scenario(sc), idx)))
+    n = min(len(p[1]) for p in panels)  # a run that diverged stops early
+    panels = [(title, scenes[:n]) for title, scenes in panels]
+    c = proposed.controller
+    caption = (f"scenario {source}; Λ = {c.lambda_:g}, k_d = {c.k_d:g}, w = {c.w:g}, K_I = {c.K_I:g}, "
+               f"Γ = {c.gamma:g}; clock: offline simulation, dt {proposed.sim.dt * 1e3:g} ms")
+    return animate(panels, object_box(proposed), path, path=res.x_d[::20], suptitle=caption)
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -239,6 +265,10 @@ def _reproduce(args: argparse.Namespace) -> int:
 
         figs = {k: results[k][1] for k in ("proposed", "baseline") if results[k][1] is not None}
         paper_figures(figs, out, figure_info(base, "offline simulation", source=str(args.scenario)))
+    if args.animate:
+        anim = animate_runs(runs["proposed"], runs["baseline"], out / args.animate, str(args.scenario))
+        print(f"reproduce: animation {anim['path']}: {anim['frames']} frames, {anim['bytes'] / 1e6:.1f} MB, "
+              f"made in {anim['seconds']:.1f} s")
     print(md)
     print(f"wrote summary.json, summary.md{'' if args.no_figures else ' and fig3-6 PNGs'}")
     print(cli.wrote("reproduce", out))

@@ -53,3 +53,35 @@ def test_force_arrow_scale_and_bad_sizes(paper):
     model = MultiArmSystem.from_scenario(paper)
     with pytest.raises(ValueError, match="forces has 3 values; a scene of 2 arms needs 4"):
         scene_at(model, [(0.5, 1.0), (2.0, -1.0)], forces=[1.0, 2.0, 3.0])
+
+
+def test_animation_of_an_offline_run(paper, tmp_path):
+    """One drawing for every animation: a GIF with one frame per 0.1 s of plant time, the
+    arms where the joints put them (frames differ as the object moves)."""
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    from dualarm_sim.animation import animate, frame_indices, scenes_of_result
+
+    sc = paper.replace(sim=paper.sim.replace(duration=1.0))
+    res = simulate(sc)
+    idx = frame_indices(res.t.size, sc.sim.dt)
+    assert idx.tolist() == list(range(0, 1000, 100))
+    scenes = scenes_of_result(res, MultiArmSystem.from_scenario(sc), idx)
+    assert [s.t for s in scenes] == pytest.approx(res.t[idx])
+    info = animate([("a", scenes), ("b", scenes)], object_box(sc), tmp_path / "a.gif", path=res.x_d[::20])
+    assert info["frames"] == 10 and 0 < info["bytes"] < 5e6
+    im = Image.open(tmp_path / "a.gif")
+    assert im.n_frames == 10
+    first = np.asarray(im.convert("RGB")).copy()
+    im.seek(9)
+    assert (np.asarray(im.convert("RGB")) != first).any()
+    with pytest.raises(ValueError, match="same number of scenes"):
+        animate([("a", scenes), ("b", scenes[:3])], object_box(sc), tmp_path / "b.gif")
+
+
+def test_frame_indices_bound_the_frames():
+    from dualarm_sim.animation import MAX_FRAMES, frame_indices
+
+    assert frame_indices(0, 0.001).size == 0
+    assert frame_indices(120_001, 0.001).size == MAX_FRAMES  # a 2 min run is thinned further

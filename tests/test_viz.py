@@ -78,7 +78,8 @@ def _check_scenes(msgs, sc):
 
 def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
     sc = load_scenario("paper")
-    msgs = _decoded(_record(ros_env, tmp_path, "--clock", "sim", "--duration", "3"))
+    bag = _record(ros_env, tmp_path, "--clock", "sim", "--duration", "3")
+    msgs = _decoded(bag)
     stamps = _check_scenes(msgs, sc)
     # 30 Hz of plant time: one scene per 33 ms of stamps (the lockstep sends every state), t = 0 to 3 s
     gaps = np.diff(stamps)
@@ -87,6 +88,15 @@ def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
     # F_Id drawn as the scenario's: arm 1 (5, 5) N, 0.02 m per N
     f = next(m for m in msgs["/viz/markers"][-1].markers if (m.ns, m.id) == ("F_Id", 0))
     assert np.allclose([f.points[1].x - f.points[0].x, f.points[1].y - f.points[0].y], [0.1, 0.1], atol=1e-9)
+
+    # the same run as an animation, from the bag (analyze --animate): one frame per 0.1 s
+    out = subprocess.run([PY, "-m", "dualarm_ros.analyze", str(bag), "-o", str(tmp_path / "an"), "--no-csv",
+                          "--no-figures", "--animate"], env=ros_env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "analyze: animation " in out.stdout and "30 frames" in out.stdout, out.stdout
+    from PIL import Image
+
+    assert Image.open(tmp_path / "an" / "run.gif").n_frames == 30
 
 
 def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):

@@ -137,9 +137,13 @@ class VizNode(Node):
         self.after_drain()
 
     def after_drain(self) -> None:
-        """Draw the pending state once every arm's wrench sample of its stamp is in (the
-        loop calls this after each pass over the subscriptions)."""
-        if self.pending is not None and self.force_stamps.min() >= self.pending[0]:
+        """Draw the pending state once every arm's wrench sample of its stamp and the
+        reference at its time are in (the loop calls this after each pass over the
+        subscriptions); if they never come, the next state due draws it as it is."""
+        if self.pending is None or self.force_stamps.min() < self.pending[0] or self.epoch_ns is None:
+            return
+        tick = (self.pending[0] - self.epoch_ns) // self.dt_ns
+        if tick in self.x_d and self.F_Id and self.F_Id[0][0] <= tick:
             self.draw(*self.pending)
             self.pending = None
 
