@@ -31,7 +31,7 @@ def scenario_of_bag(msgs: dict, fallback: str = "paper"):
     base = load_scenario(declared["scenario"])
     k = max([int(n[3:n.index(".")]) for n in declared if n.startswith("arm") and "." in n] or [base.k])
     names = set(parameter_names(k))
-    sc, errors = check_overrides(base, {n: v for n, v in declared.items() if n in names})
+    sc, errors = check_overrides(base, {n: v for n, v in declared.items() if n in names and v is not None})
     if errors:
         raise ValueError(f"the plant's recorded parameters do not form a scenario: {errors[0]}")
     return sc, f"{declared['scenario']} with the plant's recorded parameters"
