@@ -1,0 +1,340 @@
+"""The Foxglove bridge: the running graph, live, over the Foxglove WebSocket protocol.
+
+``python -m dualarm_ros.foxglove [--port 8765] [--host 127.0.0.1] [--ros-args ...]``
+
+Every topic of the graph (the project's, ``/viz/markers``, ``/parameter_events``,
+``/rosout``) is advertised as a channel with message encoding ``cdr`` and its ``ros2msg``
+schema, the text rosbag2 stores (:func:`dualarm_ros.bag.message_definition`); the bytes a
+client receives are the CDR bytes the bridge took from DDS, untouched. The parameters
+capability maps onto the nodes' ROS parameters (:mod:`.parameters`); both subprotocol names
+are accepted on one port (:mod:`.proxy`).
+
+Why it cannot disturb the loop:
+
+* A ROS subscription exists only while some client subscribes to its channel (the
+  sdk's ``on_subscribe``/``on_unsubscribe``); with no client the bridge adds no reader
+  to any stream.
+* Its readers keep last, never keep all: best effort for the streams (never acknowledged,
+  so no writer ever waits for the bridge, even on the sim clock where the streams are
+  keep-all writers that wait for keep-all readers), reliable and transient local only for
+  latched topics (the reference windows), whose writers keep last too.
+* A client never reaches the ROS side: messages go to the sdk's per-client queues, which
+  drop a slow client's oldest data; the receive loop never waits for a client.
+* Its own process, the observers' set-up: the discovery profile, the launcher's lifeline
+  (it stops when ``run_all`` dies), signals that only set a flag, and the recorder's lean
+  receive loop (an rcl wait set, batches, no executor).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+from dualarm_sim.cli import parser
+
+from .proxy import SUBPROTOCOLS, SubprotocolProxy
+
+#: The default public port (the Foxglove app's default for a WebSocket connection).
+DEFAULT_PORT = 8765
+#: Reader depth of a stream: 50 ms of a 1 kHz topic, for a bridge that is scheduled late.
+STREAM_DEPTH = 50
+#: Reader depth of a latched topic (the reference keeps its windows ahead of now).
+LATCHED_DEPTH = 100
+#: How often the graph's topics are looked up (s).
+DISCOVERY_S = 0.5
+#: One wake-up per batch, not per message (s): 1 kHz streams arrive a few at a time.
+COALESCE_S = 0.005
+#: Sim clock: the server time is sent to clients at most this often (wall s).
+TIME_EVERY_S = 0.02
+
+EXAMPLES = [
+    "python -m dualarm_ros.foxglove                      # ws://127.0.0.1:8765",
+    "python -m dualarm_ros.foxglove --port 9000 --host 0.0.0.0",
+    "python -m dualarm_ros.foxglove --ros-args -p use_sim_time:=true   # a graph on the sim clock",
+]
+
+
+def reader_qos(latched: bool):
+    """The bridge's reader QoS: keep last; best effort, or reliable transient local if latched."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if latched:
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LATCHED_DEPTH,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
+class Topic:
+    """One graph topic: its Foxglove channel and, while a client wants it, its ROS subscription."""
+
+    __slots__ = ("name", "type_name", "channel", "cls", "sub", "take", "count", "seen")
+
+    def __init__(self, name, type_name, channel, cls):
+        self.name, self.type_name, self.channel, self.cls = name, type_name, channel, cls
+        self.sub = self.take = None
+        self.count = 0          # messages forwarded
+        self.seen = True        # listed in the last discovery pass
+
+
+class Bridge:
+    """The ROS side: discovery, channels, lazy subscriptions and the receive loop (main thread)."""
+
+    def __init__(self, node, server, sim_time: bool):
+        self.node, self.server, self.sim_time = node, server, sim_time
+        self.topics: dict[str, Topic] = {}
+        self.stop = False
+        self.dirty = True       # a client subscribed or unsubscribed: reconcile the subscriptions
+        self.sim_ns = 0
+        self._last_time = 0.0
+        self._ws = None
+        self._warned: set[str] = set()
+
+    # ------------------------------------------------------------------ discovery
+    def discover(self) -> None:
+        """A channel for every topic with one type; a topic gone from the graph loses its channel."""
+        for t in self.topics.values():
+            t.seen = False
+        for name, types in self.node.get_topic_names_and_types():
+            t = self.topics.get(name)
+            if t is not None:
+                t.seen = True
+            elif len(types) == 1:
+                self._advertise(name, types[0])
+        for name in [n for n, t in self.topics.items() if not t.seen]:
+            self._unsubscribe(self.topics[name])
+            self.topics.pop(name).channel.close()
+
+    def _advertise(self, name: str, type_name: str) -> None:
+        import foxglove
+
+        from ..bag import BagError, message_definition
+        from ..runtime.messages import get_message
+
+        try:
+            schema = message_definition(type_name)
+            cls = get_message(type_name)
+        except (BagError, ImportError, AttributeError, ValueError) as err:
+            if name not in self._warned:
+                self._warned.add(name)
+                print(f"foxglove: {name} not served: no definition of {type_name}: {err}", file=sys.stderr,
+                      flush=True)
+            return
+        channel = foxglove.Channel(name, message_encoding="cdr", schema=foxglove.Schema(
+            name=type_name, encoding="ros2msg", data=schema.encode()))
+        self.topics[name] = Topic(name, type_name, channel, cls)
+
+    # -------------------------------------------------------------- subscriptions
+    def wanted(self, t: Topic) -> bool:
+        """Whether ``t`` needs its ROS subscription: a client has it, or it is the sim clock."""
+        return t.channel.has_sinks() or (self.sim_time and t.name == "/clock")
+
+    def reconcile(self) -> None:
+        """Subscribe to what clients want, unsubscribe from what none wants any longer."""
+        self.dirty = False
+        for t in self.topics.values():
+            if self.wanted(t) and t.sub is None:
+                self._subscribe(t)
+            elif not self.wanted(t) and t.sub is not None:
+                self._unsubscribe(t)
+
+    def _subscribe(self, t: Topic) -> None:
+        from rclpy.qos import DurabilityPolicy
+
+        pubs = self.node.get_publishers_info_by_topic(t.name)
+        latched = bool(pubs) and all(
+            int(p.qos_profile.durability) == int(DurabilityPolicy.TRANSIENT_LOCAL) for p in pubs)
+        t.sub = self.node.create_subscription(t.cls, t.name, lambda _m: None, reader_qos(latched), raw=True)
+        t.take = t.sub.handle.take_message
+        self._ws = None
+
+    def _unsubscribe(self, t: Topic) -> None:
+        if t.sub is not None:
+            self.node.destroy_subscription(t.sub)
+            t.sub = t.take = None
+            self._ws = None
+
+    # --------------------------------------------------------------- receive loop
+    def spin(self) -> None:
+        """Until :attr:`stop`: discover, reconcile, wait for messages, forward them."""
+        from ..runtime.rcl import SubscriptionWaitSet
+
+        next_discovery = 0.0
+        while not self.stop:
+            now = time.monotonic()
+            if now >= next_discovery:
+                self.discover()
+                self.dirty = True
+                next_discovery = now + DISCOVERY_S
+            if self.dirty:
+                self.reconcile()
+            active = [t for t in self.topics.values() if t.sub is not None]
+            if not active:
+                time.sleep(0.05)
+                continue
+            if self._ws is None:
+                self._ws = SubscriptionWaitSet([t.sub.handle for t in active], self.node.context.handle)
+            self._ws.wait(50_000_000)  # GIL released; a stop request is seen within 50 ms
+            time.sleep(COALESCE_S)
+            self.drain(active)
+
+    def drain(self, active: list[Topic]) -> None:
+        """Take every queued message and log its bytes on its channel."""
+        for t in active:
+            take, cls, log = t.take, t.cls, t.channel.log
+            clock = self.sim_time and t.name == "/clock"
+            while True:
+                r = take(cls, True)
+                if r is None:
+                    break
+                data, info = r
+                if clock:
+                    self._clock(data)
+                log(data, log_time=self.sim_ns if self.sim_time else info["received_timestamp"])
+                t.count += 1
+
+    def _clock(self, data: bytes) -> None:
+        import struct
+
+        sec, nsec = struct.unpack_from("<iI", data, 4)  # after the 4-byte CDR header
+        self.sim_ns = sec * 1_000_000_000 + nsec
+        now = time.monotonic()
+        if now - self._last_time >= TIME_EVERY_S:
+            self._last_time = now
+            self.server.broadcast_time(self.sim_ns)
+
+
+class Listener:
+    """The sdk's callbacks (its threads): subscriptions flag the bridge; parameters go to ROS."""
+
+    def __init__(self, bridge_ref: dict, params):
+        self.ref, self.params = bridge_ref, params
+
+    def _flag(self) -> None:
+        bridge = self.ref.get("bridge")
+        if bridge is not None:
+            bridge.dirty = True
+
+    def on_subscribe(self, client, channel) -> None:
+        self._flag()
+
+    def on_unsubscribe(self, client, channel) -> None:
+        self._flag()
+
+    def on_get_parameters(self, client, param_names, request_id=None):
+        return self.params.get(list(param_names))
+
+    def on_set_parameters(self, client, parameters, request_id=None):
+        from foxglove import StatusLevel
+
+        values, refused = self.params.set(list(parameters))
+        server = self.ref.get("server")
+        for i, why in enumerate(refused):
+            print(f"foxglove: {why}", file=sys.stderr, flush=True)
+            if server is not None:
+                server.publish_status(why, StatusLevel.Error, id=f"parameter-refused-{request_id or ''}-{i}")
+        return values
+
+    def on_parameters_subscribe(self, param_names) -> None:
+        self.params.subscribed.update(param_names)
+
+    def on_parameters_unsubscribe(self, param_names) -> None:
+        self.params.subscribed.difference_update(param_names)
+
+
+def _parse(argv):
+    ap = parser("python -m dualarm_ros.foxglove", __doc__.split("\n")[0], EXAMPLES)
+    ap.add_argument("--port", type=int, default=DEFAULT_PORT,
+                    help="public TCP port for Foxglove clients (0: any free port)")
+    ap.add_argument("--host", default="127.0.0.1",
+                    help="address to listen on (0.0.0.0: every interface; the protocol has no authentication)")
+    args = ap.parse_args(argv)
+    if not 0 <= args.port <= 65535:
+        ap.error(f"--port = {args.port} is out of range: 0 to 65535")
+    return args
+
+
+def _start(node, params_node, args):
+    """The sdk's server on a private loopback port and the proxy on the public one."""
+    import foxglove
+    from foxglove.websocket import Capability
+
+    from .parameters import GraphParameters
+
+    sim_time = bool(node.get_parameter("use_sim_time").value)
+    params = GraphParameters(params_node, exclude={node.get_fully_qualified_name(),
+                                                   params_node.get_fully_qualified_name()})
+    ref: dict = {}
+    caps = [Capability.Parameters] + ([Capability.Time] if sim_time else [])
+    server = foxglove.start_server(name="dualarm", host="127.0.0.1", port=0, capabilities=caps,
+                                   server_listener=Listener(ref, params), supported_encodings=["cdr"])
+    proxy = SubprotocolProxy(args.host, args.port, server.port)
+    try:
+        proxy.start()
+    except OSError as err:
+        server.stop()
+        raise OSError(f"cannot listen on {args.host}:{args.port}: {err.strerror or err}") from None
+    bridge = Bridge(node, server, sim_time)
+    params.on_change = server.publish_parameter_values
+    ref.update(bridge=bridge, server=server)
+    params.start()
+    return bridge, server, proxy
+
+
+def main(argv=None) -> int:
+    """Serve the graph until SIGINT/SIGTERM or the launcher's death; 0, or 2 if it cannot start."""
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parse(remove_ros_args(["foxglove"] + argv)[1:])
+
+    from ..runtime import lifeline
+    from ..runtime.process import dump_stacks_on_sigusr1
+    from ..runtime.transport import discovery_profile
+
+    os.environ.update(discovery_profile())  # before rclpy.init: longer discovery announcements
+    import rclpy
+    from rclpy.node import Node
+
+    dump_stacks_on_sigusr1()
+    rclpy.init(args=["foxglove"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    state: dict = {}
+
+    def on_signal(signum, _frame):
+        state["signal"] = signum
+        if "bridge" in state:
+            state["bridge"].stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    lifeline.install("foxglove", on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+    node, params_node = Node("foxglove_bridge"), Node("foxglove_bridge_parameters")
+    try:
+        bridge, server, proxy = _start(node, params_node, args)
+    except OSError as err:
+        print(f"foxglove: {err}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    state["bridge"] = bridge
+    bridge.stop = "signal" in state
+    shown = "localhost" if args.host in ("127.0.0.1", "localhost") else args.host
+    print(f"foxglove: serving ws://{shown}:{proxy.port} (subprotocols {', '.join(SUBPROTOCOLS)}; "
+          f"{'sim' if bridge.sim_time else 'wall'} clock); open Foxglove, 'Open connection', "
+          f"Foxglove WebSocket, this address", flush=True)
+    t0 = time.monotonic()
+    try:
+        bridge.spin()
+    finally:
+        proxy.stop()
+        server.stop()
+    wall = time.monotonic() - t0
+    total = sum(t.count for t in bridge.topics.values())
+    print(f"foxglove: {total} messages forwarded on {sum(1 for t in bridge.topics.values() if t.count)} topics "
+          f"in {wall:.1f} s, {proxy.connections} client connections, CPU {time.process_time():.2f} s", flush=True)
+    try:
+        rclpy.try_shutdown()
+    except Exception:
+        pass
+    return 0

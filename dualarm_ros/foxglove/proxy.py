@@ -1,0 +1,162 @@
+"""The front server: one public port for both names of the Foxglove WebSocket protocol.
+
+The Foxglove app and foxglove_bridge 3.x offer the subprotocol ``foxglove.sdk.v1``;
+Lichtblick before its December 2025 release, the ``@foxglove/ws-protocol`` client and
+roslibjs-foxglove offer only ``foxglove.websocket.v1``, the same protocol under its old
+name. foxglove-sdk 0.30's server accepts the first and refuses the second with HTTP 400
+(measured with both names and the websockets client: ``tests/test_foxglove.py``).
+
+So the sdk's server listens on an ephemeral port of 127.0.0.1 only, and this proxy owns
+the public port. It reads the client's HTTP upgrade request, offers the sdk the name it
+accepts in place of the old one, and writes the old name back into the sdk's ``101
+Switching Protocols`` answer, so each client gets the name it asked for. After the
+handshake it relays bytes, both ways, untouched: no frame is parsed, decoded or copied
+into a queue of its own, so it costs almost nothing per message.
+
+A client that stalls fills its socket; the relay then stops reading from the sdk (one
+64 KiB read at a time per connection), and the sdk's per-client backlog drops that
+client's oldest data messages. Nothing waits on the client but its own connection.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+SDK_SUBPROTOCOL = "foxglove.sdk.v1"
+LEGACY_SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOLS = (SDK_SUBPROTOCOL, LEGACY_SUBPROTOCOL)
+
+#: An upgrade request or answer longer than this is refused (browsers send about 1 KiB).
+MAX_HEAD = 16384
+#: How long a client may take to send its upgrade request (s).
+HANDSHAKE_TIMEOUT_S = 10.0
+_CHUNK = 65536
+_HEADER = b"sec-websocket-protocol"
+
+
+def _split_head(head: bytes) -> list[bytes]:
+    return head[:-4].split(b"\r\n") if head.endswith(b"\r\n\r\n") else head.split(b"\r\n")
+
+
+def _join_head(lines: list[bytes]) -> bytes:
+    return b"\r\n".join(lines) + b"\r\n\r\n"
+
+
+def rewrite_request(head: bytes) -> tuple[bytes, bool]:
+    """The upgrade request with ``foxglove.websocket.v1`` offered as ``foxglove.sdk.v1``.
+
+    Returns the request to forward and whether it was rewritten (the client offered the
+    old name and not the new one). Header names are matched case-insensitively.
+
+    >>> req = b"GET / HTTP/1.1\\r\\nHost: x\\r\\nSec-WebSocket-Protocol: foxglove.websocket.v1\\r\\n\\r\\n"
+    >>> out, legacy = rewrite_request(req)
+    >>> legacy, b"Sec-WebSocket-Protocol: foxglove.sdk.v1\\r\\n" in out
+    (True, True)
+    >>> rewrite_request(req.replace(b"websocket.v1", b"sdk.v1"))[1]
+    False
+    """
+    lines = _split_head(head)
+    offered = []
+    for line in lines[1:]:
+        name, sep, value = line.partition(b":")
+        if sep and name.strip().lower() == _HEADER:
+            offered += [v.strip().decode("latin-1") for v in value.split(b",") if v.strip()]
+    if LEGACY_SUBPROTOCOL not in offered or SDK_SUBPROTOCOL in offered:
+        return head, False
+    out = [lines[0]]
+    for line in lines[1:]:
+        name, sep, value = line.partition(b":")
+        if sep and name.strip().lower() == _HEADER:
+            names = [v.strip() for v in value.split(b",") if v.strip()]
+            names = [SDK_SUBPROTOCOL.encode() if v == LEGACY_SUBPROTOCOL.encode() else v for v in names]
+            line = name + b": " + b", ".join(names)
+        out.append(line)
+    return _join_head(out), True
+
+
+def rewrite_response(head: bytes, legacy: bool) -> bytes:
+    """The sdk's upgrade answer, naming ``foxglove.websocket.v1`` if the client asked for it.
+
+    >>> ans = b"HTTP/1.1 101 Switching Protocols\\r\\nsec-websocket-protocol: foxglove.sdk.v1\\r\\n\\r\\n"
+    >>> rewrite_response(ans, True).split(b"\\r\\n")[1]
+    b'sec-websocket-protocol: foxglove.websocket.v1'
+    >>> rewrite_response(ans, False) == ans
+    True
+    """
+    if not legacy:
+        return head
+    out = []
+    for line in _split_head(head):
+        name, sep, value = line.partition(b":")
+        if sep and name.strip().lower() == _HEADER and value.strip() == SDK_SUBPROTOCOL.encode():
+            line = name + b": " + LEGACY_SUBPROTOCOL.encode()
+        out.append(line)
+    return _join_head(out)
+
+
+async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+    """Copy bytes until end of file; ``drain`` makes a slow reader slow only this pipe."""
+    try:
+        while data := await reader.read(_CHUNK):
+            writer.write(data)
+            await writer.drain()
+    except (ConnectionError, OSError):
+        pass
+    finally:
+        writer.close()
+
+
+class SubprotocolProxy:
+    """The public listening socket in front of the sdk's server (its own thread and loop).
+
+    Parameters
+    ----------
+    host, port : str, int
+        Where clients connect (``port`` 0: any free port; :attr:`port` tells which).
+    upstream_port : int
+        The sdk server's port on 127.0.0.1.
+    """
+
+    def __init__(self, host: str, port: int, upstream_port: int):
+        self.host, self.port, self.upstream_port = host, port, upstream_port
+        self.connections = 0  # clients that completed a handshake (for the log)
+        self._loop = asyncio.new_event_loop()
+        self._server = None
+        self._thread = threading.Thread(target=self._loop.run_forever, name="foxglove-proxy", daemon=True)
+
+    def start(self) -> int:
+        """Bind and start relaying; returns the bound port. Raises ``OSError`` if the port is taken."""
+        self._server = self._loop.run_until_complete(
+            asyncio.start_server(self._handle, self.host, self.port, limit=MAX_HEAD))
+        self.port = self._server.sockets[0].getsockname()[1]
+        self._thread.start()
+        return self.port
+
+    def stop(self) -> None:
+        """Close the listening socket and stop the loop (open connections end with the process)."""
+        if self._server is not None and self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._server.close)
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(timeout=2.0)
+
+    async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        up_writer = None
+        try:
+            head = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), HANDSHAKE_TIMEOUT_S)
+            head, legacy = rewrite_request(head)
+            up_reader, up_writer = await asyncio.open_connection("127.0.0.1", self.upstream_port, limit=MAX_HEAD)
+            up_writer.write(head)
+            answer = await asyncio.wait_for(up_reader.readuntil(b"\r\n\r\n"), HANDSHAKE_TIMEOUT_S)
+            writer.write(rewrite_response(answer, legacy))
+            await writer.drain()
+            if answer.split(b"\r\n", 1)[0].split(b" ")[1:2] == [b"101"]:
+                self.connections += 1
+            await asyncio.gather(_pipe(reader, up_writer), _pipe(up_reader, writer))
+        except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, asyncio.TimeoutError,
+                ConnectionError, OSError):
+            pass  # a client that went away or spoke no HTTP: only its own connection ends
+        finally:
+            writer.close()
+            if up_writer is not None:
+                up_writer.close()
