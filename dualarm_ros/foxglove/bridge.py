@@ -91,6 +91,8 @@ class Bridge:
         self._last_time = 0.0
         self._ws = None
         self._warned: set[str] = set()
+        self.retired = 0        # messages forwarded on topics since gone from the graph
+        self.params = None      # the GraphParameters answering the sdk (stopped at the end)
 
     # ------------------------------------------------------------------ discovery
     def discover(self) -> None:
@@ -105,7 +107,9 @@ class Bridge:
                 self._advertise(name, types[0])
         for name in [n for n, t in self.topics.items() if not t.seen]:
             self._unsubscribe(self.topics[name])
-            self.topics.pop(name).channel.close()
+            gone = self.topics.pop(name)
+            self.retired += gone.count
+            gone.channel.close()
 
     def _advertise(self, name: str, type_name: str) -> None:
         import foxglove
@@ -280,6 +284,7 @@ def _start(node, params_node, args):
     params.on_change = server.publish_parameter_values
     ref.update(bridge=bridge, server=server)
     params.start()
+    bridge.params = params
     return bridge, server, proxy
 
 
@@ -327,12 +332,14 @@ def main(argv=None) -> int:
     try:
         bridge.spin()
     finally:
+        server.stop()  # first: it closes its clients' connections, which the proxy relays
         proxy.stop()
-        server.stop()
+        bridge.params.stop()
     wall = time.monotonic() - t0
-    total = sum(t.count for t in bridge.topics.values())
-    print(f"foxglove: {total} messages forwarded on {sum(1 for t in bridge.topics.values() if t.count)} topics "
-          f"in {wall:.1f} s, {proxy.connections} client connections, CPU {time.process_time():.2f} s", flush=True)
+    total = bridge.retired + sum(t.count for t in bridge.topics.values())
+    print(f"foxglove: {total} messages forwarded in {wall:.1f} s, {proxy.connections} client connections, CPU {time.process_time():.2f} s", flush=True)
+    for n in (node, params_node):
+        n.destroy_node()
     try:
         rclpy.try_shutdown()
     except Exception:

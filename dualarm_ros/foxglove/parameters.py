@@ -147,6 +147,11 @@ class GraphParameters:
         self.node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, 100)
         self._thread.start()
 
+    def stop(self) -> None:
+        """Stop answering: the executor ends, its thread joins (before rclpy shuts down)."""
+        self._executor.shutdown(timeout_sec=2.0)
+        self._thread.join(timeout=2.0)
+
     def _spin(self) -> None:
         try:
             self._executor.spin()

@@ -123,6 +123,7 @@ class SubprotocolProxy:
         self.connections = 0  # clients that completed a handshake (for the log)
         self._loop = asyncio.new_event_loop()
         self._server = None
+        self._tasks: set = set()  # one per open connection
         self._thread = threading.Thread(target=self._loop.run_forever, name="foxglove-proxy", daemon=True)
 
     def start(self) -> int:
@@ -134,14 +135,25 @@ class SubprotocolProxy:
         return self.port
 
     def stop(self) -> None:
-        """Close the listening socket and stop the loop (open connections end with the process)."""
-        if self._server is not None and self._thread.is_alive():
-            self._loop.call_soon_threadsafe(self._server.close)
-            self._loop.call_soon_threadsafe(self._loop.stop)
-            self._thread.join(timeout=2.0)
+        """Close the listening socket and every open connection, then stop the loop."""
+        if self._server is None or not self._thread.is_alive():
+            return
+        try:
+            asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(timeout=2.0)
+        except Exception:  # a connection that would not close: the process ends anyway
+            pass
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=2.0)
+
+    async def _shutdown(self) -> None:
+        self._server.close()
+        for task in list(self._tasks):
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
 
     async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         up_writer = None
+        self._tasks.add(asyncio.current_task())
         try:
             head = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), HANDSHAKE_TIMEOUT_S)
             head, legacy = rewrite_request(head)
@@ -156,7 +168,10 @@ class SubprotocolProxy:
         except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, asyncio.TimeoutError,
                 ConnectionError, OSError):
             pass  # a client that went away or spoke no HTTP: only its own connection ends
+        except asyncio.CancelledError:
+            pass  # stop(): the bridge is stopping
         finally:
+            self._tasks.discard(asyncio.current_task())
             writer.close()
             if up_writer is not None:
                 up_writer.close()

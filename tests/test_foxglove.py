@@ -1,0 +1,356 @@
+"""The Foxglove bridge, through the real commands: a running graph, the bridge, real clients.
+
+Clients: the ``websockets`` package speaking the Foxglove WebSocket protocol with each
+subprotocol name (``foxglove.sdk.v1``, ``foxglove.websocket.v1``), and the
+``@foxglove/ws-protocol`` client from npm under Node (skipped, with the reason, where node,
+npm or the registry is not available). Payloads are decoded with rosbags; the advertised
+``ros2msg`` schemas are parsed by rosbags' own message parser.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import doctest
+import json
+import os
+import re
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+PY = sys.executable
+PROJECT_TOPICS = {
+    "/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometry_msgs/msg/WrenchStamped",
+    "/arm2/wrench": "geometry_msgs/msg/WrenchStamped", "/object/state": "nav_msgs/msg/Odometry",
+    "/joint_commands": "sensor_msgs/msg/JointState", "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+    "/controller/state": "sensor_msgs/msg/JointState", "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
+    "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+}
+SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
+K_I = "/controller.controller.K_I"
+
+
+# ------------------------------------------------------------------ without ROS
+def test_doctests_of_the_proxy_and_the_parameter_names():
+    from dualarm_ros.foxglove import parameters, proxy
+
+    for mod in (proxy, parameters):
+        res = doctest.testmod(mod)
+        assert res.attempted > 0 and res.failed == 0, mod.__name__
+
+
+def test_shipped_layout_is_the_generated_one_and_labels_match_the_indices():
+    from dualarm_ros.foxglove.layout import layout, shipped_path, text
+    from dualarm_ros.runtime.topics import controller_state_names
+
+    assert shipped_path().read_text() == text(2), "config/foxglove/dualarm.json is stale: regenerate it"
+    names = controller_state_names(2)
+    cfg = layout(2)["configById"]
+    assert cfg["3D!scene"]["followTf"] == "world" and "/viz/markers" in cfg["3D!scene"]["topics"]
+    assert cfg["DiagnosticSummary!diagnostics"]["topicToRender"] == "/diagnostics"
+    labels = []
+    for key in ("Plot!tracking", "Plot!internal_force", "Plot!torques"):
+        for s in cfg[key]["paths"]:
+            i = int(re.fullmatch(r"/controller/state\.position\[(\d+)\]", s["value"]).group(1))
+            assert s["label"].split(" ")[0] == names[i]
+            labels.append(names[i])
+    assert labels[:2] == ["e_x", "e_y"] and "e_FI_arm2_fy" in labels and "tau_arm2_joint2" in labels
+    three = [s["label"].split(" ")[0] for s in layout(3)["configById"]["Plot!torques"]["paths"]]
+    assert three[-1] == "tau_arm3_joint2"
+
+
+def test_bad_port_is_one_line():
+    r = subprocess.run([PY, "-m", "dualarm_ros.foxglove", "--port", "70000"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "--port = 70000 is out of range: 0 to 65535" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------ the live graph
+def _env(domain: int) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
+
+
+class Lines:
+    """A child's stdout, read by a thread, so a test can wait for a line."""
+
+    def __init__(self, proc):
+        self.proc, self.lines, self.cond = proc, [], threading.Condition()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            with self.cond:
+                self.lines.append(line)
+                self.cond.notify_all()
+
+    def wait_for(self, pattern: str, timeout: float = 120.0, after: int = 0):
+        end = time.monotonic() + timeout
+        with self.cond:
+            while True:
+                for line in self.lines[after:]:
+                    m = re.search(pattern, line)
+                    if m:
+                        return m
+                left = end - time.monotonic()
+                assert left > 0 and self.proc.poll() is None, f"no line matching {pattern!r}: {self.lines[-5:]}"
+                self.cond.wait(min(left, 1.0))
+
+
+def _start(cmd, env):
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    return p, Lines(p)
+
+
+def _stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+@pytest.fixture(scope="module")
+def live(ros_domain_module):
+    """A wall-clock graph and a bridge on a free port: ``ws://127.0.0.1:<port>``."""
+    env = _env(ros_domain_module)
+    graph, graph_out = _start([PY, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "240"], env)
+    bridge, bridge_out = _start([PY, "-m", "dualarm_ros.foxglove", "--port", "0"], env)
+    try:
+        port = int(bridge_out.wait_for(r"serving ws://localhost:(\d+)").group(1))
+        graph_out.wait_for(r"^t = ")  # the loop runs
+        yield f"ws://127.0.0.1:{port}", graph, bridge_out
+    finally:
+        _stop(bridge, graph)
+
+
+async def _connect(url, subprotocol):
+    import websockets
+
+    return await websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30)
+
+
+async def _advertised(ws, topics, timeout=60.0) -> dict:
+    """``{topic: channel}`` once every one of ``topics`` is advertised."""
+    chans = {}
+    end = time.monotonic() + timeout
+    while not set(topics) <= set(chans):
+        msg = await asyncio.wait_for(ws.recv(), max(end - time.monotonic(), 0.1))
+        if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+            chans.update({c["topic"]: c for c in json.loads(msg)["channels"]})
+    return chans
+
+
+async def _collect(ws, sub_ids: set, n: int, timeout=60.0) -> dict:
+    got = {i: [] for i in sub_ids}
+    end = time.monotonic() + timeout
+    while min(len(v) for v in got.values()) < n:
+        msg = await asyncio.wait_for(ws.recv(), max(end - time.monotonic(), 0.1))
+        if isinstance(msg, bytes) and msg[0] == 1:  # messageData: op, subscription id, log time, payload
+            sid = struct.unpack_from("<I", msg, 1)[0]
+            if sid in got:
+                got[sid].append(msg[13:])
+    return got
+
+
+def _schema_types(text: str, type_name: str) -> dict:
+    """rosbags' own parser over a ros2msg schema text (the type and every dependency)."""
+    from rosbags.typesys import get_types_from_msg
+
+    types = {}
+    for i, part in enumerate(text.split("=" * 80 + "\n")):
+        name = type_name
+        if i:
+            head, part = part.split("\n", 1)
+            name = head.removeprefix("MSG: ").strip()
+        types.update(get_types_from_msg(part, name))
+    return types
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
+def test_client_is_advertised_every_topic_and_decodes_joint_states(live, subprotocol):
+    from rosbags.typesys import Stores, get_typestore
+
+    from dualarm_ros.bag import message_definition
+
+    url, _graph, _out = live
+    store = get_typestore(Stores.ROS2_JAZZY)
+
+    async def go():
+        ws = await _connect(url, subprotocol)
+        try:
+            assert ws.subprotocol == subprotocol
+            chans = await _advertised(ws, PROJECT_TOPICS)
+            for topic, type_name in PROJECT_TOPICS.items():
+                c = chans[topic]
+                assert (c["encoding"], c["schemaEncoding"], c["schemaName"]) == ("cdr", "ros2msg", type_name)
+                assert c["schema"] == message_definition(type_name)
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": 1, "channelId": chans["/joint_states"]["id"]},
+                {"id": 2, "channelId": chans["/controller/state"]["id"]}]}))
+            got = await _collect(ws, {1, 2}, 300)
+            return chans, got
+        finally:
+            await ws.close()
+
+    chans, got = asyncio.run(go())
+    # The schema is enough to decode: a typestore built from it alone (no ROS installation).
+    own = get_typestore(Stores.EMPTY)
+    own.register(_schema_types(chans["/joint_states"]["schema"], "sensor_msgs/msg/JointState"))
+    states = [store.deserialize_cdr(b, "sensor_msgs/msg/JointState") for b in got[1]]
+    assert [own.deserialize_cdr(got[1][0], "sensor_msgs/msg/JointState").position.tolist()] == \
+           [states[0].position.tolist()]
+    assert list(states[0].name) == ["arm1_joint1", "arm1_joint2", "arm2_joint1", "arm2_joint2"]
+    assert all(len(s.position) == 4 for s in states)
+    stamps = [s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states]
+    steps = sorted(b - a for a, b in zip(stamps, stamps[1:]))
+    assert steps[len(steps) // 2] == 1_000_000, "the 1 kHz stream, one state per 1 ms of plant time"
+    ctl = store.deserialize_cdr(got[2][0], "sensor_msgs/msg/JointState")
+    assert list(ctl.name)[:2] == ["e_x", "e_y"]
+
+
+async def _request(ws, op: dict, want: str, timeout=60.0) -> list[dict]:
+    """Send ``op``; the text messages received until one with op ``want`` and this id."""
+    await ws.send(json.dumps(op))
+    seen = []
+    end = time.monotonic() + timeout
+    while True:
+        msg = await asyncio.wait_for(ws.recv(), max(end - time.monotonic(), 0.1))
+        if isinstance(msg, str):
+            seen.append(json.loads(msg))
+            if seen[-1]["op"] == want and seen[-1].get("id") == op["id"]:
+                return seen
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_parameters_list_set_read_back_and_refusal(live):
+    url, _graph, _out = live
+
+    async def go():
+        ws = await _connect(url, "foxglove.websocket.v1")
+        try:
+            listed = (await _request(ws, {"op": "getParameters", "parameterNames": [], "id": "all"},
+                                     "parameterValues"))[-1]["parameters"]
+            names = {p["name"] for p in listed}
+            assert {K_I, "/plant.sim.dt", "/reference.scenario"} <= names
+            assert not any(n.startswith("/foxglove_bridge") for n in names)
+            before = (await _request(ws, {"op": "getParameters", "parameterNames": [K_I], "id": "g1"},
+                                     "parameterValues"))[-1]["parameters"]
+            # A whole number for a float parameter is that float.
+            setp = (await _request(ws, {"op": "setParameters", "parameters": [{"name": K_I, "value": 7}],
+                                        "id": "s1"}, "parameterValues"))[-1]["parameters"]
+            again = (await _request(ws, {"op": "getParameters", "parameterNames": [K_I], "id": "g2"},
+                                    "parameterValues"))[-1]["parameters"]
+            refused = await _request(ws, {"op": "setParameters", "parameters": [{"name": K_I, "value": -1.0}],
+                                          "id": "s2"}, "parameterValues")
+            after = (await _request(ws, {"op": "getParameters", "parameterNames": [K_I], "id": "g3"},
+                                    "parameterValues"))[-1]["parameters"]
+            return before, setp, again, refused, after
+        finally:
+            await ws.close()
+
+    before, setp, again, refused, after = asyncio.run(go())
+    assert before[0]["value"] != 7.0
+    assert setp == again == [{"name": K_I, "type": "float64", "value": 7.0}]
+    status = [m for m in refused if m["op"] == "status"]
+    assert status and status[0]["level"] == 2, refused
+    assert f"{K_I} = -1.0 refused by /controller:" in status[0]["message"]
+    assert "K_I" in status[0]["message"].split("refused by /controller:")[1], "the node's reason"
+    assert refused[-1]["parameters"] == after == again, "a refused value leaves the parameter as it was"
+
+
+JS_CLIENT = r"""
+const { FoxgloveClient } = require("@foxglove/ws-protocol");
+const WebSocket = require("ws");
+const client = new FoxgloveClient({ ws: new WebSocket(process.argv[2], [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
+const out = { protocol: FoxgloveClient.SUPPORTED_SUBPROTOCOL, topics: [], messages: 0 };
+const done = () => { console.log(JSON.stringify(out)); process.exit(0); };
+client.on("error", (e) => { console.error(String(e)); process.exit(1); });
+client.on("serverInfo", (info) => { out.server = info.name; });
+client.on("advertise", (channels) => {
+  for (const ch of channels) {
+    out.topics.push(ch.topic);
+    if (ch.topic === "/joint_states") client.subscribe(ch.id);
+  }
+});
+client.on("message", ({ data }) => { out.messages += 1; out.bytes = data.byteLength; if (out.messages >= 100) done(); });
+setTimeout(() => { console.error("timeout: " + JSON.stringify(out)); process.exit(1); }, 90000);
+"""
+
+
+@pytest.fixture(scope="module")
+def ws_protocol_dir(tmp_path_factory):
+    """``@foxglove/ws-protocol`` and ``ws`` from npm in a temporary directory (or a skip with the reason)."""
+    if not (shutil.which("node") and shutil.which("npm")):
+        pytest.skip("node or npm not on PATH: the @foxglove/ws-protocol client cannot run")
+    d = tmp_path_factory.mktemp("ws_protocol")
+    try:
+        r = subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--silent", "@foxglove/ws-protocol", "ws"],
+                           cwd=d, capture_output=True, text=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        pytest.skip("npm install @foxglove/ws-protocol did not finish within 300 s (no registry?)")
+    if r.returncode != 0:
+        pytest.skip(f"npm install @foxglove/ws-protocol failed (no registry?): {r.stderr.strip()[-300:]}")
+    (d / "client.js").write_text(JS_CLIENT)
+    return d
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, ws_protocol_dir):
+    url, _graph, _out = live
+    r = subprocess.run(["node", "client.js", url], cwd=ws_protocol_dir, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["protocol"] == "foxglove.websocket.v1" and out["server"] == "dualarm"
+    assert set(PROJECT_TOPICS) <= set(out["topics"]) and out["messages"] >= 100 and out["bytes"] > 40
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_stalled_bridge_and_stalled_client_do_not_hold_the_sim_clock_graph(ros_env):
+    """The lockstep graph waits for keep-all readers; the bridge's are keep-last and best effort.
+
+    A client subscribed to everything stops reading, and the bridge process itself is
+    stopped (SIGSTOP): the plant's time still advances (run_all's progress lines), and the
+    run completes."""
+    graph, graph_out = _start([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "400"], ros_env)
+    bridge, bridge_out = _start([PY, "-m", "dualarm_ros.foxglove", "--port", "0", "--ros-args", "-p",
+                                 "use_sim_time:=true"], ros_env)
+    try:
+        port = int(bridge_out.wait_for(r"serving ws://localhost:(\d+)").group(1))
+        client = subprocess.Popen([PY, "-m", "dualarm_ros.perf.foxglove_client", "--url",
+                                   f"ws://127.0.0.1:{port}", "--stall", "300", "--duration", "400"], env=ros_env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            t = float(graph_out.wait_for(r"^t = +([\d.]+) s").group(1))
+            n = len(graph_out.lines)
+            bridge.send_signal(signal.SIGSTOP)
+            try:
+                later = float(graph_out.wait_for(r"^t = +([\d.]+) s", after=n + 3, timeout=180).group(1))
+            finally:
+                bridge.send_signal(signal.SIGCONT)
+            assert later > t + 1.0
+        finally:
+            client.kill()
+            client.wait()
+    finally:
+        _stop(bridge, graph)
