@@ -324,33 +324,99 @@ def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, 
     assert set(PROJECT_TOPICS) <= set(out["topics"]) and out["messages"] >= 100 and out["bytes"] > 40
 
 
+QOS_PROBE = r"""
+import sys, time, rclpy
+from rclpy.node import Node
+rclpy.init()
+n = Node("qos_probe")
+end = time.monotonic() + 60
+while time.monotonic() < end:
+    subs = [s for s in n.get_subscriptions_info_by_topic("/joint_states") if s.node_name == "foxglove_bridge"]
+    if subs:
+        q = subs[0].qos_profile
+        print(q.reliability.name, q.history.name, flush=True)
+        break
+    time.sleep(0.2)
+"""
+
+
+class StallingClient:
+    """A websockets client in a thread: subscribes to every channel, reads until it has
+    ``n`` messages, then reads nothing until :meth:`close`."""
+
+    def __init__(self, url: str, n: int = 50):
+        self.url, self.n = url, n
+        self.receiving, self.done = threading.Event(), threading.Event()
+        self.error = None
+        threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True).start()
+
+    async def _run(self):
+        try:
+            ws = await _connect(self.url, "foxglove.sdk.v1")
+            chans = await _advertised(ws, PROJECT_TOPICS)
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": i, "channelId": c["id"]} for i, c in enumerate(chans.values())]}))
+            got = 0
+            while got < self.n:
+                got += isinstance(await asyncio.wait_for(ws.recv(), 120), bytes)
+            self.receiving.set()
+            while not self.done.is_set():  # stalled: nothing read, the socket fills
+                await asyncio.sleep(0.2)
+            ws.transport.abort()  # gone without a closing handshake
+        except Exception as err:  # reported by the test
+            self.error = err
+            self.receiving.set()
+
+    def close(self):
+        self.done.set()
+
+
+def _progress(lines: Lines, above: float, after: int, timeout: float) -> float:
+    """The plant time of the first progress line after line ``after`` showing more than ``above``."""
+    end = time.monotonic() + timeout
+    while True:
+        m = lines.wait_for(r"^t = +([\d.]+) s", timeout=max(end - time.monotonic(), 0.1), after=after)
+        with lines.cond:
+            ts = [float(x.group(1)) for x in (re.search(r"^t = +([\d.]+) s", ln) for ln in lines.lines[after:]) if x]
+        if ts and max(ts) > above:
+            return max(ts)
+        assert time.monotonic() < end, f"plant time stayed at or below {above} s"
+        after = len(lines.lines)
+
+
 @pytest.mark.ros
 @pytest.mark.slow
-def test_stalled_bridge_and_stalled_client_do_not_hold_the_sim_clock_graph(ros_env):
-    """The lockstep graph waits for keep-all readers; the bridge's are keep-last and best effort.
-
-    A client subscribed to everything stops reading, and the bridge process itself is
-    stopped (SIGSTOP): the plant's time still advances (run_all's progress lines), and the
-    run completes."""
-    graph, graph_out = _start([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "400"], ros_env)
+def test_stalled_client_and_stopped_bridge_do_not_hold_the_sim_clock_graph(ros_env):
+    """On the sim clock the streams are keep-all writers that wait for keep-all readers.
+    The bridge reads best effort, keep last: a client subscribed to everything that stalls
+    (then vanishes without closing), and the bridge process itself stopped (SIGSTOP), leave
+    the plant's time advancing, and the bridge serves the next client."""
+    graph, graph_out = _start([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "600"], ros_env)
     bridge, bridge_out = _start([PY, "-m", "dualarm_ros.foxglove", "--port", "0", "--ros-args", "-p",
                                  "use_sim_time:=true"], ros_env)
+    client = None
     try:
-        port = int(bridge_out.wait_for(r"serving ws://localhost:(\d+)").group(1))
-        client = subprocess.Popen([PY, "-m", "dualarm_ros.perf.foxglove_client", "--url",
-                                   f"ws://127.0.0.1:{port}", "--stall", "300", "--duration", "400"], env=ros_env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        port = bridge_out.wait_for(r"serving ws://localhost:(\d+)").group(1)
+        url = f"ws://127.0.0.1:{port}"
+        client = StallingClient(url)
+        assert client.receiving.wait(300) and client.error is None, client.error
+        probe = subprocess.run([PY, "-c", QOS_PROBE], env=ros_env, capture_output=True, text=True, timeout=120)
+        assert probe.stdout.split()[:1] == ["BEST_EFFORT"] and "KEEP_ALL" not in probe.stdout, probe.stdout
+        n = len(graph_out.lines)
+        t = _progress(graph_out, 0.0, 0, 300)
+        bridge.send_signal(signal.SIGSTOP)
         try:
-            t = float(graph_out.wait_for(r"^t = +([\d.]+) s").group(1))
-            n = len(graph_out.lines)
-            bridge.send_signal(signal.SIGSTOP)
-            try:
-                later = float(graph_out.wait_for(r"^t = +([\d.]+) s", after=n + 3, timeout=180).group(1))
-            finally:
-                bridge.send_signal(signal.SIGCONT)
-            assert later > t + 1.0
+            _progress(graph_out, t + 1.0, n, 300)  # the client stalled, the bridge stopped
         finally:
-            client.kill()
-            client.wait()
+            bridge.send_signal(signal.SIGCONT)
+        client.close()
+        n = len(graph_out.lines)
+        t = _progress(graph_out, t + 1.0, n, 300)
+        _progress(graph_out, t + 1.0, len(graph_out.lines), 300)  # the client gone
+        again = StallingClient(url, n=20)
+        assert again.receiving.wait(300) and again.error is None, again.error
+        again.close()
     finally:
+        if client is not None:
+            client.close()
         _stop(bridge, graph)

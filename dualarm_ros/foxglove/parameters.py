@@ -197,9 +197,16 @@ class GraphParameters:
                 return {}
             names = list(listed.result.names)
         got = self._call(node, "get_parameters", GetParameters.Request(names=names))
-        if got is None:
+        if got is not None and len(got.values) == len(names):
+            return dict(zip(names, got.values))
+        if got is None or len(names) == 1:
             return {}
-        return dict(zip(names, got.values))
+        # rclpy answers nothing at all when one name cannot be read (a parameter declared
+        # with a type and no value): ask for each, leaving that one out.
+        out = {}
+        for name in names:
+            out.update(self._get_node(node, [name]))
+        return out
 
     def get(self, names: list[str]) -> list:
         """Foxglove parameters for ``names`` (qualified); every node's when ``names`` is empty."""
