@@ -39,9 +39,9 @@ K_I = "/controller.controller.K_I"
 
 # ------------------------------------------------------------------ without ROS
 def test_doctests_of_the_proxy_and_the_parameter_names():
-    from dualarm_ros.foxglove import parameters, proxy
+    from dualarm_ros.foxglove import bridge, parameters, proxy
 
-    for mod in (proxy, parameters):
+    for mod in (proxy, parameters, bridge):
         res = doctest.testmod(mod)
         assert res.attempted > 0 and res.failed == 0, mod.__name__
 
@@ -70,6 +70,19 @@ def test_bad_port_is_one_line():
     r = subprocess.run([PY, "-m", "dualarm_ros.foxglove", "--port", "70000"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "--port = 70000 is out of range: 0 to 65535" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.ros
+def test_a_port_in_use_is_one_line(ros_env):
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        r = subprocess.run([PY, "-m", "dualarm_ros.foxglove", "--port", str(port)], capture_output=True, text=True,
+                           timeout=120, env=ros_env)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"foxglove: cannot listen on 127.0.0.1:{port}: Address already in use" in r.stderr
     assert "Traceback" not in r.stderr
 
 

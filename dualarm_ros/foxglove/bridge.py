@@ -56,6 +56,26 @@ EXAMPLES = [
 ]
 
 
+def check_listen(host: str, port: int) -> str | None:
+    """Why the bridge could not listen on ``host:port`` (None: it can), for a launcher to
+    refuse ``--foxglove`` before it starts anything.
+
+    >>> check_listen("127.0.0.1", 0) is None
+    True
+    >>> check_listen("127.0.0.1", 70000)
+    'port 70000 is out of range: 0 to 65535'
+    """
+    import socket
+
+    if not 0 <= port <= 65535:
+        return f"port {port} is out of range: 0 to 65535"
+    try:
+        with socket.create_server((host, port)):
+            return None
+    except OSError as err:
+        return f"cannot listen on {host}:{port}: {err.strerror or err}"
+
+
 def reader_qos(latched: bool):
     """The bridge's reader QoS: keep last; best effort, or reliable transient local if latched."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -147,11 +167,13 @@ class Bridge:
     def _subscribe(self, t: Topic) -> None:
         from rclpy.qos import DurabilityPolicy
 
+        from ..runtime.rcl import taker
+
         pubs = self.node.get_publishers_info_by_topic(t.name)
         latched = bool(pubs) and all(
             int(p.qos_profile.durability) == int(DurabilityPolicy.TRANSIENT_LOCAL) for p in pubs)
         t.sub = self.node.create_subscription(t.cls, t.name, lambda _m: None, reader_qos(latched), raw=True)
-        t.take = t.sub.handle.take_message
+        t.take = taker(t.sub.handle)
         self._ws = None
 
     def _unsubscribe(self, t: Topic) -> None:
