@@ -301,7 +301,8 @@ def _start(node, params_node, args):
         proxy.start()
     except OSError as err:
         server.stop()
-        raise OSError(f"cannot listen on {args.host}:{args.port}: {err.strerror or err}") from None
+        why = os.strerror(err.errno) if err.errno else str(err)  # asyncio's strerror repeats the address
+        raise OSError(f"cannot listen on {args.host}:{args.port}: {why}") from None
     bridge = Bridge(node, server, sim_time)
     params.on_change = server.publish_parameter_values
     ref.update(bridge=bridge, server=server)
