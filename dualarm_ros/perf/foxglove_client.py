@@ -33,8 +33,8 @@ async def run(url: str, subprotocol: str, duration: float, stall: float) -> dict
         while (left := end - time.monotonic()) > 0:
             try:
                 msg = await asyncio.wait_for(ws.recv(), left)
-            except asyncio.TimeoutError:
-                break
+            except (asyncio.TimeoutError, websockets.ConnectionClosed):
+                break  # the time is up, or the bridge stopped (the graph's run ended)
             if isinstance(msg, bytes):
                 topic = topic_of_sub.get(struct.unpack_from("<I", msg, 1)[0], "?")
                 c = counts.setdefault(topic, [0, 0])
