@@ -34,6 +34,10 @@ PROJECT_TOPICS = {
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
+# The scene, once run_all starts the viz node (it has --no-viz then): served like the rest.
+if "--no-viz" in subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
+                                timeout=120).stdout:
+    PROJECT_TOPICS["/viz/markers"] = "visualization_msgs/msg/MarkerArray"
 K_I = "/controller.controller.K_I"
 
 
@@ -147,7 +151,7 @@ def live(ros_domain_module):
     try:
         port = int(bridge_out.wait_for(r"serving ws://localhost:(\d+)").group(1))
         graph_out.wait_for(r"^t = ")  # the loop runs
-        yield f"ws://127.0.0.1:{port}", graph, bridge_out
+        yield f"ws://127.0.0.1:{port}", graph, bridge_out, ros_domain_module
     finally:
         _stop(bridge, graph)
 
@@ -203,7 +207,7 @@ def test_client_is_advertised_every_topic_and_decodes_joint_states(live, subprot
 
     from dualarm_ros.bag import message_definition
 
-    url, _graph, _out = live
+    url = live[0]
     store = get_typestore(Stores.ROS2_JAZZY)
 
     async def go():
@@ -239,6 +243,21 @@ def test_client_is_advertised_every_topic_and_decodes_joint_states(live, subprot
     assert list(ctl.name)[:2] == ["e_x", "e_y"]
 
 
+ROS_SET = """
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+rclpy.init()
+node = Node("setter")
+client = AsyncParameterClient(node, "/controller")
+client.wait_for_services(60)
+future = client.set_parameters([Parameter("controller.K_I", value=8.5)])
+rclpy.spin_until_future_complete(node, future, timeout_sec=60)
+print(future.result().results[0].successful)
+"""
+
+
 async def _request(ws, op: dict, want: str, timeout=60.0) -> list[dict]:
     """Send ``op``; the text messages received until one with op ``want`` and this id."""
     await ws.send(json.dumps(op))
@@ -255,7 +274,8 @@ async def _request(ws, op: dict, want: str, timeout=60.0) -> list[dict]:
 @pytest.mark.ros
 @pytest.mark.slow
 def test_parameters_list_set_read_back_and_refusal(live):
-    url, _graph, _out = live
+    url = live[0]
+    env = _env(live[3])
 
     async def go():
         ws = await _connect(url, "foxglove.websocket.v1")
@@ -276,11 +296,23 @@ def test_parameters_list_set_read_back_and_refusal(live):
                                           "id": "s2"}, "parameterValues")
             after = (await _request(ws, {"op": "getParameters", "parameterNames": [K_I], "id": "g3"},
                                     "parameterValues"))[-1]["parameters"]
-            return before, setp, again, refused, after
+            # Subscribed, a change made elsewhere (a ROS client of the node's service) arrives.
+            await ws.send(json.dumps({"op": "subscribeParameterUpdates", "parameterNames": [K_I]}))
+            setter = await asyncio.to_thread(subprocess.run, [PY, "-c", ROS_SET], env=env, capture_output=True,
+                                             text=True, timeout=120)
+            assert setter.stdout.strip() == "True", setter.stdout + setter.stderr
+            seen = []
+            end = time.monotonic() + 60
+            while not any(m["op"] == "parameterValues" and "id" not in m for m in seen):
+                msg = await asyncio.wait_for(ws.recv(), max(end - time.monotonic(), 0.1))
+                if isinstance(msg, str):
+                    seen.append(json.loads(msg))
+            update = [m for m in seen if m["op"] == "parameterValues" and "id" not in m][0]["parameters"]
+            return before, setp, again, refused, after, update
         finally:
             await ws.close()
 
-    before, setp, again, refused, after = asyncio.run(go())
+    before, setp, again, refused, after, update = asyncio.run(go())
     assert before[0]["value"] != 7.0
     assert setp == again == [{"name": K_I, "type": "float64", "value": 7.0}]
     status = [m for m in refused if m["op"] == "status"]
@@ -288,6 +320,7 @@ def test_parameters_list_set_read_back_and_refusal(live):
     assert f"{K_I} = -1.0 refused by /controller:" in status[0]["message"]
     assert "K_I" in status[0]["message"].split("refused by /controller:")[1], "the node's reason"
     assert refused[-1]["parameters"] == after == again, "a refused value leaves the parameter as it was"
+    assert update == [{"name": K_I, "type": "float64", "value": 8.5}]
 
 
 JS_CLIENT = r"""
@@ -329,7 +362,7 @@ def ws_protocol_dir(tmp_path_factory):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, ws_protocol_dir):
-    url, _graph, _out = live
+    url = live[0]
     r = subprocess.run(["node", "client.js", url], cwd=ws_protocol_dir, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
