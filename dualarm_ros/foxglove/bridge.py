@@ -20,9 +20,12 @@ Why it cannot disturb the loop:
   latched topics (the reference windows), whose writers keep last too.
 * A client never reaches the ROS side: messages go to the sdk's per-client queues, which
   drop a slow client's oldest data; the receive loop never waits for a client.
-* Its own process, the observers' set-up: the discovery profile, the launcher's lifeline
-  (it stops when ``run_all`` dies), signals that only set a flag, and the recorder's lean
-  receive loop (an rcl wait set, batches, no executor).
+* Its own process, set up as the recorder is (the discovery profile, the launcher's
+  lifeline: it stops when ``run_all`` dies; signals that only set a flag; the recorder's
+  lean receive loop: an rcl wait set, batches, no executor), but on UDP only, whatever the
+  clock: a reader on shared memory that is stopped makes the writer's ``publish`` wait 2 s
+  on its port (``runtime/transport.py``; measured with the bridge SIGSTOPped beside the
+  lockstep graph: plant time stood still for 2-3 s, then ran at a third of its pace).
 """
 
 from __future__ import annotations
@@ -320,9 +323,14 @@ def main(argv=None) -> int:
 
     from ..runtime import lifeline
     from ..runtime.process import dump_stacks_on_sigusr1
-    from ..runtime.transport import discovery_profile
+    from ..runtime.transport import TRANSPORT_ENV, discovery_profile, loop_transport
 
-    os.environ.update(discovery_profile())  # before rclpy.init: longer discovery announcements
+    # Before rclpy.init: the observers' longer discovery announcements, and UDP only on every
+    # clock (DUALARM_TRANSPORT ignored): a bridge stopped or starved while it was a
+    # shared-memory reader held the lockstep plant for 2 s at a time (runtime/transport.py).
+    extra = discovery_profile()
+    extra.update(loop_transport({k: v for k, v in os.environ.items() if k != TRANSPORT_ENV}))
+    os.environ.update(extra)
     import rclpy
     from rclpy.node import Node
 
