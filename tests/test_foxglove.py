@@ -466,3 +466,44 @@ def test_stalled_client_and_stopped_bridge_do_not_hold_the_sim_clock_graph(ros_e
         if client is not None:
             client.close()
         _stop(bridge, graph)
+
+
+# ------------------------------------------------------------------ run_all --foxglove
+RUN_ALL_HELP = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
+                              timeout=120).stdout
+needs_run_all_foxglove = pytest.mark.skipif("--foxglove" not in RUN_ALL_HELP,
+                                            reason="run_all has no --foxglove option in this tree")
+
+
+@needs_run_all_foxglove
+def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp_path):
+    r = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--foxglove", "70000", "-o", str(tmp_path)], env=ros_env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "run_all: --foxglove 70000: port 70000 is out of range: 0 to 65535" in r.stderr
+    assert "Traceback" not in r.stderr and "serving" not in r.stdout
+
+
+@needs_run_all_foxglove
+@pytest.mark.ros
+@pytest.mark.slow
+def test_run_all_foxglove_serves_the_graph_and_the_scene(ros_env, tmp_path):
+    graph, out = _start([PY, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "60", "--foxglove", "0",
+                         "-o", str(tmp_path)], ros_env)
+    try:
+        port = int(out.wait_for(r"foxglove: serving ws://localhost:(\d+)").group(1))
+
+        async def go():
+            ws = await _connect(f"ws://127.0.0.1:{port}", "foxglove.websocket.v1")
+            try:
+                chans = await _advertised(ws, PROJECT_TOPICS)
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": 1, "channelId": chans["/joint_states"]["id"]}]}))
+                return await _collect(ws, {1}, 20)
+            finally:
+                await ws.close()
+
+        got = asyncio.run(go())
+        assert len(got[1]) >= 20
+    finally:
+        _stop(graph)
+    assert graph.returncode in (0, 130), out.lines[-5:]
