@@ -22,8 +22,9 @@ $(STAMP): $(PY) pyproject.toml
 
 venv: $(STAMP)
 
+# make run RUN_ARGS="--foxglove" adds run_all options (here: the Foxglove bridge on ws://localhost:8765).
 run: $(STAMP)
-	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 --output $(OUT)/run_all
+	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 --output $(OUT)/run_all $(RUN_ARGS)
 
 reproduce: $(STAMP)
 	$(PY) -m dualarm_sim.reproduce --output $(OUT)/reproduce --duration 30 --study robustness

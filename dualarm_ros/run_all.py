@@ -126,6 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="run the viz node: the arms, the object and the forces as a 3D scene on "
                          "/viz/markers (visualization_msgs/MarkerArray) for RViz and Foxglove, 30 Hz of plant "
                          "time; in the composed graph's process on the sim clock")
+    ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                    help="serve the graph to the Foxglove app over its WebSocket protocol on PORT (8765 when "
+                         "PORT is omitted; off by default): python -m dualarm_ros.foxglove, docs/foxglove.md")
+    ap.add_argument("--foxglove-host", default="127.0.0.1", metavar="ADDR",
+                    help="address the Foxglove bridge listens on (0.0.0.0: every interface; the protocol has "
+                         "no authentication)")
     return ap
 
 
@@ -229,6 +235,11 @@ def main(argv=None) -> int:
     sc, errors = check_config(args)
     if not errors and args.record:
         errors = [e for e in [check_record_dir(args.record)] if e]
+    if not errors and args.foxglove is not None:
+        from .foxglove.bridge import check_listen
+
+        errors = [f"--foxglove {args.foxglove}: {why}" for why in [check_listen(args.foxglove_host, args.foxglove)]
+                  if why]
     if errors:  # before anything starts: one line each, exit 2
         for line in errors:
             print(f"run_all: {line}", file=sys.stderr, flush=True)
@@ -258,6 +269,8 @@ def main(argv=None) -> int:
         names.append("viz")
     if args.record:
         names.append("record")
+    if args.foxglove is not None:
+        names.append("foxglove")
     wall0 = time.monotonic()
     started_ns = time.time_ns()  # a timing file older than this is not this run's
     failed = None
@@ -277,6 +290,11 @@ def main(argv=None) -> int:
                 # arms: the recorder subscribes to every /arm<i>/wrench before the plant starts
                 cmd = [sys.executable, "-m", "dualarm_ros.record", str(args.record), "--ros-args",
                        "-p", f"arms:={sc.k}"] + (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
+                      ([] if args.verbose else ["--log-level", "warn"])
+            if name == "foxglove":
+                cmd = [sys.executable, "-m", "dualarm_ros.foxglove", "--port", str(args.foxglove),
+                       "--host", args.foxglove_host, "--ros-args"] + \
+                      (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
             children[name] = spawn(cmd, child_env(name, args, env), (lifeline_fd,))
@@ -323,6 +341,11 @@ def main(argv=None) -> int:
                           f"graph keeps running. Recover the bag with: python -m dualarm_ros.record --repair "
                           f"{args.record}", file=sys.stderr, flush=True)
                     ev["action"] = "continued without recording"
+                    dead[name] = children.pop(name)
+                elif name == "foxglove":
+                    print(f"run_all: the Foxglove bridge exited with code {p.returncode} at t = {t_plant:.3f} s; "
+                          "the graph keeps running", file=sys.stderr, flush=True)
+                    ev["action"] = "continued without the Foxglove bridge"
                     dead[name] = children.pop(name)
                 else:
                     ev["action"] = "stopped the graph"
