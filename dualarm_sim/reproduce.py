@@ -164,9 +164,8 @@ def markdown(summary: dict) -> str:
 #: The examples at the end of ``--help``.
 EXAMPLES = [
     "python -m dualarm_sim.reproduce",
-    "python -m dualarm_sim.reproduce --duration 5 -o /tmp/repro",
     "python -m dualarm_sim.reproduce --duration 30 --study robustness --jobs 2",
-    "python -m dualarm_sim.reproduce --duration 10 --animate   # also out/reproduce/animation.gif",
+    "python -m dualarm_sim.reproduce --duration 10 -o /tmp/repro --animate   # and animation.gif",
 ]
 
 
