@@ -160,12 +160,12 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", str(duration),
            "--record", str(work / "bag"), "--output", str(work / "out"), "--timing", str(work / "timing")]
     base, *levers = variant.split("+")
-    if base not in ("compose", "processes") or any(lv not in ("rt", "affinity") for lv in levers):
+    if base not in ("compose", "processes") or any(lv not in ("rt", "affinity", "noviz") for lv in levers):
         raise SystemExit(f"bench: variant {variant!r} is not allowed: compose or processes, optionally "
-                         "followed by +rt and/or +affinity")
+                         "followed by +rt, +affinity and/or +noviz (run_all --no-viz)")
     if base == "compose":
         cmd.append("--compose")
-    cmd += [f"--{lv}" for lv in levers]
+    cmd += [{"noviz": "--no-viz"}.get(lv, f"--{lv}") for lv in levers]
     if "rt" not in levers:
         cmd.append("--no-rt")
     for assignment in sets:
@@ -366,7 +366,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, metavar="S", help="seconds of wall-clock run per variant")
     ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON here (default: only DIR/graph.json)")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
-                    "optionally +rt, +affinity: SCHED_FIFO, CPU pinning), or both (= processes+rt,compose+rt, "
+                    "optionally +rt, +affinity, +noviz: SCHED_FIFO, CPU pinning, no viz node), or both (= processes+rt,compose+rt, "
                     "run_all's default and its --compose)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
     ap.add_argument("--no-floor", action="store_true", help="skip the plain loop alone (dualarm_ros.perf.loop_floor)")

@@ -78,8 +78,9 @@ def loss(work: Path, k: int) -> dict:
 
 #: What a variant can add to ``run_all --clock sim``: the recorder, ``--affinity`` (plant and
 #: controller on the last CPU, the rest on the others), Fast DDS's asynchronous publication
-#: (``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``: a DDS thread sends, not the caller).
-OPTIONS = ("record", "affinity", "async")
+#: (``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``: a DDS thread sends, not the caller),
+#: ``noviz``: without the viz node (``run_all --no-viz``).
+OPTIONS = ("record", "affinity", "async", "noviz")
 
 
 class Killed(RuntimeError):
@@ -117,6 +118,8 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
         cmd += ["--record", str(work / "bag")]
     if "affinity" in opts:
         cmd.append("--affinity")
+    if "noviz" in opts:
+        cmd.append("--no-viz")
     if "async" in opts:
         env = dict(env, RMW_FASTRTPS_PUBLICATION_MODE="ASYNCHRONOUS")
     for assignment in sets:
