@@ -68,7 +68,7 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
     """The parameters run_all gives node ``name`` (besides the user's --set and params file)."""
     params = {"scenario": args.scenario, "sim.duration": float(args.duration)}
     if name == "viz":  # an observer: it draws the states' stamps, on either clock
-        return params
+        return dict(params, use_sim_time=True) if args.clock == "sim" else params
     # Each node follows the sources run_all launched (runtime/sources.py), by node name.
     params.update({"plant": {"follow.controller": "/controller"},
                    "controller": {"follow.plant": "/plant", "follow.reference": "/reference"}}.get(name, {}))

@@ -5,8 +5,10 @@
 Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` and
 ``/reference/internal_force``; publishes ``/viz/markers`` (visualization_msgs/MarkerArray,
 frame ``world``; the markers are listed in :mod:`dualarm_ros.nodes.markers`) at
-``rate_hz`` of **plant time** on either clock: a state is drawn when its stamp reaches the
-next multiple of 1/rate_hz s, and the markers carry that state's stamp. The geometry is the
+``rate_hz`` of **plant time** on either clock, each scene with the stamp of the state it
+draws. On the sim clock a state is drawn when its stamp reaches the next multiple of
+1/rate_hz s (once its wrench samples and reference are in); on the wall clock, where plant
+time is real time, the newest state is taken every 1/rate_hz s. The geometry is the
 scenario's (:mod:`dualarm_sim.scene`): the arms by forward kinematics of the joint states,
 the object where the joints put it.
 
@@ -18,12 +20,14 @@ wall clock as a process of its own.
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -36,7 +40,9 @@ from ..runtime.cdr import joint_state_template, wrench_template
 from ..runtime.diagnostics import finite
 from ..runtime.idle import log_startup
 from ..runtime.parameters import ScenarioParameters
+from ..runtime.loop import DeadlineLoop
 from ..runtime.process import run_node
+from ..runtime.rcl import taker
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns
 from ..runtime.topics import QOS_STREAM, internal_force_names, joint_names, qos_reference
 from .reference_windows import WindowRefused, internal_force_window, trajectory_window
@@ -76,10 +82,25 @@ class VizNode(Node):
         self.next_ns = None
         self.drawn = 0
         self.rejected = 0
-        self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)
-        for i in range(self.k):
-            self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
-                                     lambda data, i=i: self.on_wrench_raw(i, data), QOS_STREAM, raw=True)
+        # On the sim clock every state is drawn as it comes (in the composed process, stamps
+        # exactly every_ns apart). On the wall clock the 1 kHz streams are not taken at all
+        # between scenes: 1-deep best-effort readers keep the newest sample (in the
+        # middleware, no Python per message) and a deadline every_ns apart takes it, so the
+        # viz process costs a few percent of a core instead of a wake-up per message.
+        self.polled = not self.get_parameter("use_sim_time").value
+        if self.polled:
+            newest = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            subs = [self.create_subscription(JointState, "joint_states", _unused, newest, raw=True)]
+            subs += [self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench", _unused, newest, raw=True)
+                     for i in range(self.k)]
+            self.polled_subscriptions = subs  # taken by poll(), never by the loop (runtime/loop.py)
+            self._takes = [taker(sub.handle) for sub in subs]
+            self.loop = DeadlineLoop(time.time_ns(), self.every_ns, 0, lambda k, now: self.poll(), "viz")
+        else:
+            self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)
+            for i in range(self.k):
+                self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
+                                         lambda data, i=i: self.on_wrench_raw(i, data), QOS_STREAM, raw=True)
         qos = qos_reference(sc.graph)
         self.create_subscription(JointTrajectory, "reference/trajectory", self.on_trajectory, qos)
         self.create_subscription(JointTrajectory, "reference/internal_force", self.on_force_ref, qos)
@@ -118,6 +139,29 @@ class VizNode(Node):
             while self.F_Id and self.F_Id[-1][0] >= tick:  # a newer window replaces what it covers
                 self.F_Id.pop()
             self.F_Id.append((tick, values))
+
+    def poll(self) -> None:
+        """Wall clock: draw the newest state with the newest wrench samples (taken here)."""
+        for i, take in enumerate(self._takes[1:]):
+            got = take(WrenchStamped, True)
+            if got is not None:
+                self.on_wrench_raw(i, got[0])
+        got = self._takes[0](JointState, True)
+        state = None if got is None else self._state(got[0])
+        if state is not None and (self.next_ns is None or state[0] > self.next_ns - self.every_ns):
+            self.next_ns = state[0] + self.every_ns
+            self.draw(*state)
+
+    def _state(self, data: bytes):
+        """``(stamp, positions)`` of a /joint_states message in the plant's layout, else None (counted)."""
+        if not self.js_tpl.matches(data):
+            self.rejected += 1
+            return None
+        v = self.js_tpl.unpack(data)
+        if not finite(v["position"]):
+            self.rejected += 1
+            return None
+        return v["stamp"], v["position"]
 
     def on_state_raw(self, data: bytes) -> None:
         if not self.js_tpl.matches(data):
@@ -173,6 +217,10 @@ class VizNode(Node):
         scene = scene_at(self.model, qs, t=t, forces=forces, F_Id=F_Id, x_d=x_d)
         self.pub.publish(scene_markers(scene, self.box, stamp_ns, path))
         self.drawn += 1
+
+
+def _unused(_data) -> None:
+    """The callback of a polled subscription: never called (runtime/loop.py)."""
 
 
 def main(args=None) -> int:

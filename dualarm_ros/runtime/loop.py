@@ -102,6 +102,11 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     # comes every step, and a wake-up plus a Python callback per step in every node that
     # follows it cost more than the step itself (rcl.clock_subscription).
     clocks = {id(c) for c in (clock_subscription(node) for node in nodes) if c is not None}
+    # A node's polled subscriptions (``node.polled_subscriptions``) are taken by the node
+    # itself, on its own deadline (the viz node takes the newest state 30 times a second):
+    # neither the wait set nor the executor touches them.
+    polled = [sub for node in nodes for sub in getattr(node, "polled_subscriptions", ())]
+    clocks |= {id(sub) for sub in polled}
     subs = [sub for node in nodes for sub in node.subscriptions if id(sub) not in clocks]
     drained = [node.after_drain for node in nodes if callable(getattr(node, "after_drain", None))]
     idles = [node.idle for node in nodes if isinstance(getattr(node, "idle", None), IdleWork)]
@@ -116,7 +121,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
         table = [(_taker(sub, getattr(node, "source_gates", {}).get(sub)), sub.handle.pointer, sub.msg_type,
                   sub.raw, sub.callback, (getattr(node, "rejected", None), f"undecodable message on {sub.topic_name}"))
                  for node in nodes for sub in node.subscriptions if id(sub) not in clocks]
-        for sub in subs:
+        for sub in subs + polled:
             # Served here only: the executor would take their messages without the gates.
             sub.callback_group = LOOP_ONLY
 
