@@ -320,6 +320,12 @@ def main(argv=None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parse(remove_ros_args(["foxglove"] + argv)[1:])
+    try:
+        import foxglove  # noqa: F401
+    except ImportError:
+        print("foxglove: the bridge needs the foxglove-sdk package (a dependency of dualarm: "
+              "pip install foxglove-sdk, or reinstall the project)", file=sys.stderr)
+        return 2
 
     from ..runtime import lifeline
     from ..runtime.process import dump_stacks_on_sigusr1
