@@ -1,0 +1,95 @@
+"""The command line of ``python -m dualarm_ros.bag``: one sub-command per verb module.
+
+A verb is a module of this package with ``HELP``, ``EXAMPLES``, ``add_arguments(parser)``
+and ``main(args) -> int`` (the shape of :mod:`dualarm_ros.topic.cli`). :data:`VERBS` holds
+those of :data:`VERB_NAMES` that are installed, so the command works while one is missing.
+
+>>> args = build_parser().parse_args(["info", "out/bag", "-t"])
+>>> args.verb, str(args.bag_path), args.topic_name, args.verbose
+('info', 'out/bag', True, False)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from dualarm_sim.cli import parser as command_parser
+
+from .errors import BagError
+
+#: The verbs in the order ``--help`` lists them, each the name of a module of this package.
+VERB_NAMES = ("info", "play")
+
+
+def _installed_verbs() -> dict:
+    """The verb modules of :data:`VERB_NAMES` that exist; an import error inside one is raised."""
+    verbs = {}
+    for name in VERB_NAMES:
+        try:
+            verbs[name] = importlib.import_module(f"{__package__}.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{__package__}.{name}":
+                raise
+    return verbs
+
+
+#: The verbs, each a module with ``HELP``, ``EXAMPLES``, ``add_arguments(parser)`` and ``main(args)``.
+VERBS = _installed_verbs()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m dualarm_ros.bag``."""
+    parser = command_parser(
+        "python -m dualarm_ros.bag",
+        "Inspect and replay rosbag2 MCAP bags (those run_all --record and record write, and any "
+        "rosbag2 MCAP bag of standard messages), in the formats of ROS 2 Jazzy's ros2 bag.",
+        [verb.EXAMPLES[0] for verb in VERBS.values()])
+    verbs = parser.add_subparsers(dest="verb", required=True, metavar="{" + ",".join(VERBS) + "}")
+    for name, verb in VERBS.items():
+        sub = command_parser(f"{parser.prog} {name}", verb.HELP, verb.EXAMPLES)
+        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP,
+                                            epilog=sub.epilog, formatter_class=sub.formatter_class))
+    return parser
+
+
+def _silence_stdout() -> None:
+    """After the reader of stdout went away: later writes (at exit) go nowhere."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError:
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``); those from
+        ``--ros-args`` on go to rclpy (a verb that starts a node passes them on).
+
+    Returns
+    -------
+    int
+        What the verb returns (0 on success), 0 after Ctrl-C; 2 for a bag that cannot be
+        used (:class:`~dualarm_ros.bag.errors.BagError`: one line on stderr naming the bag
+        and what is wrong) and, from argparse, for a usage error.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = build_parser().parse_args(argv[:split])
+    args.ros_args = argv[split:]
+    try:
+        return VERBS[args.verb].main(args)
+    except BagError as err:
+        print(f"{args.verb}: {err}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
+        _silence_stdout()
+        return 0
+    except KeyboardInterrupt:
+        return 0

@@ -1,0 +1,404 @@
+"""``info BAG``: what a bag holds, in the layout of Jazzy's ``ros2 bag info``.
+
+The text is rosbag2 0.26's ``format_bag_meta_data`` (``rosbag2_py/format_bag_metadata.cpp``)
+character for character::
+
+    <empty line>
+    Files:             bag_0.mcap
+    Bag size:          607.6 KiB
+    Storage id:        mcap
+    ROS Distro:        jazzy
+    Duration:          1.000000000s
+    Start:             Jan  1 1970 00:00:00.000000000 (0.000000000)
+    End:               Jan  1 1970 00:00:01.000000000 (1.000000000)
+    Messages:          8407
+    Topic information: Topic: /arm1/wrench | Type: geometry_msgs/msg/WrenchStamped | Count: 1001 | Serialization Format: cdr
+                       Topic: ...
+    Service:           0
+    Service information:
+
+The times are local (``TZ``), the sizes binary (B, KiB, MiB, ...; one decimal above
+bytes), the bag size that of every file in the bag directory, ``metadata.yaml`` included.
+Topics are listed in the metadata's order; service-event topics (``.../_service_event``
+of a ``.../srv/..._Event`` type) are counted under ``Service``, not ``Messages``.
+
+Where the facts come from, as rosbag2 reads them: ``BAG/metadata.yaml``; for an MCAP
+file given directly, its summary (statistics, channels, schemas, the ``rosbag2`` metadata
+record). Beyond rosbag2, a bag directory whose ``metadata.yaml`` is missing or unreadable
+is read from its MCAP summaries (a note on stderr says so), and a bag whose MCAP is
+missing or has no summary (a recording that was killed) is refused with one line that
+names the file and ``python -m dualarm_ros.record --repair``; the CLI exits 2.
+
+``-v`` adds the request and response counts of each recorded service, as Jazzy does;
+``--qos`` (not in rosbag2) adds each topic's offered QoS profiles below its line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import struct
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from .errors import BagError
+from .metadata import INFINITE, parse_qos_string
+from .reader import summary_ok
+
+HELP = "Print what a bag holds: files, size, duration, messages and topics (as ros2 bag info)"
+
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_ros.bag info out/bag",
+    "python -m dualarm_ros.bag info out/bag --qos",
+    "python -m dualarm_ros.bag info out/bag/bag_0.mcap -t",
+]
+
+#: The column the values start at: the longest label (``Topic information: ``).
+INDENT = 19
+_UNITS = ("B", "KiB", "MiB", "GiB", "TiB")
+_INFINITE_NS = INFINITE[0] * 1_000_000_000 + INFINITE[1]
+#: ``rcl`` service introspection: an event topic ends with this, its type ``.../srv/X_Event``.
+SERVICE_EVENT_SUFFIX = "/_service_event"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag_path", metavar="BAG", type=Path,
+                        help="a bag directory (with metadata.yaml) or one .mcap file")
+    parser.add_argument("-s", "--storage", choices=["mcap"], default=None,
+                        help="storage of the bag; only mcap files are opened (default: detected)")
+    parser.add_argument("-t", "--topic-name", action="store_true",
+                        help="print only the topic names, one a line")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="print the request and response counts of each recorded service")
+    parser.add_argument("--qos", action="store_true",
+                        help="print each topic's offered QoS profiles below it (not in ros2 bag info)")
+
+
+# ----------------------------------------------------------------------- text
+def format_file_size(size: int) -> str:
+    """rosbag2's ``format_file_size``: binary units, one decimal above bytes.
+
+    >>> format_file_size(1000), format_file_size(1024), format_file_size(1258291)
+    ('1000 B', '1.0 KiB', '1.2 MiB')
+    """
+    value, index = float(size), 0
+    while value >= 1024 and index < len(_UNITS) - 1:
+        value /= 1024
+        index += 1
+    return f"{value:.{0 if index == 0 else 1}f} {_UNITS[index]}"
+
+
+def format_seconds(ns: int) -> str:
+    """``time_in_sec`` of rosbag2's ``format_duration``: whole seconds, nine decimals.
+
+    >>> format_seconds(2_000_000_000), format_seconds(1_700_000_000_123_456_789)
+    ('2.000000000', '1700000000.123456789')
+    """
+    sec = int(ns / 1_000_000_000) if ns < 0 else ns // 1_000_000_000  # truncated, as duration_cast
+    return f"{sec}.{abs(ns - sec * 1_000_000_000):09d}"
+
+
+def format_time_point(ns: int) -> str:
+    """``Mon dd yyyy HH:MM:SS.nnnnnnnnn (sec.nnnnnnnnn)`` in local time, as rosbag2.
+
+    ``%e`` pads the day with a space: ``Jan  1 1970``.
+    """
+    sec = int(ns / 1_000_000_000) if ns < 0 else ns // 1_000_000_000
+    frac = f"{abs(ns - sec * 1_000_000_000):09d}"
+    t = time.localtime(sec)
+    return f"{time.strftime('%b %e %Y', t)} {time.strftime('%H:%M:%S', t)}.{frac} ({format_seconds(ns)})"
+
+
+def is_service_event_topic(name: str, type_name: str) -> bool:
+    """rosbag2_cpp's ``is_service_event_topic``.
+
+    >>> is_service_event_topic("/add/_service_event", "example_interfaces/srv/AddTwoInts_Event")
+    True
+    >>> is_service_event_topic("/add/_service_event", "std_msgs/msg/String")
+    False
+    """
+    return (len(name) > len(SERVICE_EVENT_SUFFIX) and name.endswith(SERVICE_EVENT_SUFFIX)
+            and len(type_name) > len("_Event") and "/srv/" in type_name and type_name.endswith("_Event"))
+
+
+def _service(topic: dict) -> tuple[str, str]:
+    """(service name, service type) of a service-event topic."""
+    tm = topic["topic_metadata"]
+    return tm["name"][:-len(SERVICE_EVENT_SUFFIX)], tm["type"][:-len("_Event")]
+
+
+def _qos_line(p: dict) -> str:
+    """One offered QoS profile on one line; the times only when finite."""
+    parts = [f"reliability {p.get('reliability')}", f"durability {p.get('durability')}",
+             f"history {p.get('history')} (depth {p.get('depth')})"]
+    for key, label in (("deadline", "deadline"), ("lifespan", "lifespan"),
+                       ("liveliness_lease_duration", "liveliness lease")):
+        t = p.get(key) or {}
+        ns = int(t.get("sec", INFINITE[0])) * 1_000_000_000 + int(t.get("nsec", INFINITE[1]))
+        if ns < _INFINITE_NS:
+            parts.append(f"{label} {format_seconds(ns)}s")
+    if p.get("liveliness") not in (None, "automatic", "system_default"):
+        parts.append(f"liveliness {p['liveliness']}")
+    return "Offered QoS: " + " | ".join(parts)
+
+
+def _topic_lines(md: dict, qos: bool) -> list[str]:
+    lines = []
+    for t in md["topics_with_message_count"]:
+        tm = t["topic_metadata"]
+        if is_service_event_topic(tm["name"], tm["type"]):
+            continue
+        lines.append(f"Topic: {tm['name']} | Type: {tm['type']} | Count: {t['message_count']} | "
+                     f"Serialization Format: {tm['serialization_format']}")
+        if qos:
+            profiles = tm.get("offered_qos_profiles") or []
+            if isinstance(profiles, str):  # metadata versions 4 to 8 hold the YAML as a string
+                profiles = parse_qos_string(profiles)
+            lines += ["  " + _qos_line(p) for p in profiles] or ["  Offered QoS: none recorded"]
+    return lines
+
+
+def _block(label: str, lines: list[str], indent: int) -> str:
+    """``label`` then the first line, the others indented under it; a bare newline for none."""
+    if not lines:
+        return label + "\n"
+    return label + lines[0] + "\n" + "".join(" " * indent + line + "\n" for line in lines[1:])
+
+
+def format_bag_metadata(md: dict, only_topic: bool = False, qos: bool = False) -> str:
+    """rosbag2 0.26's ``format_bag_meta_data`` of a bag's metadata (see the module docstring).
+
+    Parameters
+    ----------
+    md : dict
+        ``rosbag2_bagfile_information`` (the keys of ``metadata.yaml``) and ``bag_size`` (bytes).
+    only_topic : bool
+        Leave out the two service lines (``-v`` prints its own).
+    qos : bool
+        Each topic's offered QoS profiles below its line (not in rosbag2).
+    """
+    start = int(md["starting_time"]["nanoseconds_since_epoch"])
+    duration = int(md["duration"]["nanoseconds"])
+    services = [t for t in md["topics_with_message_count"]
+                if is_service_event_topic(t["topic_metadata"]["name"], t["topic_metadata"]["type"])]
+    service_count = sum(int(t["message_count"]) for t in services)
+    text = ("\n" + _block("Files:             ", [str(p) for p in md.get("relative_file_paths") or []], INDENT)
+            + f"Bag size:          {format_file_size(md['bag_size'])}\n"
+            + f"Storage id:        {md['storage_identifier']}\n"
+            + f"ROS Distro:        {md.get('ros_distro') or 'unknown'}\n"
+            + f"Duration:          {format_seconds(duration)}s\n"
+            + f"Start:             {format_time_point(start)}\n"
+            + f"End:               {format_time_point(start + duration)}\n"
+            + f"Messages:          {int(md['message_count']) - service_count}\n"
+            + _block("Topic information: ", _topic_lines(md, qos), INDENT))
+    if not only_topic:
+        text += f"Service:           {len(services)}\n" + "Service information: "
+        if services:
+            text += _block("", [f"Service: {name} | Type: {type_} | Event Count: {t['message_count']} | "
+                                f"Serialization Format: {t['topic_metadata']['serialization_format']}"
+                                for t in services for name, type_ in [_service(t)]], INDENT + 2)
+    return text
+
+
+def format_service_info(services: list[dict]) -> str:
+    """rosbag2 0.26's ``format_service_info`` (``-v``): request and response counts."""
+    label = "Service information: "
+    return f"Service:           {len(services)}\n" + label + (_block("", [
+        f"Service: {s['name']} | Type: {s['type']} | Request Count: {s['request_count']} | "
+        f"Response Count: {s['response_count']} | Serialization Format: {s['serialization_format']}"
+        for s in services], len(label)) if services else "")
+
+
+# ----------------------------------------------------------------- the facts
+def _repair_hint(bag_dir: Path) -> str:
+    return f"`python -m dualarm_ros.record --repair {bag_dir}` makes it readable"
+
+
+def directory_size(bag_dir: Path) -> int:
+    """``rcutils_calculate_directory_size``: the bytes of the files directly in ``bag_dir``."""
+    return sum(p.stat().st_size for p in Path(bag_dir).iterdir() if p.is_file())
+
+
+def _check_files(bag_dir: Path, files: list[Path], listed: bool, why: str = "") -> None:
+    """Refuse a bag whose data file is missing or ends without its MCAP summary
+    (``why``: what else is wrong with it, put first)."""
+    for f in files:
+        if not f.is_file():
+            raise BagError(f"{bag_dir}: {f.name}, listed in metadata.yaml, is missing"
+                           + (f"; {_repair_hint(bag_dir)} if the .mcap is there under another name"
+                              if listed else ""))
+        if f.suffix == ".mcap" and not summary_ok(f):
+            raise BagError(f"{why + ', and ' if why else ''}{f} ends without its MCAP summary (a recording that was killed, "
+                           f"or a copy cut short); {_repair_hint(bag_dir)}")
+
+
+def _rosbag2_record(reader) -> tuple[dict, str]:
+    """(the decoded ``serialized_metadata``, ``ROS_DISTRO``) of a file's ``rosbag2`` record."""
+    serialized, distro = {}, ""
+    for m in reader.iter_metadata():
+        if m.name == "rosbag2":
+            try:
+                serialized = yaml.safe_load(m.metadata.get("serialized_metadata") or "") or {}
+            except yaml.YAMLError:
+                serialized = {}
+            distro = m.metadata.get("ROS_DISTRO", "")
+    return (serialized if isinstance(serialized, dict) else {}), distro
+
+
+def _file_facts(path: Path) -> dict:
+    """One MCAP file's summary: statistics, channels (by id) and the rosbag2 record."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        serialized, distro = _rosbag2_record(reader)
+    stats = summary.statistics
+    topics = []
+    for c in sorted(summary.channels.values(), key=lambda c: c.id):
+        schema = summary.schemas.get(c.schema_id)
+        topics.append({"topic_metadata": {
+            "name": c.topic, "type": schema.name if schema else "",
+            "serialization_format": c.message_encoding,
+            "offered_qos_profiles": parse_qos_string(c.metadata.get("offered_qos_profiles", "")),
+            "type_description_hash": c.metadata.get("topic_type_hash", "")},
+            "message_count": int(stats.channel_message_counts.get(c.id, 0))})
+    return {"count": int(stats.message_count), "start": int(stats.message_start_time),
+            "end": int(stats.message_end_time), "topics": topics,
+            "ros_distro": serialized.get("ros_distro") or distro or ""}
+
+
+def mcap_metadata(files: list[Path], names: list[str]) -> dict:
+    """The metadata rosbag2's MCAP storage reads from complete files' summaries
+    (``MCAPStorage::read_metadata``), the topics of several files merged by name."""
+    facts = [_file_facts(f) for f in files]
+    topics: dict[str, dict] = {}
+    for fact in facts:
+        for t in fact["topics"]:
+            name = t["topic_metadata"]["name"]
+            if name in topics:
+                topics[name]["message_count"] += t["message_count"]
+            else:
+                topics[name] = t
+    busy = [f for f in facts if f["count"]] or facts[:1]
+    start = min(f["start"] for f in busy) if busy else 0
+    end = max(f["end"] for f in busy) if busy else 0
+    return {"storage_identifier": "mcap", "relative_file_paths": list(names),
+            "duration": {"nanoseconds": end - start}, "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(f["count"] for f in facts), "topics_with_message_count": list(topics.values()),
+            "ros_distro": next((f["ros_distro"] for f in facts if f["ros_distro"]), "")}
+
+
+def _read_yaml(path: Path) -> dict:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml``; a failure is one line."""
+    try:
+        node = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise BagError(f"cannot read {path}: {err.strerror or err}") from None
+    except yaml.MarkedYAMLError as err:
+        where = f" at line {err.problem_mark.line + 1}, column {err.problem_mark.column + 1}" if err.problem_mark else ""
+        raise BagError(f"{path} is not YAML ({err.problem}{where})") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as err:
+        raise BagError(f"{path} is not YAML ({type(err).__name__})") from None
+    if not isinstance(node, dict) or not isinstance(node.get("rosbag2_bagfile_information"), dict):
+        raise BagError(f"{path} is not rosbag2 metadata (no rosbag2_bagfile_information map)")
+    return node["rosbag2_bagfile_information"]
+
+
+def _yaml_metadata(bag_dir: Path) -> tuple[dict | None, str]:
+    """``metadata.yaml`` if it is there and complete enough to print, else (None, why not)."""
+    path = bag_dir / "metadata.yaml"
+    if not path.exists():
+        return None, f"{bag_dir} has no metadata.yaml"
+    try:
+        md = _read_yaml(path)
+        format_bag_metadata(dict(md, bag_size=0))  # every key the text needs, of the right kind
+        return md, ""
+    except BagError as err:
+        return None, str(err)
+    except KeyError as err:
+        return None, f"{path} is not rosbag2 metadata (it has no {err.args[0]!r})"
+    except (TypeError, ValueError, AttributeError) as err:
+        return None, f"{path} is not rosbag2 metadata ({type(err).__name__}: {err})"
+
+
+def load_metadata(bag_path) -> tuple[dict, list[str]]:
+    """The metadata ``info`` prints (with ``bag_size``) and notes on where it came from.
+
+    Raises
+    ------
+    BagError
+        No bag there, or one that cannot be read as it is: an MCAP file missing or
+        without its summary (the message names ``record --repair``).
+    """
+    path = Path(bag_path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag (neither a directory nor a file)")
+    if path.is_file():
+        if path.suffix != ".mcap":
+            raise BagError(f"{path}: not an MCAP file; a bag is a directory with metadata.yaml, or one .mcap file")
+        _check_files(path.parent, [path], listed=False)
+        return dict(mcap_metadata([path], [str(path)]), bag_size=path.stat().st_size), []
+    md, why = _yaml_metadata(path)
+    if md is not None:
+        _check_files(path, [path / p for p in md.get("relative_file_paths") or []], listed=True)
+        return dict(md, bag_size=directory_size(path)), []
+    files = sorted(path.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{why} and no .mcap file: not a bag")
+    _check_files(path, files, listed=False, why=why)
+    md = mcap_metadata(files, [f.name for f in files])
+    return dict(md, bag_size=directory_size(path)), [f"{why}; read the MCAP summary instead"]
+
+
+# ------------------------------------------------------------------ services (-v)
+def _event(cdr: bytes) -> tuple[int, bytes, int]:
+    """(event_type, client_gid, sequence_number) of a ``service_msgs/msg/ServiceEventInfo``
+    at the start of a CDR message: uint8, Time (8 bytes at 4), char[16] at 12, int64 at 32."""
+    order = "<" if cdr[1] & 1 else ">"
+    body = cdr[4:]
+    return body[0], bytes(body[12:28]), struct.unpack_from(order + "q", body, 32)[0]
+
+
+def read_service_info(bag_path, md: dict) -> list[dict]:
+    """Per recorded service: distinct requests and responses over all clients (``Info::read_service_info``)."""
+    from mcap.reader import make_reader
+
+    topics = [t["topic_metadata"] for t in md["topics_with_message_count"]
+              if is_service_event_topic(t["topic_metadata"]["name"], t["topic_metadata"]["type"])]
+    if not topics:
+        return []
+    seen = {tm["name"]: (set(), set()) for tm in topics}
+    path = Path(bag_path)
+    files = [path] if path.is_file() else [path / p for p in md.get("relative_file_paths") or []]
+    for f in files:
+        with open(f, "rb") as stream:
+            for _schema, channel, msg in make_reader(stream).iter_messages(topics=list(seen)):
+                kind, gid, seq = _event(msg.data)
+                seen[channel.topic][0 if kind < 2 else 1].add((gid, seq))
+    return [{"name": tm["name"][:-len(SERVICE_EVENT_SUFFIX)], "type": tm["type"][:-len("_Event")],
+             "serialization_format": tm["serialization_format"],
+             "request_count": len(seen[tm["name"]][0]), "response_count": len(seen[tm["name"]][1])}
+            for tm in topics]
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.topic_name and args.verbose:
+        print("Warning! You have set both the '-t' and '-v' parameters. The '-t' parameter "
+              "will be ignored.")
+    md, notes = load_metadata(args.bag_path)
+    for note in notes:
+        print(f"info: {note}", file=sys.stderr)
+    if args.verbose:
+        text = (format_bag_metadata(md, only_topic=True, qos=args.qos)
+                + format_service_info(read_service_info(args.bag_path, md)) + "\n")
+    elif args.topic_name:
+        text = "".join(t["topic_metadata"]["name"] + "\n" for t in md["topics_with_message_count"]
+                       if not is_service_event_topic(t["topic_metadata"]["name"], t["topic_metadata"]["type"]))
+    else:
+        text = format_bag_metadata(md, qos=args.qos) + "\n"
+    sys.stdout.write(text)
+    return 0
