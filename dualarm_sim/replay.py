@@ -1,0 +1,515 @@
+"""Replay a recording through the library's controller, open loop, and compare the commands.
+
+``python -m dualarm_sim.replay BAG [--set controller.K_I=2.0 ...] [-o DIR]``
+
+The controller of a recorded run answered, at every tick k it computed, the state of tick
+k (``/joint_states``), the wrench row of tick k - ``sim.wrench_delay_steps``
+(``/arm<i>/wrench``) and the reference at t_k (``/reference/trajectory``,
+``/reference/internal_force``), and published its torques on ``/joint_commands`` (stamped
+with the state's stamp). This module feeds the same inputs, tick by tick in the recorded
+order, to the same controller object that :mod:`dualarm_sim.simulate` and the ROS
+controller node call (:func:`dualarm_sim.controller.make_controller`), and compares its
+torques with the recorded ones: the difference per joint over time, the largest and when.
+Open loop: the recorded states are the inputs whatever the replayed controller commands,
+so a change (``--set``) shows what the controller would have commanded in the same
+situation, not what the plant would then have done.
+
+The parameters: the controller's declared values in the bag's ``/parameter_events`` if it
+holds them (the node declares the whole scenario at start), else ``--scenario``; then the
+live changes of ``/controller`` the bag holds, at the tick the recorder received them;
+``--set`` overrides come last and win.
+
+Which wrench row a tick used: on the sim clock the controller waits for the row the rule
+names (:class:`dualarm_sim.inputs.InputBuffer`, exact). On the wall clock it must answer
+on time and takes the newest complete row when that one is late; the recorded
+``/controller/state`` shows which, as its measured internal-force error e_FI = F_I(F_e) -
+F_Id (eq. 7) is a function of the row alone. ``--pairing recorded`` (the default) uses, for
+every tick with a recorded state, the row whose e_FI matches; ``--pairing rule`` uses the
+rule's row, so the difference it shows is what the late samples changed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import cli
+from .bagread import BagReadError, read_messages, stamp_ns
+from .controller import FuzzySlidingModeController, Measurement, make_controller
+from .errors import DualarmError, ParameterError
+from .inputs import StreamedReference
+from .model import MultiArmSystem
+from .params import check_overrides, load_scenario, parameter_names, parse_override
+from .sensing import object_state_from_joints
+
+CONTROLLER_NODE = "/controller"
+#: ParameterValue.type -> its field (rcl_interfaces/msg/ParameterType).
+PARAMETER_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+                    5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+                    8: "double_array_value", 9: "string_array_value"}
+_WRENCH = re.compile(r"^/arm(\d+)/wrench$")
+#: How many rows before the rule's a late tick may have used (the node's buffer keeps 64).
+ROW_SEARCH = 64
+
+
+def joint_names(k: int) -> list[str]:
+    """``arm<i>_joint<j>``, the joints' names on ``/joint_states`` and ``/joint_commands``."""
+    return [f"arm{i + 1}_joint{j + 1}" for i in range(k) for j in range(2)]
+
+
+def e_FI_names(k: int) -> list[str]:
+    """The names of the measured internal-force error in ``/controller/state``."""
+    return [f"e_FI_arm{i + 1}_f{c}" for i in range(k) for c in ("x", "y")]
+
+
+# ------------------------------------------------------------------ the bag
+@dataclass
+class Recording:
+    """The messages of a bag the replay needs, decoded (stamps as integer ns)."""
+
+    states: list = field(default_factory=list)       # (stamp, names, position, velocity)
+    wrenches: dict = field(default_factory=dict)     # arm (0-based) -> [(stamp, fx, fy)]
+    trajectory: list = field(default_factory=list)   # JointTrajectory dicts, in log order
+    internal_force: list = field(default_factory=list)
+    commands: list = field(default_factory=list)     # (stamp, names, effort)
+    controller_state: list = field(default_factory=list)  # (stamp, names, position)
+    declared: dict = field(default_factory=dict)     # the controller's parameters at start
+    changes: list = field(default_factory=list)      # (log_ns, {name: value}) live sets
+    has_clock: bool = False
+
+
+def _parameter_value(value: dict):
+    """A ParameterValue dict as a plain value (None for an unset one)."""
+    name = PARAMETER_FIELDS.get(value["type"])
+    return None if name is None else value[name]
+
+
+def _parameters(event: dict, kind: str) -> dict:
+    return {p["name"]: _parameter_value(p["value"]) for p in event[kind]}
+
+
+def read_recording(bag) -> Recording:
+    """The inputs, outputs and parameters of the controller in ``bag``."""
+    rec = Recording()
+    for topic, log_ns, m in read_messages(bag):
+        if topic == "/joint_states":
+            rec.states.append((stamp_ns(m["header"]["stamp"]), m["name"], m["position"], m["velocity"]))
+        elif (w := _WRENCH.match(topic)) is not None:
+            f = m["wrench"]["force"]
+            rec.wrenches.setdefault(int(w[1]) - 1, []).append((stamp_ns(m["header"]["stamp"]), f["x"], f["y"]))
+        elif topic == "/reference/trajectory":
+            rec.trajectory.append(m)
+        elif topic == "/reference/internal_force":
+            rec.internal_force.append(m)
+        elif topic == "/joint_commands":
+            rec.commands.append((stamp_ns(m["header"]["stamp"]), m["name"], m["effort"]))
+        elif topic == "/controller/state":
+            rec.controller_state.append((stamp_ns(m["header"]["stamp"]), m["name"], m["position"]))
+        elif topic == "/parameter_events" and m["node"] == CONTROLLER_NODE:
+            if m["new_parameters"]:
+                rec.declared.update(_parameters(m, "new_parameters"))
+            if m["changed_parameters"]:
+                rec.changes.append((log_ns, _parameters(m, "changed_parameters")))
+        elif topic == "/clock":
+            rec.has_clock = True
+    missing = [t for t, v in (("/joint_states", rec.states), ("/joint_commands", rec.commands),
+                              ("/arm<i>/wrench", rec.wrenches), ("/reference/trajectory", rec.trajectory),
+                              ("/reference/internal_force", rec.internal_force)) if not v]
+    if missing:
+        raise BagReadError(f"bag {bag}: no messages on {', '.join(missing)}: the replay needs the controller's "
+                           "inputs and its /joint_commands")
+    return rec
+
+
+# ------------------------------------------------------------ parameters
+def scenario_for(rec: Recording, scenario: str, overrides: dict):
+    """The scenario the replay runs and a sentence saying where its parameters come from."""
+    recorded = {n: v for n, v in rec.declared.items() if v is not None}
+    name = recorded.get("scenario")
+    base = name if isinstance(name, str) and name else scenario
+    try:
+        sc = load_scenario(base)
+    except (DualarmError, OSError):
+        sc, base = load_scenario(scenario), scenario
+    known = set(parameter_names(len(sc.arms)))
+    values = {n: v for n, v in recorded.items() if n in known}
+    if values:
+        sc, errors = check_overrides(sc, values)
+        if errors:
+            raise ParameterError("the bag's controller parameters: " + "; ".join(errors))
+        where = (f"the controller's {len(values)} declared values in the bag's /parameter_events "
+                 f"(scenario '{base}')")
+    else:
+        where = f"scenario '{base}' (--scenario: the bag's /parameter_events hold no parameters of {CONTROLLER_NODE})"
+    return _overridden(sc, overrides), where
+
+
+def _overridden(sc, overrides: dict):
+    sc, errors = check_overrides(sc, overrides)
+    if errors:
+        raise ParameterError("; ".join(errors))
+    return sc
+
+
+# ------------------------------------------------------------ the inputs by tick
+def _tick(stamp: int, epoch_ns: int, dt_ns: int) -> int | None:
+    k, rem = divmod(stamp - epoch_ns, dt_ns)
+    return k if rem == 0 else None
+
+
+def epoch_of(rec: Recording) -> tuple[int, str]:
+    """Plant time 0 as a stamp (ns), and the clock: the sim clock stamps plant time itself;
+    on the wall clock the launcher hands every node ``epoch_ns``."""
+    d = rec.declared
+    if d.get("lockstep") or (rec.has_clock and not d.get("epoch_ns")):
+        return 0, "sim"
+    if d.get("epoch_ns"):
+        return int(d["epoch_ns"]), "wall"
+    return rec.states[0][0], "wall"  # a standalone controller takes the first state as tick 0
+
+
+def _reordered(names, values, order: dict):
+    out = [0.0] * len(order)
+    for n, v in zip(names, values):
+        out[order[n]] = v
+    return out
+
+
+@dataclass
+class Inputs:
+    """The recording by tick: states, complete wrench rows, recorded e_FI, commands."""
+
+    states: dict
+    rows: dict
+    e_FI: dict
+    commands: list       # (tick, torques flat)
+    skipped_stamps: int  # messages whose stamp is not on the control grid
+
+
+def inputs_by_tick(rec: Recording, k_arms: int, epoch_ns: int, dt_ns: int) -> Inputs:
+    """Index the recording by tick, joints in the node's order (by name)."""
+    order = {n: i for i, n in enumerate(joint_names(k_arms))}
+    off = 0
+    states = {}
+    for stamp, names, pos, vel in rec.states:
+        if (k := _tick(stamp, epoch_ns, dt_ns)) is None or set(names) != set(order):
+            off += 1
+            continue
+        p, v = _reordered(names, pos, order), _reordered(names, vel, order)
+        states[k] = ([(p[2 * i], p[2 * i + 1]) for i in range(k_arms)], [(v[2 * i], v[2 * i + 1]) for i in range(k_arms)])
+    per_arm = [{} for _ in range(k_arms)]
+    for arm, samples in rec.wrenches.items():
+        if arm < k_arms:
+            for stamp, fx, fy in samples:
+                if (k := _tick(stamp, epoch_ns, dt_ns)) is not None:
+                    per_arm[arm][k] = (fx, fy)
+    rows = {k: [arm[k] for arm in per_arm] for k in per_arm[0] if all(k in arm for arm in per_arm)}
+    want = e_FI_names(k_arms)
+    e_FI = {}
+    for stamp, names, pos in rec.controller_state:
+        idx = {n: i for i, n in enumerate(names)}
+        if (k := _tick(stamp, epoch_ns, dt_ns)) is not None and all(n in idx for n in want):
+            e_FI[k] = [pos[idx[n]] for n in want]
+    commands = []
+    for stamp, names, effort in rec.commands:
+        if (k := _tick(stamp, epoch_ns, dt_ns)) is None or set(names) != set(order):
+            off += 1
+            continue
+        commands.append((k, _reordered(names, effort, order)))
+    return Inputs(states, rows, e_FI, commands, off)
+
+
+class RecordedReference:
+    """The recorded reference windows, merged in their recorded order up to the tick asked
+    for, into the node's :class:`StreamedReference` (which keeps 2 s behind)."""
+
+    def __init__(self, rec: Recording, epoch_ns: int, dt_ns: int, dt: float):
+        self.ref = StreamedReference(dt)
+        self.epoch_ns, self.dt_ns = epoch_ns, dt_ns
+        self.traj = [self._knots(m) for m in rec.trajectory]
+        self.force = [self._points(m) for m in rec.internal_force]
+        self.i_traj = self.i_force = 0
+
+    def _knots(self, m):
+        base = stamp_ns(m["header"]["stamp"]) - self.epoch_ns
+        pts = m["points"]
+        first = (base + stamp_ns(pts[0]["time_from_start"])) // self.dt_ns if pts else None
+        return first, [(tuple(p["positions"]), tuple(p["velocities"]), tuple(p["accelerations"])) for p in pts]
+
+    def _points(self, m):
+        base = stamp_ns(m["header"]["stamp"]) - self.epoch_ns
+        pts = [((base + stamp_ns(p["time_from_start"])) // self.dt_ns, tuple(p["effort"])) for p in m["points"]]
+        return (pts[0][0] if pts else None), pts
+
+    def sample(self, k: int):
+        """The reference at tick k; LookupError if the recorded windows never covered it."""
+        t = k * self.ref.dt
+        while self.i_traj < len(self.traj) and (self.traj[self.i_traj][0] is None or self.traj[self.i_traj][0] <= k
+                                                or not self.ref.trajectory.covers(t)):
+            first, knots = self.traj[self.i_traj]
+            if first is not None:
+                self.ref.add_trajectory(first, knots)
+            self.i_traj += 1
+        while self.i_force < len(self.force) and (self.force[self.i_force][0] is None or self.force[self.i_force][0] <= k
+                                                  or self.ref.internal_force(t) is None):
+            self.ref.add_internal_force(self.force[self.i_force][1], k)
+            self.i_force += 1
+        return self.ref.sample(t)
+
+
+# ------------------------------------------------------------ the replay
+@dataclass
+class Replayed:
+    """What the replay computed, per tick it replayed, and what it could not replay."""
+
+    ticks: list = field(default_factory=list)
+    recorded: list = field(default_factory=list)   # torques flat, per tick
+    replayed: list = field(default_factory=list)
+    row_used: list = field(default_factory=list)   # the wrench row's tick
+    late: int = 0            # ticks that used an older row than the rule's (recorded pairing)
+    unmatched: int = 0       # ticks whose recorded e_FI matched no row held (the rule's used)
+    checked: int = 0         # ticks with a recorded /controller/state to check the pairing on
+    missing: dict = field(default_factory=dict)    # reason -> ticks not replayed
+    changes: list = field(default_factory=list)    # (tick, names) live changes applied
+
+
+def _matches(a, b) -> bool:
+    return all(abs(x - y) <= 1e-12 * (1.0 + abs(y)) for x, y in zip(a, b))
+
+
+def choose_row(inp: Inputs, k: int, j_rule: int, F_Id, recorded: bool, out: Replayed):
+    """The wrench row tick k is replayed with: ``(row tick, row)`` or None."""
+    e_rec = inp.e_FI.get(k) if recorded else None
+    if e_rec is not None:
+        out.checked += 1
+        for j in range(j_rule, j_rule - ROW_SEARCH, -1):
+            row = inp.rows.get(j)
+            if row is not None:
+                F_I = MultiArmSystem.internal_force(row)
+                if _matches([f - d for f, d in zip(F_I, F_Id)], e_rec):
+                    out.late += j != j_rule
+                    return j, row
+        out.unmatched += 1
+    row = inp.rows.get(j_rule)
+    return None if row is None else (j_rule, row)
+
+
+def _live_changes(rec: Recording, sc, epoch_ns: int, dt_ns: int, overrides: dict) -> list:
+    """``[(tick, scenario after the change, names)]``: each live set of the controller's gains
+    from the tick after the recorder received it (the node applies a set at its next tick),
+    with ``--set`` reapplied on top."""
+    out = []
+    known = set(parameter_names(len(sc.arms)))
+    for log_ns, values in rec.changes:
+        values = {n: v for n, v in values.items() if n in known and v is not None}
+        if not values:
+            continue
+        sc, errors = check_overrides(sc, values)
+        if errors:
+            raise ParameterError("a live change in the bag: " + "; ".join(errors))
+        out.append(((log_ns - epoch_ns) // dt_ns + 1, _overridden(sc, overrides), sorted(values)))
+    return out
+
+
+def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tuple[Replayed, str]:
+    """Run ``sc``'s controller on the recorded inputs of every tick the recorded controller
+    commanded, in order; returns what it computed and the clock the bag was recorded on."""
+    epoch_ns, clock = epoch_of(rec)
+    dt = sc.sim.dt
+    dt_ns = round(dt * 1e9)
+    inp = inputs_by_tick(rec, len(sc.arms), epoch_ns, dt_ns)
+    ref = RecordedReference(rec, epoch_ns, dt_ns, dt)
+    ctrl = make_controller(sc, compiled=sc.graph.compiled_kernels)
+    changes = _live_changes(rec, sc, epoch_ns, dt_ns, overrides)
+    d_F = sc.sim.wrench_delay_steps
+    out = Replayed()
+    for k, tau_rec in inp.commands:
+        while changes and changes[0][0] <= k:
+            _, changed, names = changes.pop(0)
+            _set_params(ctrl, changed)
+            out.changes.append((k, names))
+        state = inp.states.get(k)
+        try:
+            r = ref.sample(k)
+        except LookupError:
+            r = None
+        chosen = None if r is None else choose_row(inp, k, max(k - d_F, -1), r.F_Id, pairing == "recorded", out)
+        if state is None or chosen is None:
+            why = ("its state" if state is None else "its reference" if r is None else "its wrench row")
+            out.missing[why] = out.missing.get(why, 0) + 1
+            continue
+        (qs, qds), (j, row) = state, chosen
+        t = k * dt
+        x, xd = object_state_from_joints(ctrl.model, qs, qds)
+        taus = ctrl.update(t, dt, Measurement(t, x, xd, qs, qds, row), r)
+        out.ticks.append(k)
+        out.recorded.append(tau_rec)
+        out.replayed.append([v for tau in taus for v in tau])
+        out.row_used.append(j)
+    return out, clock
+
+
+def _set_params(ctrl, sc) -> None:
+    """A live change, as the node applies it (gains only; the memory is kept)."""
+    if isinstance(ctrl, FuzzySlidingModeController):
+        ctrl.set_params(sc.controller)
+    else:
+        ctrl.params = sc.baseline
+
+
+# ------------------------------------------------------------ the comparison
+def compare(res: Replayed, dt: float, k_arms: int) -> dict:
+    """Per joint: the largest |replayed - recorded| (N*m), when, its RMS, the largest |tau|."""
+    import numpy as np
+
+    names = joint_names(k_arms)
+    if not res.ticks:
+        return {"joints": {}, "largest": None}
+    t = np.asarray(res.ticks) * dt
+    diff = np.asarray(res.replayed) - np.asarray(res.recorded)
+    joints = {}
+    for i, n in enumerate(names):
+        a = np.abs(diff[:, i])
+        j = int(np.argmax(a))
+        joints[n] = {"max_abs_diff_Nm": float(a[j]), "at_t_s": float(t[j]) if a[j] > 0 else None,
+                     "rms_diff_Nm": float(np.sqrt(np.mean(diff[:, i] ** 2))),
+                     "max_abs_tau_recorded_Nm": float(np.max(np.abs(np.asarray(res.recorded)[:, i])))}
+    worst = max(names, key=lambda n: joints[n]["max_abs_diff_Nm"])
+    w = joints[worst]
+    largest = {"joint": worst, "diff_Nm": w["max_abs_diff_Nm"], "t_s": w["at_t_s"],
+               "tick": None if w["at_t_s"] is None else int(round(w["at_t_s"] / dt))}
+    return {"joints": joints, "largest": largest}
+
+
+def table(cmp: dict) -> list[str]:
+    """The comparison as printed lines."""
+    lines = [f"  {'joint':<14}{'max |dtau|':>12}{'at t':>10}{'rms dtau':>12}{'max |tau|':>12}",
+             f"  {'':<14}{'N*m':>12}{'s':>10}{'N*m':>12}{'N*m':>12}"]
+    for n, j in cmp["joints"].items():
+        at = "-" if j["at_t_s"] is None else f"{j['at_t_s']:.3f}"
+        lines.append(f"  {n:<14}{j['max_abs_diff_Nm']:>12.3e}{at:>10}{j['rms_diff_Nm']:>12.3e}"
+                     f"{j['max_abs_tau_recorded_Nm']:>12.3f}")
+    return lines
+
+
+# ------------------------------------------------------------ outputs
+def write_outputs(out_dir: Path, res: Replayed, summary: dict, dt: float, k_arms: int) -> list[str]:
+    """summary.json, replay.npz (the arrays) and, with matplotlib, replay.png; the names written."""
+    import numpy as np
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    t = np.asarray(res.ticks, dtype=float) * dt
+    np.savez_compressed(out_dir / "replay.npz", t=t, tick=np.asarray(res.ticks, dtype=np.int64),
+                        tau_recorded=np.asarray(res.recorded), tau_replayed=np.asarray(res.replayed),
+                        wrench_row_tick=np.asarray(res.row_used, dtype=np.int64), joint_names=np.asarray(joint_names(k_arms)))
+    written = ["summary.json", "replay.npz"]
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return written
+    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
+    if res.ticks:
+        diff = np.asarray(res.replayed) - np.asarray(res.recorded)
+        for i, n in enumerate(joint_names(k_arms)):
+            ax.plot(t, diff[:, i], lw=0.8, label=n)
+        ax.legend(fontsize=8, ncol=2)
+    ax.set_xlabel("plant time t (s)")
+    ax.set_ylabel("replayed - recorded torque (N*m)")
+    ax.set_title(summary["caption"], fontsize=8)
+    fig.savefig(out_dir / "replay.png", dpi=120)
+    plt.close(fig)
+    return written + ["replay.png"]
+
+
+def describe(res: Replayed, clock: str, pairing: str) -> list[str]:
+    """What the replay did, in lines: the pairing, the ticks it could not replay, live changes."""
+    lines = []
+    if pairing == "recorded":
+        lines.append(f"pairing: the wrench row each tick used, as /controller/state shows: {res.checked} ticks checked, "
+                     f"{res.late} used an older row than the rule (late samples)"
+                     + (f", {res.unmatched} matched no row in the bag (replayed with the rule's)" if res.unmatched else ""))
+    else:
+        lines.append(f"pairing: the rule (tick k takes the wrench row of k - sim.wrench_delay_steps), "
+                     f"as the sim clock does; on the {clock} clock late samples show as differences")
+    if res.missing:
+        lines.append("not replayed: " + ", ".join(f"{n} ticks missing {why} in the bag" for why, n in res.missing.items())
+                     + " (the controller's memory then misses those updates)")
+    for k, names in res.changes:
+        lines.append(f"live change applied from tick {k}: {', '.join(names)}")
+    return lines
+
+
+def build_parser():
+    ap = cli.parser(
+        "python -m dualarm_sim.replay",
+        "Replay a recording through the library's controller, open loop: feed it the recorded states, "
+        "wrenches and references of every tick, and compare its torques with the recorded /joint_commands. "
+        "Parameters: the controller's as the bag's /parameter_events hold them (else --scenario), then --set.",
+        ["python -m dualarm_sim.replay out/bag",
+         "python -m dualarm_sim.replay out/bag --set controller.K_I=2.0 -o out/replay_KI2",
+         "python -m dualarm_sim.replay out/bag --pairing rule   # what late wrench samples changed"])
+    ap.add_argument("bag", type=Path, help="a rosbag2 MCAP bag (directory or .mcap file) recorded with the controller running")
+    cli.add_scenario(ap)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter for the replay, e.g. controller.K_I=2.0 (repeatable)")
+    ap.add_argument("--pairing", choices=("recorded", "rule"), default="recorded",
+                    help="wrench row per tick: the one the recorded controller used (/controller/state), "
+                         "or the rule's (k - sim.wrench_delay_steps)")
+    cli.add_output(ap, "replay")
+    return ap
+
+
+def run(args) -> dict:
+    """Read, replay, compare, write; prints as it goes and returns the summary."""
+    overrides = dict(parse_override(s) for s in args.set)
+    rec = read_recording(args.bag)
+    sc, where = scenario_for(rec, args.scenario, overrides)
+    res, clock = replay(rec, sc, overrides, args.pairing)
+    k_arms, dt = len(sc.arms), sc.sim.dt
+    cmp = compare(res, dt, k_arms)
+    span = f"t = {res.ticks[0] * dt:.3f} .. {res.ticks[-1] * dt:.3f} s" if res.ticks else "none"
+    sets = ", ".join(args.set) or "no --set"
+    print(f"replay: bag {args.bag}, {clock} clock, {len(rec.commands)} recorded commands")
+    print(f"parameters: {where}; {sets}")
+    notes = describe(res, clock, args.pairing)
+    for line in notes:
+        print(line)
+    print(f"replayed {len(res.ticks)} ticks ({span}); replayed minus recorded torque per joint:")
+    for line in table(cmp):
+        print(line)
+    lg = cmp["largest"]
+    if lg is not None:
+        print(f"largest difference: {lg['diff_Nm']:.3e} N*m" + (f" on {lg['joint']} at t = {lg['t_s']:.3f} s (tick {lg['tick']})"
+                                                               if lg["t_s"] is not None else " (the replay reproduces every command)"))
+    summary = {"bag": str(Path(args.bag).resolve()), "clock": clock, "parameters": where, "overrides": overrides,
+               "pairing": args.pairing, "notes": notes, "ticks_replayed": len(res.ticks),
+               "ticks_not_replayed": res.missing, "pairing_checked": res.checked, "late_wrench_rows": res.late,
+               "unmatched_rows": res.unmatched, "live_changes": [{"tick": k, "names": n} for k, n in res.changes],
+               "comparison": cmp,
+               "caption": f"replay of {Path(args.bag).name} ({clock} clock), {sets}, pairing {args.pairing}"}
+    write_outputs(args.output, res, summary, dt, k_arms)
+    return summary
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        run(args)
+    except (DualarmError, OSError) as exc:
+        print(f"replay: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    print(cli.wrote("replay", args.output))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
