@@ -186,7 +186,8 @@ class Inputs:
     states: dict
     rows: dict
     e_FI: dict
-    commands: list       # (tick, torques flat)
+    commands: dict       # tick -> torques flat
+    computed: list       # the ticks the recorded controller computed: a command or a state of its
     skipped_stamps: int  # messages whose stamp is not on the control grid
 
 
@@ -214,13 +215,13 @@ def inputs_by_tick(rec: Recording, k_arms: int, epoch_ns: int, dt_ns: int) -> In
         idx = {n: i for i, n in enumerate(names)}
         if (k := _tick(stamp, epoch_ns, dt_ns)) is not None and all(n in idx for n in want):
             e_FI[k] = [pos[idx[n]] for n in want]
-    commands = []
+    commands = {}
     for stamp, names, effort in rec.commands:
         if (k := _tick(stamp, epoch_ns, dt_ns)) is None or set(names) != set(order):
             off += 1
             continue
-        commands.append((k, _reordered(names, effort, order)))
-    return Inputs(states, rows, e_FI, commands, off)
+        commands[k] = _reordered(names, effort, order)
+    return Inputs(states, rows, e_FI, commands, sorted(set(commands) | set(e_FI)), off)
 
 
 class RecordedReference:
@@ -246,16 +247,20 @@ class RecordedReference:
         return (pts[0][0] if pts else None), pts
 
     def sample(self, k: int):
-        """The reference at tick k; LookupError if the recorded windows never covered it."""
+        """The reference at tick k; LookupError if the recorded windows do not cover it.
+
+        Merged: every window that starts at or before tick k, in the recorded order (the
+        window a tick needs starts at or before it; those further ahead wait, as the node
+        refuses windows too far ahead). A window the recorder lost leaves a gap only where
+        no other window covers it.
+        """
         t = k * self.ref.dt
-        while self.i_traj < len(self.traj) and (self.traj[self.i_traj][0] is None or self.traj[self.i_traj][0] <= k
-                                                or not self.ref.trajectory.covers(t)):
+        while self.i_traj < len(self.traj) and (self.traj[self.i_traj][0] is None or self.traj[self.i_traj][0] <= k):
             first, knots = self.traj[self.i_traj]
             if first is not None:
                 self.ref.add_trajectory(first, knots)
             self.i_traj += 1
-        while self.i_force < len(self.force) and (self.force[self.i_force][0] is None or self.force[self.i_force][0] <= k
-                                                  or self.ref.internal_force(t) is None):
+        while self.i_force < len(self.force) and (self.force[self.i_force][0] is None or self.force[self.i_force][0] <= k):
             self.ref.add_internal_force(self.force[self.i_force][1], k)
             self.i_force += 1
         return self.ref.sample(t)
@@ -273,7 +278,9 @@ class Replayed:
     late: int = 0            # ticks that used an older row than the rule's (recorded pairing)
     unmatched: int = 0       # ticks whose recorded e_FI matched no row held (the rule's used)
     checked: int = 0         # ticks with a recorded /controller/state to check the pairing on
+    uncompared: int = 0      # ticks replayed whose recorded command the bag lacks
     missing: dict = field(default_factory=dict)    # reason -> ticks not replayed
+    skipped: list = field(default_factory=list)    # the ticks not replayed
     changes: list = field(default_factory=list)    # (tick, names) live changes applied
 
 
@@ -327,7 +334,8 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
     changes = _live_changes(rec, sc, epoch_ns, dt_ns, overrides)
     d_F = sc.sim.wrench_delay_steps
     out = Replayed()
-    for k, tau_rec in inp.commands:
+    for k in inp.computed:
+        tau_rec = inp.commands.get(k)
         while changes and changes[0][0] <= k:
             _, changed, names = changes.pop(0)
             _set_params(ctrl, changed)
@@ -341,11 +349,15 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
         if state is None or chosen is None:
             why = ("its state" if state is None else "its reference" if r is None else "its wrench row")
             out.missing[why] = out.missing.get(why, 0) + 1
+            out.skipped.append(k)
             continue
         (qs, qds), (j, row) = state, chosen
         t = k * dt
         x, xd = object_state_from_joints(ctrl.model, qs, qds)
         taus = ctrl.update(t, dt, Measurement(t, x, xd, qs, qds, row), r)
+        if tau_rec is None:  # computed, but the recorder lost the command: nothing to compare
+            out.uncompared += 1
+            continue
         out.ticks.append(k)
         out.recorded.append(tau_rec)
         out.replayed.append([v for tau in taus for v in tau])
@@ -382,7 +394,13 @@ def compare(res: Replayed, dt: float, k_arms: int) -> dict:
     w = joints[worst]
     largest = {"joint": worst, "diff_Nm": w["max_abs_diff_Nm"], "t_s": w["at_t_s"],
                "tick": None if w["at_t_s"] is None else int(round(w["at_t_s"] / dt))}
-    return {"joints": joints, "largest": largest}
+    before = None
+    if res.skipped:  # what the replay reproduces while it has fed every tick the controller computed
+        first = min(res.skipped)
+        a = np.abs(diff[np.asarray(res.ticks) < first])
+        before = {"first_tick_not_replayed": first, "t_s": first * dt,
+                  "max_abs_diff_Nm": float(a.max()) if a.size else None}
+    return {"joints": joints, "largest": largest, "before_first_tick_not_replayed": before}
 
 
 def table(cmp: dict) -> list[str]:
@@ -438,6 +456,9 @@ def describe(res: Replayed, clock: str, pairing: str) -> list[str]:
     else:
         lines.append(f"pairing: the rule (tick k takes the wrench row of k - sim.wrench_delay_steps), "
                      f"as the sim clock does; on the {clock} clock late samples show as differences")
+    if res.uncompared:
+        lines.append(f"{res.uncompared} ticks replayed (a /controller/state shows them computed) without a recorded "
+                     "command to compare with")
     if res.missing:
         lines.append("not replayed: " + ", ".join(f"{n} ticks missing {why} in the bag" for why, n in res.missing.items())
                      + " (the controller's memory then misses those updates)")
@@ -488,6 +509,9 @@ def run(args) -> dict:
     if lg is not None:
         print(f"largest difference: {lg['diff_Nm']:.3e} N*m" + (f" on {lg['joint']} at t = {lg['t_s']:.3f} s (tick {lg['tick']})"
                                                                if lg["t_s"] is not None else " (the replay reproduces every command)"))
+    b = cmp.get("before_first_tick_not_replayed")
+    if b is not None and b["max_abs_diff_Nm"] is not None:
+        print(f"before the first tick not replayed (t = {b['t_s']:.3f} s): largest difference {b['max_abs_diff_Nm']:.3e} N*m")
     summary = {"bag": str(Path(args.bag).resolve()), "clock": clock, "parameters": where, "overrides": overrides,
                "pairing": args.pairing, "notes": notes, "ticks_replayed": len(res.ticks),
                "ticks_not_replayed": res.missing, "pairing_checked": res.checked, "late_wrench_rows": res.late,
