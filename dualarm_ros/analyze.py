@@ -392,9 +392,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     ap = parser("python -m dualarm_ros.analyze", __doc__.split("\n")[0],
                 ["python -m dualarm_ros.analyze out/bag",
-                 "python -m dualarm_ros.analyze out/bag -o out/analysis --no-csv",
-                 "python -m dualarm_ros.analyze out/bag --animate   # also out/analyze/run.gif"])
-    ap.add_argument("bag", type=Path, metavar="BAG", help="bag directory (metadata.yaml + .mcap)")
+                 "python -m dualarm_ros.analyze out/bag --animate   # also out/analyze/run.gif",
+                 "python -m dualarm_ros.analyze out/bag_a out/bag_b -o out/compare   # a column per run"])
+    ap.add_argument("bag", type=Path, nargs="+", metavar="BAG",
+                    help="bag directory (metadata.yaml + .mcap); several: compared, a column per run and "
+                         "the figures overlaid (dualarm_ros.compare)")
     add_output(ap, "analyze")
     ap.add_argument("--out", type=Path, action=_DeprecatedOut, help=argparse.SUPPRESS)
     ap.add_argument("--dt", type=float, default=None, metavar="S",
@@ -418,10 +420,23 @@ def main(argv=None) -> int:
     if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
         print(f"analyze: --dt = {args.dt!r}: allowed a control period > 0 s", file=sys.stderr)
         return 2
-    if not (args.bag / "metadata.yaml").exists():
-        print(f"analyze: {args.bag}: no metadata.yaml (a killed recording? run "
-              f"`python -m dualarm_ros.record --repair {args.bag}` first)", file=sys.stderr)
-        return 2
+    for bag in args.bag:
+        if not (bag / "metadata.yaml").exists():
+            print(f"analyze: {bag}: no metadata.yaml (a killed recording? run "
+                  f"`python -m dualarm_ros.record --repair {bag}` first)", file=sys.stderr)
+            return 2
+    if len(args.bag) > 1:
+        from .compare import compare
+
+        if args.animate:
+            print("analyze: --animate takes one bag", file=sys.stderr)
+            return 2
+        result = compare(args.bag, args.output, args.dt, figures=not args.no_figures)
+        print(result["text"])
+        print(f"analyze: compared {len(args.bag)} runs; wrote {', '.join(result['written'])}")
+        print(wrote("analyze", args.output))
+        return 0
+    args.bag = args.bag[0]
     summary, arr, msgs = analyze(args.bag, args.dt)
     out = args.output
     out.mkdir(parents=True, exist_ok=True)
@@ -438,7 +453,8 @@ def main(argv=None) -> int:
         from .animate import animate_bag
 
         try:
-            anim = animate_bag(msgs, arr, summary["dt_s"], summary["epoch_ns"], out / args.animate, args.scenario)
+            anim = animate_bag(msgs, arr, summary["dt_s"], summary["epoch_ns"], out / args.animate, args.scenario,
+                               bag_dir=args.bag)
         except (ValueError, OSError) as err:
             print(f"analyze: --animate: {err}", file=sys.stderr)
             return 2

@@ -16,9 +16,13 @@ from dualarm_sim.params import check_overrides, load_scenario, parameter_names
 NS = 1_000_000_000
 
 
-def scenario_of_bag(msgs: dict, fallback: str = "paper"):
-    """``(scenario, where)``: the plant's scenario as its declared parameters give it, or
-    ``load_scenario(fallback)`` when the bag holds no declarations of /plant."""
+def scenario_of_bag(msgs: dict, fallback: str = "paper", bag_dir=None):
+    """``(scenario, where)``: the plant's scenario as its declared parameters give it, else
+    run_all's record in the bag's metadata (scenario and ``--set``), else
+    ``load_scenario(fallback)``."""
+    from dualarm_sim.params import parse_override
+
+    from .bag.metadata import run_info_of
     from .param.api import python_value
 
     declared = {}
@@ -26,6 +30,14 @@ def scenario_of_bag(msgs: dict, fallback: str = "paper"):
         if m.node.lstrip("/") == "plant":
             declared.update({p.name: python_value(p.value) for p in m.new_parameters})
             declared.update({p.name: python_value(p.value) for p in m.changed_parameters})
+    info = run_info_of(bag_dir) if bag_dir is not None else None
+    if "scenario" not in declared and info:
+        base = load_scenario(info["scenario"])
+        sc, errors = check_overrides(base, dict(parse_override(item) for item in info.get("set", [])))
+        if errors:
+            raise ValueError(f"the run's recorded --set do not form a scenario: {errors[0]}")
+        sets = info.get("set", [])
+        return sc, f"{info['scenario']}{' with ' + ', '.join(sets) if sets else ''} (run_all's record in the bag)"
     if "scenario" not in declared:
         return load_scenario(fallback), f"{fallback} (the bag has no parameters of /plant)"
     base = load_scenario(declared["scenario"])
@@ -67,13 +79,13 @@ def scenes_of_bag(msgs: dict, arr: dict, model, dt: float, epoch_ns: int, idx) -
 
 
 def animate_bag(msgs: dict, arr: dict, dt: float, epoch_ns: int, out_path, scenario_name: str = "paper",
-                clock: str = "") -> dict:
+                clock: str = "", bag_dir=None) -> dict:
     """Write the animation of an analysed bag; returns :func:`dualarm_sim.animation.animate`'s figures."""
     from dualarm_sim.animation import animate, frame_indices
     from dualarm_sim.model import MultiArmSystem
     from dualarm_sim.scene import object_box
 
-    sc, where = scenario_of_bag(msgs, scenario_name)
+    sc, where = scenario_of_bag(msgs, scenario_name, bag_dir)
     model = MultiArmSystem.from_scenario(sc, compiled=False)
     idx = frame_indices(arr["t"].size, dt)
     scenes = scenes_of_bag(msgs, arr, model, dt, epoch_ns, idx)

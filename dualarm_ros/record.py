@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import queue
 import re
 import signal
@@ -52,6 +53,7 @@ from pathlib import Path
 
 from .runtime.rcl import SubscriptionWaitSet, taker
 from .runtime.topics import OBSERVER_DEPTH, observer_qos
+from .bag.metadata import RUN_INFO_ENV, RUN_INFO_KEY
 from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
 #: The project's topics with their types (msg_docs/), in subscription order. The three the
@@ -280,6 +282,8 @@ class Recorder:
         self.writer.join()
         stats = {s.topic: s.stats() for s in self.subs if s.record and (s.count or s.meta)}
         self.bag.custom_data["dualarm.recorder_stats"] = json.dumps(stats, separators=(",", ":"))
+        if os.environ.get(RUN_INFO_ENV):  # run_all's scenario, overrides, clock, duration
+            self.bag.custom_data[RUN_INFO_KEY] = os.environ[RUN_INFO_ENV]
         if self.error is None:
             try:
                 self.bag.close()

@@ -50,6 +50,7 @@ from dualarm_sim.cli import add_output, add_scenario, parser
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
+from .bag.metadata import RUN_INFO_ENV
 from .launch.children import (NODES, child_env, build_env, collected_path, compose_command, cpu_percent,
                               death_report, finish_tees, node_command, spawn, stop_children, teardown_verdict)
 from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, print_summary,
@@ -76,6 +77,13 @@ EXAMPLES = [
     "python -m dualarm_ros.run_all --scenario circle --set controller.K_I=0.5 -o out/circle",
     "python -m dualarm_ros.run_all --clock sim --record out/bag --params-file my_gains.yaml",
 ]
+
+
+def run_info(args) -> dict:
+    """What the recorder writes into the bag's metadata: enough to name the run and rerun it."""
+    return {"scenario": str(args.scenario), "set": list(args.set or []),
+            "params_file": str(args.params_file) if args.params_file else None, "clock": args.clock,
+            "duration_s": float(args.duration)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -297,7 +305,10 @@ def main(argv=None) -> int:
                       (["-p", "use_sim_time:=true"] if args.clock == "sim" else []) + \
                       ([] if args.verbose else ["--log-level", "warn"])
             commands[name] = cmd
-            children[name] = spawn(cmd, child_env(name, args, env), (lifeline_fd,))
+            child = child_env(name, args, env)
+            if name == "record":  # what ran, for the bag's metadata (custom_data "dualarm.run")
+                child[RUN_INFO_ENV] = json.dumps(run_info(args))
+            children[name] = spawn(cmd, child, (lifeline_fd,))
         # The monitor comes up while the children import (their start-up is the longer; the
         # lockstep plant waits for the monitor's subscriptions in any case).
         import rclpy

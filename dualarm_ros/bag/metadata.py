@@ -56,6 +56,25 @@ class _YamlCppDumper(yaml.SafeDumper):
         return True
 
 
+#: run_all gives the recorder the run's scenario, overrides, clock and duration as JSON in
+#: this environment variable; the recorder stores it as the bag's custom_data ``dualarm.run``,
+#: so tools that name or rebuild a run (analyze's comparison and animation) need no guess.
+RUN_INFO_ENV = "DUALARM_RUN_INFO"
+RUN_INFO_KEY = "dualarm.run"
+
+
+def run_info_of(bag_dir) -> dict | None:
+    """The run's ``dualarm.run`` record from ``bag_dir/metadata.yaml``, or None."""
+    import json
+
+    try:
+        md = yaml.safe_load((Path(bag_dir) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        text = (md.get("custom_data") or {}).get(RUN_INFO_KEY)
+        return json.loads(text) if text else None
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
 def _represent_str(dumper, s: str):
     style = None if _PLAIN.match(s) and s.lower() not in _RESERVED else '"'
     return dumper.represent_scalar("tag:yaml.org,2002:str", s, style=style)

@@ -1,0 +1,120 @@
+"""Several runs side by side: ``python -m dualarm_ros.analyze BAG1 BAG2 ... -o DIR``.
+
+Each bag is analysed as alone (:func:`dualarm_ros.analyze.analyze`); the comparison is one
+table with a column per run (``compare.md``, ``compare.json``) and the paper's figures with
+every run overlaid (:func:`dualarm_sim.figures.paper_figures`). A run is named after its
+bag, its scenario and what its controller ran with that differs from that scenario (the
+parameters the controller declared on ``/parameter_events``, when the bag has them).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+#: The rows of the table: the summary's figures of merit, then loss and timing.
+ROWS = (("mse", "m^2 (x, y) at the paper's instants"), ("settling_time_s", "s (x, y)"),
+        ("rmse_m", "m (x, y), t >= 1 s"), ("internal_force_error_rms_N", "N, t >= 1 s"),
+        ("internal_force_error_max_N", "N, t >= 1 s"), ("chattering_Nm", "N*m"), ("effort_rms_Nm", "N*m"),
+        ("ticks", "control ticks"), ("duration_s", "s of plant time"))
+
+
+def run_label(bag: Path, msgs: dict) -> str:
+    """``bag-name (scenario; K_I=2, ...)``: the run's scenario and what differs from it.
+
+    From run_all's record in the bag's metadata (``dualarm.run``) when there is one, else
+    from the parameters the controller declared on ``/parameter_events``."""
+    from dualarm_sim.params import load_scenario, parameter_names
+
+    from .bag.metadata import run_info_of
+    from .param.api import python_value
+
+    info = run_info_of(bag)
+    if info:
+        extra = [*info.get("set", [])] + ([f"params file {Path(info['params_file']).name}"]
+                                          if info.get("params_file") else [])
+        return (f"{bag.name} ({Path(str(info.get('scenario'))).stem}{'; ' + ', '.join(extra) if extra else ''}; "
+                f"{info.get('clock')} clock)")
+
+    declared = {}
+    for _log, _pub, _seq, m in msgs.get("/parameter_events", []):
+        if m.node.lstrip("/") == "controller":
+            declared.update({p.name: python_value(p.value) for p in m.new_parameters})
+    name = declared.get("scenario")
+    if not name:
+        return f"{bag.name} (scenario not recorded)"
+    try:
+        base = load_scenario(name)
+    except Exception:  # a scenario file of another machine: named, not compared
+        return f"{bag.name} ({name})"
+    from dualarm_sim.params import scenario_to_dict
+
+    flat = {}
+    d = scenario_to_dict(base)
+    for section, values in d.items():
+        if isinstance(values, dict):
+            flat.update({f"{section}.{k}": v for k, v in values.items()})
+    for i, arm in enumerate(d["arms"]):
+        flat.update({f"arm{i + 1}.{k}": v for k, v in arm.items()})
+    names = set(parameter_names(base.k))
+    diff = []
+    for key, value in sorted(declared.items()):
+        if key in names and key in flat and value is not None and _differs(value, flat[key]):
+            diff.append(f"{key.split('.', 1)[-1] if key.startswith(('controller.', 'baseline.')) else key}={_short(value)}")
+    return f"{bag.name} ({name}{'; ' + ', '.join(diff) if diff else ''})"
+
+
+def _differs(a, b) -> bool:
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        return list(a) != list(b) if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) else True
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return abs(float(a) - float(b)) > 1e-12 * max(1.0, abs(float(b)))
+    return a != b
+
+
+def _short(v) -> str:
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_short(x) for x in v) + "]"
+    return str(v)
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, (list, tuple)):
+        return ", ".join(_cell(x) for x in v)
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def compare(bags: list[Path], out: Path, dt=None, figures: bool = True) -> dict:
+    """Analyse every bag, write ``compare.json``, ``compare.md`` and the overlaid figures."""
+    from .analyze import analyze
+
+    runs, arrays = {}, {}
+    for bag in bags:
+        summary, arr, msgs = analyze(bag, dt)
+        label = run_label(Path(bag), msgs)
+        while label in runs:  # two bags of the same name
+            label += "'"
+        runs[label] = summary
+        arrays[label] = arr
+    out.mkdir(parents=True, exist_ok=True)
+    table = {label: {key: s.get(key) for key, _ in ROWS} for label, s in runs.items()}
+    (out / "compare.json").write_text(json.dumps({"runs": table, "bags": [str(b) for b in bags]}, indent=2,
+                                                 default=float) + "\n")
+    labels = list(runs)
+    lines = ["# Runs compared", "", "| figure | units | " + " | ".join(f"`{lab}`" for lab in labels) + " |",
+             "|---|---|" + "---|" * len(labels)]
+    for key, units in ROWS:
+        lines.append(f"| {key} | {units} | " + " | ".join(_cell(table[lab][key]) for lab in labels) + " |")
+    (out / "compare.md").write_text("\n".join(lines) + "\n")
+    written = ["compare.json", "compare.md"]
+    if figures and all(a["t"].size for a in arrays.values()):
+        from dualarm_sim.figures import paper_figures
+
+        written += [p.name for p in paper_figures(arrays, out)]
+    return {"labels": labels, "table": table, "written": written, "text": "\n".join(lines)}

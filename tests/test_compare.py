@@ -1,0 +1,45 @@
+"""Several runs side by side: analyze BAG1 BAG2 gives a column per run, named after each
+run's scenario and overrides, and the figures overlaid."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from dualarm_ros.bag.metadata import run_info_of
+
+pytestmark = pytest.mark.ros
+PY = sys.executable
+
+
+def _run(env, *args, timeout=300):
+    out = subprocess.run([PY, "-m", *args], env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out
+
+
+def test_two_bags_compared_with_a_column_each(ros_env, tmp_path):
+    bags = {"a": [], "b": ["--set", "controller.K_I=2.0"]}
+    for name, extra in bags.items():
+        _run(ros_env, "dualarm_ros.run_all", "--clock", "sim", "--duration", "1.5", "--no-viz",
+             "--record", str(tmp_path / name), "-o", str(tmp_path / f"run_{name}"), *extra)
+    # run_all's record in each bag's metadata names the run
+    assert run_info_of(tmp_path / "b") == {"scenario": "paper", "set": ["controller.K_I=2.0"], "params_file": None,
+                                           "clock": "sim", "duration_s": 1.5}
+    out = _run(ros_env, "dualarm_ros.analyze", str(tmp_path / "a"), str(tmp_path / "b"), "-o", str(tmp_path / "cmp"))
+    assert "analyze: compared 2 runs" in out.stdout
+    table = json.loads((tmp_path / "cmp" / "compare.json").read_text())["runs"]
+    assert list(table) == ["a (paper; sim clock)", "b (paper; controller.K_I=2.0; sim clock)"]
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    assert "| `a (paper; sim clock)` | `b (paper; controller.K_I=2.0; sim clock)` |" in md
+    assert {p.name for p in (tmp_path / "cmp").glob("fig*.png")} >= {"fig3_position_tracking.png",
+                                                                     "fig4_tracking_error.png"}
+    # each column is that bag analysed alone
+    for name, label in zip(bags, table):
+        _run(ros_env, "dualarm_ros.analyze", str(tmp_path / name), "-o", str(tmp_path / f"one_{name}"),
+             "--no-figures", "--no-csv")
+        alone = json.loads((tmp_path / f"one_{name}" / "summary.json").read_text())
+        assert table[label]["mse"] == alone["mse"] and table[label]["ticks"] == alone["ticks"] == 1500
+    # the gain changed what the controller did
+    assert table[list(table)[0]]["internal_force_error_rms_N"] != table[list(table)[1]]["internal_force_error_rms_N"]
