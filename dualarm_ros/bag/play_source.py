@@ -1,0 +1,217 @@
+"""What ``bag play`` plays: a bag's topics, their QoS, and its messages read in a process of their own.
+
+:func:`bag_summary` reads the topics (type, offered QoS profiles, count) and the time
+range from the MCAP summaries, so any rosbag2 MCAP bag plays, with or without
+``metadata.yaml``; :func:`offered_qos` turns a topic's recorded offers into the QoS of
+its publisher. :class:`ReaderProcess` decodes the MCAP chunks in a child process and
+hands the messages over a pipe: decoding a chunk holds the GIL for 0.1-0.5 s at a
+time (measured on a 10 s sim-clock bag: 1 % of messages took more than 0.9 ms to come
+out of the MCAP reader), which in a thread of the player made messages leave up to
+100 ms late.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+from .errors import BagError
+from .metadata import parse_qos_string
+from .reader import mcap_files, read_messages
+
+#: Depth of a publisher whose recorded offers do not say (rmw reports history "unknown"):
+#: 1 s of a 1 kHz stream, the observers' depth (``runtime/topics.OBSERVER_DEPTH``).
+UNKNOWN_DEPTH = 1000
+#: A message on the pipe: log time (ns), topic index, length of the CDR bytes that follow.
+_HEADER = struct.Struct("<qII")
+#: The topic index of the record that ends a pass over the bag.
+END_OF_PASS = 0xFFFFFFFF
+#: The pipe's buffer (Linux F_SETPIPE_SZ): what the reader gets ahead of the player.
+PIPE_BYTES = 1 << 20
+
+
+# ------------------------------------------------------------------------ the bag
+class BagTopic:
+    """One topic of the bag: name, type, offered QoS profiles and message count."""
+
+    __slots__ = ("name", "type_name", "offers", "count")
+
+    def __init__(self, name: str, type_name: str, offers: list[dict], count: int):
+        self.name, self.type_name, self.offers, self.count = name, type_name, offers, count
+
+
+def bag_summary(bag) -> tuple[dict[str, BagTopic], int, int]:
+    """Topics (name -> :class:`BagTopic`), first and last log time (ns) from the MCAP summaries.
+
+    Raises
+    ------
+    BagError
+        For a path that is not a bag, or an MCAP file without a summary.
+    """
+    from mcap.reader import make_reader
+
+    bag = Path(bag)
+    files = [bag] if bag.is_file() else mcap_files(bag) if bag.is_dir() else None
+    if files is None:
+        raise BagError(f"{bag}: no such bag directory or file")
+    topics: dict[str, BagTopic] = {}
+    start, end = None, None
+    for path in files:
+        try:
+            with open(path, "rb") as f:
+                summary = make_reader(f).get_summary()
+        except (OSError, Exception) as err:
+            raise BagError(f"{path}: cannot read it as MCAP ({type(err).__name__}: {err})") from None
+        if summary is None or summary.statistics is None:
+            raise BagError(f"{path} has no MCAP summary (its recorder was killed?); "
+                           f"`python -m dualarm_ros.record --repair {bag}` makes it playable")
+        stats = summary.statistics
+        for cid, ch in summary.channels.items():
+            schema = summary.schemas.get(ch.schema_id)
+            t = topics.setdefault(ch.topic, BagTopic(ch.topic, schema.name if schema else "",
+                                                     parse_qos_string(ch.metadata.get("offered_qos_profiles", "")), 0))
+            t.count += stats.channel_message_counts.get(cid, 0)
+        if stats.message_count:
+            start = stats.message_start_time if start is None else min(start, stats.message_start_time)
+            end = stats.message_end_time if end is None else max(end, stats.message_end_time)
+    return topics, start or 0, end or 0
+
+
+def _messages(bag: Path, topics: list[str]):
+    """(log_ns, topic, cdr bytes) of a bag directory or a single MCAP file, in log-time order."""
+    if bag.is_dir():
+        for topic, _ty, log_ns, _pub, _seq, data in read_messages(bag, topics):
+            yield log_ns, topic, data
+        return
+    from mcap.reader import make_reader
+
+    with open(bag, "rb") as f:
+        for _schema, channel, msg in make_reader(f).iter_messages(topics=topics):
+            yield msg.log_time, channel.topic, msg.data
+
+
+def offered_qos(offers: list[dict], count: int):
+    """The QoS to publish a topic with, adapted to its recorded publishers' offers as rosbag2
+    does: reliable only if every offer is, transient local only if every offer is.
+
+    rmw reports no history or depth of a remote publisher ("unknown"); such a volatile
+    topic is then kept :data:`UNKNOWN_DEPTH` deep, a transient-local one as deep as its
+    ``count`` of messages in the bag, so a late subscriber gets every one as recorded.
+
+    >>> q = offered_qos([{"history": "unknown", "depth": 0, "reliability": "reliable",
+    ...                   "durability": "transient_local"}], 96)
+    >>> q.depth, q.reliability.name, q.durability.name
+    (96, 'RELIABLE', 'TRANSIENT_LOCAL')
+    >>> offered_qos([{"reliability": "best_effort"}, {"reliability": "reliable"}], 5).reliability.name
+    'BEST_EFFORT'
+    """
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    offers = offers or [{}]
+    reliable = all(o.get("reliability", "reliable") == "reliable" for o in offers)
+    latched = all(o.get("durability") == "transient_local" for o in offers)
+    depths = [int(o.get("depth") or 0) for o in offers if o.get("history") == "keep_last"]
+    keep_all = all(o.get("history") == "keep_all" for o in offers)
+    if keep_all:
+        history, depth = HistoryPolicy.KEEP_ALL, UNKNOWN_DEPTH
+    else:
+        history = HistoryPolicy.KEEP_LAST
+        depth = max(depths) if depths and len(depths) == len(offers) else \
+            (max(1, count) if latched else UNKNOWN_DEPTH)
+    return QoSProfile(history=history, depth=max(1, depth),
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class ReaderProcess:
+    """The bag's messages, decoded by a child process (``python -c``) and read from its stdout.
+
+    The child reads the played range once, or over and over with ``loop``, each pass
+    followed by an end-of-pass record; it dies with the player (parent-death signal, or
+    the pipe closing) and ignores SIGINT (the player's Ctrl-C ends it).
+    """
+
+    def __init__(self, bag: Path, topics: list[str], start_ns: int, loop: bool):
+        from ..runtime.process import die_with_parent
+
+        self.topics = list(topics)
+        spec = json.dumps({"bag": str(bag), "topics": self.topics, "start_ns": start_ns, "loop": loop})
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", "from dualarm_ros.bag.play_source import reader_main; reader_main()", spec],
+            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent, bufsize=PIPE_BYTES)
+        _grow_pipe(self.proc.stdout.fileno())
+        self._read = self.proc.stdout.read
+
+    def get(self):
+        """The next ``(log_ns, topic index, data)``; ``(0, END_OF_PASS, b"")`` after each
+        pass; None at the end (the child gone)."""
+        head = self._read(_HEADER.size)
+        if len(head) < _HEADER.size:
+            self.close()
+            if self.proc.returncode not in (0, None, -signal.SIGTERM):
+                raise BagError(f"reading the bag failed (reader exit code {self.proc.returncode})")
+            return None
+        log_ns, index, size = _HEADER.unpack(head)
+        return log_ns, index, (self._read(size) if size else b"")
+
+    def prime(self, stopped, timeout: float = 30.0) -> None:
+        """Wait until the pipe is three-quarters full, the child has read everything, or
+        ``stopped()``: the first chunks are decoded before the first message is due."""
+        import fcntl
+        import termios
+        import time
+
+        end = time.monotonic() + timeout
+        buf = bytearray(4)
+        while not stopped() and self.proc.poll() is None and time.monotonic() < end:
+            fcntl.ioctl(self.proc.stdout.fileno(), termios.FIONREAD, buf)
+            if int.from_bytes(buf, sys.byteorder) >= PIPE_BYTES * 3 // 4:
+                return
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.proc.stdout.close()
+
+
+def _grow_pipe(fd: int) -> None:
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except OSError:
+        pass    # the default 64 KiB is enough ahead at this project's rates, just less slack
+
+
+def reader_main() -> None:
+    """The child of :class:`ReaderProcess`: the spec (JSON) in ``argv[1]``, records on stdout."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    spec = json.loads(sys.argv[1])
+    bag, topics, start_ns = Path(spec["bag"]), spec["topics"], spec["start_ns"]
+    index = {t: i for i, t in enumerate(topics)}
+    out = sys.stdout.buffer
+    _grow_pipe(out.fileno())
+    pack = _HEADER.pack
+    try:
+        while True:
+            for log_ns, topic, data in _messages(bag, topics):
+                if log_ns >= start_ns:
+                    out.write(pack(log_ns, index[topic], len(data)))
+                    out.write(data)
+            out.write(pack(0, END_OF_PASS, 0))
+            out.flush()
+            if not spec["loop"]:
+                return
+    except BrokenPipeError:     # the player is gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), out.fileno())
