@@ -17,7 +17,9 @@ paused, and a progress line shows the bag time.
 
 Timing: a child process decodes the MCAP chunks ahead
 (:class:`~dualarm_ros.bag.play_source.ReaderProcess`); the send loop sleeps until :data:`WAKE_EARLY_NS` before each message's due time and spins the
-rest, as the nodes' deadline loop does (:mod:`dualarm_ros.runtime.loop`). The last line
+rest, as the nodes' deadline loop does (:mod:`dualarm_ros.runtime.loop`). At the end it
+waits (up to :data:`ACK_TIMEOUT_S`) until every reliable subscriber has acknowledged
+every message, so a recorder of the replay misses none. The last line
 says how late the messages left: p50, p99 and max of send time minus due time
 (``dualarm_ros.perf.play_timing`` measures it on a 10 s sim-clock bag).
 """
@@ -52,6 +54,8 @@ DEFAULT_CLOCK_HZ = 40.0
 #: Wake this long before a message is due and spin the rest (a sleep here wakes ~0.1 ms
 #: late, 0.4 ms at p99: ``runtime/loop.py``'s ``WAKE_EARLY_NS``, with a margin for the GIL).
 WAKE_EARLY_NS = 400_000
+#: At the end, how long to wait for reliable subscribers to acknowledge the last messages (s).
+ACK_TIMEOUT_S = 10.0
 #: Lateness histogram: 1 us bins up to 100 ms; later ones count in the last bin.
 _BINS = 100_000
 _NS = 1_000_000_000
@@ -367,6 +371,19 @@ class Player:
         if self.progress_every is not None and self.tty:
             sys.stdout.write("\n")
 
+    def wait_for_acks(self, timeout: float) -> list[str]:
+        """Wait up to ``timeout`` s until every reliable subscriber has acknowledged every
+        message (a writer destroyed earlier takes the rest with it); the topics still unacknowledged."""
+        from rclpy.duration import Duration
+
+        end = time.monotonic() + timeout
+        late = []
+        for topic, pub in self.pubs.items():
+            left = max(0.0, end - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * _NS))):
+                late.append(topic)
+        return late
+
     def close(self) -> None:
         self.keyboard.close()
 
@@ -455,6 +472,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     finally:
         player.close()
+    unacked = [] if player.stop else player.wait_for_acks(ACK_TIMEOUT_S)
+    if unacked:
+        print(f"play: {', '.join(unacked)}: not every subscriber acknowledged every message within "
+              f"{ACK_TIMEOUT_S:g} s", flush=True)
     print(f"play: {player.sent} messages in {time.monotonic() - t0:.1f} s"
           + (" (stopped)" if player.stop else "") + f"; {player.lateness.text()}", flush=True)
     node.destroy_node()

@@ -24,11 +24,12 @@ from .errors import BagError
 from .metadata import parse_qos_string
 from .reader import mcap_files, read_messages
 
-#: Depth of a publisher whose recorded offers do not say (rmw reports history "unknown"):
-#: 1 s of a 1 kHz stream, the observers' depth (``runtime/topics.OBSERVER_DEPTH``).
+#: The depth a keep-all publisher asks for (a resource hint): 1 s of a 1 kHz stream, the
+#: observers' depth (``runtime/topics.OBSERVER_DEPTH``).
 UNKNOWN_DEPTH = 1000
 #: A message on the pipe: log time (ns), topic index, length of the CDR bytes that follow.
 _HEADER = struct.Struct("<qII")
+_REPAIR = "`python -m dualarm_ros.record --repair {bag}` makes a killed recorder's bag playable"
 #: The topic index of the record that ends a pass over the bag.
 END_OF_PASS = 0xFFFFFFFF
 #: The pipe's buffer (Linux F_SETPIPE_SZ): what the reader gets ahead of the player.
@@ -65,11 +66,13 @@ def bag_summary(bag) -> tuple[dict[str, BagTopic], int, int]:
         try:
             with open(path, "rb") as f:
                 summary = make_reader(f).get_summary()
-        except (OSError, Exception) as err:
-            raise BagError(f"{path}: cannot read it as MCAP ({type(err).__name__}: {err})") from None
+        except OSError as err:
+            raise BagError(f"{path}: cannot read it: {err.strerror or err}") from None
+        except Exception as err:    # the mcap reader's own errors: a truncated or foreign file
+            raise BagError(f"{path}: not a complete MCAP file ({type(err).__name__}: {err}); "
+                           f"{_REPAIR.format(bag=bag)}") from None
         if summary is None or summary.statistics is None:
-            raise BagError(f"{path} has no MCAP summary (its recorder was killed?); "
-                           f"`python -m dualarm_ros.record --repair {bag}` makes it playable")
+            raise BagError(f"{path} has no MCAP summary (its recorder was killed?); {_REPAIR.format(bag=bag)}")
         stats = summary.statistics
         for cid, ch in summary.channels.items():
             schema = summary.schemas.get(ch.schema_id)
@@ -99,30 +102,37 @@ def offered_qos(offers: list[dict], count: int):
     """The QoS to publish a topic with, adapted to its recorded publishers' offers as rosbag2
     does: reliable only if every offer is, transient local only if every offer is.
 
-    rmw reports no history or depth of a remote publisher ("unknown"); such a volatile
-    topic is then kept :data:`UNKNOWN_DEPTH` deep, a transient-local one as deep as its
-    ``count`` of messages in the bag, so a late subscriber gets every one as recorded.
+    rmw reports no history or depth of a remote publisher ("unknown", depth 0), so a bag
+    recorded from a live graph never says. Such a volatile topic is published keep-all:
+    a reliable reader then gets every message however late it matched (a keep-last writer
+    was seen to start a late-matched reader past its first samples,
+    ``runtime/topics.MATCH_SETTLE_S``) and a full keep-all reader is waited for, not
+    skipped. A transient-local one is kept as deep as its ``count`` of messages, so a late
+    subscriber gets every one, as recorded.
 
     >>> q = offered_qos([{"history": "unknown", "depth": 0, "reliability": "reliable",
     ...                   "durability": "transient_local"}], 96)
-    >>> q.depth, q.reliability.name, q.durability.name
-    (96, 'RELIABLE', 'TRANSIENT_LOCAL')
-    >>> offered_qos([{"reliability": "best_effort"}, {"reliability": "reliable"}], 5).reliability.name
-    'BEST_EFFORT'
+    >>> q.history.name, q.depth, q.reliability.name, q.durability.name
+    ('KEEP_LAST', 96, 'RELIABLE', 'TRANSIENT_LOCAL')
+    >>> offered_qos([{"history": "unknown", "reliability": "reliable"}], 5).history.name
+    'KEEP_ALL'
+    >>> q = offered_qos([{"history": "keep_last", "depth": 7, "reliability": "best_effort"},
+    ...                  {"history": "keep_last", "depth": 3, "reliability": "reliable"}], 5)
+    >>> q.history.name, q.depth, q.reliability.name
+    ('KEEP_LAST', 7, 'BEST_EFFORT')
     """
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     offers = offers or [{}]
     reliable = all(o.get("reliability", "reliable") == "reliable" for o in offers)
     latched = all(o.get("durability") == "transient_local" for o in offers)
-    depths = [int(o.get("depth") or 0) for o in offers if o.get("history") == "keep_last"]
-    keep_all = all(o.get("history") == "keep_all" for o in offers)
-    if keep_all:
-        history, depth = HistoryPolicy.KEEP_ALL, UNKNOWN_DEPTH
+    histories = {o.get("history", "unknown") for o in offers}
+    if histories == {"keep_last"}:
+        history, depth = HistoryPolicy.KEEP_LAST, max(int(o.get("depth") or 1) for o in offers)
+    elif latched and histories != {"keep_all"}:
+        history, depth = HistoryPolicy.KEEP_LAST, max(1, count)
     else:
-        history = HistoryPolicy.KEEP_LAST
-        depth = max(depths) if depths and len(depths) == len(offers) else \
-            (max(1, count) if latched else UNKNOWN_DEPTH)
+        history, depth = HistoryPolicy.KEEP_ALL, UNKNOWN_DEPTH
     return QoSProfile(history=history, depth=max(1, depth),
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
