@@ -65,7 +65,7 @@ def test_a_played_bag_recorded_again_holds_the_same_bytes(ros_env, tmp_path):
     assert sorted(after) == sorted(before)
     assert sum(map(len, before.values())) > 10_000  # 2 s of 1 kHz streams, not an empty run
     # the recorder and the player announce their own parameters on /parameter_events
-    after["/parameter_events"] = [m for m in after["/parameter_events"] if node_of(m) not in OWN_NODES]
+    after["/parameter_events"] = [m for m in after.get("/parameter_events", []) if node_of(m) not in OWN_NODES]
     for topic, messages in before.items():
         assert len(after[topic]) == len(messages), f"{topic}: {len(after[topic])} of {len(messages)} messages"
         assert after[topic] == messages, f"{topic}: the same count, but bytes or order differ"
