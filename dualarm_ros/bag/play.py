@@ -54,6 +54,8 @@ DEFAULT_CLOCK_HZ = 40.0
 #: Wake this long before a message is due and spin the rest (a sleep here wakes ~0.1 ms
 #: late, 0.4 ms at p99: ``runtime/loop.py``'s ``WAKE_EARLY_NS``, with a margin for the GIL).
 WAKE_EARLY_NS = 400_000
+#: Waiting longer than this for the reader's next message counts as the reader being behind.
+READER_LATE_NS = 500_000
 #: At the end, how long to wait for reliable subscribers to acknowledge the last messages (s).
 ACK_TIMEOUT_S = 10.0
 #: Lateness histogram: 1 us bins up to 100 ms; later ones count in the last bin.
@@ -252,6 +254,7 @@ class Player:
                 depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.stop = False
         self.sent = 0
+        self.reader_behind = 0  # messages the decoding child had not yet delivered when asked for
         self.lateness = Lateness()
         self.keyboard = Keyboard(not args.disable_keyboard_controls)
         self.tty = sys.stdout.isatty()
@@ -353,7 +356,10 @@ class Player:
             reader.prime(lambda: self.stop)
             self.schedule.restart(self.play_from, mono())
             while not self.stop:
+                t_get = mono()
                 item = get()
+                if mono() - t_get > READER_LATE_NS:
+                    self.reader_behind += 1
                 if item is None:
                     break
                 log_ns, index, data = item
@@ -477,7 +483,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"play: {', '.join(unacked)}: not every subscriber acknowledged every message within "
               f"{ACK_TIMEOUT_S:g} s", flush=True)
     print(f"play: {player.sent} messages in {time.monotonic() - t0:.1f} s"
-          + (" (stopped)" if player.stop else "") + f"; {player.lateness.text()}", flush=True)
+          + (" (stopped)" if player.stop else "") + f"; {player.lateness.text()}"
+          + (f"; the bag reader was behind {player.reader_behind} times" if player.reader_behind else ""),
+          flush=True)
     node.destroy_node()
     try:
         rclpy.try_shutdown()

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import signal
 import struct
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from .errors import BagError
@@ -32,8 +34,13 @@ _HEADER = struct.Struct("<qII")
 _REPAIR = "`python -m dualarm_ros.record --repair {bag}` makes a killed recorder's bag playable"
 #: The topic index of the record that ends a pass over the bag.
 END_OF_PASS = 0xFFFFFFFF
-#: The pipe's buffer (Linux F_SETPIPE_SZ): what the reader gets ahead of the player.
+#: The pipe's buffer (Linux F_SETPIPE_SZ), and the size of the blocks read from it.
 PIPE_BYTES = 1 << 20
+#: How far the reader may get ahead of the player, in bytes held in memory (about 20 s of
+#: a sim-clock bag of this project: 3 MB of CDR a second).
+AHEAD_BYTES = 64 << 20
+#: Blocks in memory before the first message is sent.
+PRIME_BLOCKS = 4
 
 
 # ------------------------------------------------------------------------ the bag
@@ -153,9 +160,37 @@ class ReaderProcess:
         spec = json.dumps({"bag": str(bag), "topics": self.topics, "start_ns": start_ns, "loop": loop})
         self.proc = subprocess.Popen(
             [sys.executable, "-c", "from dualarm_ros.bag.play_source import reader_main; reader_main()", spec],
-            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent, bufsize=PIPE_BYTES)
+            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent, bufsize=0)
         _grow_pipe(self.proc.stdout.fileno())
-        self._read = self.proc.stdout.read
+        # A pump thread moves the pipe into memory (os.read releases the GIL; it holds it only
+        # to queue a block), so the child can run :data:`AHEAD_BYTES` ahead, not only a pipe's worth.
+        self.blocks: queue.Queue = queue.Queue(AHEAD_BYTES // PIPE_BYTES)
+        self.buf, self.pos = b"", 0
+        self.pump = threading.Thread(target=self._pump, name="bag-pipe", daemon=True)
+        self.pump.start()
+
+    def _pump(self) -> None:
+        fd = self.proc.stdout.fileno()
+        while True:
+            try:
+                block = os.read(fd, PIPE_BYTES)
+            except OSError:
+                block = b""
+            self.blocks.put(block)
+            if not block:
+                return
+
+    def _read(self, n: int) -> bytes:
+        """``n`` bytes from the pumped blocks (fewer only at the end)."""
+        while len(self.buf) - self.pos < n:
+            block = self.blocks.get()
+            if not block:
+                self.blocks.put(block)  # the end stays the end
+                break
+            self.buf, self.pos = self.buf[self.pos:] + block, 0
+        out = self.buf[self.pos:self.pos + n]
+        self.pos += len(out)
+        return out
 
     def get(self):
         """The next ``(log_ns, topic index, data)``; ``(0, END_OF_PASS, b"")`` after each
@@ -170,17 +205,13 @@ class ReaderProcess:
         return log_ns, index, (self._read(size) if size else b"")
 
     def prime(self, stopped, timeout: float = 30.0) -> None:
-        """Wait until the pipe is three-quarters full, the child has read everything, or
-        ``stopped()``: the first chunks are decoded before the first message is due."""
-        import fcntl
-        import termios
+        """Wait until :data:`PRIME_BLOCKS` blocks are in memory, the child has read
+        everything, or ``stopped()``: the first chunks are decoded before the first message is due."""
         import time
 
         end = time.monotonic() + timeout
-        buf = bytearray(4)
         while not stopped() and self.proc.poll() is None and time.monotonic() < end:
-            fcntl.ioctl(self.proc.stdout.fileno(), termios.FIONREAD, buf)
-            if int.from_bytes(buf, sys.byteorder) >= PIPE_BYTES * 3 // 4:
+            if self.blocks.qsize() >= PRIME_BLOCKS:
                 return
             time.sleep(0.01)
 
@@ -193,6 +224,8 @@ class ReaderProcess:
             self.proc.kill()
             self.proc.wait()
         self.proc.stdout.close()
+        while self.blocks.qsize():      # unblock a pump waiting on a full queue
+            self.blocks.get_nowait()
 
 
 def _grow_pipe(fd: int) -> None:
@@ -210,8 +243,8 @@ def reader_main() -> None:
     spec = json.loads(sys.argv[1])
     bag, topics, start_ns = Path(spec["bag"]), spec["topics"], spec["start_ns"]
     index = {t: i for i, t in enumerate(topics)}
-    out = sys.stdout.buffer
-    _grow_pipe(out.fileno())
+    _grow_pipe(sys.stdout.fileno())
+    out = open(sys.stdout.fileno(), "wb", buffering=PIPE_BYTES, closefd=False)  # whole blocks into the pipe
     pack = _HEADER.pack
     try:
         while True:

@@ -28,7 +28,7 @@ from dualarm_sim.cli import add_output, parser, wrote
 PY = sys.executable
 #: The last line of ``bag play``.
 SUMMARY = re.compile(r"^play: (\d+) messages in ([0-9.]+) s.*sent p50 ([0-9.]+) ms, p99 ([0-9.]+) ms, "
-                     r"max ([0-9.]+) ms")
+                     r"max ([0-9.]+) ms[^;]*(?:; the bag reader was behind (\d+) times)?")
 
 
 def _env(domain: int) -> dict:
@@ -69,9 +69,9 @@ def play_once(bag: Path, domain: int, subscriber: bool, scratch: Path) -> dict:
     m = SUMMARY.match(line)
     if out.returncode != 0 or m is None:
         sys.exit(f"play_timing: bag play failed ({out.returncode}):\n{out.stdout[-2000:]}{out.stderr[-2000:]}")
-    n, wall, p50, p99, mx = m.groups()
+    n, wall, p50, p99, mx, behind = m.groups()
     return {"messages": int(n), "wall_s": float(wall), "p50_ms": float(p50), "p99_ms": float(p99),
-            "max_ms": float(mx), "load": os.getloadavg()[0]}
+            "max_ms": float(mx), "reader_behind": int(behind or 0), "load": os.getloadavg()[0]}
 
 
 def main(argv=None) -> int:
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
             r = play_once(bag, domain + 1 + i % 40, args.subscriber, Path(scratch))
             results.append(r)
             print(f"run {i + 1}: {r['messages']} messages in {r['wall_s']:.1f} s; send - due: p50 {r['p50_ms']:.3f} ms, "
-                  f"p99 {r['p99_ms']:.3f} ms, max {r['max_ms']:.3f} ms  (load average {r['load']:.2f})", flush=True)
+                  f"p99 {r['p99_ms']:.3f} ms, max {r['max_ms']:.3f} ms, reader behind {r['reader_behind']}x  (load average {r['load']:.2f})", flush=True)
     worst = max(results, key=lambda r: r["p99_ms"])
     print(f"play_timing: worst p99 {worst['p99_ms']:.3f} ms (target 1 ms at rate 1), its max "
           f"{worst['max_ms']:.3f} ms; {'into a recorder' if args.subscriber else 'no subscriber'}", flush=True)
