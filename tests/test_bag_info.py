@@ -83,7 +83,7 @@ def test_info_prints_the_rosbag2_layout_with_the_bags_counts(bag):
         for conn, stamp, _ in reader.messages():
             counted[conn.topic] = counted.get(conn.topic, 0) + 1
             stamps.append(stamp)
-    assert counted == {k: v[1] for k, v in shown.items()}
+    assert counted == {k: v[1] for k, v in shown.items() if v[1]}  # a topic with no message (/parameter_events may have none) is not iterated
     start, end = min(stamps), max(stamps)
     assert value(out, "Duration:") == f"{(end - start) // 10**9}.{(end - start) % 10**9:09d}s"
     assert value(out, "Start:").endswith(f"({start // 10**9}.{start % 10**9:09d})")

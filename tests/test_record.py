@@ -131,7 +131,8 @@ def test_round_trip_with_two_third_party_readers(ros_env, tmp_path):
         assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
         assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
-        counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+        # (MCAP statistics leave out a channel with no message: /parameter_events may have none)
+        counts = {c.topic: summary.statistics.channel_message_counts.get(c.id, 0) for c in summary.channels.values()}
         assert counts == {n: t["message_count"] for n, t in topics.items()}
         assert sum(counts.values()) == md["message_count"] > 8 * 2000
         js_schema = next(s for s in summary.schemas.values() if s.name == "sensor_msgs/msg/JointState").data.decode()
