@@ -237,6 +237,10 @@ def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path)
             "rejected: from a plant other than the one followed", 0)) > 0,
             "the controller rejecting the probe's joint states")["values"]
         last = plant_commanded(obs, 0, "the plant still commanded after the bad messages", since=time.monotonic())
+        # The source the plant follows in the end: /controller (the status the first
+        # rejection came in may be from the moments the probe was followed on trust).
+        final = obs.wait("dualarm/plant", lambda s: s["values"].get("source: controller", "").startswith("/controller "),
+                         "the plant following /controller", since=time.monotonic())["values"]
     finally:
         obs.stop()
         stop(*procs.values())
@@ -250,7 +254,7 @@ def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path)
         log = (tmp_path / "plant.log").read_text()
         assert "/graph_probe" in log and "not /controller: no longer followed" in log, (plant, log[-2000:])
     assert "/graph_probe" in plant["other sources: controller"], plant
-    assert plant["source: controller"].startswith("/controller "), plant
+    assert "/graph_probe" in final["other sources: controller"], final
     assert "/graph_probe" in ctrl["other sources: plant"], ctrl
     assert finite_positions(obs) and last["values"]["mode"] == "command"
     for p in procs.values():
