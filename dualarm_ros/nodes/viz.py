@@ -7,7 +7,8 @@ Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` a
 frame ``world``; the markers are listed in :mod:`dualarm_ros.nodes.markers`) at
 ``rate_hz`` of **plant time** on either clock, each scene with the stamp of the state it
 draws. On the sim clock a state is drawn when its stamp reaches the next multiple of
-1/rate_hz s (once its wrench samples and reference are in); on the wall clock, where plant
+1/rate_hz s, once its wrench samples and reference are in (a state whose inputs never
+came, at a start where the node matched late, is left out); on the wall clock, where plant
 time is real time, the newest state is taken every 1/rate_hz s. The geometry is the
 scenario's (:mod:`dualarm_sim.scene`): the arms by forward kinematics of the joint states,
 the object where the joints put it.
@@ -81,6 +82,7 @@ class VizNode(Node):
         self.F_Id = deque()   # (tick, values), in time order
         self.next_ns = None
         self.drawn = 0
+        self.incomplete = 0  # sim clock: states not drawn, their inputs missing
         self.rejected = 0
         # On the sim clock every state is drawn as it comes (in the composed process, stamps
         # exactly every_ns apart). On the wall clock the 1 kHz streams are not taken at all
@@ -176,15 +178,15 @@ class VizNode(Node):
             self.rejected += 1
             return
         self.next_ns = (stamp // self.every_ns + 1) * self.every_ns
-        if self.pending is not None:  # its wrench samples never came: drawn with the newest
-            self.draw(*self.pending)
+        if self.pending is not None:  # its wrench samples or reference never came (a reader
+            self.incomplete += 1      # that matched after they were sent): not drawn, counted
         self.pending = (stamp, pos)
         self.after_drain()
 
     def after_drain(self) -> None:
         """Draw the pending state once every arm's wrench sample of its stamp and the
         reference at its time are in (the loop calls this after each pass over the
-        subscriptions); if they never come, the next state due draws it as it is."""
+        subscriptions); if they never come before the next state due, it is not drawn."""
         if self.pending is None or self.force_stamps.min() < self.pending[0] or self.epoch_ns is None:
             return
         tick = (self.pending[0] - self.epoch_ns) // self.dt_ns
