@@ -234,8 +234,14 @@ def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_pat
           f"latency p99 {plant['latency_ms_p99']} ms; MSE {summary['mse']}")
     assert ra.returncode == 0, out[-3000:]
     # Not the controller the plant follows: every one of them is rejected as such, before
-    # any check of its contents (those checks are fuzzed in test_fuzz*.py), and named.
-    assert int(plant.get(f"rejected: {FOREIGN_COMMANDS}", 0)) == int(plant["commands_rejected"]), plant
+    # any check of its contents (those checks are fuzzed in test_fuzz*.py), and named. The
+    # only other rejections allowed are the followed controller's own commands that the
+    # flood's CPU load made late (stamp checks), never a content check.
+    foreign = int(plant.get(f"rejected: {FOREIGN_COMMANDS}", 0))
+    others = {k: int(v) for k, v in plant.items() if k.startswith("rejected: ") and k != f"rejected: {FOREIGN_COMMANDS}"}
+    assert set(others) <= {"rejected: stale stamp", "rejected: older than the held command",
+                           "rejected: stamp in the future"}, plant
+    assert foreign + sum(others.values()) == int(plant["commands_rejected"]) and foreign <= sent["sent"], plant
     assert "rejecting commands on /joint_commands from /rogue" in out, out[-3000:]
     # A flood: more bad commands than the controller's own 1 kHz stream over the 5 s. (Its
     # rate, 10 kHz asked, depends on the CPU the rogue gets, and is printed above.)
