@@ -19,6 +19,8 @@ PosixPath('out/demo')
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
 #: Where every command writes when ``--output`` is not given: ``out/<what>``.
@@ -61,3 +63,21 @@ def add_scenario(ap: argparse.ArgumentParser) -> None:
 def wrote(what: str, path: Path) -> str:
     """The last line of a command that wrote outputs: ``<what>: outputs in <path>``."""
     return f"{what}: outputs in {Path(path).resolve()}"
+
+
+def add_verbs(ap: argparse.ArgumentParser, verbs: dict) -> None:
+    """One sub-command per verb module of a tool (``topic``, ``param``, ``bag``): each module
+    has ``HELP``, ``EXAMPLES`` and ``add_arguments(parser)``; its help ends with its examples."""
+    sub = ap.add_subparsers(dest="verb", required=True, metavar="{" + ",".join(verbs) + "}")
+    for name, verb in verbs.items():
+        verb.add_arguments(sub.add_parser(name, help=verb.HELP, description=verb.HELP,
+                                          formatter_class=ap.formatter_class,
+                                          epilog="Examples:\n" + "\n".join(f"  {e}" for e in verb.EXAMPLES)))
+
+
+def silence_stdout() -> None:
+    """After the reader of stdout went away (``tool | head``): later writes, at exit, go nowhere."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError:
+        pass

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 
+from dualarm_sim.cli import add_verbs, silence_stdout
 from dualarm_sim.cli import parser as command_parser
 
 from .errors import BagError
@@ -47,20 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
         "Inspect and replay rosbag2 MCAP bags (those run_all --record and record write, and any "
         "rosbag2 MCAP bag of standard messages), in the formats of ROS 2 Jazzy's ros2 bag.",
         [verb.EXAMPLES[0] for verb in VERBS.values()])
-    verbs = parser.add_subparsers(dest="verb", required=True, metavar="{" + ",".join(VERBS) + "}")
-    for name, verb in VERBS.items():
-        sub = command_parser(f"{parser.prog} {name}", verb.HELP, verb.EXAMPLES)
-        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP,
-                                            epilog=sub.epilog, formatter_class=sub.formatter_class))
+    add_verbs(parser, VERBS)
     return parser
 
-
-def _silence_stdout() -> None:
-    """After the reader of stdout went away: later writes (at exit) go nowhere."""
-    try:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except OSError:
-        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.verb}: {err}", file=sys.stderr)
         return 2
     except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
-        _silence_stdout()
+        silence_stdout()
         return 0
     except KeyboardInterrupt:
         return 0

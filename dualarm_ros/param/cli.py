@@ -8,9 +8,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
+from dualarm_sim.cli import add_verbs, silence_stdout
 from dualarm_sim.cli import parser as cli_parser
 
 from ..topic import stop
@@ -33,20 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
                     ["python -m dualarm_ros.param list /controller",
                      "python -m dualarm_ros.param set /controller controller.K_I 0.6",
                      "python -m dualarm_ros.param dump /controller > controller.yaml"])
-    verbs = ap.add_subparsers(dest="verb", required=True, metavar="{" + ",".join(VERBS) + "}")
-    for name, verb in VERBS.items():
-        sub = verbs.add_parser(name, help=verb.HELP, description=verb.HELP, formatter_class=ap.formatter_class,
-                               epilog="Examples:\n" + "\n".join(f"  {e}" for e in verb.EXAMPLES))
-        verb.add_arguments(sub)
+    add_verbs(ap, VERBS)
     return ap
 
-
-def _silence_stdout() -> None:
-    """After the reader of stdout went away: later writes (at exit) go nowhere."""
-    try:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except OSError:
-        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{args.verb}: {e}", file=sys.stderr)
             return e.code
         except BrokenPipeError:
-            _silence_stdout()
+            silence_stdout()
             return 0
     except KeyboardInterrupt:
         return 0

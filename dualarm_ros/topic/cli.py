@@ -8,9 +8,9 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
+from dualarm_sim.cli import add_verbs, silence_stdout
 from dualarm_sim.cli import parser as command_parser
 
 from . import echo, hz, stop
@@ -28,20 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
         "List the topics of a ROS 2 graph, print their messages, measure their rates (in the "
         "output formats of ROS 2 Jazzy's ros2 topic).",
         [echo.EXAMPLES[1], list_verb.EXAMPLES[0], hz.EXAMPLES[0]])
-    verbs = parser.add_subparsers(dest="verb", required=True, metavar="{list,echo,hz}")
-    for name, verb in VERBS.items():
-        sub = command_parser(f"{parser.prog} {name}", verb.HELP, verb.EXAMPLES)
-        verb.add_arguments(verbs.add_parser(name, help=verb.HELP, description=verb.HELP,
-                                            epilog=sub.epilog, formatter_class=sub.formatter_class))
+    add_verbs(parser, VERBS)
     return parser
 
-
-def _silence_stdout() -> None:
-    """After the reader of stdout went away: later writes (at exit) go nowhere."""
-    try:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except OSError:
-        pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{args.verb}: {e}", file=sys.stderr)
             return 1
         except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
-            _silence_stdout()
+            silence_stdout()
             return 0
     except KeyboardInterrupt:
         return 0
