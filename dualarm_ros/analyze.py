@@ -28,6 +28,9 @@ own counts (``custom_data``).
 
 Writes (``DIR`` defaults to ``out/analyze``) ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
 :func:`dualarm_sim.figures.paper_figures`) and one CSV per topic (``DIR/csv/``).
+
+Several runs (bags, offline runs of ``python -m dualarm_sim.run``, ``run_all --output``
+directories, in any mix) are compared instead: :mod:`dualarm_ros.compare`.
 """
 
 from __future__ import annotations
@@ -393,10 +396,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap = parser("python -m dualarm_ros.analyze", __doc__.split("\n")[0],
                 ["python -m dualarm_ros.analyze out/bag",
                  "python -m dualarm_ros.analyze out/bag --animate   # also out/analyze/run.gif",
-                 "python -m dualarm_ros.analyze out/bag_a out/bag_b -o out/compare   # a column per run"])
-    ap.add_argument("bag", type=Path, nargs="+", metavar="BAG",
-                    help="bag directory (metadata.yaml + .mcap); several: compared, a column per run and "
-                         "the figures overlaid (dualarm_ros.compare)")
+                 "python -m dualarm_ros.analyze out/bag_a out/bag_b -o out/compare   # a column per run",
+                 "python -m dualarm_ros.analyze out/bag out/sim out/run_all -o out/compare   # bag, offline, live"])
+    ap.add_argument("bag", type=Path, nargs="+", metavar="RUN",
+                    help="bag directory (metadata.yaml + .mcap); several, or an offline run (python -m "
+                         "dualarm_sim.run's directory) or run_all --output directory: compared, a column per "
+                         "run and the figures overlaid (dualarm_ros.compare)")
     add_output(ap, "analyze")
     ap.add_argument("--out", type=Path, action=_DeprecatedOut, help=argparse.SUPPRESS)
     ap.add_argument("--dt", type=float, default=None, metavar="S",
@@ -414,19 +419,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from dualarm_sim.cli import wrote
+    from dualarm_sim.cli import silence_stdout
 
     args = build_parser().parse_args(argv)
+    try:
+        return _main(args)
+    except BrokenPipeError:  # piped into head: the outputs are written; no traceback
+        silence_stdout()
+        return 0
+
+
+def _main(args) -> int:
+    from dualarm_sim.cli import wrote
+
     if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
         print(f"analyze: --dt = {args.dt!r}: allowed a control period > 0 s", file=sys.stderr)
         return 2
+    from .compare import compare, kind_of
+
     for bag in args.bag:
-        if not (bag / "metadata.yaml").exists():
-            print(f"analyze: {bag}: no metadata.yaml (a killed recording? run "
-                  f"`python -m dualarm_ros.record --repair {bag}` first)", file=sys.stderr)
+        if kind_of(bag) is None:
+            print(f"analyze: {bag}: neither a bag (no metadata.yaml: a killed recording? run "
+                  f"`python -m dualarm_ros.record --repair {bag}` first) nor the outputs of "
+                  "python -m dualarm_sim.run or run_all --output (summary.json with result.npz or run.npz)",
+                  file=sys.stderr)
             return 2
-    if len(args.bag) > 1:
-        from .compare import compare
+    if len(args.bag) > 1 or kind_of(args.bag[0]) != "bag":
 
         if args.animate:
             print("analyze: --animate takes one bag", file=sys.stderr)

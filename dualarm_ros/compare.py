@@ -1,10 +1,20 @@
-"""Several runs side by side: ``python -m dualarm_ros.analyze BAG1 BAG2 ... -o DIR``.
+"""Several runs side by side: ``python -m dualarm_ros.analyze RUN1 RUN2 ... -o DIR``.
 
-Each bag is analysed as alone (:func:`dualarm_ros.analyze.analyze`); the comparison is one
-table with a column per run (``compare.md``, ``compare.json``) and the paper's figures with
-every run overlaid (:func:`dualarm_sim.figures.paper_figures`). A run is named after its
-bag, its scenario and what its controller ran with that differs from that scenario (the
-parameters the controller declared on ``/parameter_events``, when the bag has them).
+A run is any of:
+
+- a bag (a directory with ``metadata.yaml``), analysed as alone
+  (:func:`dualarm_ros.analyze.analyze`);
+- an offline run, the directory ``python -m dualarm_sim.run`` writes
+  (:mod:`dualarm_sim.runfile`);
+- a live run's outputs, the directory ``run_all --output`` writes (``summary.json`` and
+  ``run.npz``: the tracking and internal-force errors and the torques per plant tick; x_d
+  and F_Id are evaluated again from the scenario the summary records).
+
+The comparison is one table with a column per run (``compare.md``, ``compare.json``) and
+the paper's figures with every run overlaid (:func:`dualarm_sim.figures.paper_figures`).
+A run is named after its directory, its scenario, the overrides it ran with and its clock
+(for a bag without run_all's record: what the controller declared on ``/parameter_events``
+that differs from the scenario).
 """
 
 from __future__ import annotations
@@ -90,21 +100,78 @@ def _cell(v) -> str:
     return str(v)
 
 
+def kind_of(path: Path) -> str | None:
+    """``"bag"``, ``"offline"`` (dualarm_sim.run), ``"run_all"`` (its ``--output``) or None."""
+    from dualarm_sim.runfile import is_result
+
+    path = Path(path)
+    if (path / "metadata.yaml").exists():
+        return "bag"
+    if is_result(path):
+        return "offline"
+    if (path / "summary.json").exists() and (path / "run.npz").exists():
+        return "run_all"
+    return None
+
+
+def _label(path: Path, scenario, sets, clock: str) -> str:
+    """``name (scenario; overrides; clock)``, as :func:`run_label` names a bag."""
+    name = scenario.get("argument") or scenario.get("name") if isinstance(scenario, dict) else scenario
+    return f"{path.name} ({Path(str(name)).stem}{'; ' + ', '.join(sets) if sets else ''}; {clock})"
+
+
+def load_offline(path: Path) -> tuple[str, dict, dict]:
+    """(label, summary, figure arrays) of a run directory of :mod:`dualarm_sim.runfile`."""
+    from dualarm_sim.figures import result_arrays
+    from dualarm_sim.runfile import load_result, read_summary
+
+    summary = read_summary(path)
+    res = load_result(path)
+    return _label(Path(path), summary.get("scenario"), summary.get("overrides", []), "offline"), summary, \
+        result_arrays(res)
+
+
+def load_run_all(path: Path) -> tuple[str, dict, dict]:
+    """(label, summary, figure arrays) of a ``run_all --output`` directory."""
+    import numpy as np
+
+    from dualarm_sim.params import scenario_from_dict
+    from dualarm_sim.reference import Reference
+
+    summary = json.loads((Path(path) / "summary.json").read_text())
+    with np.load(Path(path) / "run.npz") as z:
+        t, e, e_FI = z["t"], z["e"], z["e_FI"]
+    sc = scenario_from_dict(summary["scenario_values"], "run_all")
+    ref = Reference(sc.reference)
+    samples = [ref.sample(float(ti)) for ti in t]
+    x_d = np.array([r.x for r in samples]).reshape(len(t), 2)
+    F_Id = np.array([r.F_Id for r in samples]).reshape(len(t), e_FI.shape[1] if e_FI.ndim == 2 else 0)
+    arrays = {"t": t, "x": e + x_d, "x_d": x_d, "e_FI": e_FI, "F_Id": F_Id}
+    sets = (summary.get("overrides") or {}).get("set") or []
+    return _label(Path(path), summary.get("scenario", {}), sets, f"{summary.get('clock')} clock"), summary, arrays
+
+
 def compare(bags: list[Path], out: Path, dt=None, figures: bool = True) -> dict:
-    """Analyse every bag, write ``compare.json``, ``compare.md`` and the overlaid figures."""
+    """Analyse every run (bag, offline run or run_all output: :func:`kind_of`), write
+    ``compare.json``, ``compare.md`` and the overlaid figures."""
     from .analyze import analyze
 
     runs, arrays = {}, {}
     for bag in bags:
-        summary, arr, msgs = analyze(bag, dt)
-        label = run_label(Path(bag), msgs)
-        while label in runs:  # two bags of the same name
+        kind = kind_of(bag)
+        if kind == "bag":
+            summary, arr, msgs = analyze(bag, dt)
+            label = run_label(Path(bag), msgs)
+        else:
+            label, summary, arr = (load_offline if kind == "offline" else load_run_all)(Path(bag))
+        while label in runs:  # two runs of the same name
             label += "'"
         runs[label] = summary
         arrays[label] = arr
     out.mkdir(parents=True, exist_ok=True)
     table = {label: {key: s.get(key) for key, _ in ROWS} for label, s in runs.items()}
-    (out / "compare.json").write_text(json.dumps({"runs": table, "bags": [str(b) for b in bags]}, indent=2,
+    (out / "compare.json").write_text(json.dumps({"runs": table, "bags": [str(b) for b in bags],
+                                                  "kinds": [kind_of(b) for b in bags]}, indent=2,
                                                  default=float) + "\n")
     labels = list(runs)
     lines = ["# Runs compared", "", "| figure | units | " + " | ".join(f"`{lab}`" for lab in labels) + " |",

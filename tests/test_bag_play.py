@@ -94,3 +94,28 @@ def test_a_bag_without_a_summary_points_to_repair(tmp_path):
 def test_a_missing_bag_is_named(tmp_path):
     out = subprocess.run([*PLAY, str(tmp_path / "nope")], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and out.stderr == f"play: {tmp_path / 'nope'}: no such bag directory or file\n"
+
+
+def test_the_keys_pause_step_and_change_the_rate_without_a_jump():
+    """rosbag2's keys on the player's schedule: no bag time lost or skipped at a change."""
+    from types import SimpleNamespace
+
+    from dualarm_ros.bag.play import DOWN, RIGHT, UP, Player, Schedule
+
+    sched = Schedule(1.0, bag_ns=1_000_000_000, wall_ns=0)
+    player = SimpleNamespace(schedule=sched, step=False, show_progress=lambda now: None)
+    keys = lambda text, now: Player.on_keys(player, text, now)  # noqa: E731
+    keys(UP + UP, 500_000_000)                         # 0.5 s played at rate 1, then 1.21
+    assert sched.rate == pytest.approx(1.21) and sched.bag_now(500_000_000) == 1_500_000_000
+    assert sched.bag_now(1_500_000_000) == 1_500_000_000 + 1_210_000_000
+    assert abs(sched.due(2_710_000_000) - 1_500_000_000) <= 1   # the schedule of what is still to come scales
+    keys(DOWN, 1_500_000_000)
+    assert sched.rate == pytest.approx(1.1) and sched.bag_now(1_500_000_000) == 2_710_000_000
+    keys(RIGHT, 1_600_000_000)                         # not paused: the Right arrow does nothing
+    assert not player.step
+    keys(" " + RIGHT, 1_600_000_000)                   # pause, then one message
+    assert sched.paused and player.step and sched.bag_now(9_000_000_000) == 2_820_000_000
+    keys("-" * 1000, 1_700_000_000)                    # the rate stays in its range
+    assert sched.rate == pytest.approx(0.01)
+    keys(" ", 2_000_000_000)                           # resumed where it paused
+    assert not sched.paused and sched.bag_now(3_000_000_000) == 2_820_000_000 + 10_000_000

@@ -41,5 +41,21 @@ def test_two_bags_compared_with_a_column_each(ros_env, tmp_path):
              "--no-figures", "--no-csv")
         alone = json.loads((tmp_path / f"one_{name}" / "summary.json").read_text())
         assert table[label]["mse"] == alone["mse"] and table[label]["ticks"] == alone["ticks"] == 1500
+    # a live run's outputs (run_all --output) and the same run offline (dualarm_sim.run) beside its bag: on
+    # the sim clock the graph computes what the library does, so the three columns agree
+    sim = subprocess.run([PY, "-m", "dualarm_sim.run", "--duration", "1.5", "--no-figures", "-o", str(tmp_path / "sim")],
+                         capture_output=True, text=True, timeout=300)
+    assert sim.returncode == 0, sim.stderr
+    out = _run(ros_env, "dualarm_ros.analyze", str(tmp_path / "sim"), str(tmp_path / "run_a"), str(tmp_path / "a"),
+               "-o", str(tmp_path / "cmp3"))
+    mixed = json.loads((tmp_path / "cmp3" / "compare.json").read_text())
+    assert mixed["kinds"] == ["offline", "run_all", "bag"]
+    assert list(mixed["runs"]) == ["sim (paper; sim.duration=1.5; offline)", "run_a (paper; sim clock)",
+                                   "a (paper; sim clock)"]
+    offline, live, bag = mixed["runs"].values()
+    assert offline["ticks"] == live["ticks"] == bag["ticks"] == 1500
+    for key in ("mse", "rmse_m", "internal_force_error_rms_N", "effort_rms_Nm"):
+        assert live[key] == pytest.approx(offline[key], rel=1e-9) and bag[key] == pytest.approx(offline[key], rel=1e-9)
+    assert (tmp_path / "cmp3" / "fig3_position_tracking.png").exists()
     # the gain changed what the controller did
     assert table[list(table)[0]]["internal_force_error_rms_N"] != table[list(table)[1]]["internal_force_error_rms_N"]

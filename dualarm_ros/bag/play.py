@@ -12,8 +12,9 @@ played, ``HZ`` times a second (default 40, as rosbag2), for nodes with
 subset, ``--start-offset S`` starts S seconds into the bag, ``--remap OLD:=NEW`` renames a
 topic, ``--loop`` starts again at the end, ``--delay S`` waits before the first message
 and ``--wait-for-subscribers S`` waits (up to S s) until every played topic has a
-subscriber. On a terminal, Space pauses and resumes, ``s`` sends the next message while
-paused, and a progress line shows the bag time.
+subscriber. On a terminal, as with rosbag2, Space pauses and resumes, the Right arrow (or
+``s``) sends the next message while paused, the Up and Down arrows (or ``+`` and ``-``)
+change the rate by 10 %, and a progress line shows the bag time.
 
 Timing: a child process decodes the MCAP chunks ahead
 (:class:`~dualarm_ros.bag.play_source.ReaderProcess`); the send loop sleeps until :data:`WAKE_EARLY_NS` before each message's due time and spins the
@@ -122,9 +123,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"publish /clock with the bag time, HZ times a second (HZ default "
                              f"{DEFAULT_CLOCK_HZ:g}); the bag's own /clock is then not played")
     parser.add_argument("-p", "--start-paused", action="store_true",
-                        help="start paused (Space resumes, s sends one message)")
+                        help="start paused (Space resumes, Right arrow or s sends one message)")
     parser.add_argument("--disable-keyboard-controls", action="store_true",
-                        help="ignore the keyboard (Space: pause/resume, s: step)")
+                        help="ignore the keyboard (Space: pause/resume, Right arrow or s: step, Up/Down arrows or +/-: "
+                             "rate 10 %% faster/slower)")
     parser.add_argument("--progress-rate", type=nonnegative("--progress-rate"), default=3.0, metavar="HZ",
                         help="update the progress line HZ times a second (0: no progress line; "
                              "when stdout is not a terminal, at most once a second)")
@@ -163,6 +165,12 @@ class Schedule:
     def restart(self, bag_ns: int, wall_ns: int) -> None:
         self.anchor_bag, self.anchor_wall = bag_ns, wall_ns
 
+    def set_rate(self, rate: float, wall_ns: int) -> None:
+        """Play on at ``rate`` from the bag time reached at ``wall_ns`` (no jump, no lost message)."""
+        if not self.paused:
+            self.anchor_bag, self.anchor_wall = self.bag_now(wall_ns), wall_ns
+        self.rate = rate
+
 
 class Lateness:
     """Send time minus due time of every message: a 1 us histogram and the exact maximum."""
@@ -196,6 +204,29 @@ class Lateness:
 
 
 # ----------------------------------------------------------------------- keyboard
+#: The arrow keys' escape sequences on a terminal (ANSI, cursor keys in normal mode).
+UP, DOWN, RIGHT = "\x1b[A", "\x1b[B", "\x1b[C"
+#: The range the Up and Down keys keep the rate in.
+MIN_RATE, MAX_RATE = 0.01, 100.0
+
+
+def split_keys(text: str) -> list[str]:
+    """The keys in what a terminal sent: single characters, arrow keys as one key each.
+
+    >>> split_keys(" " + UP + DOWN + "s") == [" ", UP, DOWN, "s"]
+    True
+    """
+    keys, i = [], 0
+    while i < len(text):
+        if text.startswith("\x1b[", i) and i + 2 < len(text):
+            keys.append(text[i:i + 3])
+            i += 3
+        else:
+            keys.append(text[i])
+            i += 1
+    return keys
+
+
 class Keyboard:
     """Single keys from a terminal's stdin (cbreak mode, restored on close); inert otherwise."""
 
@@ -298,22 +329,29 @@ class Player:
             self.show_progress(now)
 
     def on_keys(self, keys: str, now: int) -> None:
-        for key in keys:
+        """rosbag2's keys: Space pauses and resumes; Right arrow (or s) sends the next message
+        while paused; Up and Down arrows (or + and -) change the rate by 10 %."""
+        for key in split_keys(keys):
             if key == " ":
                 if self.schedule.paused:
                     self.schedule.resume(now)
                 else:
                     self.schedule.pause(now)
                 self.show_progress(now)
-            elif key in "sS" and self.schedule.paused:
+            elif key in ("s", "S", RIGHT) and self.schedule.paused:
                 self.step = True
+            elif key in (UP, "+", DOWN, "-"):
+                rate = self.schedule.rate * (1.1 if key in (UP, "+") else 1 / 1.1)
+                self.schedule.set_rate(min(max(rate, MIN_RATE), MAX_RATE), now)
+                self.show_progress(now)
 
     def progress_line(self, now: int) -> str:
         """``[RUNNING]  Bag Time: 1.234000  Duration: 1.234000/2.000000``, as rosbag2's player shows it."""
         bag_ns = min(self.schedule.bag_now(now), self.end_ns)
         state = "PAUSED " if self.schedule.paused else "RUNNING"
         return (f"[{state}]  Bag Time: {bag_ns / _NS:.6f}  "
-                f"Duration: {(bag_ns - self.start_ns) / _NS:.6f}/{(self.end_ns - self.start_ns) / _NS:.6f}")
+                f"Duration: {(bag_ns - self.start_ns) / _NS:.6f}/{(self.end_ns - self.start_ns) / _NS:.6f}"
+                + (f"  Rate: {self.schedule.rate:.3g}" if self.schedule.rate != self.args.rate else ""))
 
     def show_progress(self, now: int) -> None:
         if self.progress_every is None:
@@ -460,7 +498,7 @@ def main(args: argparse.Namespace) -> int:
     state["player"] = player
     player.stop = "signal" in state
     count = sum(t.count for t in topics.values())
-    keys = "; Space pauses/resumes, s steps" if player.keyboard.active else ""
+    keys = "; Space pauses/resumes, Right arrow steps, Up/Down change the rate" if player.keyboard.active else ""
     print(f"play: {args.bag}: {count} messages on {len(topics)} topics, {(end_ns - start_ns) / _NS:.3f} s "
           f"from bag time {start_ns / _NS:.6f}, rate {args.rate:g}"
           + (f", /clock at {args.clock:g} Hz" if args.clock else "") + keys, flush=True)

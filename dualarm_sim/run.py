@@ -1,0 +1,97 @@
+"""One offline closed-loop run: ``python -m dualarm_sim.run [--scenario S] [--set NAME=VALUE ...] [-o DIR]``.
+
+The library's counterpart of ``python -m dualarm_ros.run_all``, without ROS: it simulates
+the scenario (:func:`~dualarm_sim.simulate.simulate`), prints the figures of merit, and
+writes the run directory of :mod:`dualarm_sim.runfile` (``result.npz``, ``summary.json``)
+and the paper's Figs. 3-6 to DIR (default ``out/sim``). A run that diverges is a result:
+it is saved up to the stop, the cause is printed and the exit code is 0. A bad scenario or
+override is one line per error and exit 2.
+
+``python -m dualarm_ros.analyze out/sim out/run_all BAG ... -o DIR`` puts such runs beside
+live ones.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from . import cli
+from .errors import DualarmError, SimulationDiverged
+from .params import check_overrides, load_scenario, parse_override
+
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_sim.run",
+    "python -m dualarm_sim.run --set controller.K_I=2.0 --duration 10 -o out/sim_ki2",
+    "python -m dualarm_ros.analyze out/sim out/sim_ki2 -o out/compare   # side by side",
+]
+
+
+def build_parser():
+    """The command line of ``python -m dualarm_sim.run``."""
+    ap = cli.parser("python -m dualarm_sim.run",
+                    "Simulate one scenario closed loop, offline (no ROS): print its figures of merit and "
+                    "save the run (result.npz, summary.json) and Figs. 3-6.", EXAMPLES)
+    cli.add_output(ap, "sim", help="directory for result.npz, summary.json and the figures")
+    cli.add_scenario(ap)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a parameter, e.g. controller.K_I=0.5 (repeatable)")
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="simulated seconds (default: the scenario's sim.duration)")
+    ap.add_argument("--no-figures", action="store_true", help="do not draw Figs. 3-6")
+    return ap
+
+
+def main(argv=None) -> int:
+    from .metrics import summarize_result
+    from .runfile import save_result
+    from .simulate import simulate
+
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.duration is not None and not args.duration > 0.0:
+        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
+    try:
+        sc = load_scenario(args.scenario)
+        overrides = dict(parse_override(s) for s in args.set)
+        if args.duration is not None:
+            overrides["sim.duration"] = args.duration
+        sc, errors = check_overrides(sc, overrides)
+    except (DualarmError, OSError) as err:
+        print(f"run: {err}", file=sys.stderr)
+        return 2
+    for err in errors:
+        print(f"run: {err}", file=sys.stderr)
+    if errors:
+        return 2
+    try:
+        res = simulate(sc)
+    except SimulationDiverged as err:
+        res = err.result
+    except DualarmError as err:  # e.g. an initial state out of reach
+        print(f"run: {err}", file=sys.stderr)
+        return 2
+    sets = args.set + ([f"sim.duration={args.duration:g}"] if args.duration is not None else [])
+    out = save_result(res, args.output, scenario=str(args.scenario), overrides=sets)
+    m = summarize_result(res)
+    print(f"run: scenario {args.scenario}{'; ' + ', '.join(sets) if sets else ''}: {res.t.size} ticks, "
+          f"{m['duration_s']:g} s simulated in {res.wall_time:.2f} s")
+    if res.diverged:
+        print(f"run: diverged at t = {res.diverged_at:.4f} s: {res.cause}")
+    else:
+        print(f"  MSE x1, x2        {m['mse'][0]:.3g}, {m['mse'][1]:.3g} m^2")
+        print(f"  settling x1, x2   {m['settling_time_s'][0]:.3g}, {m['settling_time_s'][1]:.3g} s")
+        print(f"  F_I error RMS/max {m['internal_force_error_rms_N']:.3g} / {m['internal_force_error_max_N']:.3g} N")
+    written = ["result.npz", "summary.json"]
+    if not args.no_figures and res.t.size:
+        from .figures import figure_info, paper_figures, result_arrays
+
+        written += [p.name for p in paper_figures({sc.name: result_arrays(res)}, out,
+                                                   figure_info(sc, source=str(args.scenario)))]
+    print(f"run: wrote {', '.join(written)}")
+    print(cli.wrote("run", out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
