@@ -1,21 +1,27 @@
 """Reproduce the paper's results: ``python -m dualarm_sim.reproduce [-o DIR] [--duration 30]``.
 
-Runs three scenarios on the paper's set-up (``config/scenarios/paper.yaml``):
+Runs the paper's set-up (``config/scenarios/paper.yaml``) with four controllers, beside the
+paper's claims (the variants are defined in :mod:`dualarm_sim.deviations`):
 
 - ``paper_literal``: everything as printed: sgn(s), the fuzzy input x_i (a position),
   adaptation always on, and the internal-force law (23) on the wrench the F/T sensor
   measured one period earlier, K_I = 5. It diverges; that is a finding, reported.
-- ``proposed``: the paper's controller with the published gains, made to work by the
-  documented choices of the scenario file (docs/reproduction.md, "Choices the paper leaves open").
+- ``paper_minimal``: the printed law with only the changes it needs to run stably at
+  1 kHz with a sampled wrench (law (23) on the current internal force), published gains.
+- ``proposed``: ours: the published gains with every documented deviation of the
+  scenario file (docs/reproduction.md, "Choices the paper leaves open").
 - ``baseline``: the comparison method (adaptive position control without friction
   compensation, :class:`~dualarm_sim.controller.AdaptivePositionController`).
 
-It also sweeps K_I for the paper-literal internal-force law, to show the stable range
-0 <= K_I < 1 derived in :mod:`dualarm_sim.controller`. ``--study robustness`` adds the
-3 kg object / 2 kg model / 5x friction study and its ablation table.
+It also runs the deviation table (each deviation of ``proposed`` alone, added to
+paper_minimal, and removed from ``proposed``, on the nominal and the robust plant), the
+baseline table (readings of ref. [29] closer to the paper's set-up) and a sweep of K_I for
+the paper-literal internal-force law, which shows the stable range 0 <= K_I < 1 derived in
+:mod:`dualarm_sim.controller`. ``--study robustness`` adds the ablation table on both
+plants (the robust one: 3 kg object, 2 kg model, 5x friction).
 
 Writes ``summary.json``, ``summary.md`` and the paper's Figs. 3-6 as PNG files to DIR
-(default ``out/reproduce``), prints the table and, last, the directory; exits 0 even when
+(default ``out/reproduce``), prints the tables and, last, the directory; exits 0 even when
 paper-literal diverges.
 """
 
@@ -23,13 +29,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from . import cli
+from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL, PAPER_MINIMAL,  # noqa: F401
+                         ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
+                         variant)
 from .errors import DualarmError, SimulationDiverged
-from .metrics import summarize_result
+from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
 from .params import Scenario, load_scenario
 from .simulate import simulate
 
@@ -40,66 +50,51 @@ PAPER_CLAIMS = {
     "source": "Zhu et al. 2023, sec. 4 and Figs. 3-6",
 }
 
-#: Everything as printed in the paper (applied on top of the scenario file).
-PAPER_LITERAL = {
-    "controller.switching": "sign",
-    "controller.fuzzy_input": "position",
-    "controller.adapt_gate": 0.0,
-    "controller.internal_force": "paper",
-    "controller.K_I": 5.0,
-    "controller.load_observer": 0.0,
-}
-
-#: The robustness study's plant: 3 kg object (the controller's model keeps 2 kg), 5x friction.
-ROBUST_PLANT = {
-    "object.mass": 3.0,
-    "controller.model_object_mass": 2.0,
-    "friction.viscous": 0.5,
-    "friction.coulomb": 0.5,
-}
-
-#: Ablations of the proposed controller under ROBUST_PLANT: which term makes the difference.
-ABLATIONS = {
-    "proposed": {},
-    "no fuzzy estimate": {"controller.fuzzy": False},
-    "fuzzy input = velocity": {"controller.fuzzy_input": "velocity"},
-    "fuzzy input = position (printed)": {"controller.fuzzy_input": "position"},
-    "adaptation always on (printed)": {"controller.adapt_gate": 0.0},
-    "no robust term (w = 0)": {"controller.w": 0.0},
-    "boundary layer sat(s/0.002)": {"controller.switching": "saturation",
-                                    "controller.boundary_layer": 0.002},
-    "internal force: instantaneous (no feed-forward)": {"controller.internal_force": "instantaneous"},
-    "internal force: paper law, K_I = 0.5": {"controller.internal_force": "paper", "controller.K_I": 0.5},
-    "no load observer (the paper's structure)": {"controller.load_observer": 0.0},
-    "no load observer, no fuzzy estimate": {"controller.load_observer": 0.0, "controller.fuzzy": False},
-    # Not the published gain: what adaptation alone needs to learn the unmodelled 9.8 N in time.
-    "no load observer, Gamma = 0.002 (5x faster; not published)": {"controller.load_observer": 0.0,
-                                                                   "controller.gamma": 0.002},
-}
+#: The main table's columns, left to right: claims and controllers.
+COLUMNS = ("paper_claim_proposed", "paper_literal", "paper_minimal", "proposed", "baseline",
+           "paper_claim_baseline")
+#: The controllers of the main table (the ``scenarios`` of summary.json).
+MAIN = ("paper_literal", "paper_minimal", "proposed", "baseline")
+#: The runs the figures draw, first the one whose internal force the zoom shows.
+FIGURE_RUNS = ("proposed", "paper_minimal", "baseline")
 
 
-def variant(base: Scenario, overrides: dict, method: str | None = None, name: str | None = None) -> Scenario:
-    sc = base.with_overrides(overrides)
-    return sc.replace(method=method or sc.method, name=name or sc.name)
+def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
+    """Simulate; return (metrics, arrays for the figures or None). Divergence is a result.
 
-
-def run_one(sc: Scenario) -> tuple[dict, dict | None]:
-    """Simulate; return (metrics, arrays for the figures). Divergence is a result."""
+    Beside :func:`~dualarm_sim.metrics.summarize_result`, the metrics split the paper's MSE:
+    ``error_at_1s_m``, abs(e) at its first instant t = 1 s, and ``mse_after_1s``, the MSE
+    over the other instants t = 4, ..., 28 s.
+    """
     from .figures import result_arrays
 
     try:
         res = simulate(sc)
     except SimulationDiverged as err:
         res = err.result
-    return summarize_result(res), (result_arrays(res) if res.t.size else None)
+    m = summarize_result(res)
+    ok = not res.diverged and res.t.size
+    e1 = mse_at_instants(res.t, res.e, PAPER_INSTANTS[:1]) if ok else [math.nan] * 2
+    after = mse_at_instants(res.t, res.e, PAPER_INSTANTS[1:]) if ok else [math.nan] * 2
+    m["error_at_1s_m"] = [math.sqrt(v) if math.isfinite(v) else None for v in e1]
+    m["mse_after_1s"] = [v if math.isfinite(v) else None for v in after]   # a short run has none
+    return m, (result_arrays(res) if arrays and res.t.size else None)
 
 
-def _run_all(scenarios: dict, jobs: int) -> dict:
+def _run_all(scenarios: dict, jobs: int, arrays=()) -> dict:
+    """Run every scenario once: keys whose scenarios are equal (names aside) share one run.
+    Only the keys in ``arrays`` keep their arrays."""
+    unique: dict = {}
+    same = {k: unique.setdefault(sc.replace(name=""), k) for k, sc in scenarios.items()}
+    todo = {k: scenarios[k] for k in dict.fromkeys(same.values())}
+    want = {same[k] for k in arrays}
     if jobs <= 1:
-        return {k: run_one(sc) for k, sc in scenarios.items()}
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {k: pool.submit(run_one, sc) for k, sc in scenarios.items()}
-        return {k: f.result() for k, f in futures.items()}
+        done = {k: run_one(sc, k in want) for k, sc in todo.items()}
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = {k: pool.submit(run_one, sc, k in want) for k, sc in todo.items()}
+            done = {k: f.result() for k, f in futures.items()}
+    return {k: done[same[k]] for k in scenarios}
 
 
 def _fmt(v, spec="{:.3g}"):
@@ -114,31 +109,75 @@ def _fmt(v, spec="{:.3g}"):
     return str(v)
 
 
+def _cell(m: dict) -> str:
+    """One run in a cell: MSE x1, x2 and the internal-force error, or when it diverged."""
+    if m["diverged"]:
+        return f"diverges at {m['diverged_at_s'] * 1e3:.0f} ms"
+    return f"{_fmt(m['mse'], '{:.2g}')}; {_fmt(m['internal_force_error_rms_N'], '{:.2g}')} N"
+
+
+#: The main table's rows: label and metric key.
+MAIN_ROWS = (("MSE x1, x2 at t = 1, 4, ..., 28 s (m^2)", "mse"),
+             ("abs(e) x1, x2 at t = 1 s (m)", "error_at_1s_m"),
+             ("MSE x1, x2 at t = 4, ..., 28 s (m^2)", "mse_after_1s"),
+             ("settling time x1, x2 (s)", "settling_time_s"),
+             ("RMSE x1, x2 after 1 s (m)", "rmse_m"),
+             ("internal-force error RMS after 1 s (N)", "internal_force_error_rms_N"),
+             ("internal-force error max after 1 s (N)", "internal_force_error_max_N"),
+             ("chattering, mean abs(d tau) per step (N*m)", "chattering_Nm"),
+             ("effort, RMS torque (N*m)", "effort_rms_Nm"),
+             ("diverged", "diverged"),
+             ("diverged at (s)", "diverged_at_s"),
+             ("wall time (s)", "wall_time_s"))
+
+
+def main_table(summary: dict) -> list[str]:
+    """The main table: the paper's claims beside the four controllers, published gains."""
+    sc, claims = summary["scenarios"], summary["paper_claims"]
+    lines = ["| figure of merit | paper claim (proposed) | paper_literal | paper_minimal | proposed | "
+             "baseline | paper claim (baseline) |", "|---|---|---|---|---|---|---|"]
+    for label, key in MAIN_ROWS:
+        cells = [_fmt(claims["proposed"].get(key))] + [_fmt(sc[n].get(key)) for n in MAIN]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {_fmt(claims['baseline'].get(key))} |")
+    return lines
+
+
+def deviation_table(rows: dict) -> list[str]:
+    """The deviation table: each cell MSE x1, x2; internal-force error RMS."""
+    lines = ["| deviation (paper_literal -> proposed) | in paper_minimal | effect alone, nominal | "
+             "removed from proposed, nominal | effect alone, robust | removed from proposed, robust |",
+             "|---|---|---|---|---|---|"]
+    for name, r in rows.items():
+        params = ", ".join(f"{k.split('.', 1)[1]}: {a} -> {b}" for k, (a, b) in r["parameters"].items())
+        lines.append(f"| {name} ({params}) | {_fmt(r['in_paper_minimal'])} | "
+                     f"{_cell(r['nominal']['alone'])} | {_cell(r['nominal']['removed'])} | "
+                     f"{_cell(r['robust']['alone'])} | {_cell(r['robust']['removed'])} |")
+    return lines
+
+
 def markdown(summary: dict) -> str:
     sc = summary["scenarios"]
     claims = summary["paper_claims"]
     lines = ["# Reproduction of Zhu et al. (2023), sec. 4", "",
              f"Scenario file: `{summary['scenario_file']}`, duration {summary['duration_s']:g} s, "
-             f"control period {summary['dt_s'] * 1e3:g} ms.", "",
-             "| figure of merit | paper claim (proposed) | paper_literal | proposed | baseline | "
-             "paper claim (baseline) |",
-             "|---|---|---|---|---|---|"]
-    rows = [("MSE x1, x2 at t = 1, 4, ..., 28 s (m^2)", "mse"),
-            ("settling time x1, x2 (s)", "settling_time_s"),
-            ("RMSE x1, x2 after 1 s (m)", "rmse_m"),
-            ("internal-force error RMS after 1 s (N)", "internal_force_error_rms_N"),
-            ("internal-force error max after 1 s (N)", "internal_force_error_max_N"),
-            ("chattering, mean abs(d tau) per step (N*m)", "chattering_Nm"),
-            ("effort, RMS torque (N*m)", "effort_rms_Nm"),
-            ("diverged", "diverged"),
-            ("diverged at (s)", "diverged_at_s"),
-            ("wall time (s)", "wall_time_s")]
-    for label, key in rows:
-        lines.append(f"| {label} | {_fmt(claims['proposed'].get(key))} | "
-                     f"{_fmt(sc['paper_literal'].get(key))} | {_fmt(sc['proposed'].get(key))} | "
-                     f"{_fmt(sc['baseline'].get(key))} | {_fmt(claims['baseline'].get(key))} |")
+             f"control period {summary['dt_s'] * 1e3:g} ms; every column uses the published gains.", "",
+             *main_table(summary)]
     if sc["paper_literal"].get("cause"):
         lines += ["", f"paper_literal stopped: {sc['paper_literal']['cause']}"]
+    lines += ["", "paper_minimal = paper_literal + "
+              + ", ".join(f"`{k} = {v}`" for k, v in summary["choices"]["paper_minimal"].items()
+                          if PAPER_LITERAL.get(k) != v)]
+    dev = summary.get("deviations")
+    if dev:
+        lines += ["", "## Deviations of proposed from the printed law", "",
+                  "Each cell: MSE x1, x2 (m^2); internal-force error RMS after 1 s. *Effect alone*: "
+                  "added to paper_minimal, or, for a deviation paper_minimal has, removed from it. "
+                  "Robust plant: object 3 kg (model 2 kg), friction 5x.", "",
+                  *deviation_table(dev), "",
+                  "| reference run | nominal | robust |", "|---|---|---|"]
+        for name in ("paper_minimal", "proposed"):
+            ref = summary["deviation_references"][name]
+            lines.append(f"| {name} | {_cell(ref['nominal'])} | {_cell(ref['robust'])} |")
     ki = summary.get("internal_force_gain_study")
     if ki:
         lines += ["", "## The paper's internal-force law (23) with a one-period-old wrench", "",
@@ -148,16 +187,24 @@ def markdown(summary: dict) -> str:
         for k_i, m in ki.items():
             lines.append(f"| {k_i} | {_fmt(m['diverged'])} | {_fmt(m['diverged_at_s'])} | "
                          f"{_fmt(m['internal_force_error_rms_N'])} |")
-    rob = summary.get("robustness")
-    if rob:
-        lines += ["", "## Robustness: object 3 kg (model 2 kg), friction 5x", "",
-                  "| variant | MSE x1, x2 (m^2) | settling (s) | F_I error RMS (N) | diverged |",
-                  "|---|---|---|---|---|"]
-        for name, m in rob.items():
-            lines.append(f"| {name} | {_fmt(m['mse'])} | {_fmt(m['settling_time_s'])} | "
-                         f"{_fmt(m['internal_force_error_rms_N'])} | {_fmt(m['diverged'])} |")
-        lines.append(f"| paper claim (nominal plant) | {_fmt(claims['proposed']['mse'])} | "
-                     f"{_fmt(claims['proposed']['settling_time_s'])} | - | - |")
+    base = summary.get("baseline_study")
+    if base:
+        lines += ["", "## The comparison method (ref. [29]): readings closer to the paper's set-up", "",
+                  "| variant (nominal plant) | MSE x1, x2 (m^2) | abs(e) at t = 1 s (m) | "
+                  "MSE at t = 4, ..., 28 s | settling (s) |", "|---|---|---|---|---|"]
+        for name, m in base.items():
+            lines.append(f"| {name} | {_fmt(m['mse'])} | {_fmt(m['error_at_1s_m'])} | "
+                         f"{_fmt(m['mse_after_1s'])} | {_fmt(m['settling_time_s'])} |")
+        lines.append(f"| paper claim (baseline) | {_fmt(claims['baseline']['mse'])} | - | - | "
+                     f"{_fmt(claims['baseline']['settling_time_s'])} |")
+    abl = summary.get("ablations")
+    if abl:
+        lines += ["", "## Ablations of proposed, nominal and robust plant", "",
+                  "Each cell: MSE x1, x2 (m^2); internal-force error RMS after 1 s.", "",
+                  "| variant | nominal | robust |", "|---|---|---|"]
+        for name in abl["nominal"]:
+            lines.append(f"| {name} | {_cell(abl['nominal'][name])} | {_cell(abl['robust'][name])} |")
+        lines.append(f"| paper claim (nominal plant) | {_fmt(claims['proposed']['mse'])} | - |")
     return "\n".join(lines) + "\n"
 
 
@@ -228,32 +275,42 @@ def _reproduce(args: argparse.Namespace) -> int:
     base = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
     runs = {
         "paper_literal": variant(base, PAPER_LITERAL, name="paper_literal"),
+        "paper_minimal": variant(base, PAPER_MINIMAL, name="paper_minimal"),
         "proposed": variant(base, {}, name="proposed"),
         "baseline": variant(base, {}, method="baseline", name="baseline"),
     }
     for k_i in (0.5, 0.9, 1.1, 5.0):
         runs[f"ki:{k_i:g}"] = variant(base, {"controller.internal_force": "paper",
                                              "controller.K_I": k_i}, name=f"K_I={k_i:g}")
+    runs.update(deviation_runs(base))
+    runs.update(baseline_runs(base))
     if "robustness" in args.study:
-        for label, ov in ABLATIONS.items():
-            runs[f"rob:{label}"] = variant(base, {**ROBUST_PLANT, **ov}, name=label)
-        runs["rob:baseline"] = variant(base, ROBUST_PLANT, method="baseline", name="baseline")
+        runs.update(ablation_runs(base))
 
-    results = _run_all(runs, args.jobs)
+    results = _run_all(runs, args.jobs, arrays=() if args.no_figures else FIGURE_RUNS)
+    metrics = {k: v[0] for k, v in results.items()}
+
+    def group(prefix: str) -> dict:
+        return {k[len(prefix):]: m for k, m in metrics.items() if k.startswith(prefix)}
+
     summary = {
-        "scenarios": {k: results[k][0] for k in ("paper_literal", "proposed", "baseline")},
+        "columns": list(COLUMNS),
+        "scenarios": {k: metrics[k] for k in MAIN},
         "paper_claims": PAPER_CLAIMS,
-        "internal_force_gain_study": {k.split(":")[1]: v[0] for k, v in results.items()
-                                      if k.startswith("ki:")},
+        "deviations": deviation_rows(base, metrics),
+        "deviation_references": {name: {plant: metrics[f"dev:{plant}:{name}"] for plant in ("nominal", "robust")}
+                                 for name in ("paper_minimal", "proposed")},
+        "baseline_study": group("base:"),
+        "internal_force_gain_study": group("ki:"),
         "scenario_file": str(args.scenario),
         "duration_s": args.duration,
         "dt_s": base.sim.dt,
-        "choices": {"paper_literal": PAPER_LITERAL},
+        "choices": {"paper_literal": PAPER_LITERAL, "paper_minimal": PAPER_MINIMAL,
+                    "robust_plant": ROBUST_PLANT, "baseline_variants": BASELINE_VARIANTS},
     }
     if "robustness" in args.study:
-        summary["robustness"] = {k.split(":", 1)[1]: v[0] for k, v in results.items()
-                                 if k.startswith("rob:")}
-        summary["choices"]["robust_plant"] = ROBUST_PLANT
+        summary["ablations"] = {plant: group(f"abl:{plant}:") for plant in ("nominal", "robust")}
+        summary["robustness"] = summary["ablations"]["robust"]   # the robust plant's ablations alone
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
@@ -262,7 +319,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from .figures import figure_info, paper_figures
 
-        figs = {k: results[k][1] for k in ("proposed", "baseline") if results[k][1] is not None}
+        figs = {k: results[k][1] for k in FIGURE_RUNS if results[k][1] is not None}
         paper_figures(figs, out, figure_info(base, "offline simulation", source=str(args.scenario)))
     if args.animate:
         anim = animate_runs(runs["proposed"], runs["baseline"], out / args.animate, str(args.scenario))
