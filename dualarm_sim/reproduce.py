@@ -55,8 +55,9 @@ COLUMNS = ("paper_claim_proposed", "paper_literal", "paper_minimal", "proposed",
            "paper_claim_baseline")
 #: The controllers of the main table (the ``scenarios`` of summary.json).
 MAIN = ("paper_literal", "paper_minimal", "proposed", "baseline")
-#: The runs the figures draw, first the one whose internal force the zoom shows.
-FIGURE_RUNS = ("proposed", "paper_minimal", "baseline")
+#: The runs Figs. 3-6 draw and their legend labels, first the one whose internal force the zoom shows.
+FIGURE_RUNS = {"proposed": "proposed (ours)", "paper_minimal": "paper_minimal (the printed law)",
+               "baseline": "baseline"}
 
 
 def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
@@ -219,14 +220,16 @@ EXAMPLES = [
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.reproduce``."""
     ap = cli.parser("python -m dualarm_sim.reproduce",
-                    "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper-literal, proposed "
-                    "and baseline runs, a K_I sweep, summary tables and Figs. 3-6.", EXAMPLES)
+                    "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
+                    "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
+                    "a K_I sweep and Figs. 3-6.", EXAMPLES)
     cli.add_output(ap, "reproduce", help="directory for summary.json, summary.md and the figures")
     ap.add_argument("--out", dest="output", type=Path, help=argparse.SUPPRESS)   # deprecated alias
     ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
     cli.add_scenario(ap)
     ap.add_argument("--study", action="append", default=[], choices=["robustness"],
-                    help="an extra study to run (repeatable; default: none)")
+                    help="an extra study to run (repeatable; default: none): robustness = the ablation "
+                         "table on the nominal and the robust plant")
     ap.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel processes")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--animate", nargs="?", const="animation.gif", default=None, metavar="FILE",
@@ -319,7 +322,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from .figures import figure_info, paper_figures
 
-        figs = {k: results[k][1] for k in FIGURE_RUNS if results[k][1] is not None}
+        figs = {label: results[k][1] for k, label in FIGURE_RUNS.items() if results[k][1] is not None}
         paper_figures(figs, out, figure_info(base, "offline simulation", source=str(args.scenario)))
     if args.animate:
         anim = animate_runs(runs["proposed"], runs["baseline"], out / args.animate, str(args.scenario))

@@ -96,7 +96,7 @@ def test_reproduce_writes_summary_and_figures(tmp_path):
     assert reproduce.main(["--out", str(tmp_path), "--duration", "1.5", "--jobs", "1"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     sc = summary["scenarios"]
-    assert set(sc) == {"paper_literal", "proposed", "baseline"}
+    assert set(sc) == {"paper_literal", "paper_minimal", "proposed", "baseline"}
     for name, m in sc.items():
         for key in ("mse", "settling_time_s", "internal_force_error_rms_N", "internal_force_error_max_N",
                     "diverged", "diverged_at_s", "wall_time_s"):
