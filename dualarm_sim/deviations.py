@@ -176,11 +176,13 @@ def _removal(d: Deviation) -> dict:
 
 
 def deviation_runs(base: Scenario) -> dict:
-    """Scenarios of the deviation table, keyed ``dev:<plant>:<alone|removed>:<name>``, plus
-    ``dev:<plant>:paper_minimal`` and ``dev:<plant>:proposed``.
+    """Scenarios of the deviation table, keyed ``dev:<plant>:<literal|alone|removed>:<name>``,
+    plus ``dev:<plant>:paper_minimal`` and ``dev:<plant>:proposed``.
 
-    *alone*: the deviation added to paper_minimal, or, for one paper_minimal has, removed
-    from it. *removed*: the deviation taken out of ``proposed``.
+    *literal*: the deviation added to paper_literal (the measurement that finds the minimal
+    set: which deviation alone keeps the printed law stable). *alone*: added to
+    paper_minimal, or, for one paper_minimal has, removed from it. *removed*: taken out of
+    ``proposed``.
     """
     runs = {}
     for plant, ov in PLANTS.items():
@@ -188,6 +190,8 @@ def deviation_runs(base: Scenario) -> dict:
         runs[f"dev:{plant}:proposed"] = variant(base, ov, name="proposed")
         for d in DEVIATIONS:
             alone = _removal(d) if d.minimal else d.overrides
+            runs[f"dev:{plant}:literal:{d.name}"] = variant(base, {**ov, **PAPER_LITERAL, **d.overrides},
+                                                            name=d.name)
             runs[f"dev:{plant}:alone:{d.name}"] = variant(base, {**ov, **PAPER_MINIMAL, **alone}, name=d.name)
             runs[f"dev:{plant}:removed:{d.name}"] = variant(base, {**ov, **_removal(d)}, name=d.name)
     return runs
@@ -200,7 +204,8 @@ def deviation_rows(base: Scenario, metrics: dict) -> dict:
     -------
     dict
         ``{name: {"parameters", "why", "in_paper_minimal", "alone_means",
-        "nominal": {"alone", "removed"}, "robust": {"alone", "removed"}}}``.
+        "nominal": {"literal", "alone", "removed"}, "robust": {...}}}``, each effect the
+        metrics of one run.
     """
     params = deviation_parameters(base)
     rows = {}
@@ -208,8 +213,7 @@ def deviation_rows(base: Scenario, metrics: dict) -> dict:
         row = {"parameters": params[d.name], "why": d.why, "in_paper_minimal": d.minimal,
                "alone_means": "removed from paper_minimal" if d.minimal else "added to paper_minimal"}
         for plant in PLANTS:
-            row[plant] = {"alone": metrics[f"dev:{plant}:alone:{d.name}"],
-                          "removed": metrics[f"dev:{plant}:removed:{d.name}"]}
+            row[plant] = {e: metrics[f"dev:{plant}:{e}:{d.name}"] for e in ("literal", "alone", "removed")}
         rows[d.name] = row
     return rows
 

@@ -145,13 +145,14 @@ def main_table(summary: dict) -> list[str]:
 
 def deviation_table(rows: dict) -> list[str]:
     """The deviation table: each cell MSE x1, x2; internal-force error RMS."""
-    lines = ["| deviation (paper_literal -> proposed) | in paper_minimal | effect alone, nominal | "
-             "removed from proposed, nominal | effect alone, robust | removed from proposed, robust |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| deviation (paper_literal -> proposed) | in paper_minimal | added to paper_literal, nominal | "
+             "effect alone, nominal | removed from proposed, nominal | effect alone, robust | "
+             "removed from proposed, robust |", "|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         params = ", ".join(f"{k.split('.', 1)[1]}: {a} -> {b}" for k, (a, b) in r["parameters"].items())
+        lit = r["nominal"]["literal"]
         lines.append(f"| {name} ({params}) | {_fmt(r['in_paper_minimal'])} | "
-                     f"{_cell(r['nominal']['alone'])} | {_cell(r['nominal']['removed'])} | "
+                     f"{_cell(lit) if lit['diverged'] else 'stable'} | {_cell(r['nominal']['alone'])} | {_cell(r['nominal']['removed'])} | "
                      f"{_cell(r['robust']['alone'])} | {_cell(r['robust']['removed'])} |")
     return lines
 

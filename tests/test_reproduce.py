@@ -48,9 +48,15 @@ def test_each_deviation_row_has_both_effects_on_both_plants(summary):
     for name, r in rows.items():
         assert r["parameters"] and r["why"], name
         for plant in ("nominal", "robust"):
-            for effect in ("alone", "removed"):
+            for effect in ("literal", "alone", "removed"):
                 assert isinstance(r[plant][effect]["diverged"], bool), (name, plant, effect)
     # Without the current-F_I law the printed one runs on the one-period-old wrench: K_I = 5 > 1.
+    # The minimal set: the printed law stays stable with its deviations alone and no other one
+    # (the feed-forward law builds on the current-F_I law, so it keeps it stable too).
+    minimal = {d.name for d in deviations.DEVIATIONS if d.minimal}
+    for d in deviations.DEVIATIONS:
+        stable = d.minimal or d.builds_on in minimal
+        assert rows[d.name]["nominal"]["literal"]["diverged"] is not stable, d.name
     current = rows["internal force on the current F_I"]
     assert all(current[p][e]["diverged"] for p in ("nominal", "robust") for e in ("alone", "removed"))
     # Every other deviation, added to paper_minimal or removed from proposed, stays stable.
