@@ -152,8 +152,9 @@ def deviation_table(rows: dict) -> list[str]:
         params = ", ".join(f"{k.split('.', 1)[1]}: {a} -> {b}" for k, (a, b) in r["parameters"].items())
         lit = r["nominal"]["literal"]
         lines.append(f"| {name} ({params}) | {_fmt(r['in_paper_minimal'])} | "
-                     f"{_cell(lit) if lit['diverged'] else 'stable'} | {_cell(r['nominal']['alone'])} | {_cell(r['nominal']['removed'])} | "
-                     f"{_cell(r['robust']['alone'])} | {_cell(r['robust']['removed'])} |")
+                     f"{_cell(lit) if lit['diverged'] else 'stable'} | "
+                     + " | ".join(_cell(r[p][e]) for p in ("nominal", "robust") for e in ("alone", "removed"))
+                     + " |")
     return lines
 
 
