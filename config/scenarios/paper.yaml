@@ -54,7 +54,8 @@ controller:
   gamma: 0.01                    # paper sec. 4 (Gamma = 0.01 I)
   # Our choice: the position error x_e. After the transient it sits in the ZO set, so
   # the estimator acts as an adaptive integrator of s and learns slowly varying
-  # uncertainty (a 1 kg mass error: 10x better than the velocity input; docs/reproduction.md).
+  # uncertainty. With the load observer on, the velocity input does as well (ablations,
+  # docs/reproduction.md).
   fuzzy_input: error
   theta0: 0.1                    # paper sec. 4
   # Our choice: adapt only in the sliding phase, |s_j| <= 0.2 m/s. Adapting always (as
