@@ -43,12 +43,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs; the median is reported")
     ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON here (default: only DIR/sim.json)")
+    ap.add_argument("--study", action="store_true", help="instead: simulated seconds per wall second of a small "
+                    "study on 1 and 2 local Dask workers, and their ratio (dualarm_sim.study.bench; DIR/study.json)")
     return ap
 
 
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    if args.study:
+        from .study.bench import main as study_bench
+
+        return study_bench(args)
     if not args.duration > 0.0:
         ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     if args.repeat < 1:

@@ -1,0 +1,227 @@
+"""``python -m dualarm_sim.study SPEC --out DIR``: run a study, resume it, or rerun one run.
+
+The output directory holds
+
+- ``study.json``: the spec, the resolved base scenario and their fingerprint; a spec that
+  differs from it is refused (one line) unless ``--force``, which starts over;
+- ``journal.jsonl``: the finished rows, appended per batch (:class:`~.results.Journal`);
+  running the same command again skips the runs in it;
+- ``results.parquet``, ``summary.json``, ``summary.md`` and the figures, written from
+  the journal at the end, and also after Ctrl-C (all but the figures).
+
+``--run N --out DIR`` simulates run N alone, in this process, and writes its metrics
+(``metrics.json``) and the paper-style figures (:mod:`dualarm_sim.figures`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .. import cli
+from ..errors import DualarmError, SimulationDiverged
+from . import engine
+from .progress import Progress
+from .results import Journal, simulated_seconds, write_parquet
+from .spec import SpecError, StudySpec, bundled_studies, load_spec
+from .summary import markdown, summarize_study
+
+#: The examples at the end of ``--help``.
+EXAMPLES = [
+    "python -m dualarm_sim.study robustness --out out/robustness",
+    "python -m dualarm_sim.study stability_map --scheduler tcp://10.0.0.5:8786 --out out/map",
+    "python -m dualarm_sim.study robustness --run 17 --out out/robustness/run17",
+]
+#: What ``--force`` removes from an output directory before it starts over.
+OUTPUTS = ("journal.jsonl", "results.parquet", "summary.json", "summary.md", "study.json")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m dualarm_sim.study``."""
+    names = ", ".join(bundled_studies())
+    ap = cli.parser("python -m dualarm_sim.study",
+                    "Run a study: many simulations of one scenario with parameters drawn or gridded by a "
+                    "YAML spec, on every local core or on a Dask cluster; results.parquet, summary.md/json "
+                    "and figures in DIR. Running it again resumes.", EXAMPLES)
+    ap.add_argument("spec", metavar="SPEC", help=f"a bundled study ({names}) or a spec YAML file")
+    ap.add_argument("-o", "--out", "--output", dest="output", type=Path, default=None, metavar="DIR",
+                    help="output directory (default: out/study/<study name>)")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                    help="local worker processes (ignored with --scheduler)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler, "
+                    "e.g. tcp://10.0.0.5:8786 (default: a local cluster)")
+    ap.add_argument("--connect-timeout", type=float, default=engine.CONNECT_TIMEOUT, metavar="S",
+                    help="seconds to reach --scheduler")
+    ap.add_argument("--batch", type=int, default=None, metavar="N",
+                    help=f"runs per task (default: up to {engine.MAX_BATCH}, at least 4 tasks per worker)")
+    ap.add_argument("--runs", metavar="A:B", help="only runs A to B-1 of the study (default: all)")
+    ap.add_argument("--run", type=int, default=None, metavar="N",
+                    help="simulate run N alone, here, and write its metrics and the paper-style figures")
+    ap.add_argument("--force", action="store_true", help="start over when DIR holds another spec's study")
+    ap.add_argument("--retry-errors", action="store_true", help="run again the runs of status error")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    return ap
+
+
+def _range(text: str | None, n: int) -> range:
+    if text is None:
+        return range(n)
+    a, sep, b = text.partition(":")
+    try:
+        lo, hi = int(a or 0), int(b) if b else n
+    except ValueError:
+        lo = hi = -1
+    if not sep or not 0 <= lo < hi <= n:
+        raise SpecError([f"--runs = {text!r} is out of range: allowed A:B with 0 <= A < B <= {n} "
+                         f"(the study has {n} runs)"])
+    return range(lo, hi)
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    for name, lo in (("workers", 1), ("batch", 1), ("run", 0)):
+        v = getattr(args, name)
+        if v is not None and v < lo:
+            ap.error(f"--{name} = {v} is out of range: allowed >= {lo}")
+    if not args.connect_timeout > 0:
+        ap.error(f"--connect-timeout = {args.connect_timeout:g} s is out of range: allowed > 0 s")
+    try:
+        spec = load_spec(args.spec)
+        out = args.output if args.output is not None else cli.OUTPUT_ROOT / "study" / spec.name
+        if args.run is not None:
+            return run_alone(spec, args.spec, args.run, out)
+        return run_study(spec, args, out)
+    except SpecError as err:
+        for line in err.problems:
+            print(f"study: {line}", file=sys.stderr)
+        return 2
+    except DualarmError as err:
+        print(f"study: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("study: interrupted", file=sys.stderr)
+        return 130
+
+
+def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> None:
+    """Make ``out`` the directory of ``spec``'s study: new, the same study (resume), or,
+    with ``force``, another study's cleared. Raises DualarmError for another study."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = out / "study.json"
+    mine = {"fingerprint": spec.fingerprint(), "name": spec.name, "spec_file": str(spec_arg), "spec": spec.raw}
+    if meta.is_file():
+        try:
+            theirs = json.loads(meta.read_text())
+        except ValueError:
+            theirs = {}
+        if theirs.get("fingerprint") != mine["fingerprint"]:
+            if not force:
+                old = theirs.get("spec") or {}
+                keys = sorted(k for k in set(old) | set(spec.raw) if old.get(k) != spec.raw.get(k))
+                what = f"differs in {', '.join(keys)}" if keys else "has another base scenario"
+                raise DualarmError(f"--out {out}: holds the study {theirs.get('name', '?')!r} of another spec "
+                                   f"({what}); allowed the same spec to resume, --force to start over, or "
+                                   f"another --out")
+            for name in OUTPUTS:
+                (out / name).unlink(missing_ok=True)
+            for png in list(out.glob("param_*.png")) + list(out.glob("map_*.png")):
+                png.unlink()
+    if not meta.is_file():
+        meta.write_text(json.dumps(mine, indent=2) + "\n")
+
+
+def run_study(spec: StudySpec, args, out: Path) -> int:
+    """Run (or resume) the study into ``out``; write its results; 0, or 130 after Ctrl-C."""
+    check_directory(spec, args.spec, out, args.force)
+    journal = Journal(out / "journal.jsonl")
+    done = journal.read()
+    if args.retry_errors:
+        done = {r: row for r, row in done.items() if row.get("status") != "error"}
+    wanted = _range(args.runs, spec.n_runs)
+    todo = [(r, spec.overrides(r)) for r in wanted if r not in done]
+    where = f"the cluster at {args.scheduler}" if args.scheduler else f"{args.workers} local workers"
+    print(f"study {spec.name}: {spec.n_runs} runs of {spec.duration:g} s ({spec.n_grid} grid points x "
+          f"{spec.samples} samples); {len(wanted) - len(todo)} of {len(wanted)} done, {len(todo)} to run on "
+          f"{where}", flush=True)
+    t0 = time.monotonic()
+    interrupted = False
+    if todo:
+        with engine.connect(args.scheduler, args.workers, args.connect_timeout) as client:
+            batch = args.batch or engine.batch_size(len(todo), engine.threads(client))
+            progress = Progress(len(wanted), done=len(wanted) - len(todo))
+
+            def on_rows(rows):
+                journal.append(rows)
+                progress.update(len(rows), sum(simulated_seconds(r, spec.duration) for r in rows))
+
+            try:
+                engine.execute(client, spec.base, todo, batch, on_rows)
+            except KeyboardInterrupt:
+                interrupted = True
+            finally:
+                progress.close()
+    wall = time.monotonic() - t0
+    rows = list(journal.read().values())
+    write_parquet(rows, spec.names, out / "results.parquet")
+    summary = summarize_study(spec, rows, args.spec, str(out), wall)
+    figures = [] if (interrupted or args.no_figures) else _figures(spec, rows, summary, out)
+    summary["figures"] = figures
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    (out / "summary.md").write_text(markdown(summary, figures))
+    r = summary["runs"]
+    print(f"study {spec.name}: {r['done']} of {r['total']} runs done ({r['ok']} ok, {r['diverged']} diverged, "
+          f"{r['error']} error) in {wall:.1f} s")
+    if interrupted:
+        print(f"study: interrupted; run the same command again to resume ({r['total'] - r['done']} runs left)",
+              file=sys.stderr)
+    print(cli.wrote("study", out))
+    return 130 if interrupted else 0
+
+
+def _figures(spec, rows, summary, out: Path) -> list[str]:
+    try:
+        from .plots import write_figures
+    except ImportError as err:  # matplotlib missing: the tables still stand
+        print(f"study: no figures ({err}); install the plot extra", file=sys.stderr)
+        return []
+    return write_figures(spec, rows, summary, out)
+
+
+def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
+    """Simulate run ``run`` here; write ``metrics.json`` and the paper-style figures to ``out``."""
+    from ..figures import figure_info, paper_figures, result_arrays
+    from ..metrics import summarize_result
+    from ..simulate import simulate
+
+    overrides = spec.overrides(run)
+    sc = spec.base.with_overrides(overrides).replace(name=f"{spec.name} run {run}")
+    try:
+        res = simulate(sc)
+    except SimulationDiverged as err:
+        res = err.result
+    except Exception as err:  # noqa: BLE001  the run's error, as its row records it
+        print(f"study {spec.name} run {run}: error: {type(err).__name__}: {err}", file=sys.stderr)
+        return 1
+    metrics = summarize_result(res)
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"study": spec.name, "spec_file": str(spec_arg), "run": run, "overrides": overrides,
+              "status": "diverged" if metrics["diverged"] else "ok", "metrics": metrics}
+    (out / "metrics.json").write_text(json.dumps(record, indent=2, default=list) + "\n")
+    if res.t.size:
+        info = figure_info(sc, "offline simulation", source=f"{spec_arg} run {run}")
+        paper_figures({f"run {run}": result_arrays(res)}, out, info)
+    vals = ", ".join(f"{k} = {v}" for k, v in overrides.items())
+    print(f"study {spec.name} run {run}: {vals}")
+    print(f"  status {record['status']}" + (f" at {metrics['diverged_at_s']:.4f} s: {metrics['cause']}"
+                                           if metrics["diverged"] else ""))
+    for key in ("mse", "settling_time_s", "internal_force_error_rms_N", "internal_force_error_max_N",
+                "chattering_Nm", "effort_rms_Nm", "wall_time_s"):
+        print(f"  {key:28s} {metrics[key]}")
+    print(cli.wrote("study", out))
+    return 0
+

@@ -1,0 +1,170 @@
+"""The engine: a study's runs on Dask distributed, local by default.
+
+- Local (the default): an embedded :class:`distributed.LocalCluster` with one worker
+  process per core (``workers``), one thread each, no dashboard, listening on
+  127.0.0.1 only. Its processes start with SIGINT ignored, so Ctrl-C reaches the study
+  alone, which cancels the rest and keeps what is done.
+- A cluster (``scheduler``): a running ``dask scheduler`` with ``dask worker`` processes
+  on any machines that have this project installed; the same runs, the same rows.
+
+Runs go out in batches of a few (:func:`run_batch`, one task each: the per-task overhead
+of a few milliseconds stays small beside a run's 0.1-1 s), and rows come back through
+:func:`distributed.as_completed` in the order they finish. A worker lost mid-study loses
+nothing: the scheduler reruns the tasks it held (its ``allowed-failures``, default 3); a
+task that killed that many workers comes back as ``error`` rows, and the study goes on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import signal
+import uuid
+from typing import Callable, Iterator
+
+from ..errors import DualarmError
+from ..params import Scenario
+from .results import error_rows, run_one
+
+#: Seconds to wait for a scheduler given by ``--scheduler`` before giving up.
+CONNECT_TIMEOUT = 5.0
+#: At most this many runs per task.
+MAX_BATCH = 4
+
+
+class EngineError(DualarmError):
+    """The engine cannot start: dask missing, a scheduler unreachable, workers unable to run."""
+
+
+def run_batch(base: Scenario, items: list[tuple[int, dict]]) -> list[dict]:
+    """One task: the rows of ``items`` (run index, overrides), simulated in turn on a worker."""
+    return [run_one(base, run, overrides) for run, overrides in items]
+
+
+def probe() -> dict:
+    """Run on every worker before the study: the project imports there, and the plant's
+    kernels are loaded (or compiled) now rather than inside the first run's wall time."""
+    from .. import jit
+    from ..params import load_scenario
+    from ..simulate import simulate
+
+    simulate(load_scenario("paper").with_overrides({"sim.duration": 0.01}))
+    return {"pid": os.getpid(), "compiled": jit.ENABLED}
+
+
+def batch_size(n_runs: int, threads: int) -> int:
+    """Runs per task: a few, but at least four tasks per worker thread so the load spreads.
+
+    >>> batch_size(1000, 2), batch_size(24, 2), batch_size(3, 8)
+    (4, 3, 1)
+    """
+    return max(1, min(MAX_BATCH, math.ceil(n_runs / (4 * max(1, threads)))))
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError as err:
+        raise EngineError(f"the study engine needs dask.distributed ({err}): allowed an install with "
+                          f"the study extra, pip install -e '.[study]'") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while worker processes start: they inherit it (Python keeps an
+    ignored SIGINT), so Ctrl-C does not print a traceback from every worker."""
+    try:
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: nothing to shield
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def connect(scheduler: str | None = None, workers: int | None = None,
+            timeout: float = CONNECT_TIMEOUT) -> Iterator:
+    """A :class:`distributed.Client`: on ``scheduler``, or on a new local cluster.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler, e.g. ``tcp://10.0.0.5:8786``.
+    workers : int, optional
+        Local worker processes (default: one per core).
+    timeout : float
+        Seconds to reach ``scheduler`` (s).
+
+    Raises
+    ------
+    EngineError
+        One line: the scheduler cannot be reached, or the workers cannot run the project.
+    """
+    distributed = _distributed()
+    cluster = None
+    if scheduler:
+        try:
+            client = distributed.Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise EngineError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
+                              f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed the "
+                              f"address of a running `dask scheduler`, e.g. tcp://HOST:8786") from None
+    else:
+        n = workers or os.cpu_count() or 1
+        with _sigint_ignored():
+            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                               dashboard_address=None, host="127.0.0.1",
+                                               silence_logs=logging.ERROR)
+        client = distributed.Client(cluster, set_as_default=False)
+    try:
+        try:
+            client.run(probe)
+        except Exception as err:  # noqa: BLE001  whatever the workers raise, one line
+            raise EngineError(f"the Dask workers at {client.scheduler.address} cannot run the simulation "
+                              f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed workers "
+                              f"started from an environment with this project installed") from None
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def threads(client) -> int:
+    """The worker threads the scheduler has now."""
+    return sum(client.nthreads().values())
+
+
+def execute(client, base: Scenario, todo: list[tuple[int, dict]], batch: int,
+            on_rows: Callable[[list[dict]], None]) -> None:
+    """Run ``todo`` on ``client`` in batches; call ``on_rows`` with each batch's rows as it
+    finishes (a failed task gives ``error`` rows). On any exception, including
+    KeyboardInterrupt, the runs not done are cancelled before it propagates."""
+    distributed = _distributed()
+    tag = uuid.uuid4().hex[:8]
+    futures = {}
+    for i in range(0, len(todo), batch):
+        chunk = todo[i:i + batch]
+        fut = client.submit(run_batch, base, chunk, pure=False, key=f"dualarm-study-{tag}-run-{chunk[0][0]}")
+        futures[fut] = chunk
+    try:
+        for fut, result in distributed.as_completed(futures, loop=client.loop, with_results=True,
+                                                      raise_errors=False):
+            chunk = futures.pop(fut)
+            if fut.status == "finished":
+                rows = result
+            else:
+                exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
+                rows = error_rows(chunk, f"the task failed on the cluster: {type(exc).__name__}: "
+                                         f"{' '.join(str(exc).split())[:300]}")
+            on_rows(rows)
+            fut.release()
+    finally:
+        if futures:
+            client.cancel(list(futures))

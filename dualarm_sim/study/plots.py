@@ -1,0 +1,180 @@
+"""A study's figures (matplotlib, Agg): each metric against each varied parameter, and maps.
+
+- ``param_<name>.png``, one per varied parameter: a panel per metric (the ``ok`` runs,
+  scattered against a number or strip-plotted per value, log scale where a metric spans
+  decades) and a last panel with the fraction of runs diverged per value or quintile.
+- ``map_<a>__<b>.png``, per pair of varied parameters: cells of the two (their grid or
+  choice values, or six bins of a drawn number), coloured by the fraction of runs diverged,
+  the median worse-axis MSE and the median internal-force error RMS; each cell gives its
+  run count. Other grid parameters with at most four combinations split the map into
+  rows, so a map never mixes, say, two internal-force laws.
+
+Which pairs: ``maps`` in the spec when it lists them; else every pair of up to four varied
+parameters; else the pairs of the four that change the divergence rate or a metric most.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..figures import _plt
+from .results import METRICS
+from .summary import _LABELS, _label, groups, worse_mse
+
+#: Cells along a drawn numeric parameter of a map.
+MAP_BINS = 6
+#: Rows (combinations of the other grid parameters) a map splits into at most.
+MAX_FACETS = 4
+
+
+def _file_part(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _categorical(spec, name, rows) -> bool:
+    kind = next(d.kind for d in spec.vary if d.name == name)
+    return kind in ("grid", "choice") or not all(_is_number(r[name]) for r in rows)
+
+
+def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path:
+    """``param_<name>.png``: every metric against parameter ``name``."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    cat = _categorical(spec, name, rows)
+    fig, axes = plt.subplots(3, 3, figsize=(13, 10))
+    labels = [g[0] for g in groups(spec, name, rows)]
+    where = {lab: i for i, lab in enumerate(labels)}
+    rng = np.random.default_rng(0)  # jitter only
+    for ax, m in zip(axes.flat, METRICS):
+        sel = [r for r in ok if r[m] is not None]
+        y = np.array([r[m] for r in sel], dtype=float)
+        if cat:
+            x = np.array([where.get(_label(r[name]), 0) for r in sel], dtype=float)
+            x = x + rng.uniform(-0.2, 0.2, x.size)
+            ax.set_xticks(range(len(labels)), labels, rotation=30 if len(labels) > 4 else 0)
+        else:
+            x = np.array([r[name] for r in sel], dtype=float)
+        ax.scatter(x, y, s=6, alpha=0.5, lw=0)
+        if y.size and np.all(y > 0) and y.max() / max(y.min(), 1e-300) > 100:
+            ax.set_yscale("log")
+        ax.set_title(_LABELS[m], fontsize=9)
+        ax.grid(alpha=0.3)
+    ax = axes.flat[-1]
+    grouped = groups(spec, name, rows)
+    frac = [sum(r["status"] == "diverged" for r in sel) / len(sel) if sel else 0.0 for _, sel in grouped]
+    ax.bar(range(len(grouped)), frac, color="tab:red")
+    ax.set_xticks(range(len(grouped)), [g[0] for g in grouped], rotation=30, fontsize=7)
+    ax.set_ylim(0, 1)
+    ax.set_title("fraction of runs diverged", fontsize=9)
+    ax.grid(alpha=0.3)
+    fig.suptitle(f"study {spec.name}: metrics against {name} ({len(ok)} ok runs of {len(rows)}; "
+                 f"scenario {spec.scenario}, {spec.duration:g} s per run)")
+    fig.supxlabel(name)
+    fig.tight_layout()
+    return _save(fig, path, plt)
+
+
+def _axis(spec, name: str, rows: list[dict]):
+    """Tick labels of parameter ``name`` on a map, and a function giving a row's cell index
+    (over all the study's rows, so every facet has the same cells)."""
+    if _categorical(spec, name, rows):
+        by = {}
+        for r in rows:
+            by.setdefault(_label(r[name]), r[name])
+        labels = sorted(by, key=lambda k: (0, by[k], "") if _is_number(by[k]) else (1, 0, k))
+        return labels, lambda r: labels.index(_label(r[name]))
+    x = np.array([r[name] for r in rows], dtype=float)
+    edges = np.linspace(x.min(), x.max(), MAP_BINS + 1)
+    labels = [f"{(a + b) / 2:.3g}" for a, b in zip(edges[:-1], edges[1:])]
+    return labels, lambda r: int(np.clip(np.searchsorted(edges, r[name], side="right") - 1, 0, MAP_BINS - 1))
+
+
+def _facets(spec, a: str, b: str, rows: list[dict]) -> list[tuple[str, list[dict]]]:
+    others = [d for d in spec.grid if d.name not in (a, b)]
+    if not others or math.prod(len(d.args) for d in others) > MAX_FACETS:
+        return [("all runs", rows)]
+    out = []
+    for combo in itertools.product(*(d.args for d in others)):
+        sel = [r for r in rows if all(r[d.name] == v for d, v in zip(others, combo))]
+        out.append((", ".join(f"{d.name} = {v}" for d, v in zip(others, combo)), sel))
+    return out
+
+
+def map_figure(spec, a: str, b: str, rows: list[dict], path: Path, plt) -> Path:
+    """``map_<a>__<b>.png``: fraction diverged and median metrics per cell of (a, b)."""
+    facets = _facets(spec, a, b, rows)
+    xl, ix = _axis(spec, a, rows)
+    yl, iy = _axis(spec, b, rows)
+    panels = (("fraction diverged", None), ("median worse-axis MSE (m^2), log10", "mse"),
+              ("median F_I error RMS (N), log10", "internal_force_error_rms_N"))
+    fig, axes = plt.subplots(len(facets), 3, figsize=(15, 0.6 + 3.8 * len(facets)), squeeze=False)
+    for fi, (title, sel) in enumerate(facets):
+        cell = {}
+        for r in sel:
+            cell.setdefault((iy(r), ix(r)), []).append(r)
+        for pi, (label, metric) in enumerate(panels):
+            grid = np.full((len(yl), len(xl)), np.nan)
+            for (j, i), rs in cell.items():
+                if metric is None:
+                    grid[j, i] = sum(r["status"] == "diverged" for r in rs) / len(rs)
+                else:
+                    v = [worse_mse(r) if metric == "mse" else r[metric] for r in rs if r["status"] == "ok"]
+                    v = [x for x in v if x is not None and x > 0]
+                    grid[j, i] = math.log10(float(np.median(v))) if v else np.nan
+            ax = axes[fi, pi]
+            im = ax.imshow(grid, origin="lower", aspect="auto", cmap="Reds" if metric is None else "viridis",
+                           vmin=0 if metric is None else None, vmax=1 if metric is None else None)
+            fig.colorbar(im, ax=ax, fraction=0.046)
+            for (j, i), rs in cell.items():
+                txt = f"{grid[j, i]:.2f}" if metric is None else ("div" if math.isnan(grid[j, i]) else f"{grid[j, i]:.1f}")
+                ax.text(i, j, f"{txt}\n(n={len(rs)})" if metric is None else txt, ha="center", va="center",
+                        fontsize=7, color="black" if metric is None else "white")
+            ax.set_xticks(range(len(xl)), xl, rotation=30, fontsize=7)
+            ax.set_yticks(range(len(yl)), yl, fontsize=7)
+            ax.set_xlabel(a)
+            ax.set_ylabel(b)
+            ax.set_title(f"{label}" + (f"\n{title}" if len(facets) > 1 else ""), fontsize=9)
+    fig.suptitle(f"study {spec.name}: {b} against {a} ({len(rows)} runs; scenario {spec.scenario}, "
+                 f"{spec.duration:g} s per run; blank: no ok run in the cell)")
+    fig.tight_layout()
+    return _save(fig, path, plt)
+
+
+def map_pairs(spec, summary: dict) -> list[tuple[str, str]]:
+    """The pairs of parameters to map (see the module's docstring)."""
+    if spec.raw.get("maps"):
+        return [tuple(p) for p in spec.raw["maps"]]
+    names = spec.names
+    if len(names) > 4:
+        def influence(n):
+            p = summary["parameters"][n]
+            fr = [b["diverged_fraction"] or 0.0 for b in p["by_value"]]
+            rho = [abs(r) for r in p["spearman"].values() if r is not None]
+            return (max(fr) - min(fr) if fr else 0.0) + (max(rho) if rho else 0.0)
+        names = sorted(names, key=influence, reverse=True)[:4]
+    return list(itertools.combinations(names, 2))
+
+
+def write_figures(spec, rows: list[dict], summary: dict, out: Path) -> list[str]:
+    """Every figure of the study into ``out``; their file names, relative to ``out``."""
+    if not rows:
+        return []
+    plt = _plt()
+    files = [parameter_figure(spec, n, rows, out / f"param_{_file_part(n)}.png", plt) for n in spec.names]
+    for a, b in map_pairs(spec, summary):
+        files.append(map_figure(spec, a, b, rows, out / f"map_{_file_part(a)}__{_file_part(b)}.png", plt))
+    return [f.name for f in files]
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
