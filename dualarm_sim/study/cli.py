@@ -168,7 +168,7 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
     wall = time.monotonic() - t0
     rows = list(journal.read().values())
     write_parquet(rows, spec.names, out / "results.parquet")
-    summary = summarize_study(spec, rows, args.spec, str(out), wall)
+    summary = summarize_study(spec, rows, args.spec, str(out), wall if todo else None)
     figures = [] if (interrupted or args.no_figures) else _figures(spec, rows, summary, out)
     summary["figures"] = figures
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
