@@ -51,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-o", "--out", "--output", dest="output", type=Path, default=None, metavar="DIR",
                     help="output directory (default: out/study/<study name>)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
-                    help="local worker processes (ignored with --scheduler)")
+                    help=f"local worker processes (default: one per core, here {os.cpu_count() or 1}; "
+                         f"ignored with --scheduler)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler, "
                     "e.g. tcp://10.0.0.5:8786 (default: a local cluster)")
     ap.add_argument("--connect-timeout", type=float, default=engine.CONNECT_TIMEOUT, metavar="S",
@@ -136,7 +137,8 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
 
 
 def run_study(spec: StudySpec, args, out: Path) -> int:
-    """Run (or resume) the study into ``out``; write its results; 0, or 130 after Ctrl-C."""
+    """Run (or resume) the study into ``out``; write its results; 0, 130 after Ctrl-C, 1 when
+    the cluster cancelled runs."""
     check_directory(spec, args.spec, out, args.force)
     journal = Journal(out / "journal.jsonl")
     done = journal.read()
@@ -149,18 +151,19 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
           f"{spec.samples} samples); {len(wanted) - len(todo)} of {len(wanted)} done, {len(todo)} to run on "
           f"{where}", flush=True)
     t0 = time.monotonic()
-    interrupted = False
+    interrupted, cancelled = False, 0
     if todo:
         with engine.connect(args.scheduler, args.workers, args.connect_timeout) as client:
             batch = args.batch or engine.batch_size(len(todo), engine.threads(client))
             progress = Progress(len(wanted), done=len(wanted) - len(todo))
+            progress.update(0, 0.0)  # the bar from the start
 
             def on_rows(rows):
                 journal.append(rows)
                 progress.update(len(rows), sum(simulated_seconds(r, spec.duration) for r in rows))
 
             try:
-                engine.execute(client, spec.base, todo, batch, on_rows)
+                cancelled = engine.execute(client, spec.base, todo, batch, on_rows)
             except KeyboardInterrupt:
                 interrupted = True
             finally:
@@ -179,8 +182,11 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
     if interrupted:
         print(f"study: interrupted; run the same command again to resume ({r['total'] - r['done']} runs left)",
               file=sys.stderr)
+    if cancelled:
+        print(f"study: the cluster cancelled {cancelled} runs (its scheduler, or the connection to it, went "
+              f"away); run the same command again to run them", file=sys.stderr)
     print(cli.wrote("study", out))
-    return 130 if interrupted else 0
+    return 130 if interrupted else 1 if cancelled else 0
 
 
 def _figures(spec, rows, summary, out: Path) -> list[str]:

@@ -118,9 +118,11 @@ def connect(scheduler: str | None = None, workers: int | None = None,
     else:
         n = workers or os.cpu_count() or 1
         with _sigint_ignored():
+            # No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port.
             cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                dashboard_address=None, host="127.0.0.1",
-                                               silence_logs=logging.ERROR)
+                                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                               silence_logs=logging.CRITICAL)
         client = distributed.Client(cluster, set_as_default=False)
     try:
         try:
@@ -142,10 +144,12 @@ def threads(client) -> int:
 
 
 def execute(client, base: Scenario, todo: list[tuple[int, dict]], batch: int,
-            on_rows: Callable[[list[dict]], None]) -> None:
+            on_rows: Callable[[list[dict]], None]) -> int:
     """Run ``todo`` on ``client`` in batches; call ``on_rows`` with each batch's rows as it
-    finishes (a failed task gives ``error`` rows). On any exception, including
-    KeyboardInterrupt, the runs not done are cancelled before it propagates."""
+    finishes (a failed task gives ``error`` rows). Return the number of runs cancelled by
+    the cluster (its scheduler or the connection to it gone): they have no row, so the next
+    invocation runs them. On any exception, including KeyboardInterrupt, the runs not done
+    are cancelled before it propagates."""
     distributed = _distributed()
     tag = uuid.uuid4().hex[:8]
     futures = {}
@@ -153,12 +157,16 @@ def execute(client, base: Scenario, todo: list[tuple[int, dict]], batch: int,
         chunk = todo[i:i + batch]
         fut = client.submit(run_batch, base, chunk, pure=False, key=f"dualarm-study-{tag}-run-{chunk[0][0]}")
         futures[fut] = chunk
+    cancelled = 0
     try:
         for fut, result in distributed.as_completed(futures, loop=client.loop, with_results=True,
                                                       raise_errors=False):
             chunk = futures.pop(fut)
             if fut.status == "finished":
                 rows = result
+            elif fut.status == "cancelled":
+                cancelled += len(chunk)
+                continue
             else:
                 exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
                 rows = error_rows(chunk, f"the task failed on the cluster: {type(exc).__name__}: "
@@ -168,3 +176,4 @@ def execute(client, base: Scenario, todo: list[tuple[int, dict]], batch: int,
     finally:
         if futures:
             client.cancel(list(futures))
+    return cancelled
