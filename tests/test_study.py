@@ -200,6 +200,13 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     again = study(spec, "--out", out, "--no-figures")
     assert again.returncode == 0 and "8 of 8 done, 0 to run" in again.stdout
     assert (out / "journal.jsonl").read_text().splitlines() == lines
+    # A new description or maps shape the report only: still the same study.
+    retitled = write(tmp_path, "description: the same runs\nmaps: [[controller.K_I, object.mass]]\n" + SMALL,
+                     "retitled.yaml")
+    same = study(retitled, "--out", out)
+    assert same.returncode == 0 and "8 of 8 done, 0 to run" in same.stdout, same.stderr
+    assert json.loads((out / "summary.json").read_text())["figures"] == ["param_controller.K_I.png",
+        "param_initial.x.png", "param_object.mass.png", "map_controller.K_I__object.mass.png"]
     # Another spec in the same directory: one line, exit 2; --force starts over.
     other = write(tmp_path, SMALL.replace("seed: 7", "seed: 8"), "other.yaml")
     refused = study(other, "--out", out, "--no-figures", "--runs", "0:1")

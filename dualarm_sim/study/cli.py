@@ -27,7 +27,7 @@ from ..errors import DualarmError, SimulationDiverged
 from . import engine
 from .progress import Progress
 from .results import Journal, simulated_seconds, write_parquet
-from .spec import SpecError, StudySpec, bundled_studies, load_spec
+from .spec import SpecError, StudySpec, bundled_studies, determining, load_spec
 from .summary import markdown, summarize_study
 
 #: The examples at the end of ``--help``.
@@ -122,8 +122,8 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
             theirs = {}
         if theirs.get("fingerprint") != mine["fingerprint"]:
             if not force:
-                old = theirs.get("spec") or {}
-                keys = sorted(k for k in set(old) | set(spec.raw) if old.get(k) != spec.raw.get(k))
+                old, new = determining(theirs.get("spec") or {}), determining(spec.raw)
+                keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
                 what = f"differs in {', '.join(keys)}" if keys else "has another base scenario"
                 raise DualarmError(f"--out {out}: holds the study {theirs.get('name', '?')!r} of another spec "
                                    f"({what}); allowed the same spec to resume, --force to start over, or "
@@ -132,8 +132,7 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
                 (out / name).unlink(missing_ok=True)
             for png in list(out.glob("param_*.png")) + list(out.glob("map_*.png")):
                 png.unlink()
-    if not meta.is_file():
-        meta.write_text(json.dumps(mine, indent=2) + "\n")
+    meta.write_text(json.dumps(mine, indent=2) + "\n")  # the latest name, description and maps
 
 
 def run_study(spec: StudySpec, args, out: Path) -> int:

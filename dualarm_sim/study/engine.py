@@ -107,7 +107,26 @@ def connect(scheduler: str | None = None, workers: int | None = None,
         One line: the scheduler cannot be reached, or the workers cannot run the project.
     """
     distributed = _distributed()
-    cluster = None
+    # The study says in one line what the client's logs would say as tracebacks (a
+    # scheduler gone: the runs it cancelled; an unreachable one: EngineError).
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        with _client(distributed, scheduler, workers, timeout) as client:
+            try:
+                client.run(probe)
+            except Exception as err:  # noqa: BLE001  whatever the workers raise, one line
+                raise EngineError(f"the Dask workers at {client.scheduler.address} cannot run the simulation "
+                                  f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed "
+                                  f"workers started from an environment with this project installed") from None
+            yield client
+    finally:
+        log.setLevel(level)
+
+
+@contextlib.contextmanager
+def _client(distributed, scheduler, workers, timeout) -> Iterator:
     if scheduler:
         try:
             client = distributed.Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
@@ -115,27 +134,17 @@ def connect(scheduler: str | None = None, workers: int | None = None,
             raise EngineError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
                               f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed the "
                               f"address of a running `dask scheduler`, e.g. tcp://HOST:8786") from None
-    else:
-        n = workers or os.cpu_count() or 1
-        with _sigint_ignored():
-            # No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port.
-            cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, host="127.0.0.1",
-                                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                               silence_logs=logging.CRITICAL)
-        client = distributed.Client(cluster, set_as_default=False)
-    try:
-        try:
-            client.run(probe)
-        except Exception as err:  # noqa: BLE001  whatever the workers raise, one line
-            raise EngineError(f"the Dask workers at {client.scheduler.address} cannot run the simulation "
-                              f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed workers "
-                              f"started from an environment with this project installed") from None
+        with client:
+            yield client
+        return
+    with _sigint_ignored():
+        # No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port.
+        cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                           processes=True, dashboard_address=None, host="127.0.0.1",
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                           silence_logs=logging.CRITICAL)
+    with cluster, distributed.Client(cluster, set_as_default=False) as client:
         yield client
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def threads(client) -> int:

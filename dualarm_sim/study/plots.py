@@ -6,7 +6,7 @@
 - ``map_<a>__<b>.png``, per pair of varied parameters: cells of the two (their grid or
   choice values, or six bins of a drawn number), coloured by the fraction of runs diverged,
   the median worse-axis MSE and the median internal-force error RMS; each cell gives its
-  run count. Other grid parameters with at most four combinations split the map into
+  run count. A log-uniform parameter has a log axis and log-spaced bins. Other grid parameters with at most four combinations split the map into
   rows, so a map never mixes, say, two internal-force laws.
 
 Which pairs: ``maps`` in the spec when it lists them; else every pair of up to four varied
@@ -45,6 +45,10 @@ def _categorical(spec, name, rows) -> bool:
     return kind in ("grid", "choice") or not all(_is_number(r[name]) for r in rows)
 
 
+def _logarithmic(spec, name) -> bool:
+    return next(d.kind for d in spec.vary if d.name == name) == "loguniform"
+
+
 def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path:
     """``param_<name>.png``: every metric against parameter ``name``."""
     ok = [r for r in rows if r["status"] == "ok"]
@@ -63,6 +67,8 @@ def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path
         else:
             x = np.array([r[name] for r in sel], dtype=float)
         ax.scatter(x, y, s=6, alpha=0.5, lw=0)
+        if not cat and _logarithmic(spec, name):
+            ax.set_xscale("log")
         if y.size and np.all(y > 0) and y.max() / max(y.min(), 1e-300) > 100:
             ax.set_yscale("log")
         ax.set_title(_LABELS[m], fontsize=9)
@@ -92,8 +98,12 @@ def _axis(spec, name: str, rows: list[dict]):
         labels = sorted(by, key=lambda k: (0, by[k], "") if _is_number(by[k]) else (1, 0, k))
         return labels, lambda r: labels.index(_label(r[name]))
     x = np.array([r[name] for r in rows], dtype=float)
-    edges = np.linspace(x.min(), x.max(), MAP_BINS + 1)
-    labels = [f"{(a + b) / 2:.3g}" for a, b in zip(edges[:-1], edges[1:])]
+    if _logarithmic(spec, name):
+        edges = np.geomspace(x.min(), x.max(), MAP_BINS + 1)
+        labels = [f"{math.sqrt(a * b):.2g}" for a, b in zip(edges[:-1], edges[1:])]
+    else:
+        edges = np.linspace(x.min(), x.max(), MAP_BINS + 1)
+        labels = [f"{(a + b) / 2:.3g}" for a, b in zip(edges[:-1], edges[1:])]
     return labels, lambda r: int(np.clip(np.searchsorted(edges, r[name], side="right") - 1, 0, MAP_BINS - 1))
 
 

@@ -64,10 +64,17 @@ REQUIRED = ("scenario", "duration", "vary")
 RANDOM = ("uniform", "loguniform", "normal", "choice")
 DISTRIBUTIONS = ("grid",) + RANDOM
 EXTRA_KEYS = {"normal": ("min", "max")}
+#: Keys that shape the report, not the rows: a spec may change them and resume.
+REPORT_ONLY = ("name", "description", "maps")
 #: Set per run from ``seed`` and the run index, so never varied or set by a spec.
 SEED_PARAMETER = "sim.seed"
 #: At most this many runs per study (a typo such as ``samples: 1e9`` fails here, not later).
 MAX_RUNS = 1_000_000
+
+
+def determining(raw: Mapping) -> dict:
+    """The keys of a spec that determine its rows (all but :data:`REPORT_ONLY`)."""
+    return {k: v for k, v in raw.items() if k not in REPORT_ONLY}
 
 
 class SpecError(DualarmError, ValueError):
@@ -222,8 +229,9 @@ class StudySpec:
         return self.base.with_overrides(self.overrides(run))
 
     def fingerprint(self) -> str:
-        """A hash of what determines the results: the spec and the resolved base scenario."""
-        text = json.dumps({"spec": self.raw, "base": scenario_to_dict(self.base)}, sort_keys=True,
+        """A hash of what determines the results: the spec (less what only names or draws
+        them, :data:`REPORT_ONLY`) and the resolved base scenario."""
+        text = json.dumps({"spec": determining(self.raw), "base": scenario_to_dict(self.base)}, sort_keys=True,
                           default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
