@@ -22,3 +22,8 @@ vary:
   sim.noise_wrench: {uniform: [0.0, 1.0]}          # N, std. dev.
   sim.wrench_delay_steps: {choice: [1, 2, 3, 5]}   # periods (1: the previous tick, as the scenario)
   sim.state_delay_steps: {choice: [0, 1, 2, 5, 10]}  # periods
+maps:                            # what the figures pair (summary.md ranks every parameter)
+  - [sim.noise_velocity, sim.noise_position]
+  - [sim.noise_velocity, sim.state_delay_steps]
+  - [sim.noise_wrench, sim.wrench_delay_steps]
+  - [object.mass, sim.state_delay_steps]

@@ -131,7 +131,7 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
             for name in OUTPUTS:
                 (out / name).unlink(missing_ok=True)
             for png in list(out.glob("param_*.png")) + list(out.glob("map_*.png")):
-                png.unlink()
+                png.unlink()  # the figures of the other study
     meta.write_text(json.dumps(mine, indent=2) + "\n")  # the latest name, description and maps
 
 
@@ -177,7 +177,7 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
     (out / "summary.md").write_text(markdown(summary, figures))
     r = summary["runs"]
     print(f"study {spec.name}: {r['done']} of {r['total']} runs done ({r['ok']} ok, {r['diverged']} diverged, "
-          f"{r['error']} error) in {wall:.1f} s")
+          f"{r['error']} error)" + (f" in {wall:.1f} s" if todo else ""))
     if interrupted:
         print(f"study: interrupted; run the same command again to resume ({r['total'] - r['done']} runs left)",
               file=sys.stderr)

@@ -175,6 +175,8 @@ def map_pairs(spec, summary: dict) -> list[tuple[str, str]]:
 
 def write_figures(spec, rows: list[dict], summary: dict, out: Path) -> list[str]:
     """Every figure of the study into ``out``; their file names, relative to ``out``."""
+    for old in list(out.glob("param_*.png")) + list(out.glob("map_*.png")):
+        old.unlink()  # a figure of an earlier pairing would outlive its summary
     if not rows:
         return []
     plt = _plt()

@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import itertools
 import json
 import math
 import zlib
@@ -53,7 +52,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import DualarmError, ParameterError
+from ..errors import DualarmError
 from ..params import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, check_overrides, load_scenario,
                       parameter_names, scenario_to_dict, suggest)
 
@@ -484,8 +483,3 @@ def _check_draws(spec: StudySpec) -> None:
     if problems:
         raise SpecError(problems)
 
-
-def run_grid(spec: StudySpec) -> list[dict]:
-    """Every grid point's values, in run order (a helper for maps and docs)."""
-    return [dict(zip([d.name for d in spec.grid], combo))
-            for combo in itertools.product(*(d.args for d in spec.grid))]
