@@ -266,7 +266,7 @@ def processes(tmp_path):
         p.wait(timeout=30)
 
 
-def _wait_for(what, predicate, timeout=float(os.environ.get("STUDY_TEST_WAIT", 180.0))):
+def _wait_for(what, predicate, timeout=180.0):
     """Poll ``predicate`` (no timing assumption: the bound is only against a hang)."""
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -292,7 +292,8 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_pat
     address = json.loads(sched_file.read_text())["address"]
     workers = [processes(f"worker{i}", [sys.executable, "-m", "distributed.cli.dask_worker", address,
                                         "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1",
-                                        "--preload", str(GATE)], cwd=tmp_path, env=env) for i in range(2)]
+                                        "--local-directory", str(tmp_path / f"worker{i}"), "--preload", str(GATE)],
+                         cwd=tmp_path, env=env) for i in range(2)]
     with Client(address, timeout="60s") as c:
         c.wait_for_workers(2, timeout=180)
     for i in range(2):  # two batches of two runs may go, then every task waits in a worker

@@ -179,7 +179,7 @@ def markdown(s: dict, figures: list[str] = ()) -> str:
     w = s["wall_time_s"]
     if w.get("per_run_p50") is not None:
         lines += [f"Wall time per run: median {w['per_run_p50']:.3f} s, max {w['per_run_max']:.3f} s; "
-                  f"{w['sum']:.1f} s of simulation in all"
+                  f"{w['sum']:.1f} s of worker time in all"
                   + (f", {w['study']:.1f} s for this invocation." if w.get("study") else "."), ""]
     lines += ["## Metrics (runs of status ok)", "", "| metric | n | " + " | ".join(QUANTILES) + " |",
               "|---|---|" + "---|" * len(QUANTILES)]
