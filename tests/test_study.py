@@ -192,6 +192,12 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     assert div["diverged"] and 0.0 < div["diverged_at_s"] < 1.2 and "internal-force error" in div["cause"]
     ok = next(r for r in rows if r["status"] == "ok")
     assert ok["mse_x1"] >= 0.0 and ok["internal_force_error_rms_N"] > 0.0 and ok["seed"] == load_spec(spec).noise_seed(ok["run"])
+    # The rerun command of a row simulates the same run: the same metrics, to the bit.
+    alone = study(spec, "--run", ok["run"], "--out", tmp_path / "alone")
+    assert alone.returncode == 0, alone.stderr
+    metrics = json.loads((tmp_path / "alone" / "metrics.json").read_text())["metrics"]
+    assert (metrics["mse"], metrics["internal_force_error_rms_N"]) == \
+           ([ok["mse_x1"], ok["mse_x2"]], ok["internal_force_error_rms_N"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"] == {"total": 8, "done": 8, "ok": 2, "diverged": 2, "error": 4}
     assert f"--run {div['run']} --out" in summary["worst"]["diverged_earliest"][0]["command"]
