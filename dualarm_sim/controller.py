@@ -34,12 +34,13 @@ F_fr = F_Id - F_Im_hat - K_I / (1 + K_I) d, error (model error) / (1 + K_I).
 
 from __future__ import annotations
 
-import math
-from collections import deque
 from dataclasses import dataclass, field
 
-from .fuzzy import adapt_weights, fuzzy_basis, fuzzy_estimate
-from .model import MultiArmSystem
+import numpy as np
+
+from . import jit
+from .control_law import (closed_chain, fsmc_step, step_params, torques_into, tracking_errors)
+from .model import MultiArmSystem, closed_chain_object_terms
 from .params import BaselineParams, ControllerParams, FrictionParams, Scenario
 
 
@@ -92,23 +93,37 @@ class ControllerOutput:
 
 @dataclass
 class ControllerState:
-    """Memory of the controller: adaptive weights, torque history, model-error estimate."""
+    """Memory of the controller: adaptive weights, torque history, model-error estimate.
+
+    The fuzzy controller's step (:func:`~dualarm_sim.control_law.fsmc_step`) updates these
+    buffers in place: lists in Python, numpy arrays for a compiled step.
+    """
 
     theta: list = field(default_factory=list)      # n lists of m weights (eq. 18-20)
-    pred_hist: deque = field(default_factory=deque)  # predicted F_I of the last commands, newest last
     d_hat: list = field(default_factory=list)      # internal-force model error, flat 2k
-    obs_hist: deque = field(default_factory=deque)   # (S, M) of the last commands, newest last
     load_hat: list = field(default_factory=lambda: [0.0, 0.0])  # load observer's estimate (N)
+    # The internal force predicted for the last d commands (2k, then 1.0 where set) and
+    # their drive on the object (S0, S1, M11, M12, M22, then 1.0 where set), d slots each;
+    # counts: how many were written to each (the oldest slot is count % d).
+    pred_ring: list = field(default_factory=list)
+    obs_ring: list = field(default_factory=list)
+    counts: list = field(default_factory=lambda: [0.0, 0.0])
     mass_hat: float = 0.0                          # baseline: object-mass estimate
     ticks: int = 0
 
     def reset(self, n_axes: int, n_sets: int, theta0: float, k: int, delay: int,
-              mass0: float = 0.0) -> None:
+              mass0: float = 0.0, arrays: bool = False) -> None:
+        """Initial memory; ``arrays``: numpy buffers (for a compiled step), else lists."""
+        d = max(delay, 1)
         self.theta = [[theta0] * n_sets for _ in range(n_axes)]
-        self.pred_hist = deque([None] * max(delay, 1), maxlen=max(delay, 1))
         self.d_hat = [0.0] * (2 * k)
-        self.obs_hist = deque([None] * max(delay, 1), maxlen=max(delay, 1))
         self.load_hat = [0.0, 0.0]
+        self.pred_ring = [[0.0] * (2 * k + 1) for _ in range(d)]
+        self.obs_ring = [[0.0] * 6 for _ in range(d)]
+        self.counts = [0.0, 0.0]
+        if arrays:
+            for name in ("theta", "d_hat", "load_hat", "pred_ring", "obs_ring", "counts"):
+                setattr(self, name, np.array(getattr(self, name), dtype=float))
         self.mass_hat = mass0
         self.ticks = 0
 
@@ -134,141 +149,24 @@ class _ObjectSpaceController:
                               FrictionParams(viscous=0.0, coulomb=0.0), sc.sim.min_sin_elbow,
                               sc.reference.center, compiled)
 
-    def _errors(self, meas: Measurement, ref: ReferenceSample, lam: float):
-        """x_e, s, xdot_r, xddot_r of eqs. (15)-(16), flat:
-        ``(e0, e1, s0, s1, v_r0, v_r1, a_r0, a_r1)``."""
-        x, xd = meas.x, meas.xd
-        r_x, r_xd, r_xdd = ref.x, ref.xd, ref.xdd
-        e0, e1 = x[0] - r_x[0], x[1] - r_x[1]
-        ed0, ed1 = xd[0] - r_xd[0], xd[1] - r_xd[1]
-        return (e0, e1, ed0 + lam * e0, ed1 + lam * e1,
-                r_xd[0] - lam * e0, r_xd[1] - lam * e1, r_xdd[0] - lam * ed0, r_xdd[1] - lam * ed1)
+    @staticmethod
+    def _errors(meas: Measurement, ref: ReferenceSample, lam: float):
+        """x_e, s, xdot_r, xddot_r of eqs. (15)-(16) (:func:`~dualarm_sim.control_law.tracking_errors`)."""
+        return tracking_errors(meas.x, meas.xd, ref.x, ref.xd, ref.xdd, lam)
 
     @staticmethod
     def _closed_chain(terms, m_o: float, g: float):
-        """D_a, C_a, G_a of eq. (14) from the per-arm terms, flat:
+        """D_a, C_a, G_a of eq. (14) (:func:`~dualarm_sim.control_law.closed_chain`), flat:
         ``(D11, D12, D22, C11, C12, C21, C22, G1, G2)``."""
-        A11, A12, A22 = m_o, 0.0, m_o
-        C11 = C12 = C21 = C22 = 0.0
-        G1, G2 = 0.0, m_o * g
-        for T in terms:
-            A11 += T[8]
-            A12 += T[9]
-            A22 += T[10]
-            C11 += T[11]
-            C12 += T[12]
-            C21 += T[13]
-            C22 += T[14]
-            G1 += T[15]
-            G2 += T[16]
-        return A11, A12, A22, C11, C12, C21, C22, G1, G2
+        return closed_chain(terms, len(terms), m_o, g)
 
     def _torques(self, terms, ta0, ta1, F_fr, limit: float):
-        """tau_i = J_i^T ((J_o^T)^+ tau_a + F_fr_i) of eq. (25), with an optional limit."""
+        """tau_i = J_i^T ((J_o^T)^+ tau_a + F_fr_i) of eq. (25), with an optional limit
+        (:func:`~dualarm_sim.control_law.torques_into`): k (tau_1, tau_2) pairs."""
         k = self.k
-        ua0, ua1 = ta0 / k, ta1 / k
-        taus = []
-        sat = False
-        i = 0
-        for T in terms:
-            f0, f1 = ua0 + F_fr[i], ua1 + F_fr[i + 1]
-            i += 2
-            t0 = T[0] * f0 + T[2] * f1
-            t1 = T[1] * f0 + T[3] * f1
-            if limit > 0.0:
-                if abs(t0) > limit:
-                    t0, sat = math.copysign(limit, t0), True
-                if abs(t1) > limit:
-                    t1, sat = math.copysign(limit, t1), True
-            taus.append((t0, t1))
-        self.out.saturated = sat
-        return taus
-
-    def _predict_internal(self, terms, Da, xd, tau, F_hat):
-        """Internal force (flat 2k) the model predicts for joint torques ``tau`` now (eqs. 1, 7, 14).
-
-        ``Da`` is the flat closed chain of :meth:`_closed_chain`.
-        """
-        D11, D12, D22, C11, C12, C21, C22, G1, G2 = Da
-        v0, v1 = xd[0], xd[1]
-        r0 = -C11 * v0 - C12 * v1 - G1 - F_hat[0]
-        r1 = -C21 * v0 - C22 * v1 - G2 - F_hat[1]
-        F = []  # J_i^-T tau_i for now; the forces below
-        for T, (t0, t1) in zip(terms, tau):
-            u0 = T[4] * t0 + T[6] * t1
-            u1 = T[5] * t0 + T[7] * t1
-            F.append(u0)
-            F.append(u1)
-            r0 += u0
-            r1 += u1
-        det = D11 * D22 - D12 * D12
-        a0 = (D22 * r0 - D12 * r1) / det
-        a1 = (D11 * r1 - D12 * r0) / det
-        sx = sy = 0.0
-        i = 0
-        for T in terms:
-            f0 = F[i] - (T[11] * v0 + T[12] * v1 + T[15]) - (T[8] * a0 + T[9] * a1)
-            f1 = F[i + 1] - (T[13] * v0 + T[14] * v1 + T[16]) - (T[9] * a0 + T[10] * a1)
-            F[i] = f0
-            F[i + 1] = f1
-            i += 2
-            sx += f0
-            sy += f1
-        k = self.k
-        sx /= k
-        sy /= k
-        for i in range(0, 2 * k, 2):
-            F[i] -= sx
-            F[i + 1] -= sy
-        return F
-
-    def _drive(self, terms, xd, tau):
-        """(S0, S1, M11, M12, M22): the arms' drive on the object, for the load observer.
-
-        Per arm, in object coordinates (eqs. 1, 11, 14), M_i xddot + b_i = J_i^-T tau_i - F_e,i
-        with b_i = Ct_i xdot + gt_i + ft_i. Summed: M xddot = S - sum F_e, with
-        S = sum (J_i^-T tau_i - b_i) and M = sum M_i.
-        """
-        v0, v1 = xd[0], xd[1]
-        S0 = S1 = M11 = M12 = M22 = 0.0
-        for T, (t0, t1) in zip(terms, tau):
-            S0 += T[4] * t0 + T[6] * t1 - (T[11] * v0 + T[12] * v1 + T[15] + T[17])
-            S1 += T[5] * t0 + T[7] * t1 - (T[13] * v0 + T[14] * v1 + T[16] + T[18])
-            M11 += T[8]
-            M12 += T[9]
-            M22 += T[10]
-        return S0, S1, M11, M12, M22
-
-    def _observe_load(self, F_e, beta: float) -> None:
-        """Wrench-based load observer (ours, beyond the paper): update ``state.load_hat``.
-
-        The object obeys m xddot + m g e_y + f = sum F_e (eq. 14's object part), so with
-        xddot = M^-1 (S - sum F_e) from the arms' model (:meth:`_drive`, recorded when the
-        wrench sample's torque was commanded), the load the model leaves out is
-
-            Delta = sum F_e - m_model (xddot + g e_y) = (m - m_model)(xddot + g e_y) + f,
-
-        filtered as Delta_hat += beta (Delta - Delta_hat). It enters the position law (17)
-        beside F_hat. Exact arm models are assumed (the paper's premise); joint friction
-        the model lacks biases xddot and so Delta.
-        """
-        st = self.state
-        drive = st.obs_hist[0]
-        if drive is None:
-            return
-        S0, S1, M11, M12, M22 = drive
-        F0 = F1 = 0.0
-        for f0, f1 in F_e:
-            F0 += f0
-            F1 += f1
-        r0, r1 = S0 - F0, S1 - F1
-        det = M11 * M22 - M12 * M12
-        a0 = (M22 * r0 - M12 * r1) / det
-        a1 = (M11 * r1 - M12 * r0) / det
-        m = self.model.m_o
-        L = st.load_hat
-        L[0] += beta * (F0 - m * a0 - L[0])
-        L[1] += beta * (F1 - m * (a1 + self.model.g) - L[1])
+        tau = [0.0] * (2 * k)
+        self.out.saturated = torques_into(terms, k, ta0, ta1, F_fr, limit, tau)
+        return [(tau[i], tau[i + 1]) for i in range(0, 2 * k, 2)]
 
     # F_I of the measured wrench (eq. 7): the plant model's own function.
     _measured_internal = staticmethod(MultiArmSystem.internal_force)
@@ -286,135 +184,93 @@ class FuzzySlidingModeController(_ObjectSpaceController):
         Age, in periods, of the wrench in each measurement (for the model-error estimate).
     """
 
-    def __init__(self, params: ControllerParams, model: MultiArmSystem, wrench_delay_steps: int = 1):
+    def __init__(self, params: ControllerParams, model: MultiArmSystem, wrench_delay_steps: int = 1,
+                 compiled_step: bool = False):
         self.params = params
+        self.compiled_step = compiled_step and model.compiled
         super().__init__(model, wrench_delay_steps)
+        self.set_params(params)
+        k, m = self.k, len(params.fuzzy_centers)
+        self._tau = jit.scratch(2 * k, self.compiled_step)
+        if self.compiled_step:
+            self._step = jit.compiled_form(fsmc_kernel)
+            self._zeta = np.zeros((2, m))
+            self._work = np.zeros((4, 2 * k))
+            self._T = np.zeros(20 * k)
+            self._T2 = self._T.reshape(k, 20)
+            o = self.out
+            o.s, o.e, o.F_hat, o.tau_a, o.e_FI = (np.zeros(len(v)) for v in (o.s, o.e, o.F_hat, o.tau_a, o.e_FI))
+        else:
+            self._step = fsmc_step
+            self._zeta = [[0.0] * m for _ in range(2)]
+            self._work = [[0.0] * (2 * k) for _ in range(4)]
 
     @classmethod
-    def from_scenario(cls, sc: Scenario, compiled: bool | None = None) -> "FuzzySlidingModeController":
+    def from_scenario(cls, sc: Scenario, compiled: bool | None = None,
+                      compiled_step: bool = False) -> "FuzzySlidingModeController":
+        """The scenario's controller; ``compiled`` for its model's kernels, ``compiled_step``
+        to run the step itself compiled (numpy state buffers; needs a compiled model)."""
         return cls(sc.controller, cls.controller_model(sc, sc.controller.model_object_mass, compiled),
-                   sc.sim.wrench_delay_steps)
+                   sc.sim.wrench_delay_steps, compiled_step)
 
     def reset(self) -> None:
         p = self.params
-        self.state.reset(2, len(p.fuzzy_centers), p.theta0, self.k, self.wrench_delay_steps)
+        self.state.reset(2, len(p.fuzzy_centers), p.theta0, self.k, self.wrench_delay_steps,
+                         arrays=getattr(self, "compiled_step", False))
+        self._bufs = None  # the step's state and output buffers, bound at the next update
+
+    def _bind(self) -> tuple:
+        """The step's buffer arguments, looked up once (they are updated in place)."""
+        st, out = self.state, self.out
+        self._bufs = (st.theta, self._zeta, st.d_hat, st.load_hat, st.pred_ring, st.obs_ring, st.counts,
+                      out.s, out.e, out.F_hat, out.tau_a, out.e_FI, self._work, self._tau)
+        return self._bufs
 
     def set_params(self, params: ControllerParams) -> None:
         """Change gains at run time; the adaptive weights are kept."""
         self.params = params
+        self._P = step_params(params, self.model.m_o, self.model.g)
+        self._centers = (np.array(params.fuzzy_centers, dtype=float) if self.compiled_step
+                         else tuple(float(c) for c in params.fuzzy_centers))
 
     def update(self, t: float, dt: float, meas: Measurement, ref: ReferenceSample):
         """One control period: returns the joint torques, a list of k (tau_1, tau_2) pairs.
 
         Implements eqs. (15)-(20) for the position part and (23)-(25) for the internal
-        force; ``self.out`` holds the diagnostics, ``self.state`` the memory.
+        force (:func:`~dualarm_sim.control_law.fsmc_step`); ``self.out`` holds the
+        diagnostics, ``self.state`` the memory.
         """
-        p = self.params
-        st = self.state
-        out = self.out
-        model = self.model
         k = self.k
-        n2 = 2 * k
-        e0, e1, s0, s1, vr0, vr1, ar0, ar1 = self._errors(meas, ref, p.lambda_)
-        terms = model.terms_from_joints(meas.q, meas.qd)
-        Da = self._closed_chain(terms, model.m_o, model.g)
-        D11, D12, D22, C11, C12, C21, C22, G1, G2 = Da
-
-        # Fuzzy estimate (19)-(20) of the lumped uncertainty, one system per axis.
-        F_hat = out.F_hat
-        fuzzy_input = p.fuzzy_input
-        if fuzzy_input == "velocity":
-            u0, u1 = meas.xd[0], meas.xd[1]
-        elif fuzzy_input == "position":
-            u0, u1 = meas.x[0], meas.x[1]
+        tau = self._tau
+        if self.compiled_step:
+            model = self.model
+            A, g, frj = model._kargs[0], model.g, model._kargs[3]
+            arm = closed_chain_object_terms(A, float(g), frj, tuple(meas.q), tuple(meas.qd), self._T)
+            if arm >= 0:
+                a = model.arms[arm]
+                raise a.reach_error(*a.fk(*meas.q[arm]), "is singular at")
+            T, F_e, x, xd = self._T2, np.array(meas.F_e, dtype=float), tuple(meas.x), tuple(meas.xd)
+            r_x, r_xd, r_xdd, F_Id = tuple(ref.x), tuple(ref.xd), tuple(ref.xdd), np.array(ref.F_Id, dtype=float)
         else:
-            u0, u1 = e0, e1
-        zeta0 = fuzzy_basis(u0, p.fuzzy_centers, p.fuzzy_width)
-        zeta1 = fuzzy_basis(u1, p.fuzzy_centers, p.fuzzy_width)
-        theta = st.theta
-        if p.fuzzy:
-            F_hat[0] = Fh0 = fuzzy_estimate(theta[0], zeta0)
-            F_hat[1] = Fh1 = fuzzy_estimate(theta[1], zeta1)
-        else:
-            F_hat[0] = F_hat[1] = Fh0 = Fh1 = 0.0
-
-        # Load observer (ours): the unmodelled load, from the wrench, beside F_hat.
-        beta = p.load_observer
-        if beta > 0.0:
-            self._observe_load(meas.F_e, beta)
-            L0, L1 = st.load_hat
-            Fh0 += L0
-            Fh1 += L1
-
-        # Position law (17).
-        out.s[0], out.s[1] = s0, s1
-        out.e[0], out.e[1] = e0, e1
-        k_d, w = p.k_d, p.w
-        ta0 = (D11 * ar0 + D12 * ar1 + C11 * vr0 + C12 * vr1 + G1
-               + Fh0 - k_d * s0 - w * _switch(s0, p))
-        ta1 = (D12 * ar0 + D22 * ar1 + C21 * vr0 + C22 * vr1 + G2
-               + Fh1 - k_d * s1 - w * _switch(s1, p))
-        out.tau_a[0], out.tau_a[1] = ta0, ta1
-
-        # Adaptive law (18).
-        if p.fuzzy and p.adapt:
-            gate = p.adapt_gate
-            if gate == 0.0 or abs(s0) <= gate:
-                adapt_weights(theta[0], zeta0, s0, p.gamma, dt)
-            if gate == 0.0 or abs(s1) <= gate:
-                adapt_weights(theta[1], zeta1, s1, p.gamma, dt)
-
-        # Internal force (23)-(25), one pass over the 2k components per law.
-        F_Id = ref.F_Id
-        F_I_meas = self._measured_internal(meas.F_e)
-        e_FI = out.e_FI
-        K = p.K_I
-        internal_force = p.internal_force
-        F_fr = []
-        if internal_force == "paper":
-            for i in range(n2):
-                e_FI[i] = e_i = F_I_meas[i] - F_Id[i]
-                F_fr.append(F_Id[i] - K * e_i)
-        else:
-            # Motion-induced internal force for the common part (J_o^T)^+ tau_a alone.
-            f0, f1 = ta0 / k, ta1 / k
-            tau_share = []
-            for T in terms:
-                tau_share.append((T[0] * f0 + T[2] * f1, T[1] * f0 + T[3] * f1))
-            F_all = (Fh0, Fh1)  # every uncertainty estimate the law compensates
-            F_Im = self._predict_internal(terms, Da, meas.xd, tau_share, F_all)
-            # Model error d: the measured wrench minus what the model predicted for it when
-            # that torque was commanded (the sample is wrench_delay_steps old).
-            pred_old = st.pred_hist[0]
-            d = st.d_hat
-            alpha = p.disturbance_filter
-            g = K / (1.0 + K)
-            instantaneous = internal_force == "instantaneous"
-            for i in range(n2):
-                F_m, F_d, F_Im_i = F_I_meas[i], F_Id[i], F_Im[i]
-                e_FI[i] = F_m - F_d
-                d_i = d[i]
-                if pred_old is not None:
-                    d[i] = d_i = d_i + alpha * (F_m - pred_old[i] - d_i)
-                F_fr_i = F_d - g * (F_Im_i + d_i) if instantaneous else F_d - F_Im_i - g * d_i
-                F_fr.append(F_fr_i)
-                F_Im[i] = F_Im_i + F_fr_i  # the prediction F_fr + F_Im, unless saturated (below)
-
-        taus = self._torques(terms, ta0, ta1, F_fr, p.torque_limit)
-        if internal_force != "paper":
-            st.pred_hist.append(self._predict_internal(terms, Da, meas.xd, taus, F_all)
-                                if out.saturated else F_Im)
-        st.obs_hist.append(self._drive(terms, meas.xd, taus) if beta > 0.0 else None)
-        st.ticks += 1
+            T, F_e, x, xd = self.model.terms_from_joints(meas.q, meas.qd), meas.F_e, meas.x, meas.xd
+            r_x, r_xd, r_xdd, F_Id = ref.x, ref.xd, ref.xdd, ref.F_Id
+        self.out.saturated = self._step(self._P, self._centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
+                                        *(self._bufs or self._bind()))
+        self.state.ticks += 1
+        if self.compiled_step:
+            tau = tau.tolist()
+        taus = []
+        for i in range(0, 2 * k, 2):
+            taus.append((tau[i], tau[i + 1]))
         return taus
 
 
-def _switch(s: float, p: ControllerParams) -> float:
-    """sgn(s) as printed in (17), or the boundary layer sat(s / phi)."""
-    if p.switching == "sign":
-        return 1.0 if s > 0.0 else -1.0 if s < 0.0 else 0.0
-    v = s / p.boundary_layer
-    return 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
+@jit.kernel
+def fsmc_kernel(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, theta, zeta, d_hat, load_hat,
+                pred_ring, obs_ring, counts, s, e, F_hat, tau_a, e_FI, work, tau):
+    """:func:`~dualarm_sim.control_law.fsmc_step` as an entry point (a compiled step)."""
+    return fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, theta, zeta, d_hat, load_hat,
+                     pred_ring, obs_ring, counts, s, e, F_hat, tau_a, e_FI, work, tau)
 
 
 class AdaptivePositionController(_ObjectSpaceController):

@@ -2,6 +2,8 @@
 
 Each object axis j has its own single-input fuzzy system with Gaussian memberships
 mu_b(u) = exp(-((u - c_b) / sigma)^2), b = 1..m (NB NS ZO PS PB in the paper, sec. 4).
+The functions work in place on float buffers (lists or arrays) and are compiled inside
+the closed-loop kernel (:func:`~dualarm_sim.jit.inline`).
 
 >>> import math
 >>> z = fuzzy_basis(0.0, (-math.pi/6, -math.pi/12, 0.0, math.pi/12, math.pi/6), math.pi/24)
@@ -13,6 +15,8 @@ from __future__ import annotations
 
 import math
 from math import exp
+
+from .jit import inline
 
 
 def fuzzy_basis(u: float, centers, width: float) -> list[float]:
@@ -34,29 +38,40 @@ def fuzzy_basis(u: float, centers, width: float) -> list[float]:
     -------
     list of float, length len(centers)
     """
-    # Three passes over one list (squared distances, exponentials, normalisation),
-    # written as plain loops: this runs twice per control tick.
-    z = []
+    z = [0.0] * len(centers)
+    fuzzy_basis_into(u, centers, width, z)
+    return z
+
+
+@inline
+def fuzzy_basis_into(u, centers, width, z):
+    """:func:`fuzzy_basis` into the buffer ``z`` (length len(centers))."""
+    # Three passes (squared distances, exponentials, normalisation), as plain loops over
+    # the buffers with a running index (the fastest form in Python): this runs twice per
+    # control tick.
     zmin = math.inf
+    b = 0
     for c in centers:
         zb = ((u - c) / width) ** 2
-        z.append(zb)
+        z[b] = zb
         if zb < zmin:
             zmin = zb
+        b += 1
     total = 0.0
     b = 0
     for zb in z:
-        z[b] = eb = exp(zmin - zb)
+        eb = exp(zmin - zb)
+        z[b] = eb
         total += eb
         b += 1
     b = 0
     for eb in z:
         z[b] = eb / total
         b += 1
-    return z
 
 
-def fuzzy_estimate(theta, zeta) -> float:
+@inline
+def fuzzy_estimate(theta, zeta):
     """F_hat_j = Theta_j^T zeta_j (eq. 20)."""
     acc = 0.0
     for t, z in zip(theta, zeta):
@@ -64,7 +79,8 @@ def fuzzy_estimate(theta, zeta) -> float:
     return acc
 
 
-def adapt_weights(theta: list[float], zeta, s_j: float, gamma: float, dt: float) -> None:
+@inline
+def adapt_weights(theta, zeta, s_j, gamma, dt):
     """One explicit-Euler step of dTheta_j/dt = -Gamma^-1 s_j zeta_j (eq. 18), in place."""
     rate = -dt * s_j / gamma
     b = 0

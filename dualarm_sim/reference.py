@@ -18,8 +18,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from . import jit
 from .controller import ReferenceSample
+from .jit import inline
 from .params import ReferenceParams
+
+#: Codes of ``ReferenceParams.kind`` in :func:`reference_state`.
+KINDS = ("cosine", "circle", "waypoints")
 
 
 class Reference:
@@ -38,6 +45,16 @@ class Reference:
             raise ParameterError(f"reference.waypoints = {list(wp)!r} has length {len(wp)}: "
                                  "allowed an even length of at least 4 (x0, y0, x1, y1, ...)")
         self._points = [(wp[i], wp[i + 1]) for i in range(0, len(wp) - 1, 2)]
+        p = params
+        self._kind = float(KINDS.index(p.kind))
+        # The kind's constants, one tuple of 8 floats for reference_state.
+        if p.kind == "cosine":
+            args = (*p.center, *p.amplitude, p.omega, *p.phase, 0.0)
+        elif p.kind == "circle":
+            args = (*p.center, p.radius, p.omega, 0.0, 0.0, 0.0, 0.0)
+        else:
+            args = (p.segment_time, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._args = tuple(float(v) for v in args)
 
     @property
     def end_time(self) -> float:
@@ -50,42 +67,27 @@ class Reference:
         return self.state(t)[0]
 
     def state(self, t: float):
-        """(x_d, xdot_d, xddot_d) at time t, each a pair of floats."""
-        p = self.params
-        if p.kind == "cosine":
-            # x_d,j = c_j + A_j cos(th_j), th_j = omega t + phi_j, and its two derivatives;
-            # both axes unrolled (this runs every control tick).
-            w = p.omega
-            w2 = w ** 2
-            (c0, c1), (A0, A1), (phi0, phi1) = p.center, p.amplitude, p.phase
-            th0, th1 = w * t + phi0, w * t + phi1
-            cos0, cos1 = math.cos(th0), math.cos(th1)
-            return ((c0 + A0 * cos0, c1 + A1 * cos1),
-                    (-A0 * w * math.sin(th0), -A1 * w * math.sin(th1)),
-                    (-A0 * w2 * cos0, -A1 * w2 * cos1))
-        if p.kind == "circle":
-            th = p.omega * t
-            r, w = p.radius, p.omega
-            c, s = math.cos(th), math.sin(th)
-            return ((p.center[0] + r * c, p.center[1] + r * s), (-r * w * s, r * w * c),
-                    (-r * w * w * c, -r * w * w * s))
-        return self._quintic(t)
+        """(x_d, xdot_d, xddot_d) at time t, each a pair of floats (:func:`reference_state`)."""
+        v = reference_state(self._kind, self._args, self._points, t)
+        return (v[0], v[1]), (v[2], v[3]), (v[4], v[5])
 
-    def _quintic(self, t: float):
-        T = self.params.segment_time
-        pts = self._points
-        nseg = len(pts) - 1
-        i = min(max(int(t // T), 0), nseg - 1)
-        tau = min(max((t - i * T) / T, 0.0), 1.0)
-        # s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5: rest-to-rest quintic.
-        s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-        ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / T
-        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
-        if t >= T * nseg or t < 0.0:
-            ds = dds = 0.0
-        (ax, ay), (bx, by) = pts[i], pts[i + 1]
-        dx, dy = bx - ax, by - ay
-        return (ax + s * dx, ay + s * dy), (ds * dx, ds * dy), (dds * dx, dds * dy)
+    def table(self, n: int, dt: float, compiled: bool | None = None) -> np.ndarray:
+        """x_d, xdot_d, xddot_d at t_j = j dt, j < n, as an (n, 6) array (m, m/s, m/s^2):
+        :func:`reference_table`, compiled when ``compiled`` (default: numba available)."""
+        out = np.zeros((n, 6))
+        pts = np.array(self._points, dtype=float).reshape(-1, 2)
+        use = jit.ENABLED if compiled is None else compiled and jit.ENABLED
+        kern = jit.compiled_form(reference_table) if use else jit.python_form(reference_table)
+        kern(self._kind, self._args, pts, n, float(dt), out)
+        return out
+
+    def internal_force_table(self, n: int, dt: float) -> np.ndarray:
+        """F_Id at t_j = j dt, j < n, as an (n, 2k) array (N), as :meth:`internal_force` gives it."""
+        p = self.params
+        out = np.tile(np.asarray(p.F_Id, dtype=float), (n, 1))
+        if p.F_Id_step_time > 0.0:
+            out[np.arange(n) * dt >= p.F_Id_step_time] = np.asarray(p.F_Id_step, dtype=float)
+        return out
 
     def internal_force(self, t: float) -> tuple:
         """F_Id(t), flat per arm (N); a step to ``F_Id_step`` at ``F_Id_step_time`` if set."""
@@ -97,6 +99,56 @@ class Reference:
     def sample(self, t: float) -> ReferenceSample:
         x, xd, xdd = self.state(t)
         return ReferenceSample(x, xd, xdd, self.internal_force(t))
+
+
+@inline
+def reference_state(kind, args, points, t):
+    """x_d, xdot_d, xddot_d at t: ``(x1, x2, v1, v2, a1, a2)`` (m, m/s, m/s^2).
+
+    ``kind`` is the index in :data:`KINDS`; ``args``: cosine (c1, c2, A1, A2, omega, phi1,
+    phi2, -), circle (c1, c2, r, omega, -...), waypoints (segment_time, -...); ``points``:
+    the waypoints, one (x, y) row each.
+    """
+    if kind == 0.0:
+        # x_d,j = c_j + A_j cos(th_j), th_j = omega t + phi_j, and its two derivatives.
+        c0, c1, A0, A1, w, phi0, phi1, _ = args
+        w2 = w ** 2
+        th0, th1 = w * t + phi0, w * t + phi1
+        cos0, cos1 = math.cos(th0), math.cos(th1)
+        return (c0 + A0 * cos0, c1 + A1 * cos1, -A0 * w * math.sin(th0), -A1 * w * math.sin(th1),
+                -A0 * w2 * cos0, -A1 * w2 * cos1)
+    if kind == 1.0:
+        c0, c1, r, w, _, _, _, _ = args
+        th = w * t
+        c, s = math.cos(th), math.sin(th)
+        return (c0 + r * c, c1 + r * s, -r * w * s, r * w * c, -r * w * w * c, -r * w * w * s)
+    return _quintic(args[0], points, t)
+
+
+@inline
+def _quintic(T, pts, t):
+    """Rest-to-rest quintic segments of ``T`` s through the waypoints ``pts``, then at rest."""
+    nseg = len(pts) - 1
+    i = min(max(int(t // T), 0), nseg - 1)
+    tau = min(max((t - i * T) / T, 0.0), 1.0)
+    # s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (math.pow: the same libm pow compiled or not).
+    s = math.pow(tau, 3.0) * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+    ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / T
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (T * T)
+    if t >= T * nseg or t < 0.0:
+        ds = dds = 0.0
+    ax, ay = pts[i][0], pts[i][1]
+    dx, dy = pts[i + 1][0] - ax, pts[i + 1][1] - ay
+    return ax + s * dx, ay + s * dy, ds * dx, ds * dy, dds * dx, dds * dy
+
+
+@jit.kernel
+def reference_table(kind, args, points, n, dt, out):
+    """:func:`reference_state` at t_j = j dt for j < n, into the rows of ``out`` (n, 6)."""
+    for j in range(n):
+        v = reference_state(kind, args, points, j * dt)
+        for c in range(6):
+            out[j, c] = v[c]
 
 
 class SampledTrajectory:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import jit
 from .controller import Measurement, make_controller
 from .errors import SimulationDiverged, WorkspaceError
 from .inputs import InputBuffer
@@ -124,6 +125,10 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     sc : Scenario
     controller : object with ``update(t, dt, meas, ref)`` and ``reset()``, optional
         Defaults to the scenario's method (:func:`~dualarm_sim.controller.make_controller`).
+        With none of ``controller``, ``reference`` and ``plant`` given, a fuzzy
+        sliding-mode scenario runs through the compiled loop
+        (:func:`~dualarm_sim.closed_loop.run`, same results) when numba is available;
+        otherwise the loop below runs, in Python, calling ``controller.update``.
     reference : Reference, optional
     plant : MultiArmSystem, optional
         Defaults to the scenario's true plant.
@@ -141,6 +146,9 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     WorkspaceError
         If the initial state cannot be held.
     """
+    if controller is None and reference is None and plant is None and sc.method != "baseline" and jit.ENABLED:
+        from .closed_loop import run  # the scenario's own controller and reference: one kernel
+        return run(sc, duration)
     simp = sc.sim
     plant = plant or MultiArmSystem.from_scenario(sc)
     ctrl = controller or make_controller(sc)
