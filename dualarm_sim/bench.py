@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from . import cli, jit
+from .controller import FuzzySlidingModeController, make_controller
 from .errors import DualarmError
 from .params import load_scenario
 from .simulate import simulate
@@ -75,12 +76,75 @@ def main(argv=None) -> int:
     print(f"  wall time        {wall:8.3f} s")
     print(f"  per control step {out['us_per_step']:8.1f} us (controller + plant)")
     print(f"  real-time factor {out['real_time_factor']:8.1f} x")
+    out.update(_loop_figures(sc, args.repeat, steps, args.duration))
     text = json.dumps(out, indent=2) + "\n"
     for path in [args.output / "sim.json"] + ([Path(args.json)] if args.json else []):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
     print(cli.wrote("bench", args.output))
     return 0
+
+
+def _loop_figures(sc, repeat: int, steps: int, duration: float) -> dict:
+    """Whole simulate() calls (set-up and result included) through the default path and the
+    generic loop, and the controller's update per call; printed and returned for sim.json."""
+    def whole(**kw):
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            simulate(sc, **kw)
+            times.append(time.perf_counter() - t0)
+        return statistics.median(times)
+
+    fast = whole()
+    generic = whole(controller=make_controller(sc))
+    fig = {"whole_call_us_per_step": fast / steps * 1e6, "whole_call_real_time_factor": duration / fast,
+           "generic_loop_us_per_step": generic / steps * 1e6, "generic_loop_real_time_factor": duration / generic}
+    print(f"  whole call       {fig['whole_call_us_per_step']:8.1f} us per step, "
+          f"{fig['whole_call_real_time_factor']:.1f} x (set-up and result included)")
+    print(f"  generic loop     {fig['generic_loop_us_per_step']:8.1f} us per step, "
+          f"{fig['generic_loop_real_time_factor']:.1f} x (Python loop calling the controller object; "
+          f"the default path is {generic / fast:.1f} x faster)")
+    if sc.method == "baseline":
+        return fig
+    fig["update_us"] = us = _update_us(sc, repeat)
+    print("  controller update, Python form " + ", ".join(f"{k.replace('_', ' ')} {v:.2f}" for k, v in us.items())
+          + " us per call")
+    return fig
+
+
+def _update_us(sc, repeat: int) -> dict:
+    """Median microseconds per FuzzySlidingModeController.update over the inputs of a 1 s generic
+    run: Python form (the ROS node's, graph.compiled_kernels false), with the model's terms
+    compiled (compiled_kernels true) and with the step itself compiled."""
+    short = sc.with_overrides({"sim.duration": min(1.0, sc.sim.duration)})
+    calls = []
+    ctrl = make_controller(short)
+
+    class _Recording:
+        out, state, reset = ctrl.out, ctrl.state, ctrl.reset
+
+        @staticmethod
+        def update(*a):
+            calls.append(a)
+            return ctrl.update(*a)
+
+    simulate(short, controller=_Recording())
+    forms = {"python": make_controller(short, compiled=False), "compiled_terms": make_controller(short, compiled=True)}
+    if jit.ENABLED:
+        forms["compiled_step"] = FuzzySlidingModeController.from_scenario(short, True, compiled_step=True)
+    figs = {}
+    for name, c in forms.items():
+        runs = []
+        for _ in range(max(repeat, 5)):
+            c.reset()
+            u = c.update
+            t0 = time.perf_counter()
+            for a in calls:
+                u(*a)
+            runs.append((time.perf_counter() - t0) / len(calls) * 1e6)
+        figs[name] = statistics.median(runs)
+    return figs
 
 
 if __name__ == "__main__":

@@ -261,8 +261,9 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
     # Load observer (ours): the unmodelled load, from the wrench, beside F_hat. The
     # rings' oldest slot (that of the wrench sample) is the one this tick overwrites.
     nd = len(obs_ring)
+    obs_row = obs_ring[int(counts[1]) % nd]
     if beta > 0.0:
-        observe_load(obs_ring[int(counts[1]) % nd], F_e, k, beta, m_o, g, load_hat)
+        observe_load(obs_row, F_e, k, beta, m_o, g, load_hat)
         Fh0 += load_hat[0]
         Fh1 += load_hat[1]
 
@@ -304,15 +305,15 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
         predict_internal(T, k, Da, xd[0], xd[1], tau_share, Fh0, Fh1, F_Im)
         # Model error d: the measured wrench minus what the model predicted for it when
         # that torque was commanded (the sample is wrench_delay_steps old).
-        pred_old = pred_ring[int(counts[0]) % nd]
-        known = pred_old[n2] != 0.0
+        pred_row = pred_ring[int(counts[0]) % nd]  # the oldest prediction; this tick's replaces it
+        known = pred_row[n2] != 0.0
         g_K = K / (1.0 + K)
         for i in range(n2):
             F_m, F_d, F_Im_i = F_I_meas[i], F_Id[i], F_Im[i]
             e_FI[i] = F_m - F_d
             d_i = d_hat[i]
             if known:
-                d_i = d_i + alpha * (F_m - pred_old[i] - d_i)
+                d_i = d_i + alpha * (F_m - pred_row[i] - d_i)
                 d_hat[i] = d_i
             F_fr_i = F_d - g_K * (F_Im_i + d_i) if law == INSTANTANEOUS else F_d - F_Im_i - g_K * d_i
             F_fr[i] = F_fr_i
@@ -320,19 +321,17 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
 
     sat = torques_into(T, k, ta0, ta1, F_fr, limit, tau)
     if law != PAPER:
-        row = pred_ring[int(counts[0]) % nd]
         if sat:
-            predict_internal(T, k, Da, xd[0], xd[1], tau, Fh0, Fh1, row)
+            predict_internal(T, k, Da, xd[0], xd[1], tau, Fh0, Fh1, pred_row)
         else:
             for i in range(n2):
-                row[i] = F_Im[i]
-        row[n2] = 1.0
+                pred_row[i] = F_Im[i]
+        pred_row[n2] = 1.0
         counts[0] += 1.0
-    row = obs_ring[int(counts[1]) % nd]
     if beta > 0.0:
-        drive(T, k, xd[0], xd[1], tau, row)
-        row[5] = 1.0
+        drive(T, k, xd[0], xd[1], tau, obs_row)
+        obs_row[5] = 1.0
     else:
-        row[5] = 0.0
+        obs_row[5] = 0.0
     counts[1] += 1.0
     return sat

@@ -7,8 +7,9 @@ the same source, the same results (``tests/test_model.py`` checks the compiled a
 Python forms agree to the last bits that matter, 1e-13), the same errors.
 
 - :func:`kernel` marks an entry point called from Python (``numba.njit``, cached on disk
-  next to the source, so only the first run in a checkout pays the ~1-2 s compilation
-  per signature).
+  in ``__pycache__/numba-<hash of the package's sources>``, so only the first run of a
+  checkout's sources pays the compilation: ~1-2 s per plant kernel, ~10 s for the closed
+  loop).
 - :func:`inline` marks a helper: a plain Python function when Python calls it, compiled
   in place when a kernel calls it (``numba.extending.register_jitable``). The controller
   keeps calling these helpers from Python at Python speed, with no dispatch cost.
@@ -53,12 +54,42 @@ def _numba():
     if _NUMBA is None:
         import numba
 
+        numba.config.CACHE_DIR = _cache_dir(numba.config.CACHE_DIR)
         _NUMBA = numba
     from numba.extending import register_jitable
 
     while _PENDING:
         register_jitable(_PENDING.pop(0))
     return _NUMBA
+
+
+def _cache_dir(user_dir: str) -> str:
+    """Where the compiled kernels are cached: a directory named after a hash of this package's
+    sources, under ``NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``.
+
+    numba keys a cached kernel on its own file only, but a kernel compiles in the helpers
+    it calls from other modules (the closed loop calls the controller's step, the plant's
+    RK4 and the arm's terms): editing one of those must not leave a stale kernel.
+    """
+    import hashlib
+    import tempfile
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in sorted(here.glob("*.py")):
+        digest.update(path.read_bytes())
+    name = f"numba-{digest.hexdigest()[:16]}"
+    for base in ([user_dir] if user_dir else []) + [str(here / "__pycache__"),
+                                                      os.path.join(tempfile.gettempdir(), f"dualarm-numba-{os.getuid()}")]:
+        path = os.path.join(base, name)
+        try:
+            os.makedirs(path, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(path, os.W_OK):
+            return path
+    return user_dir
 
 
 class _Kernel:
