@@ -64,6 +64,7 @@ def closed_loop(plant_arms, m_o, g, frj, fro, ctrl_arms, g_c, frj_c, P, centers,
     k = len(plant_arms)
     n2 = 2 * k
     T = T_flat.reshape((k, 20))
+    bufs = (theta, zeta, d_hat, load_hat, pred_ring, obs_ring, counts, s, e, F_hat, tau_a, e_FI, work, tau)
     jq = 4 + n2  # the joint state's block in buf
     need_joints = True
     for step in range(n):
@@ -114,8 +115,7 @@ def closed_loop(plant_arms, m_o, g, frj, fro, ctrl_arms, g_c, frj_c, P, centers,
             info[0], info[1] = q_m[arm, 0], q_m[arm, 1]
             return SINGULAR, step, arm
         fsmc_step(P, centers, T, k, (xm0, xm1), (vm0, vm1), F_m, (R[km, 0], R[km, 1]), (R[km, 2], R[km, 3]),
-                  (R[km, 4], R[km, 5]), F_Id[km], dt, theta, zeta, d_hat, load_hat, pred_ring, obs_ring,
-                  counts, s, e, F_hat, tau_a, e_FI, work, tau)
+                  (R[km, 4], R[km, 5]), F_Id[km], dt, bufs)
         for i in range(n2):
             if not math.isfinite(tau[i]):
                 return BAD_TORQUE, step, -1

@@ -91,18 +91,20 @@ def switch(s, switching, phi):
 @inline
 def internal_force_into(F_e, k, out):
     """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7) into ``out`` (flat 2k),
-    in the order of :meth:`~dualarm_sim.model.MultiArmSystem.internal_force`."""
-    mx = my = 0.0
+    in the order of :meth:`~dualarm_sim.model.MultiArmSystem.internal_force`; returns
+    F_o = sum F_e (N)."""
+    F0 = F1 = 0.0
     for fx, fy in F_e:
-        mx += fx
-        my += fy
-    mx /= k
-    my /= k
+        F0 += fx
+        F1 += fy
+    mx = F0 / k
+    my = F1 / k
     i = 0
     for fx, fy in F_e:
         out[i] = fx - mx
         out[i + 1] = fy - my
         i += 2
+    return F0, F1
 
 
 @inline
@@ -192,12 +194,13 @@ def drive(T, k, v0, v1, tau, row):
 
 
 @inline
-def observe_load(row, F_e, k, beta, m, g, L):
+def observe_load(row, F0, F1, beta, m, g, L):
     """Wrench-based load observer (ours, beyond the paper): update ``L`` (load_hat, N).
 
     The object obeys m xddot + m g e_y + f = sum F_e (eq. 14's object part), so with
     xddot = M^-1 (S - sum F_e) from the arms' model (``row``: :func:`drive`, recorded when
-    the wrench sample's torque was commanded), the load the model leaves out is
+    the wrench sample's torque was commanded) and (F0, F1) = sum F_e measured, the load the
+    model leaves out is
 
         Delta = sum F_e - m_model (xddot + g e_y) = (m - m_model)(xddot + g e_y) + f,
 
@@ -208,10 +211,6 @@ def observe_load(row, F_e, k, beta, m, g, L):
     if row[5] == 0.0:  # no drive recorded for that wrench sample
         return
     S0, S1, M11, M12, M22 = row[0], row[1], row[2], row[3], row[4]
-    F0 = F1 = 0.0
-    for f0, f1 in F_e:
-        F0 += f0
-        F1 += f1
     r0, r1 = S0 - F0, S1 - F1
     det = M11 * M22 - M12 * M12
     a0 = (M22 * r0 - M12 * r1) / det
@@ -221,18 +220,20 @@ def observe_load(row, F_e, k, beta, m, g, L):
 
 
 @inline
-def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
-              theta, zeta, d_hat, load_hat, pred_ring, obs_ring, counts,
-              s_out, e_out, F_hat, tau_a, e_FI, work, tau):
+def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, bufs):
     """One control period of the fuzzy adaptive sliding-mode controller; returns whether
     the torque limit clipped a component.
 
     Eqs. (15)-(20) for the position part and (23)-(25) for the internal force (see
     :mod:`dualarm_sim.controller` for the three ``internal_force`` laws). ``x``, ``xd``:
     the measured object position (m) and velocity (m/s); ``r_x``, ``r_xd``, ``r_xdd``,
-    ``F_Id``: the reference at the state's time; ``P``: :func:`step_params`; the buffers
-    as in the module docstring. The torques go to ``tau``.
+    ``F_Id``: the reference at the state's time; ``P``: :func:`step_params`; ``bufs``
+    the tuple ``(theta, zeta, d_hat, load_hat, pred_ring, obs_ring, counts, s, e, F_hat,
+    tau_a, e_FI, work, tau)`` of the buffers in the module docstring (one argument: a
+    Python call passes it for less than the fourteen). The torques go to ``tau``.
     """
+    (theta, zeta, d_hat, load_hat, pred_ring, obs_ring, counts, s_out, e_out, F_hat, tau_a, e_FI,
+     work, tau) = bufs
     (lam, k_d, w, K, gamma, fuzzy_input, width, adapt, gate, fuzzy, switching, phi, limit,
      law, alpha, beta, m_o, g) = P
     n2 = 2 * k
@@ -260,10 +261,12 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
 
     # Load observer (ours): the unmodelled load, from the wrench, beside F_hat. The
     # rings' oldest slot (that of the wrench sample) is the one this tick overwrites.
+    F_I_meas, F_fr, F_Im, tau_share = work[0], work[1], work[2], work[3]
+    F_o0, F_o1 = internal_force_into(F_e, k, F_I_meas)  # eq. (7), for (23) below
     nd = len(obs_ring)
     obs_row = obs_ring[int(counts[1]) % nd]
     if beta > 0.0:
-        observe_load(obs_row, F_e, k, beta, m_o, g, load_hat)
+        observe_load(obs_row, F_o0, F_o1, beta, m_o, g, load_hat)
         Fh0 += load_hat[0]
         Fh1 += load_hat[1]
 
@@ -287,8 +290,6 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
             adapt_weights(theta[1], zeta1, s1, gamma, dt)
 
     # Internal force (23)-(25), one pass over the 2k components per law.
-    F_I_meas, F_fr, F_Im, tau_share = work[0], work[1], work[2], work[3]
-    internal_force_into(F_e, k, F_I_meas)
     if law == PAPER:
         for i in range(n2):
             e_i = F_I_meas[i] - F_Id[i]

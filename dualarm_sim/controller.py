@@ -255,7 +255,7 @@ class FuzzySlidingModeController(_ObjectSpaceController):
             T, F_e, x, xd = self.model.terms_from_joints(meas.q, meas.qd), meas.F_e, meas.x, meas.xd
             r_x, r_xd, r_xdd, F_Id = ref.x, ref.xd, ref.xdd, ref.F_Id
         self.out.saturated = self._step(self._P, self._centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt,
-                                        *(self._bufs or self._bind()))
+                                        self._bufs or self._bind())
         self.state.ticks += 1
         if self.compiled_step:
             tau = tau.tolist()
@@ -266,11 +266,9 @@ class FuzzySlidingModeController(_ObjectSpaceController):
 
 
 @jit.kernel
-def fsmc_kernel(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, theta, zeta, d_hat, load_hat,
-                pred_ring, obs_ring, counts, s, e, F_hat, tau_a, e_FI, work, tau):
+def fsmc_kernel(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, bufs):
     """:func:`~dualarm_sim.control_law.fsmc_step` as an entry point (a compiled step)."""
-    return fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, theta, zeta, d_hat, load_hat,
-                     pred_ring, obs_ring, counts, s, e, F_hat, tau_a, e_FI, work, tau)
+    return fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, bufs)
 
 
 class AdaptivePositionController(_ObjectSpaceController):

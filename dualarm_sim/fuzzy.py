@@ -52,7 +52,10 @@ def fuzzy_basis_into(u, centers, width, z):
     zmin = math.inf
     b = 0
     for c in centers:
-        zb = ((u - c) / width) ** 2
+        # d * d, not d ** 2: CPython's ** is libm pow, which misrounds about 1 square in
+        # 1,000 here, and numba squares by multiplying: one rounding for both forms.
+        d = (u - c) / width
+        zb = d * d
         z[b] = zb
         if zb < zmin:
             zmin = zb
