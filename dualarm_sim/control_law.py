@@ -33,9 +33,7 @@ from .jit import inline
 FUZZY_INPUTS = ("velocity", "position", "error")
 SWITCHING = ("sign", "saturation")
 INTERNAL_FORCE = ("paper", "instantaneous", "feedforward")
-PAPER, INSTANTANEOUS, FEEDFORWARD = 0.0, 1.0, 2.0
-#: Length of the step's parameter tuple (:func:`step_params`).
-N_PARAMS = 18
+PAPER, INSTANTANEOUS, FEEDFORWARD = 0.0, 1.0, 2.0  # INTERNAL_FORCE's codes
 
 
 def step_params(p, m_o: float, g: float) -> tuple:

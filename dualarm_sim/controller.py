@@ -96,7 +96,8 @@ class ControllerState:
     """Memory of the controller: adaptive weights, torque history, model-error estimate.
 
     The fuzzy controller's step (:func:`~dualarm_sim.control_law.fsmc_step`) updates these
-    buffers in place: lists in Python, numpy arrays for a compiled step.
+    buffers in place (lists in Python, numpy arrays for a compiled step) and binds them
+    once per :meth:`reset`: change their elements, replace them only through ``reset()``.
     """
 
     theta: list = field(default_factory=list)      # n lists of m weights (eq. 18-20)
