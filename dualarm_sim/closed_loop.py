@@ -30,10 +30,11 @@ import numpy as np
 
 from . import jit
 from .arm import IK_OK, IK_WHAT
-from .control_law import fsmc_step, internal_force_into
+from .control_law import fsmc_step
 from .controller import FuzzySlidingModeController
 from .errors import SimulationDiverged
-from .model import MultiArmSystem, _arm_table, _joint_state_into, closed_chain_object_terms, closed_chain_step
+from .model import (MultiArmSystem, _arm_table, _joint_state_into, closed_chain_object_terms, closed_chain_step,
+                    internal_force_into)
 from .params import Scenario
 from .reference import Reference
 

@@ -29,6 +29,7 @@ import math
 
 from .fuzzy import adapt_weights, fuzzy_basis_into, fuzzy_estimate
 from .jit import inline
+from .model import internal_force_into
 
 FUZZY_INPUTS = ("velocity", "position", "error")
 SWITCHING = ("sign", "saturation")
@@ -84,25 +85,6 @@ def switch(s, switching, phi):
         return 1.0 if s > 0.0 else -1.0 if s < 0.0 else 0.0
     v = s / phi
     return 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
-
-
-@inline
-def internal_force_into(F_e, k, out):
-    """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7) into ``out`` (flat 2k),
-    in the order of :meth:`~dualarm_sim.model.MultiArmSystem.internal_force`; returns
-    F_o = sum F_e (N)."""
-    F0 = F1 = 0.0
-    for fx, fy in F_e:
-        F0 += fx
-        F1 += fy
-    mx = F0 / k
-    my = F1 / k
-    i = 0
-    for fx, fy in F_e:
-        out[i] = fx - mx
-        out[i + 1] = fy - my
-        i += 2
-    return F0, F1
 
 
 @inline

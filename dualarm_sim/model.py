@@ -233,21 +233,10 @@ class MultiArmSystem:
 
     @staticmethod
     def internal_force(F_e):
-        """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7). Flat list of 2k floats.
-
-        k is ``len(F_e)``; the controller uses this same function on the measured wrench.
-        """
-        k = len(F_e)
-        mx = my = 0.0
-        for fx, fy in F_e:
-            mx += fx
-            my += fy
-        mx /= k
-        my /= k
-        out = []
-        for fx, fy in F_e:
-            out.append(fx - mx)
-            out.append(fy - my)
+        """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7, :func:`internal_force_into`).
+        Flat list of 2k floats; k is ``len(F_e)``."""
+        out = [0.0] * (2 * len(F_e))
+        internal_force_into(F_e, len(F_e), out)
         return out
 
     def closed_chain_matrices(self, x, xd):
@@ -274,6 +263,25 @@ class MultiArmSystem:
         """Raise :class:`WorkspaceError` if any arm cannot hold the object at x."""
         for arm in self.arms:
             arm.ik(x[0] + arm.rx, x[1] + arm.ry)
+
+
+@inline
+def internal_force_into(F_e, k, out):
+    """F_I = F_e - (J_o^T)^+ F_o with (J_o^T)^+ = J_o / k (eq. 7) into ``out`` (flat 2k),
+    the one home of eq. (7): :meth:`MultiArmSystem.internal_force`, the controller's
+    step and the compiled loop call it; returns F_o = sum F_e (N)."""
+    F0 = F1 = 0.0
+    for fx, fy in F_e:
+        F0 += fx
+        F1 += fy
+    mx = F0 / k
+    my = F1 / k
+    i = 0
+    for fx, fy in F_e:
+        out[i] = fx - mx
+        out[i + 1] = fy - my
+        i += 2
+    return F0, F1
 
 
 def rk4_step(system: MultiArmSystem, x, xd, tau, h: float):
