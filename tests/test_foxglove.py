@@ -159,7 +159,10 @@ def live(ros_domain_module):
 async def _connect(url, subprotocol):
     import websockets
 
-    return await websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30)
+    # No keepalive pings: on a loaded machine a pong more than 20 s late (websockets' default)
+    # would close a connection the test is still reading; each read has its own timeout.
+    return await websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30,
+                                    ping_interval=None)
 
 
 async def _advertised(ws, topics, timeout=60.0) -> dict:

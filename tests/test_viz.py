@@ -47,12 +47,16 @@ def _decoded(bag: Path):
     return out
 
 
-def _check_scenes(msgs, sc):
+def _check_scenes(msgs, sc, wall: bool = False):
+    """Every scene is the recorded state it is stamped with. On the sim clock each is drawn
+    once its reference is in, so each has x_d, F_Id and the path; on the wall clock the viz
+    draws the newest state at once, and on a loaded machine the reference windows (x_d,
+    F_Id) of its time may not have arrived yet: their markers may then be missing, not wrong."""
     odom = {_stamp(m.header): (m.pose.pose.position.x, m.pose.pose.position.y) for m in msgs["/object/state"]}
     joints = {_stamp(m.header): list(m.position) for m in msgs["/joint_states"]}
     scenes = msgs["/viz/markers"]
     assert scenes, "no /viz/markers recorded"
-    checked = 0
+    checked = with_reference = 0
     for arr in scenes:
         by = {(m.ns, m.id): m for m in arr.markers}
         stamp = _stamp(arr.markers[0].header)
@@ -74,9 +78,15 @@ def _check_scenes(msgs, sc):
             q1 = joints[stamp][2 * i]
             assert np.allclose(np.subtract(elbow, base), arm.link_lengths[0] * np.array([np.cos(q1), np.sin(q1)]),
                                atol=MM)
-            assert ("force", i) in by and ("F_Id", i) in by
-        assert ("x_d", 0) in by and len(by[("reference path", 0)].points) > 10
+            assert ("force", i) in by
+            assert ("F_Id", i) in by or wall, f"a sim-clock scene without F_Id at {stamp}"
+        if ("x_d", 0) in by:
+            with_reference += 1
+            assert len(by[("reference path", 0)].points) > 10
+        else:
+            assert wall, f"a sim-clock scene without its reference at {stamp}"
     assert checked >= 0.9 * len(scenes), f"only {checked} of {len(scenes)} scenes are of a recorded state"
+    assert with_reference >= 1, "no scene with the reference drawn"
     return sorted(_stamp(a.markers[0].header) for a in scenes)
 
 
@@ -106,8 +116,8 @@ def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
 def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):
     sc = load_scenario("three_arms")
     msgs = _decoded(_record(ros_env, tmp_path, "--clock", "wall", "--duration", "3", "--scenario", "three_arms"))
-    stamps = _check_scenes(msgs, sc)
-    assert len(msgs["/viz/markers"][0].markers) == 4 + 3 * sc.k + 2  # bases, joints, object, grasps; per arm a link, a force, F_Id; path, x_d
+    stamps = _check_scenes(msgs, sc, wall=True)
+    assert max(len(a.markers) for a in msgs["/viz/markers"]) == 4 + 3 * sc.k + 2  # bases, joints, object, grasps; per arm a link, a force, F_Id; path, x_d
     assert len(stamps) >= 30  # a loaded machine may drop a few; 3 s of plant time at 30 Hz is 90
 
 

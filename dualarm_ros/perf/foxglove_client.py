@@ -28,7 +28,8 @@ async def run(url: str, subprotocol: str, duration: float, stall: float) -> dict
     counts: dict[str, list[int]] = {}
     topic_of_sub: dict[int, str] = {}
     end = time.monotonic() + duration
-    async with websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30) as ws:
+    async with websockets.connect(url, subprotocols=[subprotocol], max_size=None, open_timeout=30,
+                                  ping_interval=None) as ws:
         next_id = 0
         while (left := end - time.monotonic()) > 0:
             try:
