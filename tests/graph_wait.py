@@ -113,6 +113,14 @@ class Launched:
         return wait_until(hit, f"run_all reporting plant time >= {seconds:g} s", timeout,
                           detail=lambda: "output so far:\n" + self.text()[-3000:])
 
+    def plant_time(self) -> float | None:
+        """The plant time of run_all's newest progress line so far (s), None before the first."""
+        for line in reversed(self._seen()):
+            m = PROGRESS.match(line)
+            if m is not None:
+                return float(m.group(1))
+        return None
+
     def finish(self, timeout: float) -> str:
         """Wait for the process to exit (killing it after ``timeout`` s); all its output."""
         try:

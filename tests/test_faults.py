@@ -16,6 +16,8 @@ import pytest
 
 from graph_wait import Observer, child_pid, run_all, wait_for_bytes
 
+from dualarm_ros.runtime.sources import SOURCE_TIMEOUT_S
+
 pytestmark = pytest.mark.ros
 HERE = Path(__file__).parent
 PY = sys.executable
@@ -24,12 +26,18 @@ PY = sys.executable
 def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_path):
     """SIGKILL the controller mid-run: the plant's watchdog holds within 10 ms of plant time
     and the object stays put; with --restart the new controller re-acquires the state and
-    tracking recovers; run_all reports the recovery time."""
-    ra = run_all(["--clock", "wall", "--duration", "12", "--restart", "controller", "--output", str(tmp_path)],
-                 ros_env)
+    tracking recovers; run_all reports the recovery time.
+
+    Nothing here bounds how long a restart takes (a new process on a loaded machine:
+    1.8-4.6 s measured under three CPU burners on two cores): the run lasts 20 s so that
+    the restart and the recovery fit in it, and every bound is a plant-time fact."""
+    duration = 20.0
+    ra = run_all(["--clock", "wall", "--duration", f"{duration:g}", "--restart", "controller", "--output",
+                  str(tmp_path)], ros_env)
     try:
         ra.wait_plant_time(4)
         os.kill(child_pid(ra.pid, "dualarm_ros.nodes.controller"), signal.SIGKILL)
+        killed_ns = time.time_ns()  # after kill() returned: the controller sent nothing later
         out = ra.finish(180)
     finally:
         ra.kill()
@@ -39,20 +47,40 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     summary = json.loads((tmp_path / "summary.json").read_text())
     (ev,) = [e for e in summary["child_events"] if e["child"] == "controller"]
     assert ev["action"] == "restarted"
-    assert 0 < ev["commanding_again_after_s"] < 8.0, ev
-    assert ev["recovery_time_s"] < 8.0, ev
+    # Re-acquired and recovered (|e| < 1 mm for 0.1 s) within the run: run_all finds no
+    # recovery time if tracking never came back.
+    assert ev["commanding_again_after_s"] > 0, ev
+    assert "recovery_time_s" in ev and ev["recovery_time_s"] >= ev["commanding_again_after_s"], ev
+    assert ev["last_command_s"] + ev["recovery_time_s"] <= summary["plant_time_reached_s"], (ev, summary)
     plant = summary["plant_diagnostics"]
     assert int(plant["watchdog_engagements"]) >= 1
     # The plant's own account: the hold began 10 ms of plant time after its last valid command.
     assert abs(float(plant["hold_after_last_command_ms"]) - 10.0) < 1e-6, plant
-    # An independent observer: run_all's monitor saw the controller's last output shortly
-    # before the hold (it can miss the last few ms a SIGKILLed process had in flight).
+    # Independent accounts: run_all's monitor saw the controller's output up to
+    # last_command_s (it can miss what a SIGKILLed process had in flight: 0.1 s of it under
+    # load), so the hold began at least 10 ms after that; and the controller sent nothing
+    # stamped after the kill (plant time is wall time since the epoch, and a command is
+    # stamped with a tick already begun), so the hold began at most 10 ms after it (plus two
+    # periods: a state may go out ahead of its tick's deadline, and the printed t is rounded).
+    killed_s = (killed_ns - summary["epoch_ns"]) / 1e9
     hold_from = [float(t) for t in re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s", out)]
     after = [h for h in hold_from if h > ev["last_command_s"] - 1e-9]
     assert after, (hold_from, ev)
-    assert 0.010 <= min(after) - ev["last_command_s"] <= 0.05, (min(after), ev)
-    moved = [float(m) for m in re.findall(r"the object moved ([0-9.]+) mm during it", out)]
-    assert moved and max(moved) < 30.0, moved  # gravity compensation plus damping: it stays put
+    print(f"hold from t = {min(after):.3f} s: {min(after) - ev['last_command_s']:.3f} s after the last command "
+          f"run_all saw, {min(after) - killed_s:.3f} s after the kill")
+    assert 0.010 - 1e-9 <= min(after) - ev["last_command_s"], (min(after), ev)
+    assert min(after) <= killed_s + 0.010 + 0.002, (min(after), killed_s, ev)
+    # The hold the kill caused, not one the load caused before it (under load the controller
+    # can start late and pause while it pulls the object onto the trajectory: that hold
+    # coasted 108 and 118 mm). Gravity compensation plus damping: the object coasts about
+    # 64 ms of its speed and stays put, whatever the hold's length (15-25 mm measured; the
+    # trajectory's top speed, 0.42 m/s, gives 27 mm). The bound leaves room for an object
+    # off the trajectory at the kill; without damping it would coast on at ~0.4 m/s, and
+    # without gravity compensation fall, for the whole restart (>= 1.8 s).
+    holds = re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s.*?the object moved ([0-9.]+) mm during it",
+                       out, re.S)
+    moved = [float(m) for t, m in holds if float(t) == min(after)]
+    assert moved and moved[0] < 50.0, (holds, min(after))
     assert plant["mode"] == "command"
     # The plant followed the new controller: a hand-over after the old one's silence (a
     # SIGKILLed participant stays in the graph until its lease expires), logged with the gap.
@@ -61,7 +89,8 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     gap_ms = float(plant["last handover gap ms: controller"])
     print(f"hand-over on restart: {gap_ms:.0f} ms from the last command of the old controller to the first "
           f"of the new (commanding again after {ev['commanding_again_after_s']:.3f} s of plant time)")
-    assert 0 < gap_ms < 8000, plant
+    # Not before the old controller had been silent for the gate's timeout; within the run.
+    assert SOURCE_TIMEOUT_S * 1e3 < gap_ms < duration * 1e3, plant
 
 
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):

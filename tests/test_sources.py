@@ -11,13 +11,16 @@ import json
 import re
 import subprocess
 import sys
-import time
 from types import SimpleNamespace
 
+import numpy as np
 from graph_wait import run_all
+
+from dualarm_sim.metrics import PAPER_INSTANTS
 
 from dualarm_ros.runtime.diagnostics import Counter
 from dualarm_ros.runtime.sources import CHECK_EVERY_NS, SourceGate
+from dualarm_sim.metrics import PAPER_INSTANTS
 
 PY = sys.executable
 MS = 1_000_000
@@ -92,6 +95,16 @@ def test_gate_hands_over_after_silence_and_when_the_source_left_the_graph():
     assert any("which left the graph" in m for m in node.logged), node.logged
 
 
+#: How long a second source is kept sending once it is named (s of plant time).
+SECOND_FOR_S = 6.0
+
+#: The MSE in time (m^2) that counts as tracking as without the second controller. A
+#: takeover gave 9e-4; the controller alone gives 3e-10 to 1e-9, up to 6e-8 once a safe
+#: hold came shortly before an instant (such instants are left out of mse_in_time) and
+#: more where the load made single commands late. 1e-6 is 900 times below a takeover.
+ALONE_MSE = 1e-6
+
+
 def _epoch(ra) -> int:
     line = ra.wait_line(r"wall clock, epoch \d+", "the plant's start-up line")
     return int(re.search(r"epoch (\d+)", line).group(1))
@@ -101,22 +114,47 @@ def _diag(summary, node):
     return summary[f"{node}_diagnostics"]
 
 
+def _while_named(ra, epoch_ns: int, pattern: str, what: str) -> tuple[float, float]:
+    """Wait for the node's log line ``pattern`` (naming the second source it rejects), then
+    for :data:`SECOND_FOR_S` more of plant time, however slowly the machine runs:
+    ``(since, until)``, plant times (s) between which the second source was sending.
+
+    ``since`` is the line's own stamp (wall time; on the wall clock plant time is wall time
+    since the epoch): the source had sent by then. ``until`` is a progress line's plant
+    time, which the plant had reached."""
+    line = ra.wait_line(pattern, what)
+    stamp = re.search(r"\[(\d+\.\d+)\]", line)
+    assert stamp, line
+    since = float(stamp.group(1)) - epoch_ns / 1e9
+    return since, ra.wait_plant_time(since + SECOND_FOR_S)
+
+
+def _instants_judged(summary, since: float, until: float) -> list[float]:
+    """The paper's instants within [since, until] that no safe hold came shortly before."""
+    return [w for w in PAPER_INSTANTS if since <= w <= min(until, summary["plant_time_reached_s"])
+            and w not in summary["mse_instants_after_hold"]]
+
+
 def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     """A second controller process (the real one, renamed, its own state topic moved aside so
-    run_all's monitor does not mix it in) answers every state for 6 s: the plant rejects all
-    of its commands under their own reason, names it, and tracks as without it."""
-    ra = run_all(["--clock", "wall", "--duration", "16", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
+    run_all's monitor does not mix it in) answers every state for 6 s of plant time: the
+    plant rejects all of its commands under their own reason, names it, and tracks as
+    without it. Its own count of commands sent (its timing file) is what the plant's
+    rejections are compared with, however many the machine's load let it send."""
+    ra = run_all(["--clock", "wall", "--duration", "24", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
+    second_timing = tmp_path / "controller_b.npz"
     try:
         epoch = _epoch(ra)
         ra.wait_plant_time(2)
         second = subprocess.Popen(
             [PY, "-m", "dualarm_ros.nodes.controller", "--ros-args", "-r", "__node:=controller_b",
              "-r", "controller/state:=/controller_b/state", "-r", "diagnostics:=/controller_b/diagnostics",
-             "-p", "scenario:=paper", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=30.0"],
+             "-p", "scenario:=paper", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=40.0",
+             "-p", f"timing_file:={second_timing}"],
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            ra.wait_line(r"rejecting commands on /joint_commands from /controller_b", "the plant naming controller_b")
-            time.sleep(6.0)  # the second controller answers every state meanwhile (not a wait for anything)
+            since, until = _while_named(ra, epoch, r"rejecting commands on /joint_commands from /controller_b",
+                                        "the plant naming controller_b")
         finally:
             second.terminate()
             second_out = second.communicate(timeout=60)[0]
@@ -125,30 +163,42 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
         ra.kill()
     assert ra.returncode == 0, out[-3000:]
     assert "following states and wrenches from /plant" in second_out, second_out[-2000:]
+    assert second_timing.exists(), second_out[-2000:]
+    with np.load(second_timing) as f:
+        sent = int(f["commands_sent"][0])
     summary = json.loads((tmp_path / "summary.json").read_text())
     plant = _diag(summary, "plant")
     foreign = int(plant.get("rejected: from a controller other than the one followed", 0))
-    print(f"second controller: {foreign} commands rejected; MSE {summary['mse']}, in time {summary['mse_in_time']}; "
+    judged = _instants_judged(summary, since, until)
+    print(f"second controller: sent {sent} commands, {foreign} rejected, from t <= {since:.3f} s to t >= {until:.3f} s "
+          f"(instants in time within: {judged}); MSE {summary['mse']}, in time {summary['mse_in_time']}; "
           f"internal force error rms {summary['internal_force_error_rms_N']:.4f} N, "
           f"max {summary['internal_force_error_max_N']:.4f} N")
-    assert foreign >= 1000, plant  # it answered states for seconds
+    # Every command it sent was rejected as such (a few may be lost on the way under load:
+    # best-effort stream; the plant follows the first controller throughout).
+    assert sent > 0 and 0.9 * sent <= foreign <= sent, (sent, plant)
     assert plant["source handovers: controller"] == "0", plant
     assert "/controller_b" in plant["other sources: controller"], plant
-    assert summary["mse_instants_in_time"] >= 3, summary  # of the 6 paper instants in 16 s
-    assert max(summary["mse_in_time"]) <= 1e-8, summary  # with a takeover: 9e-4
+    # Tracking as without it, judged at instants while it commanded (the window holds two
+    # of the paper's instants, 3 s apart; one a safe hold came shortly before is left out).
+    assert judged, (since, until, summary["mse_instants_after_hold"])
+    assert max(summary["mse_in_time"]) <= ALONE_MSE, summary
 
 
 def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from
-    the start: the controller follows the first it heard and tracks the paper's."""
-    ra = run_all(["--clock", "wall", "--duration", "16", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
+    the start: the controller follows the first it heard and tracks the paper's, judged
+    at the instants while the second streamed."""
+    ra = run_all(["--clock", "wall", "--duration", "20", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
     second = None
     try:
         epoch = _epoch(ra)
         second = subprocess.Popen(
             [PY, "-m", "dualarm_ros.nodes.reference", "--ros-args", "-r", "__node:=reference_b",
-             "-p", "scenario:=circle", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=30.0"],
+             "-p", "scenario:=circle", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=40.0"],
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        since, until = _while_named(ra, epoch, r"rejecting reference windows on .* from /reference_b",
+                                    "the controller naming reference_b")
         out = ra.finish(180)
     finally:
         ra.kill()
@@ -158,13 +208,15 @@ def test_a_second_reference_is_ignored(ros_env, tmp_path):
     assert ra.returncode == 0, out[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     ctrl = _diag(summary, "controller")
+    judged = _instants_judged(summary, since, summary["plant_time_reached_s"])
     print(f"second reference: controller {ctrl.get('source: reference')}, others "
-          f"{ctrl.get('other sources: reference')}; MSE {summary['mse']}")
+          f"{ctrl.get('other sources: reference')}; from t <= {since:.3f} s (instants in time since: {judged}); "
+          f"MSE {summary['mse']}, in time {summary['mse_in_time']}")
     assert ctrl["source: reference"].startswith("/reference "), ctrl
     assert "/reference_b" in ctrl.get("other sources: reference", ""), ctrl
     assert int(ctrl.get("rejected: from a reference other than the one followed", 0)) > 0, ctrl
-    assert summary["mse_instants_in_time"] >= 3, summary  # of the 6 paper instants in 16 s
-    assert max(summary["mse_in_time"]) <= 1e-8, summary
+    assert judged, (since, until, summary["mse_instants_after_hold"])
+    assert max(summary["mse_in_time"]) <= ALONE_MSE, summary
 
 
 def test_gate_follows_an_unnamed_source_on_trust_then_lets_a_stranger_go():
