@@ -98,10 +98,13 @@ def test_gate_hands_over_after_silence_and_when_the_source_left_the_graph():
 #: How long a second source is kept sending once it is named (s of plant time).
 SECOND_FOR_S = 6.0
 
-#: The MSE in time (m^2) that counts as tracking as without the second controller. A
-#: takeover gave 9e-4; the controller alone gives 3e-10 to 1e-9, up to 6e-8 once a safe
-#: hold came shortly before an instant (such instants are left out of mse_in_time) and
-#: more where the load made single commands late. 1e-6 is 900 times below a takeover.
+#: The MSE in time (m^2) that counts as tracking as without the second source. A takeover
+#: gave 9e-4 (the module's docstring); the controller alone gives 2e-10 to 1e-9, up to 6e-8
+#: once a safe hold came shortly before an instant (such instants are left out of
+#: mse_in_time) and more where the load made single commands late. 1e-6 is 900 times below
+#: a takeover. (A second controller that is the same code on the same states and epoch
+#: commands almost what the first does: with the gate removed its commands got through and
+#: the MSE stayed at 2e-10, so the counts above are what catch that.)
 ALONE_MSE = 1e-6
 
 
@@ -166,17 +169,23 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     assert second_timing.exists(), second_out[-2000:]
     with np.load(second_timing) as f:
         sent = int(f["commands_sent"][0])
+    # Final counts, written at exit: the plant's accepted commands, the followed controller's sent.
+    with np.load(tmp_path / "timing" / "plant.npz") as f, np.load(tmp_path / "timing" / "controller.npz") as g:
+        accepted, followed_sent = int(f["commands_accepted"][0]), int(g["commands_sent"][0])
     summary = json.loads((tmp_path / "summary.json").read_text())
     plant = _diag(summary, "plant")
     foreign = int(plant.get("rejected: from a controller other than the one followed", 0))
     judged = _instants_judged(summary, since, until)
-    print(f"second controller: sent {sent} commands, {foreign} rejected, from t <= {since:.3f} s to t >= {until:.3f} s "
+    print(f"plant accepted {accepted} commands, the followed controller sent {followed_sent}; "
+          f"second controller: sent {sent} commands, {foreign} rejected, from t <= {since:.3f} s to t >= {until:.3f} s "
           f"(instants in time within: {judged}); MSE {summary['mse']}, in time {summary['mse_in_time']}; "
           f"internal force error rms {summary['internal_force_error_rms_N']:.4f} N, "
           f"max {summary['internal_force_error_max_N']:.4f} N")
     # Every command it sent was rejected as such (a few may be lost on the way under load:
     # best-effort stream; the plant follows the first controller throughout).
     assert sent > 0 and 0.9 * sent <= foreign <= sent, (sent, plant)
+    # and none got through: the plant accepted no more than the followed controller sent.
+    assert accepted <= followed_sent, (accepted, followed_sent)
     assert plant["source handovers: controller"] == "0", plant
     assert "/controller_b" in plant["other sources: controller"], plant
     # Tracking as without it, judged at instants while it commanded (the window holds two
