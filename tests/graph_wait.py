@@ -9,7 +9,9 @@ generous timeout, and a failure says what never became ready and what was seen.
 - :func:`wait_until` polls any condition;
 - :class:`Launched` is ``run_all`` (or any child) with its output read by a thread, so
   waiting on a line has a real timeout, and :meth:`Launched.wait_plant_time` waits for
-  the progress line that reports a plant time;
+  the progress line that reports a plant time; :meth:`Launched.interrupt` stops a run
+  (given a long ``--duration``) once the test has seen what it needs, so a slow start-up
+  never ends the run too early;
 - :class:`Observer` is the graph seen from outside (``tests/graph_probe.py``, one JSON
   line per ``/diagnostics`` status), with :meth:`Observer.wait` on a status;
 - :func:`child_pid` and :func:`wait_for_bytes` wait for a child process and a file.
@@ -80,12 +82,17 @@ class Launched:
         with self._lock:
             return self.lines[start:]
 
-    def wait_line(self, pattern: str, what: str, timeout: float = READY_S) -> str:
-        """The first line matching ``pattern`` (a regex), waiting for it."""
+    def line_count(self) -> int:
+        """How many lines were read so far (a ``start`` for :meth:`wait_line`)."""
+        with self._lock:
+            return len(self.lines)
+
+    def wait_line(self, pattern: str, what: str, timeout: float = READY_S, start: int = 0) -> str:
+        """The first line matching ``pattern`` (a regex) from line ``start`` on, waiting for it."""
         rx = re.compile(pattern)
 
         def hit():
-            for line in self._seen():
+            for line in self._seen(start):
                 if rx.search(line):
                     return line
             if self.proc.poll() is not None and not self._reader.is_alive():
@@ -95,23 +102,25 @@ class Launched:
 
         return wait_until(hit, what, timeout, detail=lambda: "output so far:\n" + self.text()[-3000:])
 
-    def wait_plant_time(self, seconds: float, timeout: float = READY_S) -> float:
-        """Wait for run_all's progress line to report plant time >= ``seconds``; returns that time."""
-        def reached(line):
-            m = PROGRESS.match(line)
-            return m is not None and float(m.group(1)) >= seconds
-
+    def wait_progress(self, pred, what: str, timeout: float = READY_S, start: int = 0) -> tuple[float, str]:
+        """The first progress line from line ``start`` on for which ``pred(plant_time, line)``
+        holds, waiting for it: ``(plant time, line)``."""
         def hit():
-            for line in self._seen():
-                if reached(line):
-                    return float(PROGRESS.match(line).group(1))
+            for line in self._seen(start):
+                m = PROGRESS.match(line)
+                if m is not None and pred(float(m.group(1)), line):
+                    return float(m.group(1)), line
             if self.proc.poll() is not None and not self._reader.is_alive():
-                raise AssertionError(f"plant time {seconds:g} s: the launcher exited with code "
-                                     f"{self.proc.returncode} first:\n" + self.text()[-3000:])
+                raise AssertionError(f"{what}: the launcher exited with code {self.proc.returncode} first:\n"
+                                     + self.text()[-3000:])
             return None
 
-        return wait_until(hit, f"run_all reporting plant time >= {seconds:g} s", timeout,
-                          detail=lambda: "output so far:\n" + self.text()[-3000:])
+        return wait_until(hit, what, timeout, detail=lambda: "output so far:\n" + self.text()[-3000:])
+
+    def wait_plant_time(self, seconds: float, timeout: float = READY_S) -> float:
+        """Wait for run_all's progress line to report plant time >= ``seconds``; returns that time."""
+        return self.wait_progress(lambda t, _line: t >= seconds, f"run_all reporting plant time >= {seconds:g} s",
+                                  timeout)[0]
 
     def plant_time(self) -> float | None:
         """The plant time of run_all's newest progress line so far (s), None before the first."""
@@ -133,6 +142,13 @@ class Launched:
         self._reader.join(10)
         return self.text()
 
+    def interrupt(self, timeout: float = 180.0) -> str:
+        """Stop the process as Ctrl-C does (SIGINT: run_all stops every child cleanly and
+        writes its summary), waiting for it; all its output."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        return self.finish(timeout)
+
     @property
     def returncode(self):
         return self.proc.returncode
@@ -142,6 +158,20 @@ class Launched:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+
+
+def plant_epoch(ra: Launched) -> int:
+    """The wall-clock plant's epoch (ns), from its start-up line."""
+    line = ra.wait_line(r"wall clock, epoch \d+", "the plant's start-up line")
+    return int(re.search(r"epoch (\d+)", line).group(1))
+
+
+def log_plant_time(line: str, epoch_ns: int) -> float:
+    """The plant time (s) of a node's log line on the wall clock: its stamp (wall time, s)
+    since the epoch."""
+    stamp = re.search(r"\[(\d+)\.(\d+)\]", line)
+    assert stamp, f"no log stamp in {line!r}"
+    return (int(stamp.group(1)) * 1_000_000_000 + int(stamp.group(2).ljust(9, "0")[:9]) - epoch_ns) / 1e9
 
 
 def run_all(args: list[str], env: dict, **kw) -> Launched:

@@ -14,13 +14,22 @@ from pathlib import Path
 
 import pytest
 
-from graph_wait import Observer, child_pid, run_all, wait_for_bytes
+from graph_wait import Observer, child_pid, log_plant_time, plant_epoch, run_all, wait_for_bytes
 
+from dualarm_ros.launch.monitor import RECOVERED_M
+from dualarm_ros.run_all import EXIT_INTERRUPTED
 from dualarm_ros.runtime.sources import SOURCE_TIMEOUT_S
 
 pytestmark = pytest.mark.ros
 HERE = Path(__file__).parent
 PY = sys.executable
+
+#: A --duration longer than any start-up or restart: a test stops the run (SIGINT) once it
+#: has seen what it needs.
+UNTIL_STOPPED_S = 300
+
+#: The tracking error |e| (m) on a progress line.
+E_OF = re.compile(r"\|e\| = +([0-9.e+-]+|nan) m")
 
 
 def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_path):
@@ -29,29 +38,41 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     tracking recovers; run_all reports the recovery time.
 
     Nothing here bounds how long a restart takes (a new process on a loaded machine:
-    1.8-4.6 s measured under three CPU burners on two cores): the run lasts 20 s so that
-    the restart and the recovery fit in it, and every bound is a plant-time fact."""
-    duration = 20.0
-    ra = run_all(["--clock", "wall", "--duration", f"{duration:g}", "--restart", "controller", "--output",
+    1.8-9.7 s measured under three CPU burners on two cores): the run is long and is
+    stopped (SIGINT) once tracking is back, and every bound is a plant-time fact."""
+    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--restart", "controller", "--output",
                   str(tmp_path)], ros_env)
     try:
+        epoch = plant_epoch(ra)
         ra.wait_plant_time(4)
         os.kill(child_pid(ra.pid, "dualarm_ros.nodes.controller"), signal.SIGKILL)
         killed_ns = time.time_ns()  # after kill() returned: the controller sent nothing later
-        out = ra.finish(180)
+        seen = ra.line_count()
+        line = ra.wait_line(r"hand-over: commands now from /controller", "the plant following the restarted controller",
+                            start=seen)
+        handover_s = log_plant_time(line, epoch)
+
+        def tracking(t, text):  # a progress line shows the newest state's plant time and |e|
+            e = E_OF.search(text)
+            return t >= handover_s and e is not None and float(e.group(1)) < RECOVERED_M
+
+        # Then tracking back within RECOVERED_M (past the hand-over: the new controller's
+        # states), and a second more of the run.
+        back, _ = ra.wait_progress(tracking, f"|e| < {RECOVERED_M:g} m after the restart", start=seen)
+        ra.wait_plant_time(back + 1.0)
+        out = ra.interrupt()
     finally:
         ra.kill()
     print(out)
-    assert ra.returncode == 0, out[-3000:]
+    assert ra.returncode == EXIT_INTERRUPTED, out[-3000:]
     assert "child 'controller' exited with code -9" in out and "restarting it" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
     (ev,) = [e for e in summary["child_events"] if e["child"] == "controller"]
     assert ev["action"] == "restarted"
-    # Re-acquired and recovered (|e| < 1 mm for 0.1 s) within the run: run_all finds no
-    # recovery time if tracking never came back.
+    # Re-acquired and recovered (|e| < 1 mm for 0.1 s): run_all finds no recovery time if
+    # tracking never came back.
     assert ev["commanding_again_after_s"] > 0, ev
     assert "recovery_time_s" in ev and ev["recovery_time_s"] >= ev["commanding_again_after_s"], ev
-    assert ev["last_command_s"] + ev["recovery_time_s"] <= summary["plant_time_reached_s"], (ev, summary)
     plant = summary["plant_diagnostics"]
     assert int(plant["watchdog_engagements"]) >= 1
     # The plant's own account: the hold began 10 ms of plant time after its last valid command.
@@ -89,8 +110,10 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     gap_ms = float(plant["last handover gap ms: controller"])
     print(f"hand-over on restart: {gap_ms:.0f} ms from the last command of the old controller to the first "
           f"of the new (commanding again after {ev['commanding_again_after_s']:.3f} s of plant time)")
-    # Not before the old controller had been silent for the gate's timeout; within the run.
-    assert SOURCE_TIMEOUT_S * 1e3 < gap_ms < duration * 1e3, plant
+    # Not before the old controller had been silent for the gate's timeout, and the hand-over
+    # is the new controller's first command: within the pause run_all saw (which it can see
+    # begin up to 0.1 s early, missing what the SIGKILLed process had in flight).
+    assert SOURCE_TIMEOUT_S * 1e3 < gap_ms <= (ev["commanding_again_after_s"] + 0.001) * 1e3, (plant, ev)
 
 
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):

@@ -8,16 +8,16 @@ test_faults.py, where the controller is SIGKILLed and restarted.)
 """
 
 import json
-import re
 import subprocess
 import sys
 from types import SimpleNamespace
 
 import numpy as np
-from graph_wait import run_all
+from graph_wait import log_plant_time, plant_epoch, run_all
 
 from dualarm_sim.metrics import PAPER_INSTANTS
 
+from dualarm_ros.run_all import EXIT_INTERRUPTED
 from dualarm_ros.runtime.diagnostics import Counter
 from dualarm_ros.runtime.sources import CHECK_EVERY_NS, SourceGate
 from dualarm_sim.metrics import PAPER_INSTANTS
@@ -98,6 +98,17 @@ def test_gate_hands_over_after_silence_and_when_the_source_left_the_graph():
 #: How long a second source is kept sending once it is named (s of plant time).
 SECOND_FOR_S = 6.0
 
+#: The run's --duration (s): longer than any start-up; the test stops it (SIGINT) once it
+#: has seen what it needs, so no start-up, however slow, makes the run end too early.
+UNTIL_STOPPED_S = 300
+
+
+def _stop(ra) -> str:
+    """Stop run_all as Ctrl-C does (every child cleanly, the summary written); its output."""
+    out = ra.interrupt()
+    assert ra.returncode == EXIT_INTERRUPTED, out[-3000:]
+    return out
+
 #: The MSE in time (m^2) that counts as tracking as without the second source. A takeover
 #: gave 9e-4 (the module's docstring); the controller alone gives 2e-10 to 1e-9, up to 6e-8
 #: once a safe hold came shortly before an instant (such instants are left out of
@@ -106,11 +117,6 @@ SECOND_FOR_S = 6.0
 #: commands almost what the first does: with the gate removed its commands got through and
 #: the MSE stayed at 2e-10, so the counts above are what catch that.)
 ALONE_MSE = 1e-6
-
-
-def _epoch(ra) -> int:
-    line = ra.wait_line(r"wall clock, epoch \d+", "the plant's start-up line")
-    return int(re.search(r"epoch (\d+)", line).group(1))
 
 
 def _diag(summary, node):
@@ -125,10 +131,7 @@ def _while_named(ra, epoch_ns: int, pattern: str, what: str) -> tuple[float, flo
     ``since`` is the line's own stamp (wall time; on the wall clock plant time is wall time
     since the epoch): the source had sent by then. ``until`` is a progress line's plant
     time, which the plant had reached."""
-    line = ra.wait_line(pattern, what)
-    stamp = re.search(r"\[(\d+\.\d+)\]", line)
-    assert stamp, line
-    since = float(stamp.group(1)) - epoch_ns / 1e9
+    since = log_plant_time(ra.wait_line(pattern, what), epoch_ns)
     return since, ra.wait_plant_time(since + SECOND_FOR_S)
 
 
@@ -144,15 +147,16 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     plant rejects all of its commands under their own reason, names it, and tracks as
     without it. Its own count of commands sent (its timing file) is what the plant's
     rejections are compared with, however many the machine's load let it send."""
-    ra = run_all(["--clock", "wall", "--duration", "24", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
+    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
+                  "--timing", str(tmp_path / "timing")], ros_env)
     second_timing = tmp_path / "controller_b.npz"
     try:
-        epoch = _epoch(ra)
+        epoch = plant_epoch(ra)
         ra.wait_plant_time(2)
         second = subprocess.Popen(
             [PY, "-m", "dualarm_ros.nodes.controller", "--ros-args", "-r", "__node:=controller_b",
              "-r", "controller/state:=/controller_b/state", "-r", "diagnostics:=/controller_b/diagnostics",
-             "-p", "scenario:=paper", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=40.0",
+             "-p", "scenario:=paper", "-p", f"epoch_ns:={epoch}", "-p", f"sim.duration:={UNTIL_STOPPED_S}",
              "-p", f"timing_file:={second_timing}"],
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
@@ -161,10 +165,9 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
         finally:
             second.terminate()
             second_out = second.communicate(timeout=60)[0]
-        out = ra.finish(180)
+        _stop(ra)
     finally:
         ra.kill()
-    assert ra.returncode == 0, out[-3000:]
     assert "following states and wrenches from /plant" in second_out, second_out[-2000:]
     assert second_timing.exists(), second_out[-2000:]
     with np.load(second_timing) as f:
@@ -197,27 +200,27 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
 def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from
     the start: the controller follows the first it heard and tracks the paper's, judged
-    at the instants while the second streamed."""
-    ra = run_all(["--clock", "wall", "--duration", "20", "--output", str(tmp_path), "--timing", str(tmp_path / "timing")], ros_env)
+    at the instants while the second streamed (6 s of plant time once named)."""
+    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
+                  "--timing", str(tmp_path / "timing")], ros_env)
     second = None
     try:
-        epoch = _epoch(ra)
+        epoch = plant_epoch(ra)
         second = subprocess.Popen(
             [PY, "-m", "dualarm_ros.nodes.reference", "--ros-args", "-r", "__node:=reference_b",
-             "-p", "scenario:=circle", "-p", f"epoch_ns:={epoch}", "-p", "sim.duration:=40.0"],
+             "-p", "scenario:=circle", "-p", f"epoch_ns:={epoch}", "-p", f"sim.duration:={UNTIL_STOPPED_S}"],
             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         since, until = _while_named(ra, epoch, r"rejecting reference windows on .* from /reference_b",
                                     "the controller naming reference_b")
-        out = ra.finish(180)
+        _stop(ra)
     finally:
         ra.kill()
         if second is not None:
             second.terminate()
             second.communicate(timeout=60)
-    assert ra.returncode == 0, out[-3000:]
     summary = json.loads((tmp_path / "summary.json").read_text())
     ctrl = _diag(summary, "controller")
-    judged = _instants_judged(summary, since, summary["plant_time_reached_s"])
+    judged = _instants_judged(summary, since, until)
     print(f"second reference: controller {ctrl.get('source: reference')}, others "
           f"{ctrl.get('other sources: reference')}; from t <= {since:.3f} s (instants in time since: {judged}); "
           f"MSE {summary['mse']}, in time {summary['mse_in_time']}")
