@@ -13,9 +13,8 @@ import sys
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from graph_wait import log_plant_time, plant_epoch, run_all
-
-from dualarm_sim.metrics import PAPER_INSTANTS
 
 from dualarm_ros.run_all import EXIT_INTERRUPTED
 from dualarm_ros.runtime.diagnostics import Counter
@@ -141,6 +140,7 @@ def _instants_judged(summary, since: float, until: float) -> list[float]:
             and w not in summary["mse_instants_after_hold"]]
 
 
+@pytest.mark.ros
 def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     """A second controller process (the real one, renamed, its own state topic moved aside so
     run_all's monitor does not mix it in) answers every state for 6 s of plant time: the
@@ -197,6 +197,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     assert max(summary["mse_in_time"]) <= ALONE_MSE, summary
 
 
+@pytest.mark.ros
 def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from
     the start: the controller follows the first it heard and tracks the paper's, judged
