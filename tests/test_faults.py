@@ -110,10 +110,9 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     gap_ms = float(plant["last handover gap ms: controller"])
     print(f"hand-over on restart: {gap_ms:.0f} ms from the last command of the old controller to the first "
           f"of the new (commanding again after {ev['commanding_again_after_s']:.3f} s of plant time)")
-    # Not before the old controller had been silent for the gate's timeout, and the hand-over
-    # is the new controller's first command: within the pause run_all saw (which it can see
-    # begin up to 0.1 s early, missing what the SIGKILLed process had in flight).
-    assert SOURCE_TIMEOUT_S * 1e3 < gap_ms <= (ev["commanding_again_after_s"] + 0.001) * 1e3, (plant, ev)
+    # Not before the old controller had been silent for the gate's timeout. (No upper bound:
+    # the gap is how long the restart took, on arrival times.)
+    assert gap_ms > SOURCE_TIMEOUT_S * 1e3, plant
 
 
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
