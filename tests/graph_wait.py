@@ -38,6 +38,10 @@ PY = sys.executable
 #: seconds of control on a loaded 2-core machine, with a wide margin.
 READY_S = 120.0
 
+#: A run's --duration (s) when the test stops it (:meth:`Launched.interrupt`) once it has
+#: seen what it needs: longer than any start-up or restart, so none ends the run too early.
+UNTIL_STOPPED_S = 300
+
 PROGRESS = re.compile(r"^t = +([0-9.]+) s")
 
 

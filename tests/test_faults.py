@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from graph_wait import Observer, child_pid, log_plant_time, plant_epoch, run_all, wait_for_bytes
+from graph_wait import UNTIL_STOPPED_S, Observer, child_pid, log_plant_time, plant_epoch, run_all, wait_for_bytes
 
 from dualarm_ros.launch.monitor import RECOVERED_M
 from dualarm_ros.run_all import EXIT_INTERRUPTED
@@ -23,10 +23,6 @@ from dualarm_ros.runtime.sources import SOURCE_TIMEOUT_S
 pytestmark = pytest.mark.ros
 HERE = Path(__file__).parent
 PY = sys.executable
-
-#: A --duration longer than any start-up or restart: a test stops the run (SIGINT) once it
-#: has seen what it needs.
-UNTIL_STOPPED_S = 300
 
 #: The tracking error |e| (m) on a progress line.
 E_OF = re.compile(r"\|e\| = +([0-9.e+-]+|nan) m")

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from graph_wait import log_plant_time, plant_epoch, run_all
+from graph_wait import UNTIL_STOPPED_S, log_plant_time, plant_epoch, run_all
 
 from dualarm_ros.run_all import EXIT_INTERRUPTED
 from dualarm_ros.runtime.diagnostics import Counter
@@ -97,9 +97,14 @@ def test_gate_hands_over_after_silence_and_when_the_source_left_the_graph():
 #: How long a second source is kept sending once it is named (s of plant time).
 SECOND_FOR_S = 6.0
 
-#: The run's --duration (s): longer than any start-up; the test stops it (SIGINT) once it
-#: has seen what it needs, so no start-up, however slow, makes the run end too early.
-UNTIL_STOPPED_S = 300
+#: The MSE in time (m^2) that counts as tracking as without the second source. A takeover
+#: gave 9e-4 (the module's docstring); the controller alone gives 2e-10 to 1e-9, up to 6e-8
+#: once a safe hold came shortly before an instant (such instants are left out of
+#: mse_in_time) and more where the load made single commands late. 1e-6 is 900 times below
+#: a takeover. (A second controller that is the same code on the same states and epoch
+#: commands almost what the first does: with the gate removed its commands got through and
+#: the MSE stayed at 2e-10, so the test's comparisons of counts are what catch that.)
+ALONE_MSE = 1e-6
 
 
 def _stop(ra) -> str:
@@ -107,15 +112,6 @@ def _stop(ra) -> str:
     out = ra.interrupt()
     assert ra.returncode == EXIT_INTERRUPTED, out[-3000:]
     return out
-
-#: The MSE in time (m^2) that counts as tracking as without the second source. A takeover
-#: gave 9e-4 (the module's docstring); the controller alone gives 2e-10 to 1e-9, up to 6e-8
-#: once a safe hold came shortly before an instant (such instants are left out of
-#: mse_in_time) and more where the load made single commands late. 1e-6 is 900 times below
-#: a takeover. (A second controller that is the same code on the same states and epoch
-#: commands almost what the first does: with the gate removed its commands got through and
-#: the MSE stayed at 2e-10, so the counts above are what catch that.)
-ALONE_MSE = 1e-6
 
 
 def _diag(summary, node):
