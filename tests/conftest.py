@@ -25,31 +25,54 @@ def any_k(request):
 
 
 # ---------------------------------------------------------------- ROS process tests
+import fcntl
 import itertools
 import os
 import random
+import tempfile
 
 # Each test that starts ROS processes gets its own ROS_DOMAIN_ID, so tests (and parallel
-# CI jobs on one machine) never see each other; discovery stays on loopback.
+# CI jobs on one machine) never see each other; discovery stays on loopback. A domain is
+# claimed with a lock file for as long as the test uses it: two pytest sessions on one
+# machine once drew the same domain, and a plant followed the other session's controller.
 _DOMAINS = itertools.count(random.Random(os.getpid()).randrange(1, 101))
+
+
+def _claim_domain():
+    """``(domain id, open lock file)``: the next ROS_DOMAIN_ID (1-101; above, ports can
+    clash with ephemeral ones) that no other process holds the lock of."""
+    for _ in range(101):
+        domain = next(_DOMAINS) % 101 + 1
+        lock = open(os.path.join(tempfile.gettempdir(), f"dualarm-ros-domain-{domain}.lock"), "w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        return domain, lock
+    raise RuntimeError("ROS_DOMAIN_ID: all of 1-101 are held by other test sessions")
 
 
 @pytest.fixture
 def ros_env():
-    """Environment for child processes: a fresh ROS_DOMAIN_ID and loopback-only discovery."""
+    """Environment for child processes: a ROS_DOMAIN_ID of its own and loopback-only discovery."""
+    domain, lock = _claim_domain()
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(next(_DOMAINS) % 101 + 1)  # 1-101: above, ports can clash with ephemeral ones
+    env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
-    return env
+    with lock:
+        yield env
 
 
 @pytest.fixture(scope="module")
 def ros_domain_module():
     """A ROS_DOMAIN_ID of its own for a module that runs nodes inside the pytest process
-    (from the same sequence as ``ros_env``)."""
-    return next(_DOMAINS) % 101 + 1
+    (claimed as for ``ros_env``)."""
+    domain, lock = _claim_domain()
+    with lock:
+        yield domain
 
 
 # ----------------------------------------------------------- property-based tests

@@ -94,8 +94,10 @@ def test_gate_hands_over_after_silence_and_when_the_source_left_the_graph():
     assert any("which left the graph" in m for m in node.logged), node.logged
 
 
-#: How long a second source is kept sending once it is named (s of plant time).
-SECOND_FOR_S = 6.0
+#: How long a second source is kept sending once it is named (s of plant time): three of
+#: the paper's instants (3 s apart), so that one a load-made safe hold came shortly before
+#: (left out of the MSE in time) leaves others to judge by.
+SECOND_FOR_S = 9.0
 
 #: The MSE in time (m^2) that counts as tracking as without the second source. A takeover
 #: gave 9e-4 (the module's docstring); the controller alone gives 2e-10 to 1e-9, up to 6e-8
@@ -139,7 +141,7 @@ def _instants_judged(summary, since: float, until: float) -> list[float]:
 @pytest.mark.ros
 def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     """A second controller process (the real one, renamed, its own state topic moved aside so
-    run_all's monitor does not mix it in) answers every state for 6 s of plant time: the
+    run_all's monitor does not mix it in) answers every state for 9 s of plant time: the
     plant rejects all of its commands under their own reason, names it, and tracks as
     without it. Its own count of commands sent (its timing file) is what the plant's
     rejections are compared with, however many the machine's load let it send."""
@@ -187,8 +189,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     assert accepted <= followed_sent, (accepted, followed_sent)
     assert plant["source handovers: controller"] == "0", plant
     assert "/controller_b" in plant["other sources: controller"], plant
-    # Tracking as without it, judged at instants while it commanded (the window holds two
-    # of the paper's instants, 3 s apart; one a safe hold came shortly before is left out).
+    # Tracking as without it, judged at instants while it commanded (SECOND_FOR_S).
     assert judged, (since, until, summary["mse_instants_after_hold"])
     assert max(summary["mse_in_time"]) <= ALONE_MSE, summary
 
@@ -197,7 +198,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
 def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from
     the start: the controller follows the first it heard and tracks the paper's, judged
-    at the instants while the second streamed (6 s of plant time once named)."""
+    at the instants while the second streamed (9 s of plant time once named)."""
     ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
                   "--timing", str(tmp_path / "timing")], ros_env)
     second = None
