@@ -14,45 +14,90 @@ from pathlib import Path
 
 import pytest
 
-from graph_wait import Observer, child_pid, run_all, wait_for_bytes
+from graph_wait import UNTIL_STOPPED_S, Observer, child_pid, log_plant_time, plant_epoch, run_all, wait_for_bytes
+
+from dualarm_ros.launch.monitor import RECOVERED_M
+from dualarm_ros.run_all import EXIT_INTERRUPTED
+from dualarm_ros.runtime.sources import SOURCE_TIMEOUT_S
 
 pytestmark = pytest.mark.ros
 HERE = Path(__file__).parent
 PY = sys.executable
 
+#: The tracking error |e| (m) on a progress line.
+E_OF = re.compile(r"\|e\| = +([0-9.e+-]+|nan) m")
+
 
 def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_path):
     """SIGKILL the controller mid-run: the plant's watchdog holds within 10 ms of plant time
     and the object stays put; with --restart the new controller re-acquires the state and
-    tracking recovers; run_all reports the recovery time."""
-    ra = run_all(["--clock", "wall", "--duration", "12", "--restart", "controller", "--output", str(tmp_path)],
-                 ros_env)
+    tracking recovers; run_all reports the recovery time.
+
+    Nothing here bounds how long a restart takes (a new process on a loaded machine:
+    1.8-9.7 s measured under three CPU burners on two cores): the run is long and is
+    stopped (SIGINT) once tracking is back, and every bound is a plant-time fact."""
+    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--restart", "controller", "--output",
+                  str(tmp_path)], ros_env)
     try:
+        epoch = plant_epoch(ra)
         ra.wait_plant_time(4)
         os.kill(child_pid(ra.pid, "dualarm_ros.nodes.controller"), signal.SIGKILL)
-        out = ra.finish(180)
+        killed_ns = time.time_ns()  # after kill() returned: the controller sent nothing later
+        seen = ra.line_count()
+        line = ra.wait_line(r"hand-over: commands now from /controller", "the plant following the restarted controller",
+                            start=seen)
+        handover_s = log_plant_time(line, epoch)
+
+        def tracking(t, text):  # a progress line shows the newest state's plant time and |e|
+            e = E_OF.search(text)
+            return t >= handover_s and e is not None and float(e.group(1)) < RECOVERED_M
+
+        # Then tracking back within RECOVERED_M (past the hand-over: the new controller's
+        # states), and a second more of the run.
+        back, _ = ra.wait_progress(tracking, f"|e| < {RECOVERED_M:g} m after the restart", start=seen)
+        ra.wait_plant_time(back + 1.0)
+        out = ra.interrupt()
     finally:
         ra.kill()
     print(out)
-    assert ra.returncode == 0, out[-3000:]
+    assert ra.returncode == EXIT_INTERRUPTED, out[-3000:]
     assert "child 'controller' exited with code -9" in out and "restarting it" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
     (ev,) = [e for e in summary["child_events"] if e["child"] == "controller"]
     assert ev["action"] == "restarted"
-    assert 0 < ev["commanding_again_after_s"] < 8.0, ev
-    assert ev["recovery_time_s"] < 8.0, ev
+    # Re-acquired and recovered (|e| < 1 mm for 0.1 s): run_all finds no recovery time if
+    # tracking never came back.
+    assert ev["commanding_again_after_s"] > 0, ev
+    assert "recovery_time_s" in ev and ev["recovery_time_s"] >= ev["commanding_again_after_s"], ev
     plant = summary["plant_diagnostics"]
     assert int(plant["watchdog_engagements"]) >= 1
     # The plant's own account: the hold began 10 ms of plant time after its last valid command.
     assert abs(float(plant["hold_after_last_command_ms"]) - 10.0) < 1e-6, plant
-    # An independent observer: run_all's monitor saw the controller's last output shortly
-    # before the hold (it can miss the last few ms a SIGKILLed process had in flight).
+    # Independent accounts: run_all's monitor saw the controller's output up to
+    # last_command_s (it can miss what a SIGKILLed process had in flight: 0.1 s of it under
+    # load), so the hold began at least 10 ms after that; and the controller sent nothing
+    # stamped after the kill (plant time is wall time since the epoch, and a command is
+    # stamped with a tick already begun), so the hold began at most 10 ms after it (plus two
+    # periods: a state may go out ahead of its tick's deadline, and the printed t is rounded).
+    killed_s = (killed_ns - summary["epoch_ns"]) / 1e9
     hold_from = [float(t) for t in re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s", out)]
     after = [h for h in hold_from if h > ev["last_command_s"] - 1e-9]
     assert after, (hold_from, ev)
-    assert 0.010 <= min(after) - ev["last_command_s"] <= 0.05, (min(after), ev)
-    moved = [float(m) for m in re.findall(r"the object moved ([0-9.]+) mm during it", out)]
-    assert moved and max(moved) < 30.0, moved  # gravity compensation plus damping: it stays put
+    print(f"hold from t = {min(after):.3f} s: {min(after) - ev['last_command_s']:.3f} s after the last command "
+          f"run_all saw, {min(after) - killed_s:.3f} s after the kill")
+    assert 0.010 - 1e-9 <= min(after) - ev["last_command_s"], (min(after), ev)
+    assert min(after) <= killed_s + 0.010 + 0.002, (min(after), killed_s, ev)
+    # The hold the kill caused, not one the load caused before it (under load the controller
+    # can start late and pause while it pulls the object onto the trajectory: that hold
+    # coasted 108 and 118 mm). Gravity compensation plus damping: the object coasts about
+    # 64 ms of its speed and stays put, whatever the hold's length (15-25 mm measured; the
+    # trajectory's top speed, 0.42 m/s, gives 27 mm). The bound leaves room for an object
+    # off the trajectory at the kill; without damping it would coast on at ~0.4 m/s, and
+    # without gravity compensation fall, for the whole restart (>= 1.8 s).
+    holds = re.findall(r"no valid command for \d+ periods at t = ([0-9.]+) s.*?the object moved ([0-9.]+) mm during it",
+                       out, re.S)
+    moved = [float(m) for t, m in holds if float(t) == min(after)]
+    assert moved and moved[0] < 50.0, (holds, min(after))
     assert plant["mode"] == "command"
     # The plant followed the new controller: a hand-over after the old one's silence (a
     # SIGKILLed participant stays in the graph until its lease expires), logged with the gap.
@@ -61,7 +106,9 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
     gap_ms = float(plant["last handover gap ms: controller"])
     print(f"hand-over on restart: {gap_ms:.0f} ms from the last command of the old controller to the first "
           f"of the new (commanding again after {ev['commanding_again_after_s']:.3f} s of plant time)")
-    assert 0 < gap_ms < 8000, plant
+    # Not before the old controller had been silent for the gate's timeout. (No upper bound:
+    # the gap is how long the restart took, on arrival times.)
+    assert gap_ms > SOURCE_TIMEOUT_S * 1e3, plant
 
 
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
