@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 
-from dualarm_sim.cli import add_verbs, silence_stdout
+from dualarm_sim.cli import add_verbs, run_verb
 from dualarm_sim.cli import parser as command_parser
 
 from .errors import BagError
@@ -68,17 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         used (:class:`~dualarm_ros.bag.errors.BagError`: one line on stderr naming the bag
         and what is wrong) and, from argparse, for a usage error.
     """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    args = build_parser().parse_args(argv[:split])
-    args.ros_args = argv[split:]
     try:
-        return VERBS[args.verb].main(args)
-    except BagError as err:
-        print(f"{args.verb}: {err}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
-        silence_stdout()
-        return 0
+        return run_verb(build_parser(), VERBS, argv, BagError, lambda _err: 2)
     except KeyboardInterrupt:
         return 0

@@ -8,9 +8,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from dualarm_sim.cli import add_verbs, silence_stdout
+from dualarm_sim.cli import add_verbs, run_verb
 from dualarm_sim.cli import parser as cli_parser
 
 from ..topic import stop
@@ -56,18 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     previous = stop.install()
     try:
-        argv = list(sys.argv[1:] if argv is None else argv)
-        split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-        args = build_parser().parse_args(argv[:split])
-        args.ros_args = argv[split:]
-        try:
-            return VERBS[args.verb].main(args)
-        except ParamError as e:
-            print(f"{args.verb}: {e}", file=sys.stderr)
-            return e.code
-        except BrokenPipeError:
-            silence_stdout()
-            return 0
+        return run_verb(build_parser(), VERBS, argv, ParamError, lambda err: err.code)
     except KeyboardInterrupt:
         return 0
     finally:

@@ -8,9 +8,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from dualarm_sim.cli import add_verbs, silence_stdout
+from dualarm_sim.cli import add_verbs, run_verb
 from dualarm_sim.cli import parser as command_parser
 
 from . import echo, hz, stop
@@ -50,18 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     previous = stop.install()
     try:
-        argv = list(sys.argv[1:] if argv is None else argv)
-        split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-        args = build_parser().parse_args(argv[:split])
-        args.ros_args = argv[split:]
-        try:
-            return VERBS[args.verb].main(args)
-        except ToolError as e:
-            print(f"{args.verb}: {e}", file=sys.stderr)
-            return 1
-        except BrokenPipeError:         # e.g. piped into head: no more output, no traceback
-            silence_stdout()
-            return 0
+        return run_verb(build_parser(), VERBS, argv, ToolError, lambda _err: 1)
     except KeyboardInterrupt:
         return 0
     finally:
