@@ -32,7 +32,6 @@ import array
 import math
 import os
 import select
-import signal
 import struct
 import sys
 import time
@@ -472,15 +471,7 @@ def _start_ros(args):
     rclpy.init(args=["play", *getattr(args, "ros_args", [])],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     state: dict = {}
-
-    def on_signal(signum, _frame):
-        state["signal"] = signum
-        if "player" in state:
-            state["player"].stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    lifeline.install("play", on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+    lifeline.install_stopping("play", state, "player")
     return rclpy, Node("rosbag2_player", start_parameter_services=False), state
 
 

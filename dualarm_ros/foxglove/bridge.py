@@ -31,7 +31,6 @@ Why it cannot disturb the loop:
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
 
@@ -343,15 +342,7 @@ def main(argv=None) -> int:
     dump_stacks_on_sigusr1()
     rclpy.init(args=["foxglove"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     state: dict = {}
-
-    def on_signal(signum, _frame):
-        state["signal"] = signum
-        if "bridge" in state:
-            state["bridge"].stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    lifeline.install("foxglove", on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+    lifeline.install_stopping("foxglove", state, "bridge")
     node, params_node = Node("foxglove_bridge"), Node("foxglove_bridge_parameters")
     try:
         bridge, server, proxy = _start(node, params_node, args)

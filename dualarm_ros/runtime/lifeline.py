@@ -100,6 +100,20 @@ def install(name: str, on_stop=None, signals: bool = True) -> None:
                          daemon=True).start()
 
 
+def install_stopping(name: str, state: dict, key: str) -> None:
+    """SIGINT, SIGTERM and the launcher's death set ``state["signal"]`` and, once
+    ``state[key]`` holds the tool's loop object, its ``stop`` flag (the player, the
+    Foxglove bridge: loops that end themselves rather than through rclpy's handlers)."""
+    def on_signal(signum, _frame):
+        state["signal"] = signum
+        if key in state:
+            state[key].stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    install(name, on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+
+
 def _lifeline_fd() -> int | None:
     raw = os.environ.get(LIFELINE_ENV)
     if not raw:
