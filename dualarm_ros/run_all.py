@@ -51,8 +51,9 @@ from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
 from .bag.metadata import RUN_INFO_ENV
-from .launch.children import (NODES, child_env, build_env, collected_path, compose_command, cpu_percent,
+from .launch.children import (NODES, OBSERVERS, child_env, lower_priority, build_env, collected_path, compose_command, cpu_percent,
                               death_report, finish_tees, node_command, spawn, stop_children, teardown_verdict)
+from .launch.summary import explain_holds
 from .launch.monitor import (RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, print_summary,
                              progress_line, recovery, summarize_run)
 from .runtime.pm_qos import hold_idle_poll, release
@@ -124,16 +125,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--affinity", action="store_true",
                     help="pin plant and controller to the last CPU and the other children to the rest "
                          "(silently not where impossible)")
+    ap.add_argument("--cpu-limit", type=float, metavar="CORES",
+                    help="run everything (run_all, the graph, the observers) in a cgroup of its own with a CPU "
+                         "quota of CORES cores (10 ms period) and no real-time budget: a slower machine, as a "
+                         "user without root has it. Needs root and the cgroup v1 cpu controller "
+                         "(dualarm_ros/launch/cpulimit.py)")
     ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=None,
                     help="run plant, controller and reference as nodes of one process on one thread "
-                         "(like a component container); the graph seen from outside is the same. Default: "
-                         "on the sim clock (its nodes take turns, so separate processes only add the "
-                         "transport between them), off on the wall clock and with --restart; --no-compose: one "
-                         "process per node")
+                         "(like a component container; on the wall clock they hand their streams over by call, "
+                         "as rclcpp's intra-process communication); the topics seen from outside are the same. "
+                         "Default: on, off with --restart; --no-compose: one process per node (a node can then "
+                         "be killed, restarted or replaced by another process's)")
     ap.add_argument("--viz", action=argparse.BooleanOptionalAction, default=True,
                     help="run the viz node: the arms, the object and the forces as a 3D scene on "
                          "/viz/markers (visualization_msgs/MarkerArray) for RViz and Foxglove, 30 Hz of plant "
-                         "time; in the composed graph's process on the sim clock")
+                         "time; a process of its own on the wall clock, in the composed graph's process on the sim clock")
     ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
                     help="serve the graph to the Foxglove app over its WebSocket protocol on PORT (8765 when "
                          "PORT is omitted; off by default): python -m dualarm_ros.foxglove, docs/foxglove.md")
@@ -231,7 +237,7 @@ def main(argv=None) -> int:
     if warning:
         print(warning, file=sys.stderr, flush=True)
     if args.compose is None:
-        args.compose = args.clock == "sim" and not args.restart
+        args.compose = not args.restart
 
     if args.record:
         import importlib.util
@@ -248,12 +254,28 @@ def main(argv=None) -> int:
 
         errors = [f"--foxglove {args.foxglove}: {why}" for why in [check_listen(args.foxglove_host, args.foxglove)]
                   if why]
+    limit = None
+    if not errors and args.cpu_limit is not None:
+        from .launch.cpulimit import CpuLimit, CpuLimitError
+
+        try:
+            limit = CpuLimit(args.cpu_limit)
+            limit.enter()  # before any child: they inherit the group
+            import atexit
+
+            atexit.register(limit.leave)  # whatever ends run_all (leave is idempotent)
+        except CpuLimitError as err:
+            errors = [str(err)]
     if errors:  # before anything starts: one line each, exit 2
         for line in errors:
             print(f"run_all: {line}", file=sys.stderr, flush=True)
         return 2
     if args.timing:
         args.timing.mkdir(parents=True, exist_ok=True)
+    # The plant writes its whole-run counts (holds, late and rejected commands) here at exit,
+    # with or without --timing: the verdict comes from them, not from 1 Hz reports.
+    args.counts_dir = None if args.timing else Path(tempfile.mkdtemp(prefix="dualarm_counts_"))
+    warm_kernels(sc)
     env = build_env(args)
     # The children watch this pipe and stop when it closes: when run_all dies, however.
     lifeline_fd, lifeline_env = lifeline_for_children()
@@ -273,7 +295,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
 
     names = ["graph"] if args.compose else list(NODES)
-    if args.viz and not args.compose:
+    if args.viz and (not args.compose or args.clock == "wall"):
         names.append("viz")
     if args.record:
         names.append("record")
@@ -309,15 +331,18 @@ def main(argv=None) -> int:
             if name == "record":  # what ran, for the bag's metadata (custom_data "dualarm.run")
                 child[RUN_INFO_ENV] = json.dumps(run_info(args))
             children[name] = spawn(cmd, child, (lifeline_fd,))
+            if name in OBSERVERS:
+                lower_priority(children[name].pid)
         # The monitor comes up while the children import (their start-up is the longer; the
         # lockstep plant waits for the monitor's subscriptions in any case).
         import rclpy
 
         rclpy.init(args=["--ros-args", "--log-level", "warn"],
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        # On the sim clock the composed graph collects the states in its own process.
-        here = not (args.compose and args.clock == "sim")
+        # The composed graph collects the states in its own process.
+        here = not args.compose
         mon = Monitor(sc.k, args.clock == "sim", collect=here)
+        lower_priority(os.getpid(), threads=True)  # the monitor is an observer too
         collected = None if here else collected_path(workdir)
         dt = sc.sim.dt
         last_print = time.monotonic()
@@ -417,17 +442,23 @@ def main(argv=None) -> int:
         print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
         code = EXIT_INTERRUPTED
     # The children have stopped: the plant wrote its timing file (--timing) as it exited.
-    plant_timing = load_plant_timing(args.timing, started_ns)
-    if args.timing and plant_timing is None:
-        print(f"run_all: no plant timing file from this run in {args.timing} (the plant did not exit cleanly); "
+    plant_timing = load_plant_timing(args.timing or args.counts_dir, started_ns)
+    if args.counts_dir is not None:
+        shutil.rmtree(args.counts_dir, ignore_errors=True)
+    if plant_timing is None:
+        print(f"run_all: no plant timing file from this run (the plant did not exit cleanly); "
               "the summary has no in-time figures", file=sys.stderr, flush=True)
     summary = summarize_run(mon, sc, epoch_ns, args, wall, plant_timing)
+    if limit is not None:
+        summary["cpu_limit"] = {"cores": args.cpu_limit, **limit.throttled()}
+        limit.leave()
     summary["cpu_percent"] = cpu
     summary["idle_poll"] = idle_poll is not None
     summary["killed_at_teardown"] = killed
     release(idle_poll)
     summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
                                else ev for ev in events]
+    explain_holds(summary)
     for ev in summary["child_events"]:
         if "recovery_time_s" in ev:
             print(f"run_all: {ev['child']} restarted: commanding again {ev['commanding_again_after_s']:.3f} s "
@@ -452,11 +483,36 @@ def main(argv=None) -> int:
             summary["verdict"] = "ERROR"
             summary["verdict_line"] = (summary["verdict_line"].split("; ", 1)[0]
                                        + f"; ERROR at teardown: {'; '.join(lines) or f'exit code {code}'}")
+    if code == 0 and summary.get("verdict") == "ERROR":  # a collapse, an unexplained hold: not a success
+        code = 1
     (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     print(summary["verdict_line"], flush=True)  # "run_all: outputs in DIR; OK: ..." (launch/summary.verdict)
     return code
 
 
+
+
+def warm_kernels(sc) -> None:
+    """Compile the nodes' kernels into the disk cache before any node starts (with
+    ``graph.compiled_kernels`` and numba): the first run of a checkout takes a few seconds
+    for it, which inside a node would come out of the start-up allowance; later runs load
+    the cache (about 0.5 s here)."""
+    from dualarm_sim import jit
+
+    if not (sc.graph.compiled_kernels and jit.ENABLED):
+        return
+    from dualarm_sim.controller import make_controller
+    from dualarm_sim.model import MultiArmSystem
+
+    t0 = time.monotonic()
+    MultiArmSystem.from_scenario(sc, compiled=True).warm_up(tuple(float(v) for v in sc.initial.x))
+    try:
+        make_controller(sc, compiled=True).model.warm_up()
+    except Exception:  # a reference point the arms cannot hold: the node loads them itself
+        pass
+    if time.monotonic() - t0 > 2.0:
+        print(f"run_all: compiled the plant's kernels in {time.monotonic() - t0:.1f} s (cached for later runs)",
+              flush=True)
 
 
 MAX_RESTARTS = 5

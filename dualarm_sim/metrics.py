@@ -87,6 +87,31 @@ def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE) -> list[float
     return out
 
 
+def tracking_lost(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE, hold_s: float = 0.5) -> float | None:
+    """The first time |e| (either axis) is back above ``threshold`` after it had settled,
+    or None (s). Settled: both axes within ``threshold`` for ``hold_s`` without a break.
+
+    A run that never settles has lost nothing by this rule (its settling time says so).
+
+    >>> t = [i * 0.1 for i in range(30)]
+    >>> tracking_lost(t, [(0.01, 0.0)] * 5 + [(0.001, 0.0)] * 20 + [(0.01, 0.0)] * 5)
+    2.5
+    >>> tracking_lost(t, [(0.01, 0.0)] * 5 + [(0.001, 0.0)] * 25) is None
+    True
+    """
+    t = np.asarray(t, dtype=float)
+    big = np.any(np.abs(np.asarray(e, dtype=float).reshape(len(t), -1)) > threshold, axis=1)
+    start = None
+    for i, above in enumerate(big):
+        if above:
+            if start is not None and t[i] - start >= hold_s - 1e-9:
+                return float(t[i])
+            start = None
+        elif start is None:
+            start = t[i]
+    return None
+
+
 def internal_force_error(t, e_FI, t0: float = 1.0) -> tuple[float, float]:
     """RMS and maximum of |F_I - F_Id| over all components after t0 (N)."""
     t = np.asarray(t)

@@ -344,13 +344,13 @@ class GraphParams(Validated):
                                  "no new state has arrived for this long", lo=0.0, lo_open=True)
     controller_state_every: int = param(1, "ticks", "publish /controller/state every N ticks", lo=1,
                                         hi=1000)
-    compiled_kernels: bool = param(False, "", "the nodes run the plant kernels compiled with numba "
-                                   "(dualarm_sim.jit) instead of as Python",
-                                   source="our choice: a node's plant step is a small part of its tick, "
-                                          "the bench shows no clear gain (latency p99 in four pairs of 20 s "
-                                          "runs: 0.81-0.89 ms Python against 1.04-1.09 ms compiled in two, "
-                                          "mixed in the other two), and a fresh checkout would compile the "
-                                          "kernels in every node at start-up; offline they run 2x faster")
+    compiled_kernels: bool = param(True, "", "the nodes run the plant kernels compiled with numba "
+                                   "(dualarm_sim.jit) instead of as Python (the same results to the bit; "
+                                   "Python where numba is not installed)",
+                                   source="our choice: the composed graph's 1 kHz loop spent about a fifth of "
+                                          "a core on the plant's RK4 and the controller's model terms as "
+                                          "Python (docs/performance.md, the CPU budget); run_all compiles "
+                                          "them once per checkout before the graph starts")
     publish_multiarray: bool = param(True, "", "also publish std_msgs/Float64MultiArray efforts on "
                                      "/effort_controller/commands (ros2_control convention)")
 

@@ -153,36 +153,20 @@ def test_topics_have_standard_types_and_flow(ros_env, tmp_path):
 
 
 def test_wall_clock_30s_run_tracks(ros_env, tmp_path):
-    """A 30 s real-time run at 1 kHz tracks with MSE <= 1e-8 per axis (at the paper's
-    instants that no safe hold came shortly before), and the internal-force error over the
-    ticks whose command arrived in time is at the offline level.
+    """A 30 s real-time run at 1 kHz of the default graph, judged on the whole run
+    (``tests/live_judge.py``): no safe hold, no late command, every tick commanded, |e|^2
+    <= 1e-8 at every paper instant, the internal-force error under 1 N, and equal to the
+    offline simulation tick for tick (the composed graph hands states and commands over
+    in-process). How fast each tick ran is the bench's (``dualarm_ros.bench``)."""
+    from live_judge import describe, problems
 
-    A command that misses its period leaves the previous one held for another period,
-    which spikes the internal force on that tick and the next (the controller's
-    feed-forward uses the model error of the previous sample); those ticks, and the
-    safe hold's, are reported apart (``--timing``: the plant's per-tick account). How many
-    ticks were late, the rate and the latency are the bench's (``dualarm_ros.bench``)."""
     out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "30",
-                          "--output", str(tmp_path / "out"), "--timing", str(tmp_path / "timing")],
-                         env=ros_env, capture_output=True, text=True, timeout=300)
+                          "--output", str(tmp_path / "out")], env=ros_env, capture_output=True, text=True, timeout=300)
     print(out.stdout[-2500:])
+    print(describe(tmp_path / "out"))
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert "internal_force_error_in_time_rms_N" in summary, "no in-time figures: the plant wrote no timing file"
-    print(f"MSE {summary['mse']} at every paper instant, {summary['mse_in_time']} at the "
-          f"{summary['mse_instants_in_time']} no safe hold came before (after one: {summary['mse_instants_after_hold']})")
-    print(f"internal-force error RMS: {summary['internal_force_error_in_time_rms_N']:.4f} N over "
-          f"{summary['in_time_ticks']} ticks in time, {summary['internal_force_error_late_rms_N']:.4f} N over "
-          f"{summary['late_affected_ticks']} late or held ticks and the ones right after them "
-          f"({summary['late_command_ticks']} late, {summary['hold_ticks']} held; all ticks: "
-          f"{summary['internal_force_error_rms_N']:.4f} N)")
-    # Tracking: the paper's MSE, at the instants the watchdog's safe hold did not disturb
-    # (a hold, which late commands cause on a loaded machine, lets the object drift for a
-    # while; how often it engages is the bench's). Most instants must count.
-    assert summary["mse_instants_in_time"] >= 5, summary  # of 10
-    assert max(summary["mse_in_time"]) <= 1e-8, summary
-    assert summary["in_time_ticks"] >= 1000, summary  # a sample to speak of
-    assert summary["internal_force_error_in_time_rms_N"] < OFFLINE_INTERNAL_FORCE_RMS_N, summary
+    bad = problems(tmp_path / "out")
+    assert not bad, "; ".join(bad)
 
 
 def test_watchdog_holds_when_controller_is_killed(ros_env, tmp_path):

@@ -27,6 +27,29 @@ RT_PRIORITY = 40
 RT_CHILDREN = ("plant", "controller", "graph")
 
 
+#: The observers: they read the loop, and run below it (nice :data:`OBSERVER_NICE`), so a
+#: busy, stopped or flooded observer takes CPU from the loop's processes only when these
+#: leave it idle. Any user may raise a process's nice value; only root lowers it again.
+OBSERVERS = ("viz", "record", "foxglove")
+OBSERVER_NICE = 10
+
+
+def lower_priority(pid: int, threads: bool = False) -> None:
+    """Raise the nice value of process ``pid`` by :data:`OBSERVER_NICE` (its threads start at
+    the new value), or with ``threads`` of each of its threads but the main one (run_all's
+    own monitor and DDS threads: the main thread spawns children, which inherit its value).
+    Silently nothing where not permitted."""
+    from pathlib import Path
+
+    tids = [pid] if not threads else [int(t.name) for t in Path(f"/proc/{pid}/task").iterdir()
+                                      if t.name.isdigit() and int(t.name) != pid]
+    for tid in tids:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + OBSERVER_NICE))
+        except OSError:
+            pass
+
+
 def child_env(name: str, args, env: dict) -> dict:
     """The child's environment with the optional levers, which the child applies itself
     (``dualarm_ros.runtime.process.apply_levers_from_env``): ``--rt`` SCHED_FIFO for the 1 kHz
@@ -81,8 +104,11 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
             params["use_sim_time"] = True
     else:
         params["epoch_ns"] = int(epoch_ns)
-    if getattr(args, "timing", None) and name in ("plant", "controller"):
-        params["timing_file"] = str(Path(args.timing).resolve() / f"{name}.npz")
+    # The plant's timing file always (run_all's verdict reads its whole-run counts), the
+    # controller's with --timing.
+    timing = getattr(args, "timing", None) or (getattr(args, "counts_dir", None) if name == "plant" else None)
+    if timing and name in ("plant", "controller"):
+        params["timing_file"] = str(Path(timing).resolve() / f"{name}.npz")
     return params
 
 
@@ -110,21 +136,25 @@ def node_command(name: str, args, epoch_ns: int) -> list[str]:
 
 
 def collected_path(workdir: Path) -> Path:
-    """Where the composed graph writes the states it collected for run_all (sim clock)."""
+    """Where the composed graph writes the states it collected for run_all."""
     return workdir / "collected.npz"
 
 
 def compose_command(args, epoch_ns: int, workdir: Path) -> list[str]:
-    """One process for the three nodes; node-specific parameters go in a params file. On the
-    sim clock it also collects the states run_all summarises (:func:`collected_path`)."""
+    """One process for the three nodes; node-specific parameters go in a params file. It also
+    collects the states run_all summarises (:func:`collected_path`). On the wall clock the
+    nodes hand their streams over by call (``--intra``, :mod:`dualarm_ros.runtime.intra`) and
+    the viz node is a process of its own (an observer, at a lower priority); on the sim clock
+    viz is a node of this process."""
     import yaml
 
-    nodes = list(NODES) + (["viz"] if getattr(args, "viz", False) else [])
+    wall = args.clock == "wall"
+    nodes = list(NODES) + (["viz"] if getattr(args, "viz", False) and not wall else [])
     sections = {name: {"ros__parameters": node_params(name, args, epoch_ns)} for name in nodes}
     path = workdir / "compose_params.yaml"
     path.write_text(yaml.safe_dump(sections, sort_keys=False))
-    collect = ["--collect", str(collected_path(workdir))] if args.clock == "sim" else []
-    return ([sys.executable, "-m", "dualarm_ros.nodes.compose", "--nodes", ",".join(nodes)] + collect
+    extra = ["--collect", str(collected_path(workdir))] + (["--intra"] if wall else [])
+    return ([sys.executable, "-m", "dualarm_ros.nodes.compose", "--nodes", ",".join(nodes)] + extra
             + ["--ros-args", "--params-file", str(path)] + user_args(args))
 
 

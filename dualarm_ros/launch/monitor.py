@@ -176,7 +176,7 @@ class Monitor:
         return out
 
 
-def collector_node(path):
+def collector_node(path, intra=None):
     """run_all's collection of /object/state and /controller/state, as a node of the composed
     graph process (``python -m dualarm_ros.nodes.compose --collect PATH``, what run_all does
     on the sim clock): the streams reach it within the process, and its ``stop()`` writes
@@ -195,9 +195,14 @@ def collector_node(path):
 
     node = Node("run_all_collector")
     raw = {"object": [], "state": []}
-    qos = observer_qos()
-    node.create_subscription(Odometry, "object/state", raw["object"].append, qos, raw=True)
-    node.create_subscription(JointState, "controller/state", raw["state"].append, qos, raw=True)
+    if intra is not None:
+        # The composed graph on the wall clock (runtime/intra.py): the controller hands over
+        # each /controller/state it publishes, a list append instead of a delivery.
+        intra.collected = {"state": raw["state"]}
+    else:
+        qos = observer_qos()
+        node.create_subscription(Odometry, "object/state", raw["object"].append, qos, raw=True)
+        node.create_subscription(JointState, "controller/state", raw["state"].append, qos, raw=True)
     node.stop = lambda: save_collected(path, raw)  # run_nodes calls stop() before destroying it
     return node
 
@@ -405,8 +410,10 @@ def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0)
     after_hold = [w for w in instants if np.any((t_hold <= w + 1e-9) & (t_hold >= w - HOLD_RECOVERY_S - 1e-9))]
     kept = [w for w in instants if w not in after_hold]
     # A safe hold is a run of consecutive held ticks: one warning in the plant's log each.
-    holds = int(np.count_nonzero(np.diff(np.sort(hold)) != 1)) + 1 if hold.size else 0
-    return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size), "safe_holds": holds,
+    hs = np.sort(hold)
+    starts = hs[np.r_[True, np.diff(hs) != 1]] if hs.size else hs
+    return {"late_command_ticks": int(late.size), "hold_ticks": int(hold.size), "safe_holds": int(starts.size),
+            "safe_hold_starts_s": [round(float(k) * dt, 6) for k in starts],
             "in_time_ticks": int(np.count_nonzero(keep & ok)),
             "internal_force_error_in_time_rms_N": rms_in, "internal_force_error_in_time_max_N": max_in,
             "late_affected_ticks": int(np.count_nonzero(keep & ~ok)),

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize
+from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize, tracking_lost
 
 from .monitor import collect, command_timing
 
@@ -40,7 +40,7 @@ UNITS = {
     "internal_force_error_in_time_rms_N": "N", "internal_force_error_in_time_max_N": "N",
     "late_affected_ticks": "plant periods", "internal_force_error_late_rms_N": "N",
     "internal_force_error_late_max_N": "N", "mse_in_time": "m^2 (x, y)", "mse_instants_in_time": "instants",
-    "mse_instants_after_hold": "s", "wall_time_s": "s", "wall_s_per_sim_s": "wall s per plant s",
+    "mse_instants_after_hold": "s", "tracking_lost_at_s": "s", "wall_time_s": "s", "wall_s_per_sim_s": "wall s per plant s",
 }
 
 #: The order the figures are printed in.
@@ -113,6 +113,9 @@ def progress_line(mon, t_plant: float, wall: float) -> str:
     else:
         rate = f"controller {ctrl[1] or 'starting'}"
     level = plant[1] if plant is not None else "not heard yet"
+    holds = int(plant[2].get("watchdog_engagements", 0) or 0) if plant is not None else 0
+    if holds:  # the plant's cumulative count: a hold is shown by the next line, however brief
+        level = f"{level or '-'}; {holds} safe hold{'s' if holds != 1 else ''} so far"
     log = getattr(mon, "log", None)
     n = len(log.parameter_changes) if log is not None else 0
     changed = f"  {n} live parameter change{'s' if n != 1 else ''}" if n else ""
@@ -297,6 +300,7 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
     if arrays["t"].size:
         out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"], t0=METRIC_T0_S))
+        out["tracking_lost_at_s"] = tracking_lost(arrays["t"], arrays["e"])
         if plant_timing is not None:
             out.update(command_timing(arrays, plant_timing, sc.sim.dt, t0=METRIC_T0_S))
     ctrl = mon.diag.get("dualarm/controller")
@@ -320,6 +324,37 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     out["scenario_values"] = _scenario_values(sc)
     out["_arrays"] = {k: v for k, v in arrays.items()}
     return out
+
+
+#: A safe hold is put down to a controller or reference that died (or was restarted) when it
+#: began within this window around the moment run_all saw the death (s of plant time): the
+#: plant holds 10 ms after the last command, run_all notices up to a few hundred ms later,
+#: and a restarted controller takes a second or more to command again.
+CAUSE_BEFORE_S, CAUSE_AFTER_S = 2.0, 5.0
+
+
+def explain_holds(s: dict) -> None:
+    """Name the cause of each safe hold (``safe_hold_events``) from the child events; a hold
+    no event explains is ``unexplained_safe_holds`` and makes the run an ERROR (:func:`verdict`).
+
+    >>> s = {"safe_hold_starts_s": [3.01, 9.5], "child_events": [{"child": "controller", "died_at_s": 3.2,
+    ...      "exit_code": -9, "action": "restarted"}]}
+    >>> explain_holds(s); s["unexplained_safe_holds"], s["safe_hold_events"][0]["cause"]
+    (1, "child 'controller' exited with code -9 at t = 3.200 s (restarted)")
+    """
+    events = []
+    for t in s.get("safe_hold_starts_s", []):
+        cause = None
+        for c in s.get("child_events", []):
+            died = c.get("died_at_s")
+            if c.get("child") in ("controller", "reference", "graph", "plant") and died is not None \
+                    and died - CAUSE_BEFORE_S <= t <= died + CAUSE_AFTER_S:
+                cause = (f"child '{c['child']}' exited with code {c.get('exit_code')} at t = {died:.3f} s "
+                         f"({c.get('action')})")
+                break
+        events.append({"t_s": t, "cause": cause})
+    s["safe_hold_events"] = events
+    s["unexplained_safe_holds"] = sum(e["cause"] is None for e in events)
 
 
 def _scenario_values(sc) -> dict:
@@ -348,8 +383,17 @@ def verdict(s: dict) -> tuple[str, str]:
     where = s.get("outputs", {}).get("dir")
     head = wrote("run_all", where) if where else "run_all: no outputs written (--output DIR keeps them)"
     n_w = f"{len(warns)} warning{'s' if len(warns) != 1 else ''}"
+    unexplained = s.get("unexplained_safe_holds", 0)
+    if unexplained:  # from the plant's whole-run counts: a hold nothing we know of caused
+        first = next(e["t_s"] for e in s.get("safe_hold_events", []) if e["cause"] is None)
+        errors = errors + [{"t_s": first, "source": "dualarm/plant",
+                            "message": f"{unexplained} safe hold{'s' if unexplained != 1 else ''} with no known "
+                                       "cause (the controller's commands stopped coming in time)"}]
+    if s.get("tracking_lost_at_s") is not None:
+        errors = errors + [{"t_s": s["tracking_lost_at_s"], "source": "tracking",
+                            "message": "the tracking error left the settling band after it had settled"}]
     if errors:
-        first = errors[0]
+        first = min(errors, key=lambda e: e.get("t_s", float("inf")))
         what = (f"t = {first['t_s']:.3f} s {first['source']}: {first['message']}" if "t_s" in first
                 else f"child '{first['child']}' exited with code {first['exit_code']} ({first.get('action')})")
         level, body = "ERROR", (f"{len(errors)} error{'s' if len(errors) != 1 else ''} during the run "
@@ -385,7 +429,7 @@ def summary_lines(s: dict) -> list[str]:
     w = s.get("windows", {})
     lines.append(f"  figures (errors over t >= {s.get('metric_window_s', [METRIC_T0_S])[0]:g} s unless said):")
     for key in FIGURES:
-        if key in s:
+        if key in s and not _absent(s[key]):
             lines.append(f"    {key:36s} {_fmt(s[key]):30s} {UNITS.get(key, ''):14s} {w.get(key, '')}")
     clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
     for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
@@ -399,6 +443,13 @@ def summary_lines(s: dict) -> list[str]:
     return lines
 
 
+def _absent(v) -> bool:
+    """A figure the run cannot have (NaN: no late tick to split off, no instant in a short
+    run): left out of the printed summary, kept in summary.json."""
+    vals = v if isinstance(v, (list, tuple)) else [v]
+    return bool(vals) and all(isinstance(x, float) and math.isnan(x) for x in vals)
+
+
 def _wall_line(s: dict) -> str:
     text = f"  wall time {s.get('wall_time_s', float('nan')):.1f} s, including start-up and teardown"
     if "wall_s_per_sim_s" in s:
@@ -409,9 +460,10 @@ def _wall_line(s: dict) -> str:
 def _event_lines(s: dict) -> list[str]:
     events = s.get("events", [])
     child = s.get("child_events", [])
-    if not events and not child:
+    n = len(events) + len(child) + len(s.get("safe_hold_events", [])) + (s.get("tracking_lost_at_s") is not None)
+    if not n:
         return ["  warnings and errors: none"]
-    lines = [f"  warnings and errors ({len(events) + len(child)}; t: plant time of the nodes' 1 Hz report that "
+    lines = [f"  warnings and errors ({n}; t: plant time of the nodes' 1 Hz report that "
              "first had it, t < 0: during start-up):"]
     timed = []
     for e in events:
@@ -423,6 +475,11 @@ def _event_lines(s: dict) -> list[str]:
         level = "WARN" if c.get("action") == "restarted" else "ERROR"
         timed.append((c.get("died_at_s", 0.0), f"{level:5s} child '{c['child']}' exited with code {c['exit_code']}: "
                                                f"{c.get('action')}"))
+    for h in s.get("safe_hold_events", []):
+        timed.append((h["t_s"], "ERROR dualarm/plant: safe hold, no known cause" if h["cause"] is None
+                      else f"WARN  dualarm/plant: safe hold, caused by {h['cause']}"))
+    if s.get("tracking_lost_at_s") is not None:
+        timed.append((s["tracking_lost_at_s"], "ERROR tracking: |e| left the settling band after it had settled"))
     lines += [f"    t = {t:8.3f} s  {text}" for t, text in sorted(timed, key=lambda x: x[0])]
     if s.get("events_dropped"):
         lines.append(f"    ... and {s['events_dropped']} more, not kept")

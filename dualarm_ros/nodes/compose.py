@@ -41,16 +41,26 @@ def main(argv=None) -> int:
     ap.add_argument("--nodes", default=",".join(NODES),
                     help="comma-separated nodes to run in this process: plant, controller, reference, viz "
                          "(default: the first three)")
+    ap.add_argument("--intra", action="store_true",
+                    help="wall clock: plant, controller and reference hand their 1 kHz streams and windows to "
+                         "each other by call, as rclcpp's intra-process communication (every topic still goes "
+                         "out for the other readers; dualarm_ros.runtime.intra)")
     ap.add_argument("--collect", metavar="PATH",
                     help="also collect /object/state and /controller/state in this process and write them "
                          "to PATH (.npz) at exit: run_all's summary on the sim clock "
                          "(dualarm_ros.launch.monitor.collector_node)")
     args = ap.parse_args(remove_ros_args(argv)[1:])
     nodes = makers([n for n in args.nodes.split(",") if n])
+    intra = None
+    if args.intra:
+        from ..runtime.intra import IntraProcess
+
+        intra = IntraProcess()
+        nodes = [(lambda make=make: make(intra=intra)) if make.__name__ != "VizNode" else make for make in nodes]
     if args.collect:
         from ..launch.monitor import collector_node
 
-        nodes.append(lambda: collector_node(args.collect))
+        nodes.append(lambda: collector_node(args.collect, intra))
     return run_nodes(nodes, argv)
 
 

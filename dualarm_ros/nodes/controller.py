@@ -73,8 +73,12 @@ STATE_FIELDS = CONTROLLER_STATE_FIELDS
 
 
 class ControllerNode(Node):
-    def __init__(self):
+    def __init__(self, intra=None):
+        """``intra``: the composed graph's :class:`~dualarm_ros.runtime.intra.IntraProcess`;
+        states, wrenches and reference windows then come from the nodes beside it, by call,
+        and each is answered at once, with no deadline loop of its own."""
         super().__init__("controller")
+        self.intra = intra
         self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
                                          on_change=self.on_params)
         sc = self.scenario = self.params.scenario
@@ -153,25 +157,12 @@ class ControllerNode(Node):
         # The 1 kHz inputs arrive serialized; the plant's layout is read in place (cdr.py).
         self.js_tpl = joint_state_template(self.names, ("position", "velocity", "effort"))
         self.w_tpl = wrench_template("world")
-        plant_subs = [self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)]
-        for i in range(self.k_arms):
-            plant_subs.append(self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
-                                                       lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True))
-        qos_ref = qos_reference(sc.graph)
-        # Reference windows come 0.2 s ahead: taken as bytes, decoded as idle work (a
-        # window's decode costs ~0.3 ms, which at the wrong moment delayed a tick).
         self.idle = IdleWork()
-        ref_subs = [self.create_subscription(JointTrajectory, "reference/trajectory",
-                                             lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True),
-                    self.create_subscription(JointTrajectory, "reference/internal_force",
-                                             lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)]
-        # One plant's states and wrenches, one reference (sources.py).
         self.source_gates = {}
-        for group, what, subs in (("plant", "states and wrenches", plant_subs),
-                                  ("reference", "reference windows", ref_subs)):
-            gate = SourceGate(self, group, what, [sub.topic_name for sub in subs], self.rejected, SOURCE_TIMEOUT_S,
-                              declare_follow(self, group))
-            self.source_gates.update({sub: gate for sub in subs})
+        if intra is not None:
+            intra.controller = self  # inputs by call (runtime/intra.py): no subscriptions
+        else:
+            self._subscribe_inputs(sc)
         qos = stream_qos(self.lockstep)  # keep all on the sim clock: no observer loses a tick
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
         self.pub_arr = (self.create_publisher(Float64MultiArray, "effort_controller/commands", qos)
@@ -185,11 +176,32 @@ class ControllerNode(Node):
         self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"),
                           clock=rclpy.clock.Clock())
         self.loop = None
-        if not self.lockstep and self.epoch_known:
+        if not self.lockstep and self.epoch_known and intra is None:
             self._start_loop()
         log_startup(self, f"controller: {sc.method}, {self.k_arms} arms, internal force "
                                f"'{sc.controller.internal_force}', "
                                f"{'lockstep' if self.lockstep else 'wall-clock deadline loop'}")
+
+    def _subscribe_inputs(self, sc) -> None:
+        """The 1 kHz inputs and the reference windows, each behind its source gate."""
+        plant_subs = [self.create_subscription(JointState, "joint_states", self.on_state_raw, QOS_STREAM, raw=True)]
+        for i in range(self.k_arms):
+            plant_subs.append(self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
+                                                       lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True))
+        qos_ref = qos_reference(sc.graph)
+        # Reference windows come 0.2 s ahead: taken as bytes, decoded as idle work (a
+        # window's decode costs ~0.3 ms, which at the wrong moment delayed a tick).
+        ref_subs = [self.create_subscription(JointTrajectory, "reference/trajectory",
+                                             lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True),
+                    self.create_subscription(JointTrajectory, "reference/internal_force",
+                                             lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)]
+        # One plant's states and wrenches, one reference (sources.py).
+        self.source_gates = {}
+        for group, what, subs in (("plant", "states and wrenches", plant_subs),
+                                  ("reference", "reference windows", ref_subs)):
+            gate = SourceGate(self, group, what, [sub.topic_name for sub in subs], self.rejected, SOURCE_TIMEOUT_S,
+                              declare_follow(self, group))
+            self.source_gates.update({sub: gate for sub in subs})
 
     def _start_loop(self) -> None:
         phase = step_ns(self.scenario.graph.controller_phase)
@@ -286,6 +298,15 @@ class ControllerNode(Node):
         self.state_arrival_ns.append(time.time_ns() - stamp)
         if self.pending is not None and self.inputs.ready(self.pending):
             self.run_tick(time.time_ns())
+
+    def take_intra(self, stamp_w: int, forces, stamp: int, pos, vel) -> None:
+        """The plant of this process published its wrench samples and state k (runtime/intra.py):
+        stored as the topics' would be, and tick k computed at once (the plant integrates
+        period k with the answer)."""
+        for i, (fx, fy) in enumerate(forces):
+            self._store_wrench(i, stamp_w, fx, fy)
+        self.pending = self._tick_of_ns(stamp)
+        self._store_state(stamp, pos, vel)
 
     def on_wrench_raw(self, i: int, data: bytes) -> None:
         if self.w_tpl.matches(data):
@@ -401,6 +422,8 @@ class ControllerNode(Node):
             self._refuse(k, why, f"{why}; controller memory reset", True)
             return False
         self.pub_cmd.publish(self.cmd_tpl.pack({"stamp": stamp_ns}, {"effort": flat}))
+        if self.intra is not None:
+            self.intra.command(stamp_ns, taus)
         if self.pub_arr is not None:
             self.pub_arr.publish(self.cmd_arr_tpl.pack({}, {"data": flat}))
             self.arr_sent += 1
@@ -408,9 +431,12 @@ class ControllerNode(Node):
         self.k_done = k
         if k % self.state_every == 0:
             o = self.ctrl.out
-            self.pub_state.publish(self.state_tpl.pack({"stamp": stamp_ns}, {"position": (
+            data = self.state_tpl.pack({"stamp": stamp_ns}, {"position": (
                 o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
-                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat, *self.ctrl.state.load_hat)}))
+                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat, *self.ctrl.state.load_hat)})
+            self.pub_state.publish(data)
+            if self.intra is not None:
+                self.intra.collect("state", data)
             self.states_sent += 1
         if not self.lockstep:
             self.state_age_ns.append(now_ns - stamp_ns)

@@ -70,8 +70,11 @@ from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, 
 
 
 class PlantNode(Node):
-    def __init__(self):
+    def __init__(self, intra=None):
+        """``intra``: the composed graph's :class:`~dualarm_ros.runtime.intra.IntraProcess`;
+        commands then come from the controller beside it, by call, not from the topic."""
         super().__init__("plant")
+        self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
         self.declare_parameter("lockstep", False, ParameterDescriptor(
@@ -169,14 +172,17 @@ class PlantNode(Node):
         if self.command_interface not in ("joint_state", "multiarray"):
             raise SystemExit(fatal(self, f"command_interface = {self.command_interface!r} is not allowed: "
                                          "one of 'joint_state', 'multiarray'") or 2)
-        if self.command_interface == "joint_state":
+        self.source_gates = {}
+        if intra is not None:
+            intra.plant = self  # commands by call (runtime/intra.py): no subscription
+        elif self.command_interface == "joint_state":
             sub = self.create_subscription(JointState, "joint_commands", self.on_command_raw, QOS_STREAM, raw=True)
         else:
             sub = self.create_subscription(Float64MultiArray, "effort_controller/commands", self.on_multiarray,
                                            QOS_STREAM)
-        # One controller at a time (sources.py).
-        self.source_gates = {sub: SourceGate(self, "controller", "commands", [sub.topic_name], self.rejected,
-                                             SOURCE_TIMEOUT_S, declare_follow(self, "controller"))}
+        if intra is None:  # one controller at a time (sources.py)
+            self.source_gates = {sub: SourceGate(self, "controller", "commands", [sub.topic_name], self.rejected,
+                                                 SOURCE_TIMEOUT_S, declare_follow(self, "controller"))}
         self.idle = IdleWork()
         self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"), clock=rclpy.clock.Clock())
 
@@ -193,8 +199,11 @@ class PlantNode(Node):
             self.publish_clock(0)
         else:
             self.catch_up_wait_ns = int(round(sc.graph.catch_up_wait * NS_PER_S))
+            # Composed (intra): the command answering each state is in before the tick ends,
+            # and no other process waits on this loop's timing, so it sleeps, never spins.
             self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
-                                     catch_up=True, first_tick=0, not_before=self.catch_up_hold)
+                                     catch_up=True, first_tick=0, not_before=self.catch_up_hold,
+                                     spin_ns=0 if intra is not None else None)
         log_startup(self,
             f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {self.substeps} RK4 substeps, "
             f"{'lockstep sim clock' if self.lockstep else f'wall clock, epoch {self.epoch_ns}'}")
@@ -284,6 +293,11 @@ class PlantNode(Node):
         if taus is not None:
             self._accept(stamp_to_ns(msg.header.stamp), taus)
 
+    def take_intra(self, stamp_ns: int, taus) -> None:
+        """A command from the controller of this process (runtime/intra.py): checked by it
+        already (finite, within graph.max_command_torque), so only its stamp is."""
+        self._accept(stamp_ns, taus)
+
     def on_multiarray(self, msg: Float64MultiArray) -> None:
         if len(msg.data) != len(self.names):
             self.rejected.add(f"wrong number of joints (expected {len(self.names)})")
@@ -343,12 +357,15 @@ class PlantNode(Node):
         for pub, (fx, fy) in zip(self.pub_w, self.F_sample):
             pub.publish(self.w_tpl.pack({"stamp": ns_w}, {"fx": fx, "fy": fy}))
         self.published_wall.append((self.k, time.time_ns()))
+        pos, vel = [v for q in qs for v in q], [v for q in qds for v in q]
         self.pub_js.publish(self.js_tpl.pack({"stamp": ns}, {
-            "position": [v for q in qs for v in q], "velocity": [v for q in qds for v in q],
-            "effort": [v for t in self.tau_applied for v in t]}))
-        self.pub_odom.publish(self.odom_tpl.pack({"stamp": ns}, {
-            "x": self.x[0], "y": self.x[1], "vx": self.xd[0], "vy": self.xd[1]}))
+            "position": pos, "velocity": vel, "effort": [v for t in self.tau_applied for v in t]}))
+        odom = self.odom_tpl.pack({"stamp": ns}, {"x": self.x[0], "y": self.x[1], "vx": self.xd[0], "vy": self.xd[1]})
+        self.pub_odom.publish(odom)
         self.sent += 1
+        if self.intra is not None:
+            self.intra.collect("object", odom)
+            self.intra.state(ns_w, self.F_sample, ns, pos, vel)  # the controller answers now
         if not self.lockstep:
             self.publish_done_ns.append(time.time_ns() - ns)
 

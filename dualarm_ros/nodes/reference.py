@@ -51,8 +51,11 @@ POLL_NS = 5_000_000
 
 
 class ReferenceNode(Node):
-    def __init__(self):
+    def __init__(self, intra=None):
+        """``intra``: the composed graph's :class:`~dualarm_ros.runtime.intra.IntraProcess`;
+        each window is then also handed to the controller beside it, by call."""
         super().__init__("reference")
+        self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
         self.declare_parameter("lockstep", False, ParameterDescriptor(
@@ -87,14 +90,22 @@ class ReferenceNode(Node):
         # of a sim clock that runs faster than real time. (Not an executor timer: in one
         # process with the 1 kHz nodes the executor only runs between their ticks.) On the
         # wall clock it polls half a period after the plant's tick, when the others are idle.
-        self.loop = DeadlineLoop(self.epoch_ns if not self.lockstep else time.time_ns(), POLL_NS,
-                                 self.dt_ns // 2, lambda k, now: self.poll(), "reference")
+        # Composed (intra): polled by the plant's every tick instead, on plant time, so the
+        # windows keep ahead of a plant that catches up after a stall (runtime/intra.py).
+        self.loop = None if intra is not None else DeadlineLoop(
+            self.epoch_ns if not self.lockstep else time.time_ns(), POLL_NS, self.dt_ns // 2,
+            lambda k, now: self.poll(), "reference")
+        if intra is not None:
+            intra.reference_node = self
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
         log_startup(self, f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
                                f"every {self.every} periods")
 
     def now_tick(self) -> int:
+        if self.intra is not None:  # the plant's tick, in this process
+            plant = self.intra.plant
+            return plant.k if plant is not None else 0
         if self.lockstep:
             refresh_sim_time(self)  # the lean loop takes /clock only on demand (rcl.clock_subscription)
             return self.get_clock().now().nanoseconds // self.dt_ns
@@ -146,6 +157,8 @@ class ReferenceNode(Node):
         fmsg.points = fpts
         self.pub_force.publish(fmsg)
         self.pub_traj.publish(msg)
+        if self.intra is not None:
+            self.intra.reference(msg, fmsg)
         self.next_first = first + n
         self.windows += 1
 

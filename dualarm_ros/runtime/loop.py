@@ -37,11 +37,18 @@ class DeadlineLoop:
     ticks run back to back; otherwise (the controller) they are skipped and counted.
     ``not_before()``, if given, may hold a tick back past its deadline: it returns a wall
     time (ns) before which the tick must not fire, or 0 (the plant's paced catch-up).
+
+    ``spin_ns``: how long before its deadline the loop stops waiting and spins (default
+    :data:`WAKE_EARLY_NS`), so the tick fires on time for a reader in another process.
+    0 for a loop no other process waits on (the composed graph, :mod:`.intra`): it sleeps
+    to the deadline and fires when it wakes, a few tens of µs late, with no CPU spent spinning.
     """
 
     def __init__(self, epoch_ns: int, period_ns: int, phase_ns: int, tick, name: str = "deadline",
-                 catch_up: bool = False, first_tick: int | None = None, not_before=None):
+                 catch_up: bool = False, first_tick: int | None = None, not_before=None,
+                 spin_ns: int | None = None):
         self.epoch_ns, self.period_ns, self.phase_ns = epoch_ns, period_ns, phase_ns
+        self.spin_ns = WAKE_EARLY_NS if spin_ns is None else spin_ns
         self.tick = tick
         self.not_before = not_before
         self.held = False  # whether next_deadline_ns() returned a not_before() hold
@@ -155,7 +162,21 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                     else:
                         time.sleep((due - now) / NS_PER_S)
                     continue
-                if first is not None and due - now <= WAKE_EARLY_NS:
+                if first is not None and first.spin_ns == 0 and due <= now:
+                    # A loop no other process waits on, behind its deadline (a stalled or
+                    # starved machine: it catches up tick by tick). What is rare still runs
+                    # at its own pace between the ticks, or the diagnostics and parameter
+                    # services would wait for the whole catch-up.
+                    if now >= next_exec:
+                        executor.spin_once(timeout_sec=0.0)
+                        next_exec = now + EXECUTOR_EVERY_COMPOSED_NS
+                    else:
+                        urgent = next((idle for idle in idles if idle.urgent(time.monotonic_ns())), None)
+                        if urgent is not None:
+                            urgent.step()
+                    first.fire()
+                    continue
+                if first is not None and due - now <= first.spin_ns:
                     # Close to the deadline: take what has arrived (a state that came just
                     # before the tick), then spin the last stretch (waking from a wait is
                     # ~0.1 ms late here, a spin is on time) and fire.
@@ -165,18 +186,22 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         pass
                     first.fire()
                     continue
-                timeout = EXECUTOR_EVERY_NS if due is None else due - now - WAKE_EARLY_NS
-                if timeout > IDLE_SLACK_NS // 2 and idles:
+                timeout = EXECUTOR_EVERY_NS if due is None else due - now - first.spin_ns
+                # A loop no other process waits on (spin_ns 0: the composed graph) may start
+                # its tick a little late, so what is rare runs whenever it is due; a loop that
+                # another process waits on keeps the slack for it.
+                exact = first is None or first.spin_ns > 0
+                if idles and (timeout > IDLE_SLACK_NS // 2 or not exact):
                     # Half the slack will do for a queue that has waited too long (several
                     # nodes in one process leave little room between their deadlines).
                     busy = next((idle for idle in idles if idle.jobs and (
-                        timeout > IDLE_SLACK_NS or idle.urgent(time.monotonic_ns()))), None)
+                        timeout > IDLE_SLACK_NS or not exact or idle.urgent(time.monotonic_ns()))), None)
                     if busy is not None:
                         busy.step()
                         continue
-                if now >= next_exec and timeout > EXECUTOR_SLACK_NS:
+                if now >= next_exec and (timeout > EXECUTOR_SLACK_NS or not exact):
                     executor.spin_once(timeout_sec=0.0)
-                    next_exec = now + EXECUTOR_EVERY_NS
+                    next_exec = now + (EXECUTOR_EVERY_NS if exact else EXECUTOR_EVERY_COMPOSED_NS)
                     continue
                 timeout = min(timeout, MAX_WAIT_NS)
                 if not table:
@@ -281,6 +306,12 @@ EXECUTOR_EVERY_NS = 20_000_000
 
 
 EXECUTOR_SLACK_NS = 600_000
+
+#: How often the executor runs beside a loop no other process waits on (the composed
+#: graph): one ``spin_once`` over its four nodes' services and timers cost about 3 ms of
+#: Python here, so 50 a second was 7 % of a core; parameter calls are answered within
+#: this long.
+EXECUTOR_EVERY_COMPOSED_NS = 100_000_000
 
 
 #: The longest single wait. A message occasionally fails to wake a waiting rcl wait set
