@@ -43,6 +43,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -401,6 +402,7 @@ def main(argv=None) -> int:
                 t_plant = t_new
                 if not cpu0 and (js is not None or t_plant > 0):
                     cpu0.update({name: cpu_ticks(p.pid) for name, p in children.items()})
+                    cpu0["run_all"] = cpu_ticks(os.getpid())  # the monitor: an observer too
                     cpu0["_wall"] = time.monotonic()
             if time.monotonic() - last_print >= 1.0:
                 last_print = time.monotonic()
@@ -424,7 +426,7 @@ def main(argv=None) -> int:
                           f"{t_plant:.3f} s (plant: {plant_msg or '-'})")
                 break
     finally:
-        cpu = cpu_percent(children, cpu0)
+        cpu = cpu_percent(dict(children, run_all=SimpleNamespace(pid=os.getpid())), cpu0)
         # The graph first, the recorder last, so it records everything the graph sent.
         killed = stop_children({n: p for n, p in children.items() if n != "record"})
         killed += stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
@@ -446,7 +448,7 @@ def main(argv=None) -> int:
     if args.counts_dir is not None:
         shutil.rmtree(args.counts_dir, ignore_errors=True)
     if plant_timing is None:
-        print(f"run_all: no plant timing file from this run (the plant did not exit cleanly); "
+        print("run_all: no plant timing file from this run (the plant did not exit cleanly); "
               "the summary has no in-time figures", file=sys.stderr, flush=True)
     summary = summarize_run(mon, sc, epoch_ns, args, wall, plant_timing)
     if limit is not None:

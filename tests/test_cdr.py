@@ -180,3 +180,31 @@ def test_templates_pack_what_rclpy_and_rosbags_decode():
     assert (back.header.stamp.sec, back.header.stamp.nanosec, list(back.effort)) == (1, 7, [5.0, 6.0])
     back = deserialize_message(od, Odometry)
     assert (back.pose.pose.position.y, back.twist.twist.linear.y, back.child_frame_id) == (0.25, 2.0, "object")
+
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+_floats = st.lists(st.floats(allow_nan=False, width=64), max_size=4)
+
+
+@given(stamp=st.integers(0, (2**31 - 1) * 1_000_000_000), frame=st.sampled_from(["world", "", "w", "abc"]),
+       names=st.lists(st.sampled_from(["object_x", "object_y", "arm1_fx", "a"]), max_size=5),
+       points=st.lists(st.tuples(_floats, _floats, _floats, _floats, st.integers(0, (2**31 - 1) * 1_000_000_000)), max_size=6))
+def test_joint_trajectory_cdr_is_encode_of_the_message(stamp, frame, names, points):
+    """The reference windows' direct writer: the bytes ``encode`` writes for the same message,
+    which rclpy and rosbags decode (the tests above), for any layout and alignment."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from dualarm_ros.runtime.cdr import joint_trajectory_cdr
+
+    m = JointTrajectory()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    m.header.frame_id, m.joint_names = frame, list(names)
+    for pos, vel, acc, eff, t_ns in points:
+        p = JointTrajectoryPoint(positions=pos, velocities=vel, accelerations=acc, effort=eff)
+        p.time_from_start.sec, p.time_from_start.nanosec = divmod(t_ns, 1_000_000_000)
+        m.points.append(p)
+    data = joint_trajectory_cdr(stamp, frame, names, points)
+    assert data == encode(m)
+    assert deserialize_message(data, JointTrajectory) == m

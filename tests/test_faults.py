@@ -114,7 +114,7 @@ def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_pa
 def _stall_once(ros_env, out_dir):
     """One 7 s wall-clock run with plant and controller stopped for 60 ms at t = 3 s:
     (stall window in plant time, late states answered, safe holds' start times)."""
-    ra = run_all(["--clock", "wall", "--duration", "7", "--output", str(out_dir)], ros_env)
+    ra = run_all(["--clock", "wall", "--no-compose", "--duration", "7", "--output", str(out_dir)], ros_env)
     try:
         ra.wait_plant_time(3)
         pids = [child_pid(ra.pid, f"dualarm_ros.nodes.{n}") for n in ("plant", "controller")]
@@ -276,7 +276,7 @@ def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_pat
     rejects and counts them, stays finite, and the real controller keeps the object on
     track. The flood's rate and the loop's timing under it are printed
     (targets live in the bench)."""
-    ra = run_all(["--clock", "wall", "--duration", "20", "--output", str(tmp_path)], ros_env)
+    ra = run_all(["--clock", "wall", "--no-compose", "--duration", "20", "--output", str(tmp_path)], ros_env)
     try:
         ra.wait_plant_time(2)
         # The rogue waits for the plant's subscription, then floods for 5 s; 20 s of plant

@@ -249,7 +249,7 @@ def test_ctrl_c_leaves_no_orphans(ros_env):
     ra = run_all(["--clock", "wall", "--duration", "60"], ros_env, start_new_session=True)
     try:
         ra.wait_plant_time(1.0)  # the graph is up and running
-        kids = wait_until(lambda: len(children(ra.pid)) >= 3, "the launcher's three children") and children(ra.pid)
+        kids = wait_until(lambda: len(children(ra.pid)) >= 2, "the launcher's two children (graph, viz)") and children(ra.pid)
         os.killpg(ra.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         out = ra.finish(120)
     finally:
@@ -270,7 +270,7 @@ def test_ctrl_c_leaves_no_orphans(ros_env):
 
 
 def test_launcher_names_a_child_that_dies(ros_env):
-    ra = run_all(["--clock", "wall", "--duration", "60"], ros_env)
+    ra = run_all(["--clock", "wall", "--no-compose", "--duration", "60"], ros_env)
     try:
         ra.wait_plant_time(1.0)  # the graph is up and running
         os.kill(child_pid(ra.pid, "dualarm_ros.nodes.controller"), signal.SIGKILL)

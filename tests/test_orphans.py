@@ -36,7 +36,7 @@ def test_sigkill_of_run_all_leaves_no_orphans(ros_env, tmp_path, moment, record)
     bag = tmp_path / "bag"
     args = ["--clock", "wall", "--duration", "120"] + (["--record", str(bag)] if record else [])
     launched = run_all(args, ros_env)
-    want = 4 if record else 3
+    want = 3 if record else 2  # the composed graph, viz, the recorder
     kids = []
     try:
         kids = wait_until(lambda: (lambda k: k if len(k) >= want else None)(children(launched.pid)),

@@ -145,7 +145,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     plant rejects all of its commands under their own reason, names it, and tracks as
     without it. Its own count of commands sent (its timing file) is what the plant's
     rejections are compared with, however many the machine's load let it send."""
-    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
+    ra = run_all(["--clock", "wall", "--no-compose", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
                   "--timing", str(tmp_path / "timing")], ros_env)
     second_timing = tmp_path / "controller_b.npz"
     try:
@@ -199,7 +199,7 @@ def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from
     the start: the controller follows the first it heard and tracks the paper's, judged
     at the instants while the second streamed (9 s of plant time once named)."""
-    ra = run_all(["--clock", "wall", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
+    ra = run_all(["--clock", "wall", "--no-compose", "--duration", str(UNTIL_STOPPED_S), "--output", str(tmp_path),
                   "--timing", str(tmp_path / "timing")], ros_env)
     second = None
     try:

@@ -303,6 +303,9 @@ class ControllerNode(Node):
         """The plant of this process published its wrench samples and state k (runtime/intra.py):
         stored as the topics' would be, and tick k computed at once (the plant integrates
         period k with the answer)."""
+        now = time.time_ns()
+        self.tick_wall.append(now)  # the tick opens with the plant's (rate and period error)
+        self.ticks += 1
         for i, (fx, fy) in enumerate(forces):
             self._store_wrench(i, stamp_w, fx, fy)
         self.pending = self._tick_of_ns(stamp)
@@ -381,6 +384,17 @@ class ControllerNode(Node):
         self.traj_received_ns = time.time_ns()
         if self.lockstep:
             self.try_lockstep()
+
+    def take_reference_intra(self, first: int, knots, forces) -> None:
+        """A window from the reference of this process (runtime/intra.py), decoded already;
+        merged under the same rules as one from the topics."""
+        if knots and self._window_in_time(first, first + len(knots) - 1):
+            with self.lock:
+                self.reference.add_trajectory(first, knots)
+            self.traj_received_ns = time.time_ns()
+        if forces and self._window_in_time(forces[0][0], forces[-1][0]):
+            with self.lock:
+                self.reference.add_internal_force(forces, self.k_done)
 
     def on_force_ref(self, msg: JointTrajectory) -> None:
         try:

@@ -25,25 +25,26 @@ import sys
 import time
 
 import rclpy
-from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
+from ..runtime.cdr import joint_trajectory_cdr
 from ..runtime.diagnostics import Counter, publish_status, sent_counts
 from ..runtime.idle import log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.process import fatal, run_node
 from ..runtime.rcl import refresh_sim_time
-from ..runtime.stamps import NS_PER_S, set_stamp, step_ns
+from ..runtime.stamps import NS_PER_S, step_ns
 from ..runtime.topics import internal_force_names, qos_reference
+from .reference_windows import TRAJECTORY_NAMES
 
 
 #: How often the reference node checks whether a window is due (wall time).
@@ -117,48 +118,34 @@ class ReferenceNode(Node):
         if end - self.next_first >= self.every:
             self.publish_window(self.next_first, end - self.next_first)
 
-    def _duration(self, j: int) -> Duration:
-        d = Duration()
-        d.sec, d.nanosec = divmod(j * self.dt_ns, NS_PER_S)
-        return d
-
     def publish_window(self, first: int, n: int) -> None:
         """Knots first .. first + n - 1 of x_d, and the F_Id profile over the same span.
 
         Windows follow each other without overlap, so each is small: decoding one costs
         the controller about 7 µs per knot, and a window of 0.5 s (the first design) took
-        3-6 ms, i.e. several missed 1 kHz ticks.
+        3-6 ms, i.e. several missed 1 kHz ticks. The bytes are built directly
+        (:func:`~dualarm_ros.runtime.cdr.joint_trajectory_cdr`); in the composed graph the
+        knots themselves go to the controller beside it.
         """
-        msg = JointTrajectory()
-        set_stamp(msg.header.stamp, self.epoch_ns)
-        msg.header.frame_id = "world"
-        msg.joint_names = ["object_x", "object_y"]
-        pts = []
+        dt_ns = self.dt_ns
+        knots, pts = [], []
         for j in range(first, first + n):
             x, v, a = self.ref.state(j * self.dt)
-            p = JointTrajectoryPoint()
-            p.positions, p.velocities, p.accelerations = list(x), list(v), list(a)
-            p.time_from_start = self._duration(j)
-            pts.append(p)
-        msg.points = pts
-        fmsg = JointTrajectory()
-        fmsg.header = msg.header
-        fmsg.joint_names = list(self.names_f)
-        fpts = []
+            knots.append((x, v, a))
+            pts.append((x, v, a, (), j * dt_ns))
+        forces, fpts = [], []
         last = None
         for j in range(first, first + n):
             val = self.ref.internal_force(j * self.dt)
             if val != last:
-                p = JointTrajectoryPoint()
-                p.effort = [float(v) for v in val]
-                p.time_from_start = self._duration(j)
-                fpts.append(p)
+                val = tuple(float(f) for f in val)
+                forces.append((j, val))
+                fpts.append(((), (), (), val, j * dt_ns))
                 last = val
-        fmsg.points = fpts
-        self.pub_force.publish(fmsg)
-        self.pub_traj.publish(msg)
+        self.pub_force.publish(joint_trajectory_cdr(self.epoch_ns, "world", self.names_f, fpts))
+        self.pub_traj.publish(joint_trajectory_cdr(self.epoch_ns, "world", TRAJECTORY_NAMES, pts))
         if self.intra is not None:
-            self.intra.reference(msg, fmsg)
+            self.intra.reference(first, knots, forces)
         self.next_first = first + n
         self.windows += 1
 

@@ -36,10 +36,12 @@ ticks commanded in time, fault handling); what only holds on a quiet one (every 
 commanded, no watchdog engagement, rate, latency) is measured here, against ``TARGETS``.
 
 Variants (``--variant``, comma-separated): ``compose`` (plant, controller and reference as
-nodes of one process, ``run_all --compose``), ``processes`` (one process per node,
-run_all's default), each optionally with ``+rt`` (SCHED_FIFO for the 1 kHz processes)
-and ``+affinity`` (CPU pinning); ``both`` (the default) is ``processes+rt,compose+rt``
-(run_all's default, and with ``--compose``). The headline figures are the first variant's.
+nodes of one process handing their streams over in-process, run_all's default),
+``processes`` (one process per node, ``run_all --no-compose``), each optionally with
+``+rt`` (SCHED_FIFO for the 1 kHz processes) and ``+affinity`` (CPU pinning); ``both``
+(the default) is ``compose+rt,processes+rt``. The headline figures are the first
+variant's. ``--repeat N`` runs each N times, interleaved, and the CPU budget table
+(:data:`CPU_BUDGET`) gives the median per process.
 Speed targets live here, never in unit tests.
 """
 
@@ -63,6 +65,22 @@ from dualarm_sim.metrics import distribution
 #: What the graph should achieve on this project's test machine, idle (printed, never asserted).
 TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8,
            "watchdog_engagements": 0, "late_command_ticks": 0, "internal_force_rms_N": 0.1}
+
+#: The CPU budget of the default graph at 1 kHz with the recorder and viz (% of one core,
+#: from /proc, median over the runs): half of a 2-core machine in all.
+CPU_BUDGET = {"loop": 60.0, "viz": 5.0, "record": 20.0, "run_all": 5.0, "total": 100.0}
+
+#: The processes that make up the loop: the composed graph, or its three nodes.
+LOOP_PROCESSES = ("graph", "plant", "controller", "reference")
+
+
+def cpu_budget_rows(cpu: dict) -> dict:
+    """A run's CPU per budget line: the loop's processes summed, each observer, the total."""
+    rows = {"loop": sum(v for k, v in cpu.items() if k in LOOP_PROCESSES)}
+    for name in ("viz", "record", "run_all"):
+        rows[name] = cpu.get(name, 0.0)
+    rows["total"] = sum(cpu.values())
+    return rows
 
 
 def targets_line() -> str:
@@ -88,6 +106,9 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     plant = dict(np.load(work / "timing" / "plant.npz"))
     ctrl = dict(np.load(work / "timing" / "controller.npz"))
     ticks = ctrl["tick_wall_ns"].astype(np.int64)
+    if not ticks.size:  # the composed graph: the controller answers the plant's tick, in-process
+        late = plant["tick_late_ns"].astype(np.int64)
+        ticks = epoch_ns + np.arange(late.size, dtype=np.int64) * int(round(dt * 1e9)) + late
     period_err = np.abs(np.diff(ticks) - int(round(dt * 1e9))) / 1e6
     nominal = duration / dt
     sent_states = int(plant["sent"][0])
@@ -163,8 +184,7 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
     if base not in ("compose", "processes") or any(lv not in ("rt", "affinity", "noviz") for lv in levers):
         raise SystemExit(f"bench: variant {variant!r} is not allowed: compose or processes, optionally "
                          "followed by +rt, +affinity and/or +noviz (run_all --no-viz)")
-    if base == "compose":
-        cmd.append("--compose")
+    cmd.append("--compose" if base == "compose" else "--no-compose")
     cmd += [{"noviz": "--no-viz"}.get(lv, f"--{lv}") for lv in levers]
     if "rt" not in levers:
         cmd.append("--no-rt")
@@ -336,6 +356,7 @@ def print_table(res: dict) -> None:
     for i, name in enumerate(names):
         print(_row("CPU, % of one core" if i == 0 else "", *[
             f"{name} {r['cpu_percent'][name]:.0f}" if name in r["cpu_percent"] else "" for r in runs]))
+    print_cpu_budget(res)
     if res.get("ratios"):
         print("  ratios against the naive baseline (> 1: better than the baseline):")
         for k, v in res["ratios"].items():
@@ -343,9 +364,34 @@ def print_table(res: dict) -> None:
     sys.stdout.flush()
 
 
+def cpu_median(runs: list) -> dict:
+    """Per budget line (:func:`cpu_budget_rows`), the median over the runs (% of one core)."""
+    rows = [cpu_budget_rows(c) for c in runs]
+    return {k: float(np.median([r[k] for r in rows])) for k in CPU_BUDGET} if rows else {}
+
+
+def print_cpu_budget(res: dict) -> None:
+    """The CPU budget table: each variant's median per line against :data:`CPU_BUDGET`, with
+    the naive baseline's processes beside it."""
+    med = res.get("cpu_median") or {}
+    if not med:
+        return
+    n = max(len(v) for v in res.get("cpu_runs", {}).values())
+    base = (res.get("baseline") or {}).get("cpu_percent", {})
+    print(f"  CPU budget, % of one core (median of {n} run{'s' if n != 1 else ''}; target in brackets):")
+    print(_row("", *med, *(["naive baseline"] if base else [])))
+    for line, target in CPU_BUDGET.items():
+        what = {"loop": "plant + controller + reference", "viz": "viz", "record": "recorder",
+                "run_all": "run_all's monitor", "total": "all of the run"}[line]
+        cells = [f"{m[line]:.1f}{'' if m[line] <= target else ' OVER'}" for m in med.values()]
+        if base:
+            cells.append(f"{sum(base.values()):.1f}" if line in ("loop", "total") else "-")
+        print(_row(f"{what} [<= {target:g}]", *cells))
+
+
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_ros.bench --duration 20",
+    "python -m dualarm_ros.bench --duration 20 --repeat 3",
     "python -m dualarm_ros.bench --variant processes+rt --no-baseline -o /tmp/bench --keep",
     "python -m dualarm_ros.bench --lockstep --duration 10 --repeat 3",
 ]
@@ -366,8 +412,10 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, metavar="S", help="seconds of wall-clock run per variant")
     ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON here (default: only DIR/graph.json)")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
-                    "optionally +rt, +affinity, +noviz: SCHED_FIFO, CPU pinning, no viz node), or both (= processes+rt,compose+rt, "
-                    "run_all's default and its --compose)")
+                    "optionally +rt, +affinity, +noviz: SCHED_FIFO, CPU pinning, no viz node), or both (= compose+rt,processes+rt, "
+                    "run_all's default and its --no-compose)")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="run each variant N times, interleaved; the CPU budget table gives the medians")
     ap.add_argument("--no-baseline", action="store_true", help="skip the naive baseline")
     ap.add_argument("--no-floor", action="store_true", help="skip the plain loop alone (dualarm_ros.perf.loop_floor)")
     ap.add_argument("--witness", action="store_true", help="run a stall witness per CPU beside the graph and "
@@ -384,6 +432,8 @@ def main(argv=None) -> int:
                          "dualarm_ros.runtime.pm_qos) for the whole invocation, so the graph, the plain loop and the "
                          "baseline all run under it")
     args = ap.parse_args(argv)
+    if not 1 <= args.repeat <= 100:
+        ap.error(f"--repeat = {args.repeat} is out of range: allowed 1 to 100")
     if not args.duration > 0.0:
         ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     if isinstance(args.keep, str):      # the old --keep DIR
@@ -396,12 +446,17 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))  # 0-101: no port clashes
-    variants = ["processes+rt", "compose+rt"] if args.variant == "both" else args.variant.split(",")
-    res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None}
-    for v in variants:
-        print(f"bench: graph ({v}) for {args.duration:g} s ...", flush=True)
-        keep = args.output / v if args.keep else None
-        res["variants"][v] = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
+    variants = ["compose+rt", "processes+rt"] if args.variant == "both" else args.variant.split(",")
+    res = {"duration_s": args.duration, "variants": {}, "set": args.set, "idle_poll": held is not None,
+           "cpu_runs": {v: [] for v in variants}}
+    for i in range(args.repeat):  # interleaved, so a busy spell of the machine spreads over the variants
+        for v in variants:
+            print(f"bench: graph ({v}) for {args.duration:g} s, run {i + 1} of {args.repeat} ...", flush=True)
+            keep = args.output / (v if args.repeat == 1 else f"{v}-{i + 1}") if args.keep else None
+            fig = run_graph(args.duration, v, env, keep, witness=args.witness, sets=args.set)
+            res["cpu_runs"][v].append(fig["cpu_percent"])
+            res["variants"].setdefault(v, fig)  # the first run's figures; CPU as the median below
+    res["cpu_median"] = {v: cpu_median(runs) for v, runs in res["cpu_runs"].items()}
     if not args.no_floor:
         print(f"bench: a plain 1 kHz loop alone for {args.duration:g} s (the machine's floor) ...", flush=True)
         res["floor"] = floor(args.duration, env)
@@ -421,6 +476,7 @@ def main(argv=None) -> int:
                                                    "cpu_percent") if key in b}
         res["ratios"] = out["ratios"] = ratios(head, b)
     out["variants"] = res["variants"]
+    out["cpu_runs"], out["cpu_median"], out["cpu_budget"] = res["cpu_runs"], res["cpu_median"], CPU_BUDGET
     out["machine_stalls"] = head.get("machine_stalls")
     if res.get("floor"):
         out["floor"] = res["floor"]

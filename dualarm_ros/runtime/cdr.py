@@ -247,3 +247,72 @@ def float64_multiarray_template(n: int) -> CdrTemplate:
     from std_msgs.msg import Float64MultiArray
 
     return CdrTemplate(Float64MultiArray(), arrays={"data": (lambda m: m, "data", n)})
+
+
+def joint_trajectory_cdr(stamp_ns: int, frame_id: str, names, points) -> bytes:
+    """A trajectory_msgs/JointTrajectory as CDR bytes (little endian, XCDR1), built directly.
+
+    ``points``: ``(positions, velocities, accelerations, effort, time_from_start_ns)`` each,
+    sequences of floats. The reference node's windows: building the message objects and
+    letting rclpy serialize them cost about 0.4 ms per 20-knot window here; this packs each
+    point with one precompiled ``struct`` (one per layout and alignment). The same bytes
+    as :func:`encode` of the message (``tests/test_cdr.py``).
+    """
+    out = bytearray(b"\x00\x01\x00\x00")
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    out += struct.pack("<iI", sec, nsec)
+    _string(out, frame_id)
+    _align(out, 4)
+    out += struct.pack("<I", len(names))
+    for n in names:
+        _string(out, n)
+    _align(out, 4)
+    out += struct.pack("<I", len(points))
+    for pos, vel, acc, eff, t_ns in points:
+        st = _point_struct(len(pos), len(vel), len(acc), len(eff), (len(out) - 4) % 8)
+        s_, ns_ = divmod(int(t_ns), 1_000_000_000)
+        out += st.pack(len(pos), *pos, len(vel), *vel, len(acc), *acc, len(eff), *eff, s_, ns_)
+    return bytes(out)
+
+
+def _align(out: bytearray, n: int) -> None:
+    pad = (-(len(out) - 4)) % n
+    if pad:
+        out += b"\x00" * pad
+
+
+def _string(out: bytearray, s: str) -> None:
+    b = s.encode()
+    _align(out, 4)
+    out += struct.pack("<I", len(b) + 1) + b + b"\x00"
+
+
+_POINT_STRUCTS: dict = {}
+
+
+def _point_struct(n_pos: int, n_vel: int, n_acc: int, n_eff: int, phase: int) -> struct.Struct:
+    """The struct of one JointTrajectoryPoint with these sequence lengths, starting at an
+    offset that is ``phase`` mod 8 (the padding depends on it)."""
+    key = (n_pos, n_vel, n_acc, n_eff, phase)
+    st = _POINT_STRUCTS.get(key)
+    if st is None:
+        fmt, off = "<", phase
+
+        def pad(n):
+            nonlocal fmt, off
+            k = (-off) % n
+            fmt += "x" * k
+            off += k
+
+        for n in (n_pos, n_vel, n_acc, n_eff):
+            pad(4)
+            fmt += "I"
+            off += 4
+            if n:
+                pad(8)
+                fmt += "d" * n
+                off += 8 * n
+        pad(4)
+        fmt += "iI"
+        st = _POINT_STRUCTS[key] = struct.Struct(fmt)
+    return st

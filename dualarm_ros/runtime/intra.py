@@ -53,12 +53,12 @@ class IntraProcess:
         if plant is not None:
             plant.take_intra(stamp, taus)
 
-    def reference(self, trajectory, internal_force) -> None:
-        """The reference published a window (the two messages, unserialized)."""
+    def reference(self, first: int, knots, forces) -> None:
+        """The reference published a window: knots ``first ..`` of x_d (each ``(x, v, a)``)
+        and the F_Id points ``(tick, values)``, as the controller would decode them."""
         ctrl = self.controller
         if ctrl is not None:
-            ctrl.on_trajectory(trajectory)
-            ctrl.on_force_ref(internal_force)
+            ctrl.take_reference_intra(first, knots, forces)
 
     def collect(self, key: str, data: bytes) -> None:
         """A serialized message for run_all's summary (``launch/monitor.collector_node``)."""
