@@ -65,7 +65,7 @@ from ..runtime.process import run_node
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from .reference_windows import WindowRefused, internal_force_window, trajectory_window
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.rcl import publish_waiting
+from ..runtime.rcl import publish_waiting, raw_publish
 from ..runtime.topics import (CONTROLLER_STATE_FIELDS, MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
                               internal_force_names, joint_names, qos_reference, stream_qos)
 
@@ -172,6 +172,11 @@ class ControllerNode(Node):
             for pub in (self.pub_cmd, self.pub_arr, self.pub_state):
                 if pub is not None:
                     publish_waiting(pub, self.context)
+        # The hot path: one precompiled struct per message, rclpy's raw publish (cdr.py, rcl.py).
+        self.pack_cmd, self.send_cmd = self.cmd_tpl.packer("effort"), raw_publish(self.pub_cmd)
+        self.pack_state, self.send_state = self.state_tpl.packer("position"), raw_publish(self.pub_state)
+        if self.pub_arr is not None:
+            self.pack_arr, self.send_arr = self.cmd_arr_tpl.packer("data", stamp=None), raw_publish(self.pub_arr)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"),
                           clock=rclpy.clock.Clock())
@@ -435,20 +440,20 @@ class ControllerNode(Node):
             why = "non-finite torque computed" if not finite(flat) else "torque out of range computed"
             self._refuse(k, why, f"{why}; controller memory reset", True)
             return False
-        self.pub_cmd.publish(self.cmd_tpl.pack({"stamp": stamp_ns}, {"effort": flat}))
+        self.send_cmd(self.pack_cmd(stamp_ns, flat))
         if self.intra is not None:
             self.intra.command(stamp_ns, taus)
         if self.pub_arr is not None:
-            self.pub_arr.publish(self.cmd_arr_tpl.pack({}, {"data": flat}))
+            self.send_arr(self.pack_arr(None, flat))
             self.arr_sent += 1
         self.commands += 1
         self.k_done = k
         if k % self.state_every == 0:
             o = self.ctrl.out
-            data = self.state_tpl.pack({"stamp": stamp_ns}, {"position": (
+            data = self.pack_state(stamp_ns, (
                 o.e[0], o.e[1], o.s[0], o.s[1], o.F_hat[0], o.F_hat[1],
-                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat, *self.ctrl.state.load_hat)})
-            self.pub_state.publish(data)
+                o.tau_a[0], o.tau_a[1], x_d[0], x_d[1], *o.e_FI, *flat, *self.ctrl.state.load_hat))
+            self.send_state(data)
             if self.intra is not None:
                 self.intra.collect("state", data)
             self.states_sent += 1

@@ -62,7 +62,7 @@ from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from ..runtime.timing import declare_timing_file, write_timing
-from ..runtime.rcl import publish_waiting
+from ..runtime.rcl import publish_waiting, raw_publish
 from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names,
                               stream_qos)
 
@@ -162,6 +162,11 @@ class PlantNode(Node):
         if self.lockstep:  # a full keep-all queue makes publish wait, not fail
             for pub in (self.pub_js, *self.pub_w, self.pub_odom, self.pub_clock):
                 publish_waiting(pub, self.context)
+        # The hot path: one precompiled struct per message, rclpy's raw publish (cdr.py, rcl.py).
+        self.pack_w, self.pack_js = self.w_tpl.packer("fx", "fy"), self.js_tpl.packer("position", "velocity", "effort")
+        self.pack_odom = self.odom_tpl.packer("x", "y", "vx", "vy")
+        self.send_w = [raw_publish(pub) for pub in self.pub_w]
+        self.send_js, self.send_odom = raw_publish(self.pub_js), raw_publish(self.pub_odom)
         self.declare_parameter("command_interface", "joint_state", ParameterDescriptor(
             description="which command stream drives the plant: joint_state (stamped "
                         "sensor_msgs/JointState on joint_commands) or multiarray (ros2_control's "
@@ -354,14 +359,13 @@ class PlantNode(Node):
         qs, qds = self.system.joint_state(self.x, self.xd)
         ns = self.epoch_ns + self.k * self.dt_ns
         ns_w = self.epoch_ns + wrench_k * self.dt_ns
-        for pub, (fx, fy) in zip(self.pub_w, self.F_sample):
-            pub.publish(self.w_tpl.pack({"stamp": ns_w}, {"fx": fx, "fy": fy}))
+        for send, (fx, fy) in zip(self.send_w, self.F_sample):
+            send(self.pack_w(ns_w, fx, fy))
         self.published_wall.append((self.k, time.time_ns()))
         pos, vel = [v for q in qs for v in q], [v for q in qds for v in q]
-        self.pub_js.publish(self.js_tpl.pack({"stamp": ns}, {
-            "position": pos, "velocity": vel, "effort": [v for t in self.tau_applied for v in t]}))
-        odom = self.odom_tpl.pack({"stamp": ns}, {"x": self.x[0], "y": self.x[1], "vx": self.xd[0], "vy": self.xd[1]})
-        self.pub_odom.publish(odom)
+        self.send_js(self.pack_js(ns, pos, vel, [v for t in self.tau_applied for v in t]))
+        odom = self.pack_odom(ns, self.x[0], self.x[1], self.xd[0], self.xd[1])
+        self.send_odom(odom)
         self.sent += 1
         if self.intra is not None:
             self.intra.collect("object", odom)

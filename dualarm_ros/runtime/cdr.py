@@ -178,6 +178,63 @@ class CdrTemplate:
                 st.pack_into(buf, off, values)
         return bytes(buf)
 
+    def packer(self, *arrays: str, stamp: str | None = "stamp"):
+        """``f(stamp_ns, values, ...) -> bytes``: :meth:`pack` for a fixed set of slots, with
+        the whole message packed by one precompiled struct (the constant bytes between the
+        slots, names and frame ids included, go in as fixed values). The hot path's form:
+        about a third of :meth:`pack`'s cost here.
+
+        >>> from sensor_msgs.msg import JointState
+        >>> t = joint_state_template(["a", "b"])
+        >>> f = t.packer("position", "velocity", "effort")
+        >>> f(1_500_000_000, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0)) == t.pack(
+        ...     {"stamp": 1_500_000_000}, {"position": (1.0, 2.0), "velocity": (3.0, 4.0), "effort": (5.0, 6.0)})
+        True
+        """
+        slots = ([(self.stamp_offsets[stamp], "iI", None)] if stamp is not None else []) + [
+            (self.array_slots[a][0], f"{max(1, self.array_slots[a][2])}d", a) for a in arrays]
+        slots.sort()
+        fmt, consts, pos = "<", [], 0
+        order = []  # per slot, in message order: None (the stamp) or the index of its argument
+        for off, code, name in slots:
+            if off > pos:
+                fmt += f"{off - pos}s"
+                consts.append((len(order), self.buf[pos:off]))
+                order.append(("const", len(consts) - 1))
+            fmt += code
+            order.append(("stamp", None) if name is None else ("array", arrays.index(name)))
+            pos = off + struct.calcsize("<" + code)
+        tail = bytes(self.buf[pos:])
+        st = struct.Struct(fmt)
+        # The argument list in message order, constants in place; each call writes its
+        # numbers into their slices and packs the list once.
+        args, where = [], [None] * len(arrays)
+        stamp_at = None
+        for kind, i in order:
+            if kind == "const":
+                args.append(bytes(consts[i][1]))
+            elif kind == "stamp":
+                stamp_at = len(args)
+                args += [0, 0]
+            else:
+                n = max(1, self.array_slots[arrays[i]][2])
+                where[i] = (len(args), len(args) + n, self.array_slots[arrays[i]][2] == 0)
+                args += [0.0] * n
+        pack = st.pack
+        spans = [(i, a, b) for i, (a, b, single) in enumerate(where) if not single]
+        singles = [(i, a) for i, (a, _b, single) in enumerate(where) if single]
+
+        def f(ns, *values):
+            if stamp_at is not None:
+                args[stamp_at], args[stamp_at + 1] = divmod(ns, 1_000_000_000)
+            for i, a, b in spans:
+                args[a:b] = values[i]
+            for i, a in singles:
+                args[a] = values[i]
+            return pack(*args) + tail
+
+        return f
+
     def matches(self, data: bytes) -> bool:
         """True if ``data`` has this template's layout (so :meth:`unpack` reads it right)."""
         if len(data) != self.size:

@@ -201,9 +201,10 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         continue
                 if now >= next_exec and (timeout > EXECUTOR_SLACK_NS or not exact):
                     executor.spin_once(timeout_sec=0.0)
-                    next_exec = now + (EXECUTOR_EVERY_NS if exact else EXECUTOR_EVERY_COMPOSED_NS)
+                    next_exec = now + (EXECUTOR_EVERY_NS if exact and first is not None else EXECUTOR_EVERY_COMPOSED_NS)
                     continue
-                timeout = min(timeout, MAX_WAIT_NS)
+                # Without deadlines (run_all's monitor) nothing is due: wait longer.
+                timeout = min(timeout, MAX_WAIT_NS if first is not None else IDLE_WAIT_NS)
                 if not table:
                     time.sleep(timeout / NS_PER_S)
                     continue
@@ -319,6 +320,11 @@ EXECUTOR_EVERY_COMPOSED_NS = 100_000_000
 #: step when the wait lasted up to the 20 ms executor period); with deadlines every 1 ms
 #: the wall clock never waits longer anyway.
 MAX_WAIT_NS = 1_000_000
+
+
+#: The longest wait of a loop with no deadline at all (run_all's monitor: 1 Hz diagnostics
+#: and parameter events), so it does not wake 1000 times a second for nothing.
+IDLE_WAIT_NS = 20_000_000
 
 
 #: Wake this long before a deadline and spin the rest (measured wake-up lateness of an rcl

@@ -237,3 +237,19 @@ def publish_waiting(pub, context) -> None:
             raise
 
     pub.publish = publish
+    pub.dualarm_waits = True  # raw_publish keeps this wrapper
+
+
+def raw_publish(pub):
+    """``pub``'s publish of serialized bytes, without rclpy's per-call checks.
+
+    ``Publisher.publish`` enters the handle's context and checks the type on every call;
+    for pre-serialized bytes that cost about 7 µs of the 12 µs of a publish here, at 7 kHz
+    in the loop. The bound ``publish_raw`` of rclpy's C++ publisher is what it calls in
+    the end. Only for a publisher used on its node's own loop thread, which destroys the
+    node only after the loop has stopped. A publisher that :func:`publish_waiting` wrapped
+    (the sim clock's keep-all streams) keeps its wrapper.
+    """
+    if getattr(pub, "dualarm_waits", False):
+        return pub.publish
+    return pub._Publisher__publisher.publish_raw
