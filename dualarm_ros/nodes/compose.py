@@ -61,7 +61,8 @@ def main(argv=None) -> int:
         from ..launch.monitor import collector_node
 
         nodes.append(lambda: collector_node(args.collect, intra))
-    return run_nodes(nodes, argv)
+    # Composed on the wall clock, only the loop thread runs at the real-time priority.
+    return run_nodes(nodes, argv, rt_threads=not args.intra)
 
 
 if __name__ == "__main__":

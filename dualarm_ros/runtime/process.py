@@ -33,12 +33,13 @@ def dump_stacks_on_sigusr1() -> None:
     faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
-def apply_levers_from_env() -> None:
+def apply_levers_from_env(rt_threads: bool = True) -> None:
     """``DUALARM_RT=<priority>`` (SCHED_FIFO) and ``DUALARM_CPUS=<i,j,...>`` (affinity), as
     ``run_all --rt/--affinity`` set them for a child; silently nothing where not allowed.
-    Applied before rclpy starts its threads, so they inherit it."""
+    Applied before rclpy starts its threads, so they inherit it; with ``rt_threads`` false
+    they do not (:func:`rt_loop_thread_only`)."""
     rt = os.environ.get("DUALARM_RT")
-    if rt:
+    if rt and rt_threads:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt)))
         except (OSError, AttributeError, ValueError):
@@ -51,14 +52,29 @@ def apply_levers_from_env() -> None:
             pass
 
 
-def run_nodes(makers, args=None, executor_factory=None) -> int:
+def rt_loop_thread_only() -> None:
+    """SCHED_FIFO (``DUALARM_RT``) for the calling thread alone, after rclpy started its
+    middleware threads at normal priority: the composed graph (runtime/intra.py), whose loop
+    waits on no middleware thread. Its DDS threads (heartbeats, acknowledgements from the
+    observers) then compete with the observers, not with the loop; at SCHED_FIFO the event
+    thread, woken at each of the 7,000 writes a second, cost 18-20 % of a core against
+    8-9 % at normal priority."""
+    rt = os.environ.get("DUALARM_RT")
+    if rt:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(rt) + 1))
+        except (OSError, AttributeError, ValueError):
+            pass
+
+
+def run_nodes(makers, args=None, executor_factory=None, rt_threads: bool = True) -> int:
     """Create the nodes in one process, spin them on one thread, tear them down.
 
     One node per process is the default graph; several (``dualarm_ros.nodes.compose``) is what
     a ROS component container does. Returns the process exit code: 0 on Ctrl-C, SIGTERM
     or external shutdown, else the first node's ``exit_code``.
     """
-    apply_levers_from_env()
+    apply_levers_from_env(rt_threads)
     dump_stacks_on_sigusr1()
     # SIGINT and SIGTERM set a flag the loop reads (a clean stop, exit code 0); the
     # process also stops when its launcher is gone (lifeline.py).
@@ -96,7 +112,10 @@ def run_nodes(makers, args=None, executor_factory=None) -> int:
         for node in nodes:
             executor.add_node(node)
         quiet_gc()
-        boost_loop_thread()
+        if rt_threads:
+            boost_loop_thread()
+        else:
+            rt_loop_thread_only()
         spin_with_deadlines(rclpy, executor, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
