@@ -50,13 +50,12 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
                                     Measurement, make_controller)
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer, StreamedReference
-from dualarm_sim.metrics import percentile
 from dualarm_sim.sensing import object_state_from_joints
 from rclpy.serialization import deserialize_message
 
 from ..runtime.cdr import float64_multiarray_template, joint_state_template, wrench_template
 
-from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
+from ..runtime.diagnostics import Counter, finite, loop_stats_steps, sent_counts, status_message
 from ..runtime.idle import IdleWork, log_later, log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
@@ -66,10 +65,9 @@ from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
 from .reference_windows import WindowRefused, internal_force_window, trajectory_window
 from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.rcl import publish_waiting, raw_publish
-from ..runtime.topics import (CONTROLLER_STATE_FIELDS, MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
+from ..runtime.topics import (MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
                               internal_force_names, joint_names, qos_reference, stream_qos)
 
-STATE_FIELDS = CONTROLLER_STATE_FIELDS
 
 
 class ControllerNode(Node):
@@ -597,32 +595,6 @@ class ControllerNode(Node):
         self.status_level, self.status_msg = level, msg
 
     # ----------------------------------------------------------- diagnostics
-    def loop_stats(self) -> dict:
-        """Rate and period error (ms) over the last window of ticks."""
-        return next((out for out in self._loop_stats_steps() if out is not None), {})
-
-    def _loop_stats_steps(self):
-        """:meth:`loop_stats` in steps (a generator that yields None, then the dict)."""
-        w = recent(self.tick_wall)[::-1]
-        per = sorted(abs((b - a) - self.dt_ns) / 1e6 for a, b in zip(w, w[1:]))
-        yield
-        comp = sorted(c / 1e6 for c in recent(self.compute_ns))
-        yield
-        age = sorted(a / 1e6 for a in recent(self.state_age_ns))
-        yield
-        arr = sorted(a / 1e6 for a in recent(self.state_arrival_ns))
-        yield
-
-        pct = percentile
-        span = (w[-1] - w[0]) / NS_PER_S if len(w) > 1 else float("nan")
-        yield {"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
-                "period_error_ms_p50": pct(per, 0.5), "period_error_ms_p99": pct(per, 0.99),
-                "period_error_ms_max": per[-1] if per else float("nan"),
-                "compute_ms_p50": pct(comp, 0.5), "compute_ms_p99": pct(comp, 0.99),
-                "compute_ms_max": comp[-1] if comp else float("nan"),
-                "state_age_ms_p50": pct(age, 0.5), "state_age_ms_max": age[-1] if age else float("nan"),
-                "state_arrival_ms_p50": pct(arr, 0.5), "state_arrival_ms_p99": pct(arr, 0.99)}
-
     def publish_diagnostics(self) -> None:
         """Publish the diagnostics now (the final counts); the 1 Hz ones go through idle work."""
         for _ in self.diagnostics_steps():
@@ -631,7 +603,8 @@ class ControllerNode(Node):
     def diagnostics_steps(self):
         """The diagnostics in steps of at most ~0.2 ms each (a generator for :class:`IdleWork`)."""
         stats = None
-        for stats in self._loop_stats_steps():
+        for stats in loop_stats_steps(self.tick_wall, self.dt_ns, compute=self.compute_ns,
+                                      state_age=self.state_age_ns, state_arrival=self.state_arrival_ns):
             yield
         st = DiagnosticStatus(name="dualarm/controller", hardware_id="dualarm_sim",
                               level=self.status_level, message=self.status_msg)

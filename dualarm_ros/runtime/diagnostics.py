@@ -57,3 +57,26 @@ def finite(values) -> bool:
             return False
     return True
 
+
+
+def loop_stats_steps(tick_wall, period_ns: int, **series):
+    """A loop's rate and period error (ms) over the last window of tick times, and the
+    p50/p99/max of each named series of ns durations (``compute=...`` gives
+    ``compute_ms_p50`` ...), in steps: a generator that yields None while it sorts, then the
+    dict (idle work, :mod:`dualarm_ros.runtime.idle`)."""
+    from dualarm_sim.metrics import percentile
+
+    w = recent(tick_wall)[::-1]
+    per = sorted(abs((b - a) - period_ns) / 1e6 for a, b in zip(w, w[1:]))
+    yield
+    out = {}
+    for name, values in series.items():
+        v = sorted(x / 1e6 for x in recent(values))
+        yield
+        out.update({f"{name}_ms_p50": percentile(v, 0.5), f"{name}_ms_p99": percentile(v, 0.99),
+                    f"{name}_ms_max": v[-1] if v else float("nan")})
+    span = (w[-1] - w[0]) / 1e9 if len(w) > 1 else float("nan")
+    out.update({"rate_hz": (len(w) - 1) / span if len(w) > 1 and span > 0 else float("nan"),
+                "period_error_ms_p50": percentile(per, 0.5), "period_error_ms_p99": percentile(per, 0.99),
+                "period_error_ms_max": per[-1] if per else float("nan")})
+    yield out
