@@ -55,10 +55,9 @@ def apply_levers_from_env(rt_threads: bool = True) -> None:
 def rt_loop_thread_only() -> None:
     """SCHED_FIFO (``DUALARM_RT``) for the calling thread alone, after rclpy started its
     middleware threads at normal priority: the composed graph (runtime/intra.py), whose loop
-    waits on no middleware thread. Its DDS threads (heartbeats, acknowledgements from the
-    observers) then compete with the observers, not with the loop; at SCHED_FIFO the event
-    thread, woken at each of the 7,000 writes a second, cost 18-20 % of a core against
-    8-9 % at normal priority."""
+    waits on no middleware thread (it sends its samples itself). Its DDS threads (the event
+    thread's heartbeats and timers, the receipt of the observers' acknowledgements) then
+    never preempt the loop, and compete with the observers instead."""
     rt = os.environ.get("DUALARM_RT")
     if rt:
         try:
