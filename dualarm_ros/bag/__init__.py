@@ -8,12 +8,13 @@ A bag is a directory ``DIR`` holding ``DIR/<basename>_0.mcap`` and ``DIR/metadat
 - :mod:`.definitions`: the ``ros2msg`` schema text of a message type;
 - :mod:`.metadata`: ``metadata.yaml``, the ``serialized_metadata`` record and the QoS strings;
 - :mod:`.compression`: the chunk compression names;
+- :mod:`.mcap_writer`: the MCAP file itself, messages packed into chunks with ``struct``;
 - :mod:`.writer`: :class:`BagWriter` and the start-up checks (:func:`preflight`);
 - :mod:`.reader`: the messages of a bag, whether an MCAP file is complete;
 - :mod:`.repair`: a bag whose recorder was killed made readable again.
 """
 
-from .compression import COMPRESSION, compression_type
+from .compression import COMPRESSION, chunk_compression, compression_type
 from .definitions import message_definition, share_directory
 from .errors import BagError
 from .metadata import (INFINITE, METADATA_VERSION, bag_metadata, dump_yaml, parse_qos_string, qos_node,
@@ -23,6 +24,6 @@ from .repair import repair
 from .writer import CHUNK_BYTES, MIN_FREE_BYTES, BagWriter, preflight
 
 __all__ = ["CHUNK_BYTES", "COMPRESSION", "INFINITE", "METADATA_VERSION", "MIN_FREE_BYTES", "BagError", "BagWriter",
-           "bag_metadata", "compression_type", "dump_yaml", "mcap_files", "message_definition", "parse_qos_string",
+           "bag_metadata", "chunk_compression", "compression_type", "dump_yaml", "mcap_files", "message_definition", "parse_qos_string",
            "preflight", "qos_node", "qos_string", "read_messages", "repair", "share_directory", "summary_ok",
            "write_metadata_yaml"]

@@ -28,3 +28,13 @@ def compression_type(name: str):
     from mcap.writer import CompressionType  # mcap is imported only where a bag is written
 
     return CompressionType[COMPRESSION[name]]
+
+
+def chunk_compression(name: str) -> str:
+    """The compression field of the MCAP chunks for ``name``; BagError for an unknown name.
+
+    >>> chunk_compression("zstd"), chunk_compression("none")
+    ('zstd', '')
+    """
+    compression_type(name)
+    return "" if name == "none" else name

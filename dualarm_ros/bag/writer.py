@@ -18,9 +18,10 @@ import os
 import shutil
 from pathlib import Path
 
-from .compression import compression_type
+from .compression import chunk_compression, compression_type
 from .definitions import message_definition
 from .errors import BagError
+from .mcap_writer import McapWriter
 from .metadata import bag_metadata, qos_string, serialized_metadata, write_metadata_yaml
 
 #: Below this much free space in the bag's file system the recorder refuses to start.
@@ -68,9 +69,7 @@ class BagWriter:
 
     def __init__(self, bag_dir, compression: str = "zstd", chunk_bytes: int = CHUNK_BYTES,
                  min_free_bytes: int = MIN_FREE_BYTES, custom_data: dict | None = None):
-        from mcap.writer import Writer
-
-        comp = compression_type(compression)  # before the directory exists
+        compression_type(compression)  # a bad name fails before the directory exists
         self.dir = preflight(bag_dir, min_free_bytes)
         self.file_name = f"{self.dir.name}_0.mcap"
         self.path = self.dir / self.file_name
@@ -80,20 +79,14 @@ class BagWriter:
             self._file = open(self.path, "xb", buffering=1 << 16)
         except OSError as err:
             raise BagError(f"cannot create {self.path}: {err.strerror or err}") from None
-        # Chunks are closed by this class (size or time), never by the mcap writer itself.
-        self._w = Writer(self._file, chunk_size=1 << 62, compression=comp, enable_crcs=True)
-        self._w.start(profile="ros2", library="dualarm_ros.bag (python mcap)")
+        self._w = McapWriter(self._file, compression=chunk_compression(compression), chunk_bytes=chunk_bytes)
+        self._w.start(profile="ros2", library="dualarm_ros.bag")
         self.schemas: dict[str, int] = {}
-        self.topics: dict[int, dict] = {}  # channel id -> topic dict (with message_count)
-        self.start_ns = None
-        self.end_ns = None
-        self.bytes_written = 0
-        self._open_bytes = 0
+        self.topics: dict[int, dict] = {}  # channel id -> topic dict (message_count set by metadata())
         self.closed = False
         # As rosbag2's SequentialWriter::open: the initial metadata, in the data section.
         self._w.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata(self.metadata())})
         self._w.flush()
-        self._file.flush()
 
     def add_topic(self, name: str, type_name: str, offered_qos: list[dict], type_hash: str = "") -> int:
         if type_name not in self.schemas:
@@ -107,27 +100,22 @@ class BagWriter:
         return cid
 
     def write(self, channel_id: int, data: bytes, log_ns: int, publish_ns: int, sequence: int = 0) -> None:
-        self._w.add_message(channel_id, log_ns, data, publish_ns, sequence & 0xFFFFFFFF)
-        self.topics[channel_id]["message_count"] += 1
-        if self.start_ns is None or log_ns < self.start_ns:
-            self.start_ns = log_ns
-        if self.end_ns is None or log_ns > self.end_ns:
-            self.end_ns = log_ns
-        self._open_bytes += len(data) + 31
-        if self._open_bytes >= self.chunk_bytes:
-            self.flush()
+        self._w.add_messages(((channel_id, log_ns, publish_ns, sequence & 0xFFFFFFFF, data),))
+
+    def write_batch(self, batch) -> None:
+        """Write ``(channel_id, log_ns, publish_ns, sequence, data)`` messages in order, each
+        ``sequence`` within uint32 (the recorder's hot path: no per-message call)."""
+        self._w.add_messages(batch)
 
     def flush(self) -> None:
         """Close the open chunk (compressed, indexed) and push it to the file."""
-        if self._open_bytes:
-            self.bytes_written += self._open_bytes
-            self._open_bytes = 0
         self._w.flush()
-        self._file.flush()
 
     def metadata(self) -> dict:
-        return bag_metadata(self.file_name, list(self.topics.values()), self.start_ns, self.end_ns,
-                            self.custom_data)
+        counts, start_ns, end_ns = self._w.statistics()
+        for cid, topic in self.topics.items():
+            topic["message_count"] = counts.get(cid, 0)
+        return bag_metadata(self.file_name, list(self.topics.values()), start_ns, end_ns, self.custom_data)
 
     def close(self) -> dict:
         """Finish the MCAP (summary, footer) and write metadata.yaml; returns the metadata."""
@@ -136,7 +124,6 @@ class BagWriter:
         self.closed = True
         md = self.metadata()
         try:
-            self._w.flush()
             self._w.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata(md)})
             self._w.finish()
             self._file.flush()
