@@ -21,6 +21,7 @@ from dualarm_ros.bag import BagWriter, compression_type, qos_node, read_messages
 from dualarm_ros.runtime.cdr import encode
 
 T0 = 1_700_000_000_000_000_000
+CHUNK_BYTES = 24 * 1024
 
 
 class LibraryWriter:
@@ -118,7 +119,7 @@ def _record(bag_dir, compression, seed=7, kill_copy=None):
     from rclpy.qos import QoSProfile
 
     rng = random.Random(seed)
-    w = BagWriter(bag_dir, compression=compression, chunk_bytes=96 * 1024, min_free_bytes=0,
+    w = BagWriter(bag_dir, compression=compression, chunk_bytes=CHUNK_BYTES, min_free_bytes=0,
                   custom_data={"dualarm.note": "equivalence"})
     qos = [qos_node(QoSProfile(depth=10))]
     cids = {}
@@ -145,7 +146,7 @@ def _record(bag_dir, compression, seed=7, kill_copy=None):
         else:  # the one-message call
             for cid, log, pub, s, data in batch:
                 w.write(cid, data, log, pub, s)
-        if rng.random() < 0.15:
+        if rng.random() < 0.03:  # the flush interval; most chunks close at CHUNK_BYTES, inside a batch
             w.flush()
         if kill_copy is not None and step == 150:
             w.flush()
@@ -252,7 +253,9 @@ def test_lean_writer_reads_as_the_mcap_library_writes(tmp_path, monkeypatch, com
     assert md["message_count"] > 3000 and len(md["topics_with_message_count"]) == len(TOPICS) + 1
 
     a, b = _summary(lib / "bag_0.mcap"), _summary(lean / "bag_0.mcap")
-    assert a["statistics"][5] > 10, "the recording must span many chunks"
+    assert a["statistics"][5] > 30, "the recording must span many chunks"
+    full = [c for c in a["chunks"] if c[3] >= CHUNK_BYTES]
+    assert len(full) > 20, "most chunks must close at the chunk size, not at a flush"
     for key in a:
         assert a[key] == b[key], key
     assert len(b["messages"]) == md["message_count"]

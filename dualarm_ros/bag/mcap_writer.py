@@ -147,7 +147,7 @@ class McapWriter:
             buf += data
             if len(buf) >= limit:
                 self.flush()
-                buf, limit = self._chunk, self.chunk_bytes
+                buf, index, limit = self._chunk, self._index, self.chunk_bytes
 
     def open_message_bytes(self) -> int:
         """Bytes of Message records in the open chunk."""
