@@ -94,12 +94,13 @@ def is_project_topic(name: str) -> bool:
 class Sub:
     """One subscription and its bookkeeping (owned by the receive thread)."""
 
-    __slots__ = ("topic", "type_name", "cls", "sub", "handle", "record", "meta", "channel", "count",
+    __slots__ = ("topic", "type_name", "cls", "sub", "handle", "take", "record", "meta", "channel", "count",
                  "first_seq", "last_seq", "gaps", "out_of_order", "bytes", "pubs")
 
     def __init__(self, topic, type_name, cls, sub, record=True):
         self.topic, self.type_name, self.cls, self.sub = topic, type_name, cls, sub
         self.handle = sub.handle
+        self.take = taker(sub.handle)
         self.record = record
         self.meta = None        # (offered QoS profiles, type hash): set before the first write
         self.channel = None     # MCAP channel id: set by the writer thread
@@ -192,7 +193,7 @@ class Recorder:
             s.pubs = max(s.pubs, n)
             if s.record and s.meta is None and n > 0:
                 self._publisher_meta(s)
-                self.q.put([(s, None, 0, 0, 0)])  # register the topic (rosbag2 lists it even if silent)
+                self.q.put([(s, 0, 0, 0, None)])  # register the topic (rosbag2 lists it even if silent)
 
     # -------------------------------------------------------------- receive loop
     def spin(self) -> None:
@@ -212,42 +213,52 @@ class Recorder:
             self.drain()
 
     def drain(self) -> None:
+        """Take every waiting message of every subscription; queue them as one batch of
+        ``(Sub, log_ns, publish_ns, sequence & 0xFFFFFFFF, data)`` for the writer thread."""
         batch = []
+        append = batch.append
         use_sim = self.use_sim_time
         for s in self.subs:
-            take = taker(s.handle)
-            cls = s.cls
-            while True:
-                r = take(cls, True)
-                if r is None:
-                    break
+            take, cls = s.take, s.cls
+            r = take(cls, True)
+            if r is None:
+                continue
+            if s.meta is None and s.record:
+                self._publisher_meta(s)
+            last = s.last_seq
+            n = nbytes = 0
+            while r is not None:
                 data, info = r
                 seq = info.get("publication_sequence_number")
                 if seq is not None:
-                    if s.last_seq is None:
+                    if last is None:
                         s.first_seq = seq
-                    elif seq > s.last_seq + 1:
-                        s.gaps += seq - s.last_seq - 1
-                    elif seq <= s.last_seq:
+                    elif seq > last + 1:
+                        s.gaps += seq - last - 1
+                    elif seq <= last:
                         s.out_of_order += 1
-                    s.last_seq = seq
+                    last = seq
                 if use_sim and s.topic == "/clock":
                     sec, nsec = struct.unpack_from("<iI", data, 4)
                     self.sim_ns = sec * 1_000_000_000 + nsec
-                if not s.record:
-                    continue
-                if s.meta is None:
-                    self._publisher_meta(s)
-                s.count += 1
-                s.bytes += len(data)
-                batch.append((s, data, self.sim_ns if use_sim else info["received_timestamp"],
-                              info["source_timestamp"], seq or 0))
+                if s.record:
+                    n += 1
+                    nbytes += len(data)
+                    append((s, self.sim_ns if use_sim else info["received_timestamp"], info["source_timestamp"],
+                            (seq or 0) & 0xFFFFFFFF, data))
+                r = take(cls, True)
+            s.last_seq = last
+            s.count += n
+            s.bytes += nbytes
         if batch:
             self.received += len(batch)
             self.q.put(batch)
 
     # -------------------------------------------------------------- writer thread
     def _write_loop(self) -> None:
+        from .runtime.process import name_os_thread
+
+        name_os_thread("bag-writer")
         bag = self.bag
         last_flush = time.monotonic()
         try:
@@ -258,12 +269,12 @@ class Recorder:
                     batch = ()
                 if batch is None:
                     break
-                for s, data, log_ns, pub_ns, seq in batch:
-                    if s.channel is None:
+                if batch:
+                    for s in {id(item[0]): item[0] for item in batch if item[0].channel is None}.values():
                         qos, h = s.meta
                         s.channel = bag.add_topic(s.topic, s.type_name, qos, h)
-                    if data is not None:
-                        bag.write(s.channel, data, log_ns, pub_ns, seq)
+                    bag.write_batch([(s.channel, log, pub, seq, data) for s, log, pub, seq, data in batch
+                                     if data is not None])
                 if time.monotonic() - last_flush >= self.flush_interval:
                     bag.flush()
                     last_flush = time.monotonic()
@@ -342,7 +353,7 @@ def main(argv=None) -> int:
     import rclpy
 
     from .runtime import lifeline
-    from .runtime.process import dump_stacks_on_sigusr1
+    from .runtime.process import dump_stacks_on_sigusr1, quiet_gc
 
     dump_stacks_on_sigusr1()
     rclpy.init(args=["record"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -362,6 +373,7 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     try:
         rec = Recorder(bag, args.topics, args.flush_interval)
+        quiet_gc()  # what start-up built is out of the collector's way, as in the nodes
         if signals:
             rec.stop = True
         rec.spin()

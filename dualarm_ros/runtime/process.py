@@ -268,6 +268,17 @@ def die_with_parent() -> None:
         _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+_PR_SET_NAME = 15
+
+
+def name_os_thread(name: str) -> None:
+    """Give the calling thread ``name`` (at most 15 bytes) in ``/proc/<pid>/task/<tid>/comm``,
+    so per-thread CPU (top -H, ``/proc``) says which thread is which; Python leaves every
+    thread named after the process. Silently nothing where there is no libc."""
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_NAME, ctypes.c_char_p(name.encode()[:15]), 0, 0, 0)
+
+
 def cpu_ticks(pid: int) -> int | None:
     """utime + stime of a process, in clock ticks (``os.sysconf("SC_CLK_TCK")`` a second);
     None when it is gone."""
