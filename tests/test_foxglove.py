@@ -43,11 +43,187 @@ K_I = "/controller.controller.K_I"
 
 # ------------------------------------------------------------------ without ROS
 def test_doctests_of_the_proxy_and_the_parameter_names():
-    from dualarm_ros.foxglove import bridge, parameters, proxy
+    from dualarm_ros.foxglove import bridge, frames, parameters, proxy
 
-    for mod in (proxy, parameters, bridge):
+    for mod in (proxy, frames, parameters, bridge):
         res = doctest.testmod(mod)
         assert res.attempted > 0 and res.failed == 0, mod.__name__
+
+
+def _frames(rng, server: bool):
+    """A random stream of WebSocket frames: ``(bytes, boundaries, messages)``, where a message
+    is ``(opcode, payload, its frames and the control frames among them, in order)``, each
+    of those ``(is_control, bytes)``."""
+    import random
+
+    import numpy as np
+
+    def frame(fin, opcode, payload):
+        n = len(payload)
+        head = bytes(((0x80 if fin else 0) | opcode,))
+        mask = 0 if server else 0x80
+        if n < 126:
+            head += bytes((mask | n,))
+        elif n < 65536:
+            head += bytes((mask | 126,)) + struct.pack(">H", n)
+        else:
+            head += bytes((mask | 127,)) + struct.pack(">Q", n)
+        if server:
+            return head + payload
+        key = bytes(rng.randrange(256) for _ in range(4))
+        masked = np.frombuffer(payload, np.uint8) ^ np.resize(np.frombuffer(key, np.uint8), n)
+        return head + key + masked.tobytes()
+
+    assert isinstance(rng, random.Random)
+    out, bounds, messages = bytearray(), [0], []
+    for _ in range(40):
+        opcode = rng.choice([1, 1, 2])
+        size = rng.choice([0, 3, 120, 125, 126, 300, 2000] * 3 + [65535, 70000])
+        payload = (b"keep " if rng.random() < 0.5 else b"pass ") * (size // 5) if opcode == 1 else \
+            rng.randbytes(size)
+        parts = sorted(rng.sample(range(1, len(payload)), min(rng.randrange(3), max(len(payload) - 1, 0))))
+        pieces = [payload[a:b] for a, b in zip([0] + parts, parts + [len(payload)])]
+        seq = []
+        for i, piece in enumerate(pieces):
+            seq.append((False, frame(i == len(pieces) - 1, opcode if i == 0 else 0, piece)))
+            if i < len(pieces) - 1 and rng.random() < 0.5:  # a ping among the fragments
+                seq.append((True, frame(True, 9, b"ping")))
+        out += b"".join(f for _, f in seq)
+        bounds.append(len(out))
+        messages.append((opcode, payload, seq))
+    return bytes(out), bounds, messages
+
+
+def _chunks(rng, data: bytes):
+    i = 0
+    while i < len(data):
+        n = rng.choice([1, 2, 7, 100, 4096, 65536] if rng.random() < 0.02 else [100, 4096, 65536])
+        yield i, data[i:i + n]
+        i += n
+
+
+def test_frames_message_boundaries_and_held_texts_in_any_chunking():
+    """The proxy's frame reading, over random streams cut at random: every boundary between
+    two whole server messages is found (none inside a fragmented one), and of a client's
+    stream exactly the taken text messages are missing, everything else in order."""
+    import random
+
+    from dualarm_ros.foxglove.frames import Boundaries, ClientMessages
+
+    rng = random.Random(25)
+    for _ in range(10):
+        data, bounds, _ = _frames(rng, server=True)
+        b = Boundaries()
+        for start, chunk in _chunks(rng, data):
+            end = start + len(chunk)
+            inside = [p - start for p in bounds if start <= p <= end]
+            assert b.feed(chunk) == (inside[0] if inside else None)
+            assert b.at_boundary == (end in bounds)
+        data, _, messages = _frames(rng, server=False)
+        kept = []
+
+        def keep(payload):
+            if payload.startswith(b"keep"):
+                kept.append(payload)
+                return True
+            return False
+
+        cm = ClientMessages()
+        got = b"".join(cm.feed(chunk, keep) for _, chunk in _chunks(rng, data))
+        want = b""
+        for opcode, payload, seq in messages:
+            if opcode == 2:  # binary: as it came, pings among its fragments in place
+                want += b"".join(f for _, f in seq)
+            else:  # text: its pings first (sent on at once), then the message unless taken
+                want += b"".join(f for c, f in seq if c)
+                if not payload.startswith(b"keep"):
+                    want += b"".join(f for c, f in seq if not c)
+        assert got == want
+        assert kept == [p for o, p, _ in messages if o == 1 and p.startswith(b"keep")]
+
+
+class _Conn:
+    """A connection stand-in: what the parameter service sent it."""
+
+    def __init__(self):
+        self.sent = []
+        self.cond = threading.Condition()
+
+    def send_text(self, text):
+        with self.cond:
+            self.sent.append(json.loads(text))
+            self.cond.notify_all()
+
+    def wait(self, pred, timeout=30.0):
+        end = time.monotonic() + timeout
+        with self.cond:
+            while not pred(self.sent):
+                assert self.cond.wait(max(end - time.monotonic(), 0.01)) or time.monotonic() < end, self.sent
+            return list(self.sent)
+
+
+class _SlowGraph:
+    """A GraphParameters stand-in whose every fetch takes ``delay`` s (counted)."""
+
+    def __init__(self, delay):
+        self.delay, self.fetches, self.on_change = delay, 0, None
+
+    def nodes(self):
+        return ["/controller"]
+
+    def fetch(self, nodes, timeout):
+        self.fetches += 1
+        time.sleep(self.delay)
+        return []
+
+    def forget(self, keep):
+        pass
+
+    def values(self, nodes):
+        from rcl_interfaces.msg import ParameterValue
+
+        return [("/controller.controller.K_I", ParameterValue(type=3, double_value=0.5))]
+
+
+def test_parameter_requests_are_taken_at_once_coalesced_and_bounded():
+    """The proxy's thread only queues: a request for every parameter is taken at once however
+    slow the nodes are, and answered later with its id; requests that come while one is
+    under way are all answered by one more fetch, not one each, and past MAX_PENDING of
+    them, or of named requests, one is refused with an error status."""
+    from dualarm_ros.foxglove.parameters import MAX_PENDING, ParameterService
+
+    graph = _SlowGraph(delay=1.0)
+    service = ParameterService(graph)
+    conn = _Conn()
+    service.opened(conn)
+    answers = lambda s: [m for m in s if m["op"] == "parameterValues"]  # noqa: E731
+    try:
+        t = time.monotonic()
+        for i in range(MAX_PENDING + 2):
+            assert service.offer(conn, json.dumps({"op": "getParameters", "parameterNames": [],
+                                                   "id": f"all{i}"}).encode())
+        assert time.monotonic() - t < 0.5, "offer waited for the nodes"
+        sent = conn.wait(lambda s: len(answers(s)) == MAX_PENDING + 1)
+        assert sorted(m["id"] for m in answers(sent)) == sorted(f"all{i}" for i in range(MAX_PENDING + 1))
+        assert all(m["parameters"] == [{"name": "/controller.controller.K_I", "value": 0.5, "type": "float64"}]
+                   for m in answers(sent))
+        refused = [m for m in sent if m["op"] == "status"]
+        assert len(refused) == 1 and refused[0]["level"] == 2 and f"at most {MAX_PENDING}" in refused[0]["message"]
+        assert graph.fetches == 2, "the one under way, then one for all who asked meanwhile"
+        conn.sent.clear()
+        for i in range(MAX_PENDING + 3):
+            service.offer(conn, json.dumps({"op": "getParameters", "parameterNames": ["/controller.x"],
+                                            "id": f"g{i}"}).encode())
+        sent = conn.wait(lambda s: len(answers(s)) == MAX_PENDING)
+        refused = [m for m in sent if m["op"] == "status"]
+        assert len(refused) == 3 and all(m["level"] == 2 and f"at most {MAX_PENDING}" in m["message"]
+                                         for m in refused)
+        assert not service.offer(conn, b'{"op": "subscribe", "subscriptions": []}'), "not a parameter request"
+        assert service.offer(conn, b'{"op": "getParameters", "parameterNames": 3}')
+        bad = conn.wait(lambda s: s[-1]["op"] == "status")[-1]["message"]
+        assert bad == "getParameters: parameterNames = 3 is not a list of names"
+    finally:
+        service.stop()
 
 
 def test_shipped_layout_is_the_generated_one_and_labels_match_the_indices():

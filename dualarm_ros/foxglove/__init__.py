@@ -3,7 +3,9 @@
 ``python -m dualarm_ros.foxglove [--port 8765] [--host 127.0.0.1]`` (``run_all --foxglove``).
 
 * :mod:`.bridge` -- topics to channels (CDR bytes, ``ros2msg`` schemas), the receive loop, ``main``
-* :mod:`.proxy` -- one public port for both subprotocol names (``foxglove.sdk.v1``, ``foxglove.websocket.v1``)
-* :mod:`.parameters` -- Foxglove's parameters capability on the nodes' ROS parameter services
+* :mod:`.proxy` -- one public port for both subprotocol names (``foxglove.sdk.v1``, ``foxglove.websocket.v1``);
+  the clients' parameter requests kept from the sdk
+* :mod:`.frames` -- the WebSocket frames the proxy reads: message boundaries, the clients' text messages
+* :mod:`.parameters` -- Foxglove's parameters capability on the nodes' ROS parameter services, off the sdk's threads
 * :mod:`.layout` -- the shipped layout (``config/foxglove/dualarm.json``), built from the topics' names
 """

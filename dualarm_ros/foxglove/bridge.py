@@ -114,7 +114,8 @@ class Bridge:
         self._ws = None
         self._warned: set[str] = set()
         self.retired = 0        # messages forwarded on topics since gone from the graph
-        self.params = None      # the GraphParameters answering the sdk (stopped at the end)
+        self.params = None      # the GraphParameters and ParameterService (stopped at the end)
+        self.service = None
 
     # ------------------------------------------------------------------ discovery
     def discover(self) -> None:
@@ -235,10 +236,12 @@ class Bridge:
 
 
 class Listener:
-    """The sdk's callbacks (its threads): subscriptions flag the bridge; parameters go to ROS."""
+    """The sdk's callbacks (its threads, inside a client's connection task): subscriptions
+    flag the bridge, nothing more. Parameter requests never get here: the proxy answers them
+    (:mod:`.parameters`); the two below are what the sdk would answer with if one did."""
 
-    def __init__(self, bridge_ref: dict, params):
-        self.ref, self.params = bridge_ref, params
+    def __init__(self, bridge_ref: dict):
+        self.ref = bridge_ref
 
     def _flag(self) -> None:
         bridge = self.ref.get("bridge")
@@ -252,24 +255,10 @@ class Listener:
         self._flag()
 
     def on_get_parameters(self, client, param_names, request_id=None):
-        return self.params.get(list(param_names))
+        return []
 
     def on_set_parameters(self, client, parameters, request_id=None):
-        from foxglove import StatusLevel
-
-        values, refused = self.params.set(list(parameters))
-        server = self.ref.get("server")
-        for i, why in enumerate(refused):
-            print(f"foxglove: {why}", file=sys.stderr, flush=True)
-            if server is not None:
-                server.publish_status(why, StatusLevel.Error, id=f"parameter-refused-{request_id or ''}-{i}")
-        return values
-
-    def on_parameters_subscribe(self, param_names) -> None:
-        self.params.subscribed.update(param_names)
-
-    def on_parameters_unsubscribe(self, param_names) -> None:
-        self.params.subscribed.difference_update(param_names)
+        return []
 
 
 def _parse(argv):
@@ -289,16 +278,17 @@ def _start(node, params_node, args):
     import foxglove
     from foxglove.websocket import Capability
 
-    from .parameters import GraphParameters
+    from .parameters import GraphParameters, ParameterService
 
     sim_time = bool(node.get_parameter("use_sim_time").value)
     params = GraphParameters(params_node, exclude={node.get_fully_qualified_name(),
                                                    params_node.get_fully_qualified_name()})
+    service = ParameterService(params)
     ref: dict = {}
     caps = [Capability.Parameters] + ([Capability.Time] if sim_time else [])
     server = foxglove.start_server(name="dualarm", host="127.0.0.1", port=0, capabilities=caps,
-                                   server_listener=Listener(ref, params), supported_encodings=["cdr"])
-    proxy = SubprotocolProxy(args.host, args.port, server.port)
+                                   server_listener=Listener(ref), supported_encodings=["cdr"])
+    proxy = SubprotocolProxy(args.host, args.port, server.port, handler=service)
     try:
         proxy.start()
     except OSError as err:
@@ -306,10 +296,9 @@ def _start(node, params_node, args):
         why = os.strerror(err.errno) if err.errno else str(err)  # asyncio's strerror repeats the address
         raise OSError(f"cannot listen on {args.host}:{args.port}: {why}") from None
     bridge = Bridge(node, server, sim_time)
-    params.on_change = server.publish_parameter_values
     ref.update(bridge=bridge, server=server)
     params.start()
-    bridge.params = params
+    bridge.params, bridge.service = params, service
     return bridge, server, proxy
 
 
@@ -362,6 +351,7 @@ def main(argv=None) -> int:
     finally:
         server.stop()  # first: it closes its clients' connections, which the proxy relays
         proxy.stop()
+        bridge.service.stop()
         bridge.params.stop()
     wall = time.monotonic() - t0
     total = bridge.retired + sum(t.count for t in bridge.topics.values())

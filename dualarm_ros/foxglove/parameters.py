@@ -13,14 +13,55 @@ validated by the node itself (``runtime/parameters.py``: the schema's ranges and
 and a refusal's reason is sent to the client as an error status
 (``/controller.controller.K_I = -1.0 refused by /controller: ...``), the value read back
 unchanged. A whole number sent for a floating-point parameter is set as that float.
+
+Who answers, and on which thread. The proxy (:mod:`.proxy`) hands this module every
+``getParameters``, ``setParameters``, ``subscribeParameterUpdates`` and
+``unsubscribeParameterUpdates`` a client sends, and the sdk never sees them. The sdk's
+server runs a listener's callback inline in the client's connection task, whose sending
+half then waits too: a callback that made the service calls (16-60 s for every node's
+parameters) stopped that client's messages, and Lichtblick asks for every parameter every
+15 s. And the sdk's ``publish_parameter_values``, called from Python, can deadlock the
+process against a client's ``subscribeParameterUpdates`` (it waits for the sdk's parameter
+lock holding the GIL, while the sdk calls the listener holding that lock). Here a request
+is parsed on the proxy's thread and queued (:class:`ParameterService`); the service calls
+run on threads of their own, from a node of the bridge's own spun by its own executor
+(:class:`GraphParameters`); the answer, with the request's id, goes into that client's
+stream between two of the sdk's messages.
+
+A request for every parameter fetches every graph node at once (``list_parameters``, then
+``get_parameters``) and waits at most :data:`REQUEST_TIMEOUT_S` for them, but not for a
+node that did not answer its last fetch; such a node is answered with the values last
+read from it (kept current by ``/parameter_events``), and its fetch goes on, each call for
+up to :data:`CALL_TIMEOUT_S` (the 1 kHz nodes answer in the slack between ticks, seconds
+late on a loaded machine). One fetch per node is under way at a time; a client has one
+request for every parameter under way and one waiting (answering every id sent
+meanwhile), and at most :data:`MAX_PENDING` other requests unanswered: asking again and
+again costs nothing more.
 """
 
 from __future__ import annotations
 
+import base64
+import json
+import math
+import sys
 import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import wait as wait_futures
 
-#: How long one service call may take (s): a node that does not answer is skipped.
-CALL_TIMEOUT_S = 3.0
+#: How long one service call may take (s): the param tool's allowance for the 1 kHz nodes.
+CALL_TIMEOUT_S = 20.0
+#: How long a get waits for the nodes' fetches before answering with what it has (s).
+REQUEST_TIMEOUT_S = 5.0
+#: A client's requests unanswered at once, of each kind; one more is refused with an error status.
+MAX_PENDING = 8
+#: Threads answering requests, and threads fetching nodes.
+REQUEST_THREADS, FETCH_THREADS = 4, 8
+#: How often the graph is looked at for nodes not read yet (s).
+WARM_EVERY_S = 2.0
+#: The client requests this module answers (the proxy keeps them from the sdk).
+OPS = ("getParameters", "setParameters", "subscribeParameterUpdates", "unsubscribeParameterUpdates")
 
 
 class ParameterNameError(ValueError):
@@ -51,26 +92,54 @@ def qualify(node: str, param: str) -> str:
     return f"{node}.{param}"
 
 
-def to_foxglove(name: str, value):
-    """A ``foxglove.Parameter`` from an ``rcl_interfaces/msg/ParameterValue``."""
-    from foxglove import Parameter, ParameterType
+def to_json(name: str, value) -> dict | None:
+    """The protocol's parameter object for an ``rcl_interfaces/msg/ParameterValue``; None if
+    it has no value. Types as the sdk writes them: ``float64``, ``float64_array`` and
+    ``byte_array`` (base64) say so, the others are plain JSON; a non-finite float is null.
+
+    >>> from rcl_interfaces.msg import ParameterValue
+    >>> to_json("/controller.controller.K_I", ParameterValue(type=3, double_value=7.0))
+    {'name': '/controller.controller.K_I', 'value': 7.0, 'type': 'float64'}
+    >>> to_json("/reference.scenario", ParameterValue(type=4, string_value="paper"))
+    {'name': '/reference.scenario', 'value': 'paper'}
+    """
     from rcl_interfaces.msg import ParameterType as T
+
+    def f(x):
+        x = float(x)
+        return x if math.isfinite(x) else None
 
     t = value.type
     if t == T.PARAMETER_DOUBLE:
-        return Parameter(name, value=float(value.double_value), type=ParameterType.Float64)
+        return {"name": name, "value": f(value.double_value), "type": "float64"}
     if t == T.PARAMETER_DOUBLE_ARRAY:
-        return Parameter(name, value=[float(v) for v in value.double_array_value], type=ParameterType.Float64Array)
+        return {"name": name, "value": [f(v) for v in value.double_array_value], "type": "float64_array"}
     if t == T.PARAMETER_BYTE_ARRAY:
-        return Parameter(name, value=bytes(b[0] if isinstance(b, bytes) else b for b in value.byte_array_value),
-                         type=ParameterType.ByteArray)
+        raw = bytes(b[0] if isinstance(b, bytes) else b for b in value.byte_array_value)
+        return {"name": name, "value": base64.b64encode(raw).decode(), "type": "byte_array"}
     native = {T.PARAMETER_BOOL: lambda: bool(value.bool_value),
               T.PARAMETER_INTEGER: lambda: int(value.integer_value),
               T.PARAMETER_STRING: lambda: str(value.string_value),
               T.PARAMETER_BOOL_ARRAY: lambda: [bool(v) for v in value.bool_array_value],
               T.PARAMETER_INTEGER_ARRAY: lambda: [int(v) for v in value.integer_array_value],
               T.PARAMETER_STRING_ARRAY: lambda: [str(v) for v in value.string_array_value]}.get(t)
-    return Parameter(name, value=native() if native else None)
+    return {"name": name, "value": native()} if native else None
+
+
+def from_json(param: dict):
+    """The Python value a client's parameter object carries (``byte_array``: its bytes).
+
+    >>> from_json({"name": "/n.p", "value": "AAE=", "type": "byte_array"}), from_json({"name": "/n.p", "value": 7})
+    (b'\\x00\\x01', 7)
+    """
+    value, kind = param.get("value"), param.get("type")
+    if kind == "byte_array" and isinstance(value, str):
+        return base64.b64decode(value)
+    if kind == "float64" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind == "float64_array" and isinstance(value, list):
+        return [float(v) for v in value]
+    return value
 
 
 def to_ros(value, current_type: int):
@@ -116,8 +185,10 @@ def _array(v, items: list, current_type: int) -> None:
 class GraphParameters:
     """Every graph node's parameters through its services, from a node of the bridge's own.
 
-    ``node`` is spun by an executor in a thread of its own (:meth:`start`), so the
-    sdk's callback threads can wait on a call's future.
+    ``node`` is spun by an executor in a thread of its own (:meth:`start`); the calls are
+    made, and waited for, on the fetch threads and the callers' threads, never on it. The
+    values read are kept (:meth:`values`) and followed on ``/parameter_events``; every change
+    seen either way goes to :attr:`on_change` (a list of ``(qualified name, ParameterValue)``).
 
     Parameters
     ----------
@@ -132,23 +203,37 @@ class GraphParameters:
 
         self.node = node
         self.exclude = set(exclude)
-        self.subscribed: set[str] = set()
-        self.on_change = None  # callable(list of foxglove.Parameter): subscribed values that changed
+        self.on_change = None
         self._clients: dict[tuple[str, str], object] = {}
         self._lock = threading.Lock()
+        self._values: dict[str, dict] = {}         # node -> {name: ParameterValue}, as last read
+        self._unreadable: dict[str, set] = {}      # node -> names declared without a value
+        self._fetching: dict[str, object] = {}     # node -> the Future of its fetch under way
+        self._silent: set[str] = set()             # nodes whose last fetch got no answer
+        self._stopping = threading.Event()
+        self._waits: set[threading.Event] = set()  # calls being waited for (woken by stop)
+        self._pool = ThreadPoolExecutor(FETCH_THREADS, thread_name_prefix="foxglove-fetch")
         self._executor = SingleThreadedExecutor(context=node.context)
         self._executor.add_node(node)
         self._thread = threading.Thread(target=self._spin, name="foxglove-parameters", daemon=True)
 
     def start(self) -> None:
-        """Follow ``/parameter_events`` (for subscribed names) and start answering."""
+        """Follow ``/parameter_events``, start answering, and read each node once it appears
+        (so that the first request is answered from values already read)."""
         from rcl_interfaces.msg import ParameterEvent
 
         self.node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, 100)
+        self.node.create_timer(WARM_EVERY_S, self._warm)
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop answering: the executor ends, its thread joins (before rclpy shuts down)."""
+        """Stop answering: the calls waited for return None, the fetches not started are
+        dropped, the executor ends, its thread joins."""
+        self._stopping.set()
+        with self._lock:
+            for done in self._waits:
+                done.set()
+        self._pool.shutdown(wait=False, cancel_futures=True)
         self._executor.shutdown(timeout_sec=2.0)
         self._thread.join(timeout=2.0)
 
@@ -157,6 +242,13 @@ class GraphParameters:
             self._executor.spin()
         except Exception:  # the context shut down: the process is stopping
             pass
+
+    def _warm(self) -> None:
+        with self._lock:
+            known = set(self._values) | set(self._fetching) | self._silent
+        new = [n for n in self.nodes() if n not in known]
+        if new:
+            self.fetch(new, 0.0)  # started, not waited for: this is the executor's thread
 
     def nodes(self) -> list[str]:
         """Fully qualified names of the graph's nodes, hidden (``_``) and excluded ones left out."""
@@ -167,96 +259,384 @@ class GraphParameters:
                 out.append(full)
         return sorted(set(out))
 
-    def _call(self, node: str, service: str, request):
+    # ------------------------------------------------------------------ service calls
+    def _call(self, node: str, service: str, request, timeout: float = CALL_TIMEOUT_S):
+        """The node's answer, or None if it gave none within ``timeout`` (blocks the caller)."""
         from rcl_interfaces import srv
 
         srv_type = {"list_parameters": srv.ListParameters, "get_parameters": srv.GetParameters,
                     "set_parameters": srv.SetParameters}[service]
+        end = time.monotonic() + timeout
+        done = threading.Event()
         with self._lock:
+            if self._stopping.is_set():
+                return None
             client = self._clients.get((node, service))
             if client is None:
                 client = self.node.create_client(srv_type, f"{node}/{service}")
                 self._clients[(node, service)] = client
-        if not client.wait_for_service(timeout_sec=CALL_TIMEOUT_S):
-            return None
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(CALL_TIMEOUT_S):
-            future.cancel()
-            return None
-        return future.result()
+            self._waits.add(done)
+        try:
+            while not client.service_is_ready():  # discovered late, or gone
+                if done.wait(min(0.1, max(end - time.monotonic(), 0.0))) or time.monotonic() >= end:
+                    return None
+            future = client.call_async(request)
+            future.add_done_callback(lambda _f: done.set())
+            if not done.wait(max(end - time.monotonic(), 0.0)) or not future.done():
+                future.cancel()
+                client.remove_pending_request(future)
+                return None
+            return future.result()
+        finally:
+            with self._lock:
+                self._waits.discard(done)
 
-    def _get_node(self, node: str, names: list[str] | None):
-        """``{name: rcl ParameterValue}`` of ``node`` (all of them when ``names`` is None)."""
-        from rcl_interfaces.srv import GetParameters, ListParameters
+    def _read(self, node: str, names: list[str]):
+        """``{name: ParameterValue}`` of those of ``names`` that have a value; None if the
+        node did not answer."""
+        from rcl_interfaces.srv import GetParameters
 
-        if names is None:
-            listed = self._call(node, "list_parameters", ListParameters.Request())
-            if listed is None:
-                return {}
-            names = list(listed.result.names)
-        got = self._call(node, "get_parameters", GetParameters.Request(names=names))
-        if got is not None and len(got.values) == len(names):
-            return dict(zip(names, got.values))
-        if got is None or len(names) == 1:
-            return {}
-        # rclpy answers nothing at all when one name cannot be read (a parameter declared
-        # with a type and no value): ask for each, leaving that one out.
-        out = {}
-        for name in names:
-            out.update(self._get_node(node, [name]))
-        return out
-
-    def get(self, names: list[str]) -> list:
-        """Foxglove parameters for ``names`` (qualified); every node's when ``names`` is empty."""
-        from rcl_interfaces.msg import ParameterType as T
-
-        by_node: dict[str, list[str] | None] = {}
         if not names:
-            by_node = {n: None for n in self.nodes()}
-        for q in names:
-            try:
-                node, param = split_name(q)
-            except ParameterNameError:
-                continue
-            by_node.setdefault(node, []).append(param)
-        out = []
-        for node, params in by_node.items():
-            for param, value in self._get_node(node, params).items():
-                if value.type != T.PARAMETER_NOT_SET:
-                    out.append(to_foxglove(qualify(node, param), value))
-        return out
+            return {}
+        got = self._call(node, "get_parameters", GetParameters.Request(names=names))
+        if got is None:
+            return None
+        if len(got.values) == len(names):
+            return dict(zip(names, got.values))
+        if len(names) == 1:
+            return {}
+        # rclpy answers no value at all when one name cannot be read (a parameter declared
+        # with a type and no value): halve the list until that one is alone.
+        half = len(names) // 2
+        first = self._read(node, names[:half])
+        second = None if first is None else self._read(node, names[half:])
+        if second is None:
+            return None
+        return {**first, **second}
 
-    def set(self, params: list) -> tuple[list, list[str]]:
-        """Set each (qualified) parameter on its node; returns the values read back and the refusals."""
+    def _fetch(self, node: str) -> bool:
+        """Read every parameter of ``node``; whether it answered."""
+        from rcl_interfaces.srv import ListParameters
+
+        listed = self._call(node, "list_parameters", ListParameters.Request())
+        got = None
+        if listed is not None:
+            names = sorted(listed.result.names)
+            with self._lock:
+                skip = self._unreadable.get(node, set())
+            got = self._read(node, [n for n in names if n not in skip])
+        if got is None:
+            if node not in self._silent and not self._stopping.is_set():
+                print(f"foxglove: {node}'s parameter services did not answer within {CALL_TIMEOUT_S:g} s; "
+                      "it is answered with the values last read", file=sys.stderr, flush=True)
+            self._silent.add(node)
+            return False
+        self._silent.discard(node)
+        with self._lock:
+            old = self._values.get(node, {})
+            self._values[node] = got
+            self._unreadable[node] = set(names) - set(got)
+        self._changed([(qualify(node, n), v) for n, v in got.items() if old.get(n) != v])
+        return True
+
+    def _fetch_done(self, node: str) -> bool:
+        try:
+            return self._fetch(node)
+        except Exception as err:
+            if not self._stopping.is_set():  # else the node was destroyed mid-call: stopping
+                print(f"foxglove: reading {node}'s parameters failed: {err}", file=sys.stderr, flush=True)
+            return False
+        finally:
+            with self._lock:
+                self._fetching.pop(node, None)
+
+    def fetch(self, nodes: list[str], timeout: float) -> list[str]:
+        """Read ``nodes`` (at once, one fetch per node under way); wait at most ``timeout``,
+        but not for a node that did not answer its last fetch (its values are the last read).
+        Returns the nodes not read by then (their fetches go on)."""
+        futures = {}
+        with self._lock:
+            for node in nodes:
+                if self._stopping.is_set():
+                    break
+                f = self._fetching.get(node)
+                if f is None:
+                    try:
+                        f = self._pool.submit(self._fetch_done, node)
+                    except RuntimeError:  # stopping
+                        break
+                    self._fetching[node] = f
+                futures[node] = f
+            awaited = [f for n, f in futures.items() if n not in self._silent]
+        done, _ = wait_futures(awaited, timeout=timeout)
+        return [n for n, f in futures.items() if f not in done or not f.result()]
+
+    def values(self, nodes: list[str]) -> list[tuple[str, object]]:
+        """``(qualified name, ParameterValue)`` of every parameter last read from ``nodes``."""
+        with self._lock:
+            return [(qualify(node, n), v) for node in nodes for n, v in sorted(self._values.get(node, {}).items())]
+
+    def forget(self, keep: list[str]) -> None:
+        """Drop what was read from the nodes not in ``keep`` (gone from the graph)."""
+        with self._lock:
+            for node in [n for n in self._values if n not in keep]:
+                del self._values[node]
+                self._unreadable.pop(node, None)
+            self._silent &= set(keep)
+
+    def set(self, node: str, name: str, value) -> tuple[object, str | None]:
+        """Set ``name`` on ``node`` to the client's ``value``: ``(the value read back or None,
+        why it was refused or None)``."""
         from rcl_interfaces.msg import Parameter as RosParameter
         from rcl_interfaces.srv import SetParameters
 
-        refused = []
-        for p in params:
-            try:
-                node, name = split_name(p.name)
-                current = self._get_node(node, [name]).get(name)
-                if current is None:
-                    raise ValueError(f"node {node} did not answer")
-                value = to_ros(p.get_value(), current.type)
-            except ValueError as err:
-                refused.append(f"{p.name}: {err}")
-                continue
-            res = self._call(node, "set_parameters", SetParameters.Request(
-                parameters=[RosParameter(name=name, value=value)]))
-            if res is None:
-                refused.append(f"{p.name} = {p.get_value()!r}: node {node} did not answer")
-            elif not res.results[0].successful:
-                refused.append(f"{p.name} = {p.get_value()!r} refused by {node}: {res.results[0].reason}")
-        return self.get([p.name for p in params]), refused
+        with self._lock:
+            current = self._values.get(node, {}).get(name)
+        if current is None:
+            current = (self._read(node, [name]) or {}).get(name)
+        if current is None:
+            return None, f"node {node} has no readable parameter {name} (or did not answer)"
+        try:
+            ros_value = to_ros(value, current.type)
+        except ValueError as err:
+            return current, str(err)
+        res = self._call(node, "set_parameters", SetParameters.Request(
+            parameters=[RosParameter(name=name, value=ros_value)]))
+        why = None
+        if res is None:
+            why = f"node {node} did not answer within {CALL_TIMEOUT_S:g} s"
+        elif not res.results[0].successful:
+            why = f"refused by {node}: {res.results[0].reason}"
+        back = self._read(node, [name])
+        if back is None or name not in back:
+            return None, why or f"node {node} did not answer the read-back"
+        self._store(node, name, back[name])
+        return back[name], why
+
+    def _store(self, node: str, name: str, value) -> None:
+        with self._lock:
+            values = self._values.get(node)
+            if values is None:  # not read yet: its fetch will read this too
+                return
+            old = values.get(name)
+            values[name] = value
+            self._unreadable.get(node, set()).discard(name)
+        if old != value:
+            self._changed([(qualify(node, name), value)])
+
+    def _changed(self, changed: list) -> None:
+        if changed and self.on_change is not None:
+            self.on_change(changed)
 
     def _on_event(self, event) -> None:
-        if not self.subscribed or self.on_change is None:
+        from rcl_interfaces.msg import ParameterType as T
+
+        node = event.node
+        for p in list(event.new_parameters) + list(event.changed_parameters):
+            if p.value.type != T.PARAMETER_NOT_SET:
+                self._store(node, p.name, p.value)
+        with self._lock:
+            for p in event.deleted_parameters:
+                self._values.get(node, {}).pop(p.name, None)
+
+
+class ParameterService:
+    """The protocol's parameter requests, answered from :class:`GraphParameters`; the
+    proxy's handler (:meth:`opened`, :meth:`offer`, :meth:`closed`).
+
+    :meth:`offer` runs on the proxy's thread: it parses a request and queues it, nothing
+    more. The answers go back through the connection's ``send_text`` (any thread).
+    """
+
+    def __init__(self, graph):
+        self.graph = graph
+        self._lock = threading.Lock()
+        self._clients: dict[object, _Client] = {}
+        self._pool = ThreadPoolExecutor(REQUEST_THREADS, thread_name_prefix="foxglove-requests")
+        graph.on_change = self._push
+
+    def stop(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+    # ---------------------------------------------------------------- the proxy's side
+    def opened(self, conn) -> None:
+        with self._lock:
+            self._clients[conn] = _Client()
+
+    def closed(self, conn) -> None:
+        with self._lock:
+            self._clients.pop(conn, None)
+
+    def offer(self, conn, payload: bytes) -> bool:
+        """Take ``payload`` (a client's text message) if it is a parameter request."""
+        if b"arameter" not in payload:
+            return False
+        try:
+            msg = json.loads(payload)
+        except ValueError:
+            return False
+        op = msg.get("op") if isinstance(msg, dict) else None
+        with self._lock:
+            client = self._clients.get(conn)
+        if op not in OPS or client is None:
+            return False
+        names = msg.get("parameterNames")
+        request_id = msg.get("id")
+        if op != "setParameters" and not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            _status(conn, f"{op}: parameterNames = {str(names)[:80]} is not a list of names", 2)
+        elif op == "subscribeParameterUpdates":
+            with self._lock:
+                client.subscribed |= set(names)
+        elif op == "unsubscribeParameterUpdates":
+            with self._lock:
+                client.subscribed -= set(names)
+        elif op == "getParameters" and not names:
+            self._get_all(conn, client, request_id)
+        elif op == "getParameters":
+            if self._admit(conn, client, op):
+                self._submit(client, self._answer_get, conn, names, request_id)
+        else:
+            params = msg.get("parameters")
+            if not (isinstance(params, list) and all(isinstance(p, dict) and isinstance(p.get("name"), str)
+                                                     for p in params)):
+                _status(conn, f"setParameters: parameters = {str(params)[:80]} is not a list of "
+                              "{name, value} objects", 2)
+            elif self._admit(conn, client, op):
+                self._submit(client, self._answer_set, conn, params, request_id)
+        return True
+
+    def _admit(self, conn, client, op: str) -> bool:
+        with self._lock:
+            if client.pending < MAX_PENDING:
+                client.pending += 1
+                return True
+            n = client.pending
+        _status(conn, f"{op} refused: {n} requests of this client are unanswered (at most {MAX_PENDING}); "
+                      "ask again once one is answered", 2)
+        return False
+
+    def _submit(self, client, answer, *args) -> None:
+        def run():
+            try:
+                answer(*args)
+            finally:
+                with self._lock:
+                    client.pending -= 1
+        try:
+            self._pool.submit(run)
+        except RuntimeError:  # stopping
+            pass
+
+    def _get_all(self, conn, client, request_id) -> None:
+        # A client's every-parameter requests: one under way, and one waiting that answers
+        # every id that came meanwhile (at most MAX_PENDING), started when the first is done.
+        # A client asking every few seconds while the nodes are slow costs one fetch at a time.
+        with self._lock:
+            if client.get_all is not None:
+                if len(client.get_all) < MAX_PENDING:
+                    client.get_all.append(request_id)
+                    return
+                n = len(client.get_all)
+            elif client.get_all_running:
+                client.get_all = [request_id]
+                return
+            else:
+                client.get_all_running, n = True, 0
+        if n:
+            _status(conn, f"getParameters refused: {n} requests for every parameter of this client are "
+                          f"waiting (at most {MAX_PENDING}); ask again once one is answered", 2)
             return
-        changed = [to_foxglove(qualify(event.node, p.name), p.value)
-                   for p in list(event.new_parameters) + list(event.changed_parameters)
-                   if qualify(event.node, p.name) in self.subscribed]
-        if changed:
-            self.on_change(changed)
+        try:
+            self._pool.submit(self._answer_get_all, conn, client, [request_id])
+        except RuntimeError:  # stopping
+            pass
+
+    # ---------------------------------------------------------------- the answers
+    def _answer_get_all(self, conn, client, ids: list) -> None:
+        try:
+            nodes = self.graph.nodes()
+            self.graph.fetch(nodes, REQUEST_TIMEOUT_S)
+            self.graph.forget(nodes)
+            params = [j for q, v in self.graph.values(nodes) if (j := to_json(q, v)) is not None]
+            for request_id in ids:
+                _values(conn, params, request_id)
+        finally:
+            with self._lock:
+                waiting, client.get_all = client.get_all, None
+                client.get_all_running = waiting is not None
+            if waiting is not None:
+                try:
+                    self._pool.submit(self._answer_get_all, conn, client, waiting)
+                except RuntimeError:  # stopping
+                    pass
+
+    def _answer_get(self, conn, names: list[str], request_id) -> None:
+        by_node: dict[str, set] = {}
+        for q in names:
+            try:
+                node, _ = split_name(q)
+            except ParameterNameError:
+                continue
+            by_node.setdefault(node, set()).add(q)
+        self.graph.fetch(list(by_node), REQUEST_TIMEOUT_S)
+        wanted = set(names)
+        params = [j for q, v in self.graph.values(list(by_node)) if q in wanted and (j := to_json(q, v)) is not None]
+        _values(conn, params, request_id)
+
+    def _answer_set(self, conn, params: list[dict], request_id) -> None:
+        out = []
+        for i, p in enumerate(params):
+            try:
+                node, name = split_name(p["name"])
+            except ParameterNameError as err:
+                _refused(conn, str(err), request_id, i)
+                continue
+            value = from_json(p)
+            back, why = self.graph.set(node, name, value)
+            if why is not None:
+                sep = " " if why.startswith("refused") else ": "
+                _refused(conn, f"{p['name']} = {value!r}{sep}{why}", request_id, i)
+            if back is not None and (j := to_json(p["name"], back)) is not None:
+                out.append(j)
+        _values(conn, out, request_id)
+
+    def _push(self, changed: list) -> None:
+        """Changed values to every client subscribed to them (any thread)."""
+        names = {q for q, _ in changed}
+        with self._lock:
+            targets = [(conn, c.subscribed & names) for conn, c in self._clients.items() if c.subscribed]
+        for conn, wanted in targets:
+            params = [j for q, v in changed if q in wanted and (j := to_json(q, v)) is not None]
+            if params:
+                _values(conn, params, None)
+
+
+class _Client:
+    """One connection's parameter state."""
+
+    __slots__ = ("subscribed", "pending", "get_all", "get_all_running")
+
+    def __init__(self):
+        self.subscribed: set[str] = set()
+        self.pending = 0                   # named gets and sets admitted and not yet answered
+        self.get_all: list | None = None   # ids of the every-parameter request waiting to start
+        self.get_all_running = False
+
+
+def _values(conn, params: list[dict], request_id) -> None:
+    msg = {"op": "parameterValues", "parameters": params}
+    if request_id is not None:
+        msg["id"] = request_id
+    conn.send_text(json.dumps(msg, separators=(",", ":")))
+
+
+def _status(conn, message: str, level: int, status_id: str | None = None) -> None:
+    msg = {"op": "status", "level": level, "message": message}
+    if status_id is not None:
+        msg["id"] = status_id
+    conn.send_text(json.dumps(msg, separators=(",", ":")))
+
+
+def _refused(conn, why: str, request_id, i: int) -> None:
+    print(f"foxglove: {why}", file=sys.stderr, flush=True)
+    _status(conn, why, 2, f"parameter-refused-{request_id or ''}-{i}")

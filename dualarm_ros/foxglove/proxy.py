@@ -1,4 +1,5 @@
-"""The front server: one public port for both names of the Foxglove WebSocket protocol.
+"""The front server: one public port for both names of the Foxglove WebSocket protocol,
+and the parameter requests answered apart from the sdk.
 
 The Foxglove app and foxglove_bridge 3.x offer the subprotocol ``foxglove.sdk.v1``;
 Lichtblick before its December 2025 release, the ``@foxglove/ws-protocol`` client and
@@ -8,10 +9,18 @@ name. foxglove-sdk 0.30's server accepts the first and refuses the second with H
 
 So the sdk's server listens on an ephemeral port of 127.0.0.1 only, and this proxy owns
 the public port. It reads the client's HTTP upgrade request, offers the sdk the name it
-accepts in place of the old one, and writes the old name back into the sdk's ``101
-Switching Protocols`` answer, so each client gets the name it asked for. After the
-handshake it relays bytes, both ways, untouched: no frame is parsed, decoded or copied
-into a queue of its own, so it costs almost nothing per message.
+accepts in place of the old one (and no extension, so no frame is compressed), and writes
+the old name back into the sdk's ``101 Switching Protocols`` answer, so each client gets
+the name it asked for.
+
+After the handshake it relays the sdk's frames to the client as they come, reading only
+their headers (:class:`.frames.Boundaries`: where one message ends and the next begins);
+no payload is decoded, copied or re-encoded. From the client it passes every message on
+but the parameter requests, which its handler takes (:class:`.frames.ClientMessages`,
+:class:`.parameters.ParameterService`); the handler's answers, from any thread
+(:meth:`Connection.send_text`), go into that client's stream between two of the sdk's
+messages. So no parameter request ever reaches the sdk's callbacks, which run in the
+client's connection task and would hold its messages back while they ran.
 
 A client that stalls fills its socket; the relay then stops reading from the sdk (one
 64 KiB read at a time per connection), and the sdk's per-client backlog drops that
@@ -23,6 +32,8 @@ from __future__ import annotations
 import asyncio
 import threading
 
+from .frames import Boundaries, ClientMessages, text_frame
+
 SDK_SUBPROTOCOL = "foxglove.sdk.v1"
 LEGACY_SUBPROTOCOL = "foxglove.websocket.v1"
 SUBPROTOCOLS = (SDK_SUBPROTOCOL, LEGACY_SUBPROTOCOL)
@@ -33,6 +44,7 @@ MAX_HEAD = 16384
 HANDSHAKE_TIMEOUT_S = 10.0
 _CHUNK = 65536
 _HEADER = b"sec-websocket-protocol"
+_EXTENSIONS = b"sec-websocket-extensions"
 
 
 def _split_head(head: bytes) -> list[bytes]:
@@ -44,10 +56,11 @@ def _join_head(lines: list[bytes]) -> bytes:
 
 
 def rewrite_request(head: bytes) -> tuple[bytes, bool]:
-    """The upgrade request with ``foxglove.websocket.v1`` offered as ``foxglove.sdk.v1``.
+    """The upgrade request with ``foxglove.websocket.v1`` offered as ``foxglove.sdk.v1``, and
+    no extension offered (the relay reads the frames: none may be compressed).
 
-    Returns the request to forward and whether it was rewritten (the client offered the
-    old name and not the new one). Header names are matched case-insensitively.
+    Returns the request to forward and whether the name was rewritten (the client offered
+    the old name and not the new one). Header names are matched case-insensitively.
 
     >>> req = b"GET / HTTP/1.1\\r\\nHost: x\\r\\nSec-WebSocket-Protocol: foxglove.websocket.v1\\r\\n\\r\\n"
     >>> out, legacy = rewrite_request(req)
@@ -55,15 +68,18 @@ def rewrite_request(head: bytes) -> tuple[bytes, bool]:
     (True, True)
     >>> rewrite_request(req.replace(b"websocket.v1", b"sdk.v1"))[1]
     False
+    >>> b"deflate" in rewrite_request(req[:-2] + b"Sec-WebSocket-Extensions: permessage-deflate\\r\\n\\r\\n")[0]
+    False
     """
-    lines = _split_head(head)
+    lines = [line for line in _split_head(head)
+             if line.partition(b":")[0].strip().lower() != _EXTENSIONS or not line.partition(b":")[1]]
     offered = []
     for line in lines[1:]:
         name, sep, value = line.partition(b":")
         if sep and name.strip().lower() == _HEADER:
             offered += [v.strip().decode("latin-1") for v in value.split(b",") if v.strip()]
     if LEGACY_SUBPROTOCOL not in offered or SDK_SUBPROTOCOL in offered:
-        return head, False
+        return _join_head(lines), False
     out = [lines[0]]
     for line in lines[1:]:
         name, sep, value = line.partition(b":")
@@ -107,6 +123,76 @@ async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> N
         writer.close()
 
 
+class Connection:
+    """One client's connection through the proxy, as its handler sees it.
+
+    :meth:`send_text` may be called from any thread; the text goes to the client as one
+    message, between two of the sdk's, after everything the sdk sent before it.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, number: int):
+        self.number = number
+        self._loop = loop
+        self._writer: asyncio.StreamWriter | None = None
+        self._bounds = Boundaries()
+        self._pending: list[bytes] = []
+        self.closed = False
+
+    def __repr__(self) -> str:
+        return f"<client connection {self.number}>"
+
+    def send_text(self, text: str) -> None:
+        if not self.closed:
+            try:
+                self._loop.call_soon_threadsafe(self._inject, text_frame(text))
+            except RuntimeError:  # the loop is closed: the bridge is stopping
+                pass
+
+    def _inject(self, frame: bytes) -> None:
+        if self.closed or self._bounds.closed or self._writer is None:
+            return
+        if self._bounds.at_boundary and not self._pending:
+            self._writer.write(frame)
+        else:
+            self._pending.append(frame)
+
+    async def relay_from_server(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        """The sdk's frames to the client, with :meth:`send_text`'s between whole messages."""
+        self._writer = writer
+        bounds = self._bounds
+        try:
+            while data := await reader.read(_CHUNK):
+                at = bounds.feed(data)
+                if self._pending and at is not None:
+                    writer.write(data[:at])
+                    writer.writelines(self._pending)
+                    self._pending.clear()
+                    writer.write(data[at:])
+                else:
+                    writer.write(data)
+                await writer.drain()
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            self.closed = True
+            writer.close()
+
+    async def relay_from_client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, keep) -> None:
+        """The client's frames to the sdk, but for the messages ``keep(self, payload)`` takes."""
+        messages = ClientMessages()
+        take = (lambda payload: keep(self, payload)) if keep is not None else (lambda payload: False)
+        try:
+            while data := await reader.read(_CHUNK):
+                out = messages.feed(data, take)
+                if out:
+                    writer.write(out)
+                    await writer.drain()
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            writer.close()
+
+
 class SubprotocolProxy:
     """The public listening socket in front of the sdk's server (its own thread and loop).
 
@@ -116,10 +202,15 @@ class SubprotocolProxy:
         Where clients connect (``port`` 0: any free port; :attr:`port` tells which).
     upstream_port : int
         The sdk server's port on 127.0.0.1.
+    handler : object, optional
+        Takes the client messages it answers itself: ``opened(conn)`` and ``closed(conn)``
+        for each :class:`Connection`, and ``offer(conn, payload) -> bool`` for each text
+        message (on the proxy's thread: it must not wait for anything).
     """
 
-    def __init__(self, host: str, port: int, upstream_port: int):
+    def __init__(self, host: str, port: int, upstream_port: int, handler=None):
         self.host, self.port, self.upstream_port = host, port, upstream_port
+        self.handler = handler
         self.connections = 0  # clients that completed a handshake (for the log)
         self._loop = asyncio.new_event_loop()
         self._server = None
@@ -162,9 +253,21 @@ class SubprotocolProxy:
             answer = await asyncio.wait_for(up_reader.readuntil(b"\r\n\r\n"), HANDSHAKE_TIMEOUT_S)
             writer.write(rewrite_response(answer, legacy))
             await writer.drain()
-            if answer.split(b"\r\n", 1)[0].split(b" ")[1:2] == [b"101"]:
-                self.connections += 1
-            await asyncio.gather(_pipe(reader, up_writer), _pipe(up_reader, writer))
+            if answer.split(b"\r\n", 1)[0].split(b" ")[1:2] != [b"101"]:
+                await asyncio.gather(_pipe(reader, up_writer), _pipe(up_reader, writer))
+                return
+            self.connections += 1
+            conn = Connection(self._loop, self.connections)
+            handler = self.handler
+            if handler is not None:
+                handler.opened(conn)
+            try:
+                await asyncio.gather(conn.relay_from_client(reader, up_writer, handler and handler.offer),
+                                     conn.relay_from_server(up_reader, writer))
+            finally:
+                conn.closed = True
+                if handler is not None:
+                    handler.closed(conn)
         except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, asyncio.TimeoutError,
                 ConnectionError, OSError):
             pass  # a client that went away or spoke no HTTP: only its own connection ends
