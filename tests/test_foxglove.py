@@ -549,6 +549,130 @@ def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, 
     assert set(PROJECT_TOPICS) <= set(out["topics"]) and out["messages"] >= 100 and out["bytes"] > 40
 
 
+# ------------------------------------------------ what Lichtblick and the Foxglove app send
+# On connecting, and every 15 s after, the app asks for every parameter; it subscribes to the
+# panels' topics and to the updates of every parameter it was sent. Here every 5 s, in
+# windows of 5 s: each window must have messages of every topic (whatever their rate on a
+# loaded machine), every request its answer, and a gain set from the client must be on the node.
+APP_TOPICS = ["/viz/markers", "/controller/state", "/joint_states"]
+APP_WINDOWS, APP_WINDOW_S, APP_EVERY_S = 4, 5.0, 5.0
+
+
+def _param_get(env, node: str, name: str) -> str:
+    r = subprocess.run([PY, "-m", "dualarm_ros.param", "get", node, name], env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout.strip()
+
+
+def _check_app_run(out: dict, gain: float, env) -> None:
+    assert out["protocol"] == "foxglove.sdk.v1", "both names offered: the server's own"
+    assert {"parameters", "parametersSubscribe"} <= set(out["capabilities"])
+    assert len(out["windows"]) == APP_WINDOWS
+    for i, w in enumerate(out["windows"]):
+        assert all(w[t] > 0 for t in APP_TOPICS), f"window {i + 1} of {APP_WINDOW_S:g} s: {w} ({out['windows']})"
+    g = out["get_all"]
+    assert g["sent"] >= APP_WINDOWS and g["answered"] == g["sent"], g
+    values = out["values"]
+    assert isinstance(values[K_I], float) and values["/reference.scenario"] == "paper", sorted(values)[:10]
+    assert {n.split(".")[0] for n in values} >= {"/controller", "/reference", "/viz"}
+    assert not any(n.startswith("/foxglove_bridge") for n in values)
+    assert out["subscribed_updates"] >= len(values), "subscribed to the updates of what it was sent"
+    assert out["set"][K_I]["answer"] == gain, out["set"]
+    assert out["updates"].get(K_I) == gain, "the change, to a client subscribed to it"
+    assert _param_get(env, "/controller", "controller.K_I") == f"Double value is: {gain}"
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_apps_requests_leave_every_subscription_fed_and_are_answered(live):
+    url, env = live[0], _env(live[3])
+    r = subprocess.run([PY, "-m", "dualarm_ros.perf.foxglove_app", "--url", url, "--json", "--topics", *APP_TOPICS,
+                        "--windows", str(APP_WINDOWS), "--window", str(APP_WINDOW_S), "--every", str(APP_EVERY_S),
+                        "--set", f"{K_I}=6.5"], env=env, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    _check_app_run(json.loads(r.stdout), 6.5, env)
+
+
+JS_APP = r"""
+// What Lichtblick's FoxgloveWebSocketPlayer sends, through the @foxglove/ws-protocol client.
+const { FoxgloveClient } = require("@foxglove/ws-protocol");
+const WebSocket = require("ws");
+const [url, topicsArg, windowsArg, windowArg, everyArg, setName, setValue] = process.argv.slice(2);
+const topics = topicsArg.split(","), windows = +windowsArg, windowMs = 1000 * +windowArg, everyMs = 1000 * +everyArg;
+const ws = new WebSocket(url, ["foxglove.websocket.v1", "foxglove.sdk.v1"]);
+const client = new FoxgloveClient({ ws });
+const out = { windows: [], get_all: { sent: 0, answered: 0, sizes: [] }, values: {}, updates: {}, set: {},
+              subscribed_updates: 0, statuses: [] };
+const subs = new Map(), seen = new Set();
+let caps = [], t0 = null, timer = null, setSent = false;
+const counts = Array.from({ length: windows }, () => ({}));
+const getAll = () => { out.get_all.sent += 1; client.getParameters([], "get-all-params"); };
+const finish = () => {
+  out.windows = counts.map((c) => Object.fromEntries(topics.map((t) => [t, c[t] ?? 0])));
+  console.log(JSON.stringify(out));
+  process.exit(0);
+};
+const maybeFinish = () => {
+  if (t0 === null || Date.now() < t0 + windows * windowMs) return;
+  clearInterval(timer);
+  const owed = out.get_all.sent - out.get_all.answered + (setSent && out.set[setName].answer === null ? 1 : 0);
+  if (owed === 0 || Date.now() > t0 + windows * windowMs + 30000) finish();
+};
+setInterval(maybeFinish, 200);
+client.on("error", (e) => { console.error(String(e)); process.exit(1); });
+client.on("open", () => { out.protocol = ws.protocol; });
+client.on("serverInfo", (info) => {
+  caps = info.capabilities; out.capabilities = caps;
+  if (caps.includes("parameters")) { getAll(); timer = setInterval(getAll, everyMs); }
+});
+client.on("advertise", (channels) => {
+  for (const ch of channels) {
+    if (topics.includes(ch.topic) && ![...subs.values()].includes(ch.topic)) subs.set(client.subscribe(ch.id), ch.topic);
+  }
+  if (t0 === null && topics.every((t) => [...subs.values()].includes(t))) t0 = Date.now();
+});
+client.on("message", ({ subscriptionId }) => {
+  if (t0 === null) return;
+  const w = Math.floor((Date.now() - t0) / windowMs);
+  if (w < windows) { const t = subs.get(subscriptionId); counts[w][t] = (counts[w][t] ?? 0) + 1; }
+});
+client.on("parameterValues", ({ parameters, id }) => {
+  if (id === "get-all-params") {
+    out.get_all.answered += 1; out.get_all.sizes.push(parameters.length);
+    out.values = Object.fromEntries(parameters.map((p) => [p.name, p.value]));
+    if (!setSent) {
+      setSent = true; out.set[setName] = { answer: null };
+      client.setParameters([{ name: setName, value: +setValue, type: "float64" }], "set-gain");
+    }
+  } else if (id === "set-gain") {
+    out.set[setName].answer = (parameters.find((p) => p.name === setName) ?? {}).value ?? null;
+  } else if (id === undefined) {
+    for (const p of parameters) out.updates[p.name] = p.value;
+  }
+  const fresh = parameters.map((p) => p.name).filter((n) => !seen.has(n));
+  fresh.forEach((n) => seen.add(n));
+  if (fresh.length && caps.includes("parametersSubscribe")) {
+    out.subscribed_updates += fresh.length; client.subscribeParameterUpdates(fresh);
+  }
+});
+client.on("status", (s) => out.statuses.push({ level: s.level, message: s.message }));
+setTimeout(() => { console.error("timeout: " + JSON.stringify(out)); process.exit(1); }, 200000);
+"""
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_apps_requests_through_the_foxglove_ws_protocol_client(live, ws_protocol_dir):
+    url, env = live[0], _env(live[3])
+    (ws_protocol_dir / "app.js").write_text(JS_APP)
+    r = subprocess.run(["node", "app.js", url, ",".join(APP_TOPICS), str(APP_WINDOWS), str(APP_WINDOW_S),
+                        str(APP_EVERY_S), K_I, "5.5"], cwd=ws_protocol_dir, capture_output=True, text=True,
+                       timeout=240)
+    assert r.returncode == 0, r.stderr
+    _check_app_run(json.loads(r.stdout), 5.5, env)
+
+
 QOS_PROBE = r"""
 import sys, time, rclpy
 from rclpy.node import Node

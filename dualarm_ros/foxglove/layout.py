@@ -25,6 +25,7 @@ from dualarm_sim.cli import add_output, parser, wrote
 
 STATE = "/controller/state"
 SCENE = "/viz/markers"
+DIAGNOSTICS = "/diagnostics"
 
 
 def _series(names: list[str], wanted: list[str], units: str) -> list[dict]:
@@ -50,6 +51,12 @@ def _scene() -> dict:
             "scene": {"enableStats": False}}
 
 
+def topics() -> list[str]:
+    """The topics the layout's panels show (the scene, the plots' ``/controller/state``, the
+    diagnostics): what the Foxglove app subscribes to with this layout open."""
+    return [SCENE, STATE, DIAGNOSTICS]
+
+
 def layout(k: int) -> dict:
     """The layout for a graph with ``k`` arms (the plot indices depend on ``k``)."""
     from ..runtime.topics import controller_state_names, internal_force_names, joint_names
@@ -62,7 +69,7 @@ def layout(k: int) -> dict:
             names, [f"e_FI_{n}" for n in internal_force_names(k)], "N")),
         "Plot!torques": _plot("commanded joint torques (N*m)", _series(
             names, [f"tau_{n}" for n in joint_names(k)], "N*m")),
-        "DiagnosticSummary!diagnostics": {"topicToRender": "/diagnostics", "pinnedIds": [],
+        "DiagnosticSummary!diagnostics": {"topicToRender": DIAGNOSTICS, "pinnedIds": [],
                                           "hardwareIdFilter": "", "sortByLevel": True},
         "Parameters!parameters": {"title": "Parameters"},
     }
