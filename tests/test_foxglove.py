@@ -43,11 +43,187 @@ K_I = "/controller.controller.K_I"
 
 # ------------------------------------------------------------------ without ROS
 def test_doctests_of_the_proxy_and_the_parameter_names():
-    from dualarm_ros.foxglove import bridge, parameters, proxy
+    from dualarm_ros.foxglove import bridge, frames, parameters, proxy
 
-    for mod in (proxy, parameters, bridge):
+    for mod in (proxy, frames, parameters, bridge):
         res = doctest.testmod(mod)
         assert res.attempted > 0 and res.failed == 0, mod.__name__
+
+
+def _frames(rng, server: bool):
+    """A random stream of WebSocket frames: ``(bytes, boundaries, messages)``, where a message
+    is ``(opcode, payload, its frames and the control frames among them, in order)``, each
+    of those ``(is_control, bytes)``."""
+    import random
+
+    import numpy as np
+
+    def frame(fin, opcode, payload):
+        n = len(payload)
+        head = bytes(((0x80 if fin else 0) | opcode,))
+        mask = 0 if server else 0x80
+        if n < 126:
+            head += bytes((mask | n,))
+        elif n < 65536:
+            head += bytes((mask | 126,)) + struct.pack(">H", n)
+        else:
+            head += bytes((mask | 127,)) + struct.pack(">Q", n)
+        if server:
+            return head + payload
+        key = bytes(rng.randrange(256) for _ in range(4))
+        masked = np.frombuffer(payload, np.uint8) ^ np.resize(np.frombuffer(key, np.uint8), n)
+        return head + key + masked.tobytes()
+
+    assert isinstance(rng, random.Random)
+    out, bounds, messages = bytearray(), [0], []
+    for _ in range(40):
+        opcode = rng.choice([1, 1, 2])
+        size = rng.choice([0, 3, 120, 125, 126, 300, 2000] * 3 + [65535, 70000])
+        payload = (b"keep " if rng.random() < 0.5 else b"pass ") * (size // 5) if opcode == 1 else \
+            rng.randbytes(size)
+        parts = sorted(rng.sample(range(1, len(payload)), min(rng.randrange(3), max(len(payload) - 1, 0))))
+        pieces = [payload[a:b] for a, b in zip([0] + parts, parts + [len(payload)])]
+        seq = []
+        for i, piece in enumerate(pieces):
+            seq.append((False, frame(i == len(pieces) - 1, opcode if i == 0 else 0, piece)))
+            if i < len(pieces) - 1 and rng.random() < 0.5:  # a ping among the fragments
+                seq.append((True, frame(True, 9, b"ping")))
+        out += b"".join(f for _, f in seq)
+        bounds.append(len(out))
+        messages.append((opcode, payload, seq))
+    return bytes(out), bounds, messages
+
+
+def _chunks(rng, data: bytes):
+    i = 0
+    while i < len(data):
+        n = rng.choice([1, 2, 7, 100, 4096, 65536] if rng.random() < 0.02 else [100, 4096, 65536])
+        yield i, data[i:i + n]
+        i += n
+
+
+def test_frames_message_boundaries_and_held_texts_in_any_chunking():
+    """The proxy's frame reading, over random streams cut at random: every boundary between
+    two whole server messages is found (none inside a fragmented one), and of a client's
+    stream exactly the taken text messages are missing, everything else in order."""
+    import random
+
+    from dualarm_ros.foxglove.frames import Boundaries, ClientMessages
+
+    rng = random.Random(25)
+    for _ in range(10):
+        data, bounds, _ = _frames(rng, server=True)
+        b = Boundaries()
+        for start, chunk in _chunks(rng, data):
+            end = start + len(chunk)
+            inside = [p - start for p in bounds if start <= p <= end]
+            assert b.feed(chunk) == (inside[0] if inside else None)
+            assert b.at_boundary == (end in bounds)
+        data, _, messages = _frames(rng, server=False)
+        kept = []
+
+        def keep(payload):
+            if payload.startswith(b"keep"):
+                kept.append(payload)
+                return True
+            return False
+
+        cm = ClientMessages()
+        got = b"".join(cm.feed(chunk, keep) for _, chunk in _chunks(rng, data))
+        want = b""
+        for opcode, payload, seq in messages:
+            if opcode == 2:  # binary: as it came, pings among its fragments in place
+                want += b"".join(f for _, f in seq)
+            else:  # text: its pings first (sent on at once), then the message unless taken
+                want += b"".join(f for c, f in seq if c)
+                if not payload.startswith(b"keep"):
+                    want += b"".join(f for c, f in seq if not c)
+        assert got == want
+        assert kept == [p for o, p, _ in messages if o == 1 and p.startswith(b"keep")]
+
+
+class _Conn:
+    """A connection stand-in: what the parameter service sent it."""
+
+    def __init__(self):
+        self.sent = []
+        self.cond = threading.Condition()
+
+    def send_text(self, text):
+        with self.cond:
+            self.sent.append(json.loads(text))
+            self.cond.notify_all()
+
+    def wait(self, pred, timeout=30.0):
+        end = time.monotonic() + timeout
+        with self.cond:
+            while not pred(self.sent):
+                assert self.cond.wait(max(end - time.monotonic(), 0.01)) or time.monotonic() < end, self.sent
+            return list(self.sent)
+
+
+class _SlowGraph:
+    """A GraphParameters stand-in whose every fetch takes ``delay`` s (counted)."""
+
+    def __init__(self, delay):
+        self.delay, self.fetches, self.on_change = delay, 0, None
+
+    def nodes(self):
+        return ["/controller"]
+
+    def fetch(self, nodes, timeout):
+        self.fetches += 1
+        time.sleep(self.delay)
+        return []
+
+    def forget(self, keep):
+        pass
+
+    def values(self, nodes):
+        from rcl_interfaces.msg import ParameterValue
+
+        return [("/controller.controller.K_I", ParameterValue(type=3, double_value=0.5))]
+
+
+def test_parameter_requests_are_taken_at_once_coalesced_and_bounded():
+    """The proxy's thread only queues: a request for every parameter is taken at once however
+    slow the nodes are, and answered later with its id; requests that come while one is
+    under way are all answered by one more fetch, not one each, and past MAX_PENDING of
+    them, or of named requests, one is refused with an error status."""
+    from dualarm_ros.foxglove.parameters import MAX_PENDING, ParameterService
+
+    graph = _SlowGraph(delay=1.0)
+    service = ParameterService(graph)
+    conn = _Conn()
+    service.opened(conn)
+    answers = lambda s: [m for m in s if m["op"] == "parameterValues"]  # noqa: E731
+    try:
+        t = time.monotonic()
+        for i in range(MAX_PENDING + 2):
+            assert service.offer(conn, json.dumps({"op": "getParameters", "parameterNames": [],
+                                                   "id": f"all{i}"}).encode())
+        assert time.monotonic() - t < 0.5, "offer waited for the nodes"
+        sent = conn.wait(lambda s: len(answers(s)) == MAX_PENDING + 1)
+        assert sorted(m["id"] for m in answers(sent)) == sorted(f"all{i}" for i in range(MAX_PENDING + 1))
+        assert all(m["parameters"] == [{"name": "/controller.controller.K_I", "value": 0.5, "type": "float64"}]
+                   for m in answers(sent))
+        refused = [m for m in sent if m["op"] == "status"]
+        assert len(refused) == 1 and refused[0]["level"] == 2 and f"at most {MAX_PENDING}" in refused[0]["message"]
+        assert graph.fetches == 2, "the one under way, then one for all who asked meanwhile"
+        conn.sent.clear()
+        for i in range(MAX_PENDING + 3):
+            service.offer(conn, json.dumps({"op": "getParameters", "parameterNames": ["/controller.x"],
+                                            "id": f"g{i}"}).encode())
+        sent = conn.wait(lambda s: len(answers(s)) == MAX_PENDING)
+        refused = [m for m in sent if m["op"] == "status"]
+        assert len(refused) == 3 and all(m["level"] == 2 and f"at most {MAX_PENDING}" in m["message"]
+                                         for m in refused)
+        assert not service.offer(conn, b'{"op": "subscribe", "subscriptions": []}'), "not a parameter request"
+        assert service.offer(conn, b'{"op": "getParameters", "parameterNames": 3}')
+        bad = conn.wait(lambda s: s[-1]["op"] == "status")[-1]["message"]
+        assert bad == "getParameters: parameterNames = 3 is not a list of names"
+    finally:
+        service.stop()
 
 
 def test_shipped_layout_is_the_generated_one_and_labels_match_the_indices():
@@ -371,6 +547,130 @@ def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, 
     out = json.loads(r.stdout)
     assert out["protocol"] == "foxglove.websocket.v1" and out["server"] == "dualarm"
     assert set(PROJECT_TOPICS) <= set(out["topics"]) and out["messages"] >= 100 and out["bytes"] > 40
+
+
+# ------------------------------------------------ what Lichtblick and the Foxglove app send
+# On connecting, and every 15 s after, the app asks for every parameter; it subscribes to the
+# panels' topics and to the updates of every parameter it was sent. Here every 5 s, in
+# windows of 5 s: each window must have messages of every topic (whatever their rate on a
+# loaded machine), every request its answer, and a gain set from the client must be on the node.
+APP_TOPICS = ["/viz/markers", "/controller/state", "/joint_states"]
+APP_WINDOWS, APP_WINDOW_S, APP_EVERY_S = 4, 5.0, 5.0
+
+
+def _param_get(env, node: str, name: str) -> str:
+    r = subprocess.run([PY, "-m", "dualarm_ros.param", "get", node, name], env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout.strip()
+
+
+def _check_app_run(out: dict, gain: float, env) -> None:
+    assert out["protocol"] == "foxglove.sdk.v1", "both names offered: the server's own"
+    assert {"parameters", "parametersSubscribe"} <= set(out["capabilities"])
+    assert len(out["windows"]) == APP_WINDOWS
+    for i, w in enumerate(out["windows"]):
+        assert all(w[t] > 0 for t in APP_TOPICS), f"window {i + 1} of {APP_WINDOW_S:g} s: {w} ({out['windows']})"
+    g = out["get_all"]
+    assert g["sent"] >= APP_WINDOWS and g["answered"] == g["sent"], g
+    values = out["values"]
+    assert isinstance(values[K_I], float) and values["/reference.scenario"] == "paper", sorted(values)[:10]
+    assert {n.split(".")[0] for n in values} >= {"/controller", "/reference", "/viz"}
+    assert not any(n.startswith("/foxglove_bridge") for n in values)
+    assert out["subscribed_updates"] >= len(values), "subscribed to the updates of what it was sent"
+    assert out["set"][K_I]["answer"] == gain, out["set"]
+    assert out["updates"].get(K_I) == gain, "the change, to a client subscribed to it"
+    assert _param_get(env, "/controller", "controller.K_I") == f"Double value is: {gain}"
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_apps_requests_leave_every_subscription_fed_and_are_answered(live):
+    url, env = live[0], _env(live[3])
+    r = subprocess.run([PY, "-m", "dualarm_ros.perf.foxglove_app", "--url", url, "--json", "--topics", *APP_TOPICS,
+                        "--windows", str(APP_WINDOWS), "--window", str(APP_WINDOW_S), "--every", str(APP_EVERY_S),
+                        "--set", f"{K_I}=6.5"], env=env, capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr
+    _check_app_run(json.loads(r.stdout), 6.5, env)
+
+
+JS_APP = r"""
+// What Lichtblick's FoxgloveWebSocketPlayer sends, through the @foxglove/ws-protocol client.
+const { FoxgloveClient } = require("@foxglove/ws-protocol");
+const WebSocket = require("ws");
+const [url, topicsArg, windowsArg, windowArg, everyArg, setName, setValue] = process.argv.slice(2);
+const topics = topicsArg.split(","), windows = +windowsArg, windowMs = 1000 * +windowArg, everyMs = 1000 * +everyArg;
+const ws = new WebSocket(url, ["foxglove.websocket.v1", "foxglove.sdk.v1"]);
+const client = new FoxgloveClient({ ws });
+const out = { windows: [], get_all: { sent: 0, answered: 0, sizes: [] }, values: {}, updates: {}, set: {},
+              subscribed_updates: 0, statuses: [] };
+const subs = new Map(), seen = new Set();
+let caps = [], t0 = null, timer = null, setSent = false;
+const counts = Array.from({ length: windows }, () => ({}));
+const getAll = () => { out.get_all.sent += 1; client.getParameters([], "get-all-params"); };
+const finish = () => {
+  out.windows = counts.map((c) => Object.fromEntries(topics.map((t) => [t, c[t] ?? 0])));
+  console.log(JSON.stringify(out));
+  process.exit(0);
+};
+const maybeFinish = () => {
+  if (t0 === null || Date.now() < t0 + windows * windowMs) return;
+  clearInterval(timer);
+  const owed = out.get_all.sent - out.get_all.answered + (setSent && out.set[setName].answer === null ? 1 : 0);
+  if (owed === 0 || Date.now() > t0 + windows * windowMs + 30000) finish();
+};
+setInterval(maybeFinish, 200);
+client.on("error", (e) => { console.error(String(e)); process.exit(1); });
+client.on("open", () => { out.protocol = ws.protocol; });
+client.on("serverInfo", (info) => {
+  caps = info.capabilities; out.capabilities = caps;
+  if (caps.includes("parameters")) { getAll(); timer = setInterval(getAll, everyMs); }
+});
+client.on("advertise", (channels) => {
+  for (const ch of channels) {
+    if (topics.includes(ch.topic) && ![...subs.values()].includes(ch.topic)) subs.set(client.subscribe(ch.id), ch.topic);
+  }
+  if (t0 === null && topics.every((t) => [...subs.values()].includes(t))) t0 = Date.now();
+});
+client.on("message", ({ subscriptionId }) => {
+  if (t0 === null) return;
+  const w = Math.floor((Date.now() - t0) / windowMs);
+  if (w < windows) { const t = subs.get(subscriptionId); counts[w][t] = (counts[w][t] ?? 0) + 1; }
+});
+client.on("parameterValues", ({ parameters, id }) => {
+  if (id === "get-all-params") {
+    out.get_all.answered += 1; out.get_all.sizes.push(parameters.length);
+    out.values = Object.fromEntries(parameters.map((p) => [p.name, p.value]));
+    if (!setSent) {
+      setSent = true; out.set[setName] = { answer: null };
+      client.setParameters([{ name: setName, value: +setValue, type: "float64" }], "set-gain");
+    }
+  } else if (id === "set-gain") {
+    out.set[setName].answer = (parameters.find((p) => p.name === setName) ?? {}).value ?? null;
+  } else if (id === undefined) {
+    for (const p of parameters) out.updates[p.name] = p.value;
+  }
+  const fresh = parameters.map((p) => p.name).filter((n) => !seen.has(n));
+  fresh.forEach((n) => seen.add(n));
+  if (fresh.length && caps.includes("parametersSubscribe")) {
+    out.subscribed_updates += fresh.length; client.subscribeParameterUpdates(fresh);
+  }
+});
+client.on("status", (s) => out.statuses.push({ level: s.level, message: s.message }));
+setTimeout(() => { console.error("timeout: " + JSON.stringify(out)); process.exit(1); }, 200000);
+"""
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_apps_requests_through_the_foxglove_ws_protocol_client(live, ws_protocol_dir):
+    url, env = live[0], _env(live[3])
+    (ws_protocol_dir / "app.js").write_text(JS_APP)
+    r = subprocess.run(["node", "app.js", url, ",".join(APP_TOPICS), str(APP_WINDOWS), str(APP_WINDOW_S),
+                        str(APP_EVERY_S), K_I, "5.5"], cwd=ws_protocol_dir, capture_output=True, text=True,
+                       timeout=240)
+    assert r.returncode == 0, r.stderr
+    _check_app_run(json.loads(r.stdout), 5.5, env)
 
 
 QOS_PROBE = r"""
