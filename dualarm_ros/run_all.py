@@ -276,7 +276,8 @@ def main(argv=None) -> int:
     # The plant writes its whole-run counts (holds, late and rejected commands) here at exit,
     # with or without --timing: the verdict comes from them, not from 1 Hz reports.
     args.counts_dir = None if args.timing else Path(tempfile.mkdtemp(prefix="dualarm_counts_"))
-    warm_kernels(sc)
+    if args.compose and args.clock == "wall":  # the composed graph runs them compiled (children.node_params)
+        warm_kernels(sc)
     env = build_env(args)
     # The children watch this pipe and stop when it closes: when run_all dies, however.
     lifeline_fd, lifeline_env = lifeline_for_children()
@@ -501,7 +502,7 @@ def warm_kernels(sc) -> None:
     the cache (about 0.5 s here)."""
     from dualarm_sim import jit
 
-    if not (sc.graph.compiled_kernels and jit.ENABLED):
+    if not jit.ENABLED:
         return
     from dualarm_sim.controller import make_controller
     from dualarm_sim.model import MultiArmSystem

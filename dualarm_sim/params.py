@@ -344,13 +344,16 @@ class GraphParams(Validated):
                                  "no new state has arrived for this long", lo=0.0, lo_open=True)
     controller_state_every: int = param(1, "ticks", "publish /controller/state every N ticks", lo=1,
                                         hi=1000)
-    compiled_kernels: bool = param(True, "", "the nodes run the plant kernels compiled with numba "
+    compiled_kernels: bool = param(False, "", "the nodes run the plant kernels compiled with numba "
                                    "(dualarm_sim.jit) instead of as Python (the same results to the bit; "
-                                   "Python where numba is not installed)",
-                                   source="our choice: the composed graph's 1 kHz loop spent about a fifth of "
-                                          "a core on the plant's RK4 and the controller's model terms as "
-                                          "Python (docs/performance.md, the CPU budget); run_all compiles "
-                                          "them once per checkout before the graph starts")
+                                   "Python where numba is not installed); run_all's composed graph on the "
+                                   "wall clock turns it on",
+                                   source="our choice: a node started alone loads numba and the kernels at "
+                                          "start-up (seconds on a loaded machine, out of its start-up "
+                                          "allowance); in the composed graph the plant's RK4 and the "
+                                          "controller's model terms as Python were about a fifth of a core, "
+                                          "and run_all compiles them once per checkout before it starts "
+                                          "(docs/performance.md, the CPU budget)")
     publish_multiarray: bool = param(True, "", "also publish std_msgs/Float64MultiArray efforts on "
                                      "/effort_controller/commands (ros2_control convention)")
 

@@ -95,7 +95,7 @@
     graph.controller_phase: 0.0001
     graph.state_timeout: 0.05
     graph.controller_state_every: 1
-    graph.compiled_kernels: true
+    graph.compiled_kernels: false
     graph.publish_multiarray: true
     arm1.base:
     - 0.0

@@ -104,6 +104,9 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
             params["use_sim_time"] = True
     else:
         params["epoch_ns"] = int(epoch_ns)
+        if getattr(args, "compose", False) and name in NODES:
+            # The composed loop's own CPU: compiled kernels (a --set of the user's still wins).
+            params["graph.compiled_kernels"] = True
     # The plant's timing file always (run_all's verdict reads its whole-run counts), the
     # controller's with --timing.
     timing = getattr(args, "timing", None) or (getattr(args, "counts_dir", None) if name == "plant" else None)
