@@ -333,7 +333,7 @@ def main(argv=None) -> int:
             if name == "record":  # what ran, for the bag's metadata (custom_data "dualarm.run")
                 child[RUN_INFO_ENV] = json.dumps(run_info(args))
             children[name] = spawn(cmd, child, (lifeline_fd,))
-            if name in OBSERVERS:
+            if name in OBSERVERS and args.clock == "wall":  # on the sim clock the graph waits for them
                 lower_priority(children[name].pid)
         # The monitor comes up while the children import (their start-up is the longer; the
         # lockstep plant waits for the monitor's subscriptions in any case).
@@ -344,7 +344,8 @@ def main(argv=None) -> int:
         # The composed graph collects the states in its own process.
         here = not args.compose
         mon = Monitor(sc.k, args.clock == "sim", collect=here)
-        lower_priority(os.getpid(), threads=True)  # the monitor is an observer too
+        if args.clock == "wall":
+            lower_priority(os.getpid(), threads=True)  # the monitor is an observer too
         collected = None if here else collected_path(workdir)
         dt = sc.sim.dt
         last_print = time.monotonic()

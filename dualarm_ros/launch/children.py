@@ -27,9 +27,11 @@ RT_PRIORITY = 40
 RT_CHILDREN = ("plant", "controller", "graph")
 
 
-#: The observers: they read the loop, and run below it (nice :data:`OBSERVER_NICE`), so a
-#: busy, stopped or flooded observer takes CPU from the loop's processes only when these
-#: leave it idle. Any user may raise a process's nice value; only root lowers it again.
+#: The observers: on the wall clock they read the loop and run below it (nice
+#: :data:`OBSERVER_NICE`), so a busy, stopped or flooded observer takes CPU from the loop's
+#: processes only when these leave it idle. Not on the sim clock, where the lockstep waits
+#: for its keep-all readers: there a starved recorder would slow the whole graph. Any user
+#: may raise a process's nice value; only root lowers it again.
 OBSERVERS = ("viz", "record", "foxglove")
 OBSERVER_NICE = 10
 
