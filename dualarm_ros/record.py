@@ -9,8 +9,8 @@ Records serialized CDR bytes exactly as received (``raw``: no decode, no re-enco
 ``mcap-ros2-support`` open it. ``run_all --record DIR`` starts it with the graph.
 
 Topics: all the project's topics by default (``/joint_states``, ``/arm<i>/wrench``,
-``/object/state``, ``/joint_commands``, ``/effort_controller/commands``,
-``/controller/state``, ``/reference/trajectory``, ``/reference/internal_force``,
+``/object/state``, ``/joint_commands``, ``/effort_controller/commands`` (if
+``graph.publish_multiarray``), ``/controller/state``, ``/reference/trajectory``, ``/reference/internal_force``,
 ``/diagnostics``, ``/clock``, the wall clock's ``/joint_states_throttle`` and
 ``/arm<i>/wrench_throttle``, ``/parameter_events``, so every live parameter change is in
 the bag); ``--topics`` records a subset. The fixed ones are subscribed

@@ -265,8 +265,10 @@ class GraphParams(Validated):
                                  "(topic_tools' naming) for observers that need no more, e.g. the viz; 0: off",
                                  lo=0.0, hi=1000.0, source="our choice: the viz node's scene rate "
                                  "(docs/performance.md, the viz node)")
-    publish_multiarray: bool = param(True, "", "also publish std_msgs/Float64MultiArray efforts on "
-                                     "/effort_controller/commands (ros2_control convention)")
+    publish_multiarray: bool = param(False, "", "also publish std_msgs/Float64MultiArray efforts on "
+                                     "/effort_controller/commands (ros2_control convention), the same numbers "
+                                     "as /joint_commands", source="our choice: off, since every 1 kHz stream "
+                                     "costs its writer and each reader (docs/performance.md, the CPU budget)")
 
 
 @dataclass(frozen=True)

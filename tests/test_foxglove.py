@@ -28,8 +28,7 @@ PY = sys.executable
 PROJECT_TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometry_msgs/msg/WrenchStamped",
     "/arm2/wrench": "geometry_msgs/msg/WrenchStamped", "/object/state": "nav_msgs/msg/Odometry",
-    "/joint_commands": "sensor_msgs/msg/JointState", "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-    "/controller/state": "sensor_msgs/msg/JointState", "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
+    "/joint_commands": "sensor_msgs/msg/JointState", "/controller/state": "sensor_msgs/msg/JointState", "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
     "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
 }

@@ -133,7 +133,10 @@ def test_topics_have_standard_types_and_flow(ros_env, tmp_path):
                 "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
                 "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock"}
     obs = Observer(ros_env, "--rates")
-    procs = {n: start(lockstep_args(n), ros_env, tmp_path / f"{n}.log") for n in ("plant", "controller", "reference")}
+    # /effort_controller/commands is opt-in (graph.publish_multiarray): switched on here.
+    opt_in = {"controller": ("-p", "graph.publish_multiarray:=true")}
+    procs = {n: start(lockstep_args(n, *opt_in.get(n, ())), ros_env, tmp_path / f"{n}.log")
+             for n in ("plant", "controller", "reference")}
     try:
         plant_commanded(obs, 100)
         # Discovery of every topic, then the streams counted from there.

@@ -25,12 +25,11 @@ from dualarm_ros.bag import read_messages, summary_ok
 pytestmark = pytest.mark.ros
 PY = sys.executable
 SINGLE_PUBLISHER = ("/joint_states", "/arm1/wrench", "/arm2/wrench", "/object/state", "/joint_commands",
-                    "/effort_controller/commands", "/controller/state", "/reference/trajectory",
+                    "/controller/state", "/reference/trajectory",
                     "/reference/internal_force", "/clock")
 TYPES = {"/joint_states": "sensor_msgs/msg/JointState", "/arm1/wrench": "geometry_msgs/msg/WrenchStamped",
          "/arm2/wrench": "geometry_msgs/msg/WrenchStamped", "/object/state": "nav_msgs/msg/Odometry",
-         "/joint_commands": "sensor_msgs/msg/JointState", "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-         "/controller/state": "sensor_msgs/msg/JointState",
+         "/joint_commands": "sensor_msgs/msg/JointState", "/controller/state": "sensor_msgs/msg/JointState",
          "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
          "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
          "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/clock": "rosgraph_msgs/msg/Clock",
@@ -134,7 +133,7 @@ def test_round_trip_with_two_third_party_readers(ros_env, tmp_path):
         # (MCAP statistics leave out a channel with no message: /parameter_events may have none)
         counts = {c.topic: summary.statistics.channel_message_counts.get(c.id, 0) for c in summary.channels.values()}
         assert counts == {n: t["message_count"] for n, t in topics.items()}
-        assert sum(counts.values()) == md["message_count"] > 8 * 2000
+        assert sum(counts.values()) == md["message_count"] > 7 * 2000  # seven 1 kHz streams, /clock included
         js_schema = next(s for s in summary.schemas.values() if s.name == "sensor_msgs/msg/JointState").data.decode()
         assert js_schema.index("\nMSG: std_msgs/Header\n") < js_schema.index("\nMSG: builtin_interfaces/Time\n")
         for c in summary.channels.values():

@@ -97,7 +97,7 @@
     graph.controller_state_every: 1
     graph.compiled_kernels: false
     graph.throttle_rate: 30.0
-    graph.publish_multiarray: true
+    graph.publish_multiarray: false
     plant.engine: analytic
     plant.mjcf: ''
     plant.timestep: 0.0002

@@ -114,6 +114,10 @@ domain see the graph unchanged. Pages: see [README.md](README.md).
 """
 
 
+#: The run the examples are captured from: the defaults, plus the opt-in topic.
+CAPTURE_RUN = ("--clock", "sim", "--duration", "30", "--set", "graph.publish_multiarray=true")
+
+
 def topic_page(topic: str, info: dict, example: str | None) -> str:
     title = info.get("title", topic)
     lines = [f"# `{title}`", "", "| | |", "|---|---|", f"| type | `{info['type']}` |",
@@ -122,7 +126,8 @@ def topic_page(topic: str, info: dict, example: str | None) -> str:
              "", "## Fields", "", "| field | use |", "|---|---|"]
     lines += [f"| `{f}` | {use} |" for f, use in info["fields"]]
     lines += ["", "## Example", "",
-              f"Captured from a real run (`python -m dualarm_ros.run_all --clock sim`) with "
+              f"Captured from a real run (`python -m dualarm_ros.run_all --clock sim"
+              f"{info.get('capture', '')}`) with "
               f"`python -m dualarm_ros.topic echo {topic} --once`" + (" (long arrays cut):" if example and "(cut)" in example else ":"),
               "", "```yaml", (example or "(not captured)").rstrip(), "```", ""]
     return "\n".join(lines)
@@ -143,7 +148,7 @@ def capture_examples() -> dict:
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_DOMAIN_ID=str(random.randrange(90, 101)))
-    ra = subprocess.Popen([sys.executable, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "30"],
+    ra = subprocess.Popen([sys.executable, "-m", "dualarm_ros.run_all", *CAPTURE_RUN],
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     out = {}
     try:

@@ -40,7 +40,8 @@ TOPICS = {
                 ("name", "`arm<i>_joint<j>`; any order is accepted, unknown names are rejected"),
                 ("effort", "joint torques tau (eq. 25); position and velocity are empty")]),
     "/effort_controller/commands": dict(
-        type="std_msgs/msg/Float64MultiArray", pub="controller (if graph.publish_multiarray)",
+        type="std_msgs/msg/Float64MultiArray", pub="controller (if graph.publish_multiarray, off by default)",
+        capture=" --set graph.publish_multiarray=true",
         sub="plant with command_interface:=multiarray",
         rate="1 kHz", qos=QOS_STREAM, units="N*m",
         fields=[("layout", "empty (a flat vector), as ros2_control's forward command controllers take it"),
