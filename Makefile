@@ -35,8 +35,14 @@ bench: $(STAMP)
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 300
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 1000
 
+# The suite in two parts, both always run: the offline tests on every core (pytest-xdist),
+# then the tests that start ROS graphs (marker `ros`) one at a time, because a wall-clock
+# graph is judged on its timing and needs the cores it was built for. `pytest` alone runs
+# everything in one process.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -m "not ros" -n auto; offline=$$?; \
+	$(PY) -m pytest -m ros; live=$$?; \
+	test $$offline -eq 0 && test $$live -eq 0
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -69,11 +69,15 @@ def mutated(draw, data: bytes) -> bytes:
             del b[draw(st.integers(0, len(b))):]
         elif kind == "extend":
             b += draw(st.binary(min_size=1, max_size=16))
-        elif kind == "length" and lengths:
-            o = draw(st.sampled_from(lengths))
-            n = struct.unpack_from("<I", b, o)[0] if o + 4 <= len(b) else 0
+        elif kind == "length":
+            # The same draws whatever the bytes hold: a stamp set from the present changes
+            # which words look like counts from one run of an example to the next, and
+            # Hypothesis refuses a strategy whose draws depend on anything but its own.
+            pick = draw(st.integers(0, 255))
+            o = lengths[pick % len(lengths)] if lengths else None
+            n = struct.unpack_from("<I", b, o)[0] if o is not None and o + 4 <= len(b) else 0
             new = draw(st.sampled_from([0, 1, n - 1, n + 1, n + 8, 2**31, 2**32 - 1]))
-            if o + 4 <= len(b):
+            if o is not None and o + 4 <= len(b):
                 struct.pack_into("<I", b, o, new % 2**32)
         elif kind == "word" and len(b) >= 8:
             o = draw(st.integers(0, (len(b) - 4) // 4)) * 4
