@@ -85,3 +85,11 @@ settings.register_profile(
     "dualarm", deadline=None, max_examples=200, derandomize=bool(os.environ.get("CI")),
     **({"database": None} if os.environ.get("CI") else {}))
 settings.load_profile("dualarm")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test that starts ROS processes (the ``ros_env`` fixture) carries the ``ros``
+    marker, marked by hand or not: ``make test`` runs those one at a time, after the rest."""
+    for item in items:
+        if "ros_env" in getattr(item, "fixturenames", ()) and not item.get_closest_marker("ros"):
+            item.add_marker(pytest.mark.ros)
