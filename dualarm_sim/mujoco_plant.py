@@ -62,13 +62,13 @@ class MujocoPlant:
 
         J = mj.mjtObj.mjOBJ_JOINT
         hinges = [need(J, n) for n in joint_names(k)]
-        self._q_adr = np.array([model.jnt_qposadr[j] for j in hinges])
-        self._v_adr = np.array([model.jnt_dofadr[j] for j in hinges])
+        self._q_adr = [int(model.jnt_qposadr[j]) for j in hinges]
+        self._v_adr = [int(model.jnt_dofadr[j]) for j in hinges]
         obj = [need(J, n) for n in ("object_x", "object_y")]
-        self._xo_adr = np.array([model.jnt_qposadr[j] for j in obj])
-        self._vo_adr = np.array([model.jnt_dofadr[j] for j in obj])
+        self._xo_adr = [int(model.jnt_qposadr[j]) for j in obj]
+        self._vo_adr = [int(model.jnt_dofadr[j]) for j in obj]
         phi = mj.mj_name2id(model, J, "object_phi")  # optional: a user's object may turn
-        self._phi = (model.jnt_qposadr[phi], model.jnt_dofadr[phi]) if phi >= 0 else None
+        self._phi = (int(model.jnt_qposadr[phi]), int(model.jnt_dofadr[phi])) if phi >= 0 else None
         self._eq = [need(mj.mjtObj.mjOBJ_EQUALITY, f"grasp{i}") for i in range(1, k + 1)]
         for e in self._eq:
             if model.eq_type[e] != mj.mjtEq.mjEQ_CONNECT:
@@ -78,6 +78,10 @@ class MujocoPlant:
             model.eq_solimp[e] = p.solimp
         S = mj.mjtObj.mjOBJ_SITE
         self._sites = [(need(S, f"arm{i}_grasp"), need(S, f"object_grasp{i}")) for i in range(1, k + 1)]
+        # The hot path reads and writes through plain index lists (a 1 kHz node steps this).
+        self._hinge_v = _slice_or_index(self._v_adr)
+        self._eq_rows = None  # the connects' rows of efc_force: found at the first forward
+        self._rk4 = p.integrator == "RK4"
         self._ik = MultiArmSystem.from_scenario(sc, compiled=False)  # the initial joint state (eq. 11)
         self.dt_default = sc.sim.dt
         self.reset(sc.initial.x, sc.initial.xdot)
@@ -96,6 +100,7 @@ class MujocoPlant:
         mj.mj_forward(m, d)
         self.F_e = self._wrenches()
         self.t = 0.0
+        self._read_state()
         self.max_violation = self.constraint_violation()
 
     @property
@@ -115,16 +120,20 @@ class MujocoPlant:
         period's wrench sample: each grasp's F_e at its start, under ``tau`` (N, world axes)."""
         mj, m, d = self.mj, self.model, self.data
         n = self.substeps(dt)
-        d.qfrc_applied[self._v_adr] = [v for t in tau for v in t]
+        d.qfrc_applied[self._hinge_v] = [v for t in tau for v in t]
         mj.mj_forward(m, d)  # the constraint forces at the start, under tau
         F_e = self.F_e = self._wrenches()
+        if self._rk4:  # mj_step is this forward and one RK4 step: that forward is done
+            mj.mj_RungeKutta(m, d, 4)
+            n -= 1
         for _ in range(n):
             mj.mj_step(m, d)
         self.t += dt
+        self._read_state()
         v = self.constraint_violation()
         if v > self.max_violation:
             self.max_violation = v
-        if not np.all(np.isfinite(d.qpos)):
+        if not math.isfinite(sum(self._qpos) + sum(self._qvel)):
             raise ParameterError(f"MuJoCo's state became non-finite at t = {self.t:.4f} s "
                                  f"(plant.timestep = {m.opt.timestep:g} s too long for the grasps' solref?)")
         return F_e
@@ -133,29 +142,28 @@ class MujocoPlant:
     def _wrenches(self) -> list:
         """F_e_i = -f_i from the connect rows of ``efc_force`` (module docstring)."""
         d = self.data
-        eq_rows = d.efc_type == self.mj.mjtConstraint.mjCNSTR_EQUALITY
-        out = []
-        for e in self._eq:
-            rows = np.flatnonzero(eq_rows & (d.efc_id == e))
-            f = d.efc_force[rows]
-            out.append((-float(f[0]), -float(f[1])) if len(rows) >= 2 else (0.0, 0.0))
-        return out
+        if self._eq_rows is None or self._eq_rows[0] != d.ne:  # MuJoCo puts the equality rows first
+            eq_rows = d.efc_type == self.mj.mjtConstraint.mjCNSTR_EQUALITY
+            rows = [np.flatnonzero(eq_rows & (d.efc_id == e))[:2].tolist() for e in self._eq]
+            self._eq_rows = (d.ne, rows)
+        f = d.efc_force.tolist()
+        return [(-f[r[0]], -f[r[1]]) if len(r) == 2 else (0.0, 0.0) for r in self._eq_rows[1]]
+
+    def _read_state(self) -> None:
+        self._qpos, self._qvel = self.data.qpos.tolist(), self.data.qvel.tolist()
 
     def measure(self) -> PlantMeasurement:
-        d = self.data
-        q = d.qpos[self._q_adr].tolist()
-        qd = d.qvel[self._v_adr].tolist()
-        x = d.qpos[self._xo_adr].tolist()
-        xd = d.qvel[self._vo_adr].tolist()
-        phi, phid = (float(d.qpos[self._phi[0]]), float(d.qvel[self._phi[1]])) if self._phi else (0.0, 0.0)
-        return PlantMeasurement(self.t, [(q[2 * i], q[2 * i + 1]) for i in range(self.k)],
-                                [(qd[2 * i], qd[2 * i + 1]) for i in range(self.k)], self.F_e,
-                                (x[0], x[1]), (xd[0], xd[1]), phi, phid)
+        p, v = self._qpos, self._qvel
+        q = [(p[a], p[b]) for a, b in zip(self._q_adr[::2], self._q_adr[1::2])]
+        qd = [(v[a], v[b]) for a, b in zip(self._v_adr[::2], self._v_adr[1::2])]
+        (xa, ya), (va, wa) = self._xo_adr, self._vo_adr
+        phi, phid = (p[self._phi[0]], v[self._phi[1]]) if self._phi else (0.0, 0.0)
+        return PlantMeasurement(self.t, q, qd, self.F_e, (p[xa], p[ya]), (v[va], v[wa]), phi, phid)
 
     def grasp_gaps(self) -> list:
         """Per grasp, end effector minus grasp point on the object (m, world axes): the violation."""
-        sx = self.data.site_xpos
-        return [tuple((sx[a] - sx[b])[:2]) for a, b in self._sites]
+        sx = self.data.site_xpos.tolist()
+        return [(sx[a][0] - sx[b][0], sx[a][1] - sx[b][1]) for a, b in self._sites]
 
     def constraint_violation(self) -> float:
         """Largest distance between an end effector and its grasp point now (m)."""
@@ -166,3 +174,10 @@ class MujocoPlant:
         self.mj.mj_energyPos(self.model, self.data)
         self.mj.mj_energyVel(self.model, self.data)
         return float(self.data.energy[0] + self.data.energy[1])
+
+
+def _slice_or_index(idx: list):
+    """``idx`` as a slice when it is a run of consecutive indices (faster to assign), else itself."""
+    if idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return idx

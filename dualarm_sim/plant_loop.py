@@ -10,6 +10,13 @@ and the period's wrench sample is the one the plant took at its start. On the an
 plant it repeats ``simulate``'s generic loop to the bit (tests/test_plant_loop.py), so what
 differs on MuJoCo is MuJoCo.
 
+What the controller measures of the object is what the ROS controller node measures: on a
+plant with soft grasps (MuJoCo), the object's state from the joint encoders
+(:func:`~dualarm_sim.sensing.object_state_from_joints`), which differs from the object's
+own state by the grasps' give; on the analytic plant the two agree to rounding, and the
+object's own state is used (as ``simulate`` does). The arrays record the object's own state.
+So the sim-clock graph on MuJoCo repeats this loop (tests/test_graph.py).
+
 Beyond :class:`~dualarm_sim.simulate.SimResult`'s arrays, a run on a plant reports the
 plant's own figures in ``result.plant_figures``: the engine, and the grasp constraints'
 violation (the largest distance between an end effector and its grasp point, m) over the
@@ -31,6 +38,7 @@ from .params import Scenario
 from .engines import make_plant
 from .reference import Reference
 from .result import Recorder, SimResult, check_divergence
+from .sensing import object_state_from_joints
 from .signals import add_noise
 
 
@@ -53,6 +61,8 @@ def simulate_plant(sc: Scenario, plant=None, controller=None, reference: Referen
     np_, nv, nw = simp.noise_position, simp.noise_velocity, simp.noise_wrench
     noisy = np_ > 0.0 or nv > 0.0 or nw > 0.0
     internal_force = MultiArmSystem.internal_force
+    encoders = plant.engine != "analytic"  # soft grasps: the object as the joints see it
+    geometry = MultiArmSystem.from_scenario(sc, compiled=False) if encoders else None
     inputs = InputBuffer(k, simp.wrench_delay_steps, simp.state_delay_steps, keep=1)
     inputs.add_wrenches(-1, plant.measure().F_e)  # held at rest under no torque before t = 0
     rec = Recorder()
@@ -70,12 +80,13 @@ def simulate_plant(sc: Scenario, plant=None, controller=None, reference: Referen
             t = step * dt
             m = plant.measure()
             x, xd, qs, qds = tuple(m.x), tuple(m.xd), m.q, m.qd
+            x_s, xd_s = object_state_from_joints(geometry, qs, qds) if encoders else (x, xd)
             if simp.state_delay_steps > 0:
-                inputs.add_state(step, (x, xd, qs, qds))
+                inputs.add_state(step, (x_s, xd_s, qs, qds))
                 k_m, (x_m, xd_m, q_m, qd_m) = inputs.state_for(step)
                 t_m = k_m * dt
             else:
-                t_m, x_m, xd_m, q_m, qd_m = t, x, xd, qs, qds
+                t_m, x_m, xd_m, q_m, qd_m = t, x_s, xd_s, qs, qds
             F_m = inputs.wrench_for(step)
             if noisy:
                 x_m, xd_m, q_m, qd_m, F_m = add_noise(rng, np_, nv, nw, x_m, xd_m, q_m, qd_m, F_m)

@@ -1,6 +1,9 @@
-"""The plant node: integrates the closed chain (dualarm_sim) and publishes what sensors see.
+"""The plant node: integrates the cell (dualarm_sim's plant) and publishes what sensors see.
 
-``python -m dualarm_ros.nodes.plant --ros-args -p scenario:=paper [-p lockstep:=true]``
+``python -m dualarm_ros.nodes.plant --ros-args -p scenario:=paper [-p lockstep:=true] [-p plant.engine:=mujoco]``
+
+The engine is the one ``plant.engine`` names (:func:`dualarm_sim.engines.make_plant`): our
+closed-chain model or MuJoCo, behind one interface, with the same topics either way.
 
 Publishes (topic names are defaults; remap with ``-r``):
 
@@ -48,6 +51,7 @@ from std_msgs.msg import Float64MultiArray
 
 from rclpy.serialization import deserialize_message
 
+from dualarm_sim.engines import make_plant
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
@@ -96,7 +100,6 @@ class PlantNode(Node):
         self.name_index = {n: i for i, n in enumerate(self.names)}
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
-        self.h = self.dt / sc.sim.substeps
         self.substeps = sc.sim.substeps
         self.max_tau = sc.graph.max_command_torque
         self.n_steps = int(round(sc.sim.duration / self.dt))
@@ -107,18 +110,16 @@ class PlantNode(Node):
             epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
         self.epoch_ns = epoch
 
-        # State of the physics.
-        self.x = tuple(float(v) for v in sc.initial.x)
-        self.xd = tuple(float(v) for v in sc.initial.xdot)
+        # The physics: the engine plant.engine names, at the initial state (its wrench: tick -1's).
         try:
-            self.system.check_reachable(self.x)
-        except DualarmError as err:
+            self.plant = make_plant(sc, self.system)
+        except DualarmError as err:  # out of reach, MuJoCo missing, a user's MJCF refused
             raise SystemExit(fatal(self, f"initial state refused: {err}") or 2)
-        self.system.warm_up(self.x)  # kernels loaded now, not in the first ticks
+        self.system.warm_up(tuple(sc.initial.x))  # kernels loaded now, not in the first ticks
+        self.measure()
         self.k = 0
-        zero = [(0.0, 0.0)] * self.k_arms
-        _, self.F_sample = self.system.accel_and_forces(self.x, self.xd, zero)  # wrench of tick -1
-        self.tau_applied = zero
+        self.F_sample = self.plant.F_e
+        self.tau_applied = [(0.0, 0.0)] * self.k_arms
         self.cmd = None          # (k the command answers, taus)
         self.finished = False
         self.last_cmd_k = -1     # the newest tick a command was accepted for (the bench's loss count)
@@ -217,8 +218,11 @@ class PlantNode(Node):
             self.loop = DeadlineLoop(self.epoch_ns, self.dt_ns, 0, self.wall_tick, "plant",
                                      catch_up=True, first_tick=0, not_before=self.catch_up_hold,
                                      spin_ns=0 if intra is not None else None)
+        p = sc.plant
+        engine = (f"{self.substeps} RK4 substeps" if self.plant.engine == "analytic"
+                  else f"MuJoCo {p.integrator} at {p.timestep * 1e3:g} ms")
         log_startup(self,
-            f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {self.substeps} RK4 substeps, "
+            f"plant: {self.k_arms} arms, dt {self.dt * 1e3:g} ms, {engine}, "
             f"{'lockstep sim clock' if self.lockstep else f'wall clock, epoch {self.epoch_ns}'}")
 
     # ------------------------------------------------------------- commands
@@ -340,22 +344,28 @@ class PlantNode(Node):
         """How far the object is from where the last safe hold began (m)."""
         return self.watchdog.moved_m(self.x)
 
+    def measure(self) -> None:
+        """The plant's measurement now: the object's state, and the joint states to publish."""
+        m = self.meas = self.plant.measure()
+        self.x, self.xd = tuple(m.x), tuple(m.xd)
+
     def step(self) -> None:
         """Integrate [t_k, t_k+1] with the selected torque; the wrench sample of tick k comes free."""
         tau = self.select_torque()
         t0 = time.perf_counter_ns()
         try:
-            x, xd, F_e = self.system.step(self.x, self.xd, tau, self.h, self.substeps)
+            F_e = self.plant.step(tau, self.dt)
+            self.measure()  # out of reach: the WorkspaceError, at the time it belongs to
         except DualarmError as err:
             fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: {err}", code=3)
             raise
-        if not finite((*x, *xd)):
-            fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: non-finite state {x}, {xd}", code=3)
+        if not finite((*self.x, *self.xd)):
+            fatal(self, f"plant stopped at t = {self.k * self.dt:.4f} s: non-finite state {self.x}, {self.xd}",
+                  code=3)
             raise DualarmError("non-finite state")
         self.step_cost_ns.append(time.perf_counter_ns() - t0)
         self.F_sample = F_e
         self.tau_applied = tau
-        self.x, self.xd = x, xd
         self.k += 1
 
     def publish(self, wrench_k: int) -> None:
@@ -364,7 +374,7 @@ class PlantNode(Node):
         The wrenches go first and the joint states right after: the controller computes
         when the state arrives, and the wrench sample it pairs with is then already in.
         """
-        qs, qds = self.system.joint_state(self.x, self.xd)
+        qs, qds = self.meas.q, self.meas.qd
         ns = self.epoch_ns + self.k * self.dt_ns
         ns_w = self.epoch_ns + wrench_k * self.dt_ns
         throttle = self.throttle_every and self.k % self.throttle_every == 0
