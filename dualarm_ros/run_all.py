@@ -49,6 +49,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from dualarm_sim.cli import add_output, add_scenario, parser
+from dualarm_sim.engines import engine_error
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
@@ -218,11 +219,15 @@ def check_config(args):
     given += [("--set ", sets)]
     schema = set(parameter_names(sc.k))
     known = schema | set(NODE_PARAMETERS)
+    resolved = sc
     for where, values in given:
         for name in values:
             if name not in known and not name.startswith(NODE_PARAMETER_PREFIXES):
                 errors.append(f"{where}{name} is not a parameter{suggest(name, known)}")
-        errors += [where + e for e in check_overrides(sc, {n: v for n, v in values.items() if n in schema})[1]]
+        resolved, errs = check_overrides(resolved, {n: v for n, v in values.items() if n in schema})
+        errors += [where + e for e in errs]
+    if not errors:  # the engine builds: MuJoCo installed, a user's MJCF loads with the names it needs
+        errors = [e for e in [engine_error(resolved)] if e]
     return (None, errors) if errors else (sc, [])
 
 

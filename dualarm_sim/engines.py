@@ -4,6 +4,7 @@ and each engine's module).
 
 from __future__ import annotations
 
+from .errors import DualarmError
 from .model import MultiArmSystem
 from .params import Scenario
 from .plant import AnalyticPlant, mujoco_module
@@ -17,3 +18,16 @@ def make_plant(sc: Scenario, system: MultiArmSystem | None = None):
 
         return MujocoPlant(sc)
     return AnalyticPlant(sc, system)
+
+
+def engine_error(sc: Scenario) -> str | None:
+    """Why the plant of ``sc`` cannot be built (one line: MuJoCo missing, a user's MJCF
+    refused, its initial state out of reach), or None: what a launcher checks before start.
+    The analytic engine is not built here (its node reports its own start-up errors)."""
+    if sc.plant.engine == "analytic":
+        return None
+    try:
+        make_plant(sc)
+    except DualarmError as err:
+        return str(err)
+    return None

@@ -102,20 +102,27 @@ def test_in_time_ticks_exclude_late_and_held_periods_and_the_one_after():
     assert got["mse_instants_in_time"] == 2 and got["mse_in_time"] == pytest.approx([1e-10, 1e-10])
 
 
-def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path):
-    """Lockstep, 10 s of the paper scenario: object position equal to dualarm_sim's to 1e-9 m
-    at every step."""
-    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "10",
-                          "--output", str(tmp_path)], env=ros_env, capture_output=True, text=True,
-                         timeout=900)
+@pytest.mark.parametrize("engine, duration", [("analytic", 10), ("mujoco", 2)])
+def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path, engine, duration):
+    """Lockstep, the paper scenario on each engine (``plant.engine``): object position equal
+    to dualarm_sim's offline run on the same engine to 1e-9 m at every step (MuJoCo: 2 s,
+    measured 0.0 m; it would be 4e-9 m if the offline loop fed the controller the object's
+    own state instead of the encoders' view of it, which the node has)."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", str(duration),
+                          "--set", f"plant.engine={engine}", "--output", str(tmp_path)], env=ros_env,
+                         capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     run = np.load(tmp_path / "run.npz")
-    offline = simulate(load_scenario("paper").with_overrides({"sim.duration": 10.0}))
+    offline = simulate(load_scenario("paper").with_overrides({"sim.duration": float(duration),
+                                                              "plant.engine": engine}))
+    n = duration * 1000
     ticks = run["x_all_ticks"]
-    missing = sorted(set(range(10000)) - set(ticks.tolist()))
-    assert np.array_equal(ticks[:10000], np.arange(10000)), (  # every step seen, none missing
+    missing = sorted(set(range(n)) - set(ticks.tolist()))
+    assert np.array_equal(ticks[:n], np.arange(n)), (  # every step seen, none missing
         f"{len(missing)} steps missing, first {missing[:5]}, last {missing[-5:]}")
-    err = np.abs(run["x_all"][:10000] - offline.x).max()
+    err = np.abs(run["x_all"][:n] - offline.x).max()
     assert err <= 1e-9, err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["internal_force_error_rms_N"] < OFFLINE_INTERNAL_FORCE_RMS_N

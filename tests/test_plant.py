@@ -1,5 +1,6 @@
 """The plant interface (dualarm_sim.plant) and its schema section, with or without MuJoCo."""
 
+import subprocess
 import sys
 
 import pytest
@@ -30,6 +31,22 @@ def test_choosing_mujoco_without_it_names_the_extra(monkeypatch):
         make_plant(sc)
     assert str(err.value) == MUJOCO_MISSING and "\n" not in MUJOCO_MISSING
     assert "pip install 'dualarm[mujoco]'" in MUJOCO_MISSING
+
+
+#: A Python that cannot import mujoco (installed or not), then runs a module as ``python -m``.
+HIDDEN = ("import runpy, sys; sys.modules['mujoco'] = None; module = sys.argv.pop(1); "
+          "runpy.run_module(module, run_name='__main__', alter_sys=True)")
+
+
+@pytest.mark.parametrize("module", ["dualarm_sim.run", "dualarm_ros.run_all"])
+def test_without_mujoco_a_command_says_which_extra_to_install(module, tmp_path):
+    """A command asked for MuJoCo where it cannot be imported: one line naming the extra,
+    exit 2, nothing started (run_all checks before any child)."""
+    r = subprocess.run([sys.executable, "-c", HIDDEN, module, "--set", "plant.engine=mujoco", "--duration",
+                        "0.1", "-o", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert r.stderr.strip().splitlines() == [f"{module.split('.')[1]}: {MUJOCO_MISSING}"]
+    assert not any(tmp_path.iterdir())  # no run written
 
 
 @pytest.mark.parametrize("name, value, match", [

@@ -114,7 +114,7 @@ class PlantNode(Node):
         try:
             self.plant = make_plant(sc, self.system)
         except DualarmError as err:  # out of reach, MuJoCo missing, a user's MJCF refused
-            raise SystemExit(fatal(self, f"initial state refused: {err}") or 2)
+            raise SystemExit(fatal(self, f"cannot start: {err}") or 2)
         self.system.warm_up(tuple(sc.initial.x))  # kernels loaded now, not in the first ticks
         self.measure()
         self.k = 0
