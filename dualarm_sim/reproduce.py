@@ -13,6 +13,11 @@ paper's claims (the variants are defined in :mod:`dualarm_sim.deviations`):
 - ``baseline``: the comparison method (adaptive position control without friction
   compensation, :class:`~dualarm_sim.controller.AdaptivePositionController`).
 
+Beside ``proposed``, the column ``proposed_mujoco`` ("proposed on MuJoCo") is the same
+controller at the same gains on MuJoCo (``plant.engine: mujoco`` at the ``plant.*``
+defaults, docs/mujoco.md): the controller keeps its model, the engine is not ours. Without
+MuJoCo installed the column holds the line naming the extra to install.
+
 It also runs the deviation table (each deviation of ``proposed`` alone, added to
 paper_minimal, and removed from ``proposed``, on the nominal and the robust plant), the
 baseline table (readings of ref. [29] closer to the paper's set-up) and a sweep of K_I for
@@ -38,6 +43,7 @@ from . import cli
 from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL, PAPER_MINIMAL,  # noqa: F401
                          ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
                          variant)
+from .engines import engine_error
 from .errors import DualarmError, SimulationDiverged
 from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
 from .params import Scenario, load_scenario
@@ -51,10 +57,10 @@ PAPER_CLAIMS = {
 }
 
 #: The main table's columns, left to right: claims and controllers.
-COLUMNS = ("paper_claim_proposed", "paper_literal", "paper_minimal", "proposed", "baseline",
+COLUMNS = ("paper_claim_proposed", "paper_literal", "paper_minimal", "proposed", "proposed_mujoco", "baseline",
            "paper_claim_baseline")
 #: The controllers of the main table (the ``scenarios`` of summary.json).
-MAIN = ("paper_literal", "paper_minimal", "proposed", "baseline")
+MAIN = ("paper_literal", "paper_minimal", "proposed", "proposed_mujoco", "baseline")
 #: The runs Figs. 3-6 draw and their legend labels, first the one whose internal force the zoom shows.
 FIGURE_RUNS = {"proposed": "proposed (ours)", "paper_minimal": "paper_minimal (the printed law)",
                "baseline": "baseline"}
@@ -79,7 +85,16 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
     after = mse_at_instants(res.t, res.e, PAPER_INSTANTS[1:]) if ok else [math.nan] * 2
     m["error_at_1s_m"] = [math.sqrt(v) if math.isfinite(v) else None for v in e1]
     m["mse_after_1s"] = [v if math.isfinite(v) else None for v in after]   # a short run has none
+    if res.plant_figures:  # a run on the plant interface: the grasps' give (0 on rigid grasps)
+        m["constraint_violation_max_m"] = res.plant_figures["constraint_violation_max_m"]
     return m, (result_arrays(res) if arrays and res.t.size else None)
+
+
+def mujoco_settings(sc: Scenario) -> str:
+    """The MuJoCo settings of the column, in words."""
+    p = sc.plant
+    return (f"the proposed controller at the same gains, plant MuJoCo ({p.integrator} at {p.timestep * 1e3:g} ms, "
+            f"grasps solref {p.solref_timeconst:g} s, solimp d {p.solimp[0]:g}; docs/mujoco.md), its model unchanged")
 
 
 def _run_all(scenarios: dict, jobs: int, arrays=()) -> dict:
@@ -127,6 +142,7 @@ MAIN_ROWS = (("MSE x1, x2 at t = 1, 4, ..., 28 s (m^2)", "mse"),
              ("internal-force error max after 1 s (N)", "internal_force_error_max_N"),
              ("chattering, mean abs(d tau) per step (N*m)", "chattering_Nm"),
              ("effort, RMS torque (N*m)", "effort_rms_Nm"),
+             ("grasp constraint violation max (m)", "constraint_violation_max_m"),
              ("diverged", "diverged"),
              ("diverged at (s)", "diverged_at_s"),
              ("wall time (s)", "wall_time_s"))
@@ -136,7 +152,7 @@ def main_table(summary: dict) -> list[str]:
     """The main table: the paper's claims beside the four controllers, published gains."""
     sc, claims = summary["scenarios"], summary["paper_claims"]
     lines = ["| figure of merit | paper claim (proposed) | paper_literal | paper_minimal | proposed | "
-             "baseline | paper claim (baseline) |", "|---|---|---|---|---|---|---|"]
+             "proposed on MuJoCo | baseline | paper claim (baseline) |", "|---|---|---|---|---|---|---|---|"]
     for label, key in MAIN_ROWS:
         cells = [_fmt(claims["proposed"].get(key))] + [_fmt(sc[n].get(key)) for n in MAIN]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {_fmt(claims['baseline'].get(key))} |")
@@ -167,6 +183,7 @@ def markdown(summary: dict) -> str:
              *main_table(summary)]
     if sc["paper_literal"].get("cause"):
         lines += ["", f"paper_literal stopped: {sc['paper_literal']['cause']}"]
+    lines += ["", "proposed on MuJoCo: " + sc["proposed_mujoco"].get("unavailable", summary["mujoco_settings"])]
     lines += ["", "paper_minimal = paper_literal + "
               + ", ".join(f"`{k} = {v}`" for k, v in summary["choices"]["paper_minimal"].items()
                           if PAPER_LITERAL.get(k) != v)]
@@ -284,6 +301,10 @@ def _reproduce(args: argparse.Namespace) -> int:
         "proposed": variant(base, {}, name="proposed"),
         "baseline": variant(base, {}, method="baseline", name="baseline"),
     }
+    on_mujoco = variant(base, {"plant.engine": "mujoco"}, name="proposed_mujoco")
+    missing = engine_error(on_mujoco)
+    if not missing:  # first: the longest run (a Python loop), begun while the others run
+        runs = {"proposed_mujoco": on_mujoco, **runs}
     for k_i in (0.5, 0.9, 1.1, 5.0):
         runs[f"ki:{k_i:g}"] = variant(base, {"controller.internal_force": "paper",
                                              "controller.K_I": k_i}, name=f"K_I={k_i:g}")
@@ -294,6 +315,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     results = _run_all(runs, args.jobs, arrays=() if args.no_figures else FIGURE_RUNS)
     metrics = {k: v[0] for k, v in results.items()}
+    if missing:
+        metrics["proposed_mujoco"] = {"unavailable": missing}
 
     def group(prefix: str) -> dict:
         return {k[len(prefix):]: m for k, m in metrics.items() if k.startswith(prefix)}
@@ -307,6 +330,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                                  for name in ("paper_minimal", "proposed")},
         "baseline_study": group("base:"),
         "internal_force_gain_study": group("ki:"),
+        "mujoco_settings": mujoco_settings(on_mujoco),
         "scenario_file": str(args.scenario),
         "duration_s": args.duration,
         "dt_s": base.sim.dt,

@@ -2,11 +2,13 @@
 dualarm_sim.deviations): the main table's columns, the deviation table, the baseline table."""
 
 import json
+import sys
 
 import pytest
 
 from dualarm_sim import deviations, reproduce
 from dualarm_sim.errors import ParameterError
+from dualarm_sim.plant import MUJOCO_MISSING
 
 
 @pytest.fixture(scope="module")
@@ -21,10 +23,31 @@ def summary(tmp_path_factory):
 
 def test_the_main_table_has_the_paper_the_minimal_and_our_controller(summary):
     assert summary["columns"] == ["paper_claim_proposed", "paper_literal", "paper_minimal", "proposed",
-                                  "baseline", "paper_claim_baseline"]
-    assert set(summary["scenarios"]) == {"paper_literal", "paper_minimal", "proposed", "baseline"}
-    assert "| figure of merit | paper claim (proposed) | paper_literal | paper_minimal | proposed | baseline | " \
-           "paper claim (baseline) |" in summary["_md"]
+                                  "proposed_mujoco", "baseline", "paper_claim_baseline"]
+    assert set(summary["scenarios"]) == {"paper_literal", "paper_minimal", "proposed", "proposed_mujoco", "baseline"}
+    assert "| figure of merit | paper claim (proposed) | paper_literal | paper_minimal | proposed | " \
+           "proposed on MuJoCo | baseline | paper claim (baseline) |" in summary["_md"]
+
+
+def test_the_mujoco_column_is_the_proposed_controller_on_mujoco(summary):
+    """The same controller and gains on the other engine: close to the analytic figures, not
+    equal to them, with the grasps' give reported (measured 9.3e-9 m over 2 s)."""
+    pytest.importorskip("mujoco")
+    ours, on_mujoco = summary["scenarios"]["proposed"], summary["scenarios"]["proposed_mujoco"]
+    assert on_mujoco["diverged"] is False and on_mujoco["settling_time_s"] == pytest.approx(ours["settling_time_s"],
+                                                                                           abs=0.005)
+    assert on_mujoco["mse"] != ours["mse"] and max(on_mujoco["mse"]) < 1e-8
+    assert on_mujoco["internal_force_error_rms_N"] < 0.1 and on_mujoco["internal_force_error_max_N"] < 1.0
+    assert 0.0 < on_mujoco["constraint_violation_max_m"] < 1e-6 and "constraint_violation_max_m" not in ours
+    assert "| grasp constraint violation max (m) |" in summary["_md"]
+
+
+def test_without_mujoco_the_column_names_the_extra(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now fails
+    assert reproduce.main(["-o", str(tmp_path), "--duration", "0.05", "--jobs", "1", "--no-figures"]) == 0
+    col = json.loads((tmp_path / "summary.json").read_text())["scenarios"]["proposed_mujoco"]
+    assert col == {"unavailable": MUJOCO_MISSING}
+    assert f"proposed on MuJoCo: {MUJOCO_MISSING}" in (tmp_path / "summary.md").read_text()
 
 
 def test_paper_literal_diverges_and_paper_minimal_does_not(summary):

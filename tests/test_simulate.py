@@ -96,8 +96,10 @@ def test_reproduce_writes_summary_and_figures(tmp_path):
     assert reproduce.main(["--out", str(tmp_path), "--duration", "1.5", "--jobs", "1"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     sc = summary["scenarios"]
-    assert set(sc) == {"paper_literal", "paper_minimal", "proposed", "baseline"}
+    assert set(sc) == {"paper_literal", "paper_minimal", "proposed", "proposed_mujoco", "baseline"}
     for name, m in sc.items():
+        if "unavailable" in m:  # MuJoCo not installed
+            continue
         for key in ("mse", "settling_time_s", "internal_force_error_rms_N", "internal_force_error_max_N",
                     "diverged", "diverged_at_s", "wall_time_s"):
             assert key in m, (name, key)
