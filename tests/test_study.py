@@ -72,6 +72,11 @@ def test_bundled_studies_load_with_their_run_counts():
     assert smap.samples == 1 and smap.n_runs == 2 * 12 * 5
     assert {smap.values(r)["controller.internal_force"] for r in range(smap.n_runs)} == {"paper", "feedforward"}
     assert load_spec("gain_sweep").n_runs == 75
+    both = load_spec("robustness_engines")
+    assert (both.n_grid, both.n_runs) == (2, 100)
+    # the same random plant on each engine: run r and run r + 50 differ in the engine alone
+    assert {k: v for k, v in both.values(50).items() if k != "plant.engine"} == \
+           {k: v for k, v in both.values(0).items() if k != "plant.engine"}
 
 
 @pytest.mark.parametrize("text, lines", [
@@ -112,6 +117,47 @@ def test_draws_the_schema_refuses_are_counted_and_named(tmp_path):
     clipped = spec_from_dict({"scenario": "paper", "duration": 1.0, "samples": 200, "seed": 1,
                               "vary": {"friction.viscous": {"normal": [0.1, 0.1], "min": 0.0}}})
     assert min(clipped.values(r)["friction.viscous"] for r in range(200)) == 0.0
+
+
+#: The same plant (a 3 kg object, the model's 2 kg) on both engines.
+ENGINES = """\
+scenario: paper
+duration: 1.2
+seed: 2
+set: {object.mass: 3.0, controller.model_object_mass: 2.0}
+vary:
+  plant.engine: {grid: [analytic, mujoco]}
+"""
+
+
+def test_a_study_varies_the_engine_like_any_parameter(tmp_path):
+    """plant.engine in a grid: each row on its engine, the grasps' give a figure of each, and the
+    report's per-parameter table side by side (the rows made in-process, as a worker makes them)."""
+    pytest.importorskip("mujoco")
+    from dualarm_sim.study import run_one
+    from dualarm_sim.study.results import write_parquet
+    from dualarm_sim.study.summary import markdown, summarize_study
+
+    spec = load_spec(write(tmp_path, ENGINES))
+    made = [run_one(spec.base, r, spec.overrides(r)) for r in range(spec.n_runs)]
+    path = write_parquet(made, spec.names, tmp_path / "results.parquet")
+    rows = {row["plant.engine"]: row for row in pq.read_table(path).to_pylist()}
+    analytic, mujoco = rows["analytic"], rows["mujoco"]
+    assert analytic["status"] == mujoco["status"] == "ok"
+    assert analytic["constraint_violation_max_m"] == 0.0 and 0.0 < mujoco["constraint_violation_max_m"] < 1e-6
+    # the same controller on the same cell: close, but not the same engine
+    assert mujoco["mse_x1"] != analytic["mse_x1"]
+    assert mujoco["settling_time_s_x1"] == pytest.approx(analytic["settling_time_s_x1"], abs=0.01)
+    md = markdown(summarize_study(spec, made, "spec.yaml", str(tmp_path)))
+    assert "### `plant.engine`" in md and "| analytic | 1 | 0% |" in md and "| mujoco | 1 | 0% |" in md
+
+
+def test_a_study_on_mujoco_without_it_is_one_line(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco now fails
+    with pytest.raises(SpecError) as info:
+        spec_from_dict({"scenario": "paper", "duration": 1.0, "vary": {"plant.engine": {"grid": ["analytic", "mujoco"]}}})
+    assert info.value.problems == ["plant.engine: plant.engine = 'mujoco' needs MuJoCo, which is not installed: "
+                                   "pip install 'dualarm[mujoco]'"]
 
 
 def test_a_scenario_file_beside_the_spec_is_found(tmp_path):

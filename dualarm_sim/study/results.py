@@ -3,7 +3,9 @@
 A row is a flat mapping: ``run``, ``seed`` (the noise seed ``sim.seed``), each varied
 parameter under its dotted name, ``status`` (``ok``, ``diverged``, ``error``), then the
 figures of merit of :func:`dualarm_sim.metrics.summarize_result` flattened per axis
-(:data:`METRICS`) and the run's ``wall_time_s``. A run that diverges is a result
+(:data:`METRICS`), ``constraint_violation_max_m`` (the grasps' largest give, m: 0 on the
+analytic engine's rigid grasps, MuJoCo's measured) and the run's ``wall_time_s``. A run
+that diverges is a result
 (``SimulationDiverged`` carries it); any other exception is status ``error`` with its
 message in ``cause``, and the study goes on.
 
@@ -34,6 +36,8 @@ from ..params import Scenario
 #: The figures of merit of a row, in column order.
 METRICS = ("mse_x1", "mse_x2", "settling_time_s_x1", "settling_time_s_x2",
            "internal_force_error_rms_N", "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm")
+#: The plant's figure of a row: the grasp constraints' largest violation over the run (m).
+VIOLATION = "constraint_violation_max_m"
 #: The statuses of a run.
 STATUSES = ("ok", "diverged", "error")
 #: The metric keys of summarize_result that are per axis, and their column prefixes.
@@ -95,11 +99,13 @@ def run_one(base: Scenario, run: int, overrides: dict) -> dict:
         row.update(status="diverged" if m["diverged"] else "ok", diverged=bool(m["diverged"]),
                    diverged_at_s=_finite(m["diverged_at_s"]), cause=m["cause"])
         row.update(metric_columns(m))
+        row[VIOLATION] = float(res.plant_figures[VIOLATION]) if res.plant_figures else 0.0
         row["wall_time_s"] = float(m["wall_time_s"])
     except Exception as err:  # noqa: BLE001  one bad run is a row, not the end of the study
         row.update(status="error", diverged=False, diverged_at_s=None,
                    cause=f"{type(err).__name__}: {' '.join(str(err).split())}")
         row.update(metric_columns({}))
+        row[VIOLATION] = None
         row["wall_time_s"] = time.perf_counter() - t0
     return row
 
@@ -112,6 +118,7 @@ def error_rows(items: Iterable[tuple[int, dict]], cause: str) -> list[dict]:
         row.update({k: _plain(v) for k, v in ov.items() if k != "sim.seed"})
         row.update(status="error", diverged=False, diverged_at_s=None, cause=cause)
         row.update(metric_columns({}))
+        row[VIOLATION] = None
         row["wall_time_s"] = None
         rows.append(row)
     return rows
@@ -199,8 +206,9 @@ def write_parquet(rows: Iterable[dict], names: list[str], path: str | Path) -> P
     rows = sorted(rows, key=lambda r: r["run"])
     f64, i64, text = pa.float64(), pa.int64(), pa.string()
     fixed = {"run": i64, "seed": i64, "status": text, "diverged": pa.bool_(), "diverged_at_s": f64,
-             "cause": text, **{m: f64 for m in METRICS}, "wall_time_s": f64}
-    order = ["run", "seed", *names, "status", "diverged", "diverged_at_s", "cause", *METRICS, "wall_time_s"]
+             "cause": text, **{m: f64 for m in METRICS}, VIOLATION: f64, "wall_time_s": f64}
+    order = ["run", "seed", *names, "status", "diverged", "diverged_at_s", "cause", *METRICS, VIOLATION,
+             "wall_time_s"]
     cols = {}
     for c in order:
         values = [r.get(c) for r in rows]

@@ -52,6 +52,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..engines import engine_error
 from ..errors import DualarmError
 from ..params import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, check_overrides, load_scenario,
                       parameter_names, scenario_to_dict, suggest)
@@ -318,6 +319,11 @@ def spec_from_dict(data: Any, name: str = "study") -> StudySpec:
             if d is not None:
                 dists.append(d)
     problems += _check_maps(data.get("maps"), [str(k) for k in vary])
+    engines = {base.plant.engine} if base is not None else set()
+    engines |= {v for d in dists if d.name == "plant.engine" for v in d.args}
+    if not problems and "mujoco" in engines:  # one line now, not an error row per run
+        why = engine_error(base.with_overrides({"plant.engine": "mujoco"}))
+        problems += [f"plant.engine: {why}"] if why else []
     if problems:
         raise SpecError(problems)
     if not any(d.kind != "grid" for d in dists):
