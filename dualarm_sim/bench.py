@@ -8,6 +8,13 @@ The plant's kernels are compiled with numba when it is installed (``dualarm_sim.
 ``--python`` runs everything in Python instead: ``simulate(..., compiled=False)``). A short warm-up run first loads them (or compiles
 them, on the first run in a checkout); its wall time is reported as ``warmup_s``, apart
 from the timed runs. The figures are written to ``DIR/sim.json`` (default ``out/bench``).
+
+Then each engine of ``plant.engine`` (:mod:`dualarm_sim.engines`) on its own: the plant's
+cost per 1 ms of plant time (``step`` and ``measure`` of one control period, replaying the
+controller's torques of a 1 s run, median of the runs), and the real-time factor of an
+offline run of ``--duration`` on it through the plant interface's loop
+(:mod:`dualarm_sim.plant_loop`, the controller in Python: what a MuJoCo run takes),
+``engines`` in sim.json. Without MuJoCo its line names the extra to install.
 """
 
 from __future__ import annotations
@@ -89,6 +96,7 @@ def main(argv=None) -> int:
     print(f"  per control step {out['us_per_step']:8.1f} us (controller + plant)")
     print(f"  real-time factor {out['real_time_factor']:8.1f} x")
     out.update(_loop_figures(sc, args.repeat, steps, args.duration, compiled))
+    out["engines"] = engine_figures(sc, args.repeat)
     text = json.dumps(out, indent=2) + "\n"
     for path in [args.output / "sim.json"] + ([Path(args.json)] if args.json else []):
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -123,6 +131,41 @@ def _loop_figures(sc, repeat: int, steps: int, duration: float, compiled: bool |
     print("  controller update, Python form " + ", ".join(f"{k.replace('_', ' ')} {v:.2f}" for k, v in us.items())
           + " us per call")
     return fig
+
+
+def engine_figures(sc, repeat: int) -> dict:
+    """Per engine: the plant's microseconds per 1 ms of plant time, and the real-time factor of
+    an offline run of ``sc.sim.duration`` through the plant loop (once: a MuJoCo run is long)."""
+    from .engines import engine_error, make_plant
+    from .plant_loop import simulate_plant
+
+    dt = sc.sim.dt
+    taus = simulate(sc.with_overrides({"sim.duration": min(1.0, sc.sim.duration)})).tau.tolist()
+    print("  engine       plant per 1 ms of plant time   offline run on the plant loop (controller in Python)")
+    figs = {}
+    for engine in ("analytic", "mujoco"):
+        on = sc.with_overrides({"plant.engine": engine})
+        missing = engine_error(on)
+        if missing:
+            figs[engine] = {"unavailable": missing}
+            print(f"  {engine:12s} {missing}")
+            continue
+        runs = []
+        for _ in range(max(repeat, 3)):
+            plant = make_plant(on)
+            t0 = time.perf_counter()
+            for tau in taus:
+                plant.step(tau, dt)
+                plant.measure()
+            runs.append((time.perf_counter() - t0) / len(taus) * (1e-3 / dt) * 1e6)
+        wall = simulate_plant(on).wall_time
+        figs[engine] = {"plant_us_per_ms": statistics.median(runs), "loop_wall_time_s": wall,
+                        "loop_real_time_factor": sc.sim.duration / wall}
+        if engine == "mujoco":
+            figs[engine].update(integrator=on.plant.integrator, timestep_s=on.plant.timestep)
+        print(f"  {engine:12s} {figs[engine]['plant_us_per_ms']:8.1f} us{'':21s}"
+              f"{wall:.2f} s for {sc.sim.duration:g} s: {figs[engine]['loop_real_time_factor']:.2f} x real time")
+    return figs
 
 
 def _update_us(sc, repeat: int) -> dict:

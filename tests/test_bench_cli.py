@@ -55,6 +55,12 @@ def test_sim_bench_writes_its_figures_and_says_where(tmp_path):
     assert r.stdout.rstrip().splitlines()[-1] == f"bench: outputs in {(tmp_path / 'b').resolve()}"
     figures = json.loads((tmp_path / "b" / "sim.json").read_text())
     assert figures["scenario"] == "paper" and len(figures["runs_wall_time_s"]) == 1
+    # each engine's plant cost and offline real-time factor, side by side (figures, not asserted)
+    engines = figures["engines"]
+    assert set(engines) == {"analytic", "mujoco"} and engines["analytic"]["plant_us_per_ms"] > 0.0
+    assert "plant_us_per_ms" in engines["mujoco"] or "pip install 'dualarm[mujoco]'" in engines["mujoco"]["unavailable"]
+    assert [line.split()[0] for line in r.stdout.splitlines() if " us " in line and "x real time" in line] == \
+        ["analytic", "mujoco"] or "unavailable" in engines["mujoco"]
 
 
 @pytest.mark.parametrize("command, args, line", [
