@@ -160,7 +160,8 @@ def summarize_result(res) -> dict:
     """:func:`summarize` of a :class:`~dualarm_sim.simulate.SimResult`, plus divergence.
 
     A run that diverged reports its metrics as None (JSON null): figures of a few
-    milliseconds before a blow-up describe nothing.
+    milliseconds before a blow-up describe nothing. A run on the plant interface adds its
+    plant's figures (``result.plant_figures``: the engine, the grasps' violation in m).
     """
     out = summarize(res.t, res.e, res.e_FI, res.tau)
     if res.diverged:
@@ -169,4 +170,5 @@ def summarize_result(res) -> dict:
     out.update({"diverged": bool(res.diverged), "diverged_at_s": res.diverged_at,
                 "cause": res.cause, "wall_time_s": res.wall_time,
                 "duration_s": float(res.t[-1] + res.scenario.sim.dt) if res.t.size else 0.0})
+    out.update(res.plant_figures or {})
     return out

@@ -39,7 +39,7 @@ def run(sc, setting: str | None, duration: float) -> dict:
         res = simulate(sc, duration=duration)
     except SimulationDiverged as err:
         res = err.result
-    out = {**summarize_result(res), **(res.plant_figures or {"constraint_violation_max_m": 0.0})}
+    out = {"constraint_violation_max_m": 0.0, **summarize_result(res)}
     out["engine"] = f"mujoco {setting}" if setting else "analytic"
     return out
 

@@ -85,8 +85,6 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
     after = mse_at_instants(res.t, res.e, PAPER_INSTANTS[1:]) if ok else [math.nan] * 2
     m["error_at_1s_m"] = [math.sqrt(v) if math.isfinite(v) else None for v in e1]
     m["mse_after_1s"] = [v if math.isfinite(v) else None for v in after]   # a short run has none
-    if res.plant_figures:  # a run on the plant interface: the grasps' give (0 on rigid grasps)
-        m["constraint_violation_max_m"] = res.plant_figures["constraint_violation_max_m"]
     return m, (result_arrays(res) if arrays and res.t.size else None)
 
 

@@ -82,6 +82,9 @@ def main(argv=None) -> int:
         print(f"  MSE x1, x2        {m['mse'][0]:.3g}, {m['mse'][1]:.3g} m^2")
         print(f"  settling x1, x2   {m['settling_time_s'][0]:.3g}, {m['settling_time_s'][1]:.3g} s")
         print(f"  F_I error RMS/max {m['internal_force_error_rms_N']:.3g} / {m['internal_force_error_max_N']:.3g} N")
+    if "constraint_violation_max_m" in m:  # soft grasps (MuJoCo): how far they gave
+        print(f"  grasp violation   max {m['constraint_violation_max_m']:.3g} m, "
+              f"at the end {m['constraint_violation_end_m']:.3g} m ({m['engine']})")
     written = ["result.npz", "summary.json"]
     if not args.no_figures and res.t.size:
         from .figures import figure_info, paper_figures, result_arrays

@@ -109,6 +109,35 @@ def test_a_users_mjcf_is_the_plant_and_its_names_are_checked(tmp_path):
         make_plant(sc.with_overrides({"plant.engine": "mujoco", "plant.mjcf": str(path)}))
 
 
+def test_a_users_mjcf_with_a_heavier_link_runs_closed_loop_and_reports_the_grasps(tmp_path, capsys):
+    """The user's experiment: export the cell, make one link heavier, run the controller on it
+    (its model keeps the scenario's link), and the run differs from the one on the model's
+    own cell, with the grasps' violation in its summary."""
+    import json
+
+    from dualarm_sim.run import main as run_main
+
+    cell = tmp_path / "cell.xml"
+    assert export_main(["mjcf", "--scenario", "paper", "-o", str(cell)]) == 0
+    xml = cell.read_text()
+    link = xml.index('<body name="arm1_link2"')
+    mine = tmp_path / "heavier.xml"  # arm 1's distal link: 1.0 -> 1.5 kg
+    mine.write_text(xml[:link] + xml[link:].replace('mass="1.0"', 'mass="1.5"', 1))
+    runs = {}
+    for name, path in (("model", cell), ("heavier", mine)):
+        out = tmp_path / name
+        assert run_main(["--set", "plant.engine=mujoco", "--set", f"plant.mjcf={path}", "--duration", "1.2",
+                         "--no-figures", "-o", str(out)]) == 0
+        runs[name] = json.loads((out / "summary.json").read_text())
+    assert "grasp violation   max" in capsys.readouterr().out
+    model, heavier = runs["model"], runs["heavier"]
+    assert heavier["engine"] == "mujoco" and not heavier["diverged"]
+    assert 0.0 < heavier["constraint_violation_max_m"] < 1e-6 and heavier["constraint_violation_end_m"] >= 0.0
+    # the unmodelled 0.5 kg: the run differs from the run on the exported cell itself
+    assert heavier["mse"][1] > 100 * model["mse"][1]  # measured 1.9e-5 against 1.3e-10 m^2 at t = 1 s
+    assert heavier["effort_rms_Nm"] > model["effort_rms_Nm"]
+
+
 # The open-loop agreement at the documented settings (the plant.* defaults), without friction
 # (docs/mujoco.md: with it, MuJoCo's frictionloss is not our sgn(v), which sets a floor of
 # about 1 mm on hold_sine), over the 2 s of each sequence. Measured here (RK4 at

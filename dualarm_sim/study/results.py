@@ -99,7 +99,7 @@ def run_one(base: Scenario, run: int, overrides: dict) -> dict:
         row.update(status="diverged" if m["diverged"] else "ok", diverged=bool(m["diverged"]),
                    diverged_at_s=_finite(m["diverged_at_s"]), cause=m["cause"])
         row.update(metric_columns(m))
-        row[VIOLATION] = float(res.plant_figures[VIOLATION]) if res.plant_figures else 0.0
+        row[VIOLATION] = float(m.get(VIOLATION, 0.0))  # none on the analytic engine: rigid grasps
         row["wall_time_s"] = float(m["wall_time_s"])
     except Exception as err:  # noqa: BLE001  one bad run is a row, not the end of the study
         row.update(status="error", diverged=False, diverged_at_s=None,
