@@ -42,7 +42,8 @@ class PlantParams(Validated):
                         "(eqs. 1-14, rigid grasps) or MuJoCo (soft equality-constraint grasps; the extra "
                         "dualarm[mujoco])", choices=("analytic", "mujoco"))
     mjcf: str = param("", "path", "mujoco: the cell's MJCF file, its joints, grasp sites and object named "
-                      "as docs/mujoco.md documents; empty: written from this scenario (dualarm_sim.mjcf)")
+                      "as docs/mujoco.md documents; empty: written from this scenario (dualarm_sim.mjcf)",
+                      allowed="a readable MJCF file, or empty")
     timestep: float = param(0.0002, "s", "mujoco: its integration step; must divide sim.dt", lo=1e-6,
                             hi=0.01, source="our choice: docs/mujoco.md, the cross-check")
     integrator: str = param("RK4", "", "mujoco: its integrator", choices=INTEGRATORS,
@@ -55,7 +56,8 @@ class PlantParams(Validated):
     solimp: tuple = param((0.9999, 0.9999, 0.001, 0.5, 2.0), "1, 1, m, 1, 1", "mujoco: the grasp constraints' "
                           "solimp (d0, d_width, width, midpoint, power); MuJoCo's default (0.9, 0.95, ...) "
                           "regularises the grasp force about 10 % below the rigid one",
-                          length=5, source="our choice: docs/mujoco.md, the cross-check")
+                          length=5, source="our choice: docs/mujoco.md, the cross-check",
+                          allowed="d0, d_width [0.0001, 0.9999]; width (0, 1] m; midpoint (0, 1]; power [1, 10]")
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -24,8 +24,11 @@ class Spec:
     choices: tuple[str, ...] | None = None
     length: int | None = None  # fixed vector length, or None for a scalar / free length
     source: str = "our choice"
+    allowed: str | None = None  # the allowed values in words, where lo/hi cannot say it (a path, per component)
 
     def range_text(self) -> str:
+        if self.allowed is not None:
+            return self.allowed
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
@@ -34,9 +37,9 @@ class Spec:
 
 
 def param(default: Any, units: str, description: str, *, lo=None, hi=None, lo_open=False,
-          choices=None, length=None, source="our choice") -> Any:
+          choices=None, length=None, source="our choice", allowed=None) -> Any:
     """Declare a dataclass field with its :class:`Spec`."""
-    spec = Spec(units, description, lo, hi, lo_open, tuple(choices) if choices else None, length, source)
+    spec = Spec(units, description, lo, hi, lo_open, tuple(choices) if choices else None, length, source, allowed)
     if isinstance(default, (list, tuple)):
         value = tuple(default)
         return field(default_factory=lambda: value, metadata={"spec": spec})

@@ -57,6 +57,7 @@ def test_without_mujoco_a_command_says_which_extra_to_install(module, tmp_path):
     ("plant.solimp", [0.9, 0.95, 0.001, 0.5], "has length 4: allowed length 5"),
     ("plant.solimp", [1.0, 0.95, 0.001, 0.5, 2.0], r"plant.solimp\[0\] = 1.0 is out of range"),
     ("plant.solimp", [0.9, 0.95, 0.0, 0.5, 2.0], r"plant.solimp\[2\] = 0.0 is out of range: allowed \(0, 1\]"),
+    ("plant.solimp", [0.9, 0.95, 0.001, 0.5, 20.0], r"plant.solimp\[4\] = 20.0 is out of range: allowed \[1, 10\] \(power\)"),
 ])
 def test_the_plant_section_is_validated(name, value, match):
     with pytest.raises(ParameterError, match=match):
