@@ -171,3 +171,34 @@ def test_mujocos_default_grasp_impedance_is_what_makes_them_differ():
     soft = differences(ref, open_loop(MujocoPlant(sc.with_overrides({"plant.solimp": list(SOLIMP["default"])})),
                                       taus, sc.sim.dt))
     assert soft["dx_m"] > 100 * hard["dx_m"] and max(soft["dF_N"]) > 100 * max(hard["dF_N"])
+
+
+def test_on_soft_grasps_the_error_is_the_sag_the_encoders_cannot_see():
+    """docs/mujoco.md: with MuJoCo's own grasp impedance the claim is missed on x2 by a steady
+    offset: the controller regulates the object as the joint encoders place it (at the end
+    effectors) onto the reference, and the object hangs below them on the soft grasps. At the
+    near-rigid defaults the offset is gone."""
+    from dualarm_sim.crosscheck import mujoco_scenario
+    from dualarm_sim.model import MultiArmSystem
+    from dualarm_sim.sensing import object_state_from_joints
+    from dualarm_sim.simulate import simulate
+
+    paper = load_scenario("paper")
+    offsets = {}
+    for imp, tc in (("default", 0.02), ("hard", 0.002)):
+        sc = mujoco_scenario(paper, 0.001, tc, imp, "implicitfast")
+        r = simulate(sc, duration=2.0)
+        geometry = MultiArmSystem.from_scenario(sc, compiled=False)
+        after = np.flatnonzero(r.t >= 1.0)
+        seen = np.array([object_state_from_joints(geometry, r.q[n], r.qd[n])[0] for n in after])
+        sag = (r.x[after] - seen).mean(axis=0)  # where the object is, less where the encoders put it
+        e = r.e[after].mean(axis=0)
+        e_seen = (seen - r.x_d[after]).mean(axis=0)
+        offsets[imp] = (sag, e, e_seen)
+    sag, e, e_seen = offsets["default"]
+    # measured over 1-2 s: sag -0.29 mm in y, e2 -0.27 mm, the y error the controller sees 2.5e-5 m;
+    # near-rigid: sag 1.8e-7 m, e2 2.3e-5 m
+    assert sag[1] < -1.5e-4 and e[1] < -1.5e-4
+    assert abs(e_seen[1]) < 0.25 * abs(e[1])  # it regulates what it sees; the sag is the rest
+    hard_sag, hard_e, _ = offsets["hard"]
+    assert abs(hard_sag[1]) < 1e-6 and abs(hard_e[1]) < 0.25 * abs(e[1])
