@@ -74,6 +74,7 @@ class AnalyticPlant:
     """
 
     engine = "analytic"
+    max_violation = 0.0  # the grasps' largest violation so far (m): rigid, none
 
     def __init__(self, sc: Scenario, system: MultiArmSystem | None = None):
         self.system = system or MultiArmSystem.from_scenario(sc)

@@ -127,6 +127,11 @@ def test_sim_clock_graph_matches_offline_simulation(ros_env, tmp_path, engine, d
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["internal_force_error_rms_N"] < OFFLINE_INTERNAL_FORCE_RMS_N
     assert max(summary["mse"]) < 1e-8
+    # the grasps' violation is a figure of the live run too, the offline run's (0 on rigid grasps)
+    plant = summary["plant_diagnostics"]
+    violation = offline.plant_figures["constraint_violation_max_m"] if offline.plant_figures else 0.0
+    assert plant["engine"] == engine and (violation > 0.0) == (engine == "mujoco")
+    assert float(plant["constraint_violation_max_m"]) == pytest.approx(violation, rel=0.02)
 
 
 def test_topics_have_standard_types_and_flow(ros_env, tmp_path):

@@ -66,8 +66,9 @@ CONTROLLER_SHOWN = {"wall": ("rate_hz", "period_error_ms_p50", "period_error_ms_
                     "sim": ("compute_ms_p99", "input_rejected")}
 PLANT_SHOWN = {"wall": ("latency_ms_p50", "latency_ms_p99", "latency_ms_max", "watchdog_engagements",
                         "commands_rejected", "commands_late", "tick_late_ms_p99", "tick_late_ms_max",
-                        "published_ms_p50", "published_ms_p99"),
-               "sim": ("steps", "watchdog_engagements", "commands_rejected")}
+                        "published_ms_p50", "published_ms_p99", "step_cost_ms_p99", "engine",
+                        "constraint_violation_max_m"),
+               "sim": ("steps", "watchdog_engagements", "commands_rejected", "engine", "constraint_violation_max_m")}
 
 
 # ------------------------------------------------------------------ progress line

@@ -516,7 +516,9 @@ class PlantNode(Node):
             st.level, st.message = DiagnosticStatus.OK, "running"
         lag_ms = (time.time_ns() - (self.epoch_ns + self.k * self.dt_ns)) / 1e6 if not self.lockstep else 0.0
         values = {
-            "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k),
+            "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k), "engine": self.plant.engine,
+            # soft grasps (MuJoCo): the largest distance between an end effector and its grasp point
+            "constraint_violation_max_m": f"{self.plant.max_violation:.3g}",
             "object_x_m": f"{self.x[0]:.6f}", "object_y_m": f"{self.x[1]:.6f}",
             "mode": "hold" if wd.holding else "command",
             "watchdog_engagements": str(wd.engagements), "hold_steps": str(wd.hold_steps),
