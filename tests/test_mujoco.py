@@ -202,3 +202,15 @@ def test_on_soft_grasps_the_error_is_the_sag_the_encoders_cannot_see():
     assert abs(e_seen[1]) < 0.25 * abs(e[1])  # it regulates what it sees; the sag is the rest
     hard_sag, hard_e, _ = offsets["hard"]
     assert abs(hard_sag[1]) < 1e-6 and abs(hard_e[1]) < 0.25 * abs(e[1])
+
+
+def test_export_refuses_a_bad_setting_in_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "cell.xml"
+    assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=-0.01", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plant.solref_timeconst = -0.01" in err[0] and "(0, 1] s" in err[0]
+    assert not out.exists()
+    # a setting that is valid goes into the file MuJoCo reads
+    assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=0.02", "-o", str(out)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.eq_solref[0][0] == pytest.approx(0.02)
