@@ -109,6 +109,35 @@ def test_a_users_mjcf_is_the_plant_and_its_names_are_checked(tmp_path):
         make_plant(sc.with_overrides({"plant.engine": "mujoco", "plant.mjcf": str(path)}))
 
 
+def test_a_users_mjcf_with_a_heavier_link_runs_closed_loop_and_reports_the_grasps(tmp_path, capsys):
+    """The user's experiment: export the cell, make one link heavier, run the controller on it
+    (its model keeps the scenario's link), and the run differs from the one on the model's
+    own cell, with the grasps' violation in its summary."""
+    import json
+
+    from dualarm_sim.run import main as run_main
+
+    cell = tmp_path / "cell.xml"
+    assert export_main(["mjcf", "--scenario", "paper", "-o", str(cell)]) == 0
+    xml = cell.read_text()
+    link = xml.index('<body name="arm1_link2"')
+    mine = tmp_path / "heavier.xml"  # arm 1's distal link: 1.0 -> 1.5 kg
+    mine.write_text(xml[:link] + xml[link:].replace('mass="1.0"', 'mass="1.5"', 1))
+    runs = {}
+    for name, path in (("model", cell), ("heavier", mine)):
+        out = tmp_path / name
+        assert run_main(["--set", "plant.engine=mujoco", "--set", f"plant.mjcf={path}", "--duration", "1.2",
+                         "--no-figures", "-o", str(out)]) == 0
+        runs[name] = json.loads((out / "summary.json").read_text())
+    assert "grasp violation   max" in capsys.readouterr().out
+    model, heavier = runs["model"], runs["heavier"]
+    assert heavier["engine"] == "mujoco" and not heavier["diverged"]
+    assert 0.0 < heavier["constraint_violation_max_m"] < 1e-6 and heavier["constraint_violation_end_m"] >= 0.0
+    # the unmodelled 0.5 kg: the run differs from the run on the exported cell itself
+    assert heavier["mse"][1] > 100 * model["mse"][1]  # measured 1.9e-5 against 1.3e-10 m^2 at t = 1 s
+    assert heavier["effort_rms_Nm"] > model["effort_rms_Nm"]
+
+
 # The open-loop agreement at the documented settings (the plant.* defaults), without friction
 # (docs/mujoco.md: with it, MuJoCo's frictionloss is not our sgn(v), which sets a floor of
 # about 1 mm on hold_sine), over the 2 s of each sequence. Measured here (RK4 at
@@ -142,3 +171,46 @@ def test_mujocos_default_grasp_impedance_is_what_makes_them_differ():
     soft = differences(ref, open_loop(MujocoPlant(sc.with_overrides({"plant.solimp": list(SOLIMP["default"])})),
                                       taus, sc.sim.dt))
     assert soft["dx_m"] > 100 * hard["dx_m"] and max(soft["dF_N"]) > 100 * max(hard["dF_N"])
+
+
+def test_on_soft_grasps_the_error_is_the_sag_the_encoders_cannot_see():
+    """docs/mujoco.md: with MuJoCo's own grasp impedance the claim is missed on x2 by a steady
+    offset: the controller regulates the object as the joint encoders place it (at the end
+    effectors) onto the reference, and the object hangs below them on the soft grasps. At the
+    near-rigid defaults the offset is gone."""
+    from dualarm_sim.crosscheck import mujoco_scenario
+    from dualarm_sim.model import MultiArmSystem
+    from dualarm_sim.sensing import object_state_from_joints
+    from dualarm_sim.simulate import simulate
+
+    paper = load_scenario("paper")
+    offsets = {}
+    for imp, tc in (("default", 0.02), ("hard", 0.002)):
+        sc = mujoco_scenario(paper, 0.001, tc, imp, "implicitfast")
+        r = simulate(sc, duration=2.0)
+        geometry = MultiArmSystem.from_scenario(sc, compiled=False)
+        after = np.flatnonzero(r.t >= 1.0)
+        seen = np.array([object_state_from_joints(geometry, r.q[n], r.qd[n])[0] for n in after])
+        sag = (r.x[after] - seen).mean(axis=0)  # where the object is, less where the encoders put it
+        e = r.e[after].mean(axis=0)
+        e_seen = (seen - r.x_d[after]).mean(axis=0)
+        offsets[imp] = (sag, e, e_seen)
+    sag, e, e_seen = offsets["default"]
+    # measured over 1-2 s: sag -0.29 mm in y, e2 -0.27 mm, the y error the controller sees 2.5e-5 m;
+    # near-rigid: sag 1.8e-7 m, e2 2.3e-5 m
+    assert sag[1] < -1.5e-4 and e[1] < -1.5e-4
+    assert abs(e_seen[1]) < 0.25 * abs(e[1])  # it regulates what it sees; the sag is the rest
+    hard_sag, hard_e, _ = offsets["hard"]
+    assert abs(hard_sag[1]) < 1e-6 and abs(hard_e[1]) < 0.25 * abs(e[1])
+
+
+def test_export_refuses_a_bad_setting_in_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "cell.xml"
+    assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=-0.01", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plant.solref_timeconst = -0.01" in err[0] and "(0, 1] s" in err[0]
+    assert not out.exists()
+    # a setting that is valid goes into the file MuJoCo reads
+    assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=0.02", "-o", str(out)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.eq_solref[0][0] == pytest.approx(0.02)
