@@ -24,6 +24,7 @@ pq = pytest.importorskip("pyarrow.parquet")
 
 from dualarm_sim.study import Journal, SpecError, load_spec, spec_from_dict  # noqa: E402
 from dualarm_sim.study.cli import main  # noqa: E402
+from test_study_security import write_pems  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 GATE = Path(__file__).resolve().parent / "study_gate.py"
@@ -285,27 +286,41 @@ def _journal_rows(path: Path) -> int:
 
 
 def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_path, processes):
+    """A TLS cluster (``dask scheduler --protocol tls`` and two workers with one CA's certificate)
+    reached with ``--scheduler tls://... --tls-ca-file --tls-cert --tls-key``."""
     from distributed import Client
+    from distributed.security import Security
 
     spec = write(tmp_path, "scenario: paper\nduration: 0.3\nsamples: 12\nseed: 5\nvary:\n"
                            "  controller.K_I: {grid: [0.5, 5.0]}\n  object.mass: {uniform: [1.5, 3.0]}\n")
     gate, sched_file = tmp_path / "gate", tmp_path / "scheduler.json"
     gate.mkdir()
+    cert, key = write_pems(tmp_path, Security.temporary(), "cluster")  # self-signed: its own CA
+    tls = ["--tls-ca-file", str(cert), "--tls-cert", str(cert), "--tls-key", str(key)]
     env = {**os.environ, "STUDY_GATE_DIR": str(gate), "PYTHONPATH": str(ROOT)}
     processes("scheduler", [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-               "--no-dashboard", "--scheduler-file", str(sched_file)], cwd=tmp_path, env=env)
+               "--protocol", "tls", *tls, "--no-dashboard", "--scheduler-file", str(sched_file)], cwd=tmp_path, env=env)
     _wait_for("the scheduler's file", sched_file.is_file)
     address = json.loads(sched_file.read_text())["address"]
-    workers = [processes(f"worker{i}", [sys.executable, "-m", "distributed.cli.dask_worker", address,
+    assert address.startswith("tls://127.0.0.1:"), address
+    workers = [processes(f"worker{i}", [sys.executable, "-m", "distributed.cli.dask_worker", address, *tls,
                                         "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1",
                                         "--local-directory", str(tmp_path / f"worker{i}"), "--preload", str(GATE)],
                          cwd=tmp_path, env=env) for i in range(2)]
-    with Client(address, timeout="60s") as c:
+    with Client(address, timeout="60s", security=Security(tls_ca_file=str(cert), tls_client_cert=str(cert),
+                                                          tls_client_key=str(key), require_encryption=True)) as c:
         c.wait_for_workers(2, timeout=180)
+    # another CA's certificate: the scheduler refuses the study at the handshake
+    other, other_key = write_pems(tmp_path, Security.temporary(), "other")
+    refused = study(spec, "--scheduler", address, "--tls-ca-file", other, "--tls-cert", other, "--tls-key", other_key,
+                    "--out", tmp_path / "refused", "--connect-timeout", "2")
+    assert refused.returncode == 2 and refused.stderr.startswith(f"study: --scheduler {address}: cannot connect "
+                                                                 f"within 2 s (FatalCommClosedError: TLS certificate "
+                                                                 f"does not match"), refused.stderr
     for i in range(2):  # two batches of two runs may go, then every task waits in a worker
         (gate / f"token-{i:03d}").touch()
     out = tmp_path / "cluster"
-    run = processes("study", [sys.executable, "-m", "dualarm_sim.study", str(spec), "--scheduler", address,
+    run = processes("study", [sys.executable, "-m", "dualarm_sim.study", str(spec), "--scheduler", address, *tls,
                      "--batch", "2", "--out", str(out), "--no-figures"], cwd=ROOT)
     journal = out / "journal.jsonl"
     waiting = {gate / f"waiting-{w.pid}" for w in workers}

@@ -33,7 +33,8 @@ from .summary import markdown, summarize_study
 #: The examples at the end of ``--help``.
 EXAMPLES = [
     "python -m dualarm_sim.study robustness --out out/robustness",
-    "python -m dualarm_sim.study stability_map --scheduler tcp://10.0.0.5:8786 --out out/map",
+    "python -m dualarm_sim.study stability_map --scheduler tls://10.0.0.5:8786 --tls-ca-file ca.pem "
+    "--tls-cert client.pem --tls-key client.key --out out/map",
     "python -m dualarm_sim.study robustness --run 17 --out out/robustness/run17",
 ]
 #: What ``--force`` removes from an output directory before it starts over.
@@ -53,8 +54,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
                     help=f"local worker processes (default: one per core, here {os.cpu_count() or 1}; "
                          f"ignored with --scheduler)")
-    ap.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler, "
-                    "e.g. tcp://10.0.0.5:8786 (default: a local cluster)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster of this scheduler: "
+                    "tls://HOST:PORT with the cluster's credentials, or tcp://HOST:PORT on loopback (default: "
+                    "a local cluster, over TLS with credentials made for the run)")
+    for opt, what in (("--tls-ca-file", "the cluster's CA certificate"), ("--tls-cert", "this client's certificate"),
+                      ("--tls-key", "this client's private key (if not in --tls-cert's file)")):
+        ap.add_argument(opt, type=Path, metavar="FILE", help=f"with a tls:// --scheduler: {what}, PEM "
+                        f"(default: Dask's configuration, distributed.comm.tls)")
+    ap.add_argument("--insecure", action="store_true", help="allow a plain tcp:// --scheduler off this host "
+                    "(anyone who reaches it can run code on its workers and here)")
     ap.add_argument("--connect-timeout", type=float, default=engine.CONNECT_TIMEOUT, metavar="S",
                     help="seconds to reach --scheduler")
     ap.add_argument("--batch", type=int, default=None, metavar="N",
@@ -91,7 +99,14 @@ def main(argv=None) -> int:
             ap.error(f"--{name} = {v} is out of range: allowed >= {lo}")
     if not args.connect_timeout > 0:
         ap.error(f"--connect-timeout = {args.connect_timeout:g} s is out of range: allowed > 0 s")
+    tls = (args.tls_ca_file, args.tls_cert, args.tls_key)
+    if args.scheduler is None and any(f is not None for f in tls):
+        ap.error("--tls-ca-file, --tls-cert and --tls-key are for a --scheduler: the local cluster makes its own")
     try:
+        if args.scheduler:
+            args.security, note = engine.cluster_security(args.scheduler, tls, args.insecure)
+            if note:
+                print(f"study: {note}", file=sys.stderr, flush=True)
         spec = load_spec(args.spec)
         out = args.output if args.output is not None else cli.OUTPUT_ROOT / "study" / spec.name
         if args.run is not None:
@@ -152,7 +167,8 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
     t0 = time.monotonic()
     interrupted, cancelled = False, 0
     if todo:
-        with engine.connect(args.scheduler, args.workers, args.connect_timeout) as client:
+        with engine.connect(args.scheduler, args.workers, args.connect_timeout,
+                            getattr(args, "security", None)) as client:
             batch = args.batch or engine.batch_size(len(todo), engine.threads(client))
             progress = Progress(len(wanted), done=len(wanted) - len(todo))
             progress.update(0, 0.0)  # the bar from the start

@@ -2,10 +2,12 @@
 
 - Local (the default): an embedded :class:`distributed.LocalCluster` with one worker
   process per core (``workers``), one thread each, no dashboard, listening on
-  127.0.0.1 only. Its processes start with SIGINT ignored, so Ctrl-C reaches the study
-  alone, which cancels the rest and keeps what is done.
+  127.0.0.1 only, over TLS with credentials made for the run (:mod:`.security`). Its
+  processes start with SIGINT ignored, so Ctrl-C reaches the study alone, which cancels
+  the rest and keeps what is done.
 - A cluster (``scheduler``): a running ``dask scheduler`` with ``dask worker`` processes
-  on any machines that have this project installed; the same runs, the same rows.
+  on any machines that have this project installed; the same runs, the same rows. Its
+  address and credentials are checked first (:func:`.security.scheduler_security`).
 
 Runs go out in batches of a few (:func:`run_batch`, one task each: the per-task overhead
 of a few milliseconds stays small beside a run's 0.1-1 s), and rows come back through
@@ -27,6 +29,7 @@ from typing import Callable, Iterator
 from ..errors import DualarmError
 from ..params import Scenario
 from .results import error_rows, run_one
+from .security import local_security, scheduler_security
 
 #: Seconds to wait for a scheduler given by ``--scheduler`` before giving up.
 CONNECT_TIMEOUT = 5.0
@@ -72,6 +75,13 @@ def _distributed():
     return distributed
 
 
+def cluster_security(scheduler: str, tls=(None, None, None), insecure: bool = False):
+    """How to reach ``scheduler`` (:func:`.security.scheduler_security` with the TLS files
+    ``tls``: CA, certificate, key), checked before anything starts: ``(Security, line to print or None)``."""
+    _distributed()
+    return scheduler_security(scheduler, *tls, insecure=insecure)
+
+
 @contextlib.contextmanager
 def _sigint_ignored() -> Iterator[None]:
     """SIGINT ignored while worker processes start: they inherit it (Python keeps an
@@ -89,7 +99,7 @@ def _sigint_ignored() -> Iterator[None]:
 
 @contextlib.contextmanager
 def connect(scheduler: str | None = None, workers: int | None = None,
-            timeout: float = CONNECT_TIMEOUT) -> Iterator:
+            timeout: float = CONNECT_TIMEOUT, security=None) -> Iterator:
     """A :class:`distributed.Client`: on ``scheduler``, or on a new local cluster.
 
     Parameters
@@ -100,20 +110,27 @@ def connect(scheduler: str | None = None, workers: int | None = None,
         Local worker processes (default: one per core).
     timeout : float
         Seconds to reach ``scheduler`` (s).
+    security : distributed.Security, optional
+        How to reach ``scheduler`` (default: :func:`.security.scheduler_security` of it,
+        which refuses plain TCP off this host). The local cluster makes its own.
 
     Raises
     ------
     EngineError
         One line: the scheduler cannot be reached, or the workers cannot run the project.
+    SecurityError
+        One line: ``scheduler`` and ``security`` would let others run code, or are incomplete.
     """
     distributed = _distributed()
+    if scheduler and security is None:
+        security = scheduler_security(scheduler)[0]
     # The study says in one line what the client's logs would say as tracebacks (a
     # scheduler gone: the runs it cancelled; an unreachable one: EngineError).
     log = logging.getLogger("distributed")
     level = log.level
     log.setLevel(logging.CRITICAL)
     try:
-        with _client(distributed, scheduler, workers, timeout) as client:
+        with _client(distributed, scheduler, workers, timeout, security) as client:
             try:
                 client.run(probe)
             except Exception as err:  # noqa: BLE001  whatever the workers raise, one line
@@ -126,24 +143,27 @@ def connect(scheduler: str | None = None, workers: int | None = None,
 
 
 @contextlib.contextmanager
-def _client(distributed, scheduler, workers, timeout) -> Iterator:
+def _client(distributed, scheduler, workers, timeout, security) -> Iterator:
     if scheduler:
         try:
-            client = distributed.Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise EngineError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
+            client = distributed.Client(scheduler, timeout=f"{timeout}s", set_as_default=False, security=security)
+        except Exception as err:  # noqa: BLE001  refused TLS comes back as anything from OSError to AssertionError
+            raise EngineError(f"--scheduler {scheduler}: cannot connect within {timeout:g} s "
                               f"({type(err).__name__}: {' '.join(str(err).split())[:200]}); allowed the "
-                              f"address of a running `dask scheduler`, e.g. tcp://HOST:8786") from None
+                              f"address of a running `dask scheduler` (tls://HOST:8786 with the cluster's "
+                              f"credentials, or tcp://127.0.0.1:8786)") from None
         with client:
             yield client
         return
+    security = local_security()
     with _sigint_ignored():
         # No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port.
+        # Tasks, results and every connection among the cluster's processes go over TLS.
         cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                            processes=True, dashboard_address=None, host="127.0.0.1",
                                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                                           silence_logs=logging.CRITICAL)
-    with cluster, distributed.Client(cluster, set_as_default=False) as client:
+                                           silence_logs=logging.CRITICAL, security=security)
+    with cluster, distributed.Client(cluster, set_as_default=False, security=security) as client:
         yield client
 
 
