@@ -3,7 +3,8 @@
 The embedded cluster speaks TLS with credentials made for the run: a client that connects to
 its running scheduler, workers or nannies without them (plain TCP, TLS without a certificate,
 TLS with another run's certificate) is refused at the handshake, while the same raw client with
-the run's own certificate is answered (so the refusals are the credentials', not the socket's).
+the run's own certificate is answered (so the refusals are the credentials', not the socket's);
+Dask's HTTP servers, which take no credentials, answer the health check and nothing else.
 ``--scheduler`` refuses plain TCP off this host unless ``--insecure``, which says what it allows,
 and a ``tls://`` scheduler without credentials; each is one line and exit 2 before anything
 starts. The TLS cluster given by address and credential files is the cluster test of
@@ -75,7 +76,34 @@ def test_the_embedded_cluster_refuses_every_client_without_the_runs_credentials(
         # Dask's own client without them: refused before a byte is sent
         with pytest.raises(TypeError, match="TLS expects a `ssl_context`"):
             distributed.Client(client.scheduler.address, timeout="5s", set_as_default=False)
+        # Dask's HTTP servers (plain, on loopback): the health check and nothing else to read
+        http = _listening_ports() - {parse_host_port(parse_address(a)[1])[1] for a in addresses}
+        assert len(http) == 2, http  # the scheduler's and the worker's
+        for port in http:
+            assert _http(port, "/health") == 200, port
+            for path in ("/info/main/workers.html", "/metrics", "/json/counts.json", "/statics/"):
+                assert _http(port, path) == 404, (port, path)
         assert client.submit(sum, [1, 2], pure=False).result() == 3  # and the study's client still works
+
+
+def _listening_ports() -> set[int]:
+    """The TCP ports this process and its children listen on."""
+    import psutil  # a dependency of distributed
+
+    me = psutil.Process()
+    return {c.laddr.port for p in (me, *me.children(recursive=True))
+            for c in p.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN}
+
+
+def _http(port: int, path: str) -> int:
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=20) as r:
+            return r.status
+    except urllib.error.HTTPError as err:
+        return err.code
 
 
 @pytest.mark.parametrize("address, insecure, note", [

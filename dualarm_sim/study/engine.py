@@ -2,7 +2,8 @@
 
 - Local (the default): an embedded :class:`distributed.LocalCluster` with one worker
   process per core (``workers``), one thread each, no dashboard, listening on
-  127.0.0.1 only, over TLS with credentials made for the run (:mod:`.security`). Its
+  127.0.0.1 only, over TLS with credentials made for the run (:mod:`.security`); Dask's
+  plain HTTP servers answer the health check only (:data:`HTTP_ROUTES`). Its
   processes start with SIGINT ignored, so Ctrl-C reaches the study alone, which cancels
   the rest and keeps what is done.
 - A cluster (``scheduler``): a running ``dask scheduler`` with ``dask worker`` processes
@@ -31,6 +32,8 @@ from ..params import Scenario
 from .results import error_rows, run_one
 from .security import local_security, scheduler_security
 
+#: The only HTTP routes the embedded cluster serves (plain HTTP on loopback: nothing to read).
+HTTP_ROUTES = ("distributed.http.health",)
 #: Seconds to wait for a scheduler given by ``--scheduler`` before giving up.
 CONNECT_TIMEOUT = 5.0
 #: At most this many runs per task.
@@ -156,9 +159,15 @@ def _client(distributed, scheduler, workers, timeout, security) -> Iterator:
             yield client
         return
     security = local_security()
-    with _sigint_ignored():
-        # No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port.
-        # Tasks, results and every connection among the cluster's processes go over TLS.
+    # Tasks, results and every connection among the cluster's processes go over TLS. Dask's
+    # HTTP servers (scheduler and workers) cannot take the run's credentials and always start:
+    # on a free loopback port each, with the health check alone (no logs, call stacks or task
+    # names for other local users to read). The worker processes inherit this configuration.
+    http_routes = {"distributed.scheduler.http.routes": list(HTTP_ROUTES),
+                   "distributed.worker.http.routes": list(HTTP_ROUTES)}
+    import dask.config  # a dependency of distributed
+
+    with _sigint_ignored(), dask.config.set(http_routes):
         cluster = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                            processes=True, dashboard_address=None, host="127.0.0.1",
                                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
