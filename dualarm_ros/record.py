@@ -129,8 +129,11 @@ class Recorder:
         from rclpy.qos import DurabilityPolicy
 
         self.bag = bag
+        from .runtime.parameters import hold_use_sim_time
+
         self.node = Node("recorder")
         self.node.declare_parameter("arms", 2)
+        hold_use_sim_time(self.node)  # its log times follow the clock it started on
         self.use_sim_time = bool(self.node.get_parameter("use_sim_time").value)
         self.only = set(topics) if topics else None
         self.flush_interval = flush_interval

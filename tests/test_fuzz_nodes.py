@@ -1032,3 +1032,35 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
         back = ctrl.set_parameters([Parameter(full, value=list(old_value) if isinstance(old_value, tuple)
                                               else old_value)])[0]
         assert back.successful, back.reason
+
+
+# ------------------------------------------------------------ use_sim_time after start-up
+@pytest.mark.parametrize("which", ["plant", "controller", "collector", "held"])
+def test_use_sim_time_cannot_change_once_a_node_runs(nodes, tmp_path, which):
+    """rclpy declares use_sim_time writable; switched mid-run on a sim-clock reference it
+    moved the reference's time to the wall clock and one window grew to ~1.8e12 knots. Each
+    node refuses it with the reason and keeps its clock; the same value is a no-op."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from dualarm_ros.nodes.collector import collector_node
+    from dualarm_ros.runtime.parameters import hold_use_sim_time
+
+    made = None
+    if which == "collector":
+        node = made = collector_node(tmp_path / "collected.npz")
+    elif which == "held":  # the recorder's, run_all's monitor's and the Foxglove bridge's
+        node = made = Node("held_use_sim_time")
+        hold_use_sim_time(node)
+    else:
+        node = nodes[0] if which == "plant" else nodes[1]
+    try:
+        assert node.get_parameter("use_sim_time").value is False
+        result = node.set_parameters([Parameter("use_sim_time", value=True)])[0]
+        assert not result.successful
+        assert result.reason == "use_sim_time = True: it cannot change while the node runs (allowed: False, as started)"
+        assert node.get_parameter("use_sim_time").value is False
+        assert node.set_parameters([Parameter("use_sim_time", value=False)])[0].successful
+    finally:
+        if made is not None:
+            made.destroy_node()

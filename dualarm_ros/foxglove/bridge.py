@@ -341,11 +341,15 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.node import Node
 
+    from ..runtime.parameters import hold_use_sim_time
+
     dump_stacks_on_sigusr1()
     rclpy.init(args=["foxglove"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     state: dict = {}
     lifeline.install_stopping("foxglove", state, "bridge")
     node, params_node = Node("foxglove_bridge"), Node("foxglove_bridge_parameters")
+    for n in (node, params_node):
+        hold_use_sim_time(n)  # the bridge's clock is chosen once (bridge.sim_time)
     try:
         bridge, server, proxy = _start(node, params_node, args)
     except OSError as err:

@@ -33,6 +33,7 @@ class Monitor:
         import rclpy
         from rclpy.node import Node
 
+        from ..runtime.parameters import hold_use_sim_time
         from ..runtime.topics import observer_qos
 
         # Keep all, as the recorder: the equivalence check needs every state, and this process
@@ -45,6 +46,7 @@ class Monitor:
         # No use_sim_time, even on the sim clock: the monitor reads stamps, never its own
         # clock, and a /clock subscription would add a delivery to this process at every step.
         self.node = Node("run_all_monitor")
+        hold_use_sim_time(self.node)
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import JointState

@@ -25,9 +25,11 @@ def collector_node(path, intra=None):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
+    from ..runtime.parameters import hold_use_sim_time
     from ..runtime.topics import observer_qos
 
     node = Node("run_all_collector")
+    hold_use_sim_time(node)
     raw = {"object": [], "state": []}
     if intra is not None:
         # The composed graph on the wall clock (runtime/intra.py): the controller hands over

@@ -211,6 +211,29 @@ def read_scenario(node, base: Scenario, changed: dict | None = None) -> Scenario
     return scenario_from_dict(data, name=base.name)
 
 
+def use_sim_time_change(node, params) -> str | None:
+    """Why ``params`` may not be set on ``node``: a change of ``use_sim_time``, or None.
+
+    rclpy leaves ``use_sim_time`` writable; switching clocks mid-run made a sim-clock
+    reference build one window of ~1.8e12 knots (memory growing ~65 MB/s).
+    """
+    started = node.get_parameter("use_sim_time").value
+    for p in params:
+        if p.name == "use_sim_time" and p.value != started:
+            return f"use_sim_time = {p.value!r}: it cannot change while the node runs (allowed: {started!r}, as started)"
+    return None
+
+
+def hold_use_sim_time(node) -> None:
+    """Refuse every change of ``use_sim_time`` on ``node`` from now on (for a node without
+    :class:`ScenarioParameters`, which refuses it too): the set fails with the reason."""
+    def check(params) -> SetParametersResult:
+        why = use_sim_time_change(node, params)
+        return SetParametersResult(successful=why is None, reason=why or "")
+
+    node.add_on_set_parameters_callback(check)
+
+
 class ScenarioParameters:
     """Declares the scenario, validates every run-time change through the schema.
 
@@ -246,13 +269,9 @@ class ScenarioParameters:
     def _validate(self, params) -> SetParametersResult:
         # Declarations come here too: only a change of a declared value is logged.
         self._old = {p.name: _value(self.node, p.name) for p in params if self.node.has_parameter(p.name)}
-        for p in params:
-            if p.name == "use_sim_time" and p.value != self.node.get_parameter("use_sim_time").value:
-                # rclpy leaves it writable; switching clocks mid-run made a sim-clock
-                # reference build one window of ~1.8e12 knots (memory growing ~65 MB/s).
-                return SetParametersResult(successful=False, reason=(
-                    f"use_sim_time = {p.value!r}: it cannot change while the node runs (allowed: "
-                    f"{self.node.get_parameter('use_sim_time').value!r}, as started)"))
+        why = use_sim_time_change(self.node, params)
+        if why:
+            return SetParametersResult(successful=False, reason=why)
         changed = {p.name: (list(p.value) if isinstance(p.value, (list, tuple)) or hasattr(p.value, "tolist")
                             else p.value) for p in params if p.name in self._names}
         if not changed:
