@@ -32,12 +32,9 @@ PROJECT_TOPICS = {
     "/controller/state": "sensor_msgs/msg/JointState", "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
     "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+    "/viz/markers": "visualization_msgs/msg/MarkerArray",  # the scene: run_all starts the viz node
 }
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
-# The scene, once run_all starts the viz node (it has --no-viz then): served like the rest.
-if "--no-viz" in subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
-                                timeout=120).stdout:
-    PROJECT_TOPICS["/viz/markers"] = "visualization_msgs/msg/MarkerArray"
 K_I = "/controller.controller.K_I"
 
 
@@ -820,13 +817,6 @@ def test_stalled_client_and_stopped_bridge_do_not_hold_the_sim_clock_graph(ros_e
 
 
 # ------------------------------------------------------------------ run_all --foxglove
-RUN_ALL_HELP = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
-                              timeout=120).stdout
-needs_run_all_foxglove = pytest.mark.skipif("--foxglove" not in RUN_ALL_HELP,
-                                            reason="run_all has no --foxglove option in this tree")
-
-
-@needs_run_all_foxglove
 def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp_path):
     r = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--foxglove", "70000", "-o", str(tmp_path)], env=ros_env,
                        capture_output=True, text=True, timeout=120)
@@ -834,7 +824,6 @@ def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp
     assert "Traceback" not in r.stderr and "serving" not in r.stdout
 
 
-@needs_run_all_foxglove
 @pytest.mark.ros
 @pytest.mark.slow
 def test_run_all_foxglove_serves_the_graph_and_the_scene(ros_env, tmp_path):

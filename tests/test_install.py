@@ -60,8 +60,7 @@ def test_every_package_of_the_tree_is_listed_in_pyproject():
 def test_each_console_script_calls_a_main_that_needs_no_arguments(script):
     """A console script runs ``sys.exit(main())``: main must exist and take no required argument."""
     target = SCRIPTS[script]
-    if not _in_tree(target):
-        pytest.skip(f"{script}: {target.split(':')[0]} is not in this tree yet")
+    assert _in_tree(target), f"{script}: its module {target.split(':')[0]} is not in this tree"
     module, _, name = target.partition(":")
     main = getattr(importlib.import_module(module), name)
     inspect.signature(main).bind()  # raises TypeError if an argument is required
@@ -171,8 +170,7 @@ def test_an_installed_copy_loads_every_bundled_scenario_from_another_directory(i
 @pytest.mark.parametrize("script", sorted(SCRIPTS))
 def test_each_installed_console_script_answers_help(installed, script, tmp_path, ros_env):
     target, _ = installed
-    if not _in_tree(SCRIPTS[script]):
-        pytest.skip(f"{script}: {SCRIPTS[script].split(':')[0]} is not in this tree yet")
+    assert _in_tree(SCRIPTS[script]), f"{script}: its module {SCRIPTS[script].split(':')[0]} is not in this tree"
     exe = target / "bin" / script
     assert exe.is_file(), f"pip installed no {script} in {target / 'bin'}"
     out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path,

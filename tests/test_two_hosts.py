@@ -8,7 +8,8 @@ real hosts, which share no memory (measured: with the default transports it did 
 shared memory across the namespaces either; the cut engaged the watchdog the same way).
 
 The test skips, saying why, when network namespaces cannot be made (no ``ip``, not root,
-no CAP_NET_ADMIN). The observer is the tests' own (``tests/graph_probe.py``, read through
+no CAP_NET_ADMIN); under CI (``CI`` set, run as root) only a machine without ``ip`` skips,
+and a failure to make them fails. The observer is the tests' own (``tests/graph_probe.py``, read through
 ``graph_wait.Observer``), run inside the plant's namespace.
 """
 
@@ -104,8 +105,11 @@ def hosts(ros_env):
         try:
             h.make()
         except subprocess.CalledProcessError as err:
-            pytest.skip(f"cannot make network namespaces here (`{' '.join(err.cmd)}`: "
-                        f"{(err.stderr or '').strip() or err}); needs root (CAP_SYS_ADMIN and CAP_NET_ADMIN)")
+            why = (f"cannot make network namespaces here (`{' '.join(err.cmd)}`: "
+                   f"{(err.stderr or '').strip() or err}); needs root (CAP_SYS_ADMIN and CAP_NET_ADMIN)")
+            if os.environ.get("CI"):  # CI runs as root: a failure to make them is breakage
+                pytest.fail(f"{why}; CI must run as root")
+            pytest.skip(why)
         yield h
     finally:
         h.stop()
