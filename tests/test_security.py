@@ -72,3 +72,67 @@ def test_every_node_with_parameter_services_holds_use_sim_time():
                     unguarded.append(where)
     assert len(found) >= 9, found  # plant, controller, reference, viz, recorder, monitor, collector, bridge, tools
     assert unguarded == [], f"nodes that let use_sim_time change at run time: {unguarded}"
+
+
+# ------------------------------------------------ the loop's transport profile directory
+@pytest.fixture
+def tmpdir_env(tmp_path, monkeypatch):
+    """``$TMPDIR`` (what tempfile.gettempdir() answers) is ``tmp_path``; the private directory's path."""
+    import os
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    return tmp_path / f"dualarm-{os.getuid()}"
+
+
+def test_the_profile_directory_is_made_private_and_the_profile_0600(tmpdir_env):
+    import stat
+
+    from dualarm_ros.runtime.transport import LOOPBACK_UDP_PROFILE, profile_file
+
+    path = profile_file()
+    assert path == tmpdir_env / "fastdds_loopback_udp.xml" and path.read_text() == LOOPBACK_UDP_PROFILE
+    assert stat.S_IMODE(tmpdir_env.lstat().st_mode) == 0o700
+    assert stat.S_IMODE(path.lstat().st_mode) == 0o600
+
+
+@pytest.mark.parametrize("plant", ["open to others", "open to the group", "a symbolic link", "a file",
+                                   "another user's"])
+def test_a_profile_directory_another_user_could_change_is_refused(tmpdir_env, tmp_path, plant):
+    """Whoever can write the directory could swap the loop's Fast DDS profile for their own."""
+    import os
+
+    from dualarm_ros.runtime.transport import TransportError, private_dir
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir(mode=0o700)
+    if plant == "a symbolic link":
+        tmpdir_env.symlink_to(elsewhere)  # to a directory that would pass every check
+    elif plant == "a file":
+        tmpdir_env.write_text("")
+    else:
+        tmpdir_env.mkdir()
+        tmpdir_env.chmod({"open to others": 0o703, "open to the group": 0o730}.get(plant, 0o700))
+        if plant == "another user's":
+            if os.getuid() != 0:
+                pytest.skip("making a directory another user owns needs root")
+            os.chown(tmpdir_env, 12345, 12345)
+    with pytest.raises(TransportError) as err:
+        private_dir()
+    line = str(err.value)
+    assert line.startswith(f"{tmpdir_env} is not a private directory of this user (owner uid ") and "\n" not in line
+    want = {"open to others": "mode 703, a directory", "open to the group": "mode 730, a directory",
+            "a symbolic link": "not a directory", "a file": "not a directory",
+            "another user's": "owner uid 12345, mode 700, a directory"}[plant]
+    assert want in line and line.endswith("remove it or set DUALARM_TRANSPORT=middleware"), line
+
+
+def test_a_symbolic_link_in_place_of_the_profile_is_replaced_not_written_through(tmpdir_env, tmp_path):
+    from dualarm_ros.runtime.transport import LOOPBACK_UDP_PROFILE, private_dir, profile_file
+
+    target = tmp_path / "victim.txt"
+    target.write_text("keep me\n")
+    (private_dir() / "fastdds_loopback_udp.xml").symlink_to(target)
+    path = profile_file()
+    assert not path.is_symlink() and path.read_text() == LOOPBACK_UDP_PROFILE
+    assert target.read_text() == "keep me\n"
