@@ -415,6 +415,40 @@ def _schema_types(text: str, type_name: str) -> dict:
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
+def test_the_bridge_listens_on_loopback_only_and_offers_parameters_alone(live, subprotocol):
+    """By default both of the bridge's sockets (the public proxy and the sdk's server behind it)
+    are on 127.0.0.1; on the wall clock the server offers the parameters capability only (get, set,
+    subscribe): no
+    client publishing, services, assets or connection graph."""
+    import psutil
+
+    url = live[0]
+    port = int(url.rsplit(":", 1)[1])
+    owner = {c.pid for c in psutil.net_connections(kind="tcp")
+             if c.status == psutil.CONN_LISTEN and c.laddr.port == port}
+    assert len(owner) == 1, owner
+    listening = [c.laddr for c in psutil.Process(owner.pop()).net_connections(kind="tcp")
+                 if c.status == psutil.CONN_LISTEN]
+    assert len(listening) == 2 and {a.ip for a in listening} == {"127.0.0.1"}, listening
+
+    async def go():
+        ws = await _connect(url, subprotocol)
+        try:
+            while True:
+                msg = await asyncio.wait_for(ws.recv(), 60)
+                if isinstance(msg, str) and json.loads(msg)["op"] == "serverInfo":
+                    return json.loads(msg)
+        finally:
+            await ws.close()
+
+    info = asyncio.run(go())
+    assert info["capabilities"] == ["parameters", "parametersSubscribe"], info  # what Capability.Parameters offers
+    assert info["supportedEncodings"] == ["cdr"], info
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
 def test_client_is_advertised_every_topic_and_decodes_joint_states(live, subprotocol):
     from rosbags.typesys import Stores, get_typestore
 
