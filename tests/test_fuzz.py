@@ -459,3 +459,103 @@ def test_a_mangled_scenario_file_loads_or_is_refused(content, scratch):
         assert _names_a_place(str(err)), str(err)
         return
     assert isinstance(sc, Scenario) and sc.k >= 2
+
+
+# ------------------------------------------- the schema against bounds physics and the docs set
+#: What physics, the paper (Zhu et al. 2023) and the docs require of each numeric parameter,
+#: written here, not read from the schema: (lowest, whether the lowest itself is refused,
+#: highest or None where only the schema's own caution sets one, why). The schema may be
+#: stricter; it may never take a value outside these.
+PHYSICAL = {
+    "arm.link_lengths": (0.0, True, None, "a link has length"),
+    "arm.link_masses": (0.0, True, None, "a point mass has mass"),
+    "object.mass": (0.0, True, None, "the object has mass"),
+    "object.gravity": (0.0, False, None, "g points down; 0 is free space"),
+    "friction.viscous": (0.0, False, None, "friction dissipates"),
+    "friction.coulomb": (0.0, False, None, "friction dissipates"),
+    "friction.smoothing": (0.0, False, None, "a width"),
+    "reference.omega": (0.0, False, None, "a frequency"),
+    "reference.radius": (0.0, False, None, "a radius"),
+    "reference.segment_time": (0.0, True, None, "a duration"),
+    "reference.F_Id_step_time": (0.0, False, None, "a time after the start"),
+    "controller.lambda_": (0.0, True, None, "sliding surface s = e_dot + lambda e is stable for lambda > 0"),
+    "controller.k_d": (0.0, False, None, "a damping gain"),
+    "controller.w": (0.0, False, None, "the switching gain"),
+    "controller.K_I": (0.0, False, None, "the internal-force gain"),
+    "controller.gamma": (0.0, True, None, "an adaptation rate"),
+    "controller.fuzzy_width": (0.0, True, None, "a membership width"),
+    "controller.adapt_gate": (0.0, False, None, "a speed"),
+    "controller.boundary_layer": (0.0, True, None, "sat(s / phi) needs phi > 0"),
+    "controller.torque_limit": (0.0, False, 10000.0, "0 turns it off; SECURITY.md: up to 10000 N*m"),
+    "controller.disturbance_filter": (0.0, True, 1.0, "a first-order filter's gain, 0 < a <= 1"),
+    "controller.load_observer": (0.0, False, 1.0, "a blend, 0 to 1"),
+    "controller.model_object_mass": (0.0, False, None, "a mass; 0 is unknown"),
+    "baseline.lambda_": (0.0, True, None, "as controller.lambda_"),
+    "baseline.k_d": (0.0, False, None, "a damping gain"),
+    "baseline.gamma_mass": (0.0, False, None, "an adaptation rate"),
+    "baseline.mass0": (0.0, False, None, "a mass"),
+    "sim.duration": (0.0, True, 3600.0, "SECURITY.md and docs: at most an hour"),
+    "sim.dt": (0.0, True, None, "a time step"),
+    "sim.substeps": (0.0, True, None, "at least one step per period"),
+    "sim.wrench_delay_steps": (0.0, False, None, "a delay is not negative"),
+    "sim.state_delay_steps": (0.0, False, None, "a delay is not negative"),
+    "sim.noise_position": (0.0, False, None, "a standard deviation"),
+    "sim.noise_velocity": (0.0, False, None, "a standard deviation"),
+    "sim.noise_wrench": (0.0, False, None, "a standard deviation"),
+    "sim.seed": (0.0, False, None, "numpy's seeds are not negative"),
+    "sim.divergence_force": (0.0, True, None, "a threshold"),
+    "sim.divergence_error": (0.0, True, None, "a threshold"),
+    "sim.min_sin_elbow": (0.0, True, 1.0, "|sin q2| of a reachable pose, 0 is singular"),
+    "graph.watchdog_timeout": (0.0, True, None, "a timeout"),
+    "graph.hold_damping": (0.0, False, None, "damping dissipates"),
+    "graph.hold_ramp": (0.0, False, None, "a duration"),
+    "graph.max_command_torque": (0.0, True, None, "a bound on |tau|"),
+    "graph.lockstep_timeout": (0.0, True, None, "a timeout"),
+    "graph.start_delay": (0.0, False, None, "a delay"),
+    "graph.reference_horizon": (0.0, True, None, "a duration"),
+    "graph.reference_period": (0.0, True, None, "a period"),
+    "graph.catch_up_wait": (0.0, False, None, "a wait"),
+    "graph.controller_phase": (0.0, False, None, "a phase within the period"),
+    "graph.state_timeout": (0.0, True, None, "a timeout"),
+    "graph.controller_state_every": (0.0, True, None, "every n-th tick, n >= 1"),
+    "graph.throttle_rate": (0.0, False, None, "a rate"),
+    "plant.timestep": (0.0, True, None, "a time step"),
+    "plant.solref_timeconst": (0.0, True, None, "a time constant"),
+    "plant.solref_dampratio": (0.0, True, None, "a damping ratio"),
+}
+#: Numeric parameters with no physical bound: positions, velocities, phases, signed forces,
+#: fuzzy centres (signed input values), the adaptive weights' start, MuJoCo's solimp.
+SIGNED = {"arm.base", "arm.grasp_offset", "initial.x", "initial.xdot", "reference.center", "reference.amplitude",
+          "reference.phase", "reference.waypoints", "reference.F_Id", "reference.F_Id_step",
+          "controller.fuzzy_centers", "controller.theta0", "plant.solimp"}
+
+
+def _numeric(default) -> bool:
+    values = default if isinstance(default, tuple) else (default,)
+    return all(type(v) in (int, float) for v in values)
+
+
+def test_every_numeric_parameter_has_a_bound_written_here_or_is_signed():
+    names = {f"{s}.{n}" for s, _c, n, spec, d in FIELDS if spec.choices is None and _numeric(d)}
+    assert names - set(PHYSICAL) - SIGNED == set(), "give each a bound in PHYSICAL, or list it in SIGNED"
+    assert set(PHYSICAL) | SIGNED <= names, "PHYSICAL or SIGNED names a parameter the schema lacks"
+
+
+@pytest.mark.parametrize("full", sorted(PHYSICAL))
+def test_the_schema_refuses_what_physics_and_the_docs_forbid(full):
+    """Just below the lowest (the lowest itself where it is refused), far below, just above
+    the highest, and the non-finite: each refused with the parameter's name."""
+    lo, lo_refused, hi, why = PHYSICAL[full]
+    section, _, name = full.partition(".")
+    _s, cls, _n, _spec, default = next(f for f in FIELDS if f[0] == section and f[2] == name)
+    integer = type(default[0] if isinstance(default, tuple) else default) is int
+    bad = [lo - 1, -1e9 if not integer else -10**9] + ([lo] if lo_refused else [])
+    if not integer:
+        bad += [math.nextafter(lo, -math.inf), math.nan, math.inf, -math.inf]
+    if hi is not None:
+        bad += [hi + 1] + ([] if integer else [math.nextafter(hi, math.inf)])
+    for v in bad:
+        value = tuple(v for _ in default) if isinstance(default, tuple) else (int(v) if integer else v)
+        with pytest.raises(ParameterError, match=f"^{section}.{name}"):
+            cls(**{name: value})
+            pytest.fail(f"{full} = {value!r} taken; physics: {why}")
