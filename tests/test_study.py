@@ -300,7 +300,8 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_pat
     env = {**os.environ, "STUDY_GATE_DIR": str(gate), "PYTHONPATH": str(ROOT)}
     processes("scheduler", [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
                "--protocol", "tls", *tls, "--no-dashboard", "--scheduler-file", str(sched_file)], cwd=tmp_path, env=env)
-    _wait_for("the scheduler's file", sched_file.is_file)
+    # the scheduler writes the file in place: wait until it holds the whole JSON, not only until it exists
+    _wait_for("the scheduler's file", lambda: sched_file.is_file() and sched_file.read_text().rstrip().endswith("}"))
     address = json.loads(sched_file.read_text())["address"]
     assert address.startswith("tls://127.0.0.1:"), address
     workers = [processes(f"worker{i}", [sys.executable, "-m", "distributed.cli.dask_worker", address, *tls,
