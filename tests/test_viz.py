@@ -4,7 +4,8 @@ run_all starts the viz node by default (in the composed graph's process on the s
 as a process of its own on the wall clock); the recorder records ``/viz/markers``. Every
 recorded scene must be the scenario's geometry at one recorded state: the object box where
 ``/object/state`` has the object, each link as long as the scenario says, each arm's end
-effector on its grasp point, to 1 mm.
+effector on its grasp point, to 1 mm; x_d at the reference's knot of the scene's stamp and
+each F_Id arrow the internal force in force then, as the reference node streamed them.
 """
 
 import subprocess
@@ -17,6 +18,7 @@ from rclpy.serialization import deserialize_message
 
 from dualarm_ros.bag import read_messages
 from dualarm_sim.params import load_scenario
+from dualarm_sim.scene import FORCE_SCALE_M_PER_N
 
 pytestmark = pytest.mark.ros
 PY = sys.executable
@@ -44,6 +46,9 @@ def _decoded(bag: Path):
     types = {"/viz/markers": MarkerArray, "/object/state": Odometry, "/joint_states": JointState,
              "/joint_states_throttle": JointState}
     types.update({f"/arm{i}/wrench{s}": WrenchStamped for i in (1, 2, 3) for s in ("", "_throttle")})
+    from trajectory_msgs.msg import JointTrajectory
+
+    types.update({"/reference/trajectory": JointTrajectory, "/reference/internal_force": JointTrajectory})
     out = {t: [] for t in types}
     for topic, _ty, _log, _pub, _seq, data in read_messages(bag, topics=list(types)):
         out[topic].append(deserialize_message(data, types[topic]))
@@ -59,7 +64,20 @@ def _check_scenes(msgs, sc, wall: bool = False):
     joints = {_stamp(m.header): list(m.position) for m in msgs["/joint_states"]}
     scenes = msgs["/viz/markers"]
     assert scenes, "no /viz/markers recorded"
-    checked = with_reference = 0
+    # The reference as the reference node streamed it: x_d at each knot's stamp (header: the
+    # epoch; time_from_start: plant time), F_Id in force from each point's stamp on.
+    x_d, F_Id = {}, []
+    for topic, into in (("/reference/trajectory", x_d), ("/reference/internal_force", F_Id)):
+        assert msgs[topic], f"no {topic} recorded"
+        for w in msgs[topic]:
+            for pt in w.points:
+                at = _stamp(w.header) + pt.time_from_start.sec * 10**9 + pt.time_from_start.nanosec
+                if into is x_d:
+                    x_d[at] = tuple(pt.positions[:2])
+                else:
+                    F_Id.append((at, np.reshape(pt.effort, (sc.k, 2))))
+    F_Id.sort(key=lambda step: step[0])
+    checked = with_reference = with_force = 0
     for arr in scenes:
         by = {(m.ns, m.id): m for m in arr.markers}
         stamp = _stamp(arr.markers[0].header)
@@ -83,13 +101,24 @@ def _check_scenes(msgs, sc, wall: bool = False):
                                atol=MM)
             assert ("force", i) in by
             assert ("F_Id", i) in by or wall, f"a sim-clock scene without F_Id at {stamp}"
+            if ("F_Id", i) in by:  # the arrow from the grasp: the F_Id in force at the stamp, 0.02 m per N
+                in_force = [f for at, f in F_Id if at <= stamp]
+                assert in_force, f"F_Id drawn at {stamp}, before the reference's first point"
+                a, b = by[("F_Id", i)].points
+                assert np.allclose([a.x, a.y], grasps[i], atol=1e-12)
+                assert np.allclose([(b.x - a.x) / FORCE_SCALE_M_PER_N, (b.y - a.y) / FORCE_SCALE_M_PER_N],
+                                   in_force[-1][i], atol=1e-9), (stamp, i, in_force[-1][i])
+                with_force += 1
         if ("x_d", 0) in by:
             with_reference += 1
+            assert stamp in x_d, f"x_d drawn at {stamp}, a tick the reference never streamed"
+            drawn = by[("x_d", 0)].pose.position
+            assert np.allclose([drawn.x, drawn.y], x_d[stamp], atol=1e-12), (stamp, drawn, x_d[stamp])
             assert len(by[("reference path", 0)].points) > 10
         else:
             assert wall, f"a sim-clock scene without its reference at {stamp}"
     assert checked >= 0.9 * len(scenes), f"only {checked} of {len(scenes)} scenes are of a recorded state"
-    assert with_reference >= 1, "no scene with the reference drawn"
+    assert with_reference >= 1 and with_force >= sc.k, "no scene with the reference drawn"
     return sorted(_stamp(a.markers[0].header) for a in scenes)
 
 
