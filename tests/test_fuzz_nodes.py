@@ -44,7 +44,7 @@ from dualarm_sim.errors import ParameterError
 from dualarm_sim.inputs import StreamedReference
 from dualarm_sim.params import load_scenario
 
-from test_fuzz import FIELDS, floats, mutated, nsec32, sec32
+from test_fuzz import FIELDS, PHYSICAL, floats, mutated, nsec32, sec32
 
 DT_NS = 1_000_000  # the paper scenario's control period
 #: Plant time 0 for both nodes, on the wall clock: a stamp near it is on time.
@@ -1022,6 +1022,11 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
     event("taken")
     try:
         assert result.successful, result.reason
+        if full in PHYSICAL:  # what physics and the docs allow, written in test_fuzz, not the schema's
+            lo, lo_refused, hi, why = PHYSICAL[full]
+            for v in value if isinstance(value, list) else [value]:
+                assert math.isfinite(v) and (v > lo or v == lo and not lo_refused) and (hi is None or v <= hi), \
+                    f"{full} = {value!r} taken; physics: {why}"
         assert getattr(ctrl.params.scenario, section) == block
         assert ctrl.scenario == ctrl.params.scenario  # on_params ran
         assert ctrl.ctrl.params == ctrl.scenario.controller  # the paper's method: fuzzy_smc
