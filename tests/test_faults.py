@@ -317,7 +317,10 @@ def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_pat
     assert sent["sent"] >= 5000, sent
     assert int(plant["commands_rejected"]) >= 0.5 * sent["sent"]
     # The flood costs CPU the loop needs (on two cores: the rogue, the plant rejecting, the
-    # controller), so tracking degrades while it lasts; the graph must stay finite, alive
-    # and commanding. The figures under the flood are printed above and in the bench notes.
-    assert all(math.isfinite(v) for v in summary["mse"]) and max(summary["mse"]) < 0.05, summary["mse"]
+    # controller), so tracking may degrade while it lasts, but not to a loop that lost the
+    # object: measured under a 3.3 kHz flood, MSE 3.7e-10 and 4.1e-10 m^2 (2.4e-10 and 2.2e-10
+    # without it). Bound: 1 mm RMS (1e-6 m^2); 1 cm RMS (1e-4 m^2) for a run whose CPU
+    # starvation brought a safe hold (the verdict's error above), where the object sags.
+    bound = 1e-6 if ra.returncode == 0 else 1e-4
+    assert all(math.isfinite(v) for v in summary["mse"]) and max(summary["mse"]) < bound, (summary["mse"], bound)
     assert plant["mode"] == "command"
