@@ -19,7 +19,10 @@ import ssl
 import pytest
 
 distributed = pytest.importorskip("distributed")
-pytest.importorskip("cryptography")
+try:  # the study extra installs it beside distributed: its absence is breakage, not a skip
+    import cryptography  # noqa: F401
+except ImportError:
+    pytest.fail("distributed is installed without cryptography: the study extra lists both", pytrace=False)
 
 from dualarm_sim.study import engine  # noqa: E402
 from dualarm_sim.study.cli import main  # noqa: E402
