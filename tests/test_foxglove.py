@@ -31,12 +31,9 @@ PROJECT_TOPICS = {
     "/joint_commands": "sensor_msgs/msg/JointState", "/controller/state": "sensor_msgs/msg/JointState", "/reference/trajectory": "trajectory_msgs/msg/JointTrajectory",
     "/reference/internal_force": "trajectory_msgs/msg/JointTrajectory",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray", "/parameter_events": "rcl_interfaces/msg/ParameterEvent",
+    "/viz/markers": "visualization_msgs/msg/MarkerArray",  # the scene: run_all starts the viz node
 }
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
-# The scene, once run_all starts the viz node (it has --no-viz then): served like the rest.
-if "--no-viz" in subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
-                                timeout=120).stdout:
-    PROJECT_TOPICS["/viz/markers"] = "visualization_msgs/msg/MarkerArray"
 K_I = "/controller.controller.K_I"
 
 
@@ -412,6 +409,40 @@ def _schema_types(text: str, type_name: str) -> dict:
             name = head.removeprefix("MSG: ").strip()
         types.update(get_types_from_msg(part, name))
     return types
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
+def test_the_bridge_listens_on_loopback_only_and_offers_parameters_alone(live, subprotocol):
+    """By default both of the bridge's sockets (the public proxy and the sdk's server behind it)
+    are on 127.0.0.1; on the wall clock the server offers the parameters capability only (get, set,
+    subscribe): no
+    client publishing, services, assets or connection graph."""
+    import psutil
+
+    url = live[0]
+    port = int(url.rsplit(":", 1)[1])
+    owner = {c.pid for c in psutil.net_connections(kind="tcp")
+             if c.status == psutil.CONN_LISTEN and c.laddr.port == port}
+    assert len(owner) == 1, owner
+    listening = [c.laddr for c in psutil.Process(owner.pop()).net_connections(kind="tcp")
+                 if c.status == psutil.CONN_LISTEN]
+    assert len(listening) == 2 and {a.ip for a in listening} == {"127.0.0.1"}, listening
+
+    async def go():
+        ws = await _connect(url, subprotocol)
+        try:
+            while True:
+                msg = await asyncio.wait_for(ws.recv(), 60)
+                if isinstance(msg, str) and json.loads(msg)["op"] == "serverInfo":
+                    return json.loads(msg)
+        finally:
+            await ws.close()
+
+    info = asyncio.run(go())
+    assert info["capabilities"] == ["parameters", "parametersSubscribe"], info  # what Capability.Parameters offers
+    assert info["supportedEncodings"] == ["cdr"], info
 
 
 @pytest.mark.ros
@@ -819,13 +850,6 @@ def test_stalled_client_and_stopped_bridge_do_not_hold_the_sim_clock_graph(ros_e
 
 
 # ------------------------------------------------------------------ run_all --foxglove
-RUN_ALL_HELP = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--help"], capture_output=True, text=True,
-                              timeout=120).stdout
-needs_run_all_foxglove = pytest.mark.skipif("--foxglove" not in RUN_ALL_HELP,
-                                            reason="run_all has no --foxglove option in this tree")
-
-
-@needs_run_all_foxglove
 def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp_path):
     r = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--foxglove", "70000", "-o", str(tmp_path)], env=ros_env,
                        capture_output=True, text=True, timeout=120)
@@ -833,7 +857,6 @@ def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp
     assert "Traceback" not in r.stderr and "serving" not in r.stdout
 
 
-@needs_run_all_foxglove
 @pytest.mark.ros
 @pytest.mark.slow
 def test_run_all_foxglove_serves_the_graph_and_the_scene(ros_env, tmp_path):

@@ -44,7 +44,7 @@ from dualarm_sim.errors import ParameterError
 from dualarm_sim.inputs import StreamedReference
 from dualarm_sim.params import load_scenario
 
-from test_fuzz import FIELDS, floats, mutated, nsec32, sec32
+from test_fuzz import FIELDS, PHYSICAL, floats, mutated, nsec32, sec32
 
 DT_NS = 1_000_000  # the paper scenario's control period
 #: Plant time 0 for both nodes, on the wall clock: a stamp near it is on time.
@@ -1022,6 +1022,11 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
     event("taken")
     try:
         assert result.successful, result.reason
+        if full in PHYSICAL:  # what physics and the docs allow, written in test_fuzz, not the schema's
+            lo, lo_refused, hi, why = PHYSICAL[full]
+            for v in value if isinstance(value, list) else [value]:
+                assert math.isfinite(v) and (v > lo or v == lo and not lo_refused) and (hi is None or v <= hi), \
+                    f"{full} = {value!r} taken; physics: {why}"
         assert getattr(ctrl.params.scenario, section) == block
         assert ctrl.scenario == ctrl.params.scenario  # on_params ran
         assert ctrl.ctrl.params == ctrl.scenario.controller  # the paper's method: fuzzy_smc
@@ -1032,3 +1037,35 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
         back = ctrl.set_parameters([Parameter(full, value=list(old_value) if isinstance(old_value, tuple)
                                               else old_value)])[0]
         assert back.successful, back.reason
+
+
+# ------------------------------------------------------------ use_sim_time after start-up
+@pytest.mark.parametrize("which", ["plant", "controller", "collector", "held"])
+def test_use_sim_time_cannot_change_once_a_node_runs(nodes, tmp_path, which):
+    """rclpy declares use_sim_time writable; switched mid-run on a sim-clock reference it
+    moved the reference's time to the wall clock and one window grew to ~1.8e12 knots. Each
+    node refuses it with the reason and keeps its clock; the same value is a no-op."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from dualarm_ros.nodes.collector import collector_node
+    from dualarm_ros.runtime.parameters import hold_use_sim_time
+
+    made = None
+    if which == "collector":
+        node = made = collector_node(tmp_path / "collected.npz")
+    elif which == "held":  # the recorder's, run_all's monitor's and the Foxglove bridge's
+        node = made = Node("held_use_sim_time")
+        hold_use_sim_time(node)
+    else:
+        node = nodes[0] if which == "plant" else nodes[1]
+    try:
+        assert node.get_parameter("use_sim_time").value is False
+        result = node.set_parameters([Parameter("use_sim_time", value=True)])[0]
+        assert not result.successful
+        assert result.reason == "use_sim_time = True: it cannot change while the node runs (allowed: False, as started)"
+        assert node.get_parameter("use_sim_time").value is False
+        assert node.set_parameters([Parameter("use_sim_time", value=False)])[0].successful
+    finally:
+        if made is not None:
+            made.destroy_node()
