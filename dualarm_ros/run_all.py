@@ -25,7 +25,8 @@ and allowed range (a misspelt name gets the nearest valid names), and run_all ex
 code 2. A child that dies makes the launcher stop the others and exit non-zero, naming
 the child, its exit code and the lines it reported; during start-up that includes the
 recorder, which the lockstep plant would otherwise wait for.
-``--output DIR`` (default ``out/run_all``) gets ``summary.json`` and the collected arrays (``run.npz``),
+``--output DIR`` (default ``out/run_all``) gets ``summary.json``, the collected arrays (``run.npz``) and
+the paper's figures of the run (``fig3_position_tracking.png`` ..., :func:`run_figures`),
 and with ``--foxglove`` the scenario's Foxglove layout (``foxglove_layout.json``, written before start);
 with ``--timing DIR`` as well, the summary also has the internal-force error over the
 ticks whose command arrived in time and the counts of late and held ticks, from the
@@ -494,6 +495,7 @@ def main(argv=None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
     arrays = summary.pop("_arrays")
     np.savez(args.output / "run.npz", **arrays)
+    summary["outputs"]["files"] += run_figures(args.output, sc, arrays, args.clock)
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
         for line in lines:
@@ -509,6 +511,21 @@ def main(argv=None) -> int:
     return code
 
 
+
+
+def run_figures(out: Path, sc, arrays: dict, clock: str) -> list[str]:
+    """Figs. 3-4 and one internal-force figure per arm of the collected ``arrays`` (``t``,
+    ``e``, ``e_FI``), beside the summary in ``out``; the names written. Without matplotlib,
+    one line that names the extra, and no figure."""
+    if not arrays["t"].size:
+        return []
+    try:
+        from dualarm_sim.figures import error_arrays, figure_info, paper_figures
+    except ImportError as err:
+        print(f"run_all: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
+        return []
+    runs = {f"{clock} clock": error_arrays(sc, arrays["t"], arrays["e"], arrays["e_FI"])}
+    return [p.name for p in paper_figures(runs, out, figure_info(sc, f"{clock} clock (ROS graph)"))]
 
 
 def warm_kernels(sc) -> None:

@@ -7,14 +7,18 @@ Each figure says what it shows, so that it can be read on its own:
   paper's 0.3 m amplitude, :func:`dualarm_sim.metrics.settling_time`) and each run's
   settling time in Fig. 4, the desired internal force F_Id in Figs. 5-6;
 - the window the metrics cover (t > 1 s, :func:`dualarm_sim.metrics.summarize`) shaded;
-- linear axes: a main plot of the whole run and a zoomed inset of the metric window,
-  where the steady-state error lives (a symlog axis would turn each zero crossing into
-  a cliff);
+- linear axes: a main plot of the whole run and, beside it, a zoom of the metric window,
+  where the steady-state error lives, in a unit that suits its range (a symlog axis would
+  turn each zero crossing into a cliff); no inset, so nothing covers the data;
+- in Fig. 4, |e| on a log axis as well: a 2e-5 m steady-state error beside the 0.1 m
+  transient;
+- one figure per arm for Figs. 5-6, whatever the number of arms (arm 3 is ``fig7``);
 - robust y-limits (:func:`robust_limits`): a spike of one or two samples does not set
-  the range; the axes and the caption say how many samples lie outside it;
-- a caption line under the plot: the scenario, the gains, the clock and the period.
+  the range; the axes' title and the caption say how many samples lie outside it;
+- one legend and a caption line under the plots: the scenario, the gains, the clock and the
+  period (:func:`dualarm_sim.plotting.footer`).
 
-Needs the ``plot`` extra (matplotlib); uses the non-interactive Agg backend.
+Drawn in the one matplotlib set-up, :mod:`dualarm_sim.plotting` (the ``plot`` extra).
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import PAPER_AMPLITUDE
+from .metrics import PAPER_AMPLITUDE, settling_time
+from .plotting import SMALL, figure, footer, legend_entries, save, styled
 
 #: Start of the window every metric covers (s), as in :func:`dualarm_sim.metrics.summarize`.
 METRIC_T0 = 1.0
@@ -33,15 +38,8 @@ SETTLING_BAND = 0.02 * PAPER_AMPLITUDE
 COMPONENTS = ("x", "y")
 #: The controller gains a caption names: symbol and ControllerParams field.
 CAPTION_GAINS = (("Λ", "lambda_"), ("k_d", "k_d"), ("w", "w"), ("K_I", "K_I"), ("Γ", "gamma"))
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+#: Units a zoom of a tracking error is drawn in: (largest |value| it suits, scale, name).
+ERROR_UNITS = ((2e-3, 1e6, "µm"), (2.0, 1e3, "mm"), (float("inf"), 1.0, "m"))
 
 
 # ----------------------------------------------------------------------- what a caption says
@@ -149,15 +147,22 @@ def _clip_note(below: int, above: int) -> str:
     return ", ".join(parts)
 
 
-def _set_robust_ylim(ax, series, name: str, notes: list[str]) -> None:
-    """Robust y-limits on ``ax``; a note on the axes and in ``notes`` if samples are outside."""
-    lo, hi, below, above = robust_limits(series)
-    ax.set_ylim(lo, hi)
+def _set_robust_ylim(ax, series, name: str, notes: list[str], title: str = "", log: bool = False) -> None:
+    """Robust y-limits on ``ax`` (of log10 of the series with ``log``); the axes' title is
+    ``title`` and, if samples are outside, a second line that says so, also in ``notes``."""
+    if log:
+        series = [np.log10(a[a > 0]) for a in (np.abs(np.asarray(s, dtype=float)) for s in series)]
+        lo, hi, below, above = robust_limits(series, margin=0.03)
+        ax.set_ylim(10.0 ** lo, 10.0 ** hi)
+    else:
+        lo, hi, below, above = robust_limits(series)
+        ax.set_ylim(lo, hi)
     note = _clip_note(below, above)
     if note:
-        ax.text(0.01, 0.03, f"y-range clipped: {note}", transform=ax.transAxes, fontsize=7,
-                color="0.3", ha="left", va="bottom")
         notes.append(f"{name}: {note}")
+    lines = [line for line in (title, f"y-range clipped: {note}" if note else "") if line]
+    if lines:
+        ax.set_title("\n".join(lines), fontsize=SMALL + 1)
 
 
 # ----------------------------------------------------------------------- shared decorations
@@ -172,35 +177,45 @@ def _shade_window(ax, t_end: float) -> None:
                    label=f"metric window t > {METRIC_T0:g} s")
 
 
-def _inset(ax, label: str = "zoom: t > 1 s"):
-    """A zoomed inset in the upper right of ``ax``."""
-    sub = ax.inset_axes([0.56, 0.5, 0.42, 0.4])
-    sub.tick_params(labelsize=6)
-    sub.grid(alpha=0.3)
-    sub.set_title(label, fontsize=7, pad=2)
-    return sub
-
-
-def _finish(fig, axes, title: str, info: dict | None, notes: list[str]) -> None:
-    """Title, one legend under the plots (the upper axes' entries), the caption line last."""
-    fig.suptitle(title)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.03), ncol=3,
-               fontsize=7, frameon=False)
-    fig.text(0.01, 0.005, caption(info, notes), fontsize=7, ha="left", va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-
-
 def _t_end(runs: dict) -> float:
     return max(float(r["t"][-1]) for r in runs.values() if len(r["t"]))
 
 
+def _panels(rows: int, log_row: bool = False, height: float = 2.4):
+    """A figure of ``rows`` rows, each a main plot of the whole run (left, sharing t) and a
+    zoom of the metric window beside it; with ``log_row`` a last row across both."""
+    fig = figure((10.0, 1.3 + height * (rows + log_row)))
+    grid = fig.add_gridspec(rows + log_row, 2, width_ratios=(1.8, 1.0))
+    main, zoom = [], []
+    for j in range(rows):
+        main.append(fig.add_subplot(grid[j, 0], sharex=main[0] if main else None))
+        zoom.append(fig.add_subplot(grid[j, 1], sharex=zoom[0] if zoom else None))
+    for ax in main[:-1] + zoom[:-1]:
+        ax.tick_params(labelbottom=False)
+    main[-1].set_xlabel("t (s)")
+    zoom[-1].set_xlabel(f"t (s), t > {METRIC_T0:g} s")
+    return fig, main, zoom, (fig.add_subplot(grid[rows, :]) if log_row else None)
+
+
+def _finish(fig, axes, title: str, info: dict | None, notes: list[str]) -> None:
+    """Title, one legend under the plots (every axes' entries, once each), the caption last."""
+    fig.suptitle(title)
+    footer(fig, *legend_entries(axes), caption(info, notes))
+
+
+def _error_unit(lo: float, hi: float) -> tuple[float, str]:
+    """(scale, unit name) of :data:`ERROR_UNITS` for a zoom whose limits are ``lo``, ``hi`` (m)."""
+    big = max(abs(lo), abs(hi))
+    return next((scale, name) for top, scale, name in ERROR_UNITS if big <= top)
+
+
 # ----------------------------------------------------------------------- the figures
+@styled
 def tracking_figure(runs: dict, info: dict | None = None):
     """Fig. 3: the object's position x against the reference x_d, per component."""
-    plt = _plt()
     first = next(iter(runs.values()))
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    fig = figure((10.0, 6.0))
+    axes = fig.subplots(2, 1, sharex=True)
     notes: list[str] = []
     for j, ax in enumerate(axes):
         _shade_window(ax, _t_end(runs))
@@ -210,67 +225,79 @@ def tracking_figure(runs: dict, info: dict | None = None):
         name = f"object, {COMPONENTS[j]}"
         ax.set_ylabel(f"{name} (m)")
         _set_robust_ylim(ax, [first["x_d"][:, j]] + [r["x"][:, j] for r in runs.values()], name, notes)
-        ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     _finish(fig, axes, "Fig. 3: object position x and reference x_d", info, notes)
     return fig
 
 
+@styled
 def error_figure(runs: dict, info: dict | None = None):
-    """Fig. 4: tracking error e = x - x_d, linear, settling band, inset of t > 1 s."""
-    from .metrics import settling_time
-
-    plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    """Fig. 4: tracking error e = x - x_d per component (linear, the settling band, a zoom of
+    t > 1 s beside), and |e| on a log axis below."""
+    fig, main, zoom, log_ax = _panels(2, log_row=True)
     notes: list[str] = []
-    for j, ax in enumerate(axes):
-        _shade_window(ax, _t_end(runs))
+    t_end = _t_end(runs)
+    colours = {}
+    for j, (ax, sub) in enumerate(zip(main, zoom)):
+        _shade_window(ax, t_end)
         ax.axhspan(-SETTLING_BAND, SETTLING_BAND, color="0.5", alpha=0.2, lw=0,
                    label=f"settling band ±{SETTLING_BAND * 1e3:g} mm")
-        sub = _inset(ax)
         name = f"object, {COMPONENTS[j]}"
-        main, zoom = [], []
+        whole, window = [], []
         for label, r in runs.items():
             e = r["x"][:, j] - r["x_d"][:, j]
             (line,) = ax.plot(r["t"], e, lw=1.0, label=label)
+            colours[label] = line.get_color()
             ts = settling_time(r["t"], e[:, None])[0]
-            ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label} settled at {ts:.2f} s")
-            w = _window(r["t"])
-            sub.plot(r["t"][w], e[w], lw=0.8, color=line.get_color())
-            main.append(e)
-            zoom.append(e[w])
+            ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
+            whole.append(e)
+            window.append((r["t"][_window(r["t"])], e[_window(r["t"])]))
         ax.axhline(0.0, color="k", lw=0.6)
-        ax.set_ylabel(f"{name} error (m)")
-        _set_robust_ylim(ax, main, name, notes)
-        _set_robust_ylim(sub, zoom, f"{name} (zoom)", notes)
+        ax.set_ylabel(f"{name}: e (m)")
+        _set_robust_ylim(ax, whole, name, notes)
+        # The zoom in a unit that suits its range: tick labels need no offset or exponent.
+        lo, hi, *_ = robust_limits([e for _, e in window])
+        scale, unit = _error_unit(lo, hi)
+        for label, (t, e) in zip(runs, window):
+            sub.plot(t, e * scale, lw=0.8, color=colours[label])
+        within = all(np.all(np.abs(e) <= SETTLING_BAND) for _, e in window)
+        _set_robust_ylim(sub, [e * scale for _, e in window], f"{name} (zoom)", notes,
+                         "zoom" + (": all within the settling band" if within else ""))
         lo, hi = sub.get_ylim()
-        if -SETTLING_BAND > lo or SETTLING_BAND < hi:      # a band edge is in view: draw it
-            sub.axhspan(-SETTLING_BAND, SETTLING_BAND, color="0.5", alpha=0.2, lw=0)
-        else:
-            sub.set_title("zoom: t > 1 s, all within the settling band", fontsize=7, pad=2)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
-    _finish(fig, axes, "Fig. 4: position tracking error e = x - x_d", info, notes)
+        if -SETTLING_BAND * scale > lo or SETTLING_BAND * scale < hi:   # a band edge is in view
+            sub.axhspan(-SETTLING_BAND * scale, SETTLING_BAND * scale, color="0.5", alpha=0.2, lw=0)
+        sub.set_ylabel(f"e ({unit})")
+    _shade_window(log_ax, t_end)
+    norms = []
+    for label, r in runs.items():
+        norm = np.hypot(*(np.asarray(r["x"]) - np.asarray(r["x_d"]))[:, :2].T)
+        log_ax.plot(r["t"], norm, lw=1.0, color=colours[label])
+        norms.append(norm)
+    log_ax.axhline(SETTLING_BAND, color="0.4", ls="--", lw=0.8, label=f"|e| = {SETTLING_BAND * 1e3:g} mm")
+    log_ax.set_yscale("log")
+    _set_robust_ylim(log_ax, norms, "|e|", notes, log=True)
+    log_ax.set_ylabel("|e| = |x - x_d| (m), log")
+    log_ax.set_xlabel("t (s)")
+    _finish(fig, main + [log_ax], "Fig. 4: position tracking error e = x - x_d", info, notes)
     return fig
 
 
+@styled
 def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
-    """Fig. 5 (arm 1) or 6 (arm 2): internal force F_I of arm ``arm`` (0-based) and F_Id.
+    """Fig. 5 (arm 1), 6 (arm 2), 7 (arm 3) ...: internal force F_I of arm ``arm`` (0-based)
+    and F_Id, with a zoom of the first run's over t > 1 s beside.
 
     ``F_Id`` comes from each run's arrays (key ``F_Id``, (N, 2k)), else from
     ``info["F_Id"]``; without either, the figure shows e_FI = F_I - F_Id against 0.
     """
-    plt = _plt()
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    fig, main, zoom, _ = _panels(2)
     notes: list[str] = []
-    for j, ax in enumerate(axes):
+    first = next(iter(runs))
+    for j, (ax, sub) in enumerate(zip(main, zoom)):
         c = 2 * arm + j
         _shade_window(ax, _t_end(runs))
-        sub = _inset(ax)
         name = f"arm {arm + 1}, {COMPONENTS[j]}"
-        main, zoom, error_only = [], [], False
-        first = next(iter(runs))
-        sub.set_title(f"zoom: {first}, t > 1 s", fontsize=7, pad=2)
+        whole, window, error_only = [], [], False
         for label, r in runs.items():
             F_Id = _desired_force(r, info, c)
             error_only = F_Id is None
@@ -280,20 +307,20 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
             w = _window(r["t"])
             if label == first:      # the others' errors would set the zoom's scale
                 sub.plot(r["t"][w], value[w], lw=0.8, color=line.get_color())
-                zoom += [value[w]]
-            main += [value, ref]
+                window += [value[w]]
+            whole += [value, ref]
         r0 = next(iter(runs.values()))
         ref_label = "e_FI = 0 (F_I = F_Id)" if error_only else "F_Id (desired)"
-        ax.plot(r0["t"], main[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
+        ax.plot(r0["t"], whole[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
         w0 = _window(r0["t"])
-        sub.plot(r0["t"][w0], main[1][w0], "k--", lw=1.0, gid="F_Id")
-        ax.set_ylabel(f"{name}: {'e_FI' if error_only else 'F_I'} (N)")
-        _set_robust_ylim(ax, main, name, notes)
-        _set_robust_ylim(sub, zoom + [main[1][w0]], f"{name} (zoom)", notes)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
+        sub.plot(r0["t"][w0], whole[1][w0], "k--", lw=1.0, gid="F_Id")
+        quantity = "e_FI" if error_only else "F_I"
+        ax.set_ylabel(f"{name}: {quantity} (N)")
+        sub.set_ylabel(f"{quantity} (N)")
+        _set_robust_ylim(ax, whole, name, notes)
+        _set_robust_ylim(sub, window + [whole[1][w0]], f"{name} (zoom)", notes, f"zoom: {first}")
     what = "error e_FI = F_I - F_Id" if error_only else "F_I and its reference F_Id"
-    _finish(fig, axes, f"Fig. {5 + arm}: internal force of arm {arm + 1}, {what}", info, notes)
+    _finish(fig, main, f"Fig. {5 + arm}: internal force of arm {arm + 1}, {what}", info, notes)
     return fig
 
 
@@ -306,8 +333,14 @@ def _desired_force(run: dict, info: dict | None, c: int):
     return None
 
 
+def figure_files(k: int) -> list[str]:
+    """The names :func:`paper_figures` writes for runs of ``k`` arms, in order."""
+    return ["fig3_position_tracking.png", "fig4_tracking_error.png"] + \
+        [f"fig{5 + i}_internal_force_error_arm{i + 1}.png" for i in range(k)]
+
+
 def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> list[Path]:
-    """Write fig3..fig6 PNGs comparing runs.
+    """Write Figs. 3-4 and one internal-force figure per arm (PNG) comparing runs.
 
     Parameters
     ----------
@@ -321,27 +354,32 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
     Returns
     -------
     list of Path
-        The files written.
+        The files written (:func:`figure_files`).
     """
-    plt = _plt()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    files = [_save(tracking_figure(runs, info), out / "fig3_position_tracking.png", plt),
-             _save(error_figure(runs, info), out / "fig4_tracking_error.png", plt)]
     k = next(iter(runs.values()))["e_FI"].shape[1] // 2
-    for i in range(min(k, 2)):
-        files.append(_save(internal_force_figure(runs, i, info),
-                           out / f"fig{5 + i}_internal_force_error_arm{i + 1}.png", plt))
-    return files
-
-
-def _save(fig, path: Path, plt) -> Path:
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    drawn = [lambda: tracking_figure(runs, info), lambda: error_figure(runs, info)] + \
+        [lambda i=i: internal_force_figure(runs, i, info) for i in range(k)]
+    return [save(draw(), out / name) for draw, name in zip(drawn, figure_files(k))]
 
 
 def result_arrays(res) -> dict:
     """The arrays :func:`paper_figures` needs, from a SimResult."""
     return {"t": res.t, "x": res.x, "x_d": res.x_d, "e_FI": np.asarray(res.e_FI),
             "F_Id": np.asarray(res.F_Id)}
+
+
+def error_arrays(sc, t, e, e_FI) -> dict:
+    """The arrays :func:`paper_figures` needs, from a run's tracking error ``e`` (N, 2) and
+    internal-force error ``e_FI`` (N, 2k) at times ``t`` (N,) and its scenario ``sc``,
+    whose reference gives x_d and F_Id (what ``run_all`` collects)."""
+    from .reference import Reference
+
+    ref = Reference(sc.reference)
+    samples = [ref.sample(float(ti)) for ti in t]
+    x_d = np.array([r.x for r in samples], dtype=float).reshape(len(t), 2)
+    e_FI = np.asarray(e_FI, dtype=float).reshape(len(t), -1)
+    F_Id = np.array([r.F_Id for r in samples], dtype=float).reshape(len(t), e_FI.shape[1])
+    return {"t": np.asarray(t, dtype=float), "x": np.asarray(e, dtype=float) + x_d, "x_d": x_d, "e_FI": e_FI,
+            "F_Id": F_Id}

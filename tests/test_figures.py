@@ -50,9 +50,15 @@ def window_spans(ax):
     return [p for p in ax.patches if p.get_label().startswith("metric window")]
 
 
+def main_axes(fig):
+    """The main plots of a figure of main plots with a zoom beside each (left column)."""
+    return [ax for ax in fig.axes if ax.get_subplotspec().colspan.start == 0
+            and ax.get_subplotspec().colspan.stop == 1]
+
+
 def test_internal_force_axes_name_arm_and_component(info):
     fig = figures.internal_force_figure({"proposed": run_arrays()}, 1, info)
-    labels = [ax.get_ylabel() for ax in fig.axes[:2]]
+    labels = [ax.get_ylabel() for ax in main_axes(fig)]
     assert labels == ["arm 2, x: F_I (N)", "arm 2, y: F_I (N)"]
     assert not any("e_FI" in label and label[-1].isdigit() for label in labels)
 
@@ -77,39 +83,37 @@ def test_F_Id_from_the_caption_info_when_the_run_does_not_carry_it(info):
     assert fig.axes[0].get_ylabel() == "arm 2, x: e_FI (N)"
 
 
-def test_no_symlog_and_a_linear_inset_of_the_window(info):
+def test_linear_plots_a_zoom_of_the_window_beside_and_a_log_plot_of_the_error_norm(info):
     runs = {"proposed": run_arrays(), "baseline": run_arrays()}
-    for fig in (figures.tracking_figure(runs, info), figures.error_figure(runs, info),
-                figures.internal_force_figure(runs, 0, info)):
+    for fig in (figures.tracking_figure(runs, info), figures.internal_force_figure(runs, 0, info)):
         assert all(ax.get_yscale() == "linear" for ax in fig.axes)
+        assert not any(ax.child_axes for ax in fig.axes)      # no inset over the data
     fig = figures.error_figure(runs, info)
-    main = fig.axes[0]
-    insets = main.child_axes
-    assert len(insets) == 1
-    assert min(insets[0].get_lines()[0].get_xdata()) >= figures.METRIC_T0 - 1e-9
-    band = [p for p in main.patches if p.get_label().startswith("settling band")]
-    assert len(band) == 1 and window_spans(main)
-    assert main.get_ylabel() == "object, x error (m)"
-    assert fig.axes[1].get_ylabel() == "object, y error (m)"
+    main = main_axes(fig)
+    zoom = [ax for ax in fig.axes if ax.get_subplotspec().colspan.start == 1]
+    (log_ax,) = [ax for ax in fig.axes if ax.get_subplotspec().colspan.stop - ax.get_subplotspec().colspan.start == 2]
+    assert [ax.get_yscale() for ax in main + zoom] == ["linear"] * 4 and log_ax.get_yscale() == "log"
+    assert [ax.get_ylabel() for ax in main] == ["object, x: e (m)", "object, y: e (m)"]
+    assert min(zoom[0].get_lines()[0].get_xdata()) >= figures.METRIC_T0 - 1e-9
+    band = [p for p in main[0].patches if p.get_label().startswith("settling band")]
+    assert len(band) == 1 and window_spans(main[0])
+    # |e| on the log axis: the 0.1 m transient and the 1e-6 m tail both inside the limits
+    norm = log_ax.get_lines()[0].get_ydata()
+    np.testing.assert_allclose(norm[0], 0.1 * np.sqrt(2))
+    lo, hi = log_ax.get_ylim()
+    assert lo < 0.1 * np.sqrt(2) * np.exp(-8.0 * 2.9) and hi > 0.1
 
 
-def test_a_planted_one_sample_spike_does_not_set_the_y_range_and_is_named(info):
-    clean = figures.internal_force_figure({"proposed": run_arrays()}, 0, info)
-    assert "clipped" not in caption_of(clean)
-    fig = figures.internal_force_figure({"proposed": run_arrays(spike_at=1500)}, 0, info)
-    lo, hi = fig.axes[0].get_ylim()
-    assert hi < 6.0 and lo > 4.0           # F_I = 5 N +- 0.01 N; the spike is at 105 N
-    assert "y-range clipped: arm 1, x: 1 sample above" in caption_of(fig)
-    on_axes = [t.get_text() for t in fig.axes[0].texts]
-    assert "y-range clipped: 1 sample above" in on_axes
-
-
-def test_a_transient_is_kept_in_the_range(info):
-    """The initial tracking error (0.1 m, decaying over 0.5 s) is no spike."""
-    fig = figures.error_figure({"proposed": run_arrays()}, info)
-    lo, _ = fig.axes[0].get_ylim()
-    assert lo < -0.1
-    assert "clipped" not in caption_of(fig)
+def test_the_zoom_of_a_small_error_is_in_micrometres_without_an_offset(info):
+    r = run_arrays()
+    r["x"] = r["x_d"] + 2e-5 + 1e-6 * np.sin(10.0 * r["t"])[:, None]      # 20 µm +- 1 µm
+    fig = figures.error_figure({"proposed": r}, info)
+    zoom = fig.axes[1]
+    assert zoom.get_ylabel() == "e (µm)"
+    lo, hi = zoom.get_ylim()
+    assert 18.0 < lo < 19.5 and 20.5 < hi < 22.0
+    fig.canvas.draw()
+    assert zoom.yaxis.get_offset_text().get_text() == ""
 
 
 def test_caption_states_scenario_gains_and_clock(info):

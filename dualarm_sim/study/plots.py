@@ -1,4 +1,4 @@
-"""A study's figures (matplotlib, Agg): each metric against each varied parameter, and maps.
+"""A study's figures: each metric against each varied parameter, and maps.
 
 - ``param_<name>.png``, one per varied parameter: a panel per metric (the ``ok`` runs,
   scattered against a number or strip-plotted per value, log scale where a metric spans
@@ -11,6 +11,8 @@
 
 Which pairs: ``maps`` in the spec when it lists them; else every pair of up to four varied
 parameters; else the pairs of the four that change the divergence rate or a metric most.
+A parameter's axis says its units, from the schema. Drawn in the one matplotlib set-up,
+:mod:`dualarm_sim.plotting`.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..figures import _plt
+from ..params import schema_rows
+from ..plotting import figure, save, styled
 from .results import METRICS
 from .summary import _LABELS, _label, groups, worse_mse
 
@@ -30,6 +33,20 @@ from .summary import _LABELS, _label, groups, worse_mse
 MAP_BINS = 6
 #: Rows (combinations of the other grid parameters) a map splits into at most.
 MAX_FACETS = 4
+
+
+def axis_label(name: str) -> str:
+    """A varied parameter's name with its units from the schema: ``controller.K_I (1)``,
+    ``object.mass (kg)``, ``arm2.link_masses (kg)``; a choice without units alone."""
+    units = {n.replace("arms[i].", "arm."): spec.units for n, _, spec in schema_rows()}
+    units = units.get(re.sub(r"^arm\d+\.", "arm.", name), "")
+    return f"{name} ({units})" if units else name
+
+
+def _ticks(ax, axis: str, labels: list[str], fontsize: float = 7) -> None:
+    """Category tick labels, turned upright when more than four would crowd each other."""
+    getattr(ax, f"set_{axis}ticks")(range(len(labels)), labels, fontsize=fontsize,
+                                    rotation=90 if axis == "x" and len(labels) > 4 else 0)
 
 
 def _file_part(name: str) -> str:
@@ -49,11 +66,13 @@ def _logarithmic(spec, name) -> bool:
     return next(d.kind for d in spec.vary if d.name == name) == "loguniform"
 
 
-def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path:
+@styled
+def parameter_figure(spec, name: str, rows: list[dict], path: Path) -> Path:
     """``param_<name>.png``: every metric against parameter ``name``."""
     ok = [r for r in rows if r["status"] == "ok"]
     cat = _categorical(spec, name, rows)
-    fig, axes = plt.subplots(3, 3, figsize=(13, 10))
+    fig = figure((13, 10), dpi=100)
+    axes = fig.subplots(3, 3)
     labels = [g[0] for g in groups(spec, name, rows)]
     where = {lab: i for i, lab in enumerate(labels)}
     rng = np.random.default_rng(0)  # jitter only
@@ -63,7 +82,7 @@ def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path
         if cat:
             x = np.array([where.get(_label(r[name]), 0) for r in sel], dtype=float)
             x = x + rng.uniform(-0.2, 0.2, x.size)
-            ax.set_xticks(range(len(labels)), labels, rotation=30 if len(labels) > 4 else 0)
+            _ticks(ax, "x", labels, fontsize=8)
         else:
             x = np.array([r[name] for r in sel], dtype=float)
         ax.scatter(x, y, s=6, alpha=0.5, lw=0)
@@ -71,21 +90,19 @@ def parameter_figure(spec, name: str, rows: list[dict], path: Path, plt) -> Path
             ax.set_xscale("log")
         if y.size and np.all(y > 0) and y.max() / max(y.min(), 1e-300) > 100:
             ax.set_yscale("log")
-        ax.set_title(_LABELS[m], fontsize=9)
-        ax.grid(alpha=0.3)
+        ax.set_title(_LABELS[m])
     ax = axes.flat[-1]
     grouped = groups(spec, name, rows)
     frac = [sum(r["status"] == "diverged" for r in sel) / len(sel) if sel else 0.0 for _, sel in grouped]
     ax.bar(range(len(grouped)), frac, color="tab:red")
-    ax.set_xticks(range(len(grouped)), [g[0] for g in grouped], rotation=30, fontsize=7)
+    _ticks(ax, "x", [g[0] for g in grouped])
     ax.set_ylim(0, 1)
-    ax.set_title("fraction of runs diverged", fontsize=9)
-    ax.grid(alpha=0.3)
+    ax.set_title("fraction of runs diverged")
     fig.suptitle(f"study {spec.name}: metrics against {name} ({len(ok)} ok runs of {len(rows)}; "
                  f"scenario {spec.scenario}, {spec.duration:g} s per run)")
-    fig.supxlabel(name)
+    fig.supxlabel(axis_label(name))
     fig.tight_layout()
-    return _save(fig, path, plt)
+    return save(fig, path, dpi=100)
 
 
 def _axis(spec, name: str, rows: list[dict]):
@@ -118,19 +135,22 @@ def _facets(spec, a: str, b: str, rows: list[dict]) -> list[tuple[str, list[dict
     return out
 
 
-def map_figure(spec, a: str, b: str, rows: list[dict], path: Path, plt) -> Path:
+@styled
+def map_figure(spec, a: str, b: str, rows: list[dict], path: Path) -> Path:
     """``map_<a>__<b>.png``: fraction diverged and median metrics per cell of (a, b)."""
     facets = _facets(spec, a, b, rows)
     xl, ix = _axis(spec, a, rows)
     yl, iy = _axis(spec, b, rows)
-    panels = (("fraction diverged", None), ("median worse-axis MSE (m^2), log10", "mse"),
-              ("median F_I error RMS (N), log10", "internal_force_error_rms_N"))
-    fig, axes = plt.subplots(len(facets), 3, figsize=(15, 0.6 + 3.8 * len(facets)), squeeze=False)
+    panels = (("fraction diverged", None, "fraction of the cell's runs"),
+              ("median worse-axis MSE (m^2), log10", "mse", "log10(MSE / m^2)"),
+              ("median F_I error RMS (N), log10", "internal_force_error_rms_N", "log10(RMS / N)"))
+    fig = figure((15, 0.6 + 3.8 * len(facets)), dpi=100)
+    axes = fig.subplots(len(facets), 3, squeeze=False)
     for fi, (title, sel) in enumerate(facets):
         cell = {}
         for r in sel:
             cell.setdefault((iy(r), ix(r)), []).append(r)
-        for pi, (label, metric) in enumerate(panels):
+        for pi, (label, metric, bar_label) in enumerate(panels):
             grid = np.full((len(yl), len(xl)), np.nan)
             for (j, i), rs in cell.items():
                 if metric is None:
@@ -142,20 +162,21 @@ def map_figure(spec, a: str, b: str, rows: list[dict], path: Path, plt) -> Path:
             ax = axes[fi, pi]
             im = ax.imshow(grid, origin="lower", aspect="auto", cmap="Reds" if metric is None else "viridis",
                            vmin=0 if metric is None else None, vmax=1 if metric is None else None)
-            fig.colorbar(im, ax=ax, fraction=0.046)
+            fig.colorbar(im, ax=ax, fraction=0.046).set_label(bar_label, fontsize=7)
             for (j, i), rs in cell.items():
                 txt = f"{grid[j, i]:.2f}" if metric is None else ("div" if math.isnan(grid[j, i]) else f"{grid[j, i]:.1f}")
                 ax.text(i, j, f"{txt}\n(n={len(rs)})" if metric is None else txt, ha="center", va="center",
                         fontsize=7, color="black" if metric is None else "white")
-            ax.set_xticks(range(len(xl)), xl, rotation=30, fontsize=7)
-            ax.set_yticks(range(len(yl)), yl, fontsize=7)
-            ax.set_xlabel(a)
-            ax.set_ylabel(b)
-            ax.set_title(f"{label}" + (f"\n{title}" if len(facets) > 1 else ""), fontsize=9)
+            _ticks(ax, "x", xl)
+            _ticks(ax, "y", yl)
+            ax.grid(False)
+            ax.set_xlabel(axis_label(a))
+            ax.set_ylabel(axis_label(b))
+            ax.set_title(f"{label}" + (f"\n{title}" if len(facets) > 1 else ""))
     fig.suptitle(f"study {spec.name}: {b} against {a} ({len(rows)} runs; scenario {spec.scenario}, "
                  f"{spec.duration:g} s per run; blank: no ok run in the cell)")
     fig.tight_layout()
-    return _save(fig, path, plt)
+    return save(fig, path, dpi=100)
 
 
 def map_pairs(spec, summary: dict) -> list[tuple[str, str]]:
@@ -179,14 +200,7 @@ def write_figures(spec, rows: list[dict], summary: dict, out: Path) -> list[str]
         old.unlink()  # a figure of an earlier pairing would outlive its summary
     if not rows:
         return []
-    plt = _plt()
-    files = [parameter_figure(spec, n, rows, out / f"param_{_file_part(n)}.png", plt) for n in spec.names]
+    files = [parameter_figure(spec, n, rows, out / f"param_{_file_part(n)}.png") for n in spec.names]
     for a, b in map_pairs(spec, summary):
-        files.append(map_figure(spec, a, b, rows, out / f"map_{_file_part(a)}__{_file_part(b)}.png", plt))
+        files.append(map_figure(spec, a, b, rows, out / f"map_{_file_part(a)}__{_file_part(b)}.png"))
     return [f.name for f in files]
-
-
-def _save(fig, path: Path, plt) -> Path:
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path

@@ -1,0 +1,124 @@
+"""The figures leave nothing over the data or over another label (tests/figure_check.py).
+
+figure_check first has to find what a reader would see: an inset over a trace, a legend
+over the caption, an inset's offset label under its title, a caption past the canvas. Then
+every figure the product draws is rendered and measured the same way.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from dualarm_sim import figures, plotting  # noqa: E402
+from dualarm_sim.params import load_scenario  # noqa: E402
+from figure_check import clashes  # noqa: E402
+
+from test_figures import run_arrays  # noqa: E402
+
+
+def traced():
+    """A figure with one trace across the whole axes, as Fig. 5's F_I from t = 0 to 30 s."""
+    fig = plotting.figure((7.5, 4.0))
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, 30.0, 3000)
+    ax.plot(t, 5.0 + 0.005 * np.sin(t), label="F_I")
+    return fig, ax
+
+
+def test_an_inset_over_a_trace_is_found():
+    fig, ax = traced()
+    ax.inset_axes([0.56, 0.5, 0.42, 0.4]).plot([1, 2], [1, 2])   # the old Fig. 5 zoom
+    assert any(p.startswith("inset") and "covers the data" in p for p in clashes(fig))
+
+
+def test_an_inset_beside_the_trace_is_not():
+    fig, ax = traced()
+    ax.set_ylim(4.99, 5.03)   # the trace in the lower part, the inset in the free upper part
+    ax.inset_axes([0.56, 0.72, 0.42, 0.22]).plot([1, 2], [1, 2])
+    assert clashes(fig) == []
+
+
+def test_an_inset_offset_label_over_the_data_is_found():
+    """The old Fig. 4: a 0.1 m transient, and an inset of the 2e-5 m tail whose "1e-5"
+    exponent label sits above the inset, where the title is: matplotlib lifts the title over
+    it, onto the main plot's trace."""
+    fig = plotting.figure((7.5, 4.0))
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, 3.0, 3000)
+    e = np.where(t < 1.0, -0.1 * np.exp(-8.0 * t), 2e-5 + 1e-6 * np.sin(10.0 * t))
+    ax.plot(t, e)
+    ax.set_ylim(-0.105, 0.003)
+    with plotting.matplotlib.rc_context({"axes.formatter.useoffset": True}):
+        sub = ax.inset_axes([0.56, 0.5, 0.42, 0.4])
+        sub.tick_params(labelsize=6)
+        sub.plot(t[t > 1.0], e[t > 1.0])
+        sub.set_title("zoom: t > 1 s, all within the settling band", fontsize=7, pad=2)
+        problems = clashes(fig)
+    assert sub.yaxis.get_offset_text().get_text() == "1e−5"
+    assert "text 'zoom: t > 1 s, all within the settling band' covers the data of 'an axes'" in problems
+
+
+def test_a_legend_over_the_caption_and_a_caption_past_the_canvas_are_found():
+    fig, ax = traced()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", bbox_to_anchor=(0.5, 0.0))
+    fig.text(0.01, 0.005, "scenario three_arms; " * 12, fontsize=7)   # the old three_arms footer
+    problems = clashes(fig)
+    assert any("legend ['F_I']" in p and "overlaps" in p and "'scenario three_arms" in p for p in problems), problems
+    assert any(p.startswith("text 'scenario") and "reaches past the figure" in p for p in problems)
+
+
+def test_the_footer_puts_legend_and_a_long_caption_apart_inside_the_canvas():
+    fig, ax = traced()
+    plotting.footer(fig, *ax.get_legend_handles_labels(), "scenario three_arms; " * 12)
+    assert clashes(fig) == []
+    assert "\n" in fig.texts[-1].get_text()      # wrapped to the width, not cut
+
+
+@pytest.fixture(scope="module")
+def info():
+    return figures.figure_info(load_scenario("paper"), "offline simulation", source="paper")
+
+
+def three_arm_run(**kwargs) -> dict:
+    r = run_arrays(**kwargs)
+    r["e_FI"] = np.hstack([r["e_FI"], 0.02 * np.cos(np.outer(r["t"], [1.0, 3.0]))])
+    r["F_Id"] = np.hstack([r["F_Id"], np.zeros((r["t"].size, 2))])
+    return r
+
+
+@pytest.mark.parametrize("case", ["two runs", "a spike", "no F_Id", "three arms"])
+def test_every_paper_figure_is_clear(case, info, tmp_path):
+    runs = {"two runs": {"proposed": run_arrays(), "baseline": run_arrays(spike_at=2000, spike=0.5)},
+            "a spike": {"proposed": run_arrays(spike_at=1500)},
+            "no F_Id": {"recorded": run_arrays(with_F_Id=False)},
+            "three arms": {"three_arms": three_arm_run()}}[case]
+    k = next(iter(runs.values()))["e_FI"].shape[1] // 2
+    draw = [figures.tracking_figure(runs, info), figures.error_figure(runs, info)]
+    draw += [figures.internal_force_figure(runs, i, info if case != "no F_Id" else None) for i in range(k)]
+    assert len(draw) == 2 + k
+    for fig in draw:
+        assert clashes(fig) == [], fig.texts[0].get_text() if fig.texts else ""
+    names = [p.name for p in figures.paper_figures(runs, tmp_path, info)]
+    assert names == figures.figure_files(k)
+    assert names[-1] == f"fig{4 + k}_internal_force_error_arm{k}.png"
+
+
+def test_run_all_draws_the_figures_of_the_collected_arrays(tmp_path):
+    """run_all collects t, e and e_FI; its figures rebuild x and F_Id from the reference, as
+    the offline run has them, and every one is clear."""
+    from dualarm_ros.run_all import run_figures
+    from dualarm_sim.simulate import simulate
+
+    sc = load_scenario("three_arms")
+    res = simulate(sc, duration=1.5)
+    collected = {"t": res.t, "e": res.x - res.x_d, "e_FI": np.asarray(res.e_FI)}
+    arr = figures.error_arrays(sc, collected["t"], collected["e"], collected["e_FI"])
+    np.testing.assert_allclose(arr["x"], res.x, atol=1e-12)
+    np.testing.assert_allclose(arr["F_Id"], res.F_Id, atol=1e-12)
+    names = run_figures(tmp_path, sc, collected, "sim")
+    assert names == figures.figure_files(3) and all((tmp_path / n).stat().st_size > 10_000 for n in names)
+    assert run_figures(tmp_path / "none", sc, {k: v[:0] for k, v in collected.items()}, "sim") == []
