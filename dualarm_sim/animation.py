@@ -7,8 +7,10 @@ brings); MP4 where matplotlib finds an ffmpeg encoder.
 
 Each frame: the arms (links, joints, bases), the object as a box with its grasp points, the
 force each arm applies as an arrow at its grasp point and F_Id as a fainter one, the
-reference path and x_d, and a caption with the time and the tracking and internal-force
-errors.
+reference path and x_d; above each panel its title and a line with the time and the
+tracking and internal-force errors; under the panels one legend and the caption, wrapped to
+the width (:func:`dualarm_sim.plotting.footer`). Drawn in the one matplotlib set-up
+(:mod:`dualarm_sim.plotting`), at its resolution: a panel is 5.6 x 4.3 in, 616 x 473 px.
 """
 
 from __future__ import annotations
@@ -17,11 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .plotting import DPI, figure, footer, legend_entries, styled
 from .scene import arrow
 
 #: At most this many frames: a 30 s run at 10 frames/s of plant time is 300.
 MAX_FRAMES = 300
 ARM_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
+#: Size of one panel of an animation (inches; width, height, the footer included).
+PANEL_SIZE = (5.6, 4.3)
 
 
 def frame_indices(n: int, dt: float, fps_plant: float = 10.0, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -62,8 +67,8 @@ class _Panel:
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-        ax.set_title(title)
-        ax.grid(True, alpha=0.3)
+        self.ax, self.title = ax, title
+        ax.set_title(f"{title}\n{caption_of(scene)}")
         if path is not None:
             ax.plot(path[:, 0], path[:, 1], color="0.6", lw=1, ls="--", label="reference path")
         ax.plot(scene.bases[:, 0], scene.bases[:, 1], "s", color="0.3", ms=8)
@@ -79,8 +84,6 @@ class _Panel:
         self.F_Id = [ax.annotate("", (0, 0), (0, 0), arrowprops=dict(arrowstyle="->", color=ARM_COLOURS[i % 6],
                                                                        lw=2, alpha=0.35), zorder=6)
                      for i in range(scene.k)]
-        self.caption = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", family="monospace", fontsize=8)
-        ax.legend(loc="lower right", fontsize=7)
 
     def update(self, s, caption: str):
         for i, line in enumerate(self.links):
@@ -96,7 +99,7 @@ class _Panel:
                 start, end = arrow(s.grasps[i], forces[i])
                 a.xy, a.xyann = tuple(end), tuple(start)
                 a.set_visible(True)
-        self.caption.set_text(caption)
+        self.ax.set_title(f"{self.title}\n{caption}")
 
 
 def caption_of(s) -> str:
@@ -109,45 +112,49 @@ def caption_of(s) -> str:
     return text
 
 
-def animate(panels, box, out, path=None, fps: int = 20, suptitle: str = "") -> dict:
-    """Write the animation of ``panels`` (``[(title, [Scene, ...]), ...]``, same length each)
-    to ``out`` (``.gif``, or ``.mp4`` where an ffmpeg writer exists, else a ``.gif`` beside
-    it). Returns ``{"path", "frames", "bytes", "seconds"}``."""
-    import time
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.animation as manim
-    import matplotlib.pyplot as plt
-
-    t0 = time.perf_counter()
-    out = Path(out)
+@styled
+def animation_figure(panels, box, path=None, caption: str = ""):
+    """The figure of :func:`animate` and the function that draws frame ``j`` on it
+    (``(fig, frame)``); frame 0 is drawn."""
     n = len(panels[0][1])
     if n == 0 or any(len(sc) != n for _, sc in panels):
         raise ValueError(f"animate: every panel needs the same number of scenes (> 0); got "
                          f"{[len(sc) for _, sc in panels]}")
     lo, hi = _limits(panels, box)
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.9), squeeze=False)
-    if suptitle:
-        import textwrap
-
-        fig.suptitle("\n".join(textwrap.wrap(suptitle, 70 * len(panels))), fontsize=8)
-    drawn = [_Panel(ax, title, scenes[0], box, path, lo, hi) for ax, (title, scenes) in zip(axes[0], panels)]
-    fig.tight_layout()
+    fig = figure((PANEL_SIZE[0] * len(panels), PANEL_SIZE[1]))
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    drawn = [_Panel(ax, title, scenes[0], box, path, lo, hi) for ax, (title, scenes) in zip(axes, panels)]
 
     def frame(j):
         for p, (_, scenes) in zip(drawn, panels):
             p.update(scenes[j], caption_of(scenes[j]))
         return []
 
+    frame(0)
+    footer(fig, *legend_entries(axes[:1]), caption)
+    return fig, frame
+
+
+@styled
+def animate(panels, box, out, path=None, fps: int = 20, suptitle: str = "") -> dict:
+    """Write the animation of ``panels`` (``[(title, [Scene, ...]), ...]``, same length each)
+    to ``out`` (``.gif``, or ``.mp4`` where an ffmpeg writer exists, else a ``.gif`` beside
+    it), with the caption ``suptitle`` under the panels. Returns ``{"path", "frames",
+    "bytes", "seconds"}``."""
+    import time
+
+    import matplotlib.animation as manim
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    fig, frame = animation_figure(panels, box, path, suptitle)
+    n = len(panels[0][1])
     if out.suffix == ".mp4" and not manim.writers.is_available("ffmpeg"):
         out = out.with_suffix(".gif")
     writer = manim.FFMpegWriter(fps=fps) if out.suffix == ".mp4" else manim.PillowWriter(fps=fps)
     out.parent.mkdir(parents=True, exist_ok=True)
     anim = manim.FuncAnimation(fig, frame, frames=n, blit=False)
-    anim.save(str(out), writer=writer, dpi=72)
-    plt.close(fig)
+    anim.save(str(out), writer=writer, dpi=DPI)
     return {"path": str(out), "frames": n, "bytes": out.stat().st_size, "seconds": time.perf_counter() - t0}
 
 

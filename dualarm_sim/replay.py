@@ -427,23 +427,34 @@ def write_outputs(out_dir: Path, res: Replayed, summary: dict, dt: float, k_arms
                         wrench_row_tick=np.asarray(res.row_used, dtype=np.int64), joint_names=np.asarray(joint_names(k_arms)))
     written = ["summary.json", "replay.npz"]
     try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from .plotting import save
     except ImportError:
         return written
-    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
-    if res.ticks:
-        diff = np.asarray(res.replayed) - np.asarray(res.recorded)
-        for i, n in enumerate(joint_names(k_arms)):
-            ax.plot(t, diff[:, i], lw=0.8, label=n)
-        ax.legend(fontsize=8, ncol=2)
-    ax.set_xlabel("plant time t (s)")
-    ax.set_ylabel("replayed - recorded torque (N*m)")
-    ax.set_title(summary["caption"], fontsize=8)
-    fig.savefig(out_dir / "replay.png", dpi=120)
-    plt.close(fig)
+    save(replay_figure(t, res, summary["caption"], k_arms), out_dir / "replay.png")
     return written + ["replay.png"]
+
+
+def replay_figure(t, res: Replayed, caption: str, k_arms: int):
+    """replay.png: replayed minus recorded torque of each joint against plant time ``t`` (s),
+    one legend and the ``caption`` under the plot (:mod:`dualarm_sim.plotting`)."""
+    import numpy as np
+
+    from .plotting import figure, footer, styled
+
+    @styled
+    def draw():
+        fig = figure((8.0, 4.5))
+        ax = fig.add_subplot()
+        if res.ticks:
+            diff = np.asarray(res.replayed) - np.asarray(res.recorded)
+            for i, n in enumerate(joint_names(k_arms)):
+                ax.plot(t, diff[:, i], lw=0.8, label=n)
+        ax.set_xlabel("plant time t (s)")
+        ax.set_ylabel("replayed - recorded torque (N m)")
+        fig.suptitle("replay: the controller's torque again, against the recorded one")
+        footer(fig, *ax.get_legend_handles_labels(), caption)
+        return fig
+    return draw()
 
 
 def describe(res: Replayed, clock: str, pairing: str) -> list[str]:

@@ -122,3 +122,48 @@ def test_run_all_draws_the_figures_of_the_collected_arrays(tmp_path):
     names = run_figures(tmp_path, sc, collected, "sim")
     assert names == figures.figure_files(3) and all((tmp_path / n).stat().st_size > 10_000 for n in names)
     assert run_figures(tmp_path / "none", sc, {k: v[:0] for k, v in collected.items()}, "sim") == []
+
+
+def test_the_animation_is_clear_at_its_first_and_last_frame_and_its_caption_fits(tmp_path):
+    """One panel (analyze --animate) is 616 x 473 px, two (reproduce --animate) twice as wide;
+    the caption stays one line, under the legend, nothing over the arms."""
+    from PIL import Image
+
+    from dualarm_sim.animation import PANEL_SIZE, animate, animation_figure, frame_indices, scenes_of_result
+    from dualarm_sim.model import MultiArmSystem
+    from dualarm_sim.plotting import DPI
+    from dualarm_sim.scene import object_box
+    from dualarm_sim.simulate import simulate
+
+    sc = load_scenario("three_arms")
+    sc = sc.replace(sim=sc.sim.replace(duration=1.0))
+    res = simulate(sc)
+    scenes = scenes_of_result(res, MultiArmSystem.from_scenario(sc), frame_indices(res.t.size, sc.sim.dt))
+    caption = "scenario three_arms; Λ = 10, k_d = 50, K_I = 5; clock: sim clock (ROS graph, lockstep)"
+    for k in (1, 2):
+        fig, frame = animation_figure([("recorded run", scenes)] * k, object_box(sc), res.x_d[::20], caption)
+        for j in (0, len(scenes) - 1):
+            frame(j)
+            assert clashes(fig) == [], (k, j)
+        assert fig.texts[-1].get_text() == caption
+        assert [h.get_label() for h in fig.legends[0].legend_handles] == ["reference path", "arm 1", "arm 2",
+                                                                          "arm 3", "x_d"]
+    info = animate([("recorded run", scenes)], object_box(sc), tmp_path / "a.gif", path=res.x_d[::20],
+                   suptitle=caption)
+    assert Image.open(info["path"]).size == (round(PANEL_SIZE[0] * DPI), round(PANEL_SIZE[1] * DPI)) == (616, 473)
+
+
+@pytest.mark.parametrize("k", [2, 3])
+def test_the_replay_figure_is_clear(k, tmp_path):
+    from dualarm_sim.replay import Replayed, joint_names, replay_figure
+
+    ticks = list(range(2000))
+    t = np.asarray(ticks) * 1e-3
+    recorded = [[np.sin(tt + i) for i in range(2 * k)] for tt in t]
+    replayed = [[v + 1e-9 * np.cos(40.0 * tt) for v in row] for tt, row in zip(t, recorded)]
+    res = Replayed(ticks=ticks, recorded=recorded, replayed=replayed)
+    caption = "replay of bag run_1 on the sim clock, pairing recorded; " * 3
+    fig = replay_figure(t, res, caption, k)
+    assert clashes(fig) == []
+    assert [h.get_label() for h in fig.legends[0].legend_handles] == joint_names(k)
+    plotting.save(fig, tmp_path / "replay.png")
