@@ -167,3 +167,26 @@ def test_the_replay_figure_is_clear(k, tmp_path):
     assert clashes(fig) == []
     assert [h.get_label() for h in fig.legends[0].legend_handles] == joint_names(k)
     plotting.save(fig, tmp_path / "replay.png")
+
+
+def test_the_study_figures_are_clear_and_their_axes_carry_units(tmp_path, monkeypatch):
+    """A 120-run map (stability_map.yaml) of synthetic rows: every figure clear, the varied
+    parameters' axes in their schema units, the blank cells marked."""
+    from pathlib import Path
+
+    from dualarm_sim.study import plots
+    from dualarm_sim.study.results import METRICS
+    from dualarm_sim.study.spec import load_spec
+    from figure_check import check_every_savefig
+
+    spec = load_spec(Path(__file__).resolve().parents[1] / "config" / "studies" / "stability_map.yaml")
+    rng = np.random.default_rng(0)
+    rows = [{"run": run, "status": "diverged" if rng.random() < 0.3 else "ok", **spec.values(run),
+             **{m: float(10 ** rng.uniform(-10, -3)) for m in METRICS}} for run in range(spec.n_runs)]
+    saved = check_every_savefig(monkeypatch)
+    names = plots.write_figures(spec, rows, {}, tmp_path)
+    assert len(saved) == len(names) == 4 and names[-1] == "map_controller.K_I__sim.wrench_delay_steps.png"
+    assert plots.axis_label("controller.K_I") == "controller.K_I (dimensionless)"
+    assert plots.axis_label("sim.wrench_delay_steps") == "sim.wrench_delay_steps (periods)"
+    assert plots.axis_label("arm2.link_masses") == "arm2.link_masses (kg)"
+    assert plots.axis_label("controller.internal_force") == "controller.internal_force"

@@ -36,11 +36,11 @@ MAX_FACETS = 4
 
 
 def axis_label(name: str) -> str:
-    """A varied parameter's name with its units from the schema: ``controller.K_I (1)``,
+    """A varied parameter's name with its units from the schema: ``controller.K_I (dimensionless)``,
     ``object.mass (kg)``, ``arm2.link_masses (kg)``; a choice without units alone."""
     units = {n.replace("arms[i].", "arm."): spec.units for n, _, spec in schema_rows()}
     units = units.get(re.sub(r"^arm\d+\.", "arm.", name), "")
-    return f"{name} ({units})" if units else name
+    return f"{name} ({'dimensionless' if units == '1' else units})" if units else name
 
 
 def _ticks(ax, axis: str, labels: list[str], fontsize: float = 7) -> None:
@@ -163,10 +163,17 @@ def map_figure(spec, a: str, b: str, rows: list[dict], path: Path) -> Path:
             im = ax.imshow(grid, origin="lower", aspect="auto", cmap="Reds" if metric is None else "viridis",
                            vmin=0 if metric is None else None, vmax=1 if metric is None else None)
             fig.colorbar(im, ax=ax, fraction=0.046).set_label(bar_label, fontsize=7)
+            counts = {len(rs) for rs in cell.values()}
             for (j, i), rs in cell.items():
-                txt = f"{grid[j, i]:.2f}" if metric is None else ("div" if math.isnan(grid[j, i]) else f"{grid[j, i]:.1f}")
-                ax.text(i, j, f"{txt}\n(n={len(rs)})" if metric is None else txt, ha="center", va="center",
-                        fontsize=7, color="black" if metric is None else "white")
+                v = grid[j, i]
+                if metric is None:   # dark red from 0.6 on: white text there
+                    txt, colour = f"{v:.2f}" + ("" if len(counts) == 1 else f"\n(n={len(rs)})"), \
+                        "white" if v > 0.6 else "black"
+                else:                # a blank cell (no ok run): a grey dash
+                    txt, colour = ("-", "0.4") if math.isnan(v) else (f"{v:.1f}", "white")
+                ax.text(i, j, txt, ha="center", va="center", fontsize=7, color=colour)
+            if metric is None and len(counts) == 1:
+                label = f"{label} (n = {counts.pop()} per cell)"
             _ticks(ax, "x", xl)
             _ticks(ax, "y", yl)
             ax.grid(False)
@@ -174,7 +181,7 @@ def map_figure(spec, a: str, b: str, rows: list[dict], path: Path) -> Path:
             ax.set_ylabel(axis_label(b))
             ax.set_title(f"{label}" + (f"\n{title}" if len(facets) > 1 else ""))
     fig.suptitle(f"study {spec.name}: {b} against {a} ({len(rows)} runs; scenario {spec.scenario}, "
-                 f"{spec.duration:g} s per run; blank: no ok run in the cell)")
+                 f"{spec.duration:g} s per run; blank, -: no ok run in the cell)")
     fig.tight_layout()
     return save(fig, path, dpi=100)
 
