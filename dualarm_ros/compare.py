@@ -135,18 +135,13 @@ def load_run_all(path: Path) -> tuple[str, dict, dict]:
     """(label, summary, figure arrays) of a ``run_all --output`` directory."""
     import numpy as np
 
+    from dualarm_sim.figures import error_arrays
     from dualarm_sim.params import scenario_from_dict
-    from dualarm_sim.reference import Reference
 
     summary = json.loads((Path(path) / "summary.json").read_text())
     with np.load(Path(path) / "run.npz") as z:
         t, e, e_FI = z["t"], z["e"], z["e_FI"]
-    sc = scenario_from_dict(summary["scenario_values"], "run_all")
-    ref = Reference(sc.reference)
-    samples = [ref.sample(float(ti)) for ti in t]
-    x_d = np.array([r.x for r in samples]).reshape(len(t), 2)
-    F_Id = np.array([r.F_Id for r in samples]).reshape(len(t), e_FI.shape[1] if e_FI.ndim == 2 else 0)
-    arrays = {"t": t, "x": e + x_d, "x_d": x_d, "e_FI": e_FI, "F_Id": F_Id}
+    arrays = error_arrays(scenario_from_dict(summary["scenario_values"], "run_all"), t, e, e_FI)
     sets = (summary.get("overrides") or {}).get("set") or []
     return _label(Path(path), summary.get("scenario", {}), sets, f"{summary.get('clock')} clock"), summary, arrays
 

@@ -379,7 +379,8 @@ def error_arrays(sc, t, e, e_FI) -> dict:
     ref = Reference(sc.reference)
     samples = [ref.sample(float(ti)) for ti in t]
     x_d = np.array([r.x for r in samples], dtype=float).reshape(len(t), 2)
-    e_FI = np.asarray(e_FI, dtype=float).reshape(len(t), -1)
+    e_FI = np.asarray(e_FI, dtype=float)
+    e_FI = e_FI.reshape(len(t), -1) if len(t) else e_FI.reshape(0, e_FI.shape[1] if e_FI.ndim == 2 else 0)
     F_Id = np.array([r.F_Id for r in samples], dtype=float).reshape(len(t), e_FI.shape[1])
     return {"t": np.asarray(t, dtype=float), "x": np.asarray(e, dtype=float) + x_d, "x_d": x_d, "e_FI": e_FI,
             "F_Id": F_Id}

@@ -19,11 +19,25 @@ def _run(env, *args, timeout=300):
     return out
 
 
-def test_two_bags_compared_with_a_column_each(ros_env, tmp_path):
+def test_two_bags_compared_with_a_column_each(ros_env, tmp_path, monkeypatch):
     bags = {"a": [], "b": ["--set", "controller.K_I=2.0"]}
     for name, extra in bags.items():
         _run(ros_env, "dualarm_ros.run_all", "--clock", "sim", "--duration", "1.5", "--no-viz",
              "--record", str(tmp_path / name), "-o", str(tmp_path / f"run_{name}"), *extra)
+    # run_all (make run) writes the run's figures beside its summary, and says so
+    run_a = tmp_path / "run_a"
+    files = json.loads((run_a / "summary.json").read_text())["outputs"]["files"]
+    assert files == ["summary.json", "run.npz", "fig3_position_tracking.png", "fig4_tracking_error.png",
+                     "fig5_internal_force_error_arm1.png", "fig6_internal_force_error_arm2.png"]
+    assert all((run_a / name).stat().st_size > 10_000 for name in files[2:])
+    # analyze's figures of a recorded run: nothing over the data or another label
+    from dualarm_ros.analysis import analyze
+    from dualarm_sim.figures import paper_figures
+    from figure_check import check_every_savefig
+
+    saved = check_every_savefig(monkeypatch)
+    paper_figures({"recorded": analyze(tmp_path / "a", None)[1]}, tmp_path / "checked")
+    assert len(saved) == 4
     # run_all's record in each bag's metadata names the run
     assert run_info_of(tmp_path / "b") == {"scenario": "paper", "set": ["controller.K_I=2.0"], "params_file": None,
                                            "clock": "sim", "duration_s": 1.5}
