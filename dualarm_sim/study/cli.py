@@ -192,7 +192,7 @@ def _figures(spec, rows, summary, out: Path) -> list[str]:
     try:
         from .plots import write_figures
     except ImportError as err:  # matplotlib missing: the tables still stand
-        print(f"study: no figures ({err}); install the plot extra", file=sys.stderr)
+        print(f"study: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
         return []
     return write_figures(spec, rows, summary, out)
 
