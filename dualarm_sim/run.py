@@ -31,14 +31,14 @@ def build_parser():
     """The command line of ``python -m dualarm_sim.run``."""
     ap = cli.parser("python -m dualarm_sim.run",
                     "Simulate one scenario closed loop, offline (no ROS): print its figures of merit and "
-                    "save the run (result.npz, summary.json) and Figs. 3-6.", EXAMPLES)
+                    "save the run (result.npz, summary.json) and Figs. 3-6 (one internal-force figure per arm).", EXAMPLES)
     cli.add_output(ap, "sim", help="directory for result.npz, summary.json and the figures")
     cli.add_scenario(ap)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter, e.g. controller.K_I=0.5 (repeatable)")
     ap.add_argument("--duration", type=float, default=None, metavar="S",
                     help="simulated seconds (default: the scenario's sim.duration)")
-    ap.add_argument("--no-figures", action="store_true", help="do not draw Figs. 3-6")
+    ap.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     return ap
 
 

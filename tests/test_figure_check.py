@@ -190,3 +190,17 @@ def test_the_study_figures_are_clear_and_their_axes_carry_units(tmp_path, monkey
     assert plots.axis_label("sim.wrench_delay_steps") == "sim.wrench_delay_steps (periods)"
     assert plots.axis_label("arm2.link_masses") == "arm2.link_masses (kg)"
     assert plots.axis_label("controller.internal_force") == "controller.internal_force"
+
+
+def test_run_of_three_arms_draws_a_figure_for_each_arm(tmp_path):
+    """``dualarm_sim.run --scenario three_arms``: Figs. 3-4 and an internal-force figure of
+    each of the three arms (fig7 is arm 3's)."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "dualarm_sim.run", "--scenario", "three_arms", "--duration", "1.5",
+                        "-o", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    drawn = sorted(p.name for p in tmp_path.glob("fig*.png"))
+    assert drawn == sorted(figures.figure_files(3)) and "fig7_internal_force_error_arm3.png" in drawn
