@@ -203,6 +203,14 @@ def _finish(fig, axes, title: str, info: dict | None, notes: list[str]) -> None:
     footer(fig, *legend_entries(axes), caption(info, notes))
 
 
+def _zoom_title(window: list, what: str) -> str:
+    """The title of a zoom of the metric window: ``what`` it shows, or that a run too short
+    has no sample in it."""
+    if not any(len(w[-1] if isinstance(w, tuple) else w) for w in window):
+        return f"zoom: no sample at t > {METRIC_T0:g} s"
+    return f"zoom{what}"
+
+
 def _error_unit(lo: float, hi: float) -> tuple[float, str]:
     """(scale, unit name) of :data:`ERROR_UNITS` for a zoom whose limits are ``lo``, ``hi`` (m)."""
     big = max(abs(lo), abs(hi))
@@ -262,7 +270,7 @@ def error_figure(runs: dict, info: dict | None = None):
             sub.plot(t, e * scale, lw=0.8, color=colours[label])
         within = all(np.all(np.abs(e) <= SETTLING_BAND) for _, e in window)
         _set_robust_ylim(sub, [e * scale for _, e in window], f"{name} (zoom)", notes,
-                         "zoom" + (": all within the settling band" if within else ""))
+                         _zoom_title(window, ": all within the settling band" if within else ""))
         lo, hi = sub.get_ylim()
         if -SETTLING_BAND * scale > lo or SETTLING_BAND * scale < hi:   # a band edge is in view
             sub.axhspan(-SETTLING_BAND * scale, SETTLING_BAND * scale, color="0.5", alpha=0.2, lw=0)
@@ -318,7 +326,7 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
         ax.set_ylabel(f"{name}: {quantity} (N)")
         sub.set_ylabel(f"{quantity} (N)")
         _set_robust_ylim(ax, whole, name, notes)
-        _set_robust_ylim(sub, window + [whole[1][w0]], f"{name} (zoom)", notes, f"zoom: {first}")
+        _set_robust_ylim(sub, window + [whole[1][w0]], f"{name} (zoom)", notes, _zoom_title(window, f": {first}"))
     what = "error e_FI = F_I - F_Id" if error_only else "F_I and its reference F_Id"
     _finish(fig, main, f"Fig. {5 + arm}: internal force of arm {arm + 1}, {what}", info, notes)
     return fig

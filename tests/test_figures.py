@@ -173,3 +173,11 @@ def test_reproduce_bad_input_is_one_line(tmp_path):
     r = reproduce("--scenario", "nope", "-o", str(tmp_path))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "nope" in r.stderr
+
+
+def test_a_run_shorter_than_the_window_says_its_zoom_is_empty(info):
+    short = {k: v[:500] for k, v in run_arrays().items()}     # 0.5 s: no sample at t > 1 s
+    for fig in (figures.error_figure({"short": short}, info), figures.internal_force_figure({"short": short}, 0, info)):
+        assert fig.axes[1].get_title() == "zoom: no sample at t > 1 s"
+    assert figures.error_figure({"proposed": run_arrays()}, info).axes[1].get_title() == \
+        "zoom: all within the settling band"
