@@ -99,7 +99,7 @@ class _Panel:
                 start, end = arrow(s.grasps[i], forces[i])
                 a.xy, a.xyann = tuple(end), tuple(start)
                 a.set_visible(True)
-        self.ax.set_title(f"{self.title}\n{caption}")
+        self.ax.title.set_text(f"{self.title}\n{caption}")   # set_title would take the rcParams of the moment
 
 
 def caption_of(s) -> str:

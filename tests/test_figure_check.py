@@ -136,7 +136,7 @@ def test_the_animation_is_clear_at_its_first_and_last_frame_and_its_caption_fits
     from dualarm_sim.simulate import simulate
 
     sc = load_scenario("three_arms")
-    sc = sc.replace(sim=sc.sim.replace(duration=1.0))
+    sc = sc.replace(sim=sc.sim.replace(duration=3.0))   # the arms' reach sets a wide, low panel
     res = simulate(sc)
     scenes = scenes_of_result(res, MultiArmSystem.from_scenario(sc), frame_indices(res.t.size, sc.sim.dt))
     caption = "scenario three_arms; Λ = 10, k_d = 50, K_I = 5; clock: sim clock (ROS graph, lockstep)"
