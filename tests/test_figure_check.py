@@ -7,6 +7,8 @@ every figure the product draws is rendered and measured the same way.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ pytest.importorskip("matplotlib")
 
 from dualarm_sim import figures, plotting  # noqa: E402
 from dualarm_sim.params import load_scenario  # noqa: E402
-from figure_check import clashes  # noqa: E402
+from figure_check import check_every_savefig, clashes  # noqa: E402
 
 from test_figures import run_arrays  # noqa: E402
 
@@ -172,13 +174,9 @@ def test_the_replay_figure_is_clear(k, tmp_path):
 def test_the_study_figures_are_clear_and_their_axes_carry_units(tmp_path, monkeypatch):
     """A 120-run map (stability_map.yaml) of synthetic rows: every figure clear, the varied
     parameters' axes in their schema units, the blank cells marked."""
-    from pathlib import Path
-
     from dualarm_sim.study import plots
     from dualarm_sim.study.results import METRICS
     from dualarm_sim.study.spec import load_spec
-    from figure_check import check_every_savefig
-
     spec = load_spec(Path(__file__).resolve().parents[1] / "config" / "studies" / "stability_map.yaml")
     rng = np.random.default_rng(0)
     rows = [{"run": run, "status": "diverged" if rng.random() < 0.3 else "ok", **spec.values(run),
@@ -190,6 +188,16 @@ def test_the_study_figures_are_clear_and_their_axes_carry_units(tmp_path, monkey
     assert plots.axis_label("sim.wrench_delay_steps") == "sim.wrench_delay_steps (periods)"
     assert plots.axis_label("arm2.link_masses") == "arm2.link_masses (kg)"
     assert plots.axis_label("controller.internal_force") == "controller.internal_force"
+
+
+@pytest.mark.parametrize("scenario", ["paper", "robust"])
+def test_the_figures_of_dualarm_sim_run_are_clear(scenario, tmp_path, monkeypatch):
+    """The command itself, in this process: every figure it saves is measured first."""
+    from dualarm_sim import run
+
+    saved = check_every_savefig(monkeypatch)
+    assert run.main(["--scenario", scenario, "--duration", "3", "-o", str(tmp_path)]) == 0
+    assert [Path(p).name for p in saved] == figures.figure_files(2)
 
 
 def test_run_of_three_arms_draws_a_figure_for_each_arm(tmp_path):
