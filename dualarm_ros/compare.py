@@ -122,7 +122,7 @@ def _label(path: Path, scenario, sets, clock: str) -> str:
 
 def load_offline(path: Path) -> tuple[str, dict, dict]:
     """(label, summary, figure arrays) of a run directory of :mod:`dualarm_sim.runfile`."""
-    from dualarm_sim.figures import result_arrays
+    from dualarm_sim.run_arrays import result_arrays
     from dualarm_sim.runfile import load_result, read_summary
 
     summary = read_summary(path)
@@ -135,8 +135,8 @@ def load_run_all(path: Path) -> tuple[str, dict, dict]:
     """(label, summary, figure arrays) of a ``run_all --output`` directory."""
     import numpy as np
 
-    from dualarm_sim.figures import error_arrays
     from dualarm_sim.params import scenario_from_dict
+    from dualarm_sim.run_arrays import error_arrays
 
     summary = json.loads((Path(path) / "summary.json").read_text())
     with np.load(Path(path) / "run.npz") as z:

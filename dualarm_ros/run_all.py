@@ -519,8 +519,10 @@ def run_figures(out: Path, sc, arrays: dict, clock: str) -> list[str]:
     one line that names the extra, and no figure."""
     if not arrays["t"].size:
         return []
+    from dualarm_sim.run_arrays import error_arrays
+
     try:
-        from dualarm_sim.figures import error_arrays, figure_info, paper_figures
+        from dualarm_sim.figures import figure_info, paper_figures
     except ImportError as err:
         print(f"run_all: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
         return []

@@ -370,25 +370,3 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
     drawn = [lambda: tracking_figure(runs, info), lambda: error_figure(runs, info)] + \
         [lambda i=i: internal_force_figure(runs, i, info) for i in range(k)]
     return [save(draw(), out / name) for draw, name in zip(drawn, figure_files(k))]
-
-
-def result_arrays(res) -> dict:
-    """The arrays :func:`paper_figures` needs, from a SimResult."""
-    return {"t": res.t, "x": res.x, "x_d": res.x_d, "e_FI": np.asarray(res.e_FI),
-            "F_Id": np.asarray(res.F_Id)}
-
-
-def error_arrays(sc, t, e, e_FI) -> dict:
-    """The arrays :func:`paper_figures` needs, from a run's tracking error ``e`` (N, 2) and
-    internal-force error ``e_FI`` (N, 2k) at times ``t`` (N,) and its scenario ``sc``,
-    whose reference gives x_d and F_Id (what ``run_all`` collects)."""
-    from .reference import Reference
-
-    ref = Reference(sc.reference)
-    samples = [ref.sample(float(ti)) for ti in t]
-    x_d = np.array([r.x for r in samples], dtype=float).reshape(len(t), 2)
-    e_FI = np.asarray(e_FI, dtype=float)
-    e_FI = e_FI.reshape(len(t), -1) if len(t) else e_FI.reshape(0, e_FI.shape[1] if e_FI.ndim == 2 else 0)
-    F_Id = np.array([r.F_Id for r in samples], dtype=float).reshape(len(t), e_FI.shape[1])
-    return {"t": np.asarray(t, dtype=float), "x": np.asarray(e, dtype=float) + x_d, "x_d": x_d, "e_FI": e_FI,
-            "F_Id": F_Id}

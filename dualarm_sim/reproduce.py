@@ -67,7 +67,7 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
     ``error_at_1s_m``, abs(e) at its first instant t = 1 s, and ``mse_after_1s``, the MSE
     over the other instants t = 4, ..., 28 s.
     """
-    from .figures import result_arrays
+    from .run_arrays import result_arrays
 
     try:
         res = simulate(sc)

@@ -118,7 +118,9 @@ def test_run_all_draws_the_figures_of_the_collected_arrays(tmp_path):
     sc = load_scenario("three_arms")
     res = simulate(sc, duration=1.5)
     collected = {"t": res.t, "e": res.x - res.x_d, "e_FI": np.asarray(res.e_FI)}
-    arr = figures.error_arrays(sc, collected["t"], collected["e"], collected["e_FI"])
+    from dualarm_sim.run_arrays import error_arrays
+
+    arr = error_arrays(sc, collected["t"], collected["e"], collected["e_FI"])
     np.testing.assert_allclose(arr["x"], res.x, atol=1e-12)
     np.testing.assert_allclose(arr["F_Id"], res.F_Id, atol=1e-12)
     names = run_figures(tmp_path, sc, collected, "sim")
@@ -212,3 +214,19 @@ def test_run_of_three_arms_draws_a_figure_for_each_arm(tmp_path):
     assert r.returncode == 0, r.stderr
     drawn = sorted(p.name for p in tmp_path.glob("fig*.png"))
     assert drawn == sorted(figures.figure_files(3)) and "fig7_internal_force_error_arm3.png" in drawn
+
+
+def test_the_figure_arrays_need_no_matplotlib():
+    """A plain install (no ``plot`` extra) still collects what the figures would draw."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['matplotlib'] = None\n"
+            "from dualarm_sim.params import load_scenario\n"
+            "from dualarm_sim.reproduce import run_one\n"
+            "m, arr = run_one(load_scenario('paper').with_overrides({'sim.duration': 0.2}))\n"
+            "print(sorted(arr), arr['e_FI'].shape)\n"
+            "import dualarm_sim.figures\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.stdout.strip() == "['F_Id', 'e_FI', 't', 'x', 'x_d'] (200, 4)", r.stderr
+    assert "ModuleNotFoundError: import of matplotlib halted" in r.stderr   # figures itself does need it

@@ -199,8 +199,8 @@ def _figures(spec, rows, summary, out: Path) -> list[str]:
 
 def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
     """Simulate run ``run`` here; write ``metrics.json`` and the paper-style figures to ``out``."""
-    from ..figures import figure_info, paper_figures, result_arrays
     from ..metrics import summarize_result
+    from ..run_arrays import result_arrays
     from ..simulate import simulate
 
     overrides = spec.overrides(run)
@@ -218,8 +218,13 @@ def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
               "status": "diverged" if metrics["diverged"] else "ok", "metrics": metrics}
     (out / "metrics.json").write_text(json.dumps(record, indent=2, default=list) + "\n")
     if res.t.size:
-        info = figure_info(sc, "offline simulation", source=f"{spec_arg} run {run}")
-        paper_figures({f"run {run}": result_arrays(res)}, out, info)
+        try:
+            from ..figures import figure_info, paper_figures
+        except ImportError as err:   # matplotlib missing: the metrics still stand
+            print(f"study: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
+        else:
+            info = figure_info(sc, "offline simulation", source=f"{spec_arg} run {run}")
+            paper_figures({f"run {run}": result_arrays(res)}, out, info)
     vals = ", ".join(f"{k} = {v}" for k, v in overrides.items())
     print(f"study {spec.name} run {run}: {vals}")
     print(f"  status {record['status']}" + (f" at {metrics['diverged_at_s']:.4f} s: {metrics['cause']}"
