@@ -122,7 +122,7 @@ def _label(path: Path, scenario, sets, clock: str) -> str:
 
 def load_offline(path: Path) -> tuple[str, dict, dict]:
     """(label, summary, figure arrays) of a run directory of :mod:`dualarm_sim.runfile`."""
-    from dualarm_sim.figures import result_arrays
+    from dualarm_sim.run_arrays import result_arrays
     from dualarm_sim.runfile import load_result, read_summary
 
     summary = read_summary(path)
@@ -136,17 +136,12 @@ def load_run_all(path: Path) -> tuple[str, dict, dict]:
     import numpy as np
 
     from dualarm_sim.params import scenario_from_dict
-    from dualarm_sim.reference import Reference
+    from dualarm_sim.run_arrays import error_arrays
 
     summary = json.loads((Path(path) / "summary.json").read_text())
     with np.load(Path(path) / "run.npz") as z:
         t, e, e_FI = z["t"], z["e"], z["e_FI"]
-    sc = scenario_from_dict(summary["scenario_values"], "run_all")
-    ref = Reference(sc.reference)
-    samples = [ref.sample(float(ti)) for ti in t]
-    x_d = np.array([r.x for r in samples]).reshape(len(t), 2)
-    F_Id = np.array([r.F_Id for r in samples]).reshape(len(t), e_FI.shape[1] if e_FI.ndim == 2 else 0)
-    arrays = {"t": t, "x": e + x_d, "x_d": x_d, "e_FI": e_FI, "F_Id": F_Id}
+    arrays = error_arrays(scenario_from_dict(summary["scenario_values"], "run_all"), t, e, e_FI)
     sets = (summary.get("overrides") or {}).get("set") or []
     return _label(Path(path), summary.get("scenario", {}), sets, f"{summary.get('clock')} clock"), summary, arrays
 
