@@ -3,8 +3,9 @@
 The one-bag library under ``python -m dualarm_ros.analyze`` (:mod:`dualarm_ros.analyze`, the
 command) and :mod:`dualarm_ros.compare` (several runs side by side), both of which use it.
 
-Decodes the bag (``mcap`` reader, ``rclpy.serialization.deserialize_message``) and lays
-the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulate` does:
+Decodes the bag without ROS (:mod:`dualarm_sim.recordings`: the definitions the bag stores)
+and lays the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulate`
+does (:func:`dualarm_sim.recordings.streams.run_arrays`):
 
 - ``x`` (object position) from ``/object/state``, ``x_d`` from the ``/reference/trajectory``
   knots, so ``e = x - x_d``;
@@ -13,10 +14,11 @@ the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulat
   ``/arm<i>/wrench`` samples of each tick, F_Id from ``/reference/internal_force``.
 
 The control period is the spacing of the ``/joint_states`` stamps (their median
-difference), unless ``--dt`` gives it. Parameter changes (``changed_parameters`` and
-``deleted_parameters`` of ``/parameter_events``) are listed with their times: plant time
-(the event's stamp minus the plant's epoch) when the bag holds the reference (which gives
-the epoch), else bag time (log time minus the bag's start).
+difference), unless ``--dt`` gives it. Plant time 0 is the recording's epoch
+(:meth:`~dualarm_sim.recordings.reader.Recording.epoch_ns`). Parameter changes
+(``changed_parameters`` and ``deleted_parameters`` of ``/parameter_events``) are listed with
+their times: plant time (the event's stamp minus the epoch) when the bag holds the
+reference, else bag time (log time minus the bag's start).
 
 The metrics are :func:`dualarm_sim.metrics.summarize` (MSE at the paper's instants,
 settling, RMSE, internal-force error, chattering, effort), under the keys of the
@@ -36,52 +38,24 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import percentile, summarize
-from dualarm_sim.model import MultiArmSystem
-
-from .bag import read_messages
-from .runtime.stamps import tick_of
+from dualarm_sim.metrics import percentile, summarize_arrays
+from dualarm_sim.recordings.cdr import stamp_ns
+from dualarm_sim.recordings.metadata import RECORDER_STATS_KEY
+from dualarm_sim.recordings.reader import Recording, parameter_value, read_recording
+from dualarm_sim.recordings.streams import (COMMANDS, STATES, TRAJECTORY, arms_recorded, bag_period, run_arrays,
+                                            streams)
+from dualarm_sim.ticks import step_ns, tick_of
 
 NS = 1_000_000_000
 STAMPED_STREAMS = ("/joint_states", "/object/state", "/joint_commands", "/controller/state")
 
 
-def _ns(stamp) -> int:
-    return stamp.sec * NS + stamp.nanosec
-
-
-def _tick(ns: int, dt_ns: int) -> int:
-    return tick_of(ns, 0, dt_ns)
-
-
-def load(bag_dir) -> dict:
-    """Every message of the bag decoded: topic -> list of (log_ns, publish_ns, sequence, msg).
-
-    A topic whose recorded type is not an installed ROS message
-    (:func:`~dualarm_ros.runtime.messages.get_message` refuses it, importing nothing) is left
-    out, with one line on stderr.
-    """
-    from rclpy.serialization import deserialize_message
-
-    from .runtime.messages import MessageTypeError, get_message
-
-    classes, out = {}, {}
-    for topic, type_name, log_ns, pub_ns, seq, data in read_messages(bag_dir):
-        if type_name not in classes:
-            try:
-                classes[type_name] = get_message(type_name)
-            except MessageTypeError as err:
-                classes[type_name] = None
-                print(f"analyze: {bag_dir}: {err}; its messages are not read", file=sys.stderr)
-        cls = classes[type_name]
-        if cls is not None:
-            out.setdefault(topic, []).append((log_ns, pub_ns, seq, deserialize_message(data, cls)))
-    return out
+def _stamp(m) -> int:
+    return stamp_ns(m["header"]["stamp"])
 
 
 def _stats_ms(v_ns) -> dict:
@@ -90,53 +64,10 @@ def _stats_ms(v_ns) -> dict:
             "max_ms": float(v.max()) if v.size else float("nan"), "mean_ms": float(v.mean()) if v.size else float("nan")}
 
 
-def tick_arrays(msgs: dict, dt: float, epoch_ns: int = 0) -> dict:
-    """Arrays on the ticks present in every stream: t, x, x_d, e, e_FI, tau (as SimResult)."""
-    dt_ns = int(round(dt * NS))
-    tick = lambda ns: _tick(ns - epoch_ns, dt_ns)  # noqa: E731
-    x = {tick(_ns(m.header.stamp)): (m.pose.pose.position.x, m.pose.pose.position.y)
-         for _, _, _, m in msgs.get("/object/state", [])}
-    x_d = {}
-    for _, _, _, m in msgs.get("/reference/trajectory", []):
-        base = _ns(m.header.stamp)
-        for p in m.points:
-            x_d[tick(base + p.time_from_start.sec * NS + p.time_from_start.nanosec)] = tuple(p.positions)
-    force_knots = {}
-    for _, _, _, m in msgs.get("/reference/internal_force", []):
-        base = _ns(m.header.stamp)
-        for p in m.points:
-            force_knots[(base + p.time_from_start.sec * NS + p.time_from_start.nanosec - epoch_ns) // dt_ns] = \
-                tuple(p.effort)
-    k_arms = len([t for t in msgs if t.startswith("/arm") and t.endswith("/wrench")])
-    wrench = [{tick(_ns(m.header.stamp)): (m.wrench.force.x, m.wrench.force.y)
-               for _, _, _, m in msgs.get(f"/arm{i + 1}/wrench", [])} for i in range(k_arms)]
-    tau, order = {}, None
-    for _, _, _, m in msgs.get("/joint_commands", []):
-        if order is None:  # /joint_states order: arm<i>_joint<j>
-            idx = {n: i for i, n in enumerate(m.name)}
-            order = [idx[f"arm{i + 1}_joint{j + 1}"] for i in range(k_arms) for j in range(2)]
-        tau[tick(_ns(m.header.stamp))] = tuple(m.effort[i] for i in order)
-    ticks = sorted(set(x) & set(x_d) & set(tau) & set.intersection(*(set(w) for w in wrench))
-                   if wrench else set())
-    fk = sorted(force_knots)
-    F_Id, j = [], -1
-    for k in ticks:  # the F_Id knot in force at tick k (piecewise constant)
-        while j + 1 < len(fk) and fk[j + 1] <= k:
-            j += 1
-        F_Id.append(force_knots[fk[j]] if j >= 0 else (math.nan,) * (2 * k_arms))
-    F_I = [MultiArmSystem.internal_force([w[k] for w in wrench]) for k in ticks]
-    t = np.array([k * dt for k in ticks])
-    xa = np.array([x[k] for k in ticks]).reshape(-1, 2)
-    xda = np.array([x_d[k] for k in ticks]).reshape(-1, 2)
-    return {"ticks": np.array(ticks, dtype=int), "t": t, "x": xa, "x_d": xda, "e": xa - xda,
-            "e_FI": np.array(F_I).reshape(len(ticks), -1) - np.array(F_Id).reshape(len(ticks), -1),
-            "tau": np.array([tau[k] for k in ticks]).reshape(len(ticks), k_arms, 2), "k": k_arms}
-
-
-def loop_timing(msgs: dict, dt: float, epoch_ns: int = 0) -> dict:
+def loop_timing(rec: Recording, dt: float, epoch_ns: int = 0) -> dict:
     """Controller period and state-to-command latency from the recorded DDS times."""
-    dt_ns = int(round(dt * NS))
-    cmds = msgs.get("/joint_commands", [])
+    dt_ns = step_ns(dt)
+    cmds = rec.of(COMMANDS)
     out = {}
     pub = np.array([p for _, p, _, _ in cmds], dtype=np.int64)
     if pub.size > 1:
@@ -146,11 +77,11 @@ def loop_timing(msgs: dict, dt: float, epoch_ns: int = 0) -> dict:
         span = (pub[-1] - pub[0]) / NS
         out["controller_rate_hz"] = float((pub.size - 1) / span) if span > 0 else float("nan")
     states = {}
-    for _, p, _, m in msgs.get("/joint_states", []):
-        states.setdefault(_tick(_ns(m.header.stamp) - epoch_ns, dt_ns), []).append(p)
+    for _, p, _, m in rec.of(STATES):
+        states.setdefault(tick_of(_stamp(m), epoch_ns, dt_ns), []).append(p)
     lat_pub, lat_recv = [], []
     for log, p, _, m in cmds:
-        sp = states.get(_tick(_ns(m.header.stamp) - epoch_ns, dt_ns))
+        sp = states.get(tick_of(_stamp(m), epoch_ns, dt_ns))
         if not sp:
             continue
         before = [s for s in sp if s <= p]  # the (re-)offer of that state the controller answered
@@ -165,14 +96,14 @@ def loop_timing(msgs: dict, dt: float, epoch_ns: int = 0) -> dict:
     return out
 
 
-def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> dict:
+def message_loss(rec: Recording, dt: float, epoch_ns: int = 0) -> dict:
     """Per topic: count, DDS sequence gaps (one publisher), missing ticks (stamped streams)."""
-    dt_ns = int(round(dt * NS))
-    pubs = {t["topic_metadata"]["name"]: len(t["topic_metadata"]["offered_qos_profiles"] or [])
-            for t in metadata["topics_with_message_count"]}
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in metadata["topics_with_message_count"]}
+    dt_ns = step_ns(dt)
+    topics = rec.metadata["topics_with_message_count"]
+    pubs = {t["topic_metadata"]["name"]: len(t["topic_metadata"].get("offered_qos_profiles") or []) for t in topics}
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in topics}
     out = {}
-    for topic, lst in sorted(msgs.items()):
+    for topic, lst in sorted(rec.messages.items()):
         row = {"messages": len(lst), "metadata_count": counts.get(topic)}
         # ticks_without_message: lost messages on the plant's streams; ticks the controller
         # skipped (wall clock) on the command streams
@@ -182,7 +113,7 @@ def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> di
             row["first_seq"], row["last_seq"] = srt[0], srt[-1]
             row["seq_gaps"] = int(srt[-1] - srt[0] + 1 - len(set(srt)))
         if topic in STAMPED_STREAMS or (topic.startswith("/arm") and topic.endswith("/wrench")):
-            ticks = sorted({_tick(_ns(m.header.stamp) - epoch_ns, dt_ns) for _, _, _, m in lst})
+            ticks = sorted({tick_of(_stamp(m), epoch_ns, dt_ns) for _, _, _, m in lst})
             if ticks:
                 row["first_tick"], row["last_tick"] = ticks[0], ticks[-1]
                 row["ticks_without_message"] = int(ticks[-1] - ticks[0] + 1 - len(ticks))
@@ -190,19 +121,7 @@ def message_loss(msgs: dict, metadata: dict, dt: float, epoch_ns: int = 0) -> di
     return out
 
 
-def bag_period(msgs: dict) -> float | None:
-    """The control period (s): the median spacing of the ``/joint_states`` stamps, or None.
-
-    The median, so that a lost message (a double spacing) does not move it; rounded to
-    the nanosecond, as the stamps are.
-    """
-    stamps = sorted({_ns(m.header.stamp) for _, _, _, m in msgs.get("/joint_states", [])})
-    if len(stamps) < 2:
-        return None
-    return int(np.median(np.diff(stamps))) / NS
-
-
-def parameter_changes(msgs: dict, epoch_ns: int | None, bag_start_ns: int) -> list[dict]:
+def parameter_changes(rec: Recording, epoch_ns: int | None, bag_start_ns: int) -> list[dict]:
     """Every parameter set or deleted during the recording, in time order.
 
     Each change: ``node``, ``name``, ``value`` (None when deleted), ``time_s`` and
@@ -210,19 +129,17 @@ def parameter_changes(msgs: dict, epoch_ns: int | None, bag_start_ns: int) -> li
     known, else ``"bag"`` (log time minus ``bag_start_ns``).  Declarations at start-up
     (``new_parameters``) are not changes and are left out.
     """
-    from .runtime.parameter_values import python_value
-
     out = []
-    for log_ns, _pub, _seq, m in msgs.get("/parameter_events", []):
+    for log_ns, _pub, _seq, m in rec.of("/parameter_events"):
         if epoch_ns is not None:
-            base, t = "plant", (_ns(m.stamp) - epoch_ns) / NS
+            base, t = "plant", (stamp_ns(m["stamp"]) - epoch_ns) / NS
         else:
             base, t = "bag", (log_ns - bag_start_ns) / NS
-        for p in m.changed_parameters:
-            out.append({"time_s": t, "time_base": base, "node": m.node, "name": p.name,
-                        "value": python_value(p.value)})
-        for p in m.deleted_parameters:
-            out.append({"time_s": t, "time_base": base, "node": m.node, "name": p.name, "value": None})
+        for p in m["changed_parameters"]:
+            out.append({"time_s": t, "time_base": base, "node": m["node"], "name": p["name"],
+                        "value": parameter_value(p["value"])})
+        for p in m["deleted_parameters"]:
+            out.append({"time_s": t, "time_base": base, "node": m["node"], "name": p["name"], "value": None})
     return sorted(out, key=lambda c: c["time_s"])
 
 
@@ -245,91 +162,89 @@ def _finite(v):
     return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def analyze(bag_dir, dt: float | None = None, epoch_ns: int | None = None) -> tuple[dict, dict, dict]:
-    """(summary, tick arrays, decoded messages) of the bag at ``bag_dir``.
+def analyze(bag, dt: float | None = None):
+    """(summary, :class:`~dualarm_sim.run_arrays.RunArrays`, :class:`~dualarm_sim.recordings.reader.Recording`)
+    of the bag at ``bag`` (a directory or one ``.mcap``).
 
-    ``dt`` (s) overrides the control period found in the bag (:func:`bag_period`); with
-    neither, 1 ms.
+    ``dt`` (s) overrides the control period found in the bag
+    (:func:`~dualarm_sim.recordings.streams.bag_period`); with neither, 1 ms.
     """
-    import yaml
-
-    bag_dir = Path(bag_dir)
-    metadata = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    msgs = load(bag_dir)
-    ref = msgs.get("/reference/trajectory")
-    if epoch_ns is None:  # plant time 0: the reference's header stamp (the epoch)
-        epoch_ns = _ns(ref[0][3].header.stamp) if ref else 0
-    found = bag_period(msgs)
+    rec = read_recording(bag)
+    metadata = rec.metadata
+    epoch_ns = rec.epoch_ns()
+    found = bag_period(rec)
     dt_source = "--dt" if dt is not None else "/joint_states stamps" if found else "default (no /joint_states)"
     dt = dt if dt is not None else found if found else 0.001
-    arr = tick_arrays(msgs, dt, epoch_ns)
-    summary = {"bag": str(bag_dir), "dt_s": dt, "dt_source": dt_source, "epoch_ns": epoch_ns,
-               "ticks": int(arr["t"].size),
-               "duration_s": float(arr["t"][-1] + dt) if arr["t"].size else 0.0}
-    if arr["t"].size:
-        summary.update(summarize(arr["t"], arr["e"], arr["e_FI"], arr["tau"]))
+    arr = run_arrays(streams(rec, arms_recorded(rec), dt, epoch_ns))
+    summary = {"bag": str(rec.path), "dt_s": dt, "dt_source": dt_source, "epoch_ns": epoch_ns,
+               "ticks": arr.size, "duration_s": float(arr.t[-1] + dt) if arr.size else 0.0}
+    if arr.size:
+        summary.update(summarize_arrays(arr))
     summary.update({"diverged": False, "diverged_at_s": None, "cause": None})
-    summary["loop_timing"] = loop_timing(msgs, dt, epoch_ns)
-    summary["messages"] = message_loss(msgs, metadata, dt, epoch_ns)
+    summary["loop_timing"] = loop_timing(rec, dt, epoch_ns)
+    summary["messages"] = message_loss(rec, dt, epoch_ns)
     custom = metadata.get("custom_data") or {}
-    if "dualarm.recorder_stats" in custom:
-        summary["recorder"] = json.loads(custom["dualarm.recorder_stats"])
+    if RECORDER_STATS_KEY in custom:
+        try:
+            summary["recorder"] = json.loads(custom[RECORDER_STATS_KEY])
+        except ValueError:
+            summary["recorder"] = custom[RECORDER_STATS_KEY]
     summary["bag_message_count"] = metadata["message_count"]
     summary["bag_duration_s"] = metadata["duration"]["nanoseconds"] / NS
     summary["parameter_changes"] = parameter_changes(
-        msgs, epoch_ns if ref else None, metadata["starting_time"]["nanoseconds_since_epoch"])
-    return _finite(summary), arr, msgs
+        rec, epoch_ns if rec.of(TRAJECTORY) else None, metadata["starting_time"]["nanoseconds_since_epoch"])
+    return _finite(summary), arr, rec
 
 
 # ------------------------------------------------------------------------ exports
 def _flatten(msg, prefix=""):
-    """Scalar leaves of a message in field order: name -> value (arrays as name.i)."""
+    """Scalar leaves of a decoded message in field order: name -> value (arrays as name.i)."""
     out = {}
-    if hasattr(msg, "get_fields_and_field_types"):
-        for f in msg.get_fields_and_field_types():
-            out.update(_flatten(getattr(msg, f), f"{prefix}{f}."))
+    if isinstance(msg, dict):
+        for f, v in msg.items():
+            out.update(_flatten(v, f"{prefix}{f}."))
         return out
-    if isinstance(msg, (list, tuple, np.ndarray)) or type(msg).__name__ == "array":
-        for i, v in enumerate(list(msg)):
+    if isinstance(msg, list):
+        for i, v in enumerate(msg):
             out.update(_flatten(v, f"{prefix}{i}."))
         return out
-    out[prefix[:-1]] = msg.item() if isinstance(msg, np.generic) else msg
+    out[prefix[:-1]] = msg
     return out
 
 
-def _rows(topic: str, lst):
+def _rows(type_name: str, lst):
     for log, pub, seq, m in lst:
         base = {"log_time_ns": log, "publish_time_ns": pub, "sequence": seq}
-        name = type(m).__name__
-        if name == "JointTrajectory":  # one row per knot
-            for p in m.points:
-                row = dict(base, stamp_ns=_ns(m.header.stamp),
-                           time_from_start_ns=p.time_from_start.sec * NS + p.time_from_start.nanosec)
+        if type_name == "trajectory_msgs/msg/JointTrajectory":  # one row per knot
+            for p in m["points"]:
+                row = dict(base, stamp_ns=_stamp(m), time_from_start_ns=stamp_ns(p["time_from_start"]))
                 for field in ("positions", "velocities", "accelerations", "effort"):
-                    for j, v in zip(m.joint_names, getattr(p, field)):
+                    for j, v in zip(m["joint_names"], p[field]):
                         row[f"{field}.{j}"] = v
                 yield row
-        elif name == "DiagnosticArray":  # one row per key
-            for st in m.status:
-                for kv in st.values:
-                    yield dict(base, stamp_ns=_ns(m.header.stamp), name=st.name, level=int.from_bytes(
-                        st.level, "little") if isinstance(st.level, bytes) else int(st.level),
-                               message=st.message, key=kv.key, value=kv.value)
-        elif name == "JointState":  # columns named after the joints
-            row = dict(base, stamp_ns=_ns(m.header.stamp))
+        elif type_name == "diagnostic_msgs/msg/DiagnosticArray":  # one row per key
+            for st in m["status"]:
+                for kv in st["values"]:
+                    yield dict(base, stamp_ns=_stamp(m), name=st["name"], level=int(st["level"]),
+                               message=st["message"], key=kv["key"], value=kv["value"])
+        elif type_name == "sensor_msgs/msg/JointState":  # columns named after the joints
+            row = dict(base, stamp_ns=_stamp(m))
             for field in ("position", "velocity", "effort"):
-                for j, v in zip(m.name, getattr(m, field)):
+                for j, v in zip(m["name"], m[field]):
                     row[f"{field}.{j}"] = v
             yield row
         else:
             yield dict(base, **_flatten(m))
 
 
-def write_csvs(msgs: dict, out_dir: Path) -> list[Path]:
+def write_csvs(rec: Recording, out_dir: Path) -> list[Path]:
+    """One CSV per topic of ``rec`` in ``out_dir``: a row per message (per knot of a trajectory,
+    per key of a diagnostics array), a column per field."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in rec.metadata["topics_with_message_count"]}
     files = []
-    for topic, lst in sorted(msgs.items()):
-        rows = list(_rows(topic, lst))
+    for topic, lst in sorted(rec.messages.items()):
+        rows = list(_rows(types.get(topic, ""), lst))
         if not rows:
             continue
         cols = list(dict.fromkeys(k for r in rows for k in r))

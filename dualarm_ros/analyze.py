@@ -38,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
                  "python -m dualarm_ros.analyze out/bag_a out/bag_b -o out/compare   # a column per run",
                  "python -m dualarm_ros.analyze out/bag out/sim out/run_all -o out/compare   # bag, offline, live"])
     ap.add_argument("bag", type=Path, nargs="+", metavar="RUN",
-                    help="bag directory (metadata.yaml + .mcap); several, or an offline run (python -m "
+                    help="a bag (a directory with metadata.yaml and .mcap files, or one .mcap file); several, or "
+                         "an offline run (python -m "
                          "dualarm_sim.run's directory) or run_all --output directory: compared, a column per "
                          "run and the figures overlaid (dualarm_ros.compare)")
     add_output(ap, "analyze")
@@ -58,7 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Analyse or compare; 2 (one line on stderr) for a run that cannot be read: a bad bag
+    (:class:`~dualarm_sim.recordings.errors.BagError`), recorded parameters that form no
+    scenario, an output that cannot be written."""
     from dualarm_sim.cli import silence_stdout
+    from dualarm_sim.errors import DualarmError
 
     args = build_parser().parse_args(argv)
     try:
@@ -66,6 +71,16 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # piped into head: the outputs are written; no traceback
         silence_stdout()
         return 0
+    except (DualarmError, OSError) as err:
+        print(f"analyze: {err}", file=sys.stderr)
+        return 2
+
+
+def _not_a_run(path: Path) -> str:
+    if not path.exists():
+        return f"{path}: no such path"
+    return (f"{path}: neither a bag (a directory with metadata.yaml and .mcap files, or one .mcap file) nor the "
+            "outputs of python -m dualarm_sim.run or run_all --output (summary.json with result.npz or run.npz)")
 
 
 def _main(args) -> int:
@@ -76,10 +91,7 @@ def _main(args) -> int:
         return 2
     for bag in args.bag:
         if kind_of(bag) is None:
-            print(f"analyze: {bag}: neither a bag (no metadata.yaml: a killed recording? run "
-                  f"`python -m dualarm_ros.record --repair {bag}` first) nor the outputs of "
-                  "python -m dualarm_sim.run or run_all --output (summary.json with result.npz or run.npz)",
-                  file=sys.stderr)
+            print(f"analyze: {_not_a_run(bag)}", file=sys.stderr)
             return 2
     if len(args.bag) > 1 or kind_of(args.bag[0]) != "bag":
 
@@ -92,24 +104,25 @@ def _main(args) -> int:
         print(wrote("analyze", args.output))
         return 0
     args.bag = args.bag[0]
-    summary, arr, msgs = analyze(args.bag, args.dt)
+    summary, arr, rec = analyze(args.bag, args.dt)
+    if rec.bag.note:
+        print(f"analyze: {rec.bag.note}", file=sys.stderr)
     out = args.output
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(markdown(summary))
     written = ["summary.json", "summary.md"]
-    if not args.no_figures and arr["t"].size:
+    if not args.no_figures and arr.size:
         from dualarm_sim.figures import paper_figures
 
         written += [p.name for p in paper_figures({"recorded": arr}, out)]
     if not args.no_csv:
-        written += [f"csv/{p.name}" for p in write_csvs(msgs, out / "csv")]
-    if args.animate and arr["t"].size:
+        written += [f"csv/{p.name}" for p in write_csvs(rec, out / "csv")]
+    if args.animate and arr.size:
         from .animate import animate_bag
 
         try:
-            anim = animate_bag(msgs, arr, summary["dt_s"], summary["epoch_ns"], out / args.animate, args.scenario,
-                               bag_dir=args.bag)
+            anim = animate_bag(rec, arr, summary["dt_s"], out / args.animate, args.scenario)
         except (ValueError, OSError) as err:
             print(f"analyze: --animate: {err}", file=sys.stderr)
             return 2

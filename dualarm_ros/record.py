@@ -51,9 +51,11 @@ import threading
 import time
 from pathlib import Path
 
+from dualarm_sim.recordings.metadata import RUN_INFO_KEY
+
 from .runtime.rcl import SubscriptionWaitSet, taker
 from .runtime.topics import OBSERVER_DEPTH, observer_qos
-from .bag.metadata import RUN_INFO_ENV, RUN_INFO_KEY
+from .bag.metadata import RUN_INFO_ENV
 from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
 #: The project's topics with their types (msg_docs/), in subscription order. The three the
@@ -339,8 +341,9 @@ def _parse(argv):
                     help="bag directory to create (must not exist or be empty)")
     ap.add_argument("--topics", nargs="+", metavar="T",
                     help="record only these topics (default: all project topics and /parameter_events)")
-    ap.add_argument("--repair", type=Path, metavar="BAGDIR",
-                    help="rebuild the MCAP summary (if missing) and metadata.yaml of a bag whose recorder was killed")
+    ap.add_argument("--repair", type=Path, metavar="BAG",
+                    help="rebuild the MCAP summary (if missing) and metadata.yaml of a bag whose recorder was killed "
+                         "(a bag directory, or one .mcap file: then only the file)")
     ap.add_argument("--compression", choices=tuple(COMPRESSION), default="zstd", help="MCAP chunk compression")
     ap.add_argument("--chunk-size", type=float, default=CHUNK_BYTES / 2**20, metavar="MiB",
                     help="uncompressed MiB per MCAP chunk")
@@ -364,7 +367,8 @@ def main(argv=None) -> int:
             return 2
         print(f"record: repaired {args.repair}: {rep['message_count']} messages"
               + (f" (MCAP rewritten; salvage stopped at: {rep['salvage_stopped_at']})" if rep["rewritten"] else
-                 " (MCAP summary intact; metadata.yaml rebuilt)"), flush=True)
+                 " (MCAP summary intact; metadata.yaml rebuilt)" if Path(args.repair).is_dir() else
+                 " (MCAP summary intact: nothing to do)"), flush=True)
         return 0
     if args.dir is None:
         print("record: a bag directory is required (or --repair BAGDIR)", file=sys.stderr)

@@ -46,8 +46,6 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
-
 from dualarm_sim.cli import add_output, add_scenario, parser
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
@@ -229,7 +227,8 @@ def check_config(args):
 def check_record_dir(path: Path) -> str | None:
     """Why a bag cannot be recorded at ``path`` (exists and not empty, not writable, no
     space), or None; the directory is created, so the recorder finds it new and empty."""
-    from .bag.errors import BagError
+    from dualarm_sim.recordings.errors import BagError
+
     from .bag.writer import preflight
 
     try:
@@ -475,7 +474,7 @@ def main(argv=None) -> int:
     summary["idle_poll"] = idle_poll is not None
     summary["killed_at_teardown"] = killed
     release(idle_poll)
-    summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
+    summary["child_events"] = [recovery(ev, summary["_arrays"][0], dt=sc.sim.dt) if ev.get("action") == "restarted"
                                else ev for ev in events]
     explain_holds(summary)
     for ev in summary["child_events"]:
@@ -492,8 +491,8 @@ def main(argv=None) -> int:
         pass
     print_summary(summary, last_line=False)
     args.output.mkdir(parents=True, exist_ok=True)
-    arrays = summary.pop("_arrays")
-    np.savez(args.output / "run.npz", **arrays)
+    arrays, objects = summary.pop("_arrays")
+    arrays.save(args.output / "run.npz", **objects)
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
         for line in lines:

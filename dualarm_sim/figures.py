@@ -192,7 +192,7 @@ def _finish(fig, axes, title: str, info: dict | None, notes: list[str]) -> None:
 
 
 def _t_end(runs: dict) -> float:
-    return max(float(r["t"][-1]) for r in runs.values() if len(r["t"]))
+    return max(float(r.t[-1]) for r in runs.values() if r.size)
 
 
 # ----------------------------------------------------------------------- the figures
@@ -204,12 +204,12 @@ def tracking_figure(runs: dict, info: dict | None = None):
     notes: list[str] = []
     for j, ax in enumerate(axes):
         _shade_window(ax, _t_end(runs))
-        ax.plot(first["t"], first["x_d"][:, j], "k--", lw=1.2, label="x_d (desired)")
+        ax.plot(first.t, first.x_d[:, j], "k--", lw=1.2, label="x_d (desired)")
         for label, r in runs.items():
-            ax.plot(r["t"], r["x"][:, j], lw=1.0, label=label)
+            ax.plot(r.t, r.x[:, j], lw=1.0, label=label)
         name = f"object, {COMPONENTS[j]}"
         ax.set_ylabel(f"{name} (m)")
-        _set_robust_ylim(ax, [first["x_d"][:, j]] + [r["x"][:, j] for r in runs.values()], name, notes)
+        _set_robust_ylim(ax, [first.x_d[:, j]] + [r.x[:, j] for r in runs.values()], name, notes)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     _finish(fig, axes, "Fig. 3: object position x and reference x_d", info, notes)
@@ -231,12 +231,12 @@ def error_figure(runs: dict, info: dict | None = None):
         name = f"object, {COMPONENTS[j]}"
         main, zoom = [], []
         for label, r in runs.items():
-            e = r["x"][:, j] - r["x_d"][:, j]
-            (line,) = ax.plot(r["t"], e, lw=1.0, label=label)
-            ts = settling_time(r["t"], e[:, None])[0]
+            e = r.e[:, j]
+            (line,) = ax.plot(r.t, e, lw=1.0, label=label)
+            ts = settling_time(r.t, e[:, None])[0]
             ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label} settled at {ts:.2f} s")
-            w = _window(r["t"])
-            sub.plot(r["t"][w], e[w], lw=0.8, color=line.get_color())
+            w = _window(r.t)
+            sub.plot(r.t[w], e[w], lw=0.8, color=line.get_color())
             main.append(e)
             zoom.append(e[w])
         ax.axhline(0.0, color="k", lw=0.6)
@@ -274,19 +274,19 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
         for label, r in runs.items():
             F_Id = _desired_force(r, info, c)
             error_only = F_Id is None
-            ref = np.zeros_like(r["t"], dtype=float) if error_only else F_Id
-            value = np.asarray(r["e_FI"])[:, c] + ref
-            (line,) = ax.plot(r["t"], value, lw=1.0, label=label)
-            w = _window(r["t"])
+            ref = np.zeros_like(r.t, dtype=float) if error_only else F_Id
+            value = np.asarray(r.e_FI)[:, c] + ref
+            (line,) = ax.plot(r.t, value, lw=1.0, label=label)
+            w = _window(r.t)
             if label == first:      # the others' errors would set the zoom's scale
-                sub.plot(r["t"][w], value[w], lw=0.8, color=line.get_color())
+                sub.plot(r.t[w], value[w], lw=0.8, color=line.get_color())
                 zoom += [value[w]]
             main += [value, ref]
         r0 = next(iter(runs.values()))
         ref_label = "e_FI = 0 (F_I = F_Id)" if error_only else "F_Id (desired)"
-        ax.plot(r0["t"], main[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
-        w0 = _window(r0["t"])
-        sub.plot(r0["t"][w0], main[1][w0], "k--", lw=1.0, gid="F_Id")
+        ax.plot(r0.t, main[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
+        w0 = _window(r0.t)
+        sub.plot(r0.t[w0], main[1][w0], "k--", lw=1.0, gid="F_Id")
         ax.set_ylabel(f"{name}: {'e_FI' if error_only else 'F_I'} (N)")
         _set_robust_ylim(ax, main, name, notes)
         _set_robust_ylim(sub, zoom + [main[1][w0]], f"{name} (zoom)", notes)
@@ -297,12 +297,12 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
     return fig
 
 
-def _desired_force(run: dict, info: dict | None, c: int):
+def _desired_force(run, info: dict | None, c: int):
     """F_Id component ``c`` over the run's ticks, or None if neither source has it."""
-    if run.get("F_Id") is not None:
-        return np.asarray(run["F_Id"], dtype=float)[:, c]
+    if run.F_Id is not None:
+        return np.asarray(run.F_Id, dtype=float)[:, c]
     if info and info.get("F_Id") is not None:
-        return np.full(len(run["t"]), float(info["F_Id"][c]))
+        return np.full(run.size, float(info["F_Id"][c]))
     return None
 
 
@@ -311,8 +311,8 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
 
     Parameters
     ----------
-    runs : dict label -> dict with arrays ``t`` (N,), ``x`` (N, 2), ``x_d`` (N, 2),
-        ``e_FI`` (N, 2k) and, optionally, ``F_Id`` (N, 2k)
+    runs : dict label -> :class:`~dualarm_sim.run_arrays.RunArrays`, with ``x`` and ``x_d``
+        (and, optionally, ``F_Id``)
     out_dir : path
     info : dict, optional
         What the captions state (:func:`figure_info`): scenario, gains, clock, period,
@@ -328,7 +328,7 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
     out.mkdir(parents=True, exist_ok=True)
     files = [_save(tracking_figure(runs, info), out / "fig3_position_tracking.png", plt),
              _save(error_figure(runs, info), out / "fig4_tracking_error.png", plt)]
-    k = next(iter(runs.values()))["e_FI"].shape[1] // 2
+    k = next(iter(runs.values())).k
     for i in range(min(k, 2)):
         files.append(_save(internal_force_figure(runs, i, info),
                            out / f"fig{5 + i}_internal_force_error_arm{i + 1}.png", plt))
@@ -339,9 +339,3 @@ def _save(fig, path: Path, plt) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def result_arrays(res) -> dict:
-    """The arrays :func:`paper_figures` needs, from a SimResult."""
-    return {"t": res.t, "x": res.x, "x_d": res.x_d, "e_FI": np.asarray(res.e_FI),
-            "F_Id": np.asarray(res.F_Id)}

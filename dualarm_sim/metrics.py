@@ -150,6 +150,11 @@ def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
     }
 
 
+def summarize_arrays(run, t0: float = 1.0) -> dict:
+    """:func:`summarize` of a run's arrays (:class:`~dualarm_sim.run_arrays.RunArrays`)."""
+    return summarize(run.t, run.e, run.e_FI, run.tau, t0)
+
+
 def _finite_or_none(v):
     if isinstance(v, list):
         return [_finite_or_none(x) for x in v]

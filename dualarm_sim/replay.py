@@ -31,121 +31,52 @@ rule's row, so the difference it shows is what the late samples changed.
 from __future__ import annotations
 
 import json
-import math
-import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import cli
-from .bagread import BagReadError, read_messages, stamp_ns
 from .controller import FuzzySlidingModeController, Measurement, make_controller
 from .errors import DualarmError, ParameterError
 from .inputs import StreamedReference
 from .model import MultiArmSystem
-from .params import check_overrides, load_scenario, parameter_names, parse_override
+from .names import joint_names
+from .params import check_overrides, parameter_names, parse_override
+from .recordings.cdr import stamp_ns
+from .recordings.errors import BagError
+from .recordings.reader import Recording, bag_topics, read_recording
+from .recordings.scenario import recorded_scenario
+from .recordings.streams import (COMMANDS, CONTROLLER_STATE, INTERNAL_FORCE, STATES, TRAJECTORY, Streams,
+                                 arms_recorded, streams)
 from .sensing import object_state_from_joints
+from .ticks import step_ns, tick_after, tick_of
 
 CONTROLLER_NODE = "/controller"
-#: ParameterValue.type -> its field (rcl_interfaces/msg/ParameterType).
-PARAMETER_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
-                    5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
-                    8: "double_array_value", 9: "string_array_value"}
-_WRENCH = re.compile(r"^/arm(\d+)/wrench$")
 #: How many rows before the rule's a late tick may have used (the node's buffer keeps 64).
 ROW_SEARCH = 64
-
-
-def joint_names(k: int) -> list[str]:
-    """``arm<i>_joint<j>``, the joints' names on ``/joint_states`` and ``/joint_commands``."""
-    return [f"arm{i + 1}_joint{j + 1}" for i in range(k) for j in range(2)]
-
-
-def e_FI_names(k: int) -> list[str]:
-    """The names of the measured internal-force error in ``/controller/state``."""
-    return [f"e_FI_arm{i + 1}_f{c}" for i in range(k) for c in ("x", "y")]
+#: The topics the replay reads (and every ``/arm<i>/wrench``).
+TOPICS = (STATES, COMMANDS, CONTROLLER_STATE, TRAJECTORY, INTERNAL_FORCE, "/parameter_events", "/clock")
 
 
 # ------------------------------------------------------------------ the bag
-@dataclass
-class Recording:
-    """The messages of a bag the replay needs, decoded (stamps as integer ns)."""
-
-    states: list = field(default_factory=list)       # (stamp, names, position, velocity)
-    wrenches: dict = field(default_factory=dict)     # arm (0-based) -> [(stamp, fx, fy)]
-    trajectory: list = field(default_factory=list)   # JointTrajectory dicts, in log order
-    internal_force: list = field(default_factory=list)
-    commands: list = field(default_factory=list)     # (stamp, names, effort)
-    controller_state: list = field(default_factory=list)  # (stamp, names, position)
-    declared: dict = field(default_factory=dict)     # the controller's parameters at start
-    changes: list = field(default_factory=list)      # (log_ns, {name: value}) live sets
-    has_clock: bool = False
-
-
-def _parameter_value(value: dict):
-    """A ParameterValue dict as a plain value (None for an unset one)."""
-    name = PARAMETER_FIELDS.get(value["type"])
-    return None if name is None else value[name]
-
-
-def _parameters(event: dict, kind: str) -> dict:
-    return {p["name"]: _parameter_value(p["value"]) for p in event[kind]}
-
-
-def read_recording(bag) -> Recording:
-    """The inputs, outputs and parameters of the controller in ``bag``."""
-    rec = Recording()
-    for topic, log_ns, m in read_messages(bag):
-        if topic == "/joint_states":
-            rec.states.append((stamp_ns(m["header"]["stamp"]), m["name"], m["position"], m["velocity"]))
-        elif (w := _WRENCH.match(topic)) is not None:
-            f = m["wrench"]["force"]
-            rec.wrenches.setdefault(int(w[1]) - 1, []).append((stamp_ns(m["header"]["stamp"]), f["x"], f["y"]))
-        elif topic == "/reference/trajectory":
-            rec.trajectory.append(m)
-        elif topic == "/reference/internal_force":
-            rec.internal_force.append(m)
-        elif topic == "/joint_commands":
-            rec.commands.append((stamp_ns(m["header"]["stamp"]), m["name"], m["effort"]))
-        elif topic == "/controller/state":
-            rec.controller_state.append((stamp_ns(m["header"]["stamp"]), m["name"], m["position"]))
-        elif topic == "/parameter_events" and m["node"] == CONTROLLER_NODE:
-            if m["new_parameters"]:
-                rec.declared.update(_parameters(m, "new_parameters"))
-            if m["changed_parameters"]:
-                rec.changes.append((log_ns, _parameters(m, "changed_parameters")))
-        elif topic == "/clock":
-            rec.has_clock = True
-    missing = [t for t, v in (("/joint_states", rec.states), ("/joint_commands", rec.commands),
-                              ("/arm<i>/wrench", rec.wrenches), ("/reference/trajectory", rec.trajectory),
-                              ("/reference/internal_force", rec.internal_force)) if not v]
+def load(bag) -> Recording:
+    """The controller's inputs, outputs and parameters in ``bag``, decoded."""
+    topics = [t for t in bag_topics(bag)[0] if t in TOPICS or (t.startswith("/arm") and t.endswith("/wrench"))]
+    rec = read_recording(bag, topics)
+    missing = [t for t, have in ((STATES, rec.of(STATES)), (COMMANDS, rec.of(COMMANDS)),
+                                 ("/arm<i>/wrench", arms_recorded(rec)), (TRAJECTORY, rec.of(TRAJECTORY)),
+                                 (INTERNAL_FORCE, rec.of(INTERNAL_FORCE))) if not have]
     if missing:
-        raise BagReadError(f"bag {bag}: no messages on {', '.join(missing)}: the replay needs the controller's "
-                           "inputs and its /joint_commands")
+        raise BagError(f"{rec.path}: no messages on {', '.join(missing)}: the replay needs the controller's "
+                       "inputs and its /joint_commands")
     return rec
 
 
-# ------------------------------------------------------------ parameters
 def scenario_for(rec: Recording, scenario: str, overrides: dict):
-    """The scenario the replay runs and a sentence saying where its parameters come from."""
-    recorded = {n: v for n, v in rec.declared.items() if v is not None}
-    name = recorded.get("scenario")
-    base = name if isinstance(name, str) and name else scenario
-    try:
-        sc = load_scenario(base)
-    except (DualarmError, OSError):
-        sc, base = load_scenario(scenario), scenario
-    known = set(parameter_names(len(sc.arms)))
-    values = {n: v for n, v in recorded.items() if n in known}
-    if values:
-        sc, errors = check_overrides(sc, values)
-        if errors:
-            raise ParameterError("the bag's controller parameters: " + "; ".join(errors))
-        where = (f"the controller's {len(values)} declared values in the bag's /parameter_events "
-                 f"(scenario '{base}')")
-    else:
-        where = f"scenario '{base}' (--scenario: the bag's /parameter_events hold no parameters of {CONTROLLER_NODE})"
-    return _overridden(sc, overrides), where
+    """The scenario the replay runs (:mod:`dualarm_sim.recordings.scenario`, then ``--set``)
+    and a sentence saying where its parameters come from."""
+    rs = recorded_scenario(rec, CONTROLLER_NODE, scenario)
+    return _overridden(rs.scenario, overrides), rs.source
 
 
 def _overridden(sc, overrides: dict):
@@ -155,75 +86,6 @@ def _overridden(sc, overrides: dict):
     return sc
 
 
-# ------------------------------------------------------------ the inputs by tick
-def _tick(stamp: int, epoch_ns: int, dt_ns: int) -> int | None:
-    k, rem = divmod(stamp - epoch_ns, dt_ns)
-    return k if rem == 0 else None
-
-
-def epoch_of(rec: Recording) -> tuple[int, str]:
-    """Plant time 0 as a stamp (ns), and the clock: the sim clock stamps plant time itself;
-    on the wall clock the launcher hands every node ``epoch_ns``."""
-    d = rec.declared
-    if d.get("lockstep") or (rec.has_clock and not d.get("epoch_ns")):
-        return 0, "sim"
-    if d.get("epoch_ns"):
-        return int(d["epoch_ns"]), "wall"
-    return rec.states[0][0], "wall"  # a standalone controller takes the first state as tick 0
-
-
-def _reordered(names, values, order: dict):
-    out = [0.0] * len(order)
-    for n, v in zip(names, values):
-        out[order[n]] = v
-    return out
-
-
-@dataclass
-class Inputs:
-    """The recording by tick: states, complete wrench rows, recorded e_FI, commands."""
-
-    states: dict
-    rows: dict
-    e_FI: dict
-    commands: dict       # tick -> torques flat
-    computed: list       # the ticks the recorded controller computed: a command or a state of its
-    skipped_stamps: int  # messages whose stamp is not on the control grid
-
-
-def inputs_by_tick(rec: Recording, k_arms: int, epoch_ns: int, dt_ns: int) -> Inputs:
-    """Index the recording by tick, joints in the node's order (by name)."""
-    order = {n: i for i, n in enumerate(joint_names(k_arms))}
-    off = 0
-    states = {}
-    for stamp, names, pos, vel in rec.states:
-        if (k := _tick(stamp, epoch_ns, dt_ns)) is None or set(names) != set(order):
-            off += 1
-            continue
-        p, v = _reordered(names, pos, order), _reordered(names, vel, order)
-        states[k] = ([(p[2 * i], p[2 * i + 1]) for i in range(k_arms)], [(v[2 * i], v[2 * i + 1]) for i in range(k_arms)])
-    per_arm = [{} for _ in range(k_arms)]
-    for arm, samples in rec.wrenches.items():
-        if arm < k_arms:
-            for stamp, fx, fy in samples:
-                if (k := _tick(stamp, epoch_ns, dt_ns)) is not None:
-                    per_arm[arm][k] = (fx, fy)
-    rows = {k: [arm[k] for arm in per_arm] for k in per_arm[0] if all(k in arm for arm in per_arm)}
-    want = e_FI_names(k_arms)
-    e_FI = {}
-    for stamp, names, pos in rec.controller_state:
-        idx = {n: i for i, n in enumerate(names)}
-        if (k := _tick(stamp, epoch_ns, dt_ns)) is not None and all(n in idx for n in want):
-            e_FI[k] = [pos[idx[n]] for n in want]
-    commands = {}
-    for stamp, names, effort in rec.commands:
-        if (k := _tick(stamp, epoch_ns, dt_ns)) is None or set(names) != set(order):
-            off += 1
-            continue
-        commands[k] = _reordered(names, effort, order)
-    return Inputs(states, rows, e_FI, commands, sorted(set(commands) | set(e_FI)), off)
-
-
 class RecordedReference:
     """The recorded reference windows, merged in their recorded order up to the tick asked
     for, into the node's :class:`StreamedReference` (which keeps 2 s behind)."""
@@ -231,19 +93,20 @@ class RecordedReference:
     def __init__(self, rec: Recording, epoch_ns: int, dt_ns: int, dt: float):
         self.ref = StreamedReference(dt)
         self.epoch_ns, self.dt_ns = epoch_ns, dt_ns
-        self.traj = [self._knots(m) for m in rec.trajectory]
-        self.force = [self._points(m) for m in rec.internal_force]
+        self.traj = [self._knots(m) for _l, _p, _s, m in rec.of(TRAJECTORY)]
+        self.force = [self._points(m) for _l, _p, _s, m in rec.of(INTERNAL_FORCE)]
         self.i_traj = self.i_force = 0
 
+    def _tick(self, m, p) -> int:
+        return tick_of(stamp_ns(m["header"]["stamp"]) + stamp_ns(p["time_from_start"]), self.epoch_ns, self.dt_ns)
+
     def _knots(self, m):
-        base = stamp_ns(m["header"]["stamp"]) - self.epoch_ns
         pts = m["points"]
-        first = (base + stamp_ns(pts[0]["time_from_start"])) // self.dt_ns if pts else None
+        first = self._tick(m, pts[0]) if pts else None
         return first, [(tuple(p["positions"]), tuple(p["velocities"]), tuple(p["accelerations"])) for p in pts]
 
     def _points(self, m):
-        base = stamp_ns(m["header"]["stamp"]) - self.epoch_ns
-        pts = [((base + stamp_ns(p["time_from_start"])) // self.dt_ns, tuple(p["effort"])) for p in m["points"]]
+        pts = [(self._tick(m, p), tuple(p["effort"])) for p in m["points"]]
         return (pts[0][0] if pts else None), pts
 
     def sample(self, k: int):
@@ -288,20 +151,21 @@ def _matches(a, b) -> bool:
     return all(abs(x - y) <= 1e-12 * (1.0 + abs(y)) for x, y in zip(a, b))
 
 
-def choose_row(inp: Inputs, k: int, j_rule: int, F_Id, recorded: bool, out: Replayed):
-    """The wrench row tick k is replayed with: ``(row tick, row)`` or None."""
-    e_rec = inp.e_FI.get(k) if recorded else None
+def choose_row(rows: dict, e_rec, j_rule: int, F_Id, out: Replayed):
+    """The wrench row a tick is replayed with: ``(row tick, row)`` or None. ``rows``: tick ->
+    row (:meth:`~dualarm_sim.recordings.streams.Streams.rows`); ``e_rec``: the tick's recorded
+    e_FI (None: take the rule's row, tick ``j_rule``)."""
     if e_rec is not None:
         out.checked += 1
         for j in range(j_rule, j_rule - ROW_SEARCH, -1):
-            row = inp.rows.get(j)
+            row = rows.get(j)
             if row is not None:
                 F_I = MultiArmSystem.internal_force(row)
                 if _matches([f - d for f, d in zip(F_I, F_Id)], e_rec):
                     out.late += j != j_rule
                     return j, row
         out.unmatched += 1
-    row = inp.rows.get(j_rule)
+    row = rows.get(j_rule)
     return None if row is None else (j_rule, row)
 
 
@@ -311,41 +175,43 @@ def _live_changes(rec: Recording, sc, epoch_ns: int, dt_ns: int, overrides: dict
     with ``--set`` reapplied on top."""
     out = []
     known = set(parameter_names(len(sc.arms)))
-    for log_ns, values in rec.changes:
+    for log_ns, values in rec.changes(CONTROLLER_NODE):
         values = {n: v for n, v in values.items() if n in known and v is not None}
         if not values:
             continue
         sc, errors = check_overrides(sc, values)
         if errors:
             raise ParameterError("a live change in the bag: " + "; ".join(errors))
-        out.append(((log_ns - epoch_ns) // dt_ns + 1, _overridden(sc, overrides), sorted(values)))
+        out.append((tick_after(log_ns, epoch_ns, dt_ns), _overridden(sc, overrides), sorted(values)))
     return out
 
 
 def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tuple[Replayed, str]:
     """Run ``sc``'s controller on the recorded inputs of every tick the recorded controller
     commanded, in order; returns what it computed and the clock the bag was recorded on."""
-    epoch_ns, clock = epoch_of(rec)
+    epoch_ns, clock = rec.epoch_ns(), rec.clock()
     dt = sc.sim.dt
-    dt_ns = round(dt * 1e9)
-    inp = inputs_by_tick(rec, len(sc.arms), epoch_ns, dt_ns)
+    dt_ns = step_ns(dt)
+    st = streams(rec, len(sc.arms), dt, epoch_ns)
+    rows = st.rows()
     ref = RecordedReference(rec, epoch_ns, dt_ns, dt)
     ctrl = make_controller(sc, compiled=sc.graph.compiled_kernels)
     changes = _live_changes(rec, sc, epoch_ns, dt_ns, overrides)
     d_F = sc.sim.wrench_delay_steps
     out = Replayed()
-    for k in inp.computed:
-        tau_rec = inp.commands.get(k)
+    for k in sorted(set(st.commands) | set(st.e_FI)):  # the ticks the recorded controller computed
+        tau_rec = st.commands.get(k)
         while changes and changes[0][0] <= k:
             _, changed, names = changes.pop(0)
             _set_params(ctrl, changed)
             out.changes.append((k, names))
-        state = inp.states.get(k)
+        state = _state(st, k)
         try:
             r = ref.sample(k)
         except LookupError:
             r = None
-        chosen = None if r is None else choose_row(inp, k, max(k - d_F, -1), r.F_Id, pairing == "recorded", out)
+        e_rec = st.e_FI.get(k) if pairing == "recorded" else None
+        chosen = None if r is None else choose_row(rows, e_rec, max(k - d_F, -1), r.F_Id, out)
         if state is None or chosen is None:
             why = ("its state" if state is None else "its reference" if r is None else "its wrench row")
             out.missing[why] = out.missing.get(why, 0) + 1
@@ -363,6 +229,14 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
         out.replayed.append([v for tau in taus for v in tau])
         out.row_used.append(j)
     return out, clock
+
+
+def _state(st: Streams, k: int):
+    """``(q, qd)`` of tick k, per arm, or None."""
+    p, v = st.position.get(k), st.velocity.get(k)
+    if p is None:
+        return None
+    return [(p[2 * i], p[2 * i + 1]) for i in range(st.k)], [(v[2 * i], v[2 * i + 1]) for i in range(st.k)]
 
 
 def _set_params(ctrl, sc) -> None:
@@ -490,14 +364,14 @@ def build_parser():
 def run(args) -> dict:
     """Read, replay, compare, write; prints as it goes and returns the summary."""
     overrides = dict(parse_override(s) for s in args.set)
-    rec = read_recording(args.bag)
+    rec = load(args.bag)
     sc, where = scenario_for(rec, args.scenario, overrides)
     res, clock = replay(rec, sc, overrides, args.pairing)
     k_arms, dt = len(sc.arms), sc.sim.dt
     cmp = compare(res, dt, k_arms)
     span = f"t = {res.ticks[0] * dt:.3f} .. {res.ticks[-1] * dt:.3f} s" if res.ticks else "none"
     sets = ", ".join(args.set) or "no --set"
-    print(f"replay: bag {args.bag}, {clock} clock, {len(rec.commands)} recorded commands")
+    print(f"replay: bag {args.bag}, {clock} clock, {len(rec.of(COMMANDS))} recorded commands")
     print(f"parameters: {where}; {sets}")
     notes = describe(res, clock, args.pairing)
     for line in notes:

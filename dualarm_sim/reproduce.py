@@ -41,6 +41,7 @@ from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL
 from .errors import DualarmError, SimulationDiverged
 from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
 from .params import Scenario, load_scenario
+from .run_arrays import RunArrays
 from .simulate import simulate
 
 PAPER_CLAIMS = {
@@ -60,15 +61,13 @@ FIGURE_RUNS = {"proposed": "proposed (ours)", "paper_minimal": "paper_minimal (t
                "baseline": "baseline"}
 
 
-def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
+def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, RunArrays | None]:
     """Simulate; return (metrics, arrays for the figures or None). Divergence is a result.
 
     Beside :func:`~dualarm_sim.metrics.summarize_result`, the metrics split the paper's MSE:
     ``error_at_1s_m``, abs(e) at its first instant t = 1 s, and ``mse_after_1s``, the MSE
     over the other instants t = 4, ..., 28 s.
     """
-    from .figures import result_arrays
-
     try:
         res = simulate(sc)
     except SimulationDiverged as err:
@@ -79,7 +78,7 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
     after = mse_at_instants(res.t, res.e, PAPER_INSTANTS[1:]) if ok else [math.nan] * 2
     m["error_at_1s_m"] = [math.sqrt(v) if math.isfinite(v) else None for v in e1]
     m["mse_after_1s"] = [v if math.isfinite(v) else None for v in after]   # a short run has none
-    return m, (result_arrays(res) if arrays and res.t.size else None)
+    return m, (RunArrays.from_result(res) if arrays and res.t.size else None)
 
 
 def _run_all(scenarios: dict, jobs: int, arrays=()) -> dict:

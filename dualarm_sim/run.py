@@ -84,9 +84,10 @@ def main(argv=None) -> int:
         print(f"  F_I error RMS/max {m['internal_force_error_rms_N']:.3g} / {m['internal_force_error_max_N']:.3g} N")
     written = ["result.npz", "summary.json"]
     if not args.no_figures and res.t.size:
-        from .figures import figure_info, paper_figures, result_arrays
+        from .figures import figure_info, paper_figures
+        from .run_arrays import RunArrays
 
-        written += [p.name for p in paper_figures({sc.name: result_arrays(res)}, out,
+        written += [p.name for p in paper_figures({sc.name: RunArrays.from_result(res)}, out,
                                                    figure_info(sc, source=str(args.scenario)))]
     print(f"run: wrote {', '.join(written)}")
     print(cli.wrote("run", out))

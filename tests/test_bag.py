@@ -16,7 +16,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from dualarm_ros.bag import (COMPRESSION, BagError, BagWriter, dump_yaml, message_definition, qos_node, qos_string,
-                             read_messages, repair, summary_ok)
+                             repair)
+from dualarm_sim.recordings import has_summary, raw_messages
 from dualarm_ros.runtime.cdr import encode
 
 T0 = 1_700_000_000_123_456_789  # log time of the first message, ns
@@ -332,18 +333,18 @@ def test_repair_after_a_kill_mid_chunk(tmp_path):
     chunk_length = int.from_bytes(data[size + 1:size + 9], "little")
     (tmp_path / "bag" / "bag_0.mcap").write_bytes(data[:size + 9 + chunk_length // 2])
     w.close()
-    assert not summary_ok(tmp_path / "bag" / "bag_0.mcap")
+    assert not has_summary(tmp_path / "bag" / "bag_0.mcap")
 
     rep = repair(tmp_path / "bag")
     assert rep["rewritten"] and rep["message_count"] == flushed and rep["salvage_stopped_at"]
-    assert summary_ok(tmp_path / "bag" / "bag_0.mcap")
+    assert has_summary(tmp_path / "bag" / "bag_0.mcap")
     md = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert md["message_count"] == flushed and md["starting_time"]["nanoseconds_since_epoch"] == T0
     assert {k: v for k, v in md["custom_data"].items() if k != "dualarm.repaired"} == CUSTOM
     topics = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in md["topics_with_message_count"]}
     assert {n: t["offered_qos_profiles"] for n, t in topics.items()} == {
         n: [qos_node(q) for q in p] for n, p in PROFILES.items()}
-    assert [(t, log) for t, _ty, log, *_ in read_messages(tmp_path / "bag")] == [(t, log) for t, log, _ in sent]
+    assert [(t, log) for t, _ty, log, *_ in raw_messages(tmp_path / "bag")] == [(t, log) for t, log, _ in sent]
     from rosbags.rosbag2 import Reader
 
     with Reader(tmp_path / "bag") as r:

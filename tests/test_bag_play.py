@@ -14,7 +14,7 @@ import sys
 import pytest
 from graph_wait import Launched
 
-from dualarm_ros.bag import read_messages
+from dualarm_sim.recordings import raw_messages
 
 PY = sys.executable
 PLAY = [PY, "-m", "dualarm_ros.bag.play"]
@@ -25,7 +25,7 @@ OWN_NODES = {"/recorder", "/rosbag2_player"}
 def per_topic(bag) -> dict[str, list[bytes]]:
     """Topic -> the CDR bytes of its messages, in the bag's order."""
     out: dict[str, list[bytes]] = {}
-    for topic, _type, _log, _pub, _seq, data in read_messages(bag):
+    for topic, _type, _log, _pub, _seq, data in raw_messages(bag):
         out.setdefault(topic, []).append(bytes(data))
     return out
 
@@ -93,7 +93,7 @@ def test_a_bag_without_a_summary_points_to_repair(tmp_path):
 
 def test_a_missing_bag_is_named(tmp_path):
     out = subprocess.run([*PLAY, str(tmp_path / "nope")], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and out.stderr == f"play: {tmp_path / 'nope'}: no such bag directory or file\n"
+    assert out.returncode == 2 and out.stderr == f"play: {tmp_path / 'nope'}: no such path\n"
 
 
 def test_the_keys_pause_step_and_change_the_rate_without_a_jump():

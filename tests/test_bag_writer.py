@@ -17,7 +17,8 @@ import pytest
 import yaml
 
 import dualarm_ros.bag.writer as writer_module
-from dualarm_ros.bag import BagWriter, compression_type, qos_node, read_messages, repair
+from dualarm_ros.bag import BagWriter, compression_type, qos_node, repair
+from dualarm_sim.recordings import decoded_messages, raw_messages
 from dualarm_ros.runtime.cdr import encode
 
 T0 = 1_700_000_000_000_000_000
@@ -240,9 +241,7 @@ def _rosbags(bag):
 
 
 def _ours(bag):
-    from dualarm_sim.bagread import read_messages as library_read
-
-    return list(read_messages(bag)), list(library_read(bag))
+    return list(raw_messages(bag)), list(decoded_messages(bag))
 
 
 @pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
@@ -332,4 +331,4 @@ def test_lean_writer_killed_then_repaired_as_the_library_writer(tmp_path, monkey
         return m
 
     assert md("lib") == md("lean")
-    assert list(read_messages(tmp_path / "lib" / "cut")) == list(read_messages(tmp_path / "lean" / "cut"))
+    assert list(raw_messages(tmp_path / "lib" / "cut")) == list(raw_messages(tmp_path / "lean" / "cut"))

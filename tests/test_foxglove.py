@@ -230,7 +230,7 @@ def test_shipped_layout_is_the_generated_one_and_labels_match_the_indices():
     from dualarm_sim.params import load_scenario
 
     from dualarm_ros.foxglove.layout import layout, shipped_path, text
-    from dualarm_ros.runtime.topics import controller_state_names
+    from dualarm_sim.names import controller_state_names
 
     paper = load_scenario("paper")
     assert shipped_path().read_text() == text(paper), "config/foxglove/dualarm.json is stale: regenerate it"

@@ -33,7 +33,7 @@ from dualarm_ros.nodes.reference_windows import (WindowRefused, internal_force_w
                                                  trajectory_positions_bytes, trajectory_window, trajectory_window_bytes)
 from dualarm_ros.runtime.cdr import encode, joint_state_template, wrench_template
 from dualarm_ros.runtime.stamps import stamp_to_ns
-from dualarm_ros.runtime.topics import internal_force_names, joint_names
+from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, load_scenario,
                                 scenario_from_dict, scenario_to_dict)

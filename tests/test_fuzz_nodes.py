@@ -38,8 +38,9 @@ from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message
 
 from dualarm_ros.runtime.cdr import encode
-from dualarm_ros.runtime.stamps import duration_to_ns, set_stamp, stamp_to_ns, tick_of
-from dualarm_ros.runtime.topics import internal_force_names, joint_names
+from dualarm_ros.runtime.stamps import duration_to_ns, set_stamp, stamp_to_ns
+from dualarm_sim.names import internal_force_names, joint_names
+from dualarm_sim.ticks import tick_of
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.inputs import StreamedReference
 from dualarm_sim.params import load_scenario

@@ -96,7 +96,7 @@ def graph_closure(graph: dict[str, dict[str, int]], start: str) -> set[str]:
 def test_the_import_graph_sees_imports_inside_functions():
     graph = import_graph()
     assert "dualarm_sim.closed_loop" in graph["dualarm_sim.simulate"]  # simulate() imports it when it runs
-    assert "dualarm_ros.bag.reader" in graph["dualarm_ros.bag"]        # from .reader import ... in __init__
+    assert "dualarm_ros.bag.repair" in graph["dualarm_ros.bag"]        # from .repair import ... in __init__
     assert import_cycles({"a": {"b": 1}, "b": {"c": 2}, "c": {"a": 3}, "d": {"a": 4}}) == [["a", "b", "c"]]
 
 

@@ -20,7 +20,7 @@ import yaml
 from graph_wait import child_pid, wait_for_bytes
 from graph_wait import run_all as launch
 
-from dualarm_ros.bag import read_messages, summary_ok
+from dualarm_sim.recordings import has_summary, raw_messages
 
 pytestmark = pytest.mark.ros
 PY = sys.executable
@@ -96,7 +96,7 @@ def rclpy_decoded(bag: Path) -> list:
     from dualarm_ros.runtime.messages import get_message
 
     return [(topic, log, _py_rclpy(deserialize_message(data, get_message(ty))))
-            for topic, ty, log, _pub, _seq, data in read_messages(bag)]
+            for topic, ty, log, _pub, _seq, data in raw_messages(bag)]
 
 
 # ------------------------------------------------------------------------ tests
@@ -237,7 +237,7 @@ def test_zero_loss_on_a_10s_run(ros_env, tmp_path_factory):
     from diagnostic_msgs.msg import DiagnosticArray
     from dualarm_ros.runtime.messages import get_message
 
-    for topic, ty, _log, _pub, seq, data in read_messages(bag):
+    for topic, ty, _log, _pub, seq, data in raw_messages(bag):
         seqs.setdefault(topic, []).append(seq)
         if topic == "/diagnostics":
             for st in deserialize_message(data, DiagnosticArray).status:
@@ -287,7 +287,7 @@ def test_sigint_mid_run_gives_a_complete_bag(ros_env, tmp_path):
             os.killpg(ra.pid, signal.SIGKILL)
             ra.proc.wait()
     assert ra.returncode == 130, out[-2000:]
-    assert summary_ok(bag / "bag_0.mcap")
+    assert has_summary(bag / "bag_0.mcap")
     md = metadata(bag)
     from rosbags.rosbag2 import Reader
 
@@ -315,12 +315,12 @@ def test_sigkill_mid_run_then_repair(ros_env, tmp_path):
     finally:
         ra.kill()
     assert "recorder exited with code -9" in out and "--repair" in out, out[-2000:]
-    assert not (bag / "metadata.yaml").exists() and not summary_ok(bag / "bag_0.mcap")
+    assert not (bag / "metadata.yaml").exists() and not has_summary(bag / "bag_0.mcap")
 
     rep = subprocess.run([PY, "-m", "dualarm_ros.record", "--repair", str(bag)], env=ros_env, capture_output=True, text=True,
                          timeout=120)
     assert rep.returncode == 0, rep.stderr
-    assert summary_ok(bag / "bag_0.mcap")
+    assert has_summary(bag / "bag_0.mcap")
     md = metadata(bag)
     from rosbags.rosbag2 import Reader
 

@@ -1,5 +1,5 @@
 """Replaying a recording through the library's controller (``python -m dualarm_sim.replay``),
-and the ROS-free bag reader it stands on (``dualarm_sim.bagread``).
+and the ROS-free bag reader it stands on (``dualarm_sim.recordings``).
 
 The reader is checked against an independent CDR encoder (rosbags) without ROS; the
 replay against a real sim-clock recording of the graph: unchanged, it reproduces every
@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from dualarm_sim.bagread import decode_cdr, parse_definitions, read_messages
 from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.replay import Inputs, Replayed, choose_row
+from dualarm_sim.recordings import decoded_messages
+from dualarm_sim.recordings.cdr import decode_cdr, parse_definitions
+from dualarm_sim.replay import Replayed, choose_row
 
 PY = sys.executable
 
@@ -67,20 +68,18 @@ def test_the_pairing_is_read_from_the_recorded_internal_force_error():
     rows = {5: [(1.0, 2.0), (-3.0, 1.0)], 6: [(1.5, 2.0), (-3.0, 0.5)]}
     F_Id = (0.5, 0.5, -0.5, -0.5)
     e_FI_of = {j: [f - d for f, d in zip(MultiArmSystem.internal_force(r), F_Id)] for j, r in rows.items()}
-    inp = Inputs(states={}, rows=rows, e_FI={7: e_FI_of[5], 8: [9.0, 9.0, 9.0, 9.0]}, commands={}, computed=[],
-                 skipped_stamps=0)
     out = Replayed()
-    assert choose_row(inp, 7, 6, F_Id, True, out) == (5, rows[5])
+    assert choose_row(rows, e_FI_of[5], 6, F_Id, out) == (5, rows[5])
     assert (out.late, out.unmatched) == (1, 0)
-    assert choose_row(inp, 8, 6, F_Id, True, out) == (6, rows[6])
+    assert choose_row(rows, [9.0, 9.0, 9.0, 9.0], 6, F_Id, out) == (6, rows[6])
     assert (out.late, out.unmatched) == (1, 1)
-    assert choose_row(inp, 7, 6, F_Id, False, out) == (6, rows[6])  # --pairing rule
+    assert choose_row(rows, None, 6, F_Id, out) == (6, rows[6])  # --pairing rule
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path):
-    for args, want in (([tmp_path / "nosuch"], "nosuch: no such directory"),
+    for args, want in (([tmp_path / "nosuch"], "nosuch: no such path"),
                        ([tmp_path, "--set", "controller.K_I"], "has no '='"),
-                       ([tmp_path], "no MCAP file")):
+                       ([tmp_path], "has no metadata.yaml and no .mcap file: not a bag")):
         out = replay(*args, "-o", tmp_path / "out")
         assert out.returncode == 2, out.stdout + out.stderr
         assert len(out.stderr.strip().splitlines()) == 1 and want in out.stderr, out.stderr
@@ -109,7 +108,7 @@ def test_the_reader_agrees_with_rosbags_on_a_recording(ros_env, tmp_path_factory
 
     bag = sim_bag(ros_env, tmp_path_factory)
     topics = ["/joint_states", "/arm1/wrench", "/joint_commands", "/reference/trajectory", "/parameter_events"]
-    ours = [(t, m) for t, _ns, m in read_messages(bag, topics=topics)]
+    ours = [(t, m) for t, _log, _pub, _seq, m in decoded_messages(bag, topics=topics)]
     with AnyReader([bag]) as r:
         conns = [c for c in r.connections if c.topic in topics]
         theirs = [(c.topic, r.deserialize(raw, c.msgtype)) for c, _ts, raw in r.messages(connections=conns)]

@@ -21,7 +21,7 @@ import pytest
 
 from dualarm_ros.launch.events import EventLog
 from dualarm_ros.launch.summary import print_summary, progress_line, summarize_run, verdict
-from dualarm_ros.runtime.topics import controller_state_names
+from dualarm_sim.names import controller_state_names
 from dualarm_sim.params import load_scenario
 
 PY = sys.executable

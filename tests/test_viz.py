@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 
-from dualarm_ros.bag import read_messages
+from dualarm_sim.recordings import raw_messages
 from dualarm_sim.params import load_scenario
 
 pytestmark = pytest.mark.ros
@@ -45,7 +45,7 @@ def _decoded(bag: Path):
              "/joint_states_throttle": JointState}
     types.update({f"/arm{i}/wrench{s}": WrenchStamped for i in (1, 2, 3) for s in ("", "_throttle")})
     out = {t: [] for t in types}
-    for topic, _ty, _log, _pub, _seq, data in read_messages(bag, topics=list(types)):
+    for topic, _ty, _log, _pub, _seq, data in raw_messages(bag, topics=list(types)):
         out[topic].append(deserialize_message(data, types[topic]))
     return out
 
@@ -137,4 +137,4 @@ def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):
 
 def test_no_viz_leaves_the_scene_out(ros_env, tmp_path):
     bag = _record(ros_env, tmp_path, "--clock", "sim", "--duration", "1", "--no-viz")
-    assert not list(read_messages(bag, topics=["/viz/markers"]))
+    assert not list(raw_messages(bag, topics=["/viz/markers"]))

@@ -15,9 +15,9 @@ import argparse
 import importlib
 
 from dualarm_sim.cli import parser as command_parser
+from dualarm_sim.recordings.errors import BagError
 
 from ..tool.verbs import add_verbs, run_tool
-from .errors import BagError
 
 #: The verbs in the order ``--help`` lists them, each the name of a module of this package.
 VERB_NAMES = ("info", "play")
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the command on ``argv`` (:func:`~dualarm_ros.tool.verbs.run_tool`; ``--ros-args`` on
     go to a verb that starts a node): what the verb returns (0 on success), 0 after Ctrl-C;
-    2 for a bag that cannot be used (:class:`~dualarm_ros.bag.errors.BagError`: one line on
+    2 for a bag that cannot be used (:class:`~dualarm_sim.recordings.errors.BagError`: one line on
     stderr naming the bag and what is wrong) and for a usage error. A verb handles its
     signals itself (``bag play``)."""
     return run_tool(build_parser(), VERBS, argv, BagError, lambda _err: 2, stop_signals=False)

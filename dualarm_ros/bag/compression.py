@@ -6,7 +6,7 @@ The names are those of ``--compression`` and of the MCAP chunk records (``"zstd"
 
 from __future__ import annotations
 
-from .errors import BagError
+from dualarm_sim.recordings.errors import BagError
 
 #: Compression name -> the member of ``mcap.writer.CompressionType`` it selects.
 COMPRESSION = {"zstd": "ZSTD", "lz4": "LZ4", "none": "NONE"}
@@ -20,7 +20,7 @@ def compression_type(name: str):
     >>> compression_type("gzip")
     Traceback (most recent call last):
     ...
-    dualarm_ros.bag.errors.BagError: compression 'gzip' unknown: allowed are 'zstd', 'lz4', 'none'
+    dualarm_sim.recordings.errors.BagError: compression 'gzip' unknown: allowed are 'zstd', 'lz4', 'none'
     """
     if name not in COMPRESSION:
         allowed = ", ".join(repr(n) for n in COMPRESSION)

@@ -12,7 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from .errors import BagError
+from dualarm_sim.recordings.errors import BagError
 
 DELIMITER = "=" * 80 + "\n"
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",

@@ -24,13 +24,15 @@ of a ``.../srv/..._Event`` type) are counted under ``Service``, not ``Messages``
 
 Where the facts come from, as rosbag2 reads them: ``BAG/metadata.yaml``; for an MCAP
 file given directly, its summary (statistics, channels, schemas, the ``rosbag2`` metadata
-record). Beyond rosbag2, a bag directory whose ``metadata.yaml`` is missing or unreadable
-is read from its MCAP summaries (a note on stderr says so), and a bag whose MCAP is
-missing or has no summary (a recording that was killed) is refused with one line that
-names the file and ``python -m dualarm_ros.record --repair``; the CLI exits 2.
+record). Beyond rosbag2, a bag directory without ``metadata.yaml`` is read from its MCAP
+summaries (a note on stderr says so). Whatever cannot be read
+(:mod:`dualarm_sim.recordings`: a malformed ``metadata.yaml``, a file listed outside the
+bag, an MCAP file without its summary, which names ``python -m dualarm_ros.record
+--repair``) is refused with one line; the CLI exits 2.
 
 ``-v`` adds the request and response counts of each recorded service, as Jazzy does;
-``--qos`` (not in rosbag2) adds each topic's offered QoS profiles below its line.
+``--qos`` (not in rosbag2) adds each topic's offered QoS profiles below its line;
+``--verify`` (not in rosbag2) reads every chunk and checks every CRC, and adds a line per file.
 """
 
 from __future__ import annotations
@@ -41,11 +43,12 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
+from dualarm_sim.recordings.container import verify
+from dualarm_sim.recordings.errors import BagError
+from dualarm_sim.recordings.paths import locate
+from dualarm_sim.recordings.reader import bag_metadata, parse_qos_string, raw_messages
 
-from .errors import BagError
-from .metadata import INFINITE, parse_qos_string
-from .reader import summary_ok
+from .metadata import INFINITE
 
 HELP = "Print what a bag holds: files, size, duration, messages and topics (as ros2 bag info)"
 
@@ -75,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the request and response counts of each recorded service")
     parser.add_argument("--qos", action="store_true",
                         help="print each topic's offered QoS profiles below it (not in ros2 bag info)")
+    parser.add_argument("--verify", action="store_true",
+                        help="read every chunk of the bag and check its CRC, the data section's and the "
+                             "summary's, and the message counts (not in ros2 bag info)")
 
 
 # ----------------------------------------------------------------------- text
@@ -136,8 +142,11 @@ def _qos_line(p: dict) -> str:
              f"history {p.get('history')} (depth {p.get('depth')})"]
     for key, label in (("deadline", "deadline"), ("lifespan", "lifespan"),
                        ("liveliness_lease_duration", "liveliness lease")):
-        t = p.get(key) or {}
-        ns = int(t.get("sec", INFINITE[0])) * 1_000_000_000 + int(t.get("nsec", INFINITE[1]))
+        t = p.get(key) if isinstance(p.get(key), dict) else {}
+        sec, nsec = t.get("sec", INFINITE[0]), t.get("nsec", INFINITE[1])
+        if not (isinstance(sec, int) and isinstance(nsec, int)):
+            continue
+        ns = sec * 1_000_000_000 + nsec
         if ns < _INFINITE_NS:
             parts.append(f"{label} {format_seconds(ns)}s")
     if p.get("liveliness") not in (None, "automatic", "system_default"):
@@ -157,6 +166,7 @@ def _topic_lines(md: dict, qos: bool) -> list[str]:
             profiles = tm.get("offered_qos_profiles") or []
             if isinstance(profiles, str):  # metadata versions 4 to 8 hold the YAML as a string
                 profiles = parse_qos_string(profiles)
+            profiles = [p for p in profiles if isinstance(p, dict)] if isinstance(profiles, list) else []
             lines += ["  " + _qos_line(p) for p in profiles] or ["  Offered QoS: none recorded"]
     return lines
 
@@ -213,116 +223,9 @@ def format_service_info(services: list[dict]) -> str:
 
 
 # ----------------------------------------------------------------- the facts
-def _repair_hint(bag_dir: Path) -> str:
-    return f"`python -m dualarm_ros.record --repair {bag_dir}` makes it readable"
-
-
 def directory_size(bag_dir: Path) -> int:
     """``rcutils_calculate_directory_size``: the bytes of the files directly in ``bag_dir``."""
     return sum(p.stat().st_size for p in Path(bag_dir).iterdir() if p.is_file())
-
-
-def _check_files(bag_dir: Path, files: list[Path], listed: bool, why: str = "") -> None:
-    """Refuse a bag whose data file is missing or ends without its MCAP summary
-    (``why``: what else is wrong with it, put first)."""
-    for f in files:
-        if not f.is_file():
-            raise BagError(f"{bag_dir}: {f.name}, listed in metadata.yaml, is missing"
-                           + (f"; {_repair_hint(bag_dir)} if the .mcap is there under another name"
-                              if listed else ""))
-        if f.suffix == ".mcap" and not summary_ok(f):
-            raise BagError(f"{why + ', and ' if why else ''}{f} ends without its MCAP summary (a recording that was killed, "
-                           f"or a copy cut short); {_repair_hint(bag_dir)}")
-
-
-def _rosbag2_record(reader) -> tuple[dict, str]:
-    """(the decoded ``serialized_metadata``, ``ROS_DISTRO``) of a file's ``rosbag2`` record."""
-    serialized, distro = {}, ""
-    for m in reader.iter_metadata():
-        if m.name == "rosbag2":
-            try:
-                serialized = yaml.safe_load(m.metadata.get("serialized_metadata") or "") or {}
-            except yaml.YAMLError:
-                serialized = {}
-            distro = m.metadata.get("ROS_DISTRO", "")
-    return (serialized if isinstance(serialized, dict) else {}), distro
-
-
-def _file_facts(path: Path) -> dict:
-    """One MCAP file's summary: statistics, channels (by id) and the rosbag2 record."""
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        serialized, distro = _rosbag2_record(reader)
-    stats = summary.statistics
-    topics = []
-    for c in sorted(summary.channels.values(), key=lambda c: c.id):
-        schema = summary.schemas.get(c.schema_id)
-        topics.append({"topic_metadata": {
-            "name": c.topic, "type": schema.name if schema else "",
-            "serialization_format": c.message_encoding,
-            "offered_qos_profiles": parse_qos_string(c.metadata.get("offered_qos_profiles", "")),
-            "type_description_hash": c.metadata.get("topic_type_hash", "")},
-            "message_count": int(stats.channel_message_counts.get(c.id, 0))})
-    return {"count": int(stats.message_count), "start": int(stats.message_start_time),
-            "end": int(stats.message_end_time), "topics": topics,
-            "ros_distro": serialized.get("ros_distro") or distro or ""}
-
-
-def mcap_metadata(files: list[Path], names: list[str]) -> dict:
-    """The metadata rosbag2's MCAP storage reads from complete files' summaries
-    (``MCAPStorage::read_metadata``), the topics of several files merged by name."""
-    facts = [_file_facts(f) for f in files]
-    topics: dict[str, dict] = {}
-    for fact in facts:
-        for t in fact["topics"]:
-            name = t["topic_metadata"]["name"]
-            if name in topics:
-                topics[name]["message_count"] += t["message_count"]
-            else:
-                topics[name] = t
-    busy = [f for f in facts if f["count"]] or facts[:1]
-    start = min(f["start"] for f in busy) if busy else 0
-    end = max(f["end"] for f in busy) if busy else 0
-    return {"storage_identifier": "mcap", "relative_file_paths": list(names),
-            "duration": {"nanoseconds": end - start}, "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": sum(f["count"] for f in facts), "topics_with_message_count": list(topics.values()),
-            "ros_distro": next((f["ros_distro"] for f in facts if f["ros_distro"]), "")}
-
-
-def _read_yaml(path: Path) -> dict:
-    """``rosbag2_bagfile_information`` of a ``metadata.yaml``; a failure is one line."""
-    try:
-        node = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise BagError(f"cannot read {path}: {err.strerror or err}") from None
-    except yaml.MarkedYAMLError as err:
-        where = f" at line {err.problem_mark.line + 1}, column {err.problem_mark.column + 1}" if err.problem_mark else ""
-        raise BagError(f"{path} is not YAML ({err.problem}{where})") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
-        raise BagError(f"{path} is not YAML ({type(err).__name__})") from None
-    if not isinstance(node, dict) or not isinstance(node.get("rosbag2_bagfile_information"), dict):
-        raise BagError(f"{path} is not rosbag2 metadata (no rosbag2_bagfile_information map)")
-    return node["rosbag2_bagfile_information"]
-
-
-def _yaml_metadata(bag_dir: Path) -> tuple[dict | None, str]:
-    """``metadata.yaml`` if it is there and complete enough to print, else (None, why not)."""
-    path = bag_dir / "metadata.yaml"
-    if not path.exists():
-        return None, f"{bag_dir} has no metadata.yaml"
-    try:
-        md = _read_yaml(path)
-        format_bag_metadata(dict(md, bag_size=0))  # every key the text needs, of the right kind
-        return md, ""
-    except BagError as err:
-        return None, str(err)
-    except KeyError as err:
-        return None, f"{path} is not rosbag2 metadata (it has no {err.args[0]!r})"
-    except (TypeError, ValueError, AttributeError) as err:
-        return None, f"{path} is not rosbag2 metadata ({type(err).__name__}: {err})"
 
 
 def load_metadata(bag_path) -> tuple[dict, list[str]]:
@@ -331,33 +234,21 @@ def load_metadata(bag_path) -> tuple[dict, list[str]]:
     Raises
     ------
     BagError
-        No bag there, or one that cannot be read as it is: an MCAP file missing or
-        without its summary (the message names ``record --repair``).
+        No bag there, or one that cannot be read as it is (:mod:`dualarm_sim.recordings`):
+        only an MCAP file without its summary names ``record --repair``.
     """
-    path = Path(bag_path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag (neither a directory nor a file)")
-    if path.is_file():
-        if path.suffix != ".mcap":
-            raise BagError(f"{path}: not an MCAP file; a bag is a directory with metadata.yaml, or one .mcap file")
-        _check_files(path.parent, [path], listed=False)
-        return dict(mcap_metadata([path], [str(path)]), bag_size=path.stat().st_size), []
-    md, why = _yaml_metadata(path)
-    if md is not None:
-        _check_files(path, [path / p for p in md.get("relative_file_paths") or []], listed=True)
-        return dict(md, bag_size=directory_size(path)), []
-    files = sorted(path.glob("*.mcap"))
-    if not files:
-        raise BagError(f"{why} and no .mcap file: not a bag")
-    _check_files(path, files, listed=False, why=why)
-    md = mcap_metadata(files, [f.name for f in files])
-    return dict(md, bag_size=directory_size(path)), [f"{why}; read the MCAP summary instead"]
+    bag = locate(bag_path)
+    md = bag_metadata(bag)
+    size = bag.path.stat().st_size if bag.single_file else directory_size(bag.directory)
+    return dict(md, bag_size=size), [bag.note] if bag.note else []
 
 
 # ------------------------------------------------------------------ services (-v)
-def _event(cdr: bytes) -> tuple[int, bytes, int]:
+def _event(cdr: bytes, topic: str) -> tuple[int, bytes, int]:
     """(event_type, client_gid, sequence_number) of a ``service_msgs/msg/ServiceEventInfo``
     at the start of a CDR message: uint8, Time (8 bytes at 4), char[16] at 12, int64 at 32."""
+    if len(cdr) < 4 + 40:
+        raise BagError(f"a service event on {topic} is {len(cdr)} bytes, shorter than its ServiceEventInfo")
     order = "<" if cdr[1] & 1 else ">"
     body = cdr[4:]
     return body[0], bytes(body[12:28]), struct.unpack_from(order + "q", body, 32)[0]
@@ -365,24 +256,29 @@ def _event(cdr: bytes) -> tuple[int, bytes, int]:
 
 def read_service_info(bag_path, md: dict) -> list[dict]:
     """Per recorded service: distinct requests and responses over all clients (``Info::read_service_info``)."""
-    from mcap.reader import make_reader
-
     topics = [t["topic_metadata"] for t in md["topics_with_message_count"]
               if is_service_event_topic(t["topic_metadata"]["name"], t["topic_metadata"]["type"])]
     if not topics:
         return []
     seen = {tm["name"]: (set(), set()) for tm in topics}
-    path = Path(bag_path)
-    files = [path] if path.is_file() else [path / p for p in md.get("relative_file_paths") or []]
-    for f in files:
-        with open(f, "rb") as stream:
-            for _schema, channel, msg in make_reader(stream).iter_messages(topics=list(seen)):
-                kind, gid, seq = _event(msg.data)
-                seen[channel.topic][0 if kind < 2 else 1].add((gid, seq))
+    for topic, _type, _log, _pub, _seq, data in raw_messages(bag_path, list(seen)):
+        kind, gid, seq = _event(data, topic)
+        seen[topic][0 if kind < 2 else 1].add((gid, seq))
     return [{"name": tm["name"][:-len(SERVICE_EVENT_SUFFIX)], "type": tm["type"][:-len("_Event")],
              "serialization_format": tm["serialization_format"],
              "request_count": len(seen[tm["name"]][0]), "response_count": len(seen[tm["name"]][1])}
             for tm in topics]
+
+
+def verify_lines(bag_path) -> list[str]:
+    """``--verify``: every MCAP file of the bag read whole, every chunk decompressed and its CRC
+    checked (:func:`dualarm_sim.recordings.container.verify`); a line per file. BagError at the first fault."""
+    bag = locate(bag_path)
+    lines = []
+    for f in bag.files:
+        v = verify(f)
+        lines.append(f"Verified:          {f.name}: {v['chunks']} chunks, {v['messages']} messages, every CRC matches")
+    return lines
 
 
 def main(args: argparse.Namespace) -> int:
@@ -400,5 +296,7 @@ def main(args: argparse.Namespace) -> int:
                        if not is_service_event_topic(t["topic_metadata"]["name"], t["topic_metadata"]["type"]))
     else:
         text = format_bag_metadata(md, qos=args.qos) + "\n"
+    if args.verify:
+        text += "".join(line + "\n" for line in verify_lines(args.bag_path))
     sys.stdout.write(text)
     return 0

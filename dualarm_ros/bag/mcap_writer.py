@@ -33,7 +33,7 @@ from mcap.opcode import Opcode
 from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
                           Schema, Statistics, SummaryOffset)
 
-from .errors import BagError
+from dualarm_sim.recordings.errors import BagError
 
 MAGIC = b"\x89MCAP0\r\n"
 #: opcode, record length, channel id, sequence, log time, publish time: a Message record's head.

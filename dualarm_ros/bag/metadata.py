@@ -28,7 +28,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import BagError
+from dualarm_sim.recordings.errors import BagError
 
 METADATA_VERSION = 9
 STORAGE_ID = "mcap"
@@ -57,22 +57,10 @@ class _YamlCppDumper(yaml.SafeDumper):
 
 
 #: run_all gives the recorder the run's scenario, overrides, clock and duration as JSON in
-#: this environment variable; the recorder stores it as the bag's custom_data ``dualarm.run``,
-#: so tools that name or rebuild a run (analyze's comparison and animation) need no guess.
+#: this environment variable; the recorder stores it as the bag's custom_data
+#: (:data:`~dualarm_sim.recordings.metadata.RUN_INFO_KEY`, read by
+#: :func:`~dualarm_sim.recordings.metadata.run_info`), so tools that name or rebuild a run need no guess.
 RUN_INFO_ENV = "DUALARM_RUN_INFO"
-RUN_INFO_KEY = "dualarm.run"
-
-
-def run_info_of(bag_dir) -> dict | None:
-    """The run's ``dualarm.run`` record from ``bag_dir/metadata.yaml``, or None."""
-    import json
-
-    try:
-        md = yaml.safe_load((Path(bag_dir) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        text = (md.get("custom_data") or {}).get(RUN_INFO_KEY)
-        return json.loads(text) if text else None
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
-        return None
 
 
 def _represent_str(dumper, s: str):
@@ -135,12 +123,6 @@ def qos_string(profiles: list[dict]) -> str:
     return dump_yaml(list(profiles))
 
 
-def parse_qos_string(text: str) -> list[dict]:
-    """The profiles of a channel's ``offered_qos_profiles`` string (none for an empty one)."""
-    v = yaml.safe_load(text) if text else []
-    return v or []
-
-
 # --------------------------------------------------------------------- metadata
 def bag_metadata(file_name: str, topics: list[dict], start_ns: int | None, end_ns: int | None,
                  custom_data: dict | None = None, ros_distro: str | None = None) -> dict:
@@ -188,14 +170,3 @@ def write_metadata_yaml(bag_dir: Path, metadata: dict) -> Path:
     except OSError as err:
         raise BagError(f"cannot write {path}: {err.strerror or err}") from None
     return path
-
-
-def read_metadata_yaml(bag_dir: Path) -> dict:
-    """The ``rosbag2_bagfile_information`` of ``bag_dir/metadata.yaml``."""
-    path = Path(bag_dir) / "metadata.yaml"
-    try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-    except OSError as err:
-        raise BagError(f"cannot read {path}: {err.strerror or err}") from None
-    except (yaml.YAMLError, TypeError, KeyError) as err:
-        raise BagError(f"{path} is not rosbag2 metadata: {type(err).__name__}: {err}") from None

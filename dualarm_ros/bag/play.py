@@ -37,8 +37,10 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import BagError
-from .play_source import END_OF_PASS, BagTopic, ReaderProcess, bag_summary, offered_qos
+from dualarm_sim.recordings.errors import BagError
+from dualarm_sim.recordings.reader import BagTopic, bag_topics
+
+from .play_source import END_OF_PASS, ReaderProcess, offered_qos
 
 HELP = "Play a bag back: its messages on their topics with the recorded timing and QoS"
 
@@ -497,7 +499,7 @@ def _start_ros(args):
 def main(args: argparse.Namespace) -> int:
     """Play ``args.bag``; 0 when played to the end or stopped, 2 for a bag or option that is refused."""
     try:
-        all_topics, start_ns, end_ns = bag_summary(args.bag)
+        all_topics, start_ns, end_ns = bag_topics(args.bag)
         topics = _played_topics(args, all_topics)
         _check_range(args, start_ns, end_ns)
         topics = _publishable(args, topics)

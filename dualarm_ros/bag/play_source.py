@@ -1,13 +1,15 @@
-"""What ``bag play`` plays: a bag's topics, their QoS, and its messages read in a process of their own.
+"""What ``bag play`` plays: the QoS of a topic's publisher, and the bag's messages read in a
+process of their own.
 
-:func:`bag_summary` reads the topics (type, offered QoS profiles, count) and the time
-range from the MCAP summaries, so any rosbag2 MCAP bag plays, with or without
-``metadata.yaml``; :func:`offered_qos` turns a topic's recorded offers into the QoS of
-its publisher. :class:`ReaderProcess` decodes the MCAP chunks in a child process and
-hands the messages over a pipe: decoding a chunk holds the GIL for 0.1-0.5 s at a
-time (measured on a 10 s sim-clock bag: 1 % of messages took more than 0.9 ms to come
-out of the MCAP reader), which in a thread of the player made messages leave up to
-100 ms late.
+The topics (type, offered QoS profiles, count) and the time range come from the MCAP
+summaries (:func:`dualarm_sim.recordings.reader.bag_topics`), so any rosbag2 MCAP bag
+plays, with or without ``metadata.yaml``; :func:`offered_qos` turns a topic's recorded
+offers into the QoS of its publisher. :class:`ReaderProcess` reads the MCAP chunks
+(:func:`dualarm_sim.recordings.reader.raw_messages`) in a child process and hands the
+messages over a pipe: decoding a chunk holds the GIL for 0.1-0.5 s at a time (measured on a
+10 s sim-clock bag: 1 % of messages took more than 0.9 ms to come out of the MCAP reader),
+which in a thread of the player made messages leave up to 100 ms late. A bag that turns
+out damaged while it plays stops the child with one line, which the player reports.
 """
 
 from __future__ import annotations
@@ -22,16 +24,14 @@ import sys
 import threading
 from pathlib import Path
 
-from .errors import BagError
-from .metadata import parse_qos_string
-from .reader import mcap_files, read_messages
+from dualarm_sim.recordings.errors import BagError
+from dualarm_sim.recordings.reader import raw_messages
 
 #: The depth a keep-all publisher asks for (a resource hint): 1 s of a 1 kHz stream, the
 #: observers' depth (``runtime/topics.OBSERVER_DEPTH``).
 UNKNOWN_DEPTH = 1000
 #: A message on the pipe: log time (ns), topic index, length of the CDR bytes that follow.
 _HEADER = struct.Struct("<qII")
-_REPAIR = "`python -m dualarm_ros.record --repair {bag}` makes a killed recorder's bag playable"
 #: The topic index of the record that ends a pass over the bag.
 END_OF_PASS = 0xFFFFFFFF
 #: The pipe's buffer (Linux F_SETPIPE_SZ), and the size of the blocks read from it.
@@ -41,68 +41,6 @@ PIPE_BYTES = 1 << 20
 AHEAD_BYTES = 64 << 20
 #: Blocks in memory before the first message is sent.
 PRIME_BLOCKS = 4
-
-
-# ------------------------------------------------------------------------ the bag
-class BagTopic:
-    """One topic of the bag: name, type, offered QoS profiles and message count."""
-
-    __slots__ = ("name", "type_name", "offers", "count")
-
-    def __init__(self, name: str, type_name: str, offers: list[dict], count: int):
-        self.name, self.type_name, self.offers, self.count = name, type_name, offers, count
-
-
-def bag_summary(bag) -> tuple[dict[str, BagTopic], int, int]:
-    """Topics (name -> :class:`BagTopic`), first and last log time (ns) from the MCAP summaries.
-
-    Raises
-    ------
-    BagError
-        For a path that is not a bag, or an MCAP file without a summary.
-    """
-    from mcap.reader import make_reader
-
-    bag = Path(bag)
-    files = [bag] if bag.is_file() else mcap_files(bag) if bag.is_dir() else None
-    if files is None:
-        raise BagError(f"{bag}: no such bag directory or file")
-    topics: dict[str, BagTopic] = {}
-    start, end = None, None
-    for path in files:
-        try:
-            with open(path, "rb") as f:
-                summary = make_reader(f).get_summary()
-        except OSError as err:
-            raise BagError(f"{path}: cannot read it: {err.strerror or err}") from None
-        except Exception as err:    # the mcap reader's own errors: a truncated or foreign file
-            raise BagError(f"{path}: not a complete MCAP file ({type(err).__name__}: {err}); "
-                           f"{_REPAIR.format(bag=bag)}") from None
-        if summary is None or summary.statistics is None:
-            raise BagError(f"{path} has no MCAP summary (its recorder was killed?); {_REPAIR.format(bag=bag)}")
-        stats = summary.statistics
-        for cid, ch in summary.channels.items():
-            schema = summary.schemas.get(ch.schema_id)
-            t = topics.setdefault(ch.topic, BagTopic(ch.topic, schema.name if schema else "",
-                                                     parse_qos_string(ch.metadata.get("offered_qos_profiles", "")), 0))
-            t.count += stats.channel_message_counts.get(cid, 0)
-        if stats.message_count:
-            start = stats.message_start_time if start is None else min(start, stats.message_start_time)
-            end = stats.message_end_time if end is None else max(end, stats.message_end_time)
-    return topics, start or 0, end or 0
-
-
-def _messages(bag: Path, topics: list[str]):
-    """(log_ns, topic, cdr bytes) of a bag directory or a single MCAP file, in log-time order."""
-    if bag.is_dir():
-        for topic, _ty, log_ns, _pub, _seq, data in read_messages(bag, topics):
-            yield log_ns, topic, data
-        return
-    from mcap.reader import make_reader
-
-    with open(bag, "rb") as f:
-        for _schema, channel, msg in make_reader(f).iter_messages(topics=topics):
-            yield msg.log_time, channel.topic, msg.data
 
 
 def offered_qos(offers: list[dict], count: int):
@@ -160,12 +98,13 @@ class ReaderProcess:
         spec = json.dumps({"bag": str(bag), "topics": self.topics, "start_ns": start_ns, "loop": loop})
         self.proc = subprocess.Popen(
             [sys.executable, "-c", "from dualarm_ros.bag.play_source import reader_main; reader_main()", spec],
-            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent, bufsize=0)
+            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=die_with_parent,
+            bufsize=0)
         _grow_pipe(self.proc.stdout.fileno())
         # A pump thread moves the pipe into memory (os.read releases the GIL; it holds it only
         # to queue a block), so the child can run :data:`AHEAD_BYTES` ahead, not only a pipe's worth.
         self.blocks: queue.Queue = queue.Queue(AHEAD_BYTES // PIPE_BYTES)
-        self.buf, self.pos = b"", 0
+        self.buf, self.pos, self.error = b"", 0, b""
         self.pump = threading.Thread(target=self._pump, name="bag-pipe", daemon=True)
         self.pump.start()
 
@@ -199,7 +138,8 @@ class ReaderProcess:
         if len(head) < _HEADER.size:
             self.close()
             if self.proc.returncode not in (0, None, -signal.SIGTERM):
-                raise BagError(f"reading the bag failed (reader exit code {self.proc.returncode})")
+                why = self.error.decode(errors="replace").strip().splitlines()
+                raise BagError(why[-1] if why else f"reading the bag failed (reader exit code {self.proc.returncode})")
             return None
         log_ns, index, size = _HEADER.unpack(head)
         return log_ns, index, (self._read(size) if size else b"")
@@ -224,6 +164,9 @@ class ReaderProcess:
             self.proc.kill()
             self.proc.wait()
         self.proc.stdout.close()
+        if not self.proc.stderr.closed:
+            self.error = self.proc.stderr.read()
+            self.proc.stderr.close()
         while self.blocks.qsize():      # unblock a pump waiting on a full queue
             self.blocks.get_nowait()
 
@@ -248,7 +191,7 @@ def reader_main() -> None:
     pack = _HEADER.pack
     try:
         while True:
-            for log_ns, topic, data in _messages(bag, topics):
+            for topic, _type, log_ns, _pub, _seq, data in raw_messages(bag, topics):
                 if log_ns >= start_ns:
                     out.write(pack(log_ns, index[topic], len(data)))
                     out.write(data)
@@ -258,3 +201,7 @@ def reader_main() -> None:
                 return
     except BrokenPipeError:     # the player is gone
         os.dup2(os.open(os.devnull, os.O_WRONLY), out.fileno())
+    except BagError as err:     # a damaged chunk: one line for the player to report
+        out.flush()
+        print(err, file=sys.stderr, flush=True)
+        sys.exit(2)

@@ -1,9 +1,10 @@
 """Repair: make a bag whose recorder was killed readable again.
 
 After a SIGKILL the MCAP has no summary and the bag no ``metadata.yaml``. Every complete
-record is salvaged (a chunk cut short or failing its CRC ends the salvage, so at most the
-open chunk is lost), the MCAP is rewritten from them, and ``metadata.yaml`` is rebuilt
-from the MCAP's channels, schemas and statistics.
+record is salvaged (:func:`dualarm_sim.recordings.container.salvage`: a record cut short or
+a chunk failing its CRC ends the salvage, so at most the open chunk is lost), the MCAP is
+rewritten from them, and ``metadata.yaml`` is rebuilt from the MCAP's channels, schemas and
+statistics. A file that is not MCAP, or holds no complete record, is refused and left as it is.
 """
 
 from __future__ import annotations
@@ -12,34 +13,46 @@ import os
 import time
 from pathlib import Path
 
-import yaml
+from dualarm_sim.recordings.container import McapFile, has_summary, salvage
+from dualarm_sim.recordings.errors import BagError, NoSuchBag, NotABag
+from dualarm_sim.recordings.paths import is_mcap
+from dualarm_sim.recordings.reader import file_facts
 
 from .compression import compression_type
-from .errors import BagError
-from .metadata import bag_metadata, parse_qos_string, write_metadata_yaml
-from .reader import summary_ok
+from .metadata import bag_metadata, write_metadata_yaml
 from .writer import CHUNK_BYTES
 
 
-def repair(bag_dir, compression: str = "zstd") -> dict:
+def repair(bag, compression: str = "zstd") -> dict:
     """Make a bag whose recorder was killed readable again; returns a report dict.
 
-    The MCAP is rewritten from its complete records when its summary is missing
-    (the truncated original is replaced only after the new file is complete), and
-    ``metadata.yaml`` is rebuilt from the MCAP (channels, schemas, counts, times), keeping
-    ``custom_data`` and ``ros_distro`` from the file's ``rosbag2`` metadata record.
-    ``compression`` (a name of :data:`~dualarm_ros.bag.compression.COMPRESSION`) is that
-    of the rewritten chunks.
+    ``bag`` is a bag directory (its first ``.mcap``; ``metadata.yaml`` is rebuilt) or one
+    ``.mcap`` file (rewritten alone). The MCAP is rewritten from its complete records when
+    its summary is missing (the truncated original is replaced only after the new file is
+    complete), and ``metadata.yaml`` is rebuilt from the MCAP (channels, schemas, counts,
+    times), keeping ``custom_data`` and ``ros_distro`` from the file's ``rosbag2`` metadata
+    record. ``compression`` (a name of :data:`~dualarm_ros.bag.compression.COMPRESSION`) is
+    that of the rewritten chunks.
     """
     comp = compression_type(compression)  # a bad name fails before anything is touched
-    bag_dir = Path(bag_dir)
-    files = sorted(bag_dir.glob("*.mcap"))
-    if not files:
-        raise BagError(f"cannot repair {bag_dir}: no .mcap file in it")
-    path = files[0]
+    bag = Path(bag)
+    if not bag.exists():
+        raise NoSuchBag(f"cannot repair {bag}: no such path")
+    if bag.is_file():
+        path = bag
+    else:
+        files = sorted(p for p in bag.glob("*.mcap") if p.is_file())
+        if not files:
+            raise NotABag(f"cannot repair {bag}: no .mcap file in it")
+        path = files[0]
+    if not is_mcap(path):
+        raise NotABag(f"cannot repair {path}: not an MCAP file (it does not start with the MCAP magic); left as it is")
     report = {"file": str(path), "rewritten": False}
-    if not summary_ok(path):
-        schemas, channels, messages, meta, error = _salvage(path)
+    if not has_summary(path):
+        schemas, channels, messages, meta, error = salvage(path)
+        if not (schemas or channels or messages or meta):
+            raise BagError(f"cannot repair {path}: it holds no complete MCAP record ({error or 'nothing after the magic'})"
+                           "; left as it is")
         report.update(rewritten=True, salvage_stopped_at=error, messages_salvaged=len(messages))
         tmp = path.with_suffix(".mcap.repairing")
         try:
@@ -49,34 +62,7 @@ def repair(bag_dir, compression: str = "zstd") -> dict:
             raise BagError(f"cannot repair {path}: writing the repaired copy {tmp} failed: "
                            f"{err.strerror or err} (it needs about as much free space as the original)") from None
         os.replace(tmp, path)
-    return _rebuild_metadata(bag_dir, path, report)
-
-
-def _salvage(path: Path):
-    """Every complete record of a (possibly truncated) MCAP, in file order.
-
-    Returns (schemas, channels, messages, rosbag2 metadata dict or None, error or None);
-    a chunk cut short (or failing its CRC) ends the salvage: at most the open chunk is lost.
-    """
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
-
-    schemas, channels, messages, meta, error = {}, {}, [], None, None
-    with open(path, "rb") as f:
-        reader = StreamReader(f, emit_chunks=False, validate_crcs=True)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    messages.append(rec)
-                elif isinstance(rec, Metadata) and rec.name == "rosbag2":
-                    meta = rec.metadata
-        except Exception as err:  # truncated or corrupt tail
-            error = f"{type(err).__name__}: {err}"
-    return schemas, channels, messages, meta, error
+    return _rebuild_metadata(None if bag.is_file() else bag, path, report)
 
 
 def _rewrite(tmp: Path, schemas, channels, messages, meta, compression) -> None:
@@ -90,39 +76,25 @@ def _rewrite(tmp: Path, schemas, channels, messages, meta, compression) -> None:
                for c in channels.values()}
         if meta is not None:
             w.add_metadata("rosbag2", meta)
-        for m in sorted(messages, key=lambda m: m.log_time):
+        for m in sorted((m for m in messages if m.channel_id in cid), key=lambda m: m.log_time):
             w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
         w.finish()
         os.fsync(f.fileno())
 
 
-def _rebuild_metadata(bag_dir: Path, path: Path, report: dict) -> dict:
-    """metadata.yaml from a complete MCAP (channels, schemas, statistics, rosbag2 record)."""
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        meta = None
-        for m in reader.iter_metadata():
-            if m.name == "rosbag2":
-                meta = m.metadata
-    custom, distro = None, None
-    if meta and meta.get("serialized_metadata"):
-        old = yaml.safe_load(meta["serialized_metadata"]) or {}
-        custom, distro = old.get("custom_data"), old.get("ros_distro")
-    stats = summary.statistics
-    topics = []
-    for c in sorted(summary.channels.values(), key=lambda c: c.id):
-        topics.append({"name": c.topic, "type": summary.schemas[c.schema_id].name,
-                       "offered_qos_profiles": parse_qos_string(c.metadata.get("offered_qos_profiles", "")),
-                       "type_description_hash": c.metadata.get("topic_type_hash", ""),
-                       "message_count": int(stats.channel_message_counts.get(c.id, 0))})
-    custom = dict(custom or {})
+def _rebuild_metadata(bag_dir: Path | None, path: Path, report: dict) -> dict:
+    """metadata.yaml (in ``bag_dir``; none for a single file) from a complete MCAP: channels,
+    schemas, statistics and its rosbag2 record."""
+    with McapFile(path) as f:
+        facts = file_facts(f)
+    topics = [dict(t["topic_metadata"], message_count=t["message_count"]) for t in facts["topics"]]
+    report.update(message_count=facts["count"], topics={t["name"]: t["message_count"] for t in topics})
+    if bag_dir is None:
+        return report
+    custom = dict(facts["custom_data"] or {})
     custom["dualarm.repaired"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    empty = stats.message_count == 0
-    md = bag_metadata(path.name, topics, None if empty else stats.message_start_time,
-                      None if empty else stats.message_end_time, custom, distro)
+    empty = facts["count"] == 0
+    md = bag_metadata(path.name, topics, None if empty else facts["start"], None if empty else facts["end"], custom,
+                      facts["ros_distro"] or None)
     write_metadata_yaml(bag_dir, md)
-    report.update(message_count=stats.message_count, topics={t["name"]: t["message_count"] for t in topics})
     return report

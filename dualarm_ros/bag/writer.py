@@ -18,9 +18,10 @@ import os
 import shutil
 from pathlib import Path
 
+from dualarm_sim.recordings.errors import BagError
+
 from .compression import chunk_compression, compression_type
 from .definitions import message_definition
-from .errors import BagError
 from .mcap_writer import McapWriter
 from .metadata import bag_metadata, qos_string, serialized_metadata, write_metadata_yaml
 

@@ -13,7 +13,7 @@ the arms move in the x-y plane), the tracking error ``e = x - x_d``, the interna
 error ``F_I - F_Id`` of each arm, the commanded joint torques, the diagnostics and the
 parameters panel. A plot picks a ``/controller/state`` entry by its index in
 ``position``; the index is that of its label in ``name``
-(:func:`dualarm_ros.runtime.topics.controller_state_names`), so each series carries
+(:func:`dualarm_sim.names.controller_state_names`), so each series carries
 the entry's name as its label; the number of arms decides the indices.
 
 The 3D view is orthographic, from above, centred on the cell: its height is the box
@@ -97,7 +97,7 @@ def topics() -> list[str]:
 
 def layout(sc) -> dict:
     """The layout for scenario ``sc`` (its arms decide the plots' indices and the 3D view)."""
-    from ..runtime.topics import controller_state_names, internal_force_names, joint_names
+    from dualarm_sim.names import controller_state_names, internal_force_names, joint_names
 
     k = sc.k
     names = controller_state_names(k)

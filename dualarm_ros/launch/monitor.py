@@ -14,9 +14,11 @@ import time
 import numpy as np
 
 from dualarm_sim.metrics import PAPER_INSTANTS, mse_at_instants
+from dualarm_sim.run_arrays import RunArrays
+from dualarm_sim.ticks import step_ns, tick_of
 
 from ..nodes.collector import load_collected
-from ..runtime.stamps import stamp_to_ns, step_ns, tick_of
+from ..runtime.stamps import stamp_to_ns
 from .events import EventLog
 
 class Monitor:
@@ -155,7 +157,7 @@ class Monitor:
         from rclpy.serialization import deserialize_message
 
         from ..runtime.cdr import joint_state_template, odometry_template
-        from ..runtime.topics import controller_state_names
+        from dualarm_sim.names import controller_state_names
 
         if key == "object":
             tpl = odometry_template("world", "object")
@@ -194,7 +196,7 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
     are in a /controller/state ``name`` list of ``k`` arms (by name: the message grew
     fields before, the load estimate after the torques, and may grow again).
 
-    >>> from dualarm_ros.runtime.topics import controller_state_names
+    >>> from dualarm_sim.names import controller_state_names
     >>> i_e, i_FI, i_tau = state_fields(controller_state_names(2), 2)
     >>> i_e, i_FI, i_tau
     ([0, 1], [10, 11, 12, 13], [14, 15, 16, 17])
@@ -203,7 +205,7 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
     ...
     ValueError: /controller/state has no e_y (its names: e_x)
     """
-    from ..runtime.topics import internal_force_names, joint_names
+    from dualarm_sim.names import e_FI_names, tau_names
 
     where = {n: i for i, n in enumerate(names)}
 
@@ -213,12 +215,13 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
             raise ValueError(f"/controller/state has no {', '.join(missing)} (its names: {', '.join(names)})")
         return [where[n] for n in wanted]
 
-    return (at(["e_x", "e_y"]), at([f"e_FI_{n}" for n in internal_force_names(k)]),
-            at([f"tau_{n}" for n in joint_names(k)]))
+    return at(["e_x", "e_y"]), at(e_FI_names(k)), at(tau_names(k))
 
 
-def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
-    """Arrays aligned on plant ticks, as dualarm_sim.simulate lays them out.
+def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> tuple[RunArrays, dict]:
+    """The run's arrays on plant ticks (:class:`~dualarm_sim.run_arrays.RunArrays`, laid out as
+    dualarm_sim.simulate lays them out), and the object states collected on the sim clock
+    (``x_all_ticks``, ``x_all``) for the equivalence check.
 
     Row i is plant tick ``ticks[i]`` (time ``t[i]``): the tracking error e of the state of
     that tick, the torque tau commanded for the period [t, t + dt) that starts there, and
@@ -240,10 +243,12 @@ def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> dict:
         e_FI[kk - 1] = tuple(pos[i] for i in i_FI)  # measured sample of tick kk - 1
         tau[kk] = tuple(pos[i] for i in i_tau)  # commanded for [t, t + dt)
     ticks = sorted(set(e) & set(e_FI) & set(tau))
-    return {"ticks": np.array(ticks, dtype=np.int64), "t": np.array([kk * dt for kk in ticks]),
-            "e": np.array([e[kk] for kk in ticks]), "e_FI": np.array([e_FI[kk] for kk in ticks]),
-            "tau": np.array([tau[kk] for kk in ticks]).reshape(len(ticks), k, 2),
-            "x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
+    n = len(ticks)
+    arrays = RunArrays(ticks=np.array(ticks, dtype=np.int64), t=np.array([kk * dt for kk in ticks]),
+                       e=np.array([e[kk] for kk in ticks]).reshape(n, 2),
+                       e_FI=np.array([e_FI[kk] for kk in ticks]).reshape(n, 2 * k),
+                       tau=np.array([tau[kk] for kk in ticks]).reshape(n, k, 2))
+    return arrays, {"x_all_ticks": np.array(sorted(x)), "x_all": np.array([x[kk] for kk in sorted(x)])}
 
 
 #: A restarted controller's pause in the controller-state stream is longer than this (s of
@@ -259,7 +264,7 @@ DEATH_LOOKBACK_S = 0.5
 RECOVERED_M = 1e-3
 
 
-def recovery(ev: dict, arrays: dict, dt: float) -> dict:
+def recovery(ev: dict, arrays: RunArrays, dt: float) -> dict:
     """Add to a restart event: when commands resumed and when tracking recovered (plant time).
 
     The gap is found in the controller-state stream: the first pause longer than
@@ -269,7 +274,7 @@ def recovery(ev: dict, arrays: dict, dt: float) -> dict:
     |e| stays below :data:`RECOVERED_M` for 0.1 s.
     """
     ev = dict(ev)
-    t, e = arrays["t"], arrays["e"]
+    t, e = arrays.t, arrays.e
     if t.size < 2:
         return ev
     start = int(np.searchsorted(t, ev["died_at_s"] - DEATH_LOOKBACK_S))
@@ -329,7 +334,7 @@ def _rms_max(v) -> tuple[float, float]:
     return float(np.sqrt(np.mean(v ** 2))), float(np.max(np.abs(v)))
 
 
-def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0) -> dict:
+def command_timing(arrays: RunArrays, plant_timing: dict, dt: float, t0: float = 1.0) -> dict:
     """The figures that a late command or the safe hold spoils, over the ticks they did not.
 
     ``plant_timing`` is the plant's timing file (``run_all --timing``): its
@@ -342,7 +347,7 @@ def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0)
     """
     late = np.asarray(plant_timing.get("late_command_ticks", []), dtype=np.int64)
     hold = np.asarray(plant_timing.get("hold_ticks", []), dtype=np.int64)
-    ticks, t, e_FI = arrays["ticks"], arrays["t"], arrays["e_FI"]
+    ticks, t, e_FI = arrays.ticks, arrays.t, arrays.e_FI
     keep = t >= t0 - 1e-9
     ok = in_time_mask(ticks, late, hold)
     rms_in, max_in = _rms_max(e_FI[keep & ok])
@@ -360,7 +365,7 @@ def command_timing(arrays: dict, plant_timing: dict, dt: float, t0: float = 1.0)
             "internal_force_error_in_time_rms_N": rms_in, "internal_force_error_in_time_max_N": max_in,
             "late_affected_ticks": int(np.count_nonzero(keep & ~ok)),
             "internal_force_error_late_rms_N": rms_late, "internal_force_error_late_max_N": max_late,
-            "mse_in_time": mse_at_instants(t, arrays["e"], kept), "mse_instants_in_time": len(kept),
+            "mse_in_time": mse_at_instants(t, arrays.e, kept), "mse_instants_in_time": len(kept),
             "mse_instants_after_hold": after_hold}
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize, tracking_lost
+from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize_arrays, tracking_lost
 
 from .monitor import collect, command_timing
 
@@ -294,13 +294,13 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
     internal-force error over ticks commanded in time and the late ones apart
     (:func:`command_timing`)."""
-    arrays = collect(mon, epoch_ns, sc.sim.dt, sc.k)
-    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": int(arrays["t"].size)}
+    arrays, objects = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": arrays.size}
     ctx = run_context(args, sc)
     out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
-    if arrays["t"].size:
-        out.update(summarize(arrays["t"], arrays["e"], arrays["e_FI"], arrays["tau"], t0=METRIC_T0_S))
-        out["tracking_lost_at_s"] = tracking_lost(arrays["t"], arrays["e"])
+    if arrays.size:
+        out.update(summarize_arrays(arrays, t0=METRIC_T0_S))
+        out["tracking_lost_at_s"] = tracking_lost(arrays.t, arrays.e)
         if plant_timing is not None:
             out.update(command_timing(arrays, plant_timing, sc.sim.dt, t0=METRIC_T0_S))
     ctrl = mon.diag.get("dualarm/controller")
@@ -310,7 +310,7 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     if "safe_holds" not in out and plant:
         # No timing file: the plant's last 1 s report (it misses a hold in the last second).
         out["safe_holds"] = int(plant[2].get("watchdog_engagements", 0))
-    last_state = arrays["t"][-1] + sc.sim.dt if arrays["t"].size else 0.0  # rows end a tick before the last state
+    last_state = arrays.t[-1] + sc.sim.dt if arrays.size else 0.0  # rows end a tick before the last state
     plant_t = float(plant[2].get("sim_time_s", 0.0)) if plant else 0.0
     out["plant_time_reached_s"] = round(max(last_state, plant_t), 6)
     out["wall_time_s"] = wall
@@ -318,11 +318,11 @@ def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict 
     if args.clock == "sim":  # on the wall clock it is 1 plus start-up: no figure
         out["wall_s_per_sim_s"] = wall / max(args.duration, 1e-9)
     out.update(timeline(mon.log, epoch_ns))
-    out["metric_window_s"] = [METRIC_T0_S, float(arrays["t"][-1]) if arrays["t"].size else None]
+    out["metric_window_s"] = [METRIC_T0_S, float(arrays.t[-1]) if arrays.size else None]
     out["units"] = {k: v for k, v in UNITS.items() if k in out}
-    out["windows"] = {k: v for k, v in windows(arrays["t"]).items() if k in out}
+    out["windows"] = {k: v for k, v in windows(arrays.t).items() if k in out}
     out["scenario_values"] = _scenario_values(sc)
-    out["_arrays"] = {k: v for k, v in arrays.items()}
+    out["_arrays"] = (arrays, objects)  # for run_all: run.npz (taken out of the summary before it is written)
     return out
 
 

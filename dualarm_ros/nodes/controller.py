@@ -50,7 +50,9 @@ from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingMode
                                     Measurement, make_controller)
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer, StreamedReference
+from dualarm_sim.names import controller_state_names, internal_force_names, joint_names
 from dualarm_sim.sensing import object_state_from_joints
+from dualarm_sim.ticks import step_ns, tick_of
 from rclpy.serialization import deserialize_message
 
 from ..runtime.cdr import float64_multiarray_template, joint_state_template, wrench_template
@@ -61,12 +63,11 @@ from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import run_node
-from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from ..runtime.stamps import NS_PER_S, stamp_to_ns
 from .reference_windows import WindowRefused, internal_force_window, trajectory_window
 from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.rcl import publish_waiting, raw_publish
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
-                              internal_force_names, joint_names, qos_reference, stream_qos)
+from ..runtime.topics import MATCH_SETTLE_S, QOS_STREAM, qos_reference, stream_qos
 
 
 

@@ -51,7 +51,9 @@ from rclpy.serialization import deserialize_message
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.names import joint_names
 from dualarm_sim.safety import SafeHoldSupervisor
+from dualarm_sim.ticks import step_ns, tick_of
 
 from ..runtime.cdr import clock_template, joint_state_template, odometry_template, wrench_template
 from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
@@ -60,11 +62,10 @@ from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.process import fatal, run_node
-from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from ..runtime.stamps import NS_PER_S, stamp_to_ns
 from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.rcl import publish_waiting, raw_publish
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names,
-                              stream_qos)
+from ..runtime.topics import MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, stream_qos
 
 
 

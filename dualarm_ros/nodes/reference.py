@@ -32,8 +32,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.names import internal_force_names
 from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
+from dualarm_sim.ticks import step_ns
 
 from ..runtime.cdr import joint_trajectory_cdr
 from ..runtime.diagnostics import Counter, publish_status, sent_counts
@@ -42,8 +44,8 @@ from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters
 from ..runtime.process import fatal, run_node
 from ..runtime.rcl import refresh_sim_time
-from ..runtime.stamps import NS_PER_S, step_ns
-from ..runtime.topics import internal_force_names, qos_reference
+from ..runtime.stamps import NS_PER_S
+from ..runtime.topics import qos_reference
 from .reference_windows import TRAJECTORY_NAMES
 
 

@@ -56,7 +56,7 @@ def trajectory_window(msg, epoch_ns: int, dt_ns: int) -> tuple[int | None, list]
 def internal_force_window(msg, names: list[str], epoch_ns: int, dt_ns: int) -> list[tuple[int, tuple]]:
     """``[(tick, F_Id), ...]`` of an internal-force window; each point holds until the next.
 
-    ``names`` are the node's F_Id components (:func:`dualarm_ros.runtime.topics.internal_force_names`);
+    ``names`` are the node's F_Id components (:func:`dualarm_sim.names.internal_force_names`);
     every point has that many finite efforts, in strictly increasing time order. A window
     without points gives ``[]``.
     """

@@ -36,7 +36,9 @@ from visualization_msgs.msg import MarkerArray
 
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.scene import object_box, scene_at
+from dualarm_sim.ticks import step_ns
 
 from ..runtime.cdr import joint_state_template, wrench_template
 from ..runtime.diagnostics import finite
@@ -45,8 +47,8 @@ from ..runtime.parameters import ScenarioParameters
 from ..runtime.loop import DeadlineLoop
 from ..runtime.process import run_node
 from ..runtime.rcl import taker
-from ..runtime.stamps import NS_PER_S, step_ns
-from ..runtime.topics import QOS_STREAM, internal_force_names, joint_names, qos_reference
+from ..runtime.stamps import NS_PER_S
+from ..runtime.topics import QOS_STREAM, qos_reference
 from .markers import SceneSerializer
 from .reference_windows import WindowRefused, internal_force_window_bytes, trajectory_positions_bytes
 

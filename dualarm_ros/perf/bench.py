@@ -93,9 +93,9 @@ def targets_line() -> str:
 
 
 def _bag_counts(bag: Path) -> dict:
-    import yaml
+    from dualarm_sim.recordings.reader import bag_metadata
 
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    meta = bag_metadata(bag)
     return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
 
 
@@ -120,16 +120,18 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
     per_topic = {t: {"sent": n, "recorded": recorded.get(t, 0), "lost": max(0, n - recorded.get(t, 0))}
                  for t, n in sent.items()}
     # Ticks achieved: distinct plant ticks in [0, duration) that got a command, as recorded.
-    from ..bag import read_messages
+    from dualarm_sim.names import joint_names
+    from dualarm_sim.recordings.reader import raw_messages
+    from dualarm_sim.ticks import step_ns, tick_of
+
     from ..runtime.cdr import joint_state_template
-    from ..runtime.topics import joint_names
 
     tpl = joint_state_template(joint_names(k), ("effort",))
     answered = set()
     stamped = []
-    for _topic, _ty, _log, _pub, _seq, data in read_messages(work / "bag", topics=["/joint_commands"]):
+    for _topic, _ty, _log, _pub, _seq, data in raw_messages(work / "bag", topics=["/joint_commands"]):
         if tpl.matches(data):
-            kk = int(round((tpl.unpack(data)["stamp"] - epoch_ns) / (dt * 1e9)))
+            kk = tick_of(tpl.unpack(data)["stamp"], epoch_ns, step_ns(dt))
             answered.add(kk)
             stamped.append(kk)
     # Commands the plant should have received: those recorded up to the newest tick it

@@ -46,9 +46,9 @@ from dualarm_sim import cli
 
 
 def _bag_stats(bag: Path) -> tuple[dict, dict]:
-    import yaml
+    from dualarm_sim.recordings.reader import bag_metadata
 
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    meta = bag_metadata(bag)
     counts = {t["topic_metadata"]["name"]: int(t["message_count"]) for t in meta["topics_with_message_count"]}
     stats = json.loads(meta["custom_data"]["dualarm.recorder_stats"])
     return counts, stats

@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
+from dualarm_sim.recordings.reader import bag_metadata
 
 from ..runtime.process import cpu_ticks
 
@@ -152,7 +152,7 @@ def one_run(bag: Path, window: float, warm_up: float, extra: list[str], env: dic
             proc.wait()
         log.close()
     out = (bag.parent / "run_all.log").read_text()
-    md = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    md = bag_metadata(bag)
     stats = json.loads(md["custom_data"]["dualarm.recorder_stats"])
     gaps = sum(s["seq_gaps"] for s in stats.values() if s["publishers"] <= 1)
     seconds = md["duration"]["nanoseconds"] / 1e9

@@ -1,8 +1,8 @@
-"""Stamps and ticks: message times as integer nanoseconds, and the control tick they name."""
+"""Stamps of rclpy messages as integer nanoseconds (the tick a stamp names: :mod:`dualarm_sim.ticks`)."""
 
 from __future__ import annotations
 
-NS_PER_S = 1_000_000_000
+from dualarm_sim.ticks import NS_PER_S
 
 
 def stamp_to_ns(stamp) -> int:
@@ -15,24 +15,3 @@ def set_stamp(stamp, ns: int) -> None:
 
 def duration_to_ns(d) -> int:
     return d.sec * NS_PER_S + d.nanosec
-
-
-def step_ns(dt: float) -> int:
-    return int(round(dt * NS_PER_S))
-
-
-def tick_of(stamp_ns: int, epoch_ns: int, period_ns: int) -> int:
-    """The control tick a stamp names: ``(stamp - epoch) / period``, rounded to the nearest
-    tick (an exact half rounds down), in integers so no float ever moves a tick.
-
-    >>> tick_of(1_500_000_000, 1_000_000_000, 1_000_000)
-    500
-    >>> tick_of(1_000_000_400, 1_000_000_000, 1_000_000), tick_of(999_999_600, 1_000_000_000, 1_000_000)
-    (0, 0)
-    >>> tick_of(1_000_500_000, 1_000_000_000, 1_000_000), tick_of(1_000_500_001, 1_000_000_000, 1_000_000)
-    (0, 1)
-    """
-    k, rem = divmod(stamp_ns - epoch_ns, period_ns)
-    if rem > period_ns // 2:
-        k += 1
-    return k

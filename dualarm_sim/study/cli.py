@@ -199,7 +199,7 @@ def _figures(spec, rows, summary, out: Path) -> list[str]:
 
 def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
     """Simulate run ``run`` here; write ``metrics.json`` and the paper-style figures to ``out``."""
-    from ..figures import figure_info, paper_figures, result_arrays
+    from ..figures import figure_info, paper_figures
     from ..metrics import summarize_result
     from ..simulate import simulate
 
@@ -219,7 +219,9 @@ def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
     (out / "metrics.json").write_text(json.dumps(record, indent=2, default=list) + "\n")
     if res.t.size:
         info = figure_info(sc, "offline simulation", source=f"{spec_arg} run {run}")
-        paper_figures({f"run {run}": result_arrays(res)}, out, info)
+        from ..run_arrays import RunArrays
+
+        paper_figures({f"run {run}": RunArrays.from_result(res)}, out, info)
     vals = ", ".join(f"{k} = {v}" for k, v in overrides.items())
     print(f"study {spec.name} run {run}: {vals}")
     print(f"  status {record['status']}" + (f" at {metrics['diverged_at_s']:.4f} s: {metrics['cause']}"
