@@ -130,9 +130,9 @@ def test_a_bag_without_metadata_is_read_from_its_mcap_summary(bag, tmp_path):
     assert err2.splitlines() == [f"info: {copy} has no metadata.yaml; read the MCAP summary instead"]
 
     (copy / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9\n")
-    rc3, out3, err3 = run_info(copy)
-    assert rc3 == 0 and topics_of(out3) == topics_of(out)
-    assert len(err3.splitlines()) == 1 and "metadata.yaml is not YAML" in err3
+    rc3, out3, err3 = run_info(copy)  # a malformed metadata.yaml is refused, not guessed around
+    assert (rc3, out3) == (2, "")
+    assert len(err3.splitlines()) == 1 and f"{copy / 'metadata.yaml'} is not YAML" in err3, err3
 
 
 @pytest.mark.ros

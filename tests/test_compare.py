@@ -7,7 +7,8 @@ import sys
 
 import pytest
 
-from dualarm_ros.bag.metadata import run_info_of
+from dualarm_sim.recordings import bag_metadata
+from dualarm_sim.recordings.metadata import run_info
 
 pytestmark = pytest.mark.ros
 PY = sys.executable
@@ -25,7 +26,7 @@ def test_two_bags_compared_with_a_column_each(ros_env, tmp_path):
         _run(ros_env, "dualarm_ros.run_all", "--clock", "sim", "--duration", "1.5", "--no-viz",
              "--record", str(tmp_path / name), "-o", str(tmp_path / f"run_{name}"), *extra)
     # run_all's record in each bag's metadata names the run
-    assert run_info_of(tmp_path / "b") == {"scenario": "paper", "set": ["controller.K_I=2.0"], "params_file": None,
+    assert run_info(bag_metadata(tmp_path / "b")) == {"scenario": "paper", "set": ["controller.K_I=2.0"], "params_file": None,
                                            "clock": "sim", "duration_s": 1.5}
     out = _run(ros_env, "dualarm_ros.analyze", str(tmp_path / "a"), str(tmp_path / "b"), "-o", str(tmp_path / "cmp"))
     assert "analyze: compared 2 runs" in out.stdout

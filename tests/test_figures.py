@@ -18,12 +18,13 @@ pytest.importorskip("matplotlib")
 
 from dualarm_sim import figures  # noqa: E402
 from dualarm_sim.params import load_scenario  # noqa: E402
+from dualarm_sim.run_arrays import RunArrays  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 F_ID = np.array([5.0, 5.0, -5.0, -5.0])
 
 
-def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: bool = True) -> dict:
+def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: bool = True) -> RunArrays:
     """A 3 s run at 1 kHz: a decaying tracking error, a small e_FI ripple, one optional spike."""
     t = np.arange(0.0, 3.0, 0.001)
     x_d = np.stack([0.8 + 0.3 * np.cos(t)] * 2, axis=1)
@@ -31,10 +32,8 @@ def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: boo
     e_FI = 0.01 * np.sin(np.outer(t, [1.0, 2.0, 3.0, 4.0]))
     if spike_at is not None:
         e_FI[spike_at, 0] = spike
-    out = {"t": t, "x": x_d + e, "x_d": x_d, "e_FI": e_FI}
-    if with_F_Id:
-        out["F_Id"] = np.tile(F_ID, (t.size, 1))
-    return out
+    return RunArrays(ticks=np.arange(t.size), t=t, e=e, e_FI=e_FI, tau=np.zeros((t.size, 2, 2)), x=x_d + e,
+                     x_d=x_d, F_Id=np.tile(F_ID, (t.size, 1)) if with_F_Id else None)
 
 
 @pytest.fixture

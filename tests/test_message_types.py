@@ -4,7 +4,8 @@
 index of the ROS prefix, imported from that prefix. Each test plants a package in the
 directory a command runs in (on ``sys.path`` under ``python -m`` and ``python -c``) whose
 import writes a marker file: the marker must never appear, and every caller (bag play,
-analyze, the Foxglove bridge, the topic tool) answers with one line, not a traceback.
+the Foxglove bridge, the topic tool) answers with one line, not a traceback; analyze
+decodes by the definitions the bag stores and resolves no type at all.
 """
 
 import subprocess
@@ -121,15 +122,15 @@ def test_bag_play_plays_the_other_topics_and_names_the_refused_one(ros_env, tmp_
     assert not (tmp_path / MARKER).exists()
 
 
-def test_analyze_leaves_out_a_refused_type_with_one_line(tmp_path, monkeypatch, capsys):
-    from dualarm_ros.analysis import load
+def test_analyze_decodes_a_foreign_type_by_its_stored_definition_and_imports_nothing(tmp_path, monkeypatch):
+    """The library's reader decodes every topic by the ``ros2msg`` text the bag stores: a
+    type named by the data is never looked up, so nothing it names is imported."""
+    from dualarm_sim.recordings import read_recording
 
     plant(tmp_path, "evilpkg", "X")
     monkeypatch.syspath_prepend(str(tmp_path))  # as the working directory is under python -m
-    msgs = load(evil_bag(tmp_path / "bag", extra_ok=True))
-    assert list(msgs) == ["/ok"] and msgs["/ok"][0][3].data == "hi"
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and "message type 'evilpkg/msg/X' refused: evilpkg is not" in err[0], err
+    rec = read_recording(evil_bag(tmp_path / "bag", extra_ok=True))
+    assert rec.of("/ok")[0][3] == {"data": "hi"} and rec.of("/evil")[0][3] == {"a": 7}
     assert not (tmp_path / MARKER).exists()
 
 
