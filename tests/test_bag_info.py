@@ -149,7 +149,7 @@ def test_a_cut_bag_is_one_line_naming_repair_and_exit_2(bag, tmp_path, keep_meta
     assert len(err.splitlines()) == 1, err
     assert err.startswith("info: ") and f"{mcap} ends without its MCAP summary" in err
     assert f"python -m dualarm_ros.record --repair {copy}" in err
-    assert ("has no metadata.yaml" in err) is not keep_metadata
+    assert "metadata.yaml" not in err  # with or without it, what is wrong is the cut MCAP
 
     # and the advice works: after the repair, info reads the salvaged part
     subprocess.run([sys.executable, "-m", "dualarm_ros.record", "--repair", str(copy)], check=True,
@@ -225,7 +225,7 @@ def test_a_foreign_mcap_with_a_service(tmp_path):
 
 
 @pytest.mark.parametrize("make, message", [
-    (lambda d: None, "no such bag"),
+    (lambda d: None, ": no such path"),
     (lambda d: d.mkdir(), "has no metadata.yaml and no .mcap file: not a bag"),
     (lambda d: (d.mkdir(), write_foreign_mcap(d / "x_0.mcap", with_summary=False)),
      "ends without its MCAP summary"),
