@@ -347,3 +347,99 @@ def test_every_reader_error_is_a_bag_error():
     from dualarm_sim.recordings import BadMetadata, BadSchema, CorruptBag, IncompleteBag, NoSuchBag, NotABag
 
     assert all(issubclass(c, BagError) for c in (BadMetadata, BadSchema, CorruptBag, IncompleteBag, NoSuchBag, NotABag))
+
+
+# ------------------------------------------------------------------- fuzzing
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def _reads_or_refuses(bag) -> None:
+    """What every command does first: locate, metadata, every message decoded, every chunk
+    verified; each either succeeds or raises a BagError (never another exception)."""
+    from dualarm_sim.recordings import bag_metadata, locate, verify
+
+    try:
+        files = locate(bag)
+        bag_metadata(files)
+        read_recording(files)
+        for f in files.files:
+            verify(f)
+    except BagError as err:
+        assert "\n" not in str(err) and str(err), repr(err)
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_mutated_or_truncated_bag_is_read_or_refused_as_a_bag_error(good, tmp_path_factory, data):
+    raw = _mcap(good).read_bytes()
+    bag = shutil.copytree(good, tmp_path_factory.mktemp("fuzz") / "bag")
+    edits = data.draw(st.lists(st.tuples(st.integers(0, len(raw) - 1), st.integers(0, 255)), max_size=6))
+    mutated = bytearray(raw)
+    for at, value in edits:
+        mutated[at] = value
+    cut = data.draw(st.one_of(st.none(), st.integers(0, len(raw))))
+    _mcap(bag).write_bytes(bytes(mutated[:cut]))
+    t0 = time.perf_counter()
+    _reads_or_refuses(bag)
+    _reads_or_refuses(_mcap(bag))
+    assert time.perf_counter() - t0 < 5.0
+
+
+YAML_LEAF = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.floats(allow_nan=True),
+                      st.text(max_size=12))
+YAML_ANY = st.recursive(YAML_LEAF, lambda inner: st.one_of(st.lists(inner, max_size=4),
+                                                          st.dictionaries(st.text(max_size=8), inner, max_size=4)),
+                        max_leaves=12)
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_mutated_metadata_yaml_is_read_or_refused_as_a_bag_error(good, tmp_path_factory, data):
+    import yaml
+
+    bag = shutil.copytree(good, tmp_path_factory.mktemp("fuzz") / "bag")
+    meta = bag / "metadata.yaml"
+    doc = yaml.safe_load(meta.read_text())
+    info = doc["rosbag2_bagfile_information"]
+    how = data.draw(st.sampled_from(["value", "drop", "text"]))
+    if how == "value":
+        key = data.draw(st.sampled_from(sorted(info)))
+        info[key] = data.draw(YAML_ANY)
+        meta.write_text(yaml.safe_dump(doc))
+    elif how == "drop":
+        info.pop(data.draw(st.sampled_from(sorted(info))))
+        meta.write_text(yaml.safe_dump(doc))
+    else:
+        text = meta.read_text()
+        at = data.draw(st.integers(0, len(text)))
+        meta.write_text(text[:at] + data.draw(st.text(max_size=8)) + text[at + data.draw(st.integers(0, 8)):])
+    _reads_or_refuses(bag)
+
+
+FIELD_TYPES = st.sampled_from(["int32", "float64", "string", "uint8", "evil/A", "evil/B", "evil/Empty", "Missing"])
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_crafted_schema_and_message_decode_or_are_refused(data):
+    """Random definitions over a few types that may refer to each other (so: recursive,
+    undefined, empty), and random bytes for them: parsed and decoded, or a BadSchema."""
+    from dualarm_sim.recordings import BadSchema
+    from dualarm_sim.recordings.cdr import decode_cdr, parse_definitions
+
+    def fields():
+        return "".join(f"{data.draw(FIELD_TYPES)}{data.draw(st.sampled_from(['', '[]', '[2]', '[<=3]']))} f{i}\n"
+                       for i in range(data.draw(st.integers(0, 3))))
+
+    text = fields() + "".join("=" * 80 + f"\nMSG: evil/{name}\n" + (fields() if name != "Empty" else "")
+                              for name in data.draw(st.lists(st.sampled_from(["A", "B", "Empty"]), unique=True)))
+    raw = b"\x00\x01\x00\x00" + data.draw(st.binary(max_size=64))
+    t0 = time.perf_counter()
+    try:
+        decode_cdr(parse_definitions("evil/msg/T", text), "evil/msg/T", raw)
+    except BadSchema as err:
+        assert "\n" not in str(err)
+    assert time.perf_counter() - t0 < 1.0

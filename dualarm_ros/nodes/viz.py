@@ -38,7 +38,7 @@ from dualarm_sim.errors import ParameterError
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.scene import object_box, scene_at
-from dualarm_sim.ticks import step_ns
+from dualarm_sim.ticks import step_ns, tick_of
 
 from ..runtime.cdr import joint_state_template, wrench_template
 from ..runtime.diagnostics import finite
@@ -217,7 +217,7 @@ class VizNode(Node):
         subscriptions); if they never come before the next state due, it is not drawn."""
         if self.pending is None or self.force_stamps.min() < self.pending[0] or self.epoch_ns is None:
             return
-        tick = (self.pending[0] - self.epoch_ns) // self.dt_ns
+        tick = tick_of(self.pending[0], self.epoch_ns, self.dt_ns)
         if tick in self.reference.x_d and self.F_Id and self.F_Id[0][0] <= tick:
             self.draw(*self.pending)
             self.pending = None
@@ -235,7 +235,7 @@ class VizNode(Node):
         qs = [(pos[2 * i], pos[2 * i + 1]) for i in range(self.k)]
         x_d, path, F_Id = (None, None, None)
         if self.epoch_ns is not None:
-            x_d, path, F_Id = self._reference_at((stamp_ns - self.epoch_ns) // self.dt_ns)
+            x_d, path, F_Id = self._reference_at(tick_of(stamp_ns, self.epoch_ns, self.dt_ns))
         forces = None if np.isnan(self.forces).any() else self.forces
         t = (stamp_ns - (self.epoch_ns or 0)) / NS_PER_S
         scene = scene_at(self.model, qs, t=t, forces=forces, F_Id=F_Id, x_d=x_d)
