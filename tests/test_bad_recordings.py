@@ -301,6 +301,15 @@ def test_only_an_mcap_without_a_summary_offers_repair(good, tmp_path, capsys, as
     assert f"{_mcap(bag)} ends without its MCAP summary" in line and "--repair" in line, line
 
 
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_listed_file_that_is_missing_is_named_and_offers_no_repair(good, tmp_path, capsys, command):
+    bag = _copy(good, tmp_path)
+    _mcap(bag).rename(bag / "renamed.mcap")
+    line = _one_line(capsys, command, bag, tmp_path)
+    assert f"{bag}: bag_0.mcap, listed in metadata.yaml, is missing (the directory holds renamed.mcap)" in line, line
+    assert "--repair" not in line
+
+
 # ------------------------------------------------------------------ --repair
 def _repair_line(capsys, path):
     from dualarm_ros.record import main

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from .errors import REPAIR, BadMetadata, NoSuchBag, NotABag
+from .errors import BadMetadata, NoSuchBag, NotABag
 from .metadata import read_metadata_yaml
 
 #: The first bytes of every MCAP file.
@@ -119,7 +119,7 @@ def locate(path) -> BagFiles:
         if not f.is_file():
             others = [p for p in path.glob("*.mcap") if p not in files]
             raise NotABag(f"{path}: {f.name}, listed in metadata.yaml, is missing"
-                          + (f"; `{REPAIR} {path}` rebuilds metadata.yaml from {others[0].name}" if others else ""))
+                          + (f" (the directory holds {', '.join(p.name for p in others[:3])})" if others else ""))
     _check_mcap(path, files)
     return BagFiles(path, path, tuple(files), md)
 
