@@ -165,11 +165,14 @@ def test_recovery_is_measured_from_the_controllers_last_tick_not_from_when_death
     import numpy as np
 
     from dualarm_ros.run_all import recovery
+    from dualarm_sim.run_arrays import RunArrays
 
     dt = 0.001
     t = np.concatenate([np.arange(0, 4.339 + 1e-9, dt), np.arange(5.6, 8.0, dt)])
     e = np.where((t > 5.6) & (t < 6.1), 5e-3, 1e-5)[:, None] * np.ones((1, 2))
-    ev = recovery({"child": "controller", "died_at_s": 4.288}, {"t": t, "e": e}, dt)
+    arrays = RunArrays(ticks=np.rint(t / dt).astype(np.int64), t=t, e=e, e_FI=np.zeros((t.size, 4)),
+                       tau=np.zeros((t.size, 2, 2)))
+    ev = recovery({"child": "controller", "died_at_s": 4.288}, arrays, dt)
     assert ev["last_command_s"] == pytest.approx(4.339)
     assert ev["commanding_again_after_s"] == pytest.approx(5.6 - 4.339)
     assert ev["recovery_time_s"] == pytest.approx(6.1 - 4.339, abs=2 * dt)

@@ -76,27 +76,31 @@ def test_in_time_ticks_exclude_late_and_held_periods_and_the_one_after():
     the wrench sample at the start of period k (collect's alignment). A paper instant
     within HOLD_RECOVERY_S after a hold is left out of the in-time MSE."""
     from dualarm_ros.launch.monitor import HOLD_RECOVERY_S, command_timing, in_time_mask
+    from dualarm_sim.run_arrays import RunArrays
+
+    def run(ticks, e_FI, e):
+        return RunArrays(ticks=ticks, t=ticks * 1e-3, e=e, e_FI=e_FI, tau=np.zeros((ticks.size, 2, 2)))
 
     ticks = np.arange(1000, 1010)
     ok = in_time_mask(ticks, late_ticks=[1002, 1003], hold_ticks=[1007])
     assert ok.tolist() == [True, True, False, False, False, True, True, False, False, True]
     e_FI = np.where(ok, 0.01, 3.0)[:, None] * np.ones((1, 4))
     e = np.zeros((ticks.size, 2))
-    got = command_timing({"ticks": ticks, "t": ticks * 1e-3, "e_FI": e_FI, "e": e},
+    got = command_timing(run(ticks, e_FI, e),
                          {"late_command_ticks": np.array([1002, 1003]), "hold_ticks": np.array([1007])}, 1e-3)
     assert got["late_command_ticks"] == 2 and got["hold_ticks"] == 1
     assert got["in_time_ticks"] == 5 and got["late_affected_ticks"] == 5
     assert got["internal_force_error_in_time_rms_N"] == pytest.approx(0.01)
     assert got["internal_force_error_late_max_N"] == pytest.approx(3.0)
     # before t0 = 1 s nothing counts; an empty timing file (nothing late) leaves all in time
-    got = command_timing({"ticks": ticks - 500, "t": (ticks - 500) * 1e-3, "e_FI": e_FI, "e": e},
+    got = command_timing(run(ticks - 500, e_FI, e),
                          {"late_command_ticks": np.array([]), "hold_ticks": np.array([])}, 1e-3)
     assert got["in_time_ticks"] == 0 and np.isnan(got["internal_force_error_in_time_rms_N"])
     # 10 s: instants 1, 4 and 7 s; a hold at 2.5 s spoils the one at 4 s only
     ticks = np.arange(0, 10000)
     e = np.full((ticks.size, 2), 1e-5)
     e[3000:4500] = 1e-3
-    arrays = {"ticks": ticks, "t": ticks * 1e-3, "e_FI": np.zeros((ticks.size, 4)), "e": e}
+    arrays = run(ticks, np.zeros((ticks.size, 4)), e)
     got = command_timing(arrays, {"late_command_ticks": [], "hold_ticks": np.arange(2500, 2520)}, 1e-3)
     assert 4.0 - HOLD_RECOVERY_S <= 2.5 and got["mse_instants_after_hold"] == [4.0]
     assert got["mse_instants_in_time"] == 2 and got["mse_in_time"] == pytest.approx([1e-10, 1e-10])
