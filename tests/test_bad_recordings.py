@@ -322,11 +322,12 @@ def _repair_line(capsys, path):
 
 @pytest.mark.parametrize("content", [b"", b"garbage, not MCAP\n" * 10, b"\x89MCAP0\r\n" + b"\x00" * 64],
                          ids=["empty", "garbage", "magic-only"])
-def test_repair_refuses_what_is_not_mcap_and_leaves_it(tmp_path, capsys, content):
+@pytest.mark.parametrize("as_file", [False, True], ids=["directory", "file"])
+def test_repair_refuses_what_is_not_mcap_and_leaves_it(tmp_path, capsys, content, as_file):
     bag = tmp_path / "bag"
     bag.mkdir()
     (bag / "bag_0.mcap").write_bytes(content)
-    line = _repair_line(capsys, bag)
+    line = _repair_line(capsys, bag / "bag_0.mcap" if as_file else bag)
     assert line.startswith(f"record: cannot repair {bag / 'bag_0.mcap'}") and "left as it is" in line, line
     assert (bag / "bag_0.mcap").read_bytes() == content and not (bag / "metadata.yaml").exists()
 
