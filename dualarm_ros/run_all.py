@@ -47,8 +47,6 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
-
 from dualarm_sim.cli import add_output, add_scenario, parser
 from dualarm_sim.engines import engine_error
 from dualarm_sim.errors import ParameterError
@@ -235,7 +233,8 @@ def check_config(args):
 def check_record_dir(path: Path) -> str | None:
     """Why a bag cannot be recorded at ``path`` (exists and not empty, not writable, no
     space), or None; the directory is created, so the recorder finds it new and empty."""
-    from .bag.errors import BagError
+    from dualarm_sim.recordings.errors import BagError
+
     from .bag.writer import preflight
 
     try:
@@ -481,7 +480,7 @@ def main(argv=None) -> int:
     summary["idle_poll"] = idle_poll is not None
     summary["killed_at_teardown"] = killed
     release(idle_poll)
-    summary["child_events"] = [recovery(ev, summary["_arrays"], dt=sc.sim.dt) if ev.get("action") == "restarted"
+    summary["child_events"] = [recovery(ev, summary["_arrays"][0], dt=sc.sim.dt) if ev.get("action") == "restarted"
                                else ev for ev in events]
     explain_holds(summary)
     for ev in summary["child_events"]:
@@ -498,8 +497,8 @@ def main(argv=None) -> int:
         pass
     print_summary(summary, last_line=False)
     args.output.mkdir(parents=True, exist_ok=True)
-    arrays = summary.pop("_arrays")
-    np.savez(args.output / "run.npz", **arrays)
+    arrays, objects = summary.pop("_arrays")
+    arrays.save(args.output / "run.npz", **objects)
     summary["outputs"]["files"] += run_figures(args.output, sc, arrays, args.clock)
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
@@ -518,20 +517,21 @@ def main(argv=None) -> int:
 
 
 
-def run_figures(out: Path, sc, arrays: dict, clock: str) -> list[str]:
-    """Figs. 3-4 and one internal-force figure per arm of the collected ``arrays`` (``t``,
-    ``e``, ``e_FI``), beside the summary in ``out``; the names written. Without matplotlib,
-    one line that names the extra, and no figure."""
-    if not arrays["t"].size:
+def run_figures(out: Path, sc, arrays, clock: str) -> list[str]:
+    """Figs. 3-4 and one internal-force figure per arm of the collected ``arrays`` (a
+    :class:`~dualarm_sim.run_arrays.RunArrays`; x and F_Id rebuilt from the scenario's
+    reference), beside the summary in ``out``; the names written. Without matplotlib, one
+    line that names the extra, and no figure."""
+    if not arrays.size:
         return []
-    from dualarm_sim.run_arrays import error_arrays
+    from dualarm_sim.reference import Reference
 
     try:
         from dualarm_sim.figures import figure_info, paper_figures
     except ImportError as err:
         print(f"run_all: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
         return []
-    runs = {f"{clock} clock": error_arrays(sc, arrays["t"], arrays["e"], arrays["e_FI"])}
+    runs = {f"{clock} clock": arrays.with_reference(Reference(sc.reference))}
     return [p.name for p in paper_figures(runs, out, figure_info(sc, f"{clock} clock (ROS graph)"))]
 
 

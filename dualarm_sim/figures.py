@@ -178,7 +178,7 @@ def _shade_window(ax, t_end: float) -> None:
 
 
 def _t_end(runs: dict) -> float:
-    return max(float(r["t"][-1]) for r in runs.values() if len(r["t"]))
+    return max(float(r.t[-1]) for r in runs.values() if r.size)
 
 
 def _panels(rows: int, log_row: bool = False, height: float = 2.4):
@@ -227,12 +227,12 @@ def tracking_figure(runs: dict, info: dict | None = None):
     notes: list[str] = []
     for j, ax in enumerate(axes):
         _shade_window(ax, _t_end(runs))
-        ax.plot(first["t"], first["x_d"][:, j], "k--", lw=1.2, label="x_d (desired)")
+        ax.plot(first.t, first.x_d[:, j], "k--", lw=1.2, label="x_d (desired)")
         for label, r in runs.items():
-            ax.plot(r["t"], r["x"][:, j], lw=1.0, label=label)
+            ax.plot(r.t, r.x[:, j], lw=1.0, label=label)
         name = f"object, {COMPONENTS[j]}"
         ax.set_ylabel(f"{name} (m)")
-        _set_robust_ylim(ax, [first["x_d"][:, j]] + [r["x"][:, j] for r in runs.values()], name, notes)
+        _set_robust_ylim(ax, [first.x_d[:, j]] + [r.x[:, j] for r in runs.values()], name, notes)
     axes[-1].set_xlabel("t (s)")
     _finish(fig, axes, "Fig. 3: object position x and reference x_d", info, notes)
     return fig
@@ -253,13 +253,13 @@ def error_figure(runs: dict, info: dict | None = None):
         name = f"object, {COMPONENTS[j]}"
         whole, window = [], []
         for label, r in runs.items():
-            e = r["x"][:, j] - r["x_d"][:, j]
-            (line,) = ax.plot(r["t"], e, lw=1.0, label=label)
+            e = r.e[:, j]
+            (line,) = ax.plot(r.t, e, lw=1.0, label=label)
             colours[label] = line.get_color()
-            ts = settling_time(r["t"], e[:, None])[0]
+            ts = settling_time(r.t, e[:, None])[0]
             ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
             whole.append(e)
-            window.append((r["t"][_window(r["t"])], e[_window(r["t"])]))
+            window.append((r.t[_window(r.t)], e[_window(r.t)]))
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylabel(f"{name}: e (m)")
         _set_robust_ylim(ax, whole, name, notes)
@@ -278,8 +278,8 @@ def error_figure(runs: dict, info: dict | None = None):
     _shade_window(log_ax, t_end)
     norms = []
     for label, r in runs.items():
-        norm = np.hypot(*(np.asarray(r["x"]) - np.asarray(r["x_d"]))[:, :2].T)
-        log_ax.plot(r["t"], norm, lw=1.0, color=colours[label])
+        norm = np.hypot(*np.asarray(r.e)[:, :2].T)
+        log_ax.plot(r.t, norm, lw=1.0, color=colours[label])
         norms.append(norm)
     log_ax.axhline(SETTLING_BAND, color="0.4", ls="--", lw=0.8, label=f"|e| = {SETTLING_BAND * 1e3:g} mm")
     log_ax.set_yscale("log")
@@ -309,19 +309,19 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
         for label, r in runs.items():
             F_Id = _desired_force(r, info, c)
             error_only = F_Id is None
-            ref = np.zeros_like(r["t"], dtype=float) if error_only else F_Id
-            value = np.asarray(r["e_FI"])[:, c] + ref
-            (line,) = ax.plot(r["t"], value, lw=1.0, label=label)
-            w = _window(r["t"])
+            ref = np.zeros_like(r.t, dtype=float) if error_only else F_Id
+            value = np.asarray(r.e_FI)[:, c] + ref
+            (line,) = ax.plot(r.t, value, lw=1.0, label=label)
+            w = _window(r.t)
             if label == first:      # the others' errors would set the zoom's scale
-                sub.plot(r["t"][w], value[w], lw=0.8, color=line.get_color())
+                sub.plot(r.t[w], value[w], lw=0.8, color=line.get_color())
                 window += [value[w]]
             whole += [value, ref]
         r0 = next(iter(runs.values()))
         ref_label = "e_FI = 0 (F_I = F_Id)" if error_only else "F_Id (desired)"
-        ax.plot(r0["t"], whole[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
-        w0 = _window(r0["t"])
-        sub.plot(r0["t"][w0], whole[1][w0], "k--", lw=1.0, gid="F_Id")
+        ax.plot(r0.t, whole[1], "k--", lw=1.2, label=ref_label, gid="F_Id")
+        w0 = _window(r0.t)
+        sub.plot(r0.t[w0], whole[1][w0], "k--", lw=1.0, gid="F_Id")
         quantity = "e_FI" if error_only else "F_I"
         ax.set_ylabel(f"{name}: {quantity} (N)")
         sub.set_ylabel(f"{quantity} (N)")
@@ -332,12 +332,12 @@ def internal_force_figure(runs: dict, arm: int, info: dict | None = None):
     return fig
 
 
-def _desired_force(run: dict, info: dict | None, c: int):
+def _desired_force(run, info: dict | None, c: int):
     """F_Id component ``c`` over the run's ticks, or None if neither source has it."""
-    if run.get("F_Id") is not None:
-        return np.asarray(run["F_Id"], dtype=float)[:, c]
+    if run.F_Id is not None:
+        return np.asarray(run.F_Id, dtype=float)[:, c]
     if info and info.get("F_Id") is not None:
-        return np.full(len(run["t"]), float(info["F_Id"][c]))
+        return np.full(run.size, float(info["F_Id"][c]))
     return None
 
 
@@ -352,8 +352,8 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
 
     Parameters
     ----------
-    runs : dict label -> dict with arrays ``t`` (N,), ``x`` (N, 2), ``x_d`` (N, 2),
-        ``e_FI`` (N, 2k) and, optionally, ``F_Id`` (N, 2k)
+    runs : dict label -> :class:`~dualarm_sim.run_arrays.RunArrays`, with ``x`` and ``x_d``
+        (and, optionally, ``F_Id``)
     out_dir : path
     info : dict, optional
         What the captions state (:func:`figure_info`): scenario, gains, clock, period,
@@ -366,7 +366,7 @@ def paper_figures(runs: dict, out_dir: str | Path, info: dict | None = None) -> 
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    k = next(iter(runs.values()))["e_FI"].shape[1] // 2
+    k = next(iter(runs.values())).k
     drawn = [lambda: tracking_figure(runs, info), lambda: error_figure(runs, info)] + \
         [lambda i=i: internal_force_figure(runs, i, info) for i in range(k)]
     return [save(draw(), out / name) for draw, name in zip(drawn, figure_files(k))]

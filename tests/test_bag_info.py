@@ -130,9 +130,9 @@ def test_a_bag_without_metadata_is_read_from_its_mcap_summary(bag, tmp_path):
     assert err2.splitlines() == [f"info: {copy} has no metadata.yaml; read the MCAP summary instead"]
 
     (copy / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9\n")
-    rc3, out3, err3 = run_info(copy)
-    assert rc3 == 0 and topics_of(out3) == topics_of(out)
-    assert len(err3.splitlines()) == 1 and "metadata.yaml is not YAML" in err3
+    rc3, out3, err3 = run_info(copy)  # a malformed metadata.yaml is refused, not guessed around
+    assert (rc3, out3) == (2, "")
+    assert len(err3.splitlines()) == 1 and f"{copy / 'metadata.yaml'} is not YAML" in err3, err3
 
 
 @pytest.mark.ros
@@ -149,7 +149,7 @@ def test_a_cut_bag_is_one_line_naming_repair_and_exit_2(bag, tmp_path, keep_meta
     assert len(err.splitlines()) == 1, err
     assert err.startswith("info: ") and f"{mcap} ends without its MCAP summary" in err
     assert f"python -m dualarm_ros.record --repair {copy}" in err
-    assert ("has no metadata.yaml" in err) is not keep_metadata
+    assert "metadata.yaml" not in err  # with or without it, what is wrong is the cut MCAP
 
     # and the advice works: after the repair, info reads the salvaged part
     subprocess.run([sys.executable, "-m", "dualarm_ros.record", "--repair", str(copy)], check=True,
@@ -225,7 +225,7 @@ def test_a_foreign_mcap_with_a_service(tmp_path):
 
 
 @pytest.mark.parametrize("make, message", [
-    (lambda d: None, "no such bag"),
+    (lambda d: None, ": no such path"),
     (lambda d: d.mkdir(), "has no metadata.yaml and no .mcap file: not a bag"),
     (lambda d: (d.mkdir(), write_foreign_mcap(d / "x_0.mcap", with_summary=False)),
      "ends without its MCAP summary"),

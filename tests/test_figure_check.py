@@ -7,6 +7,7 @@ every figure the product draws is rendered and measured the same way.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,8 @@ pytest.importorskip("matplotlib")
 
 from dualarm_sim import figures, plotting  # noqa: E402
 from dualarm_sim.params import load_scenario  # noqa: E402
+from dualarm_sim.reference import Reference  # noqa: E402
+from dualarm_sim.run_arrays import RunArrays  # noqa: E402
 from figure_check import check_every_savefig, clashes  # noqa: E402
 
 from test_figures import run_arrays  # noqa: E402
@@ -85,11 +88,10 @@ def info():
     return figures.figure_info(load_scenario("paper"), "offline simulation", source="paper")
 
 
-def three_arm_run(**kwargs) -> dict:
+def three_arm_run(**kwargs) -> RunArrays:
     r = run_arrays(**kwargs)
-    r["e_FI"] = np.hstack([r["e_FI"], 0.02 * np.cos(np.outer(r["t"], [1.0, 3.0]))])
-    r["F_Id"] = np.hstack([r["F_Id"], np.zeros((r["t"].size, 2))])
-    return r
+    return replace(r, e_FI=np.hstack([r.e_FI, 0.02 * np.cos(np.outer(r.t, [1.0, 3.0]))]),
+                   F_Id=np.hstack([r.F_Id, np.zeros((r.size, 2))]))
 
 
 @pytest.mark.parametrize("case", ["two runs", "a spike", "no F_Id", "three arms"])
@@ -98,7 +100,7 @@ def test_every_paper_figure_is_clear(case, info, tmp_path):
             "a spike": {"proposed": run_arrays(spike_at=1500)},
             "no F_Id": {"recorded": run_arrays(with_F_Id=False)},
             "three arms": {"three_arms": three_arm_run()}}[case]
-    k = next(iter(runs.values()))["e_FI"].shape[1] // 2
+    k = next(iter(runs.values())).k
     draw = [figures.tracking_figure(runs, info), figures.error_figure(runs, info)]
     draw += [figures.internal_force_figure(runs, i, info if case != "no F_Id" else None) for i in range(k)]
     assert len(draw) == 2 + k
@@ -117,15 +119,17 @@ def test_run_all_draws_the_figures_of_the_collected_arrays(tmp_path):
 
     sc = load_scenario("three_arms")
     res = simulate(sc, duration=1.5)
-    collected = {"t": res.t, "e": res.x - res.x_d, "e_FI": np.asarray(res.e_FI)}
-    from dualarm_sim.run_arrays import error_arrays
-
-    arr = error_arrays(sc, collected["t"], collected["e"], collected["e_FI"])
-    np.testing.assert_allclose(arr["x"], res.x, atol=1e-12)
-    np.testing.assert_allclose(arr["F_Id"], res.F_Id, atol=1e-12)
+    collected = RunArrays.from_result(res)
+    collected = RunArrays(ticks=collected.ticks, t=collected.t, e=collected.e, e_FI=collected.e_FI,
+                          tau=collected.tau)  # what run_all has: no x, x_d or F_Id
+    arr = collected.with_reference(Reference(sc.reference))
+    np.testing.assert_allclose(arr.x, res.x, atol=1e-12)
+    np.testing.assert_allclose(arr.F_Id, res.F_Id, atol=1e-12)
     names = run_figures(tmp_path, sc, collected, "sim")
     assert names == figures.figure_files(3) and all((tmp_path / n).stat().st_size > 10_000 for n in names)
-    assert run_figures(tmp_path / "none", sc, {k: v[:0] for k, v in collected.items()}, "sim") == []
+    empty = RunArrays(ticks=collected.ticks[:0], t=collected.t[:0], e=collected.e[:0], e_FI=collected.e_FI[:0],
+                      tau=collected.tau[:0])
+    assert run_figures(tmp_path / "none", sc, empty, "sim") == []
 
 
 def test_the_animation_is_clear_at_its_first_and_last_frame_and_its_caption_fits(tmp_path):
@@ -225,8 +229,8 @@ def test_the_figure_arrays_need_no_matplotlib():
             "from dualarm_sim.params import load_scenario\n"
             "from dualarm_sim.reproduce import run_one\n"
             "m, arr = run_one(load_scenario('paper').with_overrides({'sim.duration': 0.2}))\n"
-            "print(sorted(arr), arr['e_FI'].shape)\n"
+            "print(type(arr).__name__, arr.e_FI.shape, arr.x is not None and arr.F_Id is not None)\n"
             "import dualarm_sim.figures\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert r.stdout.strip() == "['F_Id', 'e_FI', 't', 'x', 'x_d'] (200, 4)", r.stderr
+    assert r.stdout.strip() == "RunArrays (200, 4) True", r.stderr
     assert "ModuleNotFoundError: import of matplotlib halted" in r.stderr   # figures itself does need it

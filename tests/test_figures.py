@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +19,13 @@ pytest.importorskip("matplotlib")
 
 from dualarm_sim import figures  # noqa: E402
 from dualarm_sim.params import load_scenario  # noqa: E402
+from dualarm_sim.run_arrays import RunArrays  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 F_ID = np.array([5.0, 5.0, -5.0, -5.0])
 
 
-def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: bool = True) -> dict:
+def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: bool = True) -> RunArrays:
     """A 3 s run at 1 kHz: a decaying tracking error, a small e_FI ripple, one optional spike."""
     t = np.arange(0.0, 3.0, 0.001)
     x_d = np.stack([0.8 + 0.3 * np.cos(t)] * 2, axis=1)
@@ -31,10 +33,8 @@ def run_arrays(spike_at: int | None = None, spike: float = 100.0, with_F_Id: boo
     e_FI = 0.01 * np.sin(np.outer(t, [1.0, 2.0, 3.0, 4.0]))
     if spike_at is not None:
         e_FI[spike_at, 0] = spike
-    out = {"t": t, "x": x_d + e, "x_d": x_d, "e_FI": e_FI}
-    if with_F_Id:
-        out["F_Id"] = np.tile(F_ID, (t.size, 1))
-    return out
+    return RunArrays(ticks=np.arange(t.size), t=t, e=e, e_FI=e_FI, tau=np.zeros((t.size, 2, 2)), x=x_d + e,
+                     x_d=x_d, F_Id=np.tile(F_ID, (t.size, 1)) if with_F_Id else None)
 
 
 @pytest.fixture
@@ -106,7 +106,8 @@ def test_linear_plots_a_zoom_of_the_window_beside_and_a_log_plot_of_the_error_no
 
 def test_the_zoom_of_a_small_error_is_in_micrometres_without_an_offset(info):
     r = run_arrays()
-    r["x"] = r["x_d"] + 2e-5 + 1e-6 * np.sin(10.0 * r["t"])[:, None]      # 20 µm +- 1 µm
+    e = np.broadcast_to(2e-5 + 1e-6 * np.sin(10.0 * r.t)[:, None], r.e.shape).copy()      # 20 µm +- 1 µm
+    r = replace(r, e=e, x=r.x_d + e)
     fig = figures.error_figure({"proposed": r}, info)
     zoom = fig.axes[1]
     assert zoom.get_ylabel() == "e (µm)"
@@ -176,7 +177,9 @@ def test_reproduce_bad_input_is_one_line(tmp_path):
 
 
 def test_a_run_shorter_than_the_window_says_its_zoom_is_empty(info):
-    short = {k: v[:500] for k, v in run_arrays().items()}     # 0.5 s: no sample at t > 1 s
+    r = run_arrays()
+    short = RunArrays(**{f.name: None if getattr(r, f.name) is None else getattr(r, f.name)[:500]
+                         for f in fields(r)})     # 0.5 s: no sample at t > 1 s
     for fig in (figures.error_figure({"short": short}, info), figures.internal_force_figure({"short": short}, 0, info)):
         assert fig.axes[1].get_title() == "zoom: no sample at t > 1 s"
     assert figures.error_figure({"proposed": run_arrays()}, info).axes[1].get_title() == \

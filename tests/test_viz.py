@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 
-from dualarm_ros.bag import read_messages
+from dualarm_sim.recordings import raw_messages
 from dualarm_sim.params import load_scenario
 from dualarm_sim.scene import FORCE_SCALE_M_PER_N
 
@@ -50,7 +50,7 @@ def _decoded(bag: Path):
 
     types.update({"/reference/trajectory": JointTrajectory, "/reference/internal_force": JointTrajectory})
     out = {t: [] for t in types}
-    for topic, _ty, _log, _pub, _seq, data in read_messages(bag, topics=list(types)):
+    for topic, _ty, _log, _pub, _seq, data in raw_messages(bag, topics=list(types)):
         out[topic].append(deserialize_message(data, types[topic]))
     return out
 
@@ -166,4 +166,4 @@ def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):
 
 def test_no_viz_leaves_the_scene_out(ros_env, tmp_path):
     bag = _record(ros_env, tmp_path, "--clock", "sim", "--duration", "1", "--no-viz")
-    assert not list(read_messages(bag, topics=["/viz/markers"]))
+    assert not list(raw_messages(bag, topics=["/viz/markers"]))

@@ -13,7 +13,7 @@ the arms move in the x-y plane), the tracking error ``e = x - x_d``, the interna
 error ``F_I - F_Id`` of each arm, the commanded joint torques, the diagnostics and the
 parameters panel. A plot picks a ``/controller/state`` entry by its index in
 ``position``; the index is that of its label in ``name``
-(:func:`dualarm_ros.runtime.topics.controller_state_names`), so each series carries
+(:func:`dualarm_sim.names.controller_state_names`), so each series carries
 the entry's name as its label; the number of arms decides the indices.
 
 The 3D view is orthographic, from above, centred on the cell: its height is the box
@@ -97,7 +97,7 @@ def topics() -> list[str]:
 
 def layout(sc) -> dict:
     """The layout for scenario ``sc`` (its arms decide the plots' indices and the 3D view)."""
-    from ..runtime.topics import controller_state_names, internal_force_names, joint_names
+    from dualarm_sim.names import controller_state_names, e_FI_names, tau_names
 
     k = sc.k
     names = controller_state_names(k)
@@ -105,9 +105,9 @@ def layout(sc) -> dict:
         "3D!scene": _scene(sc),
         "Plot!tracking": _plot("tracking error e = x - x_d (m)", _series(names, ["e_x", "e_y"], "m")),
         "Plot!internal_force": _plot("internal-force error F_I - F_Id (N)", _series(
-            names, [f"e_FI_{n}" for n in internal_force_names(k)], "N")),
+            names, e_FI_names(k), "N")),
         "Plot!torques": _plot("commanded joint torques (N*m)", _series(
-            names, [f"tau_{n}" for n in joint_names(k)], "N*m")),
+            names, tau_names(k), "N*m")),
         "DiagnosticSummary!diagnostics": {"topicToRender": DIAGNOSTICS, "pinnedIds": [],
                                           "hardwareIdFilter": "", "sortByLevel": True},
         "Parameters!parameters": {"title": "Parameters"},

@@ -216,7 +216,6 @@ def _figures(spec, rows, summary, out: Path) -> list[str]:
 def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
     """Simulate run ``run`` here; write ``metrics.json`` and the paper-style figures to ``out``."""
     from ..metrics import summarize_result
-    from ..run_arrays import result_arrays
     from ..simulate import simulate
 
     overrides = spec.overrides(run)
@@ -239,8 +238,10 @@ def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
         except ImportError as err:   # matplotlib missing: the metrics still stand
             print(f"study: no figures ({err}; pip install 'dualarm[plot]' draws them)", file=sys.stderr)
         else:
+            from ..run_arrays import RunArrays
+
             info = figure_info(sc, "offline simulation", source=f"{spec_arg} run {run}")
-            paper_figures({f"run {run}": result_arrays(res)}, out, info)
+            paper_figures({f"run {run}": RunArrays.from_result(res)}, out, info)
     vals = ", ".join(f"{k} = {v}" for k, v in overrides.items())
     print(f"study {spec.name} run {run}: {vals}")
     print(f"  status {record['status']}" + (f" at {metrics['diverged_at_s']:.4f} s: {metrics['cause']}"
