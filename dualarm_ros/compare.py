@@ -80,6 +80,7 @@ def load_offline(path: Path) -> tuple[str, dict, RunArrays]:
 def load_run_all(path: Path) -> tuple[str, dict, RunArrays]:
     """(label, summary, arrays) of a ``run_all --output`` directory."""
     from dualarm_sim.params import scenario_from_dict
+    from dualarm_sim.reference import Reference
 
     summary = json.loads((Path(path) / "summary.json").read_text())
     sc = scenario_from_dict(summary["scenario_values"], "run_all")
