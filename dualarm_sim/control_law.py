@@ -10,7 +10,8 @@ lists, a list of tuples and a 2-D array all answer.
 Buffers (k arms, m fuzzy sets, d = max(wrench_delay_steps, 1)):
 
 - ``T``: the controller model's per-arm object terms, k rows of 20
-  (:func:`~dualarm_sim.arm.arm_object_terms`);
+  (:func:`~dualarm_sim.arm.arm_object_terms`), indexed by the names of their layout in
+  :mod:`dualarm_sim.model` (``Ti[M11]``, ``Ti[JI_A]``, ...);
 - ``F_e``: the measured wrench, k rows of (F_x, F_y) (N);
 - state: ``theta`` (2, m) fuzzy weights (eq. 18-20), ``d_hat`` (2k) internal-force model
   error, ``load_hat`` (2) the load observer's estimate (N), ``pred_ring`` (d, 2k + 1) the
@@ -29,7 +30,8 @@ import math
 
 from .fuzzy import adapt_weights, fuzzy_basis_into, fuzzy_estimate
 from .jit import inline
-from .model import internal_force_into
+from .model import (CT11, CT12, CT21, CT22, FT1, FT2, GT1, GT2, J11, J12, J21, J22, JI_A, JI_B, JI_C,
+                    JI_D, M11, M12, M22, internal_force_into)
 
 FUZZY_INPUTS = ("velocity", "position", "error")
 SWITCHING = ("sign", "saturation")
@@ -66,15 +68,15 @@ def closed_chain(T, k, m_o, g):
     C11 = C12 = C21 = C22 = 0.0
     G1, G2 = 0.0, m_o * g
     for Ti in T:
-        A11 += Ti[8]
-        A12 += Ti[9]
-        A22 += Ti[10]
-        C11 += Ti[11]
-        C12 += Ti[12]
-        C21 += Ti[13]
-        C22 += Ti[14]
-        G1 += Ti[15]
-        G2 += Ti[16]
+        A11 += Ti[M11]
+        A12 += Ti[M12]
+        A22 += Ti[M22]
+        C11 += Ti[CT11]
+        C12 += Ti[CT12]
+        C21 += Ti[CT21]
+        C22 += Ti[CT22]
+        G1 += Ti[GT1]
+        G2 += Ti[GT2]
     return A11, A12, A22, C11, C12, C21, C22, G1, G2
 
 
@@ -96,8 +98,8 @@ def torques_into(T, k, ta0, ta1, F_fr, limit, tau):
     i = 0
     for Ti in T:
         f0, f1 = ua0 + F_fr[i], ua1 + F_fr[i + 1]
-        t0 = Ti[0] * f0 + Ti[2] * f1
-        t1 = Ti[1] * f0 + Ti[3] * f1
+        t0 = Ti[J11] * f0 + Ti[J21] * f1
+        t1 = Ti[J12] * f0 + Ti[J22] * f1
         if limit > 0.0:
             if abs(t0) > limit:
                 t0, sat = math.copysign(limit, t0), True
@@ -120,8 +122,8 @@ def predict_internal(T, k, Da, v0, v1, tau, Fh0, Fh1, F):
     i = 0
     for Ti in T:  # J_i^-T tau_i for now; the forces below
         t0, t1 = tau[i], tau[i + 1]
-        u0 = Ti[4] * t0 + Ti[6] * t1
-        u1 = Ti[5] * t0 + Ti[7] * t1
+        u0 = Ti[JI_A] * t0 + Ti[JI_C] * t1
+        u1 = Ti[JI_B] * t0 + Ti[JI_D] * t1
         F[i] = u0
         F[i + 1] = u1
         r0 += u0
@@ -133,8 +135,8 @@ def predict_internal(T, k, Da, v0, v1, tau, Fh0, Fh1, F):
     sx = sy = 0.0
     i = 0
     for Ti in T:
-        f0 = F[i] - (Ti[11] * v0 + Ti[12] * v1 + Ti[15]) - (Ti[8] * a0 + Ti[9] * a1)
-        f1 = F[i + 1] - (Ti[13] * v0 + Ti[14] * v1 + Ti[16]) - (Ti[9] * a0 + Ti[10] * a1)
+        f0 = F[i] - (Ti[CT11] * v0 + Ti[CT12] * v1 + Ti[GT1]) - (Ti[M11] * a0 + Ti[M12] * a1)
+        f1 = F[i + 1] - (Ti[CT21] * v0 + Ti[CT22] * v1 + Ti[GT2]) - (Ti[M12] * a0 + Ti[M22] * a1)
         F[i] = f0
         F[i + 1] = f1
         sx += f0
@@ -156,21 +158,21 @@ def drive(T, k, v0, v1, tau, row):
     with b_i = Ct_i xdot + gt_i + ft_i. Summed: M xddot = S - sum F_e, with
     S = sum (J_i^-T tau_i - b_i) and M = sum M_i.
     """
-    S0 = S1 = M11 = M12 = M22 = 0.0
+    S0 = S1 = D11 = D12 = D22 = 0.0  # D: the sum of the M_i
     i = 0
     for Ti in T:
         t0, t1 = tau[i], tau[i + 1]
         i += 2
-        S0 += Ti[4] * t0 + Ti[6] * t1 - (Ti[11] * v0 + Ti[12] * v1 + Ti[15] + Ti[17])
-        S1 += Ti[5] * t0 + Ti[7] * t1 - (Ti[13] * v0 + Ti[14] * v1 + Ti[16] + Ti[18])
-        M11 += Ti[8]
-        M12 += Ti[9]
-        M22 += Ti[10]
+        S0 += Ti[JI_A] * t0 + Ti[JI_C] * t1 - (Ti[CT11] * v0 + Ti[CT12] * v1 + Ti[GT1] + Ti[FT1])
+        S1 += Ti[JI_B] * t0 + Ti[JI_D] * t1 - (Ti[CT21] * v0 + Ti[CT22] * v1 + Ti[GT2] + Ti[FT2])
+        D11 += Ti[M11]
+        D12 += Ti[M12]
+        D22 += Ti[M22]
     row[0] = S0
     row[1] = S1
-    row[2] = M11
-    row[3] = M12
-    row[4] = M22
+    row[2] = D11
+    row[3] = D12
+    row[4] = D22
 
 
 @inline
@@ -190,11 +192,11 @@ def observe_load(row, F0, F1, beta, m, g, L):
     """
     if row[5] == 0.0:  # no drive recorded for that wrench sample
         return
-    S0, S1, M11, M12, M22 = row[0], row[1], row[2], row[3], row[4]
+    S0, S1, D11, D12, D22 = row[0], row[1], row[2], row[3], row[4]
     r0, r1 = S0 - F0, S1 - F1
-    det = M11 * M22 - M12 * M12
-    a0 = (M22 * r0 - M12 * r1) / det
-    a1 = (M11 * r1 - M12 * r0) / det
+    det = D11 * D22 - D12 * D12
+    a0 = (D22 * r0 - D12 * r1) / det
+    a1 = (D11 * r1 - D12 * r0) / det
     L[0] += beta * (F0 - m * a0 - L[0])
     L[1] += beta * (F1 - m * (a1 + g) - L[1])
 
@@ -280,8 +282,8 @@ def fsmc_step(P, centers, T, k, x, xd, F_e, r_x, r_xd, r_xdd, F_Id, dt, bufs):
         f0, f1 = ta0 / k, ta1 / k
         i = 0
         for Ti in T:
-            tau_share[i] = Ti[0] * f0 + Ti[2] * f1
-            tau_share[i + 1] = Ti[1] * f0 + Ti[3] * f1
+            tau_share[i] = Ti[J11] * f0 + Ti[J21] * f1
+            tau_share[i + 1] = Ti[J12] * f0 + Ti[J22] * f1
             i += 2
         predict_internal(T, k, Da, xd[0], xd[1], tau_share, Fh0, Fh1, F_Im)
         # Model error d: the measured wrench minus what the model predicted for it when

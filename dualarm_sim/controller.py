@@ -260,6 +260,10 @@ class AdaptivePositionController(_ObjectSpaceController):
         return cls(sc.baseline, cls.controller_model(sc, sc.controller.model_object_mass, compiled),
                    sc.sim.wrench_delay_steps)
 
+    def set_params(self, params: BaselineParams) -> None:
+        """Change gains at run time; the mass estimate is kept."""
+        self.params = params
+
     def reset(self) -> None:
         m0 = self.params.mass0 if self.params.mass0 > 0.0 else self.model.m_o
         self.state.reset(2, 0, 0.0, self.k, self.wrench_delay_steps, mass0=m0)
@@ -289,8 +293,18 @@ class AdaptivePositionController(_ObjectSpaceController):
         return taus
 
 
+def controller_params(sc: Scenario) -> ControllerParams | BaselineParams:
+    """The section of ``sc`` that the controller :func:`make_controller` builds reads: what its
+    ``set_params`` takes when a scenario changes at run time."""
+    return sc.baseline if sc.method == "baseline" else sc.controller
+
+
 def make_controller(sc: Scenario, compiled: bool | None = None):
-    """The controller a scenario asks for (``method``); ``compiled`` for its model's kernels."""
+    """The controller a scenario asks for (``method``); ``compiled`` for its model's kernels.
+
+    Every controller answers ``reset()``, ``set_params(controller_params(sc))`` and
+    ``update(t, dt, meas, ref)``.
+    """
     if sc.method == "baseline":
         return AdaptivePositionController.from_scenario(sc, compiled)
     return FuzzySlidingModeController.from_scenario(sc, compiled)

@@ -14,7 +14,7 @@ import json
 import sys
 
 from . import cli
-from .errors import DualarmError, SimulationDiverged
+from .errors import DualarmError
 from .params import load_scenario
 
 EXAMPLES = ["python -m dualarm_sim.on_mujoco -o out/on_mujoco            # the table of docs/mujoco.md",
@@ -30,15 +30,12 @@ def run(sc, setting: str | None, duration: float) -> dict:
     """One closed-loop run: figures of merit, and the engine's (violation, wall time)."""
     from .crosscheck import mujoco_scenario
     from .metrics import summarize_result
-    from .simulate import simulate
+    from .simulate import run_scenario
 
     if setting:
         h, tc, imp, integ = setting.split(":")
         sc = mujoco_scenario(sc, float(h), float(tc), imp, integ)
-    try:
-        res = simulate(sc, duration=duration)
-    except SimulationDiverged as err:
-        res = err.result
+    res = run_scenario(sc, duration=duration)
     out = {**summarize_result(res), **(res.plant_figures or {"constraint_violation_max_m": 0.0})}
     out["engine"] = f"mujoco {setting}" if setting else "analytic"
     return out

@@ -39,7 +39,7 @@ from pathlib import Path
 
 from . import cli
 from .bagread import BagReadError, read_messages, stamp_ns
-from .controller import FuzzySlidingModeController, Measurement, make_controller
+from .controller import Measurement, controller_params, make_controller
 from .errors import DualarmError, ParameterError
 from .inputs import StreamedReference
 from .model import MultiArmSystem
@@ -338,7 +338,7 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
         tau_rec = inp.commands.get(k)
         while changes and changes[0][0] <= k:
             _, changed, names = changes.pop(0)
-            _set_params(ctrl, changed)
+            ctrl.set_params(controller_params(changed))  # gains only, as the node: memory kept
             out.changes.append((k, names))
         state = inp.states.get(k)
         try:
@@ -363,14 +363,6 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
         out.replayed.append([v for tau in taus for v in tau])
         out.row_used.append(j)
     return out, clock
-
-
-def _set_params(ctrl, sc) -> None:
-    """A live change, as the node applies it (gains only; the memory is kept)."""
-    if isinstance(ctrl, FuzzySlidingModeController):
-        ctrl.set_params(sc.controller)
-    else:
-        ctrl.params = sc.baseline
 
 
 # ------------------------------------------------------------ the comparison

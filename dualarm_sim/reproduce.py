@@ -38,10 +38,10 @@ from . import cli
 from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL, PAPER_MINIMAL,  # noqa: F401
                          ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
                          variant)
-from .errors import DualarmError, SimulationDiverged
+from .errors import DualarmError
 from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
 from .params import Scenario, load_scenario
-from .simulate import simulate
+from .simulate import run_scenario
 
 PAPER_CLAIMS = {
     "proposed": {"mse": [0.58e-7, 0.05e-7], "settling_time_s": [0.9, 0.8],
@@ -69,10 +69,7 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, dict | None]:
     """
     from .figures import result_arrays
 
-    try:
-        res = simulate(sc)
-    except SimulationDiverged as err:
-        res = err.result
+    res = run_scenario(sc)
     m = summarize_result(res)
     ok = not res.diverged and res.t.size
     e1 = mse_at_instants(res.t, res.e, PAPER_INSTANTS[:1]) if ok else [math.nan] * 2
@@ -261,11 +258,10 @@ def animate_runs(proposed: Scenario, baseline: Scenario, path, source: str) -> d
     from .animation import animate, frame_indices, scenes_of_result
     from .model import MultiArmSystem
     from .scene import object_box
-    from .simulate import simulate
 
     panels = []
     for title, sc in (("proposed (fuzzy SMC)", proposed), ("baseline", baseline)):
-        res = simulate(sc)
+        res = run_scenario(sc)
         idx = frame_indices(res.t.size, sc.sim.dt)
         panels.append((title, scenes_of_result(res, MultiArmSystem.from_scenario(sc), idx)))
     n = min(len(p[1]) for p in panels)  # a run that diverged stops early

@@ -16,7 +16,7 @@ from __future__ import annotations
 import sys
 
 from . import cli
-from .errors import DualarmError, SimulationDiverged
+from .errors import DualarmError
 from .params import check_overrides, load_scenario, parse_override
 
 #: The examples at the end of ``--help``.
@@ -45,7 +45,7 @@ def build_parser():
 def main(argv=None) -> int:
     from .metrics import summarize_result
     from .runfile import save_result
-    from .simulate import simulate
+    from .simulate import run_scenario
 
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -65,9 +65,7 @@ def main(argv=None) -> int:
     if errors:
         return 2
     try:
-        res = simulate(sc)
-    except SimulationDiverged as err:
-        res = err.result
+        res = run_scenario(sc)
     except DualarmError as err:  # e.g. an initial state out of reach
         print(f"run: {err}", file=sys.stderr)
         return 2

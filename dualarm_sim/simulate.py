@@ -36,6 +36,27 @@ from .result import Recorder, SimResult, check_divergence
 from .signals import Measurement, add_noise
 
 
+def run_scenario(sc: Scenario, **kwargs) -> SimResult:
+    """:func:`simulate` (``kwargs`` passed on), a divergence a result rather than an error.
+
+    What every command that records runs does (``run``, ``reproduce``, a study's runs, the
+    MuJoCo comparison): the result up to the stop, ``res.diverged`` and ``res.cause`` set.
+
+    Raises
+    ------
+    SimulationDiverged
+        Only one that carries no result.
+    WorkspaceError
+        If the initial state cannot be held.
+    """
+    try:
+        return simulate(sc, **kwargs)
+    except SimulationDiverged as err:
+        if err.result is None:
+            raise
+        return err.result
+
+
 def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
              plant: MultiArmSystem | None = None, duration: float | None = None,
              compiled: bool | None = None) -> SimResult:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
-                                    Measurement, ReferenceSample)
+                                    Measurement, ReferenceSample, controller_params, make_controller)
 from dualarm_sim.errors import SimulationDiverged
 from dualarm_sim.fuzzy import adapt_weights, fuzzy_basis
 from dualarm_sim.metrics import internal_force_error, mse_at_instants
@@ -66,6 +66,27 @@ def test_state_reset_restores_weights(paper):
     ctrl.reset()
     assert ctrl.state.theta == [[0.1] * 5, [0.1] * 5]
     assert ctrl.state.ticks == 0
+
+
+@pytest.mark.parametrize("method, gain", [("fuzzy_smc", "controller.k_d"), ("baseline", "baseline.k_d")])
+def test_every_controller_takes_new_gains_and_keeps_its_memory(paper, method, gain):
+    """One interface for every controller: ``set_params(controller_params(sc))`` between two
+    updates keeps the memory (weights, mass estimate, tick count) and the next torque is
+    that of the new gain."""
+    import copy
+
+    sc = paper.replace(method=method)
+    changed = sc.with_overrides({gain: 2 * controller_params(sc).k_d})
+    _, meas, ref = _meas_and_ref(sc, x=(0.91, 0.85))
+    live, unchanged = make_controller(sc), make_controller(sc)
+    for ctrl in (live, unchanged):
+        ctrl.reset()
+        ctrl.update(0.0, 0.001, meas, ref)
+    memory = copy.deepcopy(vars(live.state))
+    live.set_params(controller_params(changed))
+    assert live.params == controller_params(changed) != controller_params(sc)
+    assert vars(live.state) == memory and live.state.ticks == 1
+    assert live.update(0.001, 0.001, meas, ref) != unchanged.update(0.001, 0.001, meas, ref)
 
 
 def short(sc, seconds=3.0, **ov):

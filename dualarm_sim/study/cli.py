@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from .. import cli
-from ..errors import DualarmError, SimulationDiverged
+from ..errors import DualarmError
 from . import engine
 from .progress import Progress
 from .results import Journal, simulated_seconds, write_parquet
@@ -201,14 +201,12 @@ def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
     """Simulate run ``run`` here; write ``metrics.json`` and the paper-style figures to ``out``."""
     from ..figures import figure_info, paper_figures, result_arrays
     from ..metrics import summarize_result
-    from ..simulate import simulate
+    from ..simulate import run_scenario
 
     overrides = spec.overrides(run)
     sc = spec.base.with_overrides(overrides).replace(name=f"{spec.name} run {run}")
     try:
-        res = simulate(sc)
-    except SimulationDiverged as err:
-        res = err.result
+        res = run_scenario(sc)
     except Exception as err:  # noqa: BLE001  the run's error, as its row records it
         print(f"study {spec.name} run {run}: error: {type(err).__name__}: {err}", file=sys.stderr)
         return 1

@@ -4,7 +4,7 @@ A row is a flat mapping: ``run``, ``seed`` (the noise seed ``sim.seed``), each v
 parameter under its dotted name, ``status`` (``ok``, ``diverged``, ``error``), then the
 figures of merit of :func:`dualarm_sim.metrics.summarize_result` flattened per axis
 (:data:`METRICS`) and the run's ``wall_time_s``. A run that diverges is a result
-(``SimulationDiverged`` carries it); any other exception is status ``error`` with its
+(:func:`~dualarm_sim.simulate.run_scenario`); any other exception is status ``error`` with its
 message in ``cause``, and the study goes on.
 
 The journal (``journal.jsonl`` in the output directory) holds one JSON line per finished
@@ -27,7 +27,6 @@ import time
 from pathlib import Path
 from typing import Iterable
 
-from ..errors import SimulationDiverged
 from ..metrics import summarize_result
 from ..params import Scenario
 
@@ -79,18 +78,13 @@ def run_one(base: Scenario, run: int, overrides: dict) -> dict:
         The row; ``status`` is ``error`` (with the exception in ``cause``) when the run
         could not be simulated.
     """
-    from ..simulate import simulate
+    from ..simulate import run_scenario
 
     row = {"run": int(run), "seed": overrides.get("sim.seed")}
     row.update({k: _plain(v) for k, v in overrides.items() if k != "sim.seed"})
     t0 = time.perf_counter()
     try:
-        try:
-            res = simulate(base.with_overrides(overrides))
-        except SimulationDiverged as err:
-            if err.result is None:
-                raise
-            res = err.result
+        res = run_scenario(base.with_overrides(overrides))
         m = summarize_result(res)
         row.update(status="diverged" if m["diverged"] else "ok", diverged=bool(m["diverged"]),
                    diverged_at_s=_finite(m["diverged_at_s"]), cause=m["cause"])
