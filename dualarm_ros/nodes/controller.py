@@ -46,8 +46,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
-                                    Measurement, make_controller)
+from dualarm_sim.controller import Measurement, controller_params, make_controller
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer, StreamedReference
 from dualarm_sim.sensing import object_state_from_joints
@@ -214,10 +213,7 @@ class ControllerNode(Node):
         """Run-time gain changes: validated by the schema, applied at the next tick."""
         with self.lock:
             self.scenario = sc
-            if isinstance(self.ctrl, FuzzySlidingModeController):
-                self.ctrl.set_params(sc.controller)
-            elif isinstance(self.ctrl, AdaptivePositionController):
-                self.ctrl.params = sc.baseline
+            self.ctrl.set_params(controller_params(sc))
         self.get_logger().info("parameters changed at run time")
 
     # -------------------------------------------------------------- inputs
