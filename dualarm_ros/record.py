@@ -44,7 +44,6 @@ import json
 import os
 import queue
 import re
-import signal
 import struct
 import sys
 import threading
@@ -352,10 +351,10 @@ def _parse(argv):
 
 
 def main(argv=None) -> int:
-    from rclpy.utilities import remove_ros_args
+    from .runtime.arguments import split_ros_args
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parse(remove_ros_args(["record"] + argv)[1:])
+    ours, ros_args = split_ros_args(argv)
+    args = _parse(ours)
     if args.repair:
         try:
             rep = repair(args.repair, args.compression)
@@ -386,26 +385,16 @@ def main(argv=None) -> int:
         print(f"record: {err}", file=sys.stderr, flush=True)
         return 2
     dump_stacks_on_sigusr1()
-    rclpy.init(args=["record"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    rclpy.init(args=["record"] + ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     rec = None
-    signals = {}
-
-    def on_signal(signum, _frame):
-        signals["got"] = signum
-        if rec is not None:
-            rec.stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    # Launched by run_all: stop (closing the bag) when run_all is gone, however it died.
-    lifeline.install("record", on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+    # A signal, or run_all gone however it died: stop, closing the bag.
+    lifeline.install("record", patient=True)
     code = 0
     t0 = time.monotonic()
     try:
         rec = Recorder(bag, args.topics, args.flush_interval)
         quiet_gc(gc_mode)  # what start-up built is out of the collector's way, as in the nodes
-        if signals:
-            rec.stop = True
+        lifeline.stops(rec)
         rec.spin()
     except Exception as err:
         if rec is None:

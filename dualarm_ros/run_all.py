@@ -58,6 +58,7 @@ from .launch.children import (NODES, OBSERVERS, child_env, lower_priority, build
 from .launch.monitor import RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, recovery
 from .launch.summary import explain_holds, print_summary, progress_line, summarize_run
 from .runtime.pm_qos import hold_idle_poll, release
+from .runtime import lifeline
 from .runtime.lifeline import lifeline_for_children
 from .runtime.process import cpu_ticks
 
@@ -302,13 +303,7 @@ def main(argv=None) -> int:
     # Held by this process until it exits (the children's loops benefit; nothing persists).
     idle_poll = hold_idle_poll() if args.clock == "wall" and args.idle_poll else None
     children: dict[str, subprocess.Popen] = {}
-    stop = {"signal": None}
-
-    def on_signal(signum, _frame):
-        stop["signal"] = signum
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    lifeline.route_signals()  # SIGINT, SIGTERM: stop every child, then exit
 
     names = ["graph"] if args.compose else list(NODES)
     if args.viz and (not args.compose or args.clock == "wall"):
@@ -369,7 +364,7 @@ def main(argv=None) -> int:
               f"{args.duration:g} s{', idle CPUs polling (PM QoS)' if idle_poll is not None else ''}", flush=True)
         t_plant = 0.0
         last_progress = time.monotonic() + args.startup + 30.0  # start-up and discovery first
-        while stop["signal"] is None:
+        while not lifeline.stop_requested():
             mon.spin_for(0.1)
             for name, p in list(children.items()):
                 if p.poll() is None:
@@ -457,8 +452,8 @@ def main(argv=None) -> int:
     if failed:
         print(f"run_all: {failed}; stopped the others", file=sys.stderr, flush=True)
         code = 1
-    elif stop["signal"] is not None:
-        print(f"run_all: {signal.Signals(stop['signal']).name}: stopped every child", flush=True)
+    elif lifeline.stop_requested():
+        print(f"run_all: {signal.Signals(lifeline.stop_signal()).name}: stopped every child", flush=True)
         code = EXIT_INTERRUPTED
     # The children have stopped: the plant wrote its timing file (--timing) as it exited.
     plant_timing = load_plant_timing(args.timing or args.counts_dir, started_ns)

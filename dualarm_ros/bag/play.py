@@ -37,6 +37,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..runtime import lifeline
 from .errors import BagError
 from .play_source import END_OF_PASS, BagTopic, ReaderProcess, bag_summary, offered_qos
 
@@ -476,7 +477,7 @@ def _check_range(args, start_ns: int, end_ns: int) -> None:
 
 def _start_ros(args):
     """rclpy up with the observers' transport (discovery profile, UDP on loopback), the
-    lifeline and signals that stop the player; returns (rclpy, node, state)."""
+    lifeline and signals that stop the player; returns (rclpy, node)."""
     from ..runtime.transport import discovery_profile, loop_transport
 
     extra = discovery_profile()
@@ -485,13 +486,10 @@ def _start_ros(args):
     import rclpy
     from rclpy.node import Node
 
-    from ..runtime import lifeline
-
     rclpy.init(args=["play", *getattr(args, "ros_args", [])],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    state: dict = {}
-    lifeline.install_stopping("play", state, "player")
-    return rclpy, Node("rosbag2_player", start_parameter_services=False), state
+    lifeline.install("play", patient=True)
+    return rclpy, Node("rosbag2_player", start_parameter_services=False)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -504,10 +502,9 @@ def main(args: argparse.Namespace) -> int:
     except BagError as err:
         print(f"play: {err}", file=sys.stderr, flush=True)
         return 2
-    rclpy, node, state = _start_ros(args)
+    rclpy, node = _start_ros(args)
     player = Player(node, args, topics, start_ns, end_ns)
-    state["player"] = player
-    player.stop = "signal" in state
+    lifeline.stops(player)
     count = sum(t.count for t in topics.values())
     keys = "; Space pauses/resumes, Right arrow steps, Up/Down change the rate" if player.keyboard.active else ""
     print(f"play: {args.bag}: {count} messages on {len(topics)} topics, {(end_ns - start_ns) / _NS:.3f} s "
@@ -547,7 +544,7 @@ def _standalone(argv=None) -> int:
     """``python -m dualarm_ros.bag.play BAG ...`` (the same as ``python -m dualarm_ros.bag play``)."""
     from dualarm_sim.cli import parser
 
-    from ..tool.verbs import split_ros_args
+    from ..runtime.arguments import split_ros_args
 
     ours, ros_args = split_ros_args(argv)
     ap = parser("python -m dualarm_ros.bag play", HELP, EXAMPLES)

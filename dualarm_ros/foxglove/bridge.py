@@ -317,10 +317,10 @@ def _start(node, params_node, args):
 
 def main(argv=None) -> int:
     """Serve the graph until SIGINT/SIGTERM or the launcher's death; 0, or 2 if it cannot start."""
-    from rclpy.utilities import remove_ros_args
+    from ..runtime.arguments import split_ros_args
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parse(remove_ros_args(["foxglove"] + argv)[1:])
+    ours, ros_args = split_ros_args(argv)
+    args = _parse(ours)
     try:
         import foxglove  # noqa: F401
     except ImportError:
@@ -342,9 +342,8 @@ def main(argv=None) -> int:
     from rclpy.node import Node
 
     dump_stacks_on_sigusr1()
-    rclpy.init(args=["foxglove"] + argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    state: dict = {}
-    lifeline.install_stopping("foxglove", state, "bridge")
+    rclpy.init(args=["foxglove"] + ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    lifeline.install("foxglove", patient=True)
     node, params_node = Node("foxglove_bridge"), Node("foxglove_bridge_parameters")
     try:
         bridge, server, proxy = _start(node, params_node, args)
@@ -352,8 +351,7 @@ def main(argv=None) -> int:
         print(f"foxglove: {err}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
-    state["bridge"] = bridge
-    bridge.stop = "signal" in state
+    lifeline.stops(bridge)
     shown = "localhost" if args.host in ("127.0.0.1", "localhost") else args.host
     print(f"foxglove: serving ws://{shown}:{proxy.port} (subprotocols {', '.join(SUBPROTOCOLS)}; "
           f"{'sim' if bridge.sim_time else 'wall'} clock); open Foxglove, 'Open connection', "

@@ -32,8 +32,7 @@ def makers(names):
 
 
 def main(argv=None) -> int:
-    from rclpy.utilities import remove_ros_args
-
+    from ..runtime.arguments import split_ros_args
     from ..runtime.process import run_nodes
 
     argv = sys.argv if argv is None else argv
@@ -49,7 +48,7 @@ def main(argv=None) -> int:
                     help="also collect /object/state and /controller/state in this process and write them "
                          "to PATH (.npz) at exit: run_all's summary on the sim clock "
                          "(dualarm_ros.nodes.collector)")
-    args = ap.parse_args(remove_ros_args(argv)[1:])
+    args = ap.parse_args(split_ros_args(argv[1:])[0])
     nodes = makers([n for n in args.nodes.split(",") if n])
     intra = None
     if args.intra:

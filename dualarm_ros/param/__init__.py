@@ -26,7 +26,7 @@ success (and after SIGINT or SIGTERM), 1 when the node refused or lacks what was
 Layout: one module per verb (:mod:`.list`, :mod:`.get`, :mod:`.set`, :mod:`.describe`,
 :mod:`.dump`), each with its arguments and its ``main``; below them :mod:`.api` (the
 session node, the service calls, values and their types); :mod:`.cli` puts the verbs
-together.  Stop requests use :mod:`dualarm_ros.tool.stop`.
+together.  Stop requests use :data:`dualarm_ros.runtime.lifeline.STOP`.
 """
 
 from __future__ import annotations

@@ -1,12 +1,9 @@
 """``python -m dualarm_ros.param list|get|set|describe|dump ...``: see :mod:`dualarm_ros.param`."""
 
-import signal
-
-from ..tool.stop import request_stop
+from ..runtime import lifeline
 
 # Before the slow imports (rclpy): a Ctrl-C while they load ends the tool quietly.
-signal.signal(signal.SIGINT, request_stop)
-signal.signal(signal.SIGTERM, request_stop)
+lifeline.route_signals()
 
 import sys
 

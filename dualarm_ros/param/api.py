@@ -15,7 +15,7 @@ import difflib
 # The values and their types, for the verbs; they live below the tool, for analysis too.
 from ..runtime.parameter_values import TYPE_NAMES, coerce, parse_value, python_value, type_name  # noqa: F401
 from ..tool.session import ToolSession
-from ..tool.stop import STOP
+from ..runtime.lifeline import STOP
 from ..tool.verbs import positive_seconds
 
 #: Seconds a verb waits for its node to appear in the graph.  Fast DDS on loopback was

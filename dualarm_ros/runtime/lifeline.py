@@ -1,14 +1,20 @@
-"""A process stops when asked, and by itself when its launcher is gone.
+"""A process stops when asked, and by itself when its launcher is gone: the one stop
+convention of every process of the project, node, recorder, player, bridge, launcher and
+command-line tool.
 
-Two things end a node's process: a signal (SIGINT, SIGTERM) and the death of the launcher
+Two things end a process: a signal (SIGINT, SIGTERM) and the death of the launcher
 that started it (``run_all``, by whatever signal, SIGKILL included).
 
-*Signals* only set a flag (:func:`stop_requested`), which the deadline loop reads every
-pass (it never waits longer than 1 ms). A handler that shut the context down itself took
+*Signals* only set one flag, :data:`STOP` (:func:`stop_requested`), which the deadline loop
+reads every pass (it never waits longer than 1 ms) and every wait of a tool at least every
+:data:`POLL_S`; an object handed to :func:`stops` (a recorder's or player's loop) gets
+``.stop = True`` with it. A handler that shut the context down itself took
 rclpy's context locks from inside a signal handler; a second signal arriving while the
 first handler held them deadlocked the process, which then outlived its launcher (seen
 with the launcher SIGKILLed: controller and reference left running, one at 40 % of a
-core). A second signal ends the process at once.
+core); so the flag takes no lock either. A node's second signal ends it at once; a process
+with files to close (``patient``: the recorder's bag, the player, the bridge, the launcher,
+a tool) takes every signal as the same request.
 
 *The launcher* keeps the write end of a pipe, the *lifeline*, and gives each child the
 read end (``DUALARM_LIFELINE_FD``) and its pid (``DUALARM_LAUNCHER_PID``). The kernel
@@ -42,23 +48,64 @@ LAUNCHER_ENV = "DUALARM_LAUNCHER_PID"
 #: teardown spinning in C with the GIL held, as rclpy's ``destroy_node`` was seen to).
 GRACE_S = 8
 
-_state = {"stop": False, "signals": 0, "why": None, "said": False}
+
+class _Flag:
+    """A flag set once and read often, lock-free: a signal handler may set it at any
+    moment, even while the thread it interrupts is setting it (a ``threading.Event`` would
+    deadlock there, on its own lock)."""
+
+    __slots__ = ("_set",)
+
+    def __init__(self):
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+
+#: Set once a stop was asked (a signal, the launcher's death); nothing clears it.
+STOP = _Flag()
+
+#: The longest a tool's wait sleeps before it looks at :data:`STOP` again (s).
+POLL_S = 0.1
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_state = {"signal": None, "signals": 0, "why": None, "said": False, "patient": True, "stoppable": []}
 
 
 def stop_requested() -> bool:
     """Whether a signal or the launcher's death has asked this process to stop."""
-    return _state["stop"]
+    return STOP.is_set()
 
 
-def request_stop(why: str) -> None:
-    """Ask the process to stop, and give it :data:`GRACE_S` to do so.
+def stop_signal() -> int | None:
+    """The signal that asked this process to stop, if one did."""
+    return _state["signal"]
+
+
+def stops(obj) -> None:
+    """Set ``obj.stop = True`` at the stop request (at once if it came already): how a loop
+    that ends itself (the recorder's, the player's, the bridge's) hears it."""
+    _state["stoppable"].append(obj)
+    if STOP.is_set():
+        obj.stop = True
+
+
+def request_stop(why: str, grace: bool = True) -> None:
+    """Ask the process to stop and, with ``grace``, give it :data:`GRACE_S` to do so.
 
     Lock-free: safe in a signal handler and from any thread.
     """
-    if not _state["stop"]:
+    if not STOP.is_set():
         _state["why"] = why
-        _state["stop"] = True
-        arm_grace()
+        STOP.set()
+        if grace:
+            arm_grace()
+    for obj in _state["stoppable"]:
+        obj.stop = True
 
 
 def arm_grace() -> None:
@@ -69,49 +116,55 @@ def arm_grace() -> None:
 
 def _on_signal(signum, _frame) -> None:
     _state["signals"] += 1
-    if _state["signals"] > 1:
+    if _state["signals"] > 1 and not _state["patient"]:
         # Asked twice (run_all's SIGTERM after a SIGINT that did not stop it): no second
         # clean-up; the process ends by the signal itself, as with no handler.
         signal.signal(signum, signal.SIG_DFL)
         os.kill(os.getpid(), signum)
         return
-    request_stop(signal.Signals(signum).name)
+    if _state["signal"] is None:
+        _state["signal"] = signum
+    request_stop(signal.Signals(signum).name, grace=not _state["patient"])
 
 
-def install(name: str, on_stop=None, signals: bool = True) -> None:
-    """SIGINT/SIGTERM set the stop flag; the launcher's death does too.
+def route_signals(patient: bool = True) -> dict:
+    """Route SIGINT and SIGTERM to the stop request (``patient``: each one the same request,
+    with no deadline; else a node's: the second ends the process, the first gives it
+    :data:`GRACE_S`).
 
-    ``on_stop`` (if given) is called from the watcher thread when the launcher is gone (a
-    recorder sets its own stop flag with it); ``signals=False`` leaves the signal
-    handlers to the caller. Call once, early in ``main``, from the main thread.
+    Returns
+    -------
+    dict
+        The handlers replaced, for :func:`restore_signals`; empty outside the main thread,
+        where Python lets no one install handlers.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    _state["patient"] = patient
+    return {sig: signal.signal(sig, _on_signal) for sig in _SIGNALS}
+
+
+def restore_signals(previous: dict) -> None:
+    """Put back the handlers :func:`route_signals` replaced."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
+def install(name: str, patient: bool = False) -> None:
+    """A launched process's stopping: SIGINT and SIGTERM ask it to stop
+    (:func:`route_signals`), and so does the launcher's death. Call once, early in
+    ``main``, from the main thread.
     """
     signal.signal(signal.SIGALRM, signal.SIG_DFL)
-    if signals:
-        signal.signal(signal.SIGINT, _on_signal)
-        signal.signal(signal.SIGTERM, _on_signal)
+    route_signals(patient)
     fd = _lifeline_fd()
     if _LIBC is not None and os.environ.get(LAUNCHER_ENV):
-        signal.signal(PDEATH_SIGNAL, lambda *_: _launcher_died(name, None))
+        signal.signal(PDEATH_SIGNAL, lambda *_: _launcher_died())
         _LIBC.prctl(_PR_SET_PDEATHSIG, PDEATH_SIGNAL)
         if str(os.getppid()) != os.environ[LAUNCHER_ENV]:
-            _launcher_died(name, None)
+            _launcher_died()
     if fd is not None:
-        threading.Thread(target=_watch, args=(name, fd, on_stop), name="dualarm-lifeline",
-                         daemon=True).start()
-
-
-def install_stopping(name: str, state: dict, key: str) -> None:
-    """SIGINT, SIGTERM and the launcher's death set ``state["signal"]`` and, once
-    ``state[key]`` holds the tool's loop object, its ``stop`` flag (the player, the
-    Foxglove bridge: loops that end themselves rather than through rclpy's handlers)."""
-    def on_signal(signum, _frame):
-        state["signal"] = signum
-        if key in state:
-            state[key].stop = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    install(name, on_stop=lambda: on_signal(signal.SIGTERM, None), signals=False)
+        threading.Thread(target=_watch, args=(name, fd), name="dualarm-lifeline", daemon=True).start()
 
 
 def _lifeline_fd() -> int | None:
@@ -126,17 +179,15 @@ def _lifeline_fd() -> int | None:
     return fd
 
 
-def _launcher_died(name: str, on_stop) -> None:
+def _launcher_died() -> None:
     request_stop("launcher gone")
     _state["why"] = "launcher gone"
-    if on_stop is not None:
-        on_stop()
 
 
-def _watch(name: str, fd: int, on_stop) -> None:
+def _watch(name: str, fd: int) -> None:
     while os.read(fd, 1) != b"":  # nothing is ever written: this returns at end-of-file
         pass
-    _launcher_died(name, on_stop)
+    _launcher_died()
     say_if_orphaned(name)
 
 

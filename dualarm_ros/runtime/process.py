@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from . import levers, lifeline, transport
+from .arguments import malformed_param_args
 from .loop import shutdown_quietly, spin_with_deadlines
 
 def run_node(make_node, args=None, executor_factory=None) -> int:
@@ -159,18 +160,6 @@ def check_overrides_declared(nodes) -> None:
     lines = undeclared_overrides(nodes)
     if lines:
         raise ParameterError("\n".join(lines))
-
-
-def malformed_param_args(argv) -> str | None:
-    """The message for a ``-p NAME`` without ``:=VALUE`` in ``argv``'s ROS arguments, or None
-    (rcl's own is a lexer error over two lines)."""
-    argv = list(argv or [])
-    for i, tok in enumerate(argv[:-1]):
-        if tok in ("-p", "--param") and ":=" not in argv[i + 1]:
-            return f"-p {argv[i + 1]!r} has no ':=': allowed -p NAME:=VALUE, e.g. -p controller.K_I:=0.5"
-    if argv and argv[-1] in ("-p", "--param"):
-        return f"{argv[-1]} without NAME:=VALUE: allowed -p NAME:=VALUE, e.g. -p controller.K_I:=0.5"
-    return None
 
 
 def _first_line(err) -> str:

@@ -11,7 +11,7 @@ import os
 import time
 from collections.abc import Callable
 
-from .stop import POLL_S, STOP
+from ..runtime.lifeline import POLL_S, STOP
 
 
 class ToolSession:
@@ -28,8 +28,8 @@ class ToolSession:
     Notes
     -----
     rclpy installs no signal handlers here: SIGINT and SIGTERM set
-    :data:`~dualarm_ros.tool.stop.STOP`, and every wait looks at it at least every
-    :data:`~dualarm_ros.tool.stop.POLL_S` seconds.
+    :data:`~dualarm_ros.runtime.lifeline.STOP`, and every wait looks at it at least every
+    :data:`~dualarm_ros.runtime.lifeline.POLL_S` seconds.
     """
 
     def __init__(self, name: str, ros_args: list[str]):

@@ -12,18 +12,8 @@ import sys
 
 from dualarm_sim.cli import silence_stdout
 
-from . import stop
-
-
-def split_ros_args(argv=None) -> tuple[list[str], list[str]]:
-    """``argv`` (default ``sys.argv[1:]``) cut at ``--ros-args``: (the tool's, rclpy's).
-
-    >>> split_ros_args(["echo", "/t", "--ros-args", "-r", "__ns:=/a"])
-    (['echo', '/t'], ['--ros-args', '-r', '__ns:=/a'])
-    """
-    argv = list(sys.argv[1:] if argv is None else argv)
-    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    return argv[:split], argv[split:]
+from ..runtime import lifeline
+from ..runtime.arguments import split_ros_args
 
 
 def add_verbs(ap: argparse.ArgumentParser, verbs: dict) -> None:
@@ -69,12 +59,12 @@ def positive_seconds(text: str) -> float:
 
 def run_tool(ap: argparse.ArgumentParser, verbs: dict, argv, error, code, stop_signals: bool = True) -> int:
     """A tool's ``main``: :func:`run_verb`, with SIGINT and SIGTERM setting
-    :data:`~dualarm_ros.tool.stop.STOP` while it runs (``stop_signals``; the handlers before
+    :data:`~dualarm_ros.runtime.lifeline.STOP` while it runs (``stop_signals``; the handlers before
     are put back after), and 0 after a ``KeyboardInterrupt``."""
-    previous = stop.install() if stop_signals else {}
+    previous = lifeline.route_signals() if stop_signals else {}
     try:
         return run_verb(ap, verbs, argv, error, code)
     except KeyboardInterrupt:
         return 0
     finally:
-        stop.restore(previous)
+        lifeline.restore_signals(previous)

@@ -15,7 +15,7 @@ import time
 
 from ..runtime.messages import get_message
 from ..tool.session import ToolSession
-from ..tool.stop import STOP
+from ..runtime.lifeline import STOP
 from ..tool.verbs import positive_seconds  # noqa: F401  (the verbs' argument type)
 
 #: Seconds to listen to the graph before ``list`` prints, or before ``echo`` with a

@@ -38,7 +38,7 @@ from .api import (
     positive_int,
     positive_seconds,
 )
-from ..tool.stop import STOP
+from ..runtime.lifeline import STOP
 from .to_yaml import field_to_yaml, message_to_yaml, parse_type
 
 HELP = "Print the messages of a topic as YAML documents"

@@ -22,7 +22,7 @@ import time
 from collections import deque
 
 from .api import Session, ToolError, positive_int, positive_seconds
-from ..tool.stop import POLL_S, STOP
+from ..runtime.lifeline import POLL_S, STOP
 
 HELP = "Print the rate at which a topic's messages arrive"
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 
 from .api import DEFAULT_SPIN_TIME, Session, is_hidden, positive_seconds
-from ..tool.stop import STOP
+from ..runtime.lifeline import STOP
 
 HELP = "List the topics of the graph"
 
