@@ -270,6 +270,25 @@ class GraphParams(Validated):
 
 
 @dataclass(frozen=True)
+class RunParams(Validated):
+    """How a launcher starts the nodes of one run: the same values on every node, set at
+    start-up and read-only (not part of a scenario; ``run_all`` passes them)."""
+
+    lockstep: bool = param(False, "", "sim clock: the plant publishes /clock and steps when the command "
+                           "answering its state has arrived; the controller computes as soon as a tick's "
+                           "state, wrench and reference are in, the reference follows /clock")
+    epoch_ns: int = param(0, "ns (wall, since the Unix epoch)", "wall clock: plant time 0, the same on every "
+                          "node; 0: the plant and the reference start graph.start_delay after they come up, "
+                          "the controller takes the first state it receives as tick 0; lockstep starts at 0",
+                          lo=0)
+    observers: int = param(0, "subscribers", "lockstep: the plant's first step and the controller's first "
+                           "answer wait until object/state, controller/state and the 1 kHz streams have this "
+                           "many subscribers besides the loop's own (run_all counts its monitor and "
+                           "recorder), as each node's own writers see them, so no one misses the start",
+                           lo=0, hi=64)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole experiment: plant, controller, reference, simulation."""
 

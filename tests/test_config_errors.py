@@ -121,6 +121,19 @@ def test_a_node_started_alone_refuses_a_bad_parameter_in_one_line(how, ros_env, 
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("node, setting, line", [
+    ("controller", "observers:=65", "observers = 65 is out of range: allowed [0, 64] subscribers"),
+    ("plant", "epoch_ns:=-5", "epoch_ns = -5 is out of range: allowed [0, inf) ns (wall, since the Unix epoch)"),
+    ("reference", "lockstep:=1", "lockstep = 1 is not a boolean: allowed true or false")])
+def test_a_bad_run_parameter_is_refused_by_the_schema_in_one_line(node, setting, line, ros_env):
+    """lockstep, epoch_ns and observers come from one schema (RunParams) on every node."""
+    out = subprocess.run([PY, "-m", f"dualarm_ros.nodes.{node}", "--ros-args", "-p", setting], env=ros_env,
+                         capture_output=True, text=True, timeout=NO_START_TIMEOUT_S)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    assert out.stderr.strip().splitlines() == [f"[{node}] {line}"], out.stderr
+
+
+@pytest.mark.ros
 def test_run_all_takes_whole_numbers_for_float_parameters(ros_env, tmp_path):
     """``--set controller.k_d=60`` and ``k_d: 60`` in a params file: the run completes."""
     path = _params_file(tmp_path, """\

@@ -4,7 +4,7 @@ The real plant and controller nodes are built once for the module (rclpy initial
 ROS_DOMAIN_ID of its own, loopback discovery); no message crosses DDS: each example hands
 bytes or a message straight to the callback a subscription would call (plant
 ``on_command_raw`` and ``on_multiarray``; controller ``on_state_raw``, ``on_wrench_raw``
-and, through ``_defer``, ``on_trajectory`` and ``on_force_ref``), and the parameter
+and, through ``windows.defer``, ``on_trajectory`` and ``on_force_ref``), and the parameter
 validation is driven through ``set_parameters``.
 
 The property, for random bytes, mutated valid messages and well-formed messages carrying
@@ -589,10 +589,10 @@ def expect_force(ctrl, msg, present: int):
 
 
 def check_window(ctrl, data: bytes, force: bool) -> None:
-    """Feed ``data`` as a reference window, decoded the node's way (``_defer``, idle work)."""
+    """Feed ``data`` as a reference window, decoded the node's way (``windows.defer``, idle work)."""
     from trajectory_msgs.msg import JointTrajectory
 
-    ctrl.reference = StreamedReference(ctrl.dt)  # each example on its own
+    ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)  # each example on its own
     try:
         msg = deserialize_message(data, JointTrajectory)
     except Exception:
@@ -600,7 +600,7 @@ def check_window(ctrl, data: bytes, force: bool) -> None:
     rejected = ctrl.rejected.total
     want = judged(ctrl, lambda present: None if msg is None else
                   (expect_force if force else expect_trajectory)(ctrl, msg, present),
-                  lambda: ctrl._defer(data, ctrl.on_force_ref if force else ctrl.on_trajectory))
+                  lambda: ctrl.windows.defer(data, ctrl.windows.on_force_ref if force else ctrl.windows.on_trajectory))
     assert not ctrl.idle.jobs  # not spun by the loop: idle work runs at once
     if want is None:
         assert ctrl.rejected.total == rejected + 1
@@ -668,17 +668,17 @@ def test_a_stale_or_far_reference_window_is_refused_and_keeps_the_held_one(ctrl,
     """Found by the fuzzing (the trajectory, 100000 ticks either side): merged, such a
     window dropped the knots held for the ticks to come."""
     A, B = (5.0, 5.0, -5.0, -5.0), (7.0, 7.0, -7.0, -7.0)
-    ctrl.reference = StreamedReference(ctrl.dt)
-    ctrl._defer(_trajectory_bytes(0, 300), ctrl.on_trajectory)  # ticks 0-299 held
-    ctrl._defer(_force_bytes([(0, A)]), ctrl.on_force_ref)     # F_Id = A from tick 0
+    ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)
+    ctrl.windows.defer(_trajectory_bytes(0, 300), ctrl.windows.on_trajectory)  # ticks 0-299 held
+    ctrl.windows.defer(_force_bytes([(0, A)]), ctrl.windows.on_force_ref)     # F_Id = A from tick 0
     k_done, ctrl.k_done = ctrl.k_done, 100
     try:
         first = -100_000 if where == "past" else max(now_tick(), 100) + 100_000
         rejected = ctrl.rejected.total
         if force:
-            ctrl._defer(_force_bytes([(first, B)]), ctrl.on_force_ref)
+            ctrl.windows.defer(_force_bytes([(first, B)]), ctrl.windows.on_force_ref)
         else:
-            ctrl._defer(_trajectory_bytes(first, 20), ctrl.on_trajectory)
+            ctrl.windows.defer(_trajectory_bytes(first, 20), ctrl.windows.on_trajectory)
         assert ctrl.reference.trajectory.covers(0.2), "the window held for ticks 100-299 was dropped"
         assert ctrl.reference.internal_force(0.2) == A
         assert ctrl.rejected.total == rejected + 1
@@ -692,15 +692,15 @@ def test_a_reference_window_as_the_reference_node_sends_it_is_taken(ctrl):
     horizon, before any tick is computed), and one starting a horizon and a period ahead."""
     g = ctrl.scenario.graph
     horizon, period = _ticks(g.reference_horizon), _ticks(g.reference_period)
-    ctrl.reference = StreamedReference(ctrl.dt)
+    ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)
     k_done, ctrl.k_done = ctrl.k_done, -1
     try:
         rejected = ctrl.rejected.total
-        ctrl._defer(_trajectory_bytes(0, horizon + 1), ctrl.on_trajectory)
+        ctrl.windows.defer(_trajectory_bytes(0, horizon + 1), ctrl.windows.on_trajectory)
         assert ctrl.reference.trajectory.first == 0
         ahead = now_tick() + horizon + period  # the bound itself (the node reads the clock later)
-        ctrl._defer(_trajectory_bytes(ahead, period), ctrl.on_trajectory)
-        ctrl._defer(_force_bytes([(ahead, (5.0, 5.0, -5.0, -5.0))]), ctrl.on_force_ref)
+        ctrl.windows.defer(_trajectory_bytes(ahead, period), ctrl.windows.on_trajectory)
+        ctrl.windows.defer(_force_bytes([(ahead, (5.0, 5.0, -5.0, -5.0))]), ctrl.windows.on_force_ref)
         assert ctrl.reference.trajectory.first == ahead and ctrl.reference.force[-1][0] == ahead
         assert ctrl.rejected.total == rejected
     finally:
@@ -737,7 +737,7 @@ def test_the_time_bounds_are_exact(ctrl, monkeypatch):
 
     def refused(send) -> bool:
         ctrl.inputs.reset()
-        ctrl.reference = StreamedReference(ctrl.dt)
+        ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)
         rejected = ctrl.rejected.total
         send()
         assert not ctrl.idle.jobs
@@ -751,10 +751,10 @@ def test_the_time_bounds_are_exact(ctrl, monkeypatch):
         return lambda: ctrl.on_wrench_raw(0, ctrl.w_tpl.pack({"stamp": EPOCH + k * DT_NS}, {"fx": 1.0, "fy": 9.8}))
 
     def trajectory(first, n=20):
-        return lambda: ctrl._defer(_trajectory_bytes(first, n), ctrl.on_trajectory)
+        return lambda: ctrl.windows.defer(_trajectory_bytes(first, n), ctrl.windows.on_trajectory)
 
     def force(*ticks):
-        return lambda: ctrl._defer(_force_bytes([(k, A) for k in ticks]), ctrl.on_force_ref)
+        return lambda: ctrl.windows.defer(_force_bytes([(k, A) for k in ticks]), ctrl.windows.on_force_ref)
 
     assert not refused(state(P + ahead)) and refused(state(P + ahead + 1))
     assert not refused(wrench(P + ahead)) and refused(wrench(P + ahead + 1))
@@ -774,15 +774,15 @@ def test_the_time_bounds_are_exact(ctrl, monkeypatch):
 
 def test_internal_force_points_out_of_order_are_refused(ctrl):
     """Found by the fuzzing: taken, [(10, A), (5, B)] made F_Id at tick 12 B, not A."""
-    ctrl.reference = StreamedReference(ctrl.dt)
+    ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)
     A, B = (5.0, 5.0, -5.0, -5.0), (7.0, 7.0, -7.0, -7.0)
     k_done, ctrl.k_done = ctrl.k_done, -1
     try:
         rejected = ctrl.rejected.total
-        ctrl._defer(_force_bytes([(10, A), (5, B)]), ctrl.on_force_ref)  # B from tick 5, A from 10
+        ctrl.windows.defer(_force_bytes([(10, A), (5, B)]), ctrl.windows.on_force_ref)  # B from tick 5, A from 10
         assert ctrl.rejected.total == rejected + 1 and not ctrl.reference.force
         assert ctrl.rejected["F_Id points out of time order"] >= 1
-        ctrl._defer(_force_bytes([(5, B), (10, A)]), ctrl.on_force_ref)
+        ctrl.windows.defer(_force_bytes([(5, B), (10, A)]), ctrl.windows.on_force_ref)
         assert ctrl.reference.internal_force(0.012) == A and ctrl.reference.internal_force(0.007) == B
     finally:
         ctrl.k_done = k_done
@@ -793,10 +793,10 @@ def _ready_for_tick_1(ctrl) -> None:
     """Reference over ticks 0-299 (at rest where the object starts: the sliding phase, so
     the weights adapt), F_Id from tick 0, wrench row of tick 0, no state held, tick 1
     pending: the next state of tick 1 computes and publishes a command."""
-    ctrl.reference = StreamedReference(ctrl.dt)
+    ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)
     ctrl.k_done = -1  # first: windows at or before the newest tick computed are stale
-    ctrl._defer(_trajectory_bytes(0, 300, x_d=ctrl.scenario.initial.x), ctrl.on_trajectory)
-    ctrl._defer(_force_bytes([(0, (5.0, 5.0, -5.0, -5.0))]), ctrl.on_force_ref)
+    ctrl.windows.defer(_trajectory_bytes(0, 300, x_d=ctrl.scenario.initial.x), ctrl.windows.on_trajectory)
+    ctrl.windows.defer(_force_bytes([(0, (5.0, 5.0, -5.0, -5.0))]), ctrl.windows.on_force_ref)
     ctrl.inputs.reset()
     for arm in (0, 1):
         ctrl.on_wrench_raw(arm, ctrl.w_tpl.pack({"stamp": EPOCH}, {"fx": 0.0, "fy": 9.8}))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from dualarm_sim.params import CONFIG_DIR, SECTIONS, ArmParams, load_scenario, schema_rows
+from dualarm_sim.params import CONFIG_DIR, SECTIONS, ArmParams, RunParams, load_scenario, schema_rows
 
 ROOT = CONFIG_DIR.parent
 
@@ -58,8 +58,8 @@ def parameters_page() -> str:
              "Only `controller.*` and `baseline.*` may change at run time (on the controller node);",
              "an invalid value is refused with a reason naming the parameter, its value and the range.",
              "", "Node-only parameters: `scenario` (name or YAML path), `method` (`fuzzy_smc` or",
-             "`baseline`), `lockstep`, `epoch_ns`, and on the plant `command_interface` and",
-             "`observers`. Read-only, the node name of each source a node follows (SECURITY.md):",
+             "`baseline`), the run parameters below, and on the plant `command_interface`.",
+             "Read-only, the node name of each source a node follows (SECURITY.md):",
              "`follow.controller` on the plant, `follow.plant` and `follow.reference` on the",
              "controller (run_all sets `/controller`, `/plant`, `/reference`; `''` follows the first",
              "source heard).", "",
@@ -69,6 +69,15 @@ def parameters_page() -> str:
         d = list(default) if isinstance(default, tuple) else default
         lines.append(f"| `{name}` | `{d}` | {spec.units or '-'} | {spec.range_text()} | {spec.source} | "
                      f"{spec.description} |")
+    lines += ["", "## Run parameters", "",
+              "`dualarm_sim.params.RunParams`: how the launcher starts the nodes of one run, the same",
+              "values on every node that declares them (`lockstep` and `epoch_ns` on the plant, the",
+              "controller and the reference; `observers` on the plant and the controller), read-only.", "",
+              "| parameter | default | units | allowed | description |", "|---|---|---|---|---|"]
+    for f in dataclasses.fields(RunParams):
+        spec = f.metadata["spec"]
+        allowed = "true or false" if isinstance(f.default, bool) else spec.range_text()
+        lines.append(f"| `{f.name}` | `{f.default}` | {spec.units or '-'} | {allowed} | {spec.description} |")
     return "\n".join(lines) + "\n"
 
 

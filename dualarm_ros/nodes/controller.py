@@ -35,12 +35,9 @@ import math
 import sys
 import threading
 import time
-from collections import deque
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -48,24 +45,24 @@ from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.controller import Measurement, controller_params, make_controller
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer, StreamedReference
+from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer
 from dualarm_sim.sensing import object_state_from_joints
-from rclpy.serialization import deserialize_message
 
 from ..runtime.cdr import float64_multiarray_template, joint_state_template, wrench_template
-
-from ..runtime.diagnostics import Counter, finite, loop_stats_steps, sent_counts, status_message
+from ..runtime.decode import by_name, decoded, wrench_force
+from ..runtime.diagnostics import Counter, Reporter, finite, loop_stats_steps, sent_counts
 from ..runtime.idle import IdleWork, log_later, log_startup
+from ..runtime.lockstep import StartGate
 from ..runtime.loop import DeadlineLoop
-from ..runtime.parameters import ScenarioParameters
-from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
+from ..runtime.parameters import ScenarioParameters, declare_run
 from ..runtime.process import run_node
-from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
-from .reference_windows import WindowRefused, internal_force_window, trajectory_window
-from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.rcl import publish_waiting, raw_publish
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_STREAM, controller_state_names,
-                              internal_force_names, joint_names, qos_reference, stream_qos)
+from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
+from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from ..runtime.timing import TickTiming
+from ..runtime.topics import (QOS_STREAM, controller_state_names,
+                              joint_names, qos_reference, stream_qos)
+from .reference_inbox import ReferenceInbox
 
 
 
@@ -79,22 +76,8 @@ class ControllerNode(Node):
         self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
                                          on_change=self.on_params)
         sc = self.scenario = self.params.scenario
-        self.declare_parameter("lockstep", False, ParameterDescriptor(
-            description="compute as soon as state, wrench and reference for a tick are in "
-                        "(sim clock), instead of on the wall-clock deadline loop", read_only=True))
-        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
-            description="wall time (ns) of plant time 0, the same for every node (run_all passes "
-                        "it); 0 = take the first state received as plant time 0, which is right "
-                        "only when the controller starts before the plant", read_only=True))
-        self.declare_parameter("observers", 0, ParameterDescriptor(
-            description="lockstep: answer the first state only once controller/state has this "
-                        "many subscribers and joint_commands the plant plus the recorder, as "
-                        "this node's own writers see them (run_all counts its monitor and "
-                        "recorder), so no one misses the start", read_only=True))
-        self.lockstep = self.get_parameter("lockstep").value
-        self.observers = self.get_parameter("observers").value
-        self.outputs_ready = not self.lockstep or self.observers == 0
-        self.outputs_matched_since = None
+        run = declare_run(self, ("lockstep", "epoch_ns", "observers"))
+        self.lockstep = run.lockstep
         self.ctrl = make_controller(sc, compiled=sc.graph.compiled_kernels)
         self.model = self.ctrl.model
         try:
@@ -107,16 +90,14 @@ class ControllerNode(Node):
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
         self.n_steps = int(round(sc.sim.duration / self.dt))
-        self.epoch_ns = 0 if self.lockstep else self.get_parameter("epoch_ns").value
+        self.epoch_ns = 0 if self.lockstep else run.epoch_ns  # 0: the first state's stamp
         self.epoch_known = self.lockstep or self.epoch_ns != 0
         g = sc.graph  # how far ahead (ticks) an input may be stamped, the most a torque may be
         self.sample_ahead, self.max_tau = -(-step_ns(g.state_timeout) // self.dt_ns), g.max_command_torque
-        self.window_ahead = max(2, round(g.reference_horizon / self.dt)) + max(1, round(g.reference_period / self.dt))
 
         # States (k, (qs, qds, stamp)) and wrench samples by tick, paired as offline; the
         # state's age here is the real transport's, so no state delay is added.
         self.inputs = InputBuffer(self.k_arms, sc.sim.wrench_delay_steps, 0, keep=64)
-        self.reference = StreamedReference(self.dt)
         self.k_done = -1
         self.lock = threading.Lock()
         self.rejected = Counter()
@@ -124,16 +105,11 @@ class ControllerNode(Node):
         self.status_msg = "waiting for state"
         self.stale = False
 
-        # Loop statistics (reported on /diagnostics and by the benchmark).
-        self.timing_file = declare_timing_file(self)
-        n_keep = int(round(sc.sim.duration / self.dt)) + 2000 if self.timing_file else 20000
-        self.tick_wall = deque(maxlen=n_keep)
-        self.compute_ns = deque(maxlen=n_keep)
-        self.state_age_ns = deque(maxlen=n_keep)
-        self.state_arrival_ns = deque(maxlen=n_keep)  # wall clock: receipt minus the state's stamp
-        self.ref_age_ns = deque(maxlen=n_keep)        # wall clock: tick minus receipt of the newest window
-        self.ref_lead_ns = deque(maxlen=n_keep)       # how far ahead of the state the reference reaches
-        self.traj_received_ns = 0
+        # Per tick (reported on /diagnostics and by the benchmark); wall clock: state_arrival
+        # is receipt minus the state's stamp, ref_age the tick minus receipt of the newest
+        # window, ref_lead how far ahead of the state the reference reaches.
+        self.timing = TickTiming(self, ("tick_wall_ns", "compute_ns", "state_age_ns", "state_arrival_ns",
+                                        "ref_age_ns", "ref_lead_ns"), self.n_steps, 20000)
         self.states_sent = 0
         self.arr_sent = 0
         self.ticks = 0
@@ -155,6 +131,9 @@ class ControllerNode(Node):
         self.js_tpl = joint_state_template(self.names, ("position", "velocity", "effort"))
         self.w_tpl = wrench_template("world")
         self.idle = IdleWork()
+        self.windows = ReferenceInbox(self, max(2, round(g.reference_horizon / self.dt))
+                                      + max(1, round(g.reference_period / self.dt)))
+        self.reference = self.windows.reference
         self.source_gates = {}
         if intra is not None:
             intra.controller = self  # inputs by call (runtime/intra.py): no subscriptions
@@ -174,9 +153,12 @@ class ControllerNode(Node):
         self.pack_state, self.send_state = self.state_tpl.packer("position"), raw_publish(self.pub_state)
         if self.pub_arr is not None:
             self.pack_arr, self.send_arr = self.cmd_arr_tpl.packer("data", stamp=None), raw_publish(self.pub_arr)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"),
-                          clock=rclpy.clock.Clock())
+        self.diagnostics = Reporter(self, self.idle, "dualarm/controller", self.diagnostic_values)
+        # Lockstep: the first state is answered once our own writers see every observer.
+        obs = run.observers if self.lockstep else 0
+        self.start_gate = StartGate(() if obs == 0 else (
+            lambda: self.pub_state.get_subscription_count() >= obs,
+            lambda: self.pub_cmd.get_subscription_count() >= max(1, obs)))
         self.loop = None
         if not self.lockstep and self.epoch_known and intra is None:
             self._start_loop()
@@ -190,13 +172,11 @@ class ControllerNode(Node):
         for i in range(self.k_arms):
             plant_subs.append(self.create_subscription(WrenchStamped, f"arm{i + 1}/wrench",
                                                        lambda m, i=i: self.on_wrench_raw(i, m), QOS_STREAM, raw=True))
-        qos_ref = qos_reference(sc.graph)
-        # Reference windows come 0.2 s ahead: taken as bytes, decoded as idle work (a
-        # window's decode costs ~0.3 ms, which at the wrong moment delayed a tick).
+        qos_ref, win = qos_reference(sc.graph), self.windows  # windows taken as bytes (reference_inbox.py)
         ref_subs = [self.create_subscription(JointTrajectory, "reference/trajectory",
-                                             lambda b: self._defer(b, self.on_trajectory), qos_ref, raw=True),
+                                             lambda b: win.defer(b, win.on_trajectory), qos_ref, raw=True),
                     self.create_subscription(JointTrajectory, "reference/internal_force",
-                                             lambda b: self._defer(b, self.on_force_ref), qos_ref, raw=True)]
+                                             lambda b: win.defer(b, win.on_force_ref), qos_ref, raw=True)]
         # One plant's states and wrenches, one reference (sources.py).
         self.source_gates = {}
         for group, what, subs in (("plant", "states and wrenches", plant_subs),
@@ -239,12 +219,9 @@ class ControllerNode(Node):
                 return
             self._store_state(v["stamp"], pos, vel)
             return
-        try:
-            msg = deserialize_message(data, JointState)
-        except Exception:
-            self.rejected.add("undecodable message on joint_states")
-            return
-        self.on_state(msg)
+        msg = decoded(data, JointState, self.rejected, "joint_states")
+        if msg is not None:
+            self.on_state(msg)
 
     def on_state(self, msg: JointState) -> None:
         """Any other JointState layout: names in any order, fully checked."""
@@ -252,17 +229,10 @@ class ControllerNode(Node):
         if len(msg.name) != n or len(msg.position) != n or len(msg.velocity) != n:
             self.rejected.add("wrong array lengths in joint_states")
             return
-        pos, vel, seen = [0.0] * n, [0.0] * n, 0  # seen: a bit per joint
-        for name, p, v in zip(msg.name, msg.position, msg.velocity):
-            i = self.name_index.get(name)
-            if i is None:
-                self.rejected.add("unknown joint name in joint_states")
-                return
-            pos[i], vel[i] = p, v
-            seen |= 1 << i
-        if seen != (1 << n) - 1:  # n known names: one came twice
-            self.rejected.add("duplicate joint name in joint_states")
+        cols = by_name(msg.name, (msg.position, msg.velocity), self.name_index, self.rejected, " in joint_states")
+        if cols is None:
             return
+        pos, vel = cols
         if not (finite(pos) and finite(vel)):
             self.rejected.add("NaN or Inf in joint_states")
             return
@@ -284,7 +254,7 @@ class ControllerNode(Node):
         if added == DUPLICATE:
             # The same state offered again (lockstep start-up): not an error, and the moment
             # to see whether every observer has matched by now.
-            if not self.outputs_ready:
+            if not self.start_gate.open:
                 self.try_lockstep()
             return
         if added == STALE:
@@ -294,7 +264,7 @@ class ControllerNode(Node):
         if self.lockstep:
             self.try_lockstep()
             return
-        self.state_arrival_ns.append(time.time_ns() - stamp)
+        self.timing.state_arrival_ns.append(time.time_ns() - stamp)
         if self.pending is not None and self.inputs.ready(self.pending):
             self.run_tick(time.time_ns())
 
@@ -303,7 +273,7 @@ class ControllerNode(Node):
         stored as the topics' would be, and tick k computed at once (the plant integrates
         period k with the answer)."""
         now = time.time_ns()
-        self.tick_wall.append(now)  # the tick opens with the plant's (rate and period error)
+        self.timing.tick_wall_ns.append(now)  # the tick opens with the plant's (rate and period error)
         self.ticks += 1
         for i, (fx, fy) in enumerate(forces):
             self._store_wrench(i, stamp_w, fx, fy)
@@ -318,16 +288,10 @@ class ControllerNode(Node):
                 return
             self._store_wrench(i, v["stamp"], v["fx"], v["fy"])
             return
-        try:
-            msg = deserialize_message(data, WrenchStamped)
-        except Exception:
-            self.rejected.add("undecodable message on wrench")
-            return
-        f = msg.wrench.force
-        if not finite((f.x, f.y, f.z)):
-            self.rejected.add("NaN or Inf in wrench")
-            return
-        self._store_wrench(i, stamp_to_ns(msg.header.stamp), f.x, f.y)
+        msg = decoded(data, WrenchStamped, self.rejected, "wrench")
+        force = None if msg is None else wrench_force(msg, self.rejected)
+        if force is not None:
+            self._store_wrench(i, stamp_to_ns(msg.header.stamp), *force)
 
     def _store_wrench(self, i: int, stamp: int, fx: float, fy: float) -> None:
         if not self.epoch_known:
@@ -346,79 +310,6 @@ class ControllerNode(Node):
         elif self.pending is not None and self.inputs.ready(self.pending):
             self.run_tick(time.time_ns())
 
-    def _defer(self, data: bytes, handler) -> None:
-        """Decode a reference window and hand it to ``handler``, as two steps of idle work."""
-        def job():
-            try:
-                msg = deserialize_message(data, JointTrajectory)
-            except Exception:  # bytes that do not decode: rejected and counted, as in _drain
-                self.rejected.add("undecodable reference window")
-                return
-            yield
-            handler(msg)
-
-        self.idle.add(job)
-
-    def _reference_for(self, k: int) -> bool:
-        """Whether the reference (trajectory and F_Id) covers tick k. If not and idle work
-        still holds windows, they are applied now and it is asked again."""
-        t = k * self.dt
-        if self.reference.covers(t):
-            return True
-        if not self.idle.jobs:
-            return False
-        self.idle.run_all()
-        return self.reference.covers(t)
-
-    def on_trajectory(self, msg: JointTrajectory) -> None:
-        try:
-            first, knots = trajectory_window(msg, self.epoch_ns, self.dt_ns)
-        except WindowRefused as e:
-            self.rejected.add(str(e))
-            return
-        if first is None or not self._window_in_time(first, first + len(knots) - 1):
-            return
-        with self.lock:
-            self.reference.add_trajectory(first, knots)
-        self.traj_received_ns = time.time_ns()
-        if self.lockstep:
-            self.try_lockstep()
-
-    def take_reference_intra(self, first: int, knots, forces) -> None:
-        """A window from the reference of this process (runtime/intra.py), decoded already;
-        merged under the same rules as one from the topics."""
-        if knots and self._window_in_time(first, first + len(knots) - 1):
-            with self.lock:
-                self.reference.add_trajectory(first, knots)
-            self.traj_received_ns = time.time_ns()
-        if forces and self._window_in_time(forces[0][0], forces[-1][0]):
-            with self.lock:
-                self.reference.add_internal_force(forces, self.k_done)
-
-    def on_force_ref(self, msg: JointTrajectory) -> None:
-        try:
-            entries = internal_force_window(msg, internal_force_names(self.k_arms), self.epoch_ns, self.dt_ns)
-        except WindowRefused as e:
-            self.rejected.add(str(e))
-            return
-        if not entries or not self._window_in_time(entries[0][0], entries[-1][0]):
-            return
-        with self.lock:
-            # Newer windows replace what they cover; points superseded 2 s before the
-            # newest tick computed go.
-            self.reference.add_internal_force(entries, self.k_done)
-        if self.lockstep:
-            self.try_lockstep()
-
-    def _window_in_time(self, first: int, last: int) -> bool:
-        """Merge a window of ticks first..last? Not one wholly past or far ahead: counted, as merged
-        it would replace the knots held for the ticks to come."""
-        reason = ("stale reference window" if last <= self.k_done else "reference window too far ahead"
-                  if self._ahead(first, self.window_ahead) else None)
-        if reason:
-            self.rejected.add(reason)
-        return not reason
-
     # ---------------------------------------------------------------- ticks
     def compute(self, k: int, qs, qds, F_e, stamp_ns: int, now_ns: int) -> bool:
         t = k * self.dt
@@ -426,9 +317,10 @@ class ControllerNode(Node):
         x_d = ref.x
         x, xd = object_state_from_joints(self.model, qs, qds)
         meas = Measurement(t, x, xd, qs, qds, F_e)
+        tm = self.timing
         t0 = time.perf_counter_ns()
         taus = self.ctrl.update(t, self.dt, meas, ref)
-        self.compute_ns.append(time.perf_counter_ns() - t0)
+        tm.compute_ns.append(time.perf_counter_ns() - t0)
         flat = [v for tau in taus for v in tau]
         if not finite(flat) or max(flat) > self.max_tau or min(flat) < -self.max_tau:  # the plant would refuse it
             why = "non-finite torque computed" if not finite(flat) else "torque out of range computed"
@@ -452,9 +344,9 @@ class ControllerNode(Node):
                 self.intra.collect("state", data)
             self.states_sent += 1
         if not self.lockstep:
-            self.state_age_ns.append(now_ns - stamp_ns)
-            self.ref_age_ns.append(now_ns - self.traj_received_ns)
-            self.ref_lead_ns.append(int((self.reference.covered_until - t) * NS_PER_S))
+            tm.state_age_ns.append(now_ns - stamp_ns)
+            tm.ref_age_ns.append(now_ns - self.windows.traj_received_ns)
+            tm.ref_lead_ns.append(int((self.reference.covered_until - t) * NS_PER_S))
         return True
 
     def _refuse(self, k: int, reason: str, detail: str, reset: bool) -> None:
@@ -476,44 +368,26 @@ class ControllerNode(Node):
                          not isinstance(err, DualarmError))
             return False
 
-    def _outputs_matched(self) -> bool:
-        """Lockstep start: our own writers must see every observer (for MATCH_SETTLE_S).
-
-        The plant checks the graph, but discovery is per process: a monitor the plant has
-        seen may not have matched this node's writers yet (measured: run_all's monitor
-        missing the first 3-4 s of /controller/state until the next participant
-        announcement). Checked on each offer of state 0 (every topics.REOFFER_S).
-        """
-        if (self.pub_state.get_subscription_count() >= self.observers
-                and self.pub_cmd.get_subscription_count() >= max(1, self.observers)):
-            now = time.monotonic()
-            if self.outputs_matched_since is None:
-                self.outputs_matched_since = now
-            self.outputs_ready = now - self.outputs_matched_since >= MATCH_SETTLE_S
-        else:
-            self.outputs_matched_since = None
-        return self.outputs_ready
-
     def try_lockstep(self) -> None:
         st = self.inputs.newest_state
         if st is None or st[0] <= self.k_done:
             return
-        if not self.outputs_ready and not self._outputs_matched():
+        if not self.start_gate.poll():  # checked on each offer of state 0 (topics.REOFFER_S)
             return
         k, (qs, qds, stamp_ns) = st
         F_e = self.inputs.wrench_for(k, exact=True)
-        if F_e is None or not self._reference_for(k):
+        if F_e is None or not self.windows.covers(k):
             return
-        if k <= self.k_done:  # computed already, from a window _reference_for just applied
+        if k <= self.k_done:  # computed already, from a window windows.covers just applied
             return
         now = time.time_ns()
-        self.tick_wall.append(now)
+        self.timing.tick_wall_ns.append(now)
         self.ticks += 1
         if not self._safe_compute(k, qs, qds, F_e, stamp_ns, now):
             return
         self._set_status(DiagnosticStatus.OK, "running (lockstep)")
         if k == self.n_steps:  # the plant's last state: report the final counts (recorders compare them)
-            self.publish_diagnostics()
+            self.diagnostics.publish_now()
 
     def wall_tick(self, k_tick: int, now_ns: int) -> None:
         """Tick ``k_tick`` opens: compute now if state k_tick is in, else as soon as it arrives.
@@ -521,7 +395,7 @@ class ControllerNode(Node):
         A tick whose state never came before the next one opened is counted as
         ``state_late`` (the plant then holds the previous command).
         """
-        self.tick_wall.append(now_ns)
+        self.timing.tick_wall_ns.append(now_ns)
         self.ticks += 1
         if self.pending is not None:
             # The last tick's inputs never all came: answer what is there, late.
@@ -576,7 +450,7 @@ class ControllerNode(Node):
         if k <= self.k_done:
             return
         F_e = self.inputs.wrench_for(k, exact=False)
-        if F_e is None or not self._reference_for(k):
+        if F_e is None or not self.windows.covers(k):
             self.no_reference += 1
             self._set_status(DiagnosticStatus.WARN, "waiting for wrench or reference")
             return
@@ -591,49 +465,38 @@ class ControllerNode(Node):
         self.status_level, self.status_msg = level, msg
 
     # ----------------------------------------------------------- diagnostics
-    def publish_diagnostics(self) -> None:
-        """Publish the diagnostics now (the final counts); the 1 Hz ones go through idle work."""
-        for _ in self.diagnostics_steps():
-            pass
-
-    def diagnostics_steps(self):
-        """The diagnostics in steps of at most ~0.2 ms each (a generator for :class:`IdleWork`)."""
+    def diagnostic_values(self):
+        """(level, message, values) of the diagnostics, in steps (:class:`Reporter`)."""
+        tm = self.timing
         stats = None
-        for stats in loop_stats_steps(self.tick_wall, self.dt_ns, compute=self.compute_ns,
-                                      state_age=self.state_age_ns, state_arrival=self.state_arrival_ns):
+        for stats in loop_stats_steps(tm.tick_wall_ns, self.dt_ns, compute=tm.compute_ns,
+                                      state_age=tm.state_age_ns, state_arrival=tm.state_arrival_ns):
             yield
-        st = DiagnosticStatus(name="dualarm/controller", hardware_id="dualarm_sim",
-                              level=self.status_level, message=self.status_msg)
         values = {k: f"{v:.4f}" for k, v in stats.items()}
-        values.update({"ticks": str(self.ticks), "commands": str(self.commands),
-                       "last_tick": str(self.k_done), "overruns": str(self.overruns),
-                       "missed_ticks": str(self.loop.missed if self.loop else 0),
-                       "skipped_no_reference_or_wrench": str(self.no_reference),
-                       "stale_wrench": str(self.inputs.stale_wrench), "state_late": str(self.state_late),
-                       "late_states_answered": str(self.late_answered),
-                       "input_rejected": str(self.rejected.total)})
+        values.update({k: str(v) for k, v in self.counts().items()})
         o = getattr(self.ctrl, "out", None)
         if o is not None and self.commands:  # the newest tick's figures (run_all's progress line)
             values["tracking_error_m"] = f"{math.hypot(o.e[0], o.e[1]):.6e}"
             values["internal_force_error_max_N"] = f"{max((abs(v) for v in o.e_FI), default=float('nan')):.6e}"
         values.update(sent_counts([(self.pub_cmd, self.commands), (self.pub_state, self.states_sent)]
                                   + ([(self.pub_arr, self.arr_sent)] if self.pub_arr else [])))
-        for gate in set(self.source_gates.values()):
-            values.update(gate.diagnostics())
-        yield
-        msg = status_message(self, st, values, self.rejected)
-        yield
-        self.pub_diag.publish(msg)
+        return self.status_level, self.status_msg, values
+
+    def counts(self) -> dict:
+        """The run's counts, as /diagnostics and the timing file name them."""
+        return {"ticks": self.ticks, "commands": self.commands, "last_tick": self.k_done,
+                "overruns": self.overruns, "missed_ticks": self.loop.missed if self.loop else 0,
+                "skipped_no_reference_or_wrench": self.no_reference,
+                "stale_wrench": self.inputs.stale_wrench, "state_late": self.state_late,
+                "late_states_answered": self.late_answered, "input_rejected": self.rejected.total}
 
     def stop(self) -> None:
         if self.loop is not None:
             self.loop.stop()
-        write_timing(self.timing_file, {
-            "tick_wall_ns": self.tick_wall, "compute_ns": self.compute_ns, "state_age_ns": self.state_age_ns,
-            "state_arrival_ns": self.state_arrival_ns, "ref_age_ns": self.ref_age_ns,
-            "ref_lead_ns": self.ref_lead_ns, "ticks": [self.ticks], "commands_sent": [self.commands],
-            "states_sent": [self.states_sent], "missed_ticks": [self.loop.missed if self.loop else 0],
-            "state_late": [self.state_late], "late_states_answered": [self.late_answered], "input_rejected": [self.rejected.total]})
+        c = self.counts()
+        self.timing.write({"ticks": c["ticks"], "commands_sent": c["commands"], "states_sent": self.states_sent,
+                           **{k: c[k] for k in ("missed_ticks", "state_late", "late_states_answered",
+                                                "input_rejected")}})
 
 
 def main(args=None) -> int:

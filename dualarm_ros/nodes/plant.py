@@ -36,8 +36,7 @@ import threading
 import time
 from collections import deque
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -46,26 +45,24 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from rclpy.serialization import deserialize_message
-
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.metrics import percentile
 from dualarm_sim.model import MultiArmSystem
 from dualarm_sim.safety import SafeHoldSupervisor
 
 from ..runtime.cdr import clock_template, joint_state_template, odometry_template, wrench_template
-from ..runtime.diagnostics import Counter, finite, recent, sent_counts, status_message
+from ..runtime.decode import by_name, decoded
+from ..runtime.diagnostics import Counter, Reporter, finite, recent, sent_counts
 from ..runtime.idle import IdleWork, log_later, log_startup
+from ..runtime.lockstep import StartGate
 from ..runtime.loop import DeadlineLoop
-from ..runtime.parameters import ScenarioParameters
-from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
+from ..runtime.parameters import ScenarioParameters, declare_run, start_epoch_ns
 from ..runtime.process import fatal, run_node
-from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
-from ..runtime.timing import declare_timing_file, write_timing
 from ..runtime.rcl import publish_waiting, raw_publish
-from ..runtime.topics import (MATCH_SETTLE_S, QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names,
-                              stream_qos)
-
+from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
+from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from ..runtime.timing import TickTiming
+from ..runtime.topics import QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names, stream_qos
 
 
 
@@ -77,19 +74,8 @@ class PlantNode(Node):
         self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
-        self.declare_parameter("lockstep", False, ParameterDescriptor(
-            description="sim clock: publish /clock and step only when the command for the current "
-                        "state has arrived", read_only=True))
-        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
-            description="wall time (ns since the Unix epoch) of plant time 0; 0 = now + "
-                        "graph.start_delay. Lockstep starts at 0.", read_only=True))
-        self.declare_parameter("observers", 0, ParameterDescriptor(
-            description="lockstep: before the first step wait until object/state and "
-                        "controller/state have this many subscribers and joint_states the "
-                        "controller plus the recorder (run_all counts its monitor and recorder), "
-                        "so no one misses the start", read_only=True))
-        self.lockstep = self.get_parameter("lockstep").value
-        self.observers = self.get_parameter("observers").value
+        run = declare_run(self, ("lockstep", "epoch_ns", "observers"))
+        self.lockstep = run.lockstep
         self.system = MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels)
         self.k_arms = self.system.k
         self.names = joint_names(self.k_arms)
@@ -100,12 +86,7 @@ class PlantNode(Node):
         self.substeps = sc.sim.substeps
         self.max_tau = sc.graph.max_command_torque
         self.n_steps = int(round(sc.sim.duration / self.dt))
-        epoch = self.get_parameter("epoch_ns").value
-        if self.lockstep:
-            epoch = 0
-        elif epoch == 0:
-            epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
-        self.epoch_ns = epoch
+        self.epoch_ns = start_epoch_ns(run, sc.graph.start_delay, time.time_ns())
 
         # State of the physics.
         self.x = tuple(float(v) for v in sc.initial.x)
@@ -127,15 +108,15 @@ class PlantNode(Node):
         self.rejected = Counter()
         self.accepted = 0
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
-        self.timing_file = declare_timing_file(self)
-        n_keep = self.n_steps + 2000 if self.timing_file else 5000  # the whole run for the bench
-        self.latency_ns = deque(maxlen=n_keep)
-        self.step_cost_ns = deque(maxlen=n_keep)
-        self.tick_late_ns = deque(maxlen=n_keep)     # wall clock: tick start minus its deadline
-        self.publish_done_ns = deque(maxlen=n_keep)  # wall clock: last publish done minus the deadline
+        # Per tick; wall clock: tick_late is the tick's start minus its deadline, publish_done
+        # the last publish done minus the deadline.
+        tm = self.timing = TickTiming(self, ("latency_ns", "tick_late_ns", "publish_done_ns", "step_cost_ns"),
+                                      self.n_steps, 5000)
+        self.latency_ns, self.step_cost_ns = tm.latency_ns, tm.step_cost_ns  # the hot path's
+        self.tick_late_ns, self.publish_done_ns = tm.tick_late_ns, tm.publish_done_ns
         # The watchdog: held command or safe hold, late commands and holds counted (with
         # the ticks they ran in, the whole run for the timing file).
-        self.watchdog = SafeHoldSupervisor.from_scenario(self.system, sc, keep=n_keep)
+        self.watchdog = SafeHoldSupervisor.from_scenario(self.system, sc, keep=tm.n_keep)
         self.sent = 0                                # states (and wrench, odometry) published
         self.clock_sent = 0
         self.last_cmd_wall = None
@@ -157,7 +138,6 @@ class PlantNode(Node):
         self.pub_w = [self.create_publisher(WrenchStamped, f"arm{i + 1}/wrench", qos)
                       for i in range(self.k_arms)]
         self.pub_odom = self.create_publisher(Odometry, "object/state", qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.pub_clock = self.create_publisher(Clock, "/clock", QOS_CLOCK) if self.lockstep else None
         if self.lockstep:  # a full keep-all queue makes publish wait, not fail
             for pub in (self.pub_js, *self.pub_w, self.pub_odom, self.pub_clock):
@@ -197,12 +177,18 @@ class PlantNode(Node):
             self.source_gates = {sub: SourceGate(self, "controller", "commands", [sub.topic_name], self.rejected,
                                                  SOURCE_TIMEOUT_S, declare_follow(self, "controller"))}
         self.idle = IdleWork()
-        self.create_timer(1.0, lambda: self.idle.add(self.diagnostics_steps, "diagnostics"), clock=rclpy.clock.Clock())
+        self.diagnostics = Reporter(self, self.idle, "dualarm/plant", self.diagnostic_values)
 
         self.lock = threading.Lock()
         if self.lockstep:
             self.started = False
-            self.matched_since = None
+            # Lockstep start: state 0 is offered once our own writers see every observer.
+            obs, topic = run.observers, ("joint_commands" if self.command_interface == "joint_state"
+                                         else "effort_controller/commands")
+            self.start_gate = StartGate((lambda: self.pub_js.get_subscription_count() >= max(1, obs),
+                                         lambda: self.pub_odom.get_subscription_count() >= obs,
+                                         lambda: self.count_subscribers("controller/state") >= obs,
+                                         lambda: self.count_publishers(topic) > 0), latch=False)
             self.waiting_since = time.monotonic()
             self.free_running = False
             # A wall-time deadline loop, not an executor timer: the executor serves one callback
@@ -262,19 +248,8 @@ class PlantNode(Node):
         if len(names) != n:
             self.rejected.add(f"wrong number of joints (expected {n})")
             return None
-        vals = [0.0] * n
-        seen = 0
-        for name, e in zip(names, efforts):
-            i = self.name_index.get(name)
-            if i is None:
-                self.rejected.add("unknown joint name")
-                return None
-            vals[i] = e
-            seen |= 1 << i
-        if seen != (1 << n) - 1:
-            self.rejected.add("duplicate joint name")
-            return None
-        return self._check_values(vals)
+        cols = by_name(names, (efforts,), self.name_index, self.rejected)
+        return None if cols is None else self._check_values(cols[0])
 
     def _check_values(self, vals):
         if not finite(vals):
@@ -294,12 +269,9 @@ class PlantNode(Node):
             if taus is not None:
                 self._accept(v["stamp"], taus)
             return
-        try:
-            msg = deserialize_message(data, JointState)
-        except Exception:
-            self.rejected.add("undecodable message on joint_commands")
-            return
-        self.on_command(msg)
+        msg = decoded(data, JointState, self.rejected, "joint_commands")
+        if msg is not None:
+            self.on_command(msg)
 
     def on_command(self, msg: JointState) -> None:
         taus = self._decode_efforts(msg.name, msg.effort)
@@ -433,7 +405,7 @@ class PlantNode(Node):
         if self.k >= self.n_steps:
             self.finished = True
             self.finished_wall_ns = time.time_ns()
-            self.publish_diagnostics()  # the final counts, for the recorder
+            self.diagnostics.publish_now()  # the final counts, for the recorder
             self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
 
     def lockstep_watch(self) -> None:
@@ -441,21 +413,10 @@ class PlantNode(Node):
             return
         if self.k == 0:
             # Until the first command: offer state 0 again every REOFFER_S, for a controller
-            # whose own writers had not seen every observer yet (it ignores duplicates).
-            topic = "joint_commands" if self.command_interface == "joint_state" else "effort_controller/commands"
-            matched = (self.pub_js.get_subscription_count() >= max(1, self.observers)
-                       and self.pub_odom.get_subscription_count() >= self.observers
-                       and self.count_subscribers("controller/state") >= self.observers
-                       and self.count_publishers(topic) > 0)
-            if not matched:
-                self.matched_since = None
-                return
-            if self.matched_since is None:
-                self.matched_since = time.monotonic()
-            # DDS matching is not symmetric (topics.MATCH_SETTLE_S): the keep-all streams make
-            # a reader that matched us late get state 0 all the same.
-            if (time.monotonic() - self.matched_since >= MATCH_SETTLE_S
-                    and time.monotonic() - self.waiting_since > (REOFFER_S if self.started else 0.0)):
+            # whose own writers had not seen every observer yet (it ignores duplicates); the
+            # keep-all streams make a reader that matched us late get state 0 all the same.
+            if self.start_gate.poll() and time.monotonic() - self.waiting_since > (REOFFER_S if self.started
+                                                                                  else 0.0):
                 self.started = True
                 if not self.offered_wall_ns:
                     self.offered_wall_ns = time.time_ns()
@@ -477,13 +438,8 @@ class PlantNode(Node):
             self.free_running = False
 
     # ----------------------------------------------------------- diagnostics
-    def publish_diagnostics(self) -> None:
-        """Publish the diagnostics now (the final counts); the 1 Hz ones go through idle work."""
-        for _ in self.diagnostics_steps():
-            pass
-
-    def diagnostics_steps(self):
-        """The diagnostics in steps of at most ~0.2 ms each (a generator for :class:`IdleWork`)."""
+    def diagnostic_values(self):
+        """(level, message, values) of the diagnostics, in steps (:class:`Reporter`)."""
         lat = sorted(recent(self.latency_ns))
         yield
         cost = sorted(recent(self.step_cost_ns))
@@ -496,14 +452,9 @@ class PlantNode(Node):
         def pct(v, p):
             return percentile(v, p) / 1e6
 
-        st = DiagnosticStatus(name="dualarm/plant", hardware_id="dualarm_sim")
         wd = self.watchdog.state
-        if wd.holding:
-            st.level, st.message = DiagnosticStatus.WARN, "safe hold: no valid command (watchdog)"
-        elif self.finished:
-            st.level, st.message = DiagnosticStatus.OK, "finished"
-        else:
-            st.level, st.message = DiagnosticStatus.OK, "running"
+        level, message = ((DiagnosticStatus.WARN, "safe hold: no valid command (watchdog)") if wd.holding
+                          else (DiagnosticStatus.OK, "finished" if self.finished else "running"))
         lag_ms = (time.time_ns() - (self.epoch_ns + self.k * self.dt_ns)) / 1e6 if not self.lockstep else 0.0
         values = {
             "sim_time_s": f"{self.k * self.dt:.6f}", "steps": str(self.k),
@@ -527,27 +478,20 @@ class PlantNode(Node):
         }
         values.update(sent_counts([(p, self.sent) for p in (self.pub_js, self.pub_odom, *self.pub_w)]
                                   + ([(self.pub_clock, self.clock_sent)] if self.pub_clock else [])))
-        for gate in set(self.source_gates.values()):
-            values.update(gate.diagnostics())
-        yield
-        msg = status_message(self, st, values, self.rejected)
-        yield
-        self.pub_diag.publish(msg)
+        return level, message, values
 
     def stop(self) -> None:
         loop = getattr(self, "loop", None)
         if loop is not None:
             loop.stop()
         wd = self.watchdog.state
-        write_timing(self.timing_file, {
-            "latency_ns": self.latency_ns, "tick_late_ns": self.tick_late_ns,
-            "publish_done_ns": self.publish_done_ns, "step_cost_ns": self.step_cost_ns,
-            "sent": [self.sent], "commands_accepted": [self.accepted], "last_command_tick": [self.last_cmd_k],
-            "commands_rejected": [self.rejected.total], "commands_late": [wd.late],
+        self.timing.write({
+            "sent": self.sent, "commands_accepted": self.accepted, "last_command_tick": self.last_cmd_k,
+            "commands_rejected": self.rejected.total, "commands_late": wd.late,
             "late_command_ticks": wd.late_ticks, "hold_ticks": wd.hold_ticks,
-            "watchdog_engagements": [wd.engagements], "hold_steps": [wd.hold_steps],
-            "clock_sent": [self.clock_sent], "steps": [self.k], "offered_wall_ns": [self.offered_wall_ns],
-            "first_command_wall_ns": [self.first_cmd_wall_ns], "finished_wall_ns": [self.finished_wall_ns]})
+            "watchdog_engagements": wd.engagements, "hold_steps": wd.hold_steps,
+            "clock_sent": self.clock_sent, "steps": self.k, "offered_wall_ns": self.offered_wall_ns,
+            "first_command_wall_ns": self.first_cmd_wall_ns, "finished_wall_ns": self.finished_wall_ns})
 
 
 def main(args=None) -> int:

@@ -26,7 +26,6 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
@@ -39,10 +38,10 @@ from ..runtime.cdr import joint_trajectory_cdr
 from ..runtime.diagnostics import Counter, publish_status, sent_counts
 from ..runtime.idle import log_startup
 from ..runtime.loop import DeadlineLoop
-from ..runtime.parameters import ScenarioParameters
+from ..runtime.parameters import ScenarioParameters, declare_run, start_epoch_ns
 from ..runtime.process import fatal, run_node
 from ..runtime.rcl import refresh_sim_time
-from ..runtime.stamps import NS_PER_S, step_ns
+from ..runtime.stamps import step_ns
 from ..runtime.topics import internal_force_names, qos_reference
 from .reference_windows import TRAJECTORY_NAMES
 
@@ -59,11 +58,8 @@ class ReferenceNode(Node):
         self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
-        self.declare_parameter("lockstep", False, ParameterDescriptor(
-            description="follow the sim clock (/clock) instead of the wall clock", read_only=True))
-        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
-            description="wall time (ns) of plant time 0; 0 = now + graph.start_delay", read_only=True))
-        self.lockstep = self.get_parameter("lockstep").value
+        run = declare_run(self, ("lockstep", "epoch_ns"))
+        self.lockstep = run.lockstep
         self.ref = Reference(sc.reference)
         try:
             validate_trajectory(MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels), self.ref,
@@ -72,10 +68,7 @@ class ReferenceNode(Node):
             raise SystemExit(fatal(self, f"trajectory refused: {err}") or 2)
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
-        epoch = 0 if self.lockstep else self.get_parameter("epoch_ns").value
-        if not self.lockstep and epoch == 0:
-            epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
-        self.epoch_ns = epoch
+        self.epoch_ns = start_epoch_ns(run, sc.graph.start_delay, time.time_ns())
         self.horizon = max(2, int(round(sc.graph.reference_horizon / self.dt)))
         self.every = max(1, int(round(sc.graph.reference_period / self.dt)))
         self.names_f = internal_force_names(sc.k)

@@ -80,3 +80,38 @@ def loop_stats_steps(tick_wall, period_ns: int, **series):
                 "period_error_ms_p50": percentile(per, 0.5), "period_error_ms_p99": percentile(per, 0.99),
                 "period_error_ms_max": per[-1] if per else float("nan")})
     yield out
+
+
+class Reporter:
+    """A node's ``/diagnostics``: once a second as idle work, and at once (:meth:`publish_now`)
+    with a run's final counts.
+
+    ``values_steps`` is a generator function that yields while it sorts (each step at most
+    ~0.2 ms) and returns ``(level, message, values)``; the node's source gates
+    (``node.source_gates``) and rejected-input counts (``node.rejected``) are added here.
+    """
+
+    def __init__(self, node, idle, name: str, values_steps):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock
+
+        self.node, self.name, self.values_steps = node, name, values_steps
+        self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
+        node.create_timer(1.0, lambda: idle.add(self.steps, "diagnostics"), clock=Clock())
+
+    def publish_now(self) -> None:
+        for _ in self.steps():
+            pass
+
+    def steps(self):
+        """The diagnostics in steps (a generator for :class:`~.idle.IdleWork`)."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        level, message, values = yield from self.values_steps()
+        for gate in set(getattr(self.node, "source_gates", {}).values()):
+            values.update(gate.diagnostics())
+        yield
+        st = DiagnosticStatus(name=self.name, hardware_id="dualarm_sim", level=level, message=message)
+        msg = status_message(self.node, st, values, self.node.rejected)
+        yield
+        self.pub.publish(msg)

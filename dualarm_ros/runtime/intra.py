@@ -58,7 +58,7 @@ class IntraProcess:
         and the F_Id points ``(tick, values)``, as the controller would decode them."""
         ctrl = self.controller
         if ctrl is not None:
-            ctrl.take_reference_intra(first, knots, forces)
+            ctrl.windows.take_intra(first, knots, forces)
 
     def collect(self, key: str, data: bytes) -> None:
         """A serialized message for run_all's summary (``nodes/collector.collector_node``)."""

@@ -27,15 +27,15 @@ from rclpy.exceptions import ParameterNotDeclaredException, ParameterUninitializ
 from rclpy.parameter import Parameter
 
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import (SECTIONS, ArmParams, Scenario, check_overrides, load_scenario, parameter_names,
-                                scenario_from_dict, scenario_to_dict, suggest)
+from dualarm_sim.params import (SECTIONS, ArmParams, RunParams, Scenario, check_overrides, load_scenario,
+                                parameter_names, scenario_from_dict, scenario_to_dict, suggest)
 
 from .rcl import allows_undeclared, declared_names, start_overrides
 
 #: Parameters the nodes declare besides the scenario (and rclpy's own): a start-up override
 #: of one of these names is no misspelling even in a process whose node does not declare it
 #: (``run_all --set`` reaches every node).
-NODE_PARAMETERS = ("scenario", "method", "lockstep", "epoch_ns", "observers", "command_interface",
+NODE_PARAMETERS = ("scenario", "method", *(f.name for f in dataclasses.fields(RunParams)), "command_interface",
                    "follow.controller", "follow.plant", "follow.reference", "timing_file", "use_sim_time", "rate_hz",
                    "start_type_description_service")
 #: rclpy's QoS overrides (``qos_overrides./topic.publisher.depth``) are no misspelling either.
@@ -185,6 +185,31 @@ def declare_scenario(node, dynamic_sections: tuple[str, ...] = ()) -> Scenario:
         for f in _fields(ArmParams):
             _declare(node, f"arm{i + 1}.{f.name}", getattr(arm, f.name), f.metadata["spec"], True)
     return read_scenario(node, base)
+
+
+def declare_run(node, names: tuple[str, ...]) -> RunParams:
+    """Declare the run parameters ``names`` of :class:`~dualarm_sim.params.RunParams` on
+    ``node`` (read-only, descriptors from the schema) and return them validated: a start-up
+    value the schema refuses raises ParameterError naming it, its value and the range."""
+    fields = {f.name: f for f in _fields(RunParams)}
+    overrides = start_overrides(node)
+    given = {}
+    for name in names:
+        if name in overrides:
+            p = overrides[name] = coerce(overrides[name], _schema_type(fields[name].default))
+            given[name] = p.value
+    RunParams(**given)  # before rclpy sees the values: the schema's one-line error
+    for name in names:
+        _declare(node, name, fields[name].default, fields[name].metadata["spec"], True)
+    return RunParams(**{name: node.get_parameter(name).value for name in names})
+
+
+def start_epoch_ns(run: RunParams, start_delay: float, now_ns: int) -> int:
+    """Plant time 0 on the wall clock (ns): ``run.epoch_ns``, or ``start_delay`` s after
+    ``now_ns`` when it is 0; 0 in lockstep (the sim clock starts at 0)."""
+    if run.lockstep:
+        return 0
+    return run.epoch_ns or now_ns + int(start_delay * 1_000_000_000)
 
 
 def _value(node, name: str):
