@@ -726,11 +726,13 @@ def test_the_time_bounds_are_exact(ctrl, monkeypatch):
     plus one graph.reference_period ahead and must reach past the newest tick computed;
     F_Id points at one tick are refused."""
     import dualarm_ros.nodes.controller as node_module
+    import dualarm_ros.runtime.ticks as ticks_module
 
     g = ctrl.scenario.graph
     P, k_done = 5000, 100
     ahead, window_ahead = _ticks(g.state_timeout), _ticks(g.reference_horizon) + _ticks(g.reference_period)
-    monkeypatch.setattr(node_module, "time", _FrozenClock(EPOCH + P * DT_NS))
+    for module in (node_module, ticks_module):  # the node's clock and its tick policy's
+        monkeypatch.setattr(module, "time", _FrozenClock(EPOCH + P * DT_NS))
     monkeypatch.setattr(ctrl, "k_done", k_done)
     monkeypatch.setattr(ctrl, "pending", None)
     A = (5.0, 5.0, -5.0, -5.0)

@@ -86,7 +86,7 @@ class Monitor:
 
         try:
             spin_with_deadlines(self.rclpy, self.executor, [self.node], keep_going=lambda: self.running,
-                                shutdown=False)
+                                shutdown=False, stoppable=False)
         except Exception:
             if self.running and self.rclpy.ok():  # not a shutdown while spinning: say what broke
                 import traceback

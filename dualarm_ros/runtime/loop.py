@@ -88,7 +88,8 @@ class DeadlineLoop:
 
 
 def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool = True,
-                        wake_early_ns: int | None = None, idle_slack_ns: int | None = None) -> None:
+                        wake_early_ns: int | None = None, idle_slack_ns: int | None = None,
+                        stoppable: bool = True) -> None:
     """One thread does everything: the 1 kHz streams, the nodes' deadlines, and the rest.
 
     rclpy's executors cost about 200 µs of Python per received message on this machine
@@ -105,7 +106,9 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     The loop ends when the context shuts down, when the process is asked to stop
     (:func:`dualarm_ros.runtime.lifeline.stop_requested`: a signal, or the launcher gone),
     or when ``keep_going()`` (if given, asked every iteration) says so; ``shutdown`` says whether to
-    shut the context down on the way out (a node's process does; run_all's monitor not).
+    shut the context down on the way out (a node's process does; run_all's monitor not), and
+    ``stoppable`` whether a stop request ends it (run_all's monitor spins on through the
+    teardown that run_all's own stop request starts, until ``keep_going()`` says no).
     ``wake_early_ns`` is the spin before a deadline of every loop that sets none
     (``DeadlineLoop(spin_ns=None)``; default :data:`WAKE_EARLY_NS`), ``idle_slack_ns`` the
     slack a step of idle work needs (default :data:`~dualarm_ros.runtime.idle.IDLE_SLACK_NS`):
@@ -116,6 +119,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
     # comes every step, and a wake-up plus a Python callback per step in every node that
     # follows it cost more than the step itself (rcl.clock_subscription).
     wake_early_ns = WAKE_EARLY_NS if wake_early_ns is None else wake_early_ns
+    stopped = stop_requested if stoppable else (lambda: False)
     idle_slack_ns = IDLE_SLACK_NS if idle_slack_ns is None else idle_slack_ns
     clocks = {id(c) for c in (clock_subscription(node) for node in nodes) if c is not None}
     # A node's polled subscriptions (``node.polled_subscriptions``) are taken by the node
@@ -150,7 +154,7 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
 
         next_exec = 0
         try:
-            while ctx.ok() and not stop_requested() and (keep_going is None or keep_going()):
+            while ctx.ok() and not stopped() and (keep_going is None or keep_going()):
                 now = time.time_ns()
                 due = None
                 first = None
