@@ -61,12 +61,13 @@ from ..runtime.process import fatal, run_node
 from ..runtime.rcl import publish_waiting, raw_publish
 from ..runtime.sources import SOURCE_TIMEOUT_S, SourceGate, declare_follow
 from ..runtime.stamps import NS_PER_S, stamp_to_ns, step_ns, tick_of
+from ..runtime.ticks import PlantTicks
 from ..runtime.timing import TickTiming
-from ..runtime.topics import QOS_CLOCK, QOS_STREAM, REOFFER_S, joint_names, stream_qos
+from ..runtime.topics import QOS_CLOCK, QOS_STREAM, joint_names, stream_qos
 
 
 
-class PlantNode(Node):
+class PlantNode(PlantTicks, Node):
     def __init__(self, intra=None):
         """``intra``: the composed graph's :class:`~dualarm_ros.runtime.intra.IntraProcess`;
         commands then come from the controller beside it, by call, not from the topic."""
@@ -363,79 +364,6 @@ class PlantNode(Node):
     def publish_clock(self, k: int) -> None:
         self.pub_clock.publish(self.clock_tpl.pack({"clock": self.epoch_ns + k * self.dt_ns}, {}))
         self.clock_sent += 1
-
-    # ------------------------------------------------------------ wall clock
-    def catch_up_hold(self) -> int:
-        """Paced catch-up: the wall time before which the next tick must not fire, or 0.
-
-        On time, the next deadline is a period after the state went out and this never
-        holds it back. Behind the wall clock (the machine stalled), missed ticks run back
-        to back, but each waits up to graph.catch_up_wait for the command answering the
-        state just published (the controller was stalled too and answers each in turn),
-        instead of integrating them all with one held command and tripping the watchdog.
-        Not while in the safe hold: without a controller the plant catches up at once.
-        A tick less than a period behind waits at most until half a period past its
-        deadline, leaving the other half for the loop's wake-up: a traced run had a tick
-        0.6 ms late held 0.6 ms more, then woken 0.3 ms late, so it started 1.2 ms late.
-        Only ticks a period or more behind are paced in full.
-        """
-        cmd = self.cmd
-        if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
-            return 0
-        k_pub, wall = self.published_wall[-1]
-        if k_pub != self.k:
-            return 0
-        hold = wall + self.catch_up_wait_ns
-        due = self.epoch_ns + (self.k + 1) * self.dt_ns  # the held tick is k + 1
-        if wall < due + self.dt_ns:  # less than a period behind: at most half a period more
-            return min(hold, due + self.dt_ns // 2)
-        return hold
-
-    def wall_tick(self, k: int, now_ns: int) -> None:
-        self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))
-        if k > 0:
-            self.step()
-        self.publish(k - 1)
-
-    # -------------------------------------------------------------- lockstep
-    def step_and_publish(self) -> None:
-        self.step()
-        self.publish_clock(self.k)
-        self.publish(self.k - 1)
-        if self.k >= self.n_steps:
-            self.finished = True
-            self.finished_wall_ns = time.time_ns()
-            self.diagnostics.publish_now()  # the final counts, for the recorder
-            self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
-
-    def lockstep_watch(self) -> None:
-        if self.finished:
-            return
-        if self.k == 0:
-            # Until the first command: offer state 0 again every REOFFER_S, for a controller
-            # whose own writers had not seen every observer yet (it ignores duplicates); the
-            # keep-all streams make a reader that matched us late get state 0 all the same.
-            if self.start_gate.poll() and time.monotonic() - self.waiting_since > (REOFFER_S if self.started
-                                                                                  else 0.0):
-                self.started = True
-                if not self.offered_wall_ns:
-                    self.offered_wall_ns = time.time_ns()
-                self.publish(-1)
-                self.waiting_since = time.monotonic()
-            return
-        waited = time.monotonic() - self.waiting_since
-        if waited > self.scenario.graph.lockstep_timeout:
-            # The controller is gone: keep time moving at about real time, under the watchdog.
-            if not self.free_running:
-                self.free_running = True
-                self.get_logger().warn(f"no command for {waited:.2f} s of wall time in lockstep; "
-                                       "stepping on our own (watchdog applies)")
-            for _ in range(10):  # ten periods per 10 ms watch: about real time
-                if self.finished:
-                    break
-                self.step_and_publish()
-        elif self.free_running and waited < 0.02:
-            self.free_running = False
 
     # ----------------------------------------------------------- diagnostics
     def diagnostic_values(self):

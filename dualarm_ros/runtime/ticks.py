@@ -1,15 +1,24 @@
-"""When the controller computes: its tick policy, on the wall clock and in lockstep.
+"""When plant and controller act: their tick policies, on the wall clock and in lockstep.
 
-Wall clock: tick k opens on the deadline loop ``graph.controller_phase`` after plant period
+The plant (:class:`PlantTicks`): on the wall clock it steps on a drift-free deadline loop,
+integrating the period that just ended with the command that arrived during it, and when
+behind (the machine stalled) paces its catch-up on the answers (``graph.catch_up_wait``); in
+lockstep it offers state 0 until the first command, steps when the command for the current
+state arrives, and steps on by itself at about real time once no command came for
+``graph.lockstep_timeout``.
+
+The controller (:class:`ControllerTicks`):
+
+on the wall clock tick k opens on the deadline loop ``graph.controller_phase`` after plant period
 k starts and computes as soon as state k and the wrench sample it pairs with are in; a tick
 whose state never came before the next one opened is late (the plant holds the previous
 command), and with no new state for ``graph.state_timeout`` the controller stops commanding.
-Lockstep: a tick computes as soon as its state, its wrench sample and the reference for its
+In lockstep a tick computes as soon as its state, its wrench sample and the reference for its
 time have all arrived, once the start gate (:mod:`.lockstep`) is open.
 
-:class:`ControllerTicks` is a mixin of the controller node: it reads the node's inputs
-(``inputs``, ``windows``), counters and clock (``epoch_ns``, ``dt_ns``), and calls its
-``_safe_compute(k, qs, qds, F_e, stamp_ns, now_ns)``.
+Each is a mixin of its node: it reads the node's inputs, counters and clock (``epoch_ns``,
+``dt_ns``) and calls its physics (the plant's ``step`` and ``publish``) or its
+``_safe_compute(k, qs, qds, F_e, stamp_ns, now_ns)`` (the controller's).
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from .idle import log_later
 from .stamps import NS_PER_S, tick_of
+from .topics import REOFFER_S
 
 
 class ControllerTicks:
@@ -132,3 +142,80 @@ class ControllerTicks:
 
     def _set_status(self, level, msg: str) -> None:
         self.status_level, self.status_msg = level, msg
+
+
+class PlantTicks:
+    """The plant node's tick policy (a mixin; see the module)."""
+
+    # ------------------------------------------------------------ wall clock
+    def catch_up_hold(self) -> int:
+        """Paced catch-up: the wall time before which the next tick must not fire, or 0.
+
+        On time, the next deadline is a period after the state went out and this never
+        holds it back. Behind the wall clock (the machine stalled), missed ticks run back
+        to back, but each waits up to graph.catch_up_wait for the command answering the
+        state just published (the controller was stalled too and answers each in turn),
+        instead of integrating them all with one held command and tripping the watchdog.
+        Not while in the safe hold: without a controller the plant catches up at once.
+        A tick less than a period behind waits at most until half a period past its
+        deadline, leaving the other half for the loop's wake-up: a traced run had a tick
+        0.6 ms late held 0.6 ms more, then woken 0.3 ms late, so it started 1.2 ms late.
+        Only ticks a period or more behind are paced in full.
+        """
+        cmd = self.cmd
+        if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
+            return 0
+        k_pub, wall = self.published_wall[-1]
+        if k_pub != self.k:
+            return 0
+        hold = wall + self.catch_up_wait_ns
+        due = self.epoch_ns + (self.k + 1) * self.dt_ns  # the held tick is k + 1
+        if wall < due + self.dt_ns:  # less than a period behind: at most half a period more
+            return min(hold, due + self.dt_ns // 2)
+        return hold
+
+    def wall_tick(self, k: int, now_ns: int) -> None:
+        self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))
+        if k > 0:
+            self.step()
+        self.publish(k - 1)
+
+    # -------------------------------------------------------------- lockstep
+    def step_and_publish(self) -> None:
+        self.step()
+        self.publish_clock(self.k)
+        self.publish(self.k - 1)
+        if self.k >= self.n_steps:
+            self.finished = True
+            self.finished_wall_ns = time.time_ns()
+            self.diagnostics.publish_now()  # the final counts, for the recorder
+            self.get_logger().info(f"lockstep run finished at t = {self.k * self.dt:.3f} s")
+
+    def lockstep_watch(self) -> None:
+        if self.finished:
+            return
+        if self.k == 0:
+            # Until the first command: offer state 0 again every REOFFER_S, for a controller
+            # whose own writers had not seen every observer yet (it ignores duplicates); the
+            # keep-all streams make a reader that matched us late get state 0 all the same.
+            if self.start_gate.poll() and time.monotonic() - self.waiting_since > (REOFFER_S if self.started
+                                                                                  else 0.0):
+                self.started = True
+                if not self.offered_wall_ns:
+                    self.offered_wall_ns = time.time_ns()
+                self.publish(-1)
+                self.waiting_since = time.monotonic()
+            return
+        waited = time.monotonic() - self.waiting_since
+        if waited > self.scenario.graph.lockstep_timeout:
+            # The controller is gone: keep time moving at about real time, under the watchdog.
+            if not self.free_running:
+                self.free_running = True
+                self.get_logger().warn(f"no command for {waited:.2f} s of wall time in lockstep; "
+                                       "stepping on our own (watchdog applies)")
+            for _ in range(10):  # ten periods per 10 ms watch: about real time
+                if self.finished:
+                    break
+                self.step_and_publish()
+        elif self.free_running and waited < 0.02:
+            self.free_running = False
