@@ -32,8 +32,8 @@ reproduce: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m dualarm_sim.bench --output $(OUT)/bench
 	$(PY) -m dualarm_ros.bench --duration 20 --output $(OUT)/bench
-	$(PY) -m dualarm_ros.perf.bench_publish --depth 300
-	$(PY) -m dualarm_ros.perf.bench_publish --depth 1000
+	$(PY) -m benchmarks.bench_publish --depth 300
+	$(PY) -m benchmarks.bench_publish --depth 1000
 
 test: $(STAMP)
 	$(PY) -m pytest

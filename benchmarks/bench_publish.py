@@ -1,4 +1,4 @@
-"""How long one rclpy ``publish`` takes at 1 kHz: ``python -m dualarm_ros.perf.bench_publish``.
+"""How long one rclpy ``publish`` takes at 1 kHz: ``python -m benchmarks.bench_publish``.
 
 One publisher process sends pre-serialized ``geometry_msgs/WrenchStamped`` at 1 kHz
 (sleeping to each deadline, SCHED_FIFO where allowed) to one subscriber process, with the
@@ -90,13 +90,13 @@ def publisher(depth: int, seconds: float, slow_ns: int) -> dict:
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    'python -m dualarm_ros.perf.bench_publish --depth 300',
-    'python -m dualarm_ros.perf.bench_publish --depth 1000 --duration 5',
+    'python -m benchmarks.bench_publish --depth 300',
+    'python -m benchmarks.bench_publish --depth 1000 --duration 5',
 ]
 
 
 def main(argv=None) -> int:
-    ap = cli.parser("python -m dualarm_ros.perf.bench_publish", __doc__.split("\n")[0], EXAMPLES)
+    ap = cli.parser("python -m benchmarks.bench_publish", __doc__.split("\n")[0], EXAMPLES)
     ap.add_argument("--depth", type=int, default=300, help="history depth (the graph's)")
     ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
                     "record.DEPTH; default: --depth)")
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))
     os.environ.update(env)
     sub_depth = args.depth if args.sub_depth is None else args.sub_depth
-    sub = subprocess.Popen([sys.executable, "-m", "dualarm_ros.perf.bench_publish", "--role", "sub", "--depth",
+    sub = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_publish", "--role", "sub", "--depth",
                             str(sub_depth), "--duration", str(args.duration + 35.0)], env=env,
                            stdout=subprocess.PIPE, text=True)
     try:

@@ -1,6 +1,6 @@
 """A client that does what Lichtblick and the Foxglove app do on connecting, window by window.
 
-``python -m dualarm_ros.perf.foxglove_app [--url ws://127.0.0.1:8765] [--windows 12] [--window 5]
+``python -m benchmarks.foxglove_app [--url ws://127.0.0.1:8765] [--windows 12] [--window 5]
 [--every 15] [--topics T ...] [--set NAME=VALUE] [--json]``
 
 It offers both subprotocol names (Lichtblick's order: ``foxglove.websocket.v1``,
@@ -168,9 +168,9 @@ def _value(text: str):
 def main(argv=None) -> int:
     from dualarm_ros.foxglove.layout import topics as layout_topics
 
-    ap = parser("python -m dualarm_ros.perf.foxglove_app", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.perf.foxglove_app --windows 12 --every 5",
-                 "python -m dualarm_ros.perf.foxglove_app --topics /viz/markers /joint_states "
+    ap = parser("python -m benchmarks.foxglove_app", __doc__.split("\n")[0],
+                ["python -m benchmarks.foxglove_app --windows 12 --every 5",
+                 "python -m benchmarks.foxglove_app --topics /viz/markers /joint_states "
                  "--set /controller.controller.K_I=6.5 --json"])
     ap.add_argument("--url", default="ws://127.0.0.1:8765", help="the bridge's address")
     ap.add_argument("--topics", nargs="*", default=layout_topics(), help="topics to subscribe to (none: no data)")

@@ -1,6 +1,6 @@
 """A Foxglove client that subscribes to every channel, for benchmarking the bridge.
 
-``python -m dualarm_ros.perf.foxglove_client [--url ws://127.0.0.1:8765] [--duration S]``
+``python -m benchmarks.foxglove_client [--url ws://127.0.0.1:8765] [--duration S]``
 
 Connects (subprotocol ``foxglove.sdk.v1``, or ``--legacy`` for ``foxglove.websocket.v1``),
 subscribes to each channel as it is advertised, counts the messages and bytes it receives
@@ -57,9 +57,9 @@ async def run(url: str, subprotocol: str, duration: float, stall: float) -> dict
 
 
 def main(argv=None) -> int:
-    ap = parser("python -m dualarm_ros.perf.foxglove_client", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.perf.foxglove_client --duration 20",
-                 "python -m dualarm_ros.perf.foxglove_client --legacy --stall 10"])
+    ap = parser("python -m benchmarks.foxglove_client", __doc__.split("\n")[0],
+                ["python -m benchmarks.foxglove_client --duration 20",
+                 "python -m benchmarks.foxglove_client --legacy --stall 10"])
     ap.add_argument("--url", default="ws://127.0.0.1:8765", help="the bridge's address")
     ap.add_argument("--duration", type=float, default=20.0, help="seconds to stay connected")
     ap.add_argument("--stall", type=float, default=0.0, help="seconds to read nothing after connecting")

@@ -1,4 +1,4 @@
-"""Why the plant's ticks were late: ``python -m dualarm_ros.perf.late_ticks [--duration 30]`` (as root).
+"""Why the plant's ticks were late: ``python -m benchmarks.late_ticks [--duration 30]`` (as root).
 
 Runs the graph on the wall clock (``run_all --timing``) under the kernel's tracer (ftrace,
 ``/sys/kernel/tracing``: scheduler switches and wake-ups, timer starts and expiries, on
@@ -403,9 +403,9 @@ def _print(res: dict) -> None:
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    'python -m dualarm_ros.perf.late_ticks --duration 30',
-    'python -m dualarm_ros.perf.late_ticks --duration 10 --threshold 0.5 -o /tmp/late',
-    'python -m dualarm_ros.perf.late_ticks --json',
+    'python -m benchmarks.late_ticks --duration 30',
+    'python -m benchmarks.late_ticks --duration 10 --threshold 0.5 -o /tmp/late',
+    'python -m benchmarks.late_ticks --json',
 ]
 
 
@@ -415,7 +415,7 @@ def main(argv=None) -> int:
     if "--" in argv:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]
-    ap = cli.parser("python -m dualarm_ros.perf.late_ticks", __doc__.split("\n")[0], EXAMPLES)
+    ap = cli.parser("python -m benchmarks.late_ticks", __doc__.split("\n")[0], EXAMPLES)
     ap.add_argument("--duration", type=float, default=30.0, help="seconds of wall-clock run")
     ap.add_argument("--threshold", type=float, default=1.0, help="a tick this many ms late is late")
     ap.add_argument("-o", "--output", type=Path, metavar="DIR",

@@ -1,4 +1,4 @@
-"""How late ``bag play`` sends: ``python -m dualarm_ros.perf.play_timing [--bag BAG] [--runs 3]``.
+"""How late ``bag play`` sends: ``python -m benchmarks.play_timing [--bag BAG] [--runs 3]``.
 
 Plays a 10 s sim-clock bag (1 kHz topics: about 8,000 messages a second; recorded first
 with ``run_all --clock sim --duration 10 --record`` unless ``--bag`` names one) at rate 1,
@@ -75,9 +75,9 @@ def play_once(bag: Path, domain: int, subscriber: bool, scratch: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = parser("python -m dualarm_ros.perf.play_timing", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.perf.play_timing",
-                 "python -m dualarm_ros.perf.play_timing --bag out/bag --runs 5 --subscriber"])
+    ap = parser("python -m benchmarks.play_timing", __doc__.split("\n")[0],
+                ["python -m benchmarks.play_timing",
+                 "python -m benchmarks.play_timing --bag out/bag --runs 5 --subscriber"])
     ap.add_argument("--bag", type=Path, default=None, help="the bag to play (default: record a 10 s sim-clock one)")
     ap.add_argument("--runs", type=int, default=3, help="how many times to play it")
     ap.add_argument("--subscriber", action="store_true", help="play into a recorder of every topic")

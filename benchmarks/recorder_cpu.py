@@ -1,6 +1,6 @@
-"""The recorder's CPU while it records the default graph: ``python -m dualarm_ros.perf.recorder_cpu``.
+"""The recorder's CPU while it records the default graph: ``python -m benchmarks.recorder_cpu``.
 
-``python -m dualarm_ros.perf.recorder_cpu [--runs 3] [--window 10] [--warm-up 3] [--keep DIR]
+``python -m benchmarks.recorder_cpu [--runs 3] [--window 10] [--warm-up 3] [--keep DIR]
 [-- run_all options]``
 
 Each run starts ``run_all --clock wall --record BAG`` (the defaults: paper scenario, two arms,
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from ..runtime.process import cpu_ticks
+from dualarm_ros.runtime.process import cpu_ticks
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 
@@ -175,9 +175,9 @@ def main(argv=None) -> int:
     argv = argv[:argv.index("--")] if "--" in argv else argv
     from dualarm_sim.cli import parser
 
-    ap = parser("python -m dualarm_ros.perf.recorder_cpu", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.perf.recorder_cpu --runs 3",
-                 "python -m dualarm_ros.perf.recorder_cpu --runs 1 --keep out/recorder_cpu -- --no-viz"])
+    ap = parser("python -m benchmarks.recorder_cpu", __doc__.split("\n")[0],
+                ["python -m benchmarks.recorder_cpu --runs 3",
+                 "python -m benchmarks.recorder_cpu --runs 1 --keep out/recorder_cpu -- --no-viz"])
     ap.add_argument("--runs", type=int, default=3, help="graph runs; the median is printed")
     ap.add_argument("--window", type=float, default=10.0, help="seconds of CPU measured per run")
     ap.add_argument("--warm-up", type=float, default=3.0, help="seconds after the bag appears before measuring")

@@ -3,7 +3,7 @@
 The ROS test records a 2 s sim-clock run (``run_all --record``), plays it with
 ``python -m dualarm_ros.bag.play`` while ``python -m dualarm_ros.record`` records the
 replay on the same ``ROS_DOMAIN_ID``, and compares the CDR bytes of every topic's
-messages, in order. No timing is asserted (``dualarm_ros/perf/play_timing.py`` measures
+messages, in order. No timing is asserted (``benchmarks/play_timing.py`` measures
 it). The other tests check that bad input gets one line naming it, before any node starts.
 """
 

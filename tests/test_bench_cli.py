@@ -19,8 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 COMMANDS = [
     ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_ros.bench"],
-    ["dualarm_ros.bench", "--lockstep"], ["dualarm_ros.perf.late_ticks"],
-    ["dualarm_ros.perf.bench_publish"], ["dualarm_ros.perf.loop_floor"],
+    ["dualarm_ros.bench", "--lockstep"], ["benchmarks.late_ticks"],
+    ["benchmarks.bench_publish"], ["dualarm_ros.perf.loop_floor"],
     ["dualarm_ros.perf.naive_baseline"], ["dualarm_ros.topic"], ["dualarm_ros.topic", "echo"],
     ["dualarm_ros.topic", "hz"], ["dualarm_ros.topic", "list"],
 ]

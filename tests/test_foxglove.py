@@ -633,7 +633,7 @@ def _check_app_run(out: dict, gain: float, env) -> None:
 @pytest.mark.slow
 def test_the_apps_requests_leave_every_subscription_fed_and_are_answered(live):
     url, env = live[0], _env(live[3])
-    r = subprocess.run([PY, "-m", "dualarm_ros.perf.foxglove_app", "--url", url, "--json", "--topics", *APP_TOPICS,
+    r = subprocess.run([PY, "-m", "benchmarks.foxglove_app", "--url", url, "--json", "--topics", *APP_TOPICS,
                         "--windows", str(APP_WINDOWS), "--window", str(APP_WINDOW_S), "--every", str(APP_EVERY_S),
                         "--set", f"{K_I}=6.5"], env=env, capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr

@@ -1,4 +1,4 @@
-"""dualarm_ros.perf.late_ticks: each cause of a late tick, recognised in a synthetic ftrace text.
+"""benchmarks.late_ticks: each cause of a late tick, recognised in a synthetic ftrace text.
 
 The lines are in the kernel's format (``comm-pid [cpu] flags ts: event: fields``), as
 ``/sys/kernel/tracing/trace`` prints them. The plant thread is pid 100, on CPU 1; its tick
@@ -8,7 +8,7 @@ is due at t = 10.000 s (trace clock) and started at ``START``.
 import numpy as np
 import pytest
 
-from dualarm_ros.perf.late_ticks import PlantLog, analyse, episodes, explain
+from benchmarks.late_ticks import PlantLog, analyse, episodes, explain
 
 PLANT = 100
 DUE = 10.000

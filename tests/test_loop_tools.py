@@ -78,7 +78,7 @@ def test_publish_bench_runs_and_reports(ros_env):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "dualarm_ros.perf.bench_publish", "--duration", "1"], env=ros_env,
+    out = subprocess.run([sys.executable, "-m", "benchmarks.bench_publish", "--duration", "1"], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "publish at 1 kHz, depth 300 (subscriber 300), 1000 publishes" in out.stdout, out.stdout

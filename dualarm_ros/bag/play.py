@@ -22,7 +22,7 @@ rest, as the nodes' deadline loop does (:mod:`dualarm_ros.runtime.loop`). At the
 waits (up to :data:`ACK_TIMEOUT_S`) until every reliable subscriber has acknowledged
 every message, so a recorder of the replay misses none. The last line
 says how late the messages left: p50, p99 and max of send time minus due time
-(``dualarm_ros.perf.play_timing`` measures it on a 10 s sim-clock bag).
+(``benchmarks.play_timing`` measures it on a 10 s sim-clock bag).
 """
 
 from __future__ import annotations
