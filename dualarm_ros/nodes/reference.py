@@ -24,8 +24,7 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
@@ -35,8 +34,8 @@ from dualarm_sim.reference import Reference
 from dualarm_sim.safety import validate_trajectory
 
 from ..runtime.cdr import joint_trajectory_cdr
-from ..runtime.diagnostics import Counter, publish_status, sent_counts
-from ..runtime.idle import log_startup
+from ..runtime.diagnostics import Counter, Reporter, sent_counts
+from ..runtime.idle import IdleWork, log_startup
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters, declare_run, start_epoch_ns
 from ..runtime.process import fatal, run_node
@@ -91,8 +90,8 @@ class ReferenceNode(Node):
             lambda k, now: self.poll(), "reference")
         if intra is not None:
             intra.reference_node = self
-        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+        self.rejected, self.idle = Counter(), IdleWork()  # it takes no input: nothing is rejected
+        self.diagnostics = Reporter(self, self.idle, "dualarm/reference", self.diagnostic_values)
         log_startup(self, f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
                                f"every {self.every} periods")
 
@@ -142,13 +141,13 @@ class ReferenceNode(Node):
         self.next_first = first + n
         self.windows += 1
 
-    def publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name="dualarm/reference", hardware_id="dualarm_sim", level=DiagnosticStatus.OK,
-                              message="streaming")
+    def diagnostic_values(self):
+        """(level, message, values) of the diagnostics (:class:`Reporter`; nothing to sort)."""
         values = {"windows": str(self.windows), "next_knot": str(self.next_first),
                   "horizon_s": f"{self.horizon * self.dt:.3f}"}
         values.update(sent_counts([(self.pub_traj, self.windows), (self.pub_force, self.windows)]))
-        publish_status(self, self.pub_diag, st, values, Counter())
+        return DiagnosticStatus.OK, "streaming", values
+        yield  # a generator, as Reporter takes it
 
 
 def main(args=None) -> int:

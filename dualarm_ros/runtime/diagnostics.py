@@ -32,11 +32,6 @@ def status_message(node, status, values: dict, rejected: Counter):
     return msg
 
 
-def publish_status(node, pub, status, values: dict, rejected: Counter) -> None:
-    """Publish :func:`status_message` on ``pub``."""
-    pub.publish(status_message(node, status, values, rejected))
-
-
 def recent(samples, n: int = 1000) -> list:
     """The newest ``n`` entries of a deque, newest first: what the 1 Hz diagnostics summarise.
 
