@@ -43,6 +43,7 @@ from .controller import Measurement, controller_params, make_controller
 from .errors import DualarmError, ParameterError
 from .inputs import StreamedReference
 from .model import MultiArmSystem
+from .names import e_FI_names, joint_names
 from .params import check_overrides, load_scenario, parameter_names, parse_override
 from .sensing import object_state_from_joints
 
@@ -54,16 +55,6 @@ PARAMETER_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "
 _WRENCH = re.compile(r"^/arm(\d+)/wrench$")
 #: How many rows before the rule's a late tick may have used (the node's buffer keeps 64).
 ROW_SEARCH = 64
-
-
-def joint_names(k: int) -> list[str]:
-    """``arm<i>_joint<j>``, the joints' names on ``/joint_states`` and ``/joint_commands``."""
-    return [f"arm{i + 1}_joint{j + 1}" for i in range(k) for j in range(2)]
-
-
-def e_FI_names(k: int) -> list[str]:
-    """The names of the measured internal-force error in ``/controller/state``."""
-    return [f"e_FI_arm{i + 1}_f{c}" for i in range(k) for c in ("x", "y")]
 
 
 # ------------------------------------------------------------------ the bag

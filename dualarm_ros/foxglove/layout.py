@@ -97,7 +97,7 @@ def topics() -> list[str]:
 
 def layout(sc) -> dict:
     """The layout for scenario ``sc`` (its arms decide the plots' indices and the 3D view)."""
-    from ..runtime.topics import controller_state_names, internal_force_names, joint_names
+    from ..runtime.topics import controller_state_names, e_FI_names, joint_names
 
     k = sc.k
     names = controller_state_names(k)
@@ -105,7 +105,7 @@ def layout(sc) -> dict:
         "3D!scene": _scene(sc),
         "Plot!tracking": _plot("tracking error e = x - x_d (m)", _series(names, ["e_x", "e_y"], "m")),
         "Plot!internal_force": _plot("internal-force error F_I - F_Id (N)", _series(
-            names, [f"e_FI_{n}" for n in internal_force_names(k)], "N")),
+            names, e_FI_names(k), "N")),
         "Plot!torques": _plot("commanded joint torques (N*m)", _series(
             names, [f"tau_{n}" for n in joint_names(k)], "N*m")),
         "DiagnosticSummary!diagnostics": {"topicToRender": DIAGNOSTICS, "pinnedIds": [],

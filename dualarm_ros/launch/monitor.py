@@ -203,7 +203,7 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
     ...
     ValueError: /controller/state has no e_y (its names: e_x)
     """
-    from ..runtime.topics import internal_force_names, joint_names
+    from ..runtime.topics import e_FI_names, joint_names
 
     where = {n: i for i, n in enumerate(names)}
 
@@ -213,7 +213,7 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
             raise ValueError(f"/controller/state has no {', '.join(missing)} (its names: {', '.join(names)})")
         return [where[n] for n in wanted]
 
-    return (at(["e_x", "e_y"]), at([f"e_FI_{n}" for n in internal_force_names(k)]),
+    return (at(["e_x", "e_y"]), at(e_FI_names(k)),
             at([f"tau_{n}" for n in joint_names(k)]))
 
 

@@ -6,6 +6,9 @@ import math
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from dualarm_sim.names import (CONTROLLER_STATE_FIELDS, controller_state_names,  # noqa: F401 (the nodes' names)
+                               e_FI_names, internal_force_names, joint_names)
+
 #: 1 kHz streams: reliable (compatible with the default QoS of `ros2 topic echo` and of
 #: `ros2 bag record`), keep-last 300 (0.3 s), so a recorder can absorb a stall of the
 #: machine (with 100, one bench run with 136 ms of machine stalls lost 89 messages). Not
@@ -74,22 +77,5 @@ REOFFER_S = 0.02
 QOS_CLOCK = QOS_LOCKSTEP
 
 
-def joint_names(k: int) -> list[str]:
-    """``arm<i>_joint<j>`` for every joint of every arm (1-based, like the paper)."""
-    return [f"arm{i + 1}_joint{j + 1}" for i in range(k) for j in range(2)]
-
-
-def internal_force_names(k: int) -> list[str]:
-    return [f"arm{i + 1}_f{c}" for i in range(k) for c in ("x", "y")]
-
-
-#: The first entries of /controller/state (its ``name`` and ``position`` fields).
-CONTROLLER_STATE_FIELDS = ("e_x", "e_y", "s_x", "s_y", "F_hat_x", "F_hat_y", "tau_a_x", "tau_a_y", "x_d", "y_d")
-
-
-def controller_state_names(k: int) -> list[str]:
-    """The names of /controller/state with ``k`` arms: e, s, F_hat, tau_a, x_d, then the
-    measured internal-force error per arm, the commanded torques and the load estimate."""
-    return (list(CONTROLLER_STATE_FIELDS) + [f"e_FI_{n}" for n in internal_force_names(k)]
-            + [f"tau_{n}" for n in joint_names(k)] + ["load_hat_x", "load_hat_y"])
+# The names of the graph's named vectors live in the library (dualarm_sim/names.py).
 
