@@ -20,11 +20,12 @@ the state's stamp**, never at the tick time, so state and reference are always p
 States and wrench samples are kept by tick and paired as offline
 (:class:`dualarm_sim.inputs.InputBuffer`: the wrench sample of tick k -
 ``sim.wrench_delay_steps``); the reference windows are gathered by
-:class:`dualarm_sim.inputs.StreamedReference`.
+:class:`~dualarm_ros.nodes.reference_inbox.ReferenceInbox`.
 With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` after each
 plant period starts; in lockstep the controller computes as soon as the state, the wrench
 sample it needs and the reference for that time have all arrived. When no new state has
-arrived for ``graph.state_timeout`` it stops commanding and reports ERROR.
+arrived for ``graph.state_timeout`` it stops commanding and reports ERROR. That policy is
+:class:`~dualarm_ros.runtime.ticks.ControllerTicks`; this module is the plumbing.
 Refused and counted, besides malformed input: samples stamped over ``graph.state_timeout``
 ahead, reference windows wholly past or too far ahead, torques the plant would refuse.
 """
