@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import cli
-from .controller import FuzzySlidingModeController, Measurement, make_controller
+from .controller import Measurement, controller_params, make_controller
 from .errors import DualarmError, ParameterError
 from .inputs import StreamedReference
 from .model import MultiArmSystem
@@ -203,7 +203,7 @@ def replay(rec: Recording, sc, overrides: dict, pairing: str = "recorded") -> tu
         tau_rec = st.commands.get(k)
         while changes and changes[0][0] <= k:
             _, changed, names = changes.pop(0)
-            _set_params(ctrl, changed)
+            ctrl.set_params(controller_params(changed))  # gains only, as the node: memory kept
             out.changes.append((k, names))
         state = _state(st, k)
         try:
@@ -237,14 +237,6 @@ def _state(st: Streams, k: int):
     if p is None:
         return None
     return [(p[2 * i], p[2 * i + 1]) for i in range(st.k)], [(v[2 * i], v[2 * i + 1]) for i in range(st.k)]
-
-
-def _set_params(ctrl, sc) -> None:
-    """A live change, as the node applies it (gains only; the memory is kept)."""
-    if isinstance(ctrl, FuzzySlidingModeController):
-        ctrl.set_params(sc.controller)
-    else:
-        ctrl.params = sc.baseline
 
 
 # ------------------------------------------------------------ the comparison

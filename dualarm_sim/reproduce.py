@@ -44,11 +44,11 @@ from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL
                          ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
                          variant)
 from .engines import engine_error
-from .errors import DualarmError, SimulationDiverged
+from .errors import DualarmError
 from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
 from .params import Scenario, load_scenario
 from .run_arrays import RunArrays
-from .simulate import simulate
+from .simulate import run_scenario
 
 PAPER_CLAIMS = {
     "proposed": {"mse": [0.58e-7, 0.05e-7], "settling_time_s": [0.9, 0.8],
@@ -74,10 +74,7 @@ def run_one(sc: Scenario, arrays: bool = True) -> tuple[dict, RunArrays | None]:
     ``error_at_1s_m``, abs(e) at its first instant t = 1 s, and ``mse_after_1s``, the MSE
     over the other instants t = 4, ..., 28 s.
     """
-    try:
-        res = simulate(sc)
-    except SimulationDiverged as err:
-        res = err.result
+    res = run_scenario(sc)
     m = summarize_result(res)
     ok = not res.diverged and res.t.size
     e1 = mse_at_instants(res.t, res.e, PAPER_INSTANTS[:1]) if ok else [math.nan] * 2
@@ -275,11 +272,10 @@ def animate_runs(proposed: Scenario, baseline: Scenario, path, source: str) -> d
     from .animation import animate, frame_indices, scenes_of_result
     from .model import MultiArmSystem
     from .scene import object_box
-    from .simulate import simulate
 
     panels = []
     for title, sc in (("proposed (fuzzy SMC)", proposed), ("baseline", baseline)):
-        res = simulate(sc)
+        res = run_scenario(sc)
         idx = frame_indices(res.t.size, sc.sim.dt)
         panels.append((title, scenes_of_result(res, MultiArmSystem.from_scenario(sc), idx)))
     n = min(len(p[1]) for p in panels)  # a run that diverged stops early

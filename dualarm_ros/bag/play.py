@@ -22,7 +22,7 @@ rest, as the nodes' deadline loop does (:mod:`dualarm_ros.runtime.loop`). At the
 waits (up to :data:`ACK_TIMEOUT_S`) until every reliable subscriber has acknowledged
 every message, so a recorder of the replay misses none. The last line
 says how late the messages left: p50, p99 and max of send time minus due time
-(``dualarm_ros.perf.play_timing`` measures it on a 10 s sim-clock bag).
+(``benchmarks.play_timing`` measures it on a 10 s sim-clock bag).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from pathlib import Path
 from dualarm_sim.recordings.errors import BagError
 from dualarm_sim.recordings.reader import BagTopic, bag_topics
 
+from ..runtime import lifeline
 from .play_source import END_OF_PASS, ReaderProcess, offered_qos
 
 HELP = "Play a bag back: its messages on their topics with the recorded timing and QoS"
@@ -478,7 +479,7 @@ def _check_range(args, start_ns: int, end_ns: int) -> None:
 
 def _start_ros(args):
     """rclpy up with the observers' transport (discovery profile, UDP on loopback), the
-    lifeline and signals that stop the player; returns (rclpy, node, state)."""
+    lifeline and signals that stop the player; returns (rclpy, node)."""
     from ..runtime.transport import discovery_profile, loop_transport
 
     extra = discovery_profile()
@@ -487,13 +488,10 @@ def _start_ros(args):
     import rclpy
     from rclpy.node import Node
 
-    from ..runtime import lifeline
-
     rclpy.init(args=["play", *getattr(args, "ros_args", [])],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    state: dict = {}
-    lifeline.install_stopping("play", state, "player")
-    return rclpy, Node("rosbag2_player", start_parameter_services=False), state
+    lifeline.install("play", patient=True)
+    return rclpy, Node("rosbag2_player", start_parameter_services=False)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -506,10 +504,9 @@ def main(args: argparse.Namespace) -> int:
     except BagError as err:
         print(f"play: {err}", file=sys.stderr, flush=True)
         return 2
-    rclpy, node, state = _start_ros(args)
+    rclpy, node = _start_ros(args)
     player = Player(node, args, topics, start_ns, end_ns)
-    state["player"] = player
-    player.stop = "signal" in state
+    lifeline.stops(player)
     count = sum(t.count for t in topics.values())
     keys = "; Space pauses/resumes, Right arrow steps, Up/Down change the rate" if player.keyboard.active else ""
     print(f"play: {args.bag}: {count} messages on {len(topics)} topics, {(end_ns - start_ns) / _NS:.3f} s "
@@ -549,7 +546,7 @@ def _standalone(argv=None) -> int:
     """``python -m dualarm_ros.bag.play BAG ...`` (the same as ``python -m dualarm_ros.bag play``)."""
     from dualarm_sim.cli import parser
 
-    from ..tool.verbs import split_ros_args
+    from ..runtime.arguments import split_ros_args
 
     ours, ros_args = split_ros_args(argv)
     ap = parser("python -m dualarm_ros.bag play", HELP, EXAMPLES)

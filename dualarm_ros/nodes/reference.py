@@ -24,9 +24,7 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
@@ -38,13 +36,12 @@ from dualarm_sim.safety import validate_trajectory
 from dualarm_sim.ticks import step_ns
 
 from ..runtime.cdr import joint_trajectory_cdr
-from ..runtime.diagnostics import Counter, publish_status, sent_counts
-from ..runtime.idle import log_startup
+from ..runtime.diagnostics import Counter, Reporter, sent_counts
+from ..runtime.idle import IdleWork, log_startup
 from ..runtime.loop import DeadlineLoop
-from ..runtime.parameters import ScenarioParameters
+from ..runtime.parameters import ScenarioParameters, declare_run, start_epoch_ns
 from ..runtime.process import fatal, run_node
 from ..runtime.rcl import refresh_sim_time
-from ..runtime.stamps import NS_PER_S
 from ..runtime.topics import qos_reference
 from .reference_windows import TRAJECTORY_NAMES
 
@@ -61,11 +58,8 @@ class ReferenceNode(Node):
         self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
-        self.declare_parameter("lockstep", False, ParameterDescriptor(
-            description="follow the sim clock (/clock) instead of the wall clock", read_only=True))
-        self.declare_parameter("epoch_ns", 0, ParameterDescriptor(
-            description="wall time (ns) of plant time 0; 0 = now + graph.start_delay", read_only=True))
-        self.lockstep = self.get_parameter("lockstep").value
+        run = declare_run(self, ("lockstep", "epoch_ns"))
+        self.lockstep = run.lockstep
         self.ref = Reference(sc.reference)
         try:
             validate_trajectory(MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels), self.ref,
@@ -74,10 +68,7 @@ class ReferenceNode(Node):
             raise SystemExit(fatal(self, f"trajectory refused: {err}") or 2)
         self.dt = sc.sim.dt
         self.dt_ns = step_ns(self.dt)
-        epoch = 0 if self.lockstep else self.get_parameter("epoch_ns").value
-        if not self.lockstep and epoch == 0:
-            epoch = time.time_ns() + int(sc.graph.start_delay * NS_PER_S)
-        self.epoch_ns = epoch
+        self.epoch_ns = start_epoch_ns(run, sc.graph.start_delay, time.time_ns())
         self.horizon = max(2, int(round(sc.graph.reference_horizon / self.dt)))
         self.every = max(1, int(round(sc.graph.reference_period / self.dt)))
         self.names_f = internal_force_names(sc.k)
@@ -100,8 +91,8 @@ class ReferenceNode(Node):
             lambda k, now: self.poll(), "reference")
         if intra is not None:
             intra.reference_node = self
-        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_timer(1.0, self.publish_diagnostics, clock=rclpy.clock.Clock())
+        self.rejected, self.idle = Counter(), IdleWork()  # it takes no input: nothing is rejected
+        self.diagnostics = Reporter(self, self.idle, "dualarm/reference", self.diagnostic_values)
         log_startup(self, f"reference: {sc.reference.kind}, windows of {self.horizon} knots "
                                f"every {self.every} periods")
 
@@ -151,13 +142,13 @@ class ReferenceNode(Node):
         self.next_first = first + n
         self.windows += 1
 
-    def publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name="dualarm/reference", hardware_id="dualarm_sim", level=DiagnosticStatus.OK,
-                              message="streaming")
+    def diagnostic_values(self):
+        """(level, message, values) of the diagnostics (:class:`Reporter`; nothing to sort)."""
         values = {"windows": str(self.windows), "next_knot": str(self.next_first),
                   "horizon_s": f"{self.horizon * self.dt:.3f}"}
         values.update(sent_counts([(self.pub_traj, self.windows), (self.pub_force, self.windows)]))
-        publish_status(self, self.pub_diag, st, values, Counter())
+        return DiagnosticStatus.OK, "streaming", values
+        yield  # a generator, as Reporter takes it
 
 
 def main(args=None) -> int:

@@ -6,6 +6,7 @@ import math
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+
 #: 1 kHz streams: reliable (compatible with the default QoS of `ros2 topic echo` and of
 #: `ros2 bag record`), keep-last 300 (0.3 s), so a recorder can absorb a stall of the
 #: machine (with 100, one bench run with 136 ms of machine stalls lost 89 messages). Not
@@ -72,4 +73,7 @@ REOFFER_S = 0.02
 #: (:data:`QOS_LOCKSTEP`), so the recorder gets every step's clock however far it lags.
 #: rclpy's use_sim_time subscribers (best effort, depth 1) take the newest.
 QOS_CLOCK = QOS_LOCKSTEP
+
+
+# The names of the graph's named vectors live in the library (dualarm_sim/names.py).
 
