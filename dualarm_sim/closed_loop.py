@@ -184,7 +184,6 @@ def run(sc: Scenario, duration: float | None = None, compiled: bool | None = Non
     plant.check_reachable(x)
     # Before t = 0 the arms hold the object with no torque: the first wrench sample.
     _, F_e0 = plant.accel_and_forces(x, xd, [(0.0, 0.0)] * k)
-    wall0 = _time.perf_counter()
     sp, sv, sw = (float(v) for v in (simp.noise_position, simp.noise_velocity, simp.noise_wrench))
     noise = noise_table(random.Random(simp.seed), n, k, sp, sv, sw)
     R, F_Id = ref.table(n, dt, compiled), ref.internal_force_table(n, dt)
@@ -198,11 +197,15 @@ def run(sc: Scenario, duration: float | None = None, compiled: bool | None = Non
     scratch = (np.zeros(4 + 11 * k), np.zeros(20 * k), np.zeros((k, 2)), np.zeros((k, 2)), np.zeros((k, 2)),
                np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2 * k), tau, info)
     kern = jit.compiled_form(closed_loop) if compiled else jit.python_form(closed_loop)
-    status, tick, arm = kern(*plant._kargs, _arm_table(cm.arms, compiled), float(cm.g), cm._kargs[3],
-                             ctrl._P, np.array(sc.controller.fuzzy_centers, dtype=float),
-                             n, dt, dt / simp.substeps, simp.substeps, simp.state_delay_steps,
-                             simp.wrench_delay_steps, *x, *xd, np.array(F_e0, dtype=float), R, F_Id, noise,
-                             sp, sv, sw, simp.divergence_error, simp.divergence_force, *st, *rec, *scratch)
+    args = (*plant._kargs, _arm_table(cm.arms, compiled), float(cm.g), cm._kargs[3],
+            ctrl._P, np.array(sc.controller.fuzzy_centers, dtype=float),
+            n, dt, dt / simp.substeps, simp.substeps, simp.state_delay_steps,
+            simp.wrench_delay_steps, *x, *xd, np.array(F_e0, dtype=float), R, F_Id, noise,
+            sp, sv, sw, simp.divergence_error, simp.divergence_force, *st, *rec, *scratch)
+    if compiled:
+        jit.ready(kern, *args)  # a run's wall time leaves numba's compilation (or cache load) out
+    wall0 = _time.perf_counter()
+    status, tick, arm = kern(*args)
     wall = _time.perf_counter() - wall0
     t = tick * dt
     rows = tick + 1 if status >= TRACKING else tick  # the generic loop records before those checks

@@ -151,4 +151,18 @@ def compiled_form(fn):
     return fn.dispatcher() if isinstance(fn, _Kernel) else fn
 
 
-__all__ = ["ENABLED", "REASON", "kernel", "inline", "scratch", "python_form", "compiled_form"]
+def ready(fn, *args) -> float:
+    """Compile the kernel ``fn`` for the types of ``args`` now (or load it from the disk
+    cache), so that a timed call after it measures the run, not numba; the seconds it took
+    (0 for a Python function)."""
+    d = compiled_form(fn)
+    if not hasattr(d, "compile"):
+        return 0.0
+    import time
+
+    t0 = time.perf_counter()
+    d.compile(tuple(_numba().typeof(a) for a in args))
+    return time.perf_counter() - t0
+
+
+__all__ = ["ENABLED", "REASON", "kernel", "inline", "scratch", "python_form", "compiled_form", "ready"]

@@ -150,6 +150,43 @@ def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
     }
 
 
+def why_absent(key: str, duration_s: float) -> str:
+    """Why the figure ``key`` of a run of ``duration_s`` seconds is None: the part of a run
+    it needs, which a short run does not have.
+
+    >>> why_absent("mse", 0.5)
+    'absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run'
+    >>> why_absent("internal_force_error_rms_N", 1.0)
+    'absent: no tick from t = 1 s on in a 1 s run'
+    """
+    if key == "mse_after_1s":
+        return f"absent: no paper instant after t = 1 s (t = 4, ..., 28 s) in a {duration_s:g} s run"
+    if key.startswith("mse") or key == "error_at_1s_m":
+        return f"absent: no paper instant (t = 1, 4, ..., 28 s) in a {duration_s:g} s run"
+    if key == "rmse_m" or key.startswith("internal_force_error"):
+        return f"absent: no tick from t = 1 s on in a {duration_s:g} s run"
+    return f"absent in a {duration_s:g} s run"
+
+
+def figure_text(m: dict, keys, units: str) -> str:
+    """Figures ``keys`` of the metrics ``m`` as one report cell (``a, b units``, several keys
+    joined by `` / ``), or, when one is None, :func:`why_absent` it.
+
+    >>> figure_text({"mse": [2.4e-10, 2.2e-10]}, ["mse"], "m^2")
+    '2.4e-10, 2.2e-10 m^2'
+    >>> figure_text({"mse": [None, None], "duration_s": 0.5}, ["mse"], "m^2")
+    'absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run'
+    """
+    parts = []
+    for key in keys:
+        v = m.get(key)
+        vals = v if isinstance(v, (list, tuple)) else [v]
+        if not vals or any(x is None or (isinstance(x, float) and not np.isfinite(x)) for x in vals):
+            return why_absent(key, float(m.get("duration_s") or 0.0))
+        parts.append(", ".join(f"{x:.3g}" for x in vals))
+    return " / ".join(parts) + f" {units}"
+
+
 def _finite_or_none(v):
     if isinstance(v, list):
         return [_finite_or_none(x) for x in v]

@@ -17,11 +17,11 @@ It also runs the deviation table (each deviation of ``proposed`` alone, added to
 paper_minimal, and removed from ``proposed``, on the nominal and the robust plant), the
 baseline table (readings of ref. [29] closer to the paper's set-up) and a sweep of K_I for
 the paper-literal internal-force law, which shows the stable range 0 <= K_I < 1 derived in
-:mod:`dualarm_sim.controller`. ``--study robustness`` adds the ablation table on both
+:mod:`dualarm_sim.controller`. ``--study ablations`` adds the ablation table on both
 plants (the robust one: 3 kg object, 2 kg model, 5x friction).
 
 Writes ``summary.json``, ``summary.md`` and the paper's Figs. 3-6 as PNG files to DIR
-(default ``out/reproduce``), prints the tables and, last, the directory; exits 0 even when
+(default: a new ``out/reproduce/<date>_<time>``, :func:`dualarm_sim.cli.output_dir`), prints the tables and, last, the directory; exits 0 even when
 paper-literal diverges.
 """
 
@@ -39,7 +39,7 @@ from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL
                          ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
                          variant)
 from .errors import DualarmError, SimulationDiverged
-from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result
+from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result, why_absent
 from .params import Scenario, load_scenario
 from .simulate import simulate
 
@@ -110,6 +110,10 @@ def _fmt(v, spec="{:.3g}"):
     return str(v)
 
 
+def _absent(v) -> bool:
+    return v is None or (isinstance(v, list) and None in v)
+
+
 def _cell(m: dict) -> str:
     """One run in a cell: MSE x1, x2 and the internal-force error, or when it diverged."""
     if m["diverged"]:
@@ -165,6 +169,10 @@ def markdown(summary: dict) -> str:
              f"Scenario file: `{summary['scenario_file']}`, duration {summary['duration_s']:g} s, "
              f"control period {summary['dt_s'] * 1e3:g} ms; every column uses the published gains.", "",
              *main_table(summary)]
+    short = [key for _, key in MAIN_ROWS if key != "diverged_at_s" and any(not sc[n].get("diverged") and _absent(sc[n].get(key)) for n in MAIN)]
+    if short:  # the figures a short run cannot have: why each cell is "-"
+        lines += ["", "A `-` of a run that did not diverge: "
+                  + "; ".join(f"{key} {why_absent(key, summary['duration_s'])}" for key in short) + "."]
     if sc["paper_literal"].get("cause"):
         lines += ["", f"paper_literal stopped: {sc['paper_literal']['cause']}"]
     lines += ["", "paper_minimal = paper_literal + "
@@ -213,25 +221,24 @@ def markdown(summary: dict) -> str:
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_sim.reproduce",
-    "python -m dualarm_sim.reproduce --duration 30 --study robustness --jobs 2",
-    "python -m dualarm_sim.reproduce --duration 10 -o /tmp/repro --animate   # and animation.gif",
+    "dualarm-reproduce                        # out/reproduce/<date>_<time>, out/reproduce/latest",
+    "dualarm-reproduce --duration 30 --study ablations --jobs 2",
+    "dualarm-reproduce --duration 10 -o /tmp/repro --animate   # and animation.gif",
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.reproduce``."""
-    ap = cli.parser("python -m dualarm_sim.reproduce",
+    ap = cli.parser("dualarm-reproduce",
                     "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
                     "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
                     "a K_I sweep and Figs. 3-6.", EXAMPLES)
     cli.add_output(ap, "reproduce", help="directory for summary.json, summary.md and the figures")
-    ap.add_argument("--out", dest="output", type=Path, help=argparse.SUPPRESS)   # deprecated alias
-    ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
+    cli.add_duration(ap, 30.0, "simulated seconds per run")
     cli.add_scenario(ap)
-    ap.add_argument("--study", action="append", default=[], choices=["robustness"],
-                    help="an extra study to run (repeatable; default: none): robustness = the ablation "
-                         "table on the nominal and the robust plant")
+    ap.add_argument("--study", action="append", default=[], choices=["ablations"],
+                    help="an extra study to run (repeatable; default: none): ablations = the ablation "
+                         "table on the nominal and the robust plant (dualarm-study runs studies of many runs)")
     ap.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel processes")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--animate", nargs="?", const="animation.gif", default=None, metavar="FILE",
@@ -241,13 +248,18 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
-    if not args.duration > 0.0:
-        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     if args.jobs < 1:
         ap.error(f"--jobs = {args.jobs} is out of range: allowed >= 1")
+    try:
+        load_scenario(args.scenario)
+    except DualarmError as err:         # a bad scenario: one line, no traceback, no directory
+        print(f"reproduce: {err}", file=sys.stderr)
+        return 2
+    cli.output_dir(ap, args)
     try:
         return _reproduce(args)
     except DualarmError as err:         # a bad scenario: one line, no traceback
@@ -289,7 +301,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                                              "controller.K_I": k_i}, name=f"K_I={k_i:g}")
     runs.update(deviation_runs(base))
     runs.update(baseline_runs(base))
-    if "robustness" in args.study:
+    if "ablations" in args.study:
         runs.update(ablation_runs(base))
 
     results = _run_all(runs, args.jobs, arrays=() if args.no_figures else FIGURE_RUNS)
@@ -313,11 +325,9 @@ def _reproduce(args: argparse.Namespace) -> int:
         "choices": {"paper_literal": PAPER_LITERAL, "paper_minimal": PAPER_MINIMAL,
                     "robust_plant": ROBUST_PLANT, "baseline_variants": BASELINE_VARIANTS},
     }
-    if "robustness" in args.study:
+    if "ablations" in args.study:
         summary["ablations"] = {plant: group(f"abl:{plant}:") for plant in ("nominal", "robust")}
-        summary["robustness"] = summary["ablations"]["robust"]   # the robust plant's ablations alone
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     md = markdown(summary)
     (out / "summary.md").write_text(md)

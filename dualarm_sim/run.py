@@ -21,36 +21,34 @@ from .params import check_overrides, load_scenario, parse_override
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_sim.run",
-    "python -m dualarm_sim.run --set controller.K_I=2.0 --duration 10 -o out/sim_ki2",
-    "python -m dualarm_ros.analyze out/sim out/sim_ki2 -o out/compare   # side by side",
+    "dualarm-sim                                  # out/sim/<date>_<time>, out/sim/latest",
+    "dualarm-sim --set controller.K_I=2.0 --duration 10 -o out/sim_ki2",
+    "dualarm-analyze out/sim/latest out/sim_ki2 -o out/compare   # side by side",
 ]
 
 
 def build_parser():
     """The command line of ``python -m dualarm_sim.run``."""
-    ap = cli.parser("python -m dualarm_sim.run",
+    ap = cli.parser("dualarm-sim",
                     "Simulate one scenario closed loop, offline (no ROS): print its figures of merit and "
                     "save the run (result.npz, summary.json) and Figs. 3-6.", EXAMPLES)
     cli.add_output(ap, "sim", help="directory for result.npz, summary.json and the figures")
     cli.add_scenario(ap)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter, e.g. controller.K_I=0.5 (repeatable)")
-    ap.add_argument("--duration", type=float, default=None, metavar="S",
-                    help="simulated seconds (default: the scenario's sim.duration)")
+    cli.add_duration(ap, None, "simulated seconds (default: the scenario's sim.duration)")
     ap.add_argument("--no-figures", action="store_true", help="do not draw Figs. 3-6")
     return ap
 
 
+@cli.command
 def main(argv=None) -> int:
-    from .metrics import summarize_result
+    from .metrics import figure_text, summarize_result
     from .runfile import save_result
     from .simulate import simulate
 
     ap = build_parser()
     args = ap.parse_args(argv)
-    if args.duration is not None and not args.duration > 0.0:
-        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     try:
         sc = load_scenario(args.scenario)
         overrides = dict(parse_override(s) for s in args.set)
@@ -64,6 +62,7 @@ def main(argv=None) -> int:
         print(f"run: {err}", file=sys.stderr)
     if errors:
         return 2
+    cli.output_dir(ap, args)
     try:
         res = simulate(sc)
     except SimulationDiverged as err:
@@ -74,14 +73,15 @@ def main(argv=None) -> int:
     sets = args.set + ([f"sim.duration={args.duration:g}"] if args.duration is not None else [])
     out = save_result(res, args.output, scenario=str(args.scenario), overrides=sets)
     m = summarize_result(res)
-    print(f"run: scenario {args.scenario}{'; ' + ', '.join(sets) if sets else ''}: {res.t.size} ticks, "
+    print(f"run: scenario {args.scenario}{'; ' + ', '.join(sets) if sets else ''}: {res.t.size} tick{'s' if res.t.size != 1 else ''}, "
           f"{m['duration_s']:g} s simulated in {res.wall_time:.2f} s")
     if res.diverged:
         print(f"run: diverged at t = {res.diverged_at:.4f} s: {res.cause}")
     else:
-        print(f"  MSE x1, x2        {m['mse'][0]:.3g}, {m['mse'][1]:.3g} m^2")
-        print(f"  settling x1, x2   {m['settling_time_s'][0]:.3g}, {m['settling_time_s'][1]:.3g} s")
-        print(f"  F_I error RMS/max {m['internal_force_error_rms_N']:.3g} / {m['internal_force_error_max_N']:.3g} N")
+        for label, keys, units in (("MSE x1, x2", ("mse",), "m^2"), ("settling x1, x2", ("settling_time_s",), "s"),
+                                   ("F_I error RMS/max", ("internal_force_error_rms_N", "internal_force_error_max_N"),
+                                    "N")):
+            print(f"  {label:17s} {figure_text(m, keys, units)}")
     written = ["result.npz", "summary.json"]
     if not args.no_figures and res.t.size:
         from .figures import figure_info, paper_figures, result_arrays

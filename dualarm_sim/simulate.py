@@ -128,6 +128,8 @@ def simulate(sc: Scenario, controller=None, reference: Reference | None = None,
     substeps = simp.substeps
     state_delay = simp.state_delay_steps > 0
     div_error, div_force = simp.divergence_error, simp.divergence_force
+    if getattr(plant, "compiled", False):
+        plant.warm_up(x)  # numba loads (or compiles) the kernels here: a run's wall time leaves that out
     wall0 = _time.perf_counter()
     t = 0.0
     try:
