@@ -7,7 +7,8 @@ a benchmark that prints figures; no test asserts on speed.
 The plant's kernels are compiled with numba when it is installed (``dualarm_sim.jit``;
 ``--python`` runs everything in Python instead: ``simulate(..., compiled=False)``). A short warm-up run first loads them (or compiles
 them, on the first run in a checkout); its wall time is reported as ``warmup_s``, apart
-from the timed runs. The figures are written to ``DIR/sim.json`` (default ``out/bench``).
+from the timed runs. The figures are written to ``DIR/sim.json`` (default: a new
+``out/bench/<date>_<time>``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
 from . import cli, jit
 from .controller import FuzzySlidingModeController, make_controller
@@ -31,6 +31,7 @@ EXAMPLES = [
     "python -m dualarm_sim.bench",
     "python -m dualarm_sim.bench --duration 5 --repeat 1 --python   # loop, plant, controller in Python",
     "python -m dualarm_sim.bench --scenario three_arms -o /tmp/bench",
+    "dualarm-bench                      # the graph's 1 kHz loop instead",
 ]
 
 
@@ -41,26 +42,25 @@ def build_parser() -> argparse.ArgumentParser:
                     "real-time factor (median of a few runs, after a warm-up).", EXAMPLES)
     cli.add_output(ap, "bench", help="directory for sim.json (the figures)")
     cli.add_scenario(ap)
-    ap.add_argument("--duration", type=float, default=30.0, metavar="S", help="simulated seconds per run")
+    cli.add_duration(ap, 30.0, "simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs; the median is reported")
     ap.add_argument("--python", action="store_true",
                     help="time the Python loop with the plant and the controller in Python "
                          "(simulate(..., compiled=False)), not the compiled loop numba gives")
-    ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON here (default: only DIR/sim.json)")
     ap.add_argument("--study", action="store_true", help="instead: simulated seconds per wall second of a small "
                     "study on 1 and 2 local Dask workers, and their ratio (dualarm_sim.study.bench; DIR/study.json)")
     return ap
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.study:
         from .study.bench import main as study_bench
 
+        cli.output_dir(ap, args)
         return study_bench(args)
-    if not args.duration > 0.0:
-        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     if args.repeat < 1:
         ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
     try:
@@ -68,6 +68,7 @@ def main(argv=None) -> int:
     except DualarmError as err:
         print(f"bench: {err}", file=sys.stderr)
         return 2
+    cli.output_dir(ap, args)
     compiled = False if args.python else None
     on = jit.ENABLED and not args.python
     backend = "turned off by --python" if args.python else jit.REASON
@@ -90,9 +91,7 @@ def main(argv=None) -> int:
     print(f"  real-time factor {out['real_time_factor']:8.1f} x")
     out.update(_loop_figures(sc, args.repeat, steps, args.duration, compiled))
     text = json.dumps(out, indent=2) + "\n"
-    for path in [args.output / "sim.json"] + ([Path(args.json)] if args.json else []):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+    (args.output / "sim.json").write_text(text)
     print(cli.wrote("bench", args.output))
     return 0
 

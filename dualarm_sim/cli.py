@@ -24,6 +24,7 @@
 from __future__ import annotations
 
 import argparse
+import atexit
 import functools
 import io
 import os
@@ -112,11 +113,30 @@ def claim(path, overwrite: bool = False) -> Path:
             shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
             raise OutputError(f"--output {d}: holds {len(held)} entr{'y' if len(held) == 1 else 'ies'} ({shown}) "
                               "of an earlier run: allowed a new or empty directory, or --overwrite")
+    new = not d.exists()
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"--output {d}: cannot be created ({err.strerror or err})") from None
+    if new:
+        atexit.register(_remove_if_empty, d)
     return d
+
+
+def _remove_if_empty(d: Path, latest: Path | None = None, previous: str | None = None) -> None:
+    """At exit: a directory this run created and left empty (it stopped before writing) is
+    removed, and ``latest`` points where it pointed before."""
+    try:
+        d.rmdir()
+    except OSError:
+        return  # it holds the run's files (or is gone)
+    if latest is not None and latest.is_symlink() and os.readlink(latest) == d.name:
+        try:
+            latest.unlink()
+            if previous is not None:
+                latest.symlink_to(previous)
+        except OSError:
+            pass
 
 
 def new_run_dir(what: str, root: Path | None = None) -> Path:
@@ -133,12 +153,15 @@ def new_run_dir(what: str, root: Path | None = None) -> Path:
                 break
             except FileExistsError:
                 continue
+        latest = base / LATEST
+        previous = os.readlink(latest) if latest.is_symlink() else None
         tmp = base / f".{LATEST}.{os.getpid()}"
         tmp.unlink(missing_ok=True)
         tmp.symlink_to(d.name)
-        os.replace(tmp, base / LATEST)   # atomic: a reader sees the old link or the new one
+        os.replace(tmp, latest)   # atomic: a reader sees the old link or the new one
     except OSError as err:
         raise OutputError(f"{base}: cannot create a run directory in it ({err.strerror or err})") from None
+    atexit.register(_remove_if_empty, d, latest, previous)
     return d
 
 

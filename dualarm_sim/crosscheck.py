@@ -145,12 +145,13 @@ def table(rows: list[dict], dt: float) -> str:
     return "\n".join(out)
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_sim.crosscheck", "The analytic engine and MuJoCo open loop on the "
                     "same torque sequences: object position, joint angles and grasp forces compared.", EXAMPLES)
     cli.add_output(ap, "crosscheck", help="directory for crosscheck.md and crosscheck.json")
     cli.add_scenario(ap)
-    ap.add_argument("--duration", type=float, default=2.0, metavar="S", help="seconds of each sequence")
+    cli.add_duration(ap, 2.0, "seconds of each sequence")
     ap.add_argument("--timesteps", type=float, nargs="+", default=[0.001, 0.0005, 0.0002, 0.0001], metavar="S")
     ap.add_argument("--solref", type=float, nargs="+", default=[0.02, 0.005, 0.002], metavar="S",
                     help="solref time constants of the grasps (MuJoCo's default is 0.02 s)")
@@ -163,6 +164,7 @@ def main(argv=None) -> int:
         sc = load_scenario(args.scenario)
         if args.no_friction:
             sc = sc.with_overrides({"friction.viscous": 0.0, "friction.coulomb": 0.0})
+        cli.output_dir(ap, args)
         rows = crosscheck(sc, args.duration, args.timesteps, args.solref, args.solimp, args.integrators,
                           log=lambda r: print(f"{r['sequence']:10s} {r['integrator']:12s} h={r['timestep']:g} "
                                               f"solref={r['solref']:g} {r['solimp']:7s} dx={r['dx_m']:.2e} m "
@@ -171,7 +173,6 @@ def main(argv=None) -> int:
     except DualarmError as err:
         print(f"crosscheck: {err}", file=sys.stderr)
         return 2
-    args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "crosscheck.json").write_text(json.dumps(rows, indent=1))
     (args.output / "crosscheck.md").write_text(table(rows, sc.sim.dt) + "\n")
     print(table(rows, sc.sim.dt))

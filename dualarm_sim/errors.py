@@ -7,6 +7,16 @@ class DualarmError(Exception):
     """Base class of every error this library raises on purpose."""
 
 
+def needs_extra(what: str, extra: str) -> str:
+    """The one line saying that ``what`` needs an optional extra that is not installed,
+    in the form a wheel user types to install it.
+
+    >>> needs_extra("plant.engine = 'mujoco'", "mujoco")
+    "plant.engine = 'mujoco' needs the mujoco extra, which is not installed: pip install 'dualarm[mujoco]'"
+    """
+    return f"{what} needs the {extra} extra, which is not installed: pip install 'dualarm[{extra}]'"
+
+
 class ParameterError(DualarmError, ValueError):
     """A parameter value is invalid; the message names it, its value and the allowed range."""
 

@@ -8,17 +8,18 @@ after editing it (docs/mujoco.md names what the plant reads from it).
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from . import cli
 from .errors import DualarmError
 from .params import check_overrides, load_scenario, parse_override
 
 EXAMPLES = [
-    "python -m dualarm_sim.export mjcf --scenario paper -o cell.xml",
-    "python -m dualarm_sim.export mjcf --scenario three_arms --set plant.solref_timeconst=0.02 -o cell3.xml",
-    "python -m mujoco.viewer --mjcf cell.xml   # MuJoCo's own viewer, on a desktop",
+    "python -m dualarm_sim.export mjcf --scenario paper -o out/cell   # out/cell/cell.xml",
+    "python -m dualarm_sim.export mjcf --scenario three_arms --set plant.solref_timeconst=0.02 -o out/cell3",
+    "python -m mujoco.viewer --mjcf out/cell/cell.xml   # MuJoCo's own viewer, on a desktop",
 ]
+#: The file written into the output directory.
+FILE = "cell.xml"
 
 
 def build_parser():
@@ -28,15 +29,16 @@ def build_parser():
     cli.add_scenario(ap)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter first, e.g. plant.timestep=0.0005 (repeatable)")
-    ap.add_argument("-o", "--output", type=Path, default=cli.OUTPUT_ROOT / "export" / "cell.xml",
-                    metavar="FILE", help="the file written")
+    cli.add_output(ap, "export", help=f"directory {FILE} is written to")
     return ap
 
 
+@cli.command
 def main(argv=None) -> int:
     from .mjcf import cell_xml
 
-    args = build_parser().parse_args(argv)
+    ap = build_parser()
+    args = ap.parse_args(argv)
     try:
         sc, errors = check_overrides(load_scenario(args.scenario), dict(parse_override(s) for s in args.set))
     except DualarmError as err:
@@ -46,9 +48,9 @@ def main(argv=None) -> int:
         print(f"export: {err}", file=sys.stderr)
     if errors:
         return 2
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(cell_xml(sc), encoding="utf-8")
-    print(f"export: the cell of {sc.name} ({sc.k} arms) as MJCF in {args.output.resolve()}")
+    path = cli.output_dir(ap, args) / FILE
+    path.write_text(cell_xml(sc), encoding="utf-8")
+    print(f"export: the cell of {sc.name} ({sc.k} arms) as MJCF in {path.resolve()}")
     return 0
 
 

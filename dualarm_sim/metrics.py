@@ -168,6 +168,28 @@ def why_absent(key: str, duration_s: float) -> str:
     return f"absent in a {duration_s:g} s run"
 
 
+#: The figures a short run may lack, in the order the reports print them.
+SHORT_RUN_FIGURES = ("mse", "error_at_1s_m", "mse_after_1s", "rmse_m", "internal_force_error_rms_N",
+                     "internal_force_error_max_N")
+
+
+def absent_note(runs, duration_s: float) -> str | None:
+    """One line saying why the figures of :data:`SHORT_RUN_FIGURES` that a report prints as
+    ``-`` are absent from runs that did not diverge, or None when none is.
+
+    >>> absent_note([{"mse": [None, None], "rmse_m": [1e-5, 1e-5], "diverged": False}], 0.5)
+    'A `-` of a run that did not diverge: mse absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run.'
+    """
+    def none(v):
+        return v is None or (isinstance(v, (list, tuple)) and None in v)
+
+    runs = [m for m in runs if not m.get("diverged")]
+    keys = [k for k in SHORT_RUN_FIGURES if any(k in m and none(m[k]) for m in runs)]
+    if not keys:
+        return None
+    return "A `-` of a run that did not diverge: " + "; ".join(f"{k} {why_absent(k, duration_s)}" for k in keys) + "."
+
+
 def figure_text(m: dict, keys, units: str) -> str:
     """Figures ``keys`` of the metrics ``m`` as one report cell (``a, b units``, several keys
     joined by `` / ``), or, when one is None, :func:`why_absent` it.

@@ -15,6 +15,7 @@ import sys
 
 from . import cli
 from .errors import DualarmError, SimulationDiverged
+from .metrics import absent_note
 from .params import load_scenario
 
 EXAMPLES = ["python -m dualarm_sim.on_mujoco -o out/on_mujoco            # the table of docs/mujoco.md",
@@ -60,16 +61,18 @@ def table(rows) -> str:
     return "\n".join(lines)
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_sim.on_mujoco", "The scenario's controller closed loop on the analytic "
                     "engine and on MuJoCo: the paper's figures of merit side by side.", EXAMPLES)
     cli.add_output(ap, "on_mujoco", help="directory for on_mujoco.md and on_mujoco.json")
     cli.add_scenario(ap)
-    ap.add_argument("--duration", type=float, default=30.0, metavar="S")
+    cli.add_duration(ap, 30.0, "simulated seconds of each run")
     ap.add_argument("--settings", nargs="+", default=SETTINGS, metavar="H:SOLREF:SOLIMP:INTEGRATOR")
     args = ap.parse_args(argv)
     try:
         sc = load_scenario(args.scenario)
+        cli.output_dir(ap, args)
         rows = []
         for s in [None] + args.settings:
             rows.append(run(sc, s, args.duration))
@@ -77,10 +80,11 @@ def main(argv=None) -> int:
     except DualarmError as err:
         print(f"on_mujoco: {err}", file=sys.stderr)
         return 2
-    args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "on_mujoco.json").write_text(json.dumps(rows, indent=1))
-    (args.output / "on_mujoco.md").write_text(table(rows) + "\n")
-    print(table(rows))
+    note = absent_note(rows, args.duration)  # why a short run's cells are "-"
+    text = table(rows) + (f"\n\n{note}" if note else "")
+    (args.output / "on_mujoco.md").write_text(text + "\n")
+    print(text)
     print(cli.wrote("on_mujoco", args.output))
     return 0
 

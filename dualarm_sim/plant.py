@@ -25,13 +25,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .errors import ParameterError
+from .errors import ParameterError, needs_extra
 from .model import MultiArmSystem
 from .params import Scenario
 
 #: The one line a user sees when MuJoCo is chosen but not installed.
-MUJOCO_MISSING = ("plant.engine = 'mujoco' needs MuJoCo, which is not installed: "
-                  "pip install 'dualarm[mujoco]'")
+MUJOCO_MISSING = needs_extra("plant.engine = 'mujoco' (MuJoCo)", "mujoco")
 
 
 @dataclass(frozen=True)

@@ -469,13 +469,13 @@ def describe(res: Replayed, clock: str, pairing: str) -> list[str]:
 
 def build_parser():
     ap = cli.parser(
-        "python -m dualarm_sim.replay",
+        "dualarm-replay",
         "Replay a recording through the library's controller, open loop: feed it the recorded states, "
         "wrenches and references of every tick, and compare its torques with the recorded /joint_commands. "
         "Parameters: the controller's as the bag's /parameter_events hold them (else --scenario), then --set.",
-        ["python -m dualarm_sim.replay out/bag",
-         "python -m dualarm_sim.replay out/bag --set controller.K_I=2.0 -o out/replay_KI2",
-         "python -m dualarm_sim.replay out/bag --pairing rule   # what late wrench samples changed"])
+        ["dualarm-replay out/bag",
+         "dualarm-replay out/bag --set controller.K_I=2.0 -o out/replay_KI2",
+         "dualarm-replay out/bag --pairing rule   # what late wrench samples changed"])
     ap.add_argument("bag", type=Path, help="a rosbag2 MCAP bag (directory or .mcap file) recorded with the controller running")
     cli.add_scenario(ap)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -522,8 +522,11 @@ def run(args) -> dict:
     return summary
 
 
+@cli.command
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    cli.output_dir(ap, args)
     try:
         run(args)
     except (DualarmError, OSError) as exc:

@@ -39,7 +39,7 @@ from .deviations import (ABLATIONS, BASELINE_VARIANTS, DEVIATIONS, PAPER_LITERAL
                          ROBUST_PLANT, ablation_runs, baseline_runs, deviation_rows, deviation_runs,
                          variant)
 from .errors import DualarmError, SimulationDiverged
-from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result, why_absent
+from .metrics import PAPER_INSTANTS, mse_at_instants, summarize_result, absent_note
 from .params import Scenario, load_scenario
 from .simulate import simulate
 
@@ -110,10 +110,6 @@ def _fmt(v, spec="{:.3g}"):
     return str(v)
 
 
-def _absent(v) -> bool:
-    return v is None or (isinstance(v, list) and None in v)
-
-
 def _cell(m: dict) -> str:
     """One run in a cell: MSE x1, x2 and the internal-force error, or when it diverged."""
     if m["diverged"]:
@@ -169,10 +165,9 @@ def markdown(summary: dict) -> str:
              f"Scenario file: `{summary['scenario_file']}`, duration {summary['duration_s']:g} s, "
              f"control period {summary['dt_s'] * 1e3:g} ms; every column uses the published gains.", "",
              *main_table(summary)]
-    short = [key for _, key in MAIN_ROWS if key != "diverged_at_s" and any(not sc[n].get("diverged") and _absent(sc[n].get(key)) for n in MAIN)]
-    if short:  # the figures a short run cannot have: why each cell is "-"
-        lines += ["", "A `-` of a run that did not diverge: "
-                  + "; ".join(f"{key} {why_absent(key, summary['duration_s'])}" for key in short) + "."]
+    note = absent_note([sc[n] for n in MAIN], summary["duration_s"])  # why a short run's cells are "-"
+    if note:
+        lines += ["", note]
     if sc["paper_literal"].get("cause"):
         lines += ["", f"paper_literal stopped: {sc['paper_literal']['cause']}"]
     lines += ["", "paper_minimal = paper_literal + "

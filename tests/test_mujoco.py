@@ -26,8 +26,8 @@ NO_FRICTION = {"friction.viscous": 0.0, "friction.coulomb": 0.0}
 @pytest.mark.parametrize("name", ["paper", "three_arms"])
 def test_the_mjcf_is_the_cell_of_the_scenario(name, tmp_path):
     sc = load_scenario(name)
+    assert export_main(["mjcf", "--scenario", name, "-o", str(tmp_path)]) == 0
     out = tmp_path / "cell.xml"
-    assert export_main(["mjcf", "--scenario", name, "-o", str(out)]) == 0
     m = mujoco.MjModel.from_xml_path(str(out))
     k = sc.k
     assert (m.nq, m.nv, m.neq) == (2 * k + 2, 2 * k + 2, k)

@@ -200,7 +200,7 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
            ([ok["mse_x1"], ok["mse_x2"]], ok["internal_force_error_rms_N"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"] == {"total": 8, "done": 8, "ok": 2, "diverged": 2, "error": 4}
-    assert f"--run {div['run']} --out" in summary["worst"]["diverged_earliest"][0]["command"]
+    assert f"--run {div['run']} -o" in summary["worst"]["diverged_earliest"][0]["command"]
     assert any(p.startswith("map_") for p in summary["figures"]) and (out / summary["figures"][0]).is_file()
     # Once more: nothing left to run, no cluster started, the journal untouched.
     again = study(spec, "--out", out, "--no-figures")

@@ -1,4 +1,4 @@
-"""Studies at scale: ``python -m dualarm_sim.study SPEC --out DIR`` (docs/studies.md).
+"""Studies at scale: ``dualarm-study SPEC -o DIR`` (``python -m dualarm_sim.study``) (docs/studies.md).
 
 A study runs one scenario many times, with parameters drawn at random or laid on a grid
 by a YAML spec, on every local core or on a Dask cluster, and reports how far the

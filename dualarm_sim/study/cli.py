@@ -1,16 +1,19 @@
-"""``python -m dualarm_sim.study SPEC --out DIR``: run a study, resume it, or rerun one run.
+"""``dualarm-study SPEC -o DIR`` (``python -m dualarm_sim.study``): run a study, resume it, or rerun one run.
 
-The output directory holds
+The output directory (default ``out/study/<study name>``) holds
 
 - ``study.json``: the spec, the resolved base scenario and their fingerprint; a spec that
-  differs from it is refused (one line) unless ``--force``, which starts over;
+  differs from it is refused (one line) unless ``--overwrite``, which starts over;
 - ``journal.jsonl``: the finished rows, appended per batch (:class:`~.results.Journal`);
   running the same command again skips the runs in it;
 - ``results.parquet``, ``summary.json``, ``summary.md`` and the figures, written from
   the journal at the end, and also after Ctrl-C (all but the figures).
 
-``--run N --out DIR`` simulates run N alone, in this process, and writes its metrics
-(``metrics.json``) and the paper-style figures (:mod:`dualarm_sim.figures`).
+``--run N`` simulates run N alone, in this process, and writes its metrics (``metrics.json``)
+and the paper-style figures (:mod:`dualarm_sim.figures`) to ``-o DIR`` (default
+``<the study's directory>/run<N>``), which must be new or empty unless ``--overwrite``.
+A directory is never written over silently (:func:`dualarm_sim.cli.claim`): a study's is
+its journal, which running again resumes.
 """
 
 from __future__ import annotations
@@ -32,24 +35,24 @@ from .summary import markdown, summarize_study
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_sim.study robustness --out out/robustness",
-    "python -m dualarm_sim.study stability_map --scheduler tcp://10.0.0.5:8786 --out out/map",
-    "python -m dualarm_sim.study robustness --run 17 --out out/robustness/run17",
+    "dualarm-study robustness                      # out/study/robustness; again: resumes",
+    "dualarm-study stability_map --scheduler tcp://10.0.0.5:8786 -o out/map",
+    "dualarm-study robustness --run 17             # out/study/robustness/run17",
 ]
-#: What ``--force`` removes from an output directory before it starts over.
+#: What ``--overwrite`` removes from an output directory before it starts over.
 OUTPUTS = ("journal.jsonl", "results.parquet", "summary.json", "summary.md", "study.json")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.study``."""
     names = ", ".join(bundled_studies())
-    ap = cli.parser("python -m dualarm_sim.study",
+    ap = cli.parser("dualarm-study",
                     "Run a study: many simulations of one scenario with parameters drawn or gridded by a "
                     "YAML spec, on every local core or on a Dask cluster; results.parquet, summary.md/json "
                     "and figures in DIR. Running it again resumes.", EXAMPLES)
     ap.add_argument("spec", metavar="SPEC", help=f"a bundled study ({names}) or a spec YAML file")
-    ap.add_argument("-o", "--out", "--output", dest="output", type=Path, default=None, metavar="DIR",
-                    help="output directory (default: out/study/<study name>)")
+    cli.add_output(ap, "study", help="the study's directory: its journal, results and figures",
+                   default_text="out/study/<study name>; running again resumes it")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
                     help=f"local worker processes (default: one per core, here {os.cpu_count() or 1}; "
                          f"ignored with --scheduler)")
@@ -62,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--runs", metavar="A:B", help="only runs A to B-1 of the study (default: all)")
     ap.add_argument("--run", type=int, default=None, metavar="N",
                     help="simulate run N alone, here, and write its metrics and the paper-style figures")
-    ap.add_argument("--force", action="store_true", help="start over when DIR holds another spec's study")
+    ap.add_argument("--force", dest="overwrite", action="store_true", help=argparse.SUPPRESS)  # the old name
     ap.add_argument("--retry-errors", action="store_true", help="run again the runs of status error")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return ap
@@ -82,6 +85,7 @@ def _range(text: str | None, n: int) -> range:
     return range(lo, hi)
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -95,7 +99,8 @@ def main(argv=None) -> int:
         spec = load_spec(args.spec)
         out = args.output if args.output is not None else cli.OUTPUT_ROOT / "study" / spec.name
         if args.run is not None:
-            return run_alone(spec, args.spec, args.run, out)
+            where = cli.claim(args.output if args.output is not None else out / f"run{args.run}", args.overwrite)
+            return run_alone(spec, args.spec, args.run, where)
         return run_study(spec, args, out)
     except SpecError as err:
         for line in err.problems:
@@ -110,9 +115,11 @@ def main(argv=None) -> int:
 
 
 def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> None:
-    """Make ``out`` the directory of ``spec``'s study: new, the same study (resume), or,
-    with ``force``, another study's cleared. Raises DualarmError for another study."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Make ``out`` the directory of ``spec``'s study: new or empty, the same study (resume),
+    or, with ``force`` (``--overwrite``), another's cleared. Raises DualarmError otherwise."""
+    meta = out / "study.json"
+    if not meta.is_file():
+        cli.claim(out, force)  # new or empty: nothing of another run is written over
     meta = out / "study.json"
     mine = {"fingerprint": spec.fingerprint(), "name": spec.name, "spec_file": str(spec_arg), "spec": spec.raw}
     if meta.is_file():
@@ -125,9 +132,9 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
                 old, new = determining(theirs.get("spec") or {}), determining(spec.raw)
                 keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
                 what = f"differs in {', '.join(keys)}" if keys else "has another base scenario"
-                raise DualarmError(f"--out {out}: holds the study {theirs.get('name', '?')!r} of another spec "
-                                   f"({what}); allowed the same spec to resume, --force to start over, or "
-                                   f"another --out")
+                raise DualarmError(f"--output {out}: holds the study {theirs.get('name', '?')!r} of another spec "
+                                   f"({what}); allowed the same spec to resume, --overwrite to start over, or "
+                                   f"another --output")
             for name in OUTPUTS:
                 (out / name).unlink(missing_ok=True)
             for png in list(out.glob("param_*.png")) + list(out.glob("map_*.png")):
@@ -138,7 +145,7 @@ def check_directory(spec: StudySpec, spec_arg: str, out: Path, force: bool) -> N
 def run_study(spec: StudySpec, args, out: Path) -> int:
     """Run (or resume) the study into ``out``; write its results; 0, 130 after Ctrl-C, 1 when
     the cluster cancelled runs."""
-    check_directory(spec, args.spec, out, args.force)
+    check_directory(spec, args.spec, out, args.overwrite)
     journal = Journal(out / "journal.jsonl")
     done = journal.read()
     if args.retry_errors:
@@ -191,8 +198,8 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
 def _figures(spec, rows, summary, out: Path) -> list[str]:
     try:
         from .plots import write_figures
-    except ImportError as err:  # matplotlib missing: the tables still stand
-        print(f"study: no figures ({err}); install the plot extra", file=sys.stderr)
+    except ImportError as err:  # a broken matplotlib: the tables still stand
+        print(f"study: no figures ({err})", file=sys.stderr)
         return []
     return write_figures(spec, rows, summary, out)
 
@@ -213,7 +220,6 @@ def run_alone(spec: StudySpec, spec_arg: str, run: int, out: Path) -> int:
         print(f"study {spec.name} run {run}: error: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
     metrics = summarize_result(res)
-    out.mkdir(parents=True, exist_ok=True)
     record = {"study": spec.name, "spec_file": str(spec_arg), "run": run, "overrides": overrides,
               "status": "diverged" if metrics["diverged"] else "ok", "metrics": metrics}
     (out / "metrics.json").write_text(json.dumps(record, indent=2, default=list) + "\n")

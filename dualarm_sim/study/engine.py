@@ -24,7 +24,7 @@ import signal
 import uuid
 from typing import Callable, Iterator
 
-from ..errors import DualarmError
+from ..errors import DualarmError, needs_extra
 from ..params import Scenario
 from .results import error_rows, run_one
 
@@ -67,8 +67,8 @@ def _distributed():
     try:
         import distributed
     except ImportError as err:
-        raise EngineError(f"the study engine needs dask.distributed ({err}): allowed an install with "
-                          f"the study extra, pip install -e '.[study]'") from None
+        raise EngineError(needs_extra("a study's engine (dask.distributed)", "study")
+                          + f" ({err}); a single run, --run N, needs no extra") from None
     return distributed
 
 

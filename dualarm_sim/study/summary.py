@@ -42,7 +42,7 @@ def worse_mse(row: dict) -> float | None:
 def rerun_command(spec_arg: str, out: str, run: int) -> str:
     """The command that simulates run ``run`` alone and writes its figures."""
     return (f"python -m dualarm_sim.study {shlex.quote(str(spec_arg))} --run {run} "
-            f"--out {shlex.quote(str(out).rstrip('/') + f'/run{run}')}")
+            f"-o {shlex.quote(str(out).rstrip('/') + f'/run{run}')}")
 
 
 def _numeric(values) -> bool:
