@@ -25,7 +25,8 @@ and allowed range (a misspelt name gets the nearest valid names), and run_all ex
 code 2. A child that dies makes the launcher stop the others and exit non-zero, naming
 the child, its exit code and the lines it reported; during start-up that includes the
 recorder, which the lockstep plant would otherwise wait for.
-``--output DIR`` (default ``out/run_all``) gets ``summary.json`` and the collected arrays (``run.npz``),
+``--output DIR`` (default: a new ``out/run_all/<date>_<time>``, :func:`dualarm_sim.cli.output_dir`) gets
+``summary.json`` and the collected arrays (``run.npz``),
 and with ``--foxglove`` the scenario's Foxglove layout (``foxglove_layout.json``, written before start);
 with ``--timing DIR`` as well, the summary also has the internal-force error over the
 ticks whose command arrived in time and the counts of late and held ticks, from the
@@ -48,7 +49,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from dualarm_sim.cli import add_output, add_scenario, parser
+from dualarm_sim.cli import OutputError, add_duration, add_output, add_scenario, command, parser, resolve_output
 from dualarm_sim.errors import ParameterError
 from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
@@ -75,9 +76,9 @@ def discovery_warning(args) -> str | None:
 
 
 EXAMPLES = [
-    "python -m dualarm_ros.run_all --clock sim --duration 10",
-    "python -m dualarm_ros.run_all --scenario circle --set controller.K_I=0.5 -o out/circle",
-    "python -m dualarm_ros.run_all --clock sim --record out/bag --params-file my_gains.yaml",
+    "dualarm-run --clock sim --duration 10          # out/run_all/<date>_<time>, out/run_all/latest",
+    "dualarm-run --scenario circle --set controller.K_I=0.5 -o out/circle",
+    "dualarm-run --clock sim --record out/bag --params-file my_gains.yaml",
 ]
 
 
@@ -90,8 +91,8 @@ def run_info(args) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     """run_all's command line (:mod:`dualarm_sim.cli`: defaults in help, examples at the end)."""
-    ap = parser("python -m dualarm_ros.run_all", __doc__.split("\n")[0], EXAMPLES)
-    ap.add_argument("--duration", type=float, default=30.0, help="plant time to run (s)")
+    ap = parser("dualarm-run", __doc__.split("\n")[0], EXAMPLES)
+    add_duration(ap, 30.0, "plant time to run (s)")
     ap.add_argument("--clock", choices=("wall", "sim"), default="wall",
                     help="wall: real time; sim: lockstep on the plant's /clock, as fast as the CPU allows")
     add_scenario(ap)
@@ -239,6 +240,7 @@ def check_record_dir(path: Path) -> str | None:
     return None
 
 
+@command
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     warning = discovery_warning(args)
@@ -262,6 +264,11 @@ def main(argv=None) -> int:
                 check_origin(origin)
             except ValueError as err:
                 errors.append(str(err))
+    if not errors:  # new or empty (or --overwrite), before anything starts
+        try:
+            resolve_output(args)
+        except OutputError as err:
+            errors = [str(err)]
     limit = None
     if not errors and args.cpu_limit is not None:
         from .launch.cpulimit import CpuLimit, CpuLimitError
@@ -288,7 +295,6 @@ def main(argv=None) -> int:
     if args.foxglove is not None:
         from .foxglove.layout import LAYOUT_FILE, text
 
-        args.output.mkdir(parents=True, exist_ok=True)
         (args.output / LAYOUT_FILE).write_text(text(sc))
         print(f"run_all: the Foxglove layout of this scenario: {(args.output / LAYOUT_FILE).resolve()} "
               "(Layouts, Import from file)", flush=True)
@@ -491,7 +497,6 @@ def main(argv=None) -> int:
     except Exception:
         pass
     print_summary(summary, last_line=False)
-    args.output.mkdir(parents=True, exist_ok=True)
     arrays = summary.pop("_arrays")
     np.savez(args.output / "run.npz", **arrays)
     if not failed and code == 0:

@@ -165,16 +165,21 @@ def new_run_dir(what: str, root: Path | None = None) -> Path:
     return d
 
 
-def output_dir(ap: argparse.ArgumentParser, args) -> Path:
+def resolve_output(args) -> Path:
     """Apply the output policy to the parsed ``args`` (of :func:`add_output`): the
-    directory this run writes to, created, also set as ``args.output``. A DIR that
-    cannot be used ends the command with one line and exit code 2 (``ap.error``)."""
+    directory this run writes to, created, also set as ``args.output``; raises
+    :class:`OutputError` for a DIR that cannot be used."""
+    args.output = new_run_dir(args.output_what) if args.output is None else claim(args.output, args.overwrite)
+    return args.output
+
+
+def output_dir(ap: argparse.ArgumentParser, args) -> Path:
+    """:func:`resolve_output`, and a DIR that cannot be used ends the command with one line
+    and exit code 2 (``ap.error``)."""
     try:
-        d = new_run_dir(args.output_what) if args.output is None else claim(args.output, args.overwrite)
+        return resolve_output(args)
     except OutputError as err:
         ap.error(str(err))
-    args.output = d
-    return d
 
 
 def wrote(what: str, path: Path) -> str:
@@ -200,21 +205,21 @@ def duration(text: str) -> float:
     >>> duration("0")
     Traceback (most recent call last):
     ...
-    argparse.ArgumentTypeError: 0 s is out of range: allowed (0, 3600] s (sim.duration)
+    argparse.ArgumentTypeError: sim.duration = 0.0 is out of range: allowed (0, 3600] s
     """
     from .errors import ParameterError
     from .schema import check_value
 
     spec, default = _duration_spec()
-    allowed = f"allowed {spec.range_text()} {spec.units} (sim.duration)"
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds: {allowed}") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds: allowed {spec.range_text()} "
+                                         f"{spec.units}") from None
     try:
         return check_value("sim.duration", value, spec, default)
-    except ParameterError:
-        raise argparse.ArgumentTypeError(f"{text} s is out of range: {allowed}") from None
+    except ParameterError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def add_duration(ap: argparse.ArgumentParser, default: float | None, help: str) -> None:

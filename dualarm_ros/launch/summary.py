@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_AMPLITUDE, PAPER_INSTANTS, summarize, tracking_lost
+from dualarm_sim.metrics import (PAPER_AMPLITUDE, PAPER_INSTANTS, SHORT_RUN_FIGURES, summarize, tracking_lost,
+                                 why_absent)
 
 from .monitor import collect, command_timing
 
@@ -431,6 +432,8 @@ def summary_lines(s: dict) -> list[str]:
     for key in FIGURES:
         if key in s and not _absent(s[key]):
             lines.append(f"    {key:36s} {_fmt(s[key]):30s} {UNITS.get(key, ''):14s} {w.get(key, '')}")
+        elif key in s and key in SHORT_RUN_FIGURES:  # a figure a short run cannot have: why
+            lines.append(f"    {key:36s} {why_absent(key, s['duration_s'])}")
     clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
     for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
         d = s.get(f"{node}_diagnostics") or {}
