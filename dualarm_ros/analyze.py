@@ -1,7 +1,7 @@
 """``python -m dualarm_ros.analyze BAG [-o DIR] [--dt S] [--no-figures] [--no-csv]``: the command.
 
 One bag is analysed by :mod:`dualarm_ros.analysis` (metrics, loop timing, message loss).
-Writes (``DIR`` defaults to ``out/analyze``) ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
+Writes (``DIR`` defaults to a new ``out/analyze/<date>_<time>``) ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
 :func:`dualarm_sim.figures.paper_figures`) and one CSV per topic (``DIR/csv/``).
 
 Several runs (bags, offline runs of ``python -m dualarm_sim.run``, ``run_all --output``
@@ -16,33 +16,27 @@ import math
 import sys
 from pathlib import Path
 
+from dualarm_sim.cli import command, output_dir, wrote
+from dualarm_sim.metrics import figure_text
+
 from .analysis import analyze, format_change, format_value, markdown, write_csvs
 from .compare import compare, kind_of
 
 
-class _DeprecatedOut(argparse.Action):
-    """``--out DIR``: the old name of ``--output``, kept so that old scripts run."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        print("analyze: --out is deprecated; use --output (-o)", file=sys.stderr)
-        namespace.output = values
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m dualarm_ros.analyze``."""
-    from dualarm_sim.cli import add_output, parser
+    from dualarm_sim.cli import add_output, add_scenario, parser
 
-    ap = parser("python -m dualarm_ros.analyze", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.analyze out/bag",
-                 "python -m dualarm_ros.analyze out/bag --animate   # also out/analyze/run.gif",
-                 "python -m dualarm_ros.analyze out/bag_a out/bag_b -o out/compare   # a column per run",
-                 "python -m dualarm_ros.analyze out/bag out/sim out/run_all -o out/compare   # bag, offline, live"])
+    ap = parser("dualarm-analyze", __doc__.split("\n")[0],
+                ["dualarm-analyze out/bag                  # out/analyze/<date>_<time>, out/analyze/latest",
+                 "dualarm-analyze out/bag --animate        # also run.gif",
+                 "dualarm-analyze out/bag_a out/bag_b -o out/compare   # a column per run",
+                 "dualarm-analyze out/bag out/sim/latest out/run_all/latest -o out/compare   # bag, offline, live"])
     ap.add_argument("bag", type=Path, nargs="+", metavar="RUN",
                     help="bag directory (metadata.yaml + .mcap); several, or an offline run (python -m "
                          "dualarm_sim.run's directory) or run_all --output directory: compared, a column per "
                          "run and the figures overlaid (dualarm_ros.compare)")
     add_output(ap, "analyze")
-    ap.add_argument("--out", type=Path, action=_DeprecatedOut, help=argparse.SUPPRESS)
     ap.add_argument("--dt", type=float, default=None, metavar="S",
                     help="control period of the run (s), overriding the one found in the bag "
                          "(default: the spacing of the /joint_states stamps)")
@@ -52,25 +46,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also write an animation of the run (arms, object, forces, reference; .gif, or .mp4 "
                          "where ffmpeg is installed), FILE relative to the output directory (default when "
                          "given without FILE: run.gif)")
-    ap.add_argument("--scenario", default="paper", metavar="NAME|PATH",
-                    help="the geometry to animate when the bag has no /plant parameters on /parameter_events")
+    add_scenario(ap, help="the geometry to animate when the bag has no /plant parameters on /parameter_events")
     return ap
 
 
+@command
 def main(argv=None) -> int:
-    from dualarm_sim.cli import silence_stdout
-
-    args = build_parser().parse_args(argv)
-    try:
-        return _main(args)
-    except BrokenPipeError:  # piped into head: the outputs are written; no traceback
-        silence_stdout()
-        return 0
-
-
-def _main(args) -> int:
-    from dualarm_sim.cli import wrote
-
+    ap = build_parser()
+    args = ap.parse_args(argv)
     if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
         print(f"analyze: --dt = {args.dt!r}: allowed a control period > 0 s", file=sys.stderr)
         return 2
@@ -81,6 +64,7 @@ def _main(args) -> int:
                   "python -m dualarm_sim.run or run_all --output (summary.json with result.npz or run.npz)",
                   file=sys.stderr)
             return 2
+    output_dir(ap, args)
     if len(args.bag) > 1 or kind_of(args.bag[0]) != "bag":
 
         if args.animate:
@@ -94,7 +78,6 @@ def _main(args) -> int:
     args.bag = args.bag[0]
     summary, arr, msgs = analyze(args.bag, args.dt)
     out = args.output
-    out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(markdown(summary))
     written = ["summary.json", "summary.md"]
@@ -117,7 +100,7 @@ def _main(args) -> int:
         print(f"analyze: animation {anim['path']}: {anim['frames']} frames, {anim['bytes'] / 1e6:.1f} MB, "
               f"made in {anim['seconds']:.1f} s (scenario {anim['scenario']})")
     print(f"analyze: {summary['ticks']} ticks, dt {summary['dt_s'] * 1e3:g} ms (from {summary['dt_source']}); "
-          f"mse {format_value(summary.get('mse'))}")
+          f"mse {figure_text(summary, ['mse'], 'm^2')}")
     changes = summary["parameter_changes"]
     print(f"analyze: {len(changes)} parameter change{'s' if len(changes) != 1 else ''}"
           + (":" if changes else ""))

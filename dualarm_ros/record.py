@@ -51,6 +51,7 @@ import threading
 import time
 from pathlib import Path
 
+from dualarm_sim.cli import command
 from .runtime.rcl import SubscriptionWaitSet, taker
 from .runtime.topics import OBSERVER_DEPTH, observer_qos
 from .bag.metadata import RUN_INFO_ENV, RUN_INFO_KEY
@@ -331,10 +332,10 @@ class Recorder:
 def _parse(argv):
     from dualarm_sim.cli import parser
 
-    ap = parser("python -m dualarm_ros.record", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.record out/bag --ros-args -p use_sim_time:=true",
-                 "python -m dualarm_ros.record out/bag --topics /joint_states /parameter_events",
-                 "python -m dualarm_ros.record --repair out/bag"])
+    ap = parser("dualarm-record", __doc__.split("\n")[0],
+                ["dualarm-record out/bag --ros-args -p use_sim_time:=true",
+                 "dualarm-record out/bag --topics /joint_states /parameter_events",
+                 "dualarm-record --repair out/bag"])
     ap.add_argument("dir", nargs="?", type=Path, metavar="DIR",
                     help="bag directory to create (must not exist or be empty)")
     ap.add_argument("--topics", nargs="+", metavar="T",
@@ -351,6 +352,7 @@ def _parse(argv):
     return ap.parse_args(argv)
 
 
+@command
 def main(argv=None) -> int:
     from rclpy.utilities import remove_ros_args
 

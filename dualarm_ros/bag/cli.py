@@ -42,7 +42,7 @@ VERBS = _installed_verbs()
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m dualarm_ros.bag``."""
     parser = command_parser(
-        "python -m dualarm_ros.bag",
+        "dualarm-bag",
         "Inspect and replay rosbag2 MCAP bags (those run_all --record and record write, and any "
         "rosbag2 MCAP bag of standard messages), in the formats of ROS 2 Jazzy's ros2 bag.",
         [verb.EXAMPLES[0] for verb in VERBS.values()])

@@ -51,9 +51,9 @@ HELP = "Print what a bag holds: files, size, duration, messages and topics (as r
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_ros.bag info out/bag",
-    "python -m dualarm_ros.bag info out/bag --qos",
-    "python -m dualarm_ros.bag info out/bag/bag_0.mcap -t",
+    "dualarm-bag info out/bag",
+    "dualarm-bag info out/bag --qos",
+    "dualarm-bag info out/bag/bag_0.mcap -t",
 ]
 
 #: The column the values start at: the longest label (``Topic information: ``).

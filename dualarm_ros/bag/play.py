@@ -44,9 +44,9 @@ HELP = "Play a bag back: its messages on their topics with the recorded timing a
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_ros.bag play out/bag",
-    "python -m dualarm_ros.bag play out/bag --clock --rate 0.5 --topics /joint_states /object/state",
-    "python -m dualarm_ros.bag play out/bag --loop --remap /joint_states:=/replay/joint_states",
+    "dualarm-bag play out/bag",
+    "dualarm-bag play out/bag --clock --rate 0.5 --topics /joint_states /object/state",
+    "dualarm-bag play out/bag --loop --remap /joint_states:=/replay/joint_states",
 ]
 
 #: rosbag2's default ``--clock`` rate (Hz).
@@ -550,7 +550,7 @@ def _standalone(argv=None) -> int:
     from ..tool.verbs import split_ros_args
 
     ours, ros_args = split_ros_args(argv)
-    ap = parser("python -m dualarm_ros.bag play", HELP, EXAMPLES)
+    ap = parser("dualarm-bag play", HELP, EXAMPLES)
     add_arguments(ap)
     args = ap.parse_args(ours)
     args.ros_args = ros_args

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import yaml
 
+from dualarm_sim.cli import command
 from dualarm_sim.params import CONFIG_DIR, SECTIONS, ArmParams, load_scenario, schema_rows
 
 ROOT = CONFIG_DIR.parent
@@ -189,6 +190,7 @@ def outputs(examples: dict | None = None) -> dict[Path, str]:
     return out
 
 
+@command
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dualarm_ros.docgen", description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true", help="only check that the files are up to date")

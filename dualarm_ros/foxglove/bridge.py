@@ -36,7 +36,7 @@ import os
 import sys
 import time
 
-from dualarm_sim.cli import parser
+from dualarm_sim.cli import command, parser
 
 from .access import DEFAULT_ORIGINS, OriginPolicy
 from .proxy import SUBPROTOCOLS, SubprotocolProxy
@@ -55,10 +55,10 @@ COALESCE_S = 0.005
 TIME_EVERY_S = 0.02
 
 EXAMPLES = [
-    "python -m dualarm_ros.foxglove                      # ws://127.0.0.1:8765",
-    "python -m dualarm_ros.foxglove --port 9000 --host 0.0.0.0",
-    "python -m dualarm_ros.foxglove --allow-origin http://localhost:8080 --read-only",
-    "python -m dualarm_ros.foxglove --ros-args -p use_sim_time:=true   # a graph on the sim clock",
+    "dualarm-foxglove                 # ws://127.0.0.1:8765",
+    "dualarm-foxglove --port 9000 --host 0.0.0.0",
+    "dualarm-foxglove --allow-origin http://localhost:8080 --read-only",
+    "dualarm-foxglove --ros-args -p use_sim_time:=true   # a graph on the sim clock",
 ]
 
 
@@ -266,7 +266,7 @@ class Listener:
 
 
 def _parse(argv):
-    ap = parser("python -m dualarm_ros.foxglove", __doc__.split("\n")[0], EXAMPLES)
+    ap = parser("dualarm-foxglove", __doc__.split("\n")[0], EXAMPLES)
     ap.add_argument("--port", type=int, default=DEFAULT_PORT,
                     help="public TCP port for Foxglove clients (0: any free port)")
     ap.add_argument("--host", default="127.0.0.1",
@@ -315,6 +315,7 @@ def _start(node, params_node, args):
     return bridge, server, proxy
 
 
+@command
 def main(argv=None) -> int:
     """Serve the graph until SIGINT/SIGTERM or the launcher's death; 0, or 2 if it cannot start."""
     from rclpy.utilities import remove_ros_args
@@ -324,8 +325,8 @@ def main(argv=None) -> int:
     try:
         import foxglove  # noqa: F401
     except ImportError:
-        print("foxglove: the bridge needs the foxglove-sdk package (a dependency of dualarm: "
-              "pip install foxglove-sdk, or reinstall the project)", file=sys.stderr)
+        print("foxglove: the bridge needs the foxglove-sdk package, a dependency of dualarm that is not "
+              "installed: pip install --force-reinstall dualarm (or pip install foxglove-sdk)", file=sys.stderr)
         return 2
 
     from ..runtime import lifeline

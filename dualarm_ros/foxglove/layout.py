@@ -31,7 +31,7 @@ import math
 import sys
 from pathlib import Path
 
-from dualarm_sim.cli import add_output, parser, wrote
+from dualarm_sim.cli import add_output, command, output_dir, parser, wrote
 
 STATE = "/controller/state"
 #: Width over height of the 3D panel's view in a 1400x900 window with the app's left sidebar
@@ -138,13 +138,14 @@ def shipped_path() -> Path:
     return Path(str(files("dualarm_config") / "foxglove" / "dualarm.json"))
 
 
+@command
 def main(argv=None) -> int:
     from dualarm_sim.cli import add_scenario
     from dualarm_sim.errors import ParameterError
     from dualarm_sim.params import load_scenario
 
     ap = parser("python -m dualarm_ros.foxglove.layout", "Write the Foxglove layout of a scenario.",
-                ["python -m dualarm_ros.foxglove.layout                          # out/foxglove/dualarm.json",
+                ["python -m dualarm_ros.foxglove.layout          # out/foxglove/<date>_<time>/dualarm.json",
                  "python -m dualarm_ros.foxglove.layout --scenario three_arms -o out/three"])
     add_scenario(ap)
     add_output(ap, "foxglove")
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
         sc = load_scenario(args.scenario)
     except ParameterError as err:
         ap.error(str(err))
-    args.output.mkdir(parents=True, exist_ok=True)
+    output_dir(ap, args)
     (args.output / "dualarm.json").write_text(text(sc))
     print(wrote("foxglove.layout", args.output))
     return 0

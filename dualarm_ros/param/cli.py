@@ -20,7 +20,7 @@ from .api import ParamError
 #: The verbs, each a module with ``HELP``, ``EXAMPLES``, ``add_arguments(parser)`` and ``main(args)``.
 VERBS = {"list": list_verb, "get": get, "set": set_verb, "describe": describe, "dump": dump}
 
-PROG = "python -m dualarm_ros.param"
+PROG = "dualarm-param"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,9 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = cli_parser(PROG, "List, get, set, describe and dump the parameters of running nodes, on "
                           "the standard parameter services (the output formats of ROS 2 Jazzy's "
                           "ros2 param; the real ros2 param works on the same nodes).",
-                    ["python -m dualarm_ros.param list /controller",
-                     "python -m dualarm_ros.param set /controller controller.K_I 0.6",
-                     "python -m dualarm_ros.param dump /controller > controller.yaml"])
+                    ["dualarm-param list /controller",
+                     "dualarm-param set /controller controller.K_I 0.6",
+                     "dualarm-param dump /controller > controller.yaml"])
     add_verbs(ap, VERBS)
     return ap
 

@@ -7,8 +7,8 @@ import argparse
 from .api import Session, add_node_arguments, type_name
 
 HELP = "Print the type, description and constraints of parameters of a node"
-EXAMPLES = ["python -m dualarm_ros.param describe /controller controller.K_I",
-            "python -m dualarm_ros.param describe controller controller.K_I controller.k_d"]
+EXAMPLES = ["dualarm-param describe /controller controller.K_I",
+            "dualarm-param describe controller controller.K_I controller.k_d"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

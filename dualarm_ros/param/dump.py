@@ -11,7 +11,7 @@ import argparse
 from .api import Session, add_node_arguments, python_value
 
 HELP = "Print every parameter of a node as a ROS 2 params YAML file"
-EXAMPLES = ["python -m dualarm_ros.param dump /controller > controller.yaml",
+EXAMPLES = ["dualarm-param dump /controller > controller.yaml",
             "python -m dualarm_ros.nodes.reference --ros-args --params-file controller.yaml"]
 
 

@@ -7,8 +7,8 @@ import argparse
 from .api import Session, add_node_arguments
 
 HELP = "Print the value of one parameter of a node"
-EXAMPLES = ["python -m dualarm_ros.param get /controller controller.K_I",
-            "python -m dualarm_ros.param get controller arm1.base --hide-type"]
+EXAMPLES = ["dualarm-param get /controller controller.K_I",
+            "dualarm-param get controller arm1.base --hide-type"]
 
 #: ros2param's label of each type, and the field of ``ParameterValue`` that holds it.
 LABELS = {1: ("Boolean value is:", "bool_value"), 2: ("Integer value is:", "integer_value"),

@@ -13,9 +13,9 @@ import sys
 from .api import ParamError, Session, add_node_arguments, type_name
 
 HELP = "List the parameters of a node (or of every node)"
-EXAMPLES = ["python -m dualarm_ros.param list /controller",
-            "python -m dualarm_ros.param list controller --filter 'controller\\..*' --param-type",
-            "python -m dualarm_ros.param list"]
+EXAMPLES = ["dualarm-param list /controller",
+            "dualarm-param list controller --filter 'controller\\..*' --param-type",
+            "dualarm-param list"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -13,8 +13,8 @@ import sys
 from .api import ParamError, Session, add_node_arguments, coerce, parse_value
 
 HELP = "Set one parameter of a node"
-EXAMPLES = ["python -m dualarm_ros.param set /controller controller.K_I 0.6",
-            "python -m dualarm_ros.param set controller controller.k_d 60",
+EXAMPLES = ["dualarm-param set /controller controller.K_I 0.6",
+            "dualarm-param set controller controller.k_d 60",
             "ros2 param set /controller controller.K_I 0.6   # the same, with ROS 2's tool"]
 
 

@@ -1,8 +1,7 @@
-"""The 1 kHz loop measured: ``python -m dualarm_ros.bench [--duration 20] [-o DIR]``.
+"""The 1 kHz loop measured: ``dualarm-bench [--duration 20] [-o DIR]`` (``python -m dualarm_ros.bench``).
 
-Writes the figures to ``DIR/graph.json`` (default ``out/bench``; ``--json OUT`` also
-writes them to OUT) and, with ``--keep``, each run's bag, outputs and timing to
-``DIR/<variant>``.
+Writes the figures to ``DIR/graph.json`` (default: a new ``out/bench/<date>_<time>``) and,
+with ``--keep``, each run's bag, outputs and timing to ``DIR/<variant>``.
 
 Runs the whole graph on the wall clock with the recorder on (``run_all --record``), on
 the paper scenario, then the naive baseline (:mod:`dualarm_ros.perf.naive_baseline`: a
@@ -391,12 +390,13 @@ def print_cpu_budget(res: dict) -> None:
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_ros.bench --duration 20 --repeat 3",
-    "python -m dualarm_ros.bench --variant processes+rt --no-baseline -o /tmp/bench --keep",
-    "python -m dualarm_ros.bench --lockstep --duration 10 --repeat 3",
+    "dualarm-bench --duration 20 --repeat 3",
+    "dualarm-bench --variant processes+rt --no-baseline -o /tmp/bench --keep",
+    "dualarm-bench --lockstep --duration 10 --repeat 3",
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--lockstep" in argv:  # the sim clock's wall time: dualarm_ros.perf.lockstep
@@ -404,13 +404,12 @@ def main(argv=None) -> int:
 
         argv.remove("--lockstep")
         return lockstep_main(argv)
-    ap = cli.parser("python -m dualarm_ros.bench",
+    ap = cli.parser("dualarm-bench",
                     "Measure the graph's 1 kHz loop on the wall clock, beside a plain loop and a naive "
                     "rclpy baseline. --lockstep [options]: the sim clock's wall time instead "
                     "(python -m dualarm_ros.bench --lockstep --help).", EXAMPLES)
     cli.add_output(ap, "bench", help="directory for graph.json (the figures) and, with --keep, each run's files")
-    ap.add_argument("--duration", type=float, default=20.0, metavar="S", help="seconds of wall-clock run per variant")
-    ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON here (default: only DIR/graph.json)")
+    cli.add_duration(ap, 20.0, "seconds of wall-clock run per variant")
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
                     "optionally +rt, +affinity, +noviz: SCHED_FIFO, CPU pinning, no viz node), or both (= compose+rt,processes+rt, "
                     "run_all's default and its --no-compose)")
@@ -434,10 +433,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not 1 <= args.repeat <= 100:
         ap.error(f"--repeat = {args.repeat} is out of range: allowed 1 to 100")
-    if not args.duration > 0.0:
-        ap.error(f"--duration = {args.duration:g} s is out of range: allowed > 0 s")
     if isinstance(args.keep, str):      # the old --keep DIR
         args.output, args.keep = Path(args.keep), True
+    cli.output_dir(ap, args)
     from ..runtime.pm_qos import hold_idle_poll
 
     # Held by the bench for all its runs (run_all need not ask again); released when it exits.
@@ -481,10 +479,7 @@ def main(argv=None) -> int:
     if res.get("floor"):
         out["floor"] = res["floor"]
     print_table(res)
-    text = json.dumps(out, indent=2, default=float) + "\n"
-    for path in [args.output / "graph.json"] + ([args.json] if args.json else []):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+    (args.output / "graph.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
     print(cli.wrote("bench", args.output))
     return 0
 

@@ -95,12 +95,13 @@ EXAMPLES = [
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_ros.perf.bench_publish", __doc__.split("\n")[0], EXAMPLES)
     ap.add_argument("--depth", type=int, default=300, help="history depth (the graph's)")
     ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
                     "record.DEPTH; default: --depth)")
-    ap.add_argument("--duration", type=float, default=15.0, help="seconds of publishing")
+    cli.add_duration(ap, 15.0, "seconds of publishing")
     ap.add_argument("--slow-us", type=float, default=300.0, help="list publishes slower than this")
     ap.add_argument("--role", choices=("pub", "sub"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

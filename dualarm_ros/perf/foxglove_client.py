@@ -18,7 +18,7 @@ import struct
 import sys
 import time
 
-from dualarm_sim.cli import parser
+from dualarm_sim.cli import add_duration, command, parser
 
 
 async def run(url: str, subprotocol: str, duration: float, stall: float) -> dict:
@@ -56,12 +56,13 @@ async def run(url: str, subprotocol: str, duration: float, stall: float) -> dict
     return counts
 
 
+@command
 def main(argv=None) -> int:
     ap = parser("python -m dualarm_ros.perf.foxglove_client", __doc__.split("\n")[0],
                 ["python -m dualarm_ros.perf.foxglove_client --duration 20",
                  "python -m dualarm_ros.perf.foxglove_client --legacy --stall 10"])
     ap.add_argument("--url", default="ws://127.0.0.1:8765", help="the bridge's address")
-    ap.add_argument("--duration", type=float, default=20.0, help="seconds to stay connected")
+    add_duration(ap, 20.0, "seconds to stay connected")
     ap.add_argument("--stall", type=float, default=0.0, help="seconds to read nothing after connecting")
     ap.add_argument("--legacy", action="store_true", help="offer foxglove.websocket.v1 instead of foxglove.sdk.v1")
     args = ap.parse_args(argv)

@@ -409,6 +409,7 @@ EXAMPLES = [
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = []
@@ -416,7 +417,7 @@ def main(argv=None) -> int:
         i = argv.index("--")
         argv, extra = argv[:i], argv[i + 1:]
     ap = cli.parser("python -m dualarm_ros.perf.late_ticks", __doc__.split("\n")[0], EXAMPLES)
-    ap.add_argument("--duration", type=float, default=30.0, help="seconds of wall-clock run")
+    cli.add_duration(ap, 30.0, "seconds of wall-clock run")
     ap.add_argument("--threshold", type=float, default=1.0, help="a tick this many ms late is late")
     ap.add_argument("-o", "--output", type=Path, metavar="DIR",
                     help="keep the trace (about 13 MB per second), the timing files and late_ticks.json here "

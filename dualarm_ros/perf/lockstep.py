@@ -221,19 +221,20 @@ def medians(runs: list[dict]) -> dict:
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_ros.bench --lockstep",
-    "python -m dualarm_ros.bench --lockstep --duration 10 --repeat 3 --check",
-    "python -m dualarm_ros.bench --lockstep --variant processes --keep -o /tmp/lockstep",
+    "dualarm-bench --lockstep",
+    "dualarm-bench --lockstep --duration 10 --repeat 3 --check",
+    "dualarm-bench --lockstep --variant processes --keep -o /tmp/lockstep",
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
-    ap = cli.parser("python -m dualarm_ros.bench --lockstep",
+    ap = cli.parser("dualarm-bench --lockstep",
                     "Measure the sim clock's wall time: run_all --clock sim (the lockstep graph, paper "
                     "scenario) timed from outside, start-up and teardown included.", EXAMPLES)
     cli.add_output(ap, "bench", help="directory for lockstep.json (every run's figures and the medians) and, "
                    "with --keep, each run's outputs")
-    ap.add_argument("--duration", type=float, default=10.0, metavar="S", help="simulated seconds per run")
+    cli.add_duration(ap, 10.0, "simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3, metavar="N", help="runs per variant, interleaved")
     ap.add_argument("--variant", default="processes+record,processes",
                     help="comma-separated: processes or compose, optionally +record")
@@ -250,17 +251,14 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", nargs="?", const=True, default=False, metavar="DIR",
                     help="keep each run's outputs in OUTPUT/<variant>-<i> (--keep DIR, the old form, is "
                          "-o DIR --keep)")
-    ap.add_argument("--json", type=Path, metavar="OUT",
-                    help="also write every run's figures and the medians here (default: only DIR/lockstep.json)")
     args = ap.parse_args(argv)
-    for name in ("duration", "wait_idle"):
-        if getattr(args, name) < 0.0 or (name == "duration" and args.duration == 0.0):
-            ap.error(f"--{name.replace('_', '-')} = {getattr(args, name):g} s is out of range: allowed "
-                     f"{'> 0' if name == 'duration' else '>= 0'} s")
+    if args.wait_idle < 0.0:
+        ap.error(f"--wait-idle = {args.wait_idle:g} s is out of range: allowed >= 0 s")
     if args.repeat < 1:
         ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
     if isinstance(args.keep, str):      # the old --keep DIR
         args.output, args.keep = Path(args.keep), True
+    cli.output_dir(ap, args)
 
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # benchmarks never leave loopback
@@ -318,9 +316,7 @@ def main(argv=None) -> int:
               + ", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()))
     text = json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
                       indent=2, default=float) + "\n"
-    for path in [args.output / "lockstep.json"] + ([args.json] if args.json else []):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text)
+    (args.output / "lockstep.json").write_text(text)
     print(cli.wrote("bench --lockstep", args.output))
     return 0
 

@@ -134,9 +134,10 @@ EXAMPLES = [
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_ros.perf.loop_floor", __doc__.split("\n")[0], EXAMPLES)
-    ap.add_argument("--duration", type=float, default=20.0, help="seconds")
+    cli.add_duration(ap, 20.0, "seconds")
     ap.add_argument("--spin", action="store_true", help="wake early and spin, as the graph's loops do")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     ap.add_argument("--priority", type=int, default=PRIORITY,

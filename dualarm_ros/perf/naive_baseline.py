@@ -405,9 +405,10 @@ EXAMPLES = [
 ]
 
 
+@cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_ros.perf.naive_baseline", __doc__.split("\n")[0], EXAMPLES)
-    ap.add_argument("--duration", type=float, default=20.0, help="measurement window (s of wall time)")
+    cli.add_duration(ap, 20.0, "measurement window (s of wall time)")
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--spin", choices=("executor", "global"), default="executor",
                     help="executor: one SingleThreadedExecutor, spin_once() in a loop; "

@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dualarm_sim.cli import add_output, parser, wrote
+from dualarm_sim.cli import add_output, command, output_dir, parser, wrote
 
 PY = sys.executable
 #: The last line of ``bag play``.
@@ -74,6 +74,7 @@ def play_once(bag: Path, domain: int, subscriber: bool, scratch: Path) -> dict:
             "max_ms": float(mx), "reader_behind": int(behind or 0), "load": os.getloadavg()[0]}
 
 
+@command
 def main(argv=None) -> int:
     ap = parser("python -m dualarm_ros.perf.play_timing", __doc__.split("\n")[0],
                 ["python -m dualarm_ros.perf.play_timing",
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
     if args.runs < 1:
         ap.error(f"--runs {args.runs} is out of range: at least 1")
     domain = 150 + os.getpid() % 50  # above the tests' 1-101
-    args.output.mkdir(parents=True, exist_ok=True)
+    output_dir(ap, args)
     bag = args.bag or record_bag(args.output, domain)
     results = []
     with tempfile.TemporaryDirectory() as scratch:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dualarm_sim.cli import silence_stdout
+from dualarm_sim.cli import command
 
 from . import stop
 
@@ -41,8 +41,7 @@ def run_verb(ap: argparse.ArgumentParser, verbs: dict, argv, error, code) -> int
     ``args.ros_args``) and run the chosen verb's ``main(args)``, returning its exit code.
 
     An exception of type ``error`` is one line on stderr, ``<verb>: <message>``, and the exit
-    code ``code(err)``; a reader of stdout that went away (``tool | head``) ends the command
-    quietly with 0."""
+    code ``code(err)``."""
     ours, ros_args = split_ros_args(argv)
     args = ap.parse_args(ours)
     args.ros_args = ros_args
@@ -51,9 +50,6 @@ def run_verb(ap: argparse.ArgumentParser, verbs: dict, argv, error, code) -> int
     except error as err:
         print(f"{args.verb}: {err}", file=sys.stderr)
         return code(err)
-    except BrokenPipeError:
-        silence_stdout()
-        return 0
 
 
 def positive_seconds(text: str) -> float:
@@ -67,10 +63,12 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+@command
 def run_tool(ap: argparse.ArgumentParser, verbs: dict, argv, error, code, stop_signals: bool = True) -> int:
     """A tool's ``main``: :func:`run_verb`, with SIGINT and SIGTERM setting
     :data:`~dualarm_ros.tool.stop.STOP` while it runs (``stop_signals``; the handlers before
-    are put back after), and 0 after a ``KeyboardInterrupt``."""
+    are put back after), and 0 after a ``KeyboardInterrupt``. A reader of stdout that goes
+    away (``tool | head``) costs the tool only its remaining output (:func:`~dualarm_sim.cli.command`)."""
     previous = stop.install() if stop_signals else {}
     try:
         return run_verb(ap, verbs, argv, error, code)

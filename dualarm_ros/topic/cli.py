@@ -23,7 +23,7 @@ VERBS = {"list": list_verb, "echo": echo, "hz": hz}
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m dualarm_ros.topic``."""
     parser = command_parser(
-        "python -m dualarm_ros.topic",
+        "dualarm-topic",
         "List the topics of a ROS 2 graph, print their messages, measure their rates (in the "
         "output formats of ROS 2 Jazzy's ros2 topic).",
         [echo.EXAMPLES[1], list_verb.EXAMPLES[0], hz.EXAMPLES[0]])

@@ -45,9 +45,9 @@ HELP = "Print the messages of a topic as YAML documents"
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    'python -m dualarm_ros.topic echo /joint_states --once',
-    'python -m dualarm_ros.topic echo /joint_states --field position --once',
-    'python -m dualarm_ros.topic echo /controller/state --field header.stamp --timeout 5',
+    'dualarm-topic echo /joint_states --once',
+    'dualarm-topic echo /joint_states --field position --once',
+    'dualarm-topic echo /controller/state --field header.stamp --timeout 5',
 ]
 
 #: Strings, arrays and sequences longer than this are cut unless ``--full-length``.

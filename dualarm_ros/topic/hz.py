@@ -28,8 +28,8 @@ HELP = "Print the rate at which a topic's messages arrive"
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    'python -m dualarm_ros.topic hz /joint_states',
-    'python -m dualarm_ros.topic hz /controller/state --window 1000 --count 3',
+    'dualarm-topic hz /joint_states',
+    'dualarm-topic hz /controller/state --window 1000 --count 3',
 ]
 
 #: Intervals the statistics cover unless ``--window`` says otherwise (as in Jazzy).

@@ -17,8 +17,8 @@ HELP = "List the topics of the graph"
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    'python -m dualarm_ros.topic list -t',
-    'python -m dualarm_ros.topic list --count-topics',
+    'dualarm-topic list -t',
+    'dualarm-topic list --count-topics',
 ]
 
 
