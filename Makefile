@@ -4,7 +4,6 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-OUT    ?= out
 
 # DDS stays on loopback for everything started from here; a user opts into
 # SUBNET explicitly (run_all --discovery subnet).
@@ -23,15 +22,16 @@ $(STAMP): $(PY) pyproject.toml
 venv: $(STAMP)
 
 # make run RUN_ARGS="--foxglove" adds run_all options (here: the Foxglove bridge on ws://localhost:8765).
+# Each run writes a new out/<command>/<date>_<time>/; out/<command>/latest names the newest.
 run: $(STAMP)
-	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 --output $(OUT)/run_all $(RUN_ARGS)
+	$(PY) -m dualarm_ros.run_all --clock wall --duration 30 $(RUN_ARGS)
 
 reproduce: $(STAMP)
-	$(PY) -m dualarm_sim.reproduce --output $(OUT)/reproduce --duration 30 --study robustness
+	$(PY) -m dualarm_sim.reproduce --duration 30 --study ablations
 
 bench: $(STAMP)
-	$(PY) -m dualarm_sim.bench --output $(OUT)/bench
-	$(PY) -m dualarm_ros.bench --duration 20 --output $(OUT)/bench
+	$(PY) -m dualarm_sim.bench
+	$(PY) -m dualarm_ros.bench --duration 20
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 300
 	$(PY) -m dualarm_ros.perf.bench_publish --depth 1000
 
@@ -39,4 +39,4 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) out .pytest_cache

@@ -114,6 +114,28 @@ def test_verbs_on_a_running_reference_node(ros_env, tmp_path):
 
 
 @pytest.mark.ros
+def test_a_refused_live_set_gives_the_schemas_range_and_units(ros_env):
+    """A live set out of the schema's range is refused with the schema's own line (name,
+    value, allowed range, units), not rclpy's "out of range Min: ..., Max: ..."; the
+    value stays, and an accepted set still goes through."""
+    ctrl = Node(["-m", "dualarm_ros.nodes.controller", "--ros-args", "-p", "scenario:=paper"], ros_env)
+    try:
+        bad = param(ros_env, "set", "controller", "controller.K_I", "-3.0", *WAIT)
+        assert bad.returncode == 1, bad.stderr + ctrl.text()[-2000:]
+        assert "controller.K_I = -3.0 is out of range: allowed [0, 100] 1" in bad.stderr, bad.stderr
+        assert "Min:" not in bad.stderr and len(bad.stderr.splitlines()) == 1, bad.stderr
+        slow = param(ros_env, "set", "controller", "controller.k_d", "-1", *WAIT)
+        assert slow.returncode == 1, slow.stderr
+        assert "controller.k_d = -1.0 is out of range: allowed [0, 2000] N*s/m" in slow.stderr, slow.stderr
+        got = param(ros_env, "get", "controller", "controller.K_I", *WAIT)
+        assert got.stdout == "Double value is: 5.0\n", got.stderr
+        ok = param(ros_env, "set", "controller", "controller.K_I", "0.6", *WAIT)
+        assert (ok.returncode, ok.stdout) == (0, "Set parameter successful\n"), ok.stderr
+    finally:
+        ctrl.stop()
+
+
+@pytest.mark.ros
 @pytest.mark.slow
 def test_live_set_reaches_the_node_the_bag_and_analyze(ros_env, tmp_path):
     """A set during a recorded sim-clock run: get returns it, the bag's /parameter_events

@@ -277,6 +277,57 @@ def test_hz_prints_the_two_line_report(publisher):
         assert 1 <= int(m.group(1)) <= 5          # --window bounds the statistics window
 
 
+# A 1 kHz publisher of a small message.
+FAST_PUBLISHER = r"""
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Int32
+rclpy.init()
+node = rclpy.create_node('topic_tool_fast_pub')
+pub = node.create_publisher(Int32, '/fast', 10)
+msg = Int32()
+node.create_timer(0.001, lambda: pub.publish(msg))
+print('ready', flush=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+LOST_LINE = re.compile(r"^\tlost: (\d+) of (\d+) messages in the window \([0-9.e+-]+ %\), by the publisher's "
+                       r"sequence numbers$")
+
+
+@pytest.mark.ros
+def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
+    """The tool stopped for 1.5 s (SIGSTOP: its queue of 100 overflows) misses hundreds of a
+    1 kHz stream: a report says how many, by the publisher's sequence numbers, and the rate
+    stays the publisher's (from its send times) instead of falling with the misses."""
+    pub = Child([sys.executable, "-c", FAST_PUBLISHER], ros_env)
+    hz = None
+    try:
+        pub.wait_line(r"^ready$", timeout=15)
+        hz = Child(TOOL + ["hz", "/fast", "--window", "100000"], ros_env)
+        hz.wait_line(r"^\tmin: ", timeout=30)
+        hz.proc.send_signal(signal.SIGSTOP)
+        time.sleep(1.5)   # not a timing assertion: any stop longer than the queue's 100 ms loses messages
+        hz.proc.send_signal(signal.SIGCONT)
+        lost = LOST_LINE.match(hz.wait_line(r"^\tlost: ", timeout=30).rstrip("\n"))
+        assert lost, hz.out_lines[-3:]
+        n_lost, window = int(lost.group(1)), int(lost.group(2))
+        assert 100 <= n_lost < window, hz.out_lines[-3:]
+        rate = float(hz.out_lines[-3].split(": ")[1])
+        # Receive times would give at most (window - n_lost) messages over the span; the
+        # publisher's numbers give every interval it sent.
+        stats = STATS_LINE.match(hz.out_lines[-2].rstrip("\n"))
+        assert stats and int(stats.group(1)) == window, hz.out_lines[-3:]
+        assert rate > 100.0, hz.out_lines[-3:]
+    finally:
+        if hz is not None:
+            hz.proc.send_signal(signal.SIGCONT)
+            hz.stop()
+        pub.stop()
+
+
 @pytest.mark.ros
 def test_hz_without_publisher_gives_up_after_timeout(ros_env):
     r = tool(ros_env, "hz", "/no_such_topic", "--count", "1", "--timeout", "1")

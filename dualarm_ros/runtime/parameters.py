@@ -13,7 +13,9 @@ params file, a live set): they are converted to the declared type before rclpy c
 (:func:`coerce`). A start-up override that the schema refuses, or that names no parameter,
 raises :class:`ParameterError` with one line per bad value, before the node runs; a live
 set of an undeclared name is refused naming it and its nearest valid names; an accepted
-live set is logged at info level with its old and new value.
+live set is logged at info level with its old and new value. A live set the schema refuses
+is answered with the schema's own one line (name, value, allowed range and units), not
+rclpy's range message: :meth:`ScenarioParameters._coerce` checks it before rclpy does.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from rclpy.exceptions import ParameterNotDeclaredException, ParameterUninitializ
 from rclpy.parameter import Parameter
 
 from dualarm_sim.errors import ParameterError
+from dualarm_sim.schema import check_value
 from dualarm_sim.params import (SECTIONS, ArmParams, Scenario, check_overrides, load_scenario, parameter_names,
                                 scenario_from_dict, scenario_to_dict, suggest)
 
@@ -162,6 +165,10 @@ def _fields(cls):
     return [f for f in dataclasses.fields(cls) if "spec" in f.metadata]
 
 
+def _default(f):
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
+
+
 def declare_scenario(node, dynamic_sections: tuple[str, ...] = ()) -> Scenario:
     """Declare the scenario's parameters on ``node`` and return the validated Scenario.
 
@@ -224,6 +231,11 @@ class ScenarioParameters:
         self._names = {n for n in declared_names(node) if "." in n or n == "method"}
         self._pending = None
         self._old = {}
+        self._refused = None  # the schema's reason for the set in progress, found before rclpy's checks
+        self._specs = {f"{section}.{f.name}": (f.metadata["spec"], _default(f))
+                       for section in SECTIONS for f in _fields(SECTIONS[section])}
+        self._specs.update({f"arm{i + 1}.{f.name}": (f.metadata["spec"], _default(f))
+                            for i in range(self.scenario.k) for f in _fields(ArmParams)})
         self._on_change = on_change
         node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._validate)
@@ -231,8 +243,13 @@ class ScenarioParameters:
 
     def _coerce(self, params) -> list:
         """Before rclpy checks types: refuse an undeclared name by name, and convert whole
-        numbers to the declared type (``ros2 param set /controller controller.k_d 60``)."""
+        numbers to the declared type (``ros2 param set /controller controller.k_d 60``).
+
+        A value the schema refuses is kept back with the schema's reason, which
+        :meth:`_validate` answers with; rclpy's own checks see the current value, so its range
+        message (without units) never comes first."""
         node = self.node
+        self._refused = None
         out = []
         for p in params:
             if not node.has_parameter(p.name):
@@ -240,10 +257,21 @@ class ScenarioParameters:
                     raise UndeclaredParameter(p.name, node)
                 out.append(p)
                 continue
-            out.append(coerce(p, node.describe_parameter(p.name).type))
+            p = coerce(p, node.describe_parameter(p.name).type)
+            if p.name in self._specs and self._refused is None:
+                spec, default = self._specs[p.name]
+                try:
+                    check_value(p.name, _plain(p.value), spec, default)
+                except ParameterError as err:
+                    self._refused = str(err)
+                    p = Parameter(p.name, value=node.get_parameter(p.name).value)
+            out.append(p)
         return out
 
     def _validate(self, params) -> SetParametersResult:
+        if self._refused is not None:
+            reason, self._refused = self._refused, None
+            return SetParametersResult(successful=False, reason=reason)
         # Declarations come here too: only a change of a declared value is logged.
         self._old = {p.name: _value(self.node, p.name) for p in params if self.node.has_parameter(p.name)}
         for p in params:

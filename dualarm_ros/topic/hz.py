@@ -6,10 +6,18 @@ prints them::
     average rate: 20.003
     \tmin: 0.049s max: 0.051s std dev: 0.00042s window: 41
 
-computed from the receive times (``time.monotonic_ns``) of the last ``--window``
-messages.  The subscription is raw (messages are not deserialised) and best effort,
-so it keeps up with kHz topics and matches any publisher.  ``--count N`` exits after N
-reports; ``--timeout S`` gives up after S seconds, with status 1 if the ``--count``
+computed over the last ``--window`` intervals.  The subscription is raw (messages are not
+deserialised) and best effort, so it matches any publisher; on a busy machine the tool
+itself may not keep up with a kHz topic and miss messages.  With one publisher on the
+topic, the intervals are therefore taken from the publisher's send times and sequence
+numbers (the DDS message info), so a missed message neither slows the rate nor widens an
+interval, and a third line says how many were missed::
+
+    \tlost: 12 of 1000 messages in the window (1.2 %), by the publisher's sequence numbers
+
+With several publishers (whose numbers interleave) or no sequence numbers, the receive
+times (``time.monotonic_ns``) are used, as ros2 topic hz does.  ``--count N`` exits after
+N reports; ``--timeout S`` gives up after S seconds, with status 1 if the ``--count``
 reports were not all printed by then.
 """
 
@@ -54,13 +62,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: no limit)")
 
 
-def rate_report(intervals_ns) -> str:
+def rate_report(intervals_ns, lost: int = 0) -> str:
     """The two report lines (without a final newline) for inter-arrival intervals.
 
     Parameters
     ----------
     intervals_ns : sequence of int, length n > 0
         Times between consecutive messages (ns).
+
+    lost : int
+        Messages that did not arrive within these intervals (their publisher's sequence
+        numbers skipped them); when there are any, a third line says so.
 
     Returns
     -------
@@ -77,9 +89,13 @@ def rate_report(intervals_ns) -> str:
     mean_ns = sum(intervals_ns) / n
     rate_hz = (1.0 / mean_ns) * 1e9 if mean_ns > 0.0 else 0.0
     std_ns = math.sqrt(sum((dt - mean_ns) ** 2 for dt in intervals_ns) / n)
-    return (f"average rate: {rate_hz:.3f}\n"
+    text = (f"average rate: {rate_hz:.3f}\n"
             f"\tmin: {min(intervals_ns) * 1e-9:.3f}s max: {max(intervals_ns) * 1e-9:.3f}s "
             f"std dev: {std_ns * 1e-9:.5f}s window: {n}")
+    if lost:
+        text += (f"\n\tlost: {lost} of {n} messages in the window ({100.0 * lost / n:.2g} %), "
+                 "by the publisher's sequence numbers")
+    return text
 
 
 class RateMonitor:
@@ -112,18 +128,38 @@ class RateMonitor:
     def __init__(self, window_size: int = DEFAULT_WINDOW_SIZE):
         self.window_size = window_size
         self.intervals_ns: deque[int] = deque(maxlen=window_size)
+        self.lost: deque[int] = deque(maxlen=window_size)  # messages missed before each interval's end
         self._first_ns: int | None = None      # receive time the clock started at
         self._latest_ns: int | None = None     # receive time of the latest message
         self._reported_ns: int | None = None   # latest message the last report covered
+        self._seq: int | None = None           # the latest message's sequence number
 
-    def add(self, now_ns: int) -> None:
-        """Record a message received at ``now_ns`` (ns, any monotonic clock)."""
-        if self._first_ns is None or now_ns < self._first_ns:
+    def add(self, now_ns: int, seq: int | None = None) -> None:
+        """Record a message received (or sent) at ``now_ns`` (ns, any monotonic clock),
+        with its publisher's sequence number ``seq`` when known.
+
+        A gap of g numbers spans g intervals: each is counted at the gap's mean, and the
+        g - 1 messages in it as lost. A number that does not grow starts over (a new
+        publisher), as a clock that goes back does.
+
+        >>> m = RateMonitor()
+        >>> for seq in (1, 2, 5, 6):            # 3 and 4 missed; one message every 0.1 s
+        ...     m.add(seq * 100_000_000, seq)
+        >>> list(m.intervals_ns), sum(m.lost)
+        ([100000000, 100000000, 100000000, 100000000, 100000000], 2)
+        """
+        gap = 1 if seq is None or self._seq is None else seq - self._seq
+        if self._first_ns is None or now_ns < self._first_ns or gap < 1:
             self._first_ns = now_ns
             self.intervals_ns.clear()
+            self.lost.clear()
         else:
-            self.intervals_ns.append(now_ns - self._latest_ns)
+            span = now_ns - self._latest_ns
+            for i in range(gap):
+                self.intervals_ns.append((span * (i + 1)) // gap - (span * i) // gap)
+                self.lost.append(1 if i else 0)
         self._latest_ns = now_ns
+        self._seq = seq
 
     def report(self) -> str | None:
         """The two report lines if a report is due, else ``None``."""
@@ -135,7 +171,7 @@ class RateMonitor:
         if self._latest_ns < self._reported_ns + REPORT_PERIOD_NS:
             return None
         self._reported_ns = self._latest_ns
-        return rate_report(self.intervals_ns)
+        return rate_report(self.intervals_ns, sum(self.lost))
 
 
 def main(args: argparse.Namespace) -> int:
@@ -157,8 +193,18 @@ def main(args: argparse.Namespace) -> int:
 
         monitor = RateMonitor(args.window_size)
         clock_ns = time.monotonic_ns
+        if session.node.count_publishers(topic) == 1:
+            def on_message(_serialized, info):  # the publisher's send time and number (DDS message info)
+                seq, sent = info.get("publication_sequence_number"), info.get("source_timestamp")
+                if seq is None or not sent:
+                    monitor.add(clock_ns())
+                else:
+                    monitor.add(sent, seq)
+        else:
+            def on_message(_serialized):
+                monitor.add(clock_ns())
         session.node.create_subscription(
-            msg_class, topic, lambda _serialized: monitor.add(clock_ns()),
+            msg_class, topic, on_message,
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE),
