@@ -80,6 +80,8 @@ def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE) -> list[float
     The default threshold is 2 % of the paper's 0.3 m amplitude (6 mm).
     """
     t = np.asarray(t)
+    if t.size == 0:  # no tick: nothing settled or not
+        return [float("nan")] * (np.asarray(e).shape[1] if np.asarray(e).ndim == 2 else 1)
     out = []
     for col in np.abs(np.asarray(e)).T:
         above = np.nonzero(col > threshold)[0]
@@ -123,17 +125,18 @@ def internal_force_error(t, e_FI, t0: float = 1.0) -> tuple[float, float]:
 
 
 def chattering(tau) -> float:
-    """Mean |tau(k) - tau(k-1)| per step and joint (N*m): how much the command chatters."""
-    tau = np.asarray(tau).reshape(len(tau), -1)
-    if tau.shape[0] < 2:
-        return 0.0
-    return float(np.mean(np.abs(np.diff(tau, axis=0))))
+    """Mean |tau(k) - tau(k-1)| per step and joint (N*m): how much the command chatters;
+    NaN for fewer than two ticks (no step to difference)."""
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape[0] < 2 or tau.size == 0:
+        return float("nan")
+    return float(np.mean(np.abs(np.diff(tau.reshape(len(tau), -1), axis=0))))
 
 
 def control_effort(tau) -> float:
-    """RMS joint torque over the run and all joints (N*m)."""
+    """RMS joint torque over the run and all joints (N*m); NaN for a run without a tick."""
     tau = np.asarray(tau)
-    return float(np.sqrt(np.mean(tau ** 2))) if tau.size else 0.0
+    return float(np.sqrt(np.mean(tau ** 2))) if tau.size else float("nan")
 
 
 def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
@@ -165,12 +168,16 @@ def why_absent(key: str, duration_s: float) -> str:
         return f"absent: no paper instant (t = 1, 4, ..., 28 s) in a {duration_s:g} s run"
     if key == "rmse_m" or key.startswith("internal_force_error"):
         return f"absent: no tick from t = 1 s on in a {duration_s:g} s run"
+    if key == "chattering_Nm":
+        return f"absent: fewer than two ticks in a {duration_s:g} s run"
+    if key in ("settling_time_s", "effort_rms_Nm"):
+        return f"absent: no tick in a {duration_s:g} s run"
     return f"absent in a {duration_s:g} s run"
 
 
 #: The figures a short run may lack, in the order the reports print them.
-SHORT_RUN_FIGURES = ("mse", "error_at_1s_m", "mse_after_1s", "rmse_m", "internal_force_error_rms_N",
-                     "internal_force_error_max_N")
+SHORT_RUN_FIGURES = ("mse", "error_at_1s_m", "mse_after_1s", "rmse_m", "settling_time_s",
+                     "internal_force_error_rms_N", "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm")
 
 
 def absent_note(runs, duration_s: float) -> str | None:

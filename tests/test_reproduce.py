@@ -12,7 +12,7 @@ from dualarm_sim.errors import ParameterError
 @pytest.fixture(scope="module")
 def summary(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    assert reproduce.main(["-o", str(out), "--duration", "2", "--study", "robustness", "--jobs", "2",
+    assert reproduce.main(["-o", str(out), "--duration", "2", "--study", "ablations", "--jobs", "2",
                            "--no-figures"]) == 0
     s = json.loads((out / "summary.json").read_text())
     s["_md"] = (out / "summary.md").read_text()
@@ -97,7 +97,7 @@ def test_the_ablations_run_on_both_plants(summary):
     abl = summary["ablations"]
     assert set(abl) == {"nominal", "robust"}
     assert list(abl["nominal"]) == list(abl["robust"]) == [*deviations.ABLATIONS, "baseline"]
-    assert summary["robustness"] == abl["robust"]
+    assert "robustness" not in summary      # one name: dualarm-study robustness is the 1000-run study
     # The unmodelled 1 kg is larger than w = 2 N: without the observer x2 is still off at t = 1 s.
     assert abl["robust"]["no load observer (the paper's structure)"]["mse"][1] > \
         100 * abl["robust"]["proposed"]["mse"][1]
