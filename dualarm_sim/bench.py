@@ -28,10 +28,9 @@ from .simulate import simulate
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
-    "python -m dualarm_sim.bench",
+    "python -m dualarm_sim.bench                    # the offline loop (dualarm-bench: the graph's)",
     "python -m dualarm_sim.bench --duration 5 --repeat 1 --python   # loop, plant, controller in Python",
     "python -m dualarm_sim.bench --scenario three_arms -o /tmp/bench",
-    "dualarm-bench                      # the graph's 1 kHz loop instead",
 ]
 
 

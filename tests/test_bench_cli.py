@@ -1,7 +1,9 @@
 """The command lines of the benches and tools read alike (dualarm_sim.cli).
 
-Each ``--help`` ends with two or three examples and shows the defaults; the benches
-take ``-o/--output DIR`` (default ``out/bench``) and print that directory last; bad
+Each ``--help`` ends with two or three examples, in the console script's name where the
+command has one (``dualarm-bench``) and as ``python -m`` where it has none, and shows the
+defaults; the benches take ``-o/--output DIR`` (default: a new ``out/bench/<date>_<time>``)
+and print that directory last; bad
 input is one line naming the option, its value and the allowed range. No speed is
 asserted anywhere here.
 """
@@ -14,8 +16,12 @@ import sys
 from pathlib import Path
 
 import pytest
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
+#: module (and verb) -> the console script a pip install has for it
+SCRIPTS = {target.split(":")[0]: name
+           for name, target in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"].items()}
 
 COMMANDS = [
     ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_ros.bench"],
@@ -39,14 +45,18 @@ def test_help_ends_with_two_or_three_examples(command):
     assert "Examples:" in lines, r.stdout
     examples = lines[lines.index("Examples:") + 1:]
     assert 2 <= len(examples) <= 3
-    assert all(e.startswith("  python -m " + command[0]) for e in examples), examples
+    module = command[0]
+    script = SCRIPTS.get(module) or SCRIPTS.get(module + ".cli")
+    prog = " ".join([script, *command[1:]]) if script else "python -m " + " ".join(command)
+    assert all(e.startswith("  " + prog) for e in examples), examples
 
 
 @pytest.mark.parametrize("command", [["dualarm_sim.bench"], ["dualarm_ros.bench"],
                                      ["dualarm_ros.bench", "--lockstep"]])
 def test_benches_take_output_with_a_default(command):
     text = " ".join(run(command, "--help", timeout=120).stdout.split())
-    assert "-o DIR, --output DIR" in text and "(default: out/bench)" in text
+    assert "-o DIR, --output DIR" in text and "(default: a new directory out/bench/<date>_<time>" in text
+    assert "out/bench/latest names the newest" in text and "--overwrite" in text
 
 
 def test_sim_bench_writes_its_figures_and_says_where(tmp_path):
@@ -58,9 +68,9 @@ def test_sim_bench_writes_its_figures_and_says_where(tmp_path):
 
 
 @pytest.mark.parametrize("command, args, line", [
-    (["dualarm_sim.bench"], ["--duration", "0"], "--duration = 0 s is out of range: allowed > 0 s"),
+    (["dualarm_sim.bench"], ["--duration", "0"], "sim.duration = 0.0 is out of range: allowed (0, 3600] s"),
     (["dualarm_sim.bench"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
-    (["dualarm_ros.bench"], ["--duration", "-1"], "--duration = -1 s is out of range: allowed > 0 s"),
+    (["dualarm_ros.bench"], ["--duration", "-1"], "sim.duration = -1.0 is out of range: allowed (0, 3600] s"),
     (["dualarm_ros.bench", "--lockstep"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
 ])
 def test_bad_bench_input_is_one_line(command, args, line):

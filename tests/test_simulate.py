@@ -93,7 +93,7 @@ def test_metrics_known_answers():
 def test_reproduce_writes_summary_and_figures(tmp_path):
     from dualarm_sim import reproduce
 
-    assert reproduce.main(["--out", str(tmp_path), "--duration", "1.5", "--jobs", "1"]) == 0
+    assert reproduce.main(["-o", str(tmp_path), "--duration", "1.5", "--jobs", "1"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     sc = summary["scenarios"]
     assert set(sc) == {"paper_literal", "paper_minimal", "proposed", "baseline"}

@@ -95,7 +95,7 @@ def test_bundled_studies_load_with_their_run_counts():
 ])
 def test_each_spec_error_is_one_line_and_exit_2(tmp_path, capsys, text, lines):
     spec = write(tmp_path, text)
-    assert main([str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert main([str(spec), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.splitlines()
     assert sorted(err) == sorted(f"study: {line}" for line in lines)
     assert not (tmp_path / "out").exists(), "nothing runs, nothing is written"
@@ -172,11 +172,11 @@ def test_the_journal_skips_a_torn_last_line_and_cuts_it_before_appending(tmp_pat
 
 def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     spec, out = write(tmp_path, SMALL), tmp_path / "out"
-    first = study(spec, "--out", out, "--workers", "1", "--runs", "0:3", "--no-figures")
+    first = study(spec, "-o", out, "--workers", "1", "--runs", "0:3", "--no-figures")
     assert first.returncode == 0, first.stderr
     assert "0 of 3 done, 3 to run" in first.stdout
     assert len((out / "journal.jsonl").read_text().splitlines()) == 3
-    rest = study(spec, "--out", out, "--workers", "1")
+    rest = study(spec, "-o", out, "--workers", "1")
     assert rest.returncode == 0, rest.stderr
     assert "3 of 8 done, 5 to run" in rest.stdout
     lines = (out / "journal.jsonl").read_text().splitlines()
@@ -193,7 +193,7 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     ok = next(r for r in rows if r["status"] == "ok")
     assert ok["mse_x1"] >= 0.0 and ok["internal_force_error_rms_N"] > 0.0 and ok["seed"] == load_spec(spec).noise_seed(ok["run"])
     # The rerun command of a row simulates the same run: the same metrics, to the bit.
-    alone = study(spec, "--run", ok["run"], "--out", tmp_path / "alone")
+    alone = study(spec, "--run", ok["run"], "-o", tmp_path / "alone")
     assert alone.returncode == 0, alone.stderr
     metrics = json.loads((tmp_path / "alone" / "metrics.json").read_text())["metrics"]
     assert (metrics["mse"], metrics["internal_force_error_rms_N"]) == \
@@ -203,41 +203,44 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     assert f"--run {div['run']} -o" in summary["worst"]["diverged_earliest"][0]["command"]
     assert any(p.startswith("map_") for p in summary["figures"]) and (out / summary["figures"][0]).is_file()
     # Once more: nothing left to run, no cluster started, the journal untouched.
-    again = study(spec, "--out", out, "--no-figures")
+    again = study(spec, "-o", out, "--no-figures")
     assert again.returncode == 0 and "8 of 8 done, 0 to run" in again.stdout
     assert (out / "journal.jsonl").read_text().splitlines() == lines
     # A new description or maps shape the report only: still the same study.
     retitled = write(tmp_path, "description: the same runs\nmaps: [[controller.K_I, object.mass]]\n" + SMALL,
                      "retitled.yaml")
-    same = study(retitled, "--out", out)
+    same = study(retitled, "-o", out)
     assert same.returncode == 0 and "8 of 8 done, 0 to run" in same.stdout, same.stderr
     assert json.loads((out / "summary.json").read_text())["figures"] == ["param_controller.K_I.png",
         "param_initial.x.png", "param_object.mass.png", "map_controller.K_I__object.mass.png"]
     # Another spec in the same directory: one line, exit 2; --force starts over.
     other = write(tmp_path, SMALL.replace("seed: 7", "seed: 8"), "other.yaml")
-    refused = study(other, "--out", out, "--no-figures", "--runs", "0:1")
+    refused = study(other, "-o", out, "--no-figures", "--runs", "0:1")
     assert refused.returncode == 2 and len(refused.stderr.splitlines()) == 1
-    assert "differs in seed" in refused.stderr and "--force" in refused.stderr
-    forced = study(other, "--out", out, "--no-figures", "--runs", "0:1", "--workers", "1", "--force")
+    assert "differs in seed" in refused.stderr and "--overwrite" in refused.stderr
+    forced = study(other, "-o", out, "--no-figures", "--runs", "0:1", "--workers", "1", "--overwrite")
     assert forced.returncode == 0, forced.stderr
     assert len((out / "journal.jsonl").read_text().splitlines()) == 1
 
 
 def test_one_run_alone_writes_its_metrics_and_figures(tmp_path):
     spec, out = write(tmp_path, SMALL), tmp_path / "run1"
-    r = study(spec, "--run", 1, "--out", out)
+    r = study(spec, "--run", 1, "-o", out)
     assert r.returncode == 0, r.stderr
     record = json.loads((out / "metrics.json").read_text())
     assert record["run"] == 1 and record["overrides"] == json.loads(json.dumps(load_spec(spec).overrides(1)))
     assert (out / "fig3_position_tracking.png").is_file()
-    bad = study(spec, "--run", 8, "--out", out)
+    bad = study(spec, "--run", 8, "-o", out)
     assert bad.returncode == 2 and bad.stderr.strip() == \
         "study: run = 8 is out of range: allowed 0 to 7 (the study has 8 runs)"
+    again = study(spec, "--run", 1, "-o", out)       # its files are never written over silently
+    assert again.returncode == 2 and "holds 5 entries" in again.stderr and "--overwrite" in again.stderr
+    assert study(spec, "--run", 1, "-o", out, "--overwrite").returncode == 0
 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
     port = _free_port()
-    r = study(write(tmp_path, SMALL), "--out", tmp_path / "o", "--scheduler", f"tcp://127.0.0.1:{port}",
+    r = study(write(tmp_path, SMALL), "-o", tmp_path / "o", "--scheduler", f"tcp://127.0.0.1:{port}",
               "--connect-timeout", "1")
     assert r.returncode == 2
     assert len(r.stderr.splitlines()) == 1 and r.stderr.startswith(f"study: --scheduler tcp://127.0.0.1:{port}: ")
@@ -306,7 +309,7 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_pat
         (gate / f"token-{i:03d}").touch()
     out = tmp_path / "cluster"
     run = processes("study", [sys.executable, "-m", "dualarm_sim.study", str(spec), "--scheduler", address,
-                     "--batch", "2", "--out", str(out), "--no-figures"], cwd=ROOT)
+                     "--batch", "2", "-o", str(out), "--no-figures"], cwd=ROOT)
     journal = out / "journal.jsonl"
     waiting = {gate / f"waiting-{w.pid}" for w in workers}
     _wait_for("the first rows, then both workers waiting in a task",
@@ -318,6 +321,6 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_pat
         (gate / f"token-{i:03d}").touch()
     assert run.wait(timeout=240) == 0, (tmp_path / "study.log").read_text()[-3000:]
     assert _journal_rows(journal) == 24, "every row once"
-    local = study(spec, "--workers", "1", "--out", tmp_path / "local", "--no-figures")
+    local = study(spec, "--workers", "1", "-o", tmp_path / "local", "--no-figures")
     assert local.returncode == 0, local.stderr
     assert rows_of(out / "results.parquet") == rows_of(tmp_path / "local" / "results.parquet")

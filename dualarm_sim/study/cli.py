@@ -99,6 +99,7 @@ def main(argv=None) -> int:
         spec = load_spec(args.spec)
         out = args.output if args.output is not None else cli.OUTPUT_ROOT / "study" / spec.name
         if args.run is not None:
+            spec.overrides(args.run)  # a run the study has not: refused before any directory is made
             where = cli.claim(args.output if args.output is not None else out / f"run{args.run}", args.overwrite)
             return run_alone(spec, args.spec, args.run, where)
         return run_study(spec, args, out)
