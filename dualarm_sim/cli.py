@@ -231,8 +231,9 @@ class _Scenario(argparse.Action):
     """``--scenario NAME|PATH``; given alone, it lists the bundled scenarios and exits."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        if values is None:
-            parser.exit(0, scenario_list())
+        if values is None:  # the list is the command's output: stdout
+            sys.stdout.write(scenario_list())
+            parser.exit(0)
         setattr(namespace, self.dest, values)
 
 

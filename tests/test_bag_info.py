@@ -243,11 +243,11 @@ def test_help_has_the_verbs_defaults_and_examples():
     top = subprocess.run([sys.executable, "-m", "dualarm_ros.bag", "--help"], capture_output=True,
                          text=True, timeout=60, cwd=ROOT)
     assert top.returncode == 0 and "info" in top.stdout
-    assert "Examples:\n  python -m dualarm_ros.bag info out/bag" in top.stdout
+    assert "Examples:\n  dualarm-bag info out/bag" in top.stdout
     rc, out, _ = run_info("--help")
     text = " ".join(out.split())
     assert rc == 0 and "(default: detected)" in text and "--qos" in text and "--topic-name" in text
-    assert "Examples: python -m dualarm_ros.bag info out/bag" in text
+    assert "Examples: dualarm-bag info out/bag" in text
     bad = subprocess.run([sys.executable, "-m", "dualarm_ros.bag", "frobnicate"], capture_output=True,
                          text=True, timeout=60, cwd=ROOT)
     assert bad.returncode == 2 and "invalid choice: 'frobnicate'" in bad.stderr

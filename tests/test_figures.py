@@ -146,7 +146,8 @@ def test_reproduce_writes_the_figures_and_says_where(tmp_path):
 def test_reproduce_default_output_and_deprecated_out(tmp_path):
     from dualarm_sim.reproduce import build_parser
     ap = build_parser()
-    assert ap.parse_args([]).output == Path("out/reproduce")
+    args = ap.parse_args([])
+    assert args.output is None and args.output_what == "reproduce"   # a new out/reproduce/<date>_<time>
     assert ap.parse_args(["--out", "x"]).output == Path("x")
     assert re.search(r"--out\b(?!put)", ap.format_help()) is None
 
@@ -155,17 +156,17 @@ def test_reproduce_help_lists_scenarios_defaults_and_examples():
     r = reproduce("--help")
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
-    assert "(default: out/reproduce)" in text and "(default: 30.0)" in text
+    assert "(default: a new directory out/reproduce/<date>_<time>" in text and "(default: 30.0)" in text
     assert "paper, robust, three_arms" in text
     tail = r.stdout.rstrip().splitlines()
     examples = tail[tail.index("Examples:") + 1:]
-    assert 2 <= len(examples) <= 3 and all("dualarm_sim.reproduce" in e for e in examples)
+    assert 2 <= len(examples) <= 3 and all(e.startswith("  dualarm-reproduce") for e in examples)
 
 
 def test_reproduce_bad_input_is_one_line(tmp_path):
     r = reproduce("--duration", "0", "-o", str(tmp_path))
     assert r.returncode == 2
-    assert "--duration = 0 s is out of range: allowed > 0 s" in r.stderr
+    assert "sim.duration = 0.0 is out of range: allowed (0, 3600] s" in r.stderr
     r = reproduce("--scenario", "nope", "-o", str(tmp_path))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "nope" in r.stderr

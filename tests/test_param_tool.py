@@ -29,7 +29,7 @@ def param(env, *args, timeout=300):
 def test_help_shows_defaults_and_examples_and_usage_errors_exit_2():
     top = subprocess.run([PY, "-m", "dualarm_ros.param", "--help"], capture_output=True, text=True, timeout=60)
     assert top.returncode == 0 and "Examples:" in top.stdout
-    assert top.stdout.rstrip().endswith("python -m dualarm_ros.param dump /controller > controller.yaml")
+    assert top.stdout.rstrip().endswith("dualarm-param dump /controller > controller.yaml")
     for verb in ("list", "get", "set", "describe", "dump"):
         out = subprocess.run([PY, "-m", "dualarm_ros.param", verb, "--help"], capture_output=True, text=True,
                              timeout=60)

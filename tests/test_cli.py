@@ -1,0 +1,200 @@
+"""What every command shares (dualarm_sim.cli), held through the real commands.
+
+- The output policy: without ``-o`` each run writes a new ``out/<command>/<date>_<time>``
+  and ``out/<command>/latest`` names the newest; an ``-o DIR`` that holds files is refused
+  in one line (exit 2) before any work, and nothing in it changes, unless ``--overwrite``.
+- ``--duration``: checked by the schema's ``sim.duration``, ``(0, 3600] s``, at parse time
+  for every command that takes it (no graph starts); 0.001, 0.5, 1 and 1.001 s run to the
+  end, and a figure such a short run cannot have is printed as absent with its reason.
+- A reader of stdout that goes away (``| head``) costs no traceback and no output file.
+- ``--scenario`` alone lists the bundled scenarios.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST_RUN = ["--duration", "0.01"]
+
+#: Every command that takes --duration (its module and, for a verb, the verb).
+DURATION_COMMANDS = [
+    ["dualarm_sim.run"], ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_sim.crosscheck"],
+    ["dualarm_sim.on_mujoco"], ["dualarm_ros.run_all"], ["dualarm_ros.bench"], ["dualarm_ros.bench", "--lockstep"],
+    ["dualarm_ros.perf.naive_baseline"], ["dualarm_ros.perf.bench_publish"], ["dualarm_ros.perf.late_ticks"],
+    ["dualarm_ros.perf.foxglove_client"], ["dualarm_ros.perf.loop_floor"],
+]
+#: Commands with -o DIR, and arguments that make a run of them cheap.
+OUTPUT_COMMANDS = [
+    (["dualarm_sim.run"], FAST_RUN), (["dualarm_sim.reproduce"], FAST_RUN + ["--jobs", "1"]),
+    (["dualarm_sim.bench"], FAST_RUN + ["--repeat", "1"]), (["dualarm_sim.crosscheck"], FAST_RUN),
+    (["dualarm_sim.on_mujoco"], FAST_RUN), (["dualarm_sim.export"], ["mjcf"]),
+    (["dualarm_ros.run_all"], ["--clock", "sim", "--duration", "0.01"]),
+    (["dualarm_ros.bench"], FAST_RUN), (["dualarm_ros.bench", "--lockstep"], FAST_RUN),
+    (["dualarm_ros.foxglove.layout"], []),
+]
+
+
+def run(command, *args, cwd=ROOT, timeout=600, env=None):
+    return subprocess.run([sys.executable, "-m", *command, *map(str, args)], cwd=cwd, text=True,
+                          capture_output=True, timeout=timeout, env=env)
+
+
+def _ids(commands):
+    return [" ".join(c if isinstance(c[0], str) else c[0]) for c in commands]
+
+
+# --------------------------------------------------------------------------- output policy
+
+
+def test_each_run_gets_a_new_directory_and_latest_names_the_newest(tmp_path):
+    """Two runs without -o: two directories under out/sim/, the first's files kept."""
+    first = run(["dualarm_sim.run"], *FAST_RUN, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    a = (tmp_path / "out" / "sim" / "latest").resolve()
+    before = {p.name: p.read_bytes() for p in a.iterdir()}
+    assert {"result.npz", "summary.json"} <= set(before)
+    second = run(["dualarm_sim.run"], "--duration", "0.02", cwd=tmp_path)
+    assert second.returncode == 0, second.stderr
+    b = (tmp_path / "out" / "sim" / "latest").resolve()
+    assert a != b and a.parent == b.parent == tmp_path / "out" / "sim"
+    assert {p.name: p.read_bytes() for p in a.iterdir()} == before          # nothing of run 1 lost
+    assert json.loads((b / "summary.json").read_text())["duration_s"] == pytest.approx(0.02)
+    assert second.stdout.rstrip().splitlines()[-1] == f"run: outputs in {b}"
+    assert sorted(p.name for p in (tmp_path / "out" / "sim").iterdir()) == sorted([a.name, b.name, "latest"])
+
+
+def test_a_refused_run_leaves_no_directory_and_latest_as_it_was(tmp_path):
+    ok = run(["dualarm_sim.run"], *FAST_RUN, cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    latest = tmp_path / "out" / "sim" / "latest"
+    was = os.readlink(latest)
+    bad = run(["dualarm_sim.run"], "--set", "controller.K_I=-3", *FAST_RUN, cwd=tmp_path)
+    assert bad.returncode != 0 and "controller.K_I = -3" in bad.stderr and "Traceback" not in bad.stderr
+    assert os.readlink(latest) == was
+    assert sorted(p.name for p in latest.parent.iterdir()) == sorted([was, "latest"])
+
+
+@pytest.mark.parametrize("command, args", OUTPUT_COMMANDS, ids=_ids(OUTPUT_COMMANDS))
+def test_a_non_empty_output_directory_is_refused_before_any_work(command, args, tmp_path):
+    """The same for every command: one line naming DIR and --overwrite, exit 2, DIR unchanged."""
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "summary.json").write_text("{\"an\": \"earlier run\"}\n")
+    r = run(command, *args, "-o", out, timeout=120)
+    assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"--output {out}: holds 1 entry (summary.json) of an earlier run" in lines[0], lines
+    assert "--overwrite" in lines[0] and "Traceback" not in r.stderr
+    assert [p.name for p in out.iterdir()] == ["summary.json"]
+    assert (out / "summary.json").read_text() == "{\"an\": \"earlier run\"}\n"
+
+
+@pytest.mark.parametrize("command, args", OUTPUT_COMMANDS[:6], ids=_ids(OUTPUT_COMMANDS[:6]))
+def test_overwrite_writes_into_a_non_empty_directory_and_a_file_is_refused(command, args, tmp_path):
+    out = tmp_path / "earlier"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    r = run(command, *args, "-o", out, "--overwrite")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (out / "notes.txt").read_text() == "mine\n" and len(list(out.iterdir())) > 1
+    assert str(out.resolve()) in r.stdout.rstrip().splitlines()[-1], r.stdout[-500:]   # the last line says where
+    file = tmp_path / "a_file"
+    file.write_text("x")
+    refused = run(command, *args, "-o", file, timeout=120)
+    assert refused.returncode == 2 and f"--output {file}: is a file" in refused.stderr, refused.stderr
+
+
+def test_analyze_follows_the_same_policy(tmp_path):
+    sim = tmp_path / "sim"
+    assert run(["dualarm_sim.run"], *FAST_RUN, "-o", sim).returncode == 0
+    first = run(["dualarm_ros.analyze"], sim, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    a = (tmp_path / "out" / "analyze" / "latest").resolve()
+    assert a.is_dir() and any(a.iterdir())
+    refused = run(["dualarm_ros.analyze"], sim, "-o", a, timeout=120)
+    assert refused.returncode == 2 and "of an earlier run" in refused.stderr and "--overwrite" in refused.stderr
+
+
+# --------------------------------------------------------------------------- duration
+
+
+@pytest.mark.parametrize("command", DURATION_COMMANDS, ids=_ids(DURATION_COMMANDS))
+@pytest.mark.parametrize("value, shown", [("0", "0.0"), ("-3", "-3.0"), ("3600.5", "3600.5"), ("nan", "nan"),
+                                          ("inf", "inf")])
+def test_a_duration_out_of_the_schemas_range_is_one_line_before_anything_starts(command, value, shown, tmp_path):
+    r = run(command, "--duration", value, "-o", tmp_path / "o", timeout=120)
+    assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "--duration" in r.stderr and "allowed (0, 3600] s" in r.stderr and shown in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists() and r.stdout == ""
+
+
+@pytest.mark.parametrize("command", DURATION_COMMANDS, ids=_ids(DURATION_COMMANDS))
+def test_a_duration_that_is_not_a_number_is_one_line(command):
+    r = run(command, "--duration", "ten", timeout=120)
+    assert r.returncode == 2 and "'ten' is not a number of seconds: allowed (0, 3600] s" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("duration", ["0.001", "0.5", "1", "1.001"])
+def test_run_prints_a_figure_a_short_run_cannot_have_as_absent(duration, tmp_path):
+    r = run(["dualarm_sim.run"], "--duration", duration, "-o", tmp_path / "o")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    if float(duration) <= 1.0:      # the paper's first instant is t = 1 s; the tick at 1 s is past a 1 s run
+        assert "MSE x1, x2        absent: no paper instant (t = 1, 4, ..., 28 s) in a" in r.stdout, r.stdout
+        assert "F_I error RMS/max absent: no tick from t = 1 s on in a" in r.stdout, r.stdout
+        assert summary["mse"] == [None, None]
+    else:
+        assert "absent" not in r.stdout and all(v > 0 for v in summary["mse"]), r.stdout
+    assert (tmp_path / "o" / "fig3_position_tracking.png").is_file()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command, extra", [(["dualarm_sim.reproduce"], ["--jobs", "1"]),
+                                            (["dualarm_sim.bench"], ["--repeat", "1"]),
+                                            (["dualarm_sim.crosscheck"], []), (["dualarm_sim.on_mujoco"], [])],
+                         ids=["reproduce", "bench", "crosscheck", "on_mujoco"])
+@pytest.mark.parametrize("duration", ["0.001", "0.5", "1", "1.001"])
+def test_each_offline_command_runs_a_short_duration_to_the_end(command, extra, duration, tmp_path):
+    if command[0] in ("dualarm_sim.crosscheck", "dualarm_sim.on_mujoco"):
+        pytest.importorskip("mujoco")
+    r = run(command, "--duration", duration, *extra, "-o", tmp_path / "o")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert r.stdout.rstrip().splitlines()[-1].endswith(f"outputs in {(tmp_path / 'o').resolve()}")
+    if command[0] == "dualarm_sim.reproduce":
+        text = (tmp_path / "o" / "summary.md").read_text()
+        said = "mse absent: no paper instant (t = 1, 4, ..., 28 s) in a" in text
+        assert said == (float(duration) <= 1.0), text[-2000:]
+
+
+# --------------------------------------------------------------------------- stdout, --scenario
+
+
+def test_a_reader_that_goes_away_costs_no_traceback_and_no_file(tmp_path):
+    """``dualarm-sim | head -1``: the command still writes every file and exits 0."""
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "dualarm_sim.run", *FAST_RUN, "-o", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(300) == 0, err
+    assert first.startswith("run: scenario paper") and "Traceback" not in err and "BrokenPipe" not in err, err
+    assert {"result.npz", "summary.json", "fig3_position_tracking.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_scenario_alone_lists_the_bundled_scenarios():
+    r = run(["dualarm_sim.run"], "--scenario", timeout=120)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("bundled scenarios")
+    names = [line.split()[0] for line in lines[1:]]
+    assert "paper" in names and "three_arms" in names
+    assert sorted(p.stem for p in (ROOT / "config" / "scenarios").glob("*.yaml")) == sorted(names)
