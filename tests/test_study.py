@@ -223,6 +223,28 @@ def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     assert len((out / "journal.jsonl").read_text().splitlines()) == 1
 
 
+def test_without_the_study_extra_a_study_says_so_and_runs_here_to_the_same_rows(tmp_path):
+    """No dask, no pyarrow (an install without extras): one line names the extra as a wheel
+    user installs it, the runs run in the process, and the rows are those of the cluster."""
+    import no_extras
+
+    spec = write(tmp_path, SMALL)
+    plain = study(spec, "-o", tmp_path / "plain", "--no-figures", env=no_extras.env(dict(os.environ), tmp_path / "ne"))
+    assert plain.returncode == 0, plain.stderr[-3000:]
+    needs = [line for line in plain.stderr.splitlines() if "pip install 'dualarm[study]'" in line]
+    assert len(needs) == 2 and "running the runs in this process" in needs[0], plain.stderr
+    assert "no results.parquet" in needs[1] and "Traceback" not in plain.stderr
+    assert not (tmp_path / "plain" / "results.parquet").exists()
+    assert json.loads((tmp_path / "plain" / "summary.json").read_text())["runs"]["done"] == 8
+    local = study(spec, "-o", tmp_path / "local", "--no-figures", "--workers", "1")
+    assert local.returncode == 0, local.stderr[-3000:]
+
+    def rows(d):
+        return {r: {k: v for k, v in row.items() if k != "wall_time_s"} for r, row in Journal(d / "journal.jsonl").read().items()}
+
+    assert rows(tmp_path / "plain") == rows(tmp_path / "local")
+
+
 def test_one_run_alone_writes_its_metrics_and_figures(tmp_path):
     spec, out = write(tmp_path, SMALL), tmp_path / "run1"
     r = study(spec, "--run", 1, "-o", out)

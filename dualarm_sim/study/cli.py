@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from .. import cli
-from ..errors import DualarmError, SimulationDiverged
+from ..errors import DualarmError, SimulationDiverged, needs_extra
 from . import engine
 from .progress import Progress
 from .results import Journal, simulated_seconds, write_parquet
@@ -153,31 +153,50 @@ def run_study(spec: StudySpec, args, out: Path) -> int:
         done = {r: row for r, row in done.items() if row.get("status") != "error"}
     wanted = _range(args.runs, spec.n_runs)
     todo = [(r, spec.overrides(r)) for r in wanted if r not in done]
-    where = f"the cluster at {args.scheduler}" if args.scheduler else f"{args.workers} local workers"
+    here = bool(todo) and not args.scheduler and not engine.available()
+    if here:  # the study extra is missing: one line, and the runs still run, on one core
+        print(f"study: {needs_extra('local workers (dask.distributed)', 'study')}; running the runs in this "
+              f"process, one at a time", file=sys.stderr, flush=True)
+    where = (f"the cluster at {args.scheduler}" if args.scheduler else "one core, in this process" if here
+             else f"{args.workers} local workers")
     print(f"study {spec.name}: {spec.n_runs} runs of {spec.duration:g} s ({spec.n_grid} grid points x "
           f"{spec.samples} samples); {len(wanted) - len(todo)} of {len(wanted)} done, {len(todo)} to run on "
           f"{where}", flush=True)
     t0 = time.monotonic()
     interrupted, cancelled = False, 0
     if todo:
-        with engine.connect(args.scheduler, args.workers, args.connect_timeout) as client:
-            batch = args.batch or engine.batch_size(len(todo), engine.threads(client))
+        progress = None
+
+        def begin():  # the bar from the first run on: an engine that cannot start prints none
+            nonlocal progress
             progress = Progress(len(wanted), done=len(wanted) - len(todo))
-            progress.update(0, 0.0)  # the bar from the start
+            progress.update(0, 0.0)
 
-            def on_rows(rows):
-                journal.append(rows)
-                progress.update(len(rows), sum(simulated_seconds(r, spec.duration) for r in rows))
+        def on_rows(rows):
+            journal.append(rows)
+            progress.update(len(rows), sum(simulated_seconds(r, spec.duration) for r in rows))
 
-            try:
-                cancelled = engine.execute(client, spec.base, todo, batch, on_rows)
-            except KeyboardInterrupt:
-                interrupted = True
-            finally:
+        try:
+            if here:
+                begin()
+                engine.execute_here(spec.base, todo, args.batch or 1, on_rows)
+            else:
+                with engine.connect(args.scheduler, args.workers, args.connect_timeout) as client:
+                    batch = args.batch or engine.batch_size(len(todo), engine.threads(client))
+                    begin()
+                    cancelled = engine.execute(client, spec.base, todo, batch, on_rows)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if progress is not None:
                 progress.close()
     wall = time.monotonic() - t0
     rows = list(journal.read().values())
-    write_parquet(rows, spec.names, out / "results.parquet")
+    try:
+        write_parquet(rows, spec.names, out / "results.parquet")
+    except ImportError:  # pyarrow (the study extra) missing: the journal, summary and figures still stand
+        print(f"study: no results.parquet: {needs_extra('results.parquet (pyarrow)', 'study')}; "
+              f"the rows are in journal.jsonl", file=sys.stderr)
     summary = summarize_study(spec, rows, args.spec, str(out), wall if todo else None)
     figures = [] if (interrupted or args.no_figures) else _figures(spec, rows, summary, out)
     summary["figures"] = figures

@@ -63,6 +63,22 @@ def batch_size(n_runs: int, threads: int) -> int:
     return max(1, min(MAX_BATCH, math.ceil(n_runs / (4 * max(1, threads)))))
 
 
+def available() -> bool:
+    """Whether dask.distributed (the ``study`` extra) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("distributed") is not None
+
+
+def execute_here(base: Scenario, todo: list[tuple[int, dict]], batch: int,
+                 on_rows: Callable[[list[dict]], None]) -> int:
+    """Run ``todo`` in this process, one batch after another, without Dask: the same rows
+    as on a cluster, on one core. Returns 0 (no run is ever cancelled here)."""
+    for i in range(0, len(todo), batch):
+        on_rows(run_batch(base, todo[i:i + batch]))
+    return 0
+
+
 def _distributed():
     try:
         import distributed
