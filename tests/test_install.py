@@ -182,6 +182,64 @@ def test_each_installed_console_script_answers_help(installed, script, tmp_path,
     assert "Traceback" not in out.stderr, out.stderr[-3000:]
 
 
+#: A study small enough for a test: 3 runs of 0.3 s.
+SMALL_STUDY = """\
+name: small
+scenario: paper
+duration: 0.3
+samples: 3
+seed: 1
+vary:
+  object.mass: {uniform: [1.5, 2.5]}
+"""
+
+
+@pytest.mark.slow
+def test_a_plain_install_without_extras_runs_the_main_commands_from_another_directory(installed, tmp_path,
+                                                                                       ros_env):
+    """The base install alone (no numba, dask, pyarrow, mujoco, ...): dualarm-sim, -reproduce,
+    -analyze and -study run to the end from another directory and write their figures; a
+    feature that needs an extra says so in one line, as ``pip install 'dualarm[extra]'``."""
+    import no_extras
+
+    target, _ = installed
+    env = no_extras.env(_outside(target, ros_env), tmp_path / "no_extras")
+    work = tmp_path / "work"
+    work.mkdir()
+
+    def script(name, *args):
+        out = subprocess.run([str(target / "bin" / name), *map(str, args)], capture_output=True, text=True,
+                             timeout=600, cwd=work, env=env)
+        assert out.returncode == 0, f"{name} {args} exited {out.returncode}:\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
+        assert "Traceback" not in out.stderr and "ModuleNotFoundError" not in out.stderr, out.stderr[-3000:]
+        return out
+
+    probe = subprocess.run([sys.executable, "-c", "import importlib.util as u, dualarm_sim; "
+                            "print(u.find_spec('numba'), u.find_spec('distributed'), dualarm_sim.__file__)"],
+                           capture_output=True, text=True, timeout=120, cwd=work, env=env)
+    assert probe.stdout.split()[:2] == ["None", "None"] and Path(probe.stdout.split()[2]).is_relative_to(target)
+
+    script("dualarm-sim", "--duration", "2")
+    sim = (work / "out" / "sim" / "latest").resolve()
+    assert {"summary.json", "result.npz", "fig3_position_tracking.png"} <= {p.name for p in sim.iterdir()}
+    script("dualarm-reproduce", "--duration", "1.5", "--jobs", "1")
+    rep = (work / "out" / "reproduce" / "latest").resolve()
+    assert (rep / "summary.md").is_file() and len(list(rep.glob("fig*.png"))) >= 4
+    script("dualarm-analyze", sim)
+    an = (work / "out" / "analyze" / "latest").resolve()
+    assert an.is_dir() and any(p.suffix == ".png" for p in an.iterdir()), sorted(p.name for p in an.iterdir())
+    (work / "small.yaml").write_text(SMALL_STUDY)
+    st = script("dualarm-study", "small.yaml")
+    assert "pip install 'dualarm[study]'" in st.stderr and "pip install -e" not in st.stderr, st.stderr
+    summary = json.loads((work / "out" / "study" / "small" / "summary.json").read_text())
+    assert summary["runs"]["done"] == summary["runs"]["ok"] == 3
+    assert list((work / "out" / "study" / "small").glob("*.png"))
+    mj = subprocess.run([str(target / "bin" / "dualarm-sim"), "--duration", "0.1", "--set", "plant.engine=mujoco"],
+                        capture_output=True, text=True, timeout=300, cwd=work, env=env)
+    assert mj.returncode != 0 and "Traceback" not in mj.stderr, mj.stderr[-3000:]
+    assert "needs the mujoco extra, which is not installed: pip install 'dualarm[mujoco]'" in mj.stderr, mj.stderr
+
+
 @pytest.mark.slow
 @pytest.mark.ros
 def test_the_installed_dualarm_run_runs_the_graph_from_another_directory(installed, tmp_path, ros_env):
@@ -191,7 +249,9 @@ def test_the_installed_dualarm_run_runs_the_graph_from_another_directory(install
     params = target / "dualarm_config" / "ros" / "three_arms.yaml"
     cmd = [str(target / "bin" / "dualarm-run"), "--clock", "sim", "--duration", "1", "--scenario", "three_arms",
            "--params-file", str(params), "--output", str(out_dir)]
+    import no_extras
+
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path,
-                         env=_outside(target, ros_env))
+                         env=no_extras.env(_outside(target, ros_env), tmp_path / "no_extras"))
     assert out.returncode == 0, f"{' '.join(cmd)} exited {out.returncode}:\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
     assert (out_dir / "summary.json").is_file() and (out_dir / "run.npz").is_file()
