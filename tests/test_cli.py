@@ -198,3 +198,17 @@ def test_scenario_alone_lists_the_bundled_scenarios():
     names = [line.split()[0] for line in lines[1:]]
     assert "paper" in names and "three_arms" in names
     assert sorted(p.stem for p in (ROOT / "config" / "scenarios").glob("*.yaml")) == sorted(names)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("duration", ["0.001", "0.5", "1", "1.001"])
+def test_run_all_runs_a_short_duration_on_the_sim_clock_and_says_what_it_lacks(duration, ros_env, tmp_path):
+    r = run(["dualarm_ros.run_all"], "--clock", "sim", "--duration", duration, "-o", tmp_path / "o", env=ros_env)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stdout[-3000:] + r.stderr[-3000:]
+    assert r.stdout.rstrip().splitlines()[-1].startswith(f"run_all: outputs in {(tmp_path / 'o').resolve()}; OK: "
+                                                         f"{float(duration):g} s on the sim clock")
+    absent = "    mse                                  absent: no paper instant (t = 1, 4, ..., 28 s) in a"
+    assert (absent in r.stdout) == (float(duration) <= 1.0), r.stdout[-3000:]
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["duration_s"] == pytest.approx(float(duration))
