@@ -212,3 +212,11 @@ def test_run_all_runs_a_short_duration_on_the_sim_clock_and_says_what_it_lacks(d
     assert (absent in r.stdout) == (float(duration) <= 1.0), r.stdout[-3000:]
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["duration_s"] == pytest.approx(float(duration))
+
+
+def test_the_readme_states_the_policy_the_commands_follow():
+    from dualarm_sim import cli
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    assert f"`{cli.OUTPUT_ROOT}/<command>/<date>_<time>`" in text and f"`{cli.OUTPUT_ROOT}/<command>/{cli.LATEST}`" in text
+    assert "`-o DIR` must be new or empty unless `--overwrite`" in text
