@@ -177,17 +177,25 @@ def test_each_offline_command_runs_a_short_duration_to_the_end(command, extra, d
 # --------------------------------------------------------------------------- stdout, --scenario
 
 
-def test_a_reader_that_goes_away_costs_no_traceback_and_no_file(tmp_path):
+@pytest.mark.parametrize("command, args, files", [
+    (["dualarm_sim.run"], FAST_RUN, {"result.npz", "summary.json", "fig3_position_tracking.png"}),
+    (["dualarm_sim.reproduce"], FAST_RUN + ["--jobs", "1"], {"summary.json", "summary.md"}),
+    (["dualarm_ros.analyze"], ["SIM"], {"compare.md", "fig3_position_tracking.png"}),
+], ids=["run", "reproduce", "analyze"])
+def test_a_reader_that_goes_away_costs_no_traceback_and_no_file(command, args, files, tmp_path):
     """``dualarm-sim | head -1``: the command still writes every file and exits 0."""
+    if "SIM" in args:
+        assert run(["dualarm_sim.run"], *FAST_RUN, "-o", tmp_path / "sim").returncode == 0
+        args = [str(tmp_path / "sim") if a == "SIM" else a for a in args]
     out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "dualarm_sim.run", *FAST_RUN, "-o", str(out)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", *command, *args, "-o", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = proc.stdout.readline()
     proc.stdout.close()
     err = proc.stderr.read()
     assert proc.wait(300) == 0, err
-    assert first.startswith("run: scenario paper") and "Traceback" not in err and "BrokenPipe" not in err, err
-    assert {"result.npz", "summary.json", "fig3_position_tracking.png"} <= {p.name for p in out.iterdir()}
+    assert first and "Traceback" not in err and "BrokenPipe" not in err, err
+    assert files <= {p.name for p in out.iterdir()}, sorted(p.name for p in out.iterdir())
 
 
 def test_scenario_alone_lists_the_bundled_scenarios():
