@@ -228,3 +228,26 @@ def test_the_readme_states_the_policy_the_commands_follow():
     text = " ".join((ROOT / "README.md").read_text().split())
     assert f"`{cli.OUTPUT_ROOT}/<command>/<date>_<time>`" in text and f"`{cli.OUTPUT_ROOT}/<command>/{cli.LATEST}`" in text
     assert "`-o DIR` must be new or empty unless `--overwrite`" in text
+
+
+def _scripts():
+    import tomllib
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    return sorted((name, target.split(":")[0].removesuffix(".cli")) for name, target in scripts.items())
+
+
+@pytest.mark.parametrize("script, module", _scripts(), ids=[s for s, _ in _scripts()])
+def test_help_examples_use_the_console_scripts_name(script, module):
+    """A pip user has the scripts: the usage line and the first example name the script,
+    every example one of the project's scripts (``dualarm-sim ...`` then ``dualarm-analyze``)."""
+    r = run([module], "--help", timeout=120)
+    if r.returncode == 0 and not r.stdout:  # a module without a __main__ guard: its package runs it
+        r = run([module.rsplit(".", 1)[0]], "--help", timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(f"usage: {script} "), r.stdout[:200]
+    lines = r.stdout.rstrip().splitlines()
+    examples = lines[lines.index("Examples:") + 1:]
+    names = {s for s, _ in _scripts()}
+    assert examples and examples[0].split()[0] == script, examples
+    assert all(e.split()[0] in names for e in examples), examples
