@@ -10,6 +10,7 @@ scenario's), the engine its settings.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 
@@ -17,6 +18,7 @@ from . import cli
 from .errors import DualarmError, SimulationDiverged
 from .metrics import absent_note
 from .params import load_scenario
+from .plant import MUJOCO_MISSING
 
 EXAMPLES = ["python -m dualarm_sim.on_mujoco -o out/on_mujoco            # the table of docs/mujoco.md",
             "python -m dualarm_sim.on_mujoco --duration 5 --settings 0.0002:0.002:hard:RK4"]
@@ -74,7 +76,11 @@ def main(argv=None) -> int:
         sc = load_scenario(args.scenario)
         cli.output_dir(ap, args)
         rows = []
-        for s in [None] + args.settings:
+        settings = args.settings
+        if importlib.util.find_spec("mujoco") is None:  # the analytic row still runs, and is written
+            print(f"on_mujoco: {MUJOCO_MISSING}; the analytic engine alone", file=sys.stderr, flush=True)
+            settings = []
+        for s in [None] + settings:
             rows.append(run(sc, s, args.duration))
             print(table(rows).splitlines()[-1], flush=True)
     except DualarmError as err:

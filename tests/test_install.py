@@ -238,6 +238,11 @@ def test_a_plain_install_without_extras_runs_the_main_commands_from_another_dire
                         capture_output=True, text=True, timeout=300, cwd=work, env=env)
     assert mj.returncode != 0 and "Traceback" not in mj.stderr, mj.stderr[-3000:]
     assert "needs the mujoco extra, which is not installed: pip install 'dualarm[mujoco]'" in mj.stderr, mj.stderr
+    both = subprocess.run([sys.executable, "-m", "dualarm_sim.on_mujoco", "--duration", "0.01", "-o", "on_mujoco"],
+                          capture_output=True, text=True, timeout=300, cwd=work, env=env)
+    assert both.returncode == 0 and "pip install 'dualarm[mujoco]'; the analytic engine alone" in both.stderr, \
+        both.stderr[-3000:]
+    assert "| analytic |" in (work / "on_mujoco" / "on_mujoco.md").read_text()    # the rest is still done
 
 
 @pytest.mark.slow
