@@ -111,3 +111,27 @@ def test_reproduce_writes_summary_and_figures(tmp_path):
         assert (tmp_path / f).stat().st_size > 10_000
     assert "| MSE x1, x2" in (tmp_path / "summary.md").read_text()
     assert not math.isnan(sc["proposed"]["mse"][0])
+
+
+def test_a_runs_wall_time_leaves_the_compilation_out(monkeypatch):
+    """numba's compilation (or cache load) happens before the timed run: a 0.5 s delay
+    added to it does not show in the run's wall time."""
+    import time as _time
+
+    from dualarm_sim import jit
+    from dualarm_sim.params import load_scenario
+    from dualarm_sim.simulate import simulate
+
+    if not jit.ENABLED:
+        pytest.skip(jit.REASON)
+    calls = []
+    real = jit.ready
+
+    def slow_ready(*args):
+        calls.append(1)
+        _time.sleep(0.5)
+        return real(*args)
+
+    monkeypatch.setattr(jit, "ready", slow_ready)
+    res = simulate(load_scenario("paper").with_overrides({"sim.duration": 0.01}))
+    assert calls and res.wall_time < 0.4, (len(calls), res.wall_time)
