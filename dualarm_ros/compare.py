@@ -22,6 +22,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from dualarm_sim.metrics import absent_note
+
 #: The rows of the table: the summary's figures of merit, then loss and timing.
 ROWS = (("mse", "m^2 (x, y) at the paper's instants"), ("settling_time_s", "s (x, y)"),
         ("rmse_m", "m (x, y), t >= 1 s"), ("internal_force_error_rms_N", "N, t >= 1 s"),
@@ -178,6 +180,10 @@ def compare(bags: list[Path], out: Path, dt=None, figures: bool = True) -> dict:
              "|---|---|" + "---|" * len(labels)]
     for key, units in ROWS:
         lines.append(f"| {key} | {units} | " + " | ".join(_cell(table[lab][key]) for lab in labels) + " |")
+    notes = [f"`{lab}`: {note}" for lab in labels  # why a short run's cells are "-"
+             if (note := absent_note([{**table[lab], "diverged": bool(runs[lab].get("diverged"))}],
+                                     float(table[lab].get("duration_s") or 0.0)))]
+    lines += [""] + notes if notes else []
     (out / "compare.md").write_text("\n".join(lines) + "\n")
     written = ["compare.json", "compare.md"]
     if figures and all(a["t"].size for a in arrays.values()):

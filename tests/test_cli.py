@@ -251,3 +251,14 @@ def test_help_examples_use_the_console_scripts_name(script, module):
     names = {s for s, _ in _scripts()}
     assert examples and examples[0].split()[0] == script, examples
     assert all(e.split()[0] in names for e in examples), examples
+
+
+@pytest.mark.parametrize("duration", ["0.5", "1.001"])
+def test_analyze_says_why_a_short_runs_figures_are_absent(duration, tmp_path):
+    sim = tmp_path / "sim"
+    assert run(["dualarm_sim.run"], "--duration", duration, "-o", sim).returncode == 0
+    r = run(["dualarm_ros.analyze"], sim, "-o", tmp_path / "an")
+    assert r.returncode == 0, r.stderr[-3000:]
+    text = (tmp_path / "an" / "compare.md").read_text()
+    said = f"mse absent: no paper instant (t = 1, 4, ..., 28 s) in a {float(duration):g} s run" in text
+    assert said == (duration == "0.5"), text
