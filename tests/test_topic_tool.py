@@ -277,6 +277,27 @@ def test_hz_prints_the_two_line_report(publisher):
         assert 1 <= int(m.group(1)) <= 5          # --window bounds the statistics window
 
 
+def test_the_rate_monitor_counts_a_gap_by_sequence_numbers_and_starts_over_on_a_clock_that_goes_back():
+    from dualarm_ros.topic.hz import REPORT_PERIOD_NS, RateMonitor
+
+    m = RateMonitor(window_size=50)
+    ms = 1_000_000
+    for seq in range(1, 1001):                     # 1 kHz for 1 s
+        m.add(seq * ms, seq)
+    m.report()                                     # the first report is due a period later
+    m.add(1000 * ms + 10 * 1000 * ms, 11000)       # 10 s later, 9999 missed: a gap far wider than the window
+    assert len(m.intervals_ns) == 50 and sum(m.intervals_ns) == 50 * ms and sum(m.lost) == 50
+    text = m.report()
+    assert text.startswith("average rate: 1000.000") and "\tlost: 50 of 50 messages" in text, text
+    m.add(5 * ms, 1)                               # the clock went back (another publisher): start over
+    assert not m.intervals_ns and m.report() is None
+    reports = []
+    for seq in range(2, 2 + 3 * REPORT_PERIOD_NS // ms):
+        m.add(5 * ms + seq * ms, seq)
+        reports.append(m.report())
+    assert sum(r is not None for r in reports) >= 2, "the reports did not resume on the new clock"
+
+
 # A 1 kHz publisher of a small message.
 FAST_PUBLISHER = r"""
 import rclpy

@@ -149,13 +149,15 @@ class RateMonitor:
         ([100000000, 100000000, 100000000, 100000000, 100000000], 2)
         """
         gap = 1 if seq is None or self._seq is None else seq - self._seq
-        if self._first_ns is None or now_ns < self._first_ns or gap < 1:
+        if self._first_ns is None or now_ns < self._latest_ns or gap < 1:
             self._first_ns = now_ns
+            self._reported_ns = None  # the reports start over on the new clock too
             self.intervals_ns.clear()
             self.lost.clear()
         else:
             span = now_ns - self._latest_ns
-            for i in range(gap):
+            # A gap wider than the window fills it: only its last window_size intervals count.
+            for i in range(max(0, gap - self.window_size), gap):
                 self.intervals_ns.append((span * (i + 1)) // gap - (span * i) // gap)
                 self.lost.append(1 if i else 0)
         self._latest_ns = now_ns
@@ -196,10 +198,10 @@ def main(args: argparse.Namespace) -> int:
         if session.node.count_publishers(topic) == 1:
             def on_message(_serialized, info):  # the publisher's send time and number (DDS message info)
                 seq, sent = info.get("publication_sequence_number"), info.get("source_timestamp")
-                if seq is None or not sent:
-                    monitor.add(clock_ns())
-                else:
+                if seq is not None and sent:
                     monitor.add(sent, seq)
+                # else: without its number and send time the message is left out; its
+                # neighbours' numbers span it (never mix the send and the receive clock)
         else:
             def on_message(_serialized):
                 monitor.add(clock_ns())
