@@ -50,6 +50,7 @@ import threading
 import time
 from pathlib import Path
 
+from dualarm_sim.cli import command
 from dualarm_sim.recordings.metadata import RUN_INFO_KEY
 
 from .runtime.rcl import SubscriptionWaitSet, taker
@@ -335,10 +336,10 @@ class Recorder:
 def _parse(argv):
     from dualarm_sim.cli import parser
 
-    ap = parser("python -m dualarm_ros.record", __doc__.split("\n")[0],
-                ["python -m dualarm_ros.record out/bag --ros-args -p use_sim_time:=true",
-                 "python -m dualarm_ros.record out/bag --topics /joint_states /parameter_events",
-                 "python -m dualarm_ros.record --repair out/bag"])
+    ap = parser("dualarm-record", __doc__.split("\n")[0],
+                ["dualarm-record out/bag --ros-args -p use_sim_time:=true",
+                 "dualarm-record out/bag --topics /joint_states /parameter_events",
+                 "dualarm-record --repair out/bag"])
     ap.add_argument("dir", nargs="?", type=Path, metavar="DIR",
                     help="bag directory to create (must not exist or be empty)")
     ap.add_argument("--topics", nargs="+", metavar="T",
@@ -356,6 +357,7 @@ def _parse(argv):
     return ap.parse_args(argv)
 
 
+@command
 def main(argv=None) -> int:
     from .runtime.arguments import split_ros_args
 

@@ -80,6 +80,8 @@ def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE) -> list[float
     The default threshold is 2 % of the paper's 0.3 m amplitude (6 mm).
     """
     t = np.asarray(t)
+    if t.size == 0:  # no tick: nothing settled or not
+        return [float("nan")] * (np.asarray(e).shape[1] if np.asarray(e).ndim == 2 else 1)
     out = []
     for col in np.abs(np.asarray(e)).T:
         above = np.nonzero(col > threshold)[0]
@@ -123,17 +125,18 @@ def internal_force_error(t, e_FI, t0: float = 1.0) -> tuple[float, float]:
 
 
 def chattering(tau) -> float:
-    """Mean |tau(k) - tau(k-1)| per step and joint (N*m): how much the command chatters."""
-    tau = np.asarray(tau).reshape(len(tau), -1)
-    if tau.shape[0] < 2:
-        return 0.0
-    return float(np.mean(np.abs(np.diff(tau, axis=0))))
+    """Mean |tau(k) - tau(k-1)| per step and joint (N*m): how much the command chatters;
+    NaN for fewer than two ticks (no step to difference)."""
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape[0] < 2 or tau.size == 0:
+        return float("nan")
+    return float(np.mean(np.abs(np.diff(tau.reshape(len(tau), -1), axis=0))))
 
 
 def control_effort(tau) -> float:
-    """RMS joint torque over the run and all joints (N*m)."""
+    """RMS joint torque over the run and all joints (N*m); NaN for a run without a tick."""
     tau = np.asarray(tau)
-    return float(np.sqrt(np.mean(tau ** 2))) if tau.size else 0.0
+    return float(np.sqrt(np.mean(tau ** 2))) if tau.size else float("nan")
 
 
 def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
@@ -153,6 +156,67 @@ def summarize(t, e, e_FI, tau, t0: float = 1.0) -> dict:
 def summarize_arrays(run, t0: float = 1.0) -> dict:
     """:func:`summarize` of a run's arrays (:class:`~dualarm_sim.run_arrays.RunArrays`)."""
     return summarize(run.t, run.e, run.e_FI, run.tau, t0)
+def why_absent(key: str, duration_s: float) -> str:
+    """Why the figure ``key`` of a run of ``duration_s`` seconds is None: the part of a run
+    it needs, which a short run does not have.
+
+    >>> why_absent("mse", 0.5)
+    'absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run'
+    >>> why_absent("internal_force_error_rms_N", 1.0)
+    'absent: no tick from t = 1 s on in a 1 s run'
+    """
+    if key == "mse_after_1s":
+        return f"absent: no paper instant after t = 1 s (t = 4, ..., 28 s) in a {duration_s:g} s run"
+    if key.startswith("mse") or key == "error_at_1s_m":
+        return f"absent: no paper instant (t = 1, 4, ..., 28 s) in a {duration_s:g} s run"
+    if key == "rmse_m" or key.startswith("internal_force_error"):
+        return f"absent: no tick from t = 1 s on in a {duration_s:g} s run"
+    if key == "chattering_Nm":
+        return f"absent: fewer than two ticks in a {duration_s:g} s run"
+    if key in ("settling_time_s", "effort_rms_Nm"):
+        return f"absent: no tick in a {duration_s:g} s run"
+    return f"absent in a {duration_s:g} s run"
+
+
+#: The figures a short run may lack, in the order the reports print them.
+SHORT_RUN_FIGURES = ("mse", "error_at_1s_m", "mse_after_1s", "rmse_m", "settling_time_s",
+                     "internal_force_error_rms_N", "internal_force_error_max_N", "chattering_Nm", "effort_rms_Nm")
+
+
+def absent_note(runs, duration_s: float) -> str | None:
+    """One line saying why the figures of :data:`SHORT_RUN_FIGURES` that a report prints as
+    ``-`` are absent from runs that did not diverge, or None when none is.
+
+    >>> absent_note([{"mse": [None, None], "rmse_m": [1e-5, 1e-5], "diverged": False}], 0.5)
+    'A `-` of a run that did not diverge: mse absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run.'
+    """
+    def none(v):
+        return v is None or (isinstance(v, (list, tuple)) and None in v)
+
+    runs = [m for m in runs if not m.get("diverged")]
+    keys = [k for k in SHORT_RUN_FIGURES if any(k in m and none(m[k]) for m in runs)]
+    if not keys:
+        return None
+    return "A `-` of a run that did not diverge: " + "; ".join(f"{k} {why_absent(k, duration_s)}" for k in keys) + "."
+
+
+def figure_text(m: dict, keys, units: str) -> str:
+    """Figures ``keys`` of the metrics ``m`` as one report cell (``a, b units``, several keys
+    joined by `` / ``), or, when one is None, :func:`why_absent` it.
+
+    >>> figure_text({"mse": [2.4e-10, 2.2e-10]}, ["mse"], "m^2")
+    '2.4e-10, 2.2e-10 m^2'
+    >>> figure_text({"mse": [None, None], "duration_s": 0.5}, ["mse"], "m^2")
+    'absent: no paper instant (t = 1, 4, ..., 28 s) in a 0.5 s run'
+    """
+    parts = []
+    for key in keys:
+        v = m.get(key)
+        vals = v if isinstance(v, (list, tuple)) else [v]
+        if not vals or any(x is None or (isinstance(x, float) and not np.isfinite(x)) for x in vals):
+            return why_absent(key, float(m.get("duration_s") or 0.0))
+        parts.append(", ".join(f"{x:.3g}" for x in vals))
+    return " / ".join(parts) + f" {units}"
 
 
 def _finite_or_none(v):

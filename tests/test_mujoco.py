@@ -26,8 +26,8 @@ NO_FRICTION = {"friction.viscous": 0.0, "friction.coulomb": 0.0}
 @pytest.mark.parametrize("name", ["paper", "three_arms"])
 def test_the_mjcf_is_the_cell_of_the_scenario(name, tmp_path):
     sc = load_scenario(name)
+    assert export_main(["mjcf", "--scenario", name, "-o", str(tmp_path)]) == 0
     out = tmp_path / "cell.xml"
-    assert export_main(["mjcf", "--scenario", name, "-o", str(out)]) == 0
     m = mujoco.MjModel.from_xml_path(str(out))
     k = sc.k
     assert (m.nq, m.nv, m.neq) == (2 * k + 2, 2 * k + 2, k)
@@ -117,8 +117,8 @@ def test_a_users_mjcf_with_a_heavier_link_runs_closed_loop_and_reports_the_grasp
 
     from dualarm_sim.run import main as run_main
 
-    cell = tmp_path / "cell.xml"
-    assert export_main(["mjcf", "--scenario", "paper", "-o", str(cell)]) == 0
+    assert export_main(["mjcf", "--scenario", "paper", "-o", str(tmp_path / "export")]) == 0
+    cell = tmp_path / "export" / "cell.xml"
     xml = cell.read_text()
     link = xml.index('<body name="arm1_link2"')
     mine = tmp_path / "heavier.xml"  # arm 1's distal link: 1.0 -> 1.5 kg
@@ -205,12 +205,13 @@ def test_on_soft_grasps_the_error_is_the_sag_the_encoders_cannot_see():
 
 
 def test_export_refuses_a_bad_setting_in_one_line_and_writes_nothing(tmp_path, capsys):
-    out = tmp_path / "cell.xml"
+    out = tmp_path / "export"
     assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=-0.01", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "plant.solref_timeconst = -0.01" in err[0] and "(0, 1] s" in err[0]
-    assert not out.exists()
+    assert not (out / "cell.xml").exists()
     # a setting that is valid goes into the file MuJoCo reads
     assert export_main(["mjcf", "--scenario", "paper", "--set", "plant.solref_timeconst=0.02", "-o", str(out)]) == 0
+    out = out / "cell.xml"
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.eq_solref[0][0] == pytest.approx(0.02)

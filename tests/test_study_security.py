@@ -138,7 +138,7 @@ def test_a_scheduler_that_would_let_others_run_code_is_one_line_before_anything_
     (tmp_path / "spec.yaml").write_text(SPEC)
     (tmp_path / "c.pem").write_text("not a certificate\n")
     try:
-        code = main(["spec.yaml", "--out", "o", *args])
+        code = main(["spec.yaml", "-o", "o", *args])
     except SystemExit as stop:  # argparse's usage error
         code = stop.code
     err = capsys.readouterr().err.strip().splitlines()
@@ -153,7 +153,7 @@ def test_insecure_prints_what_it_allows_then_tries_the_plain_scheduler(tmp_path,
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     (tmp_path / "spec.yaml").write_text(SPEC)
-    code = main([str(tmp_path / "spec.yaml"), "--out", str(tmp_path / "o"), "--scheduler", f"tcp://0.0.0.0:{port}",
+    code = main([str(tmp_path / "spec.yaml"), "-o", str(tmp_path / "o"), "--scheduler", f"tcp://0.0.0.0:{port}",
                  "--insecure", "--connect-timeout", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err[0] == f"study: --insecure: tcp://0.0.0.0:{port} without TLS: {PLAIN_RISK}", err

@@ -277,6 +277,78 @@ def test_hz_prints_the_two_line_report(publisher):
         assert 1 <= int(m.group(1)) <= 5          # --window bounds the statistics window
 
 
+def test_the_rate_monitor_counts_a_gap_by_sequence_numbers_and_starts_over_on_a_clock_that_goes_back():
+    from dualarm_ros.topic.hz import REPORT_PERIOD_NS, RateMonitor
+
+    m = RateMonitor(window_size=50)
+    ms = 1_000_000
+    for seq in range(1, 1001):                     # 1 kHz for 1 s
+        m.add(seq * ms, seq)
+    m.report()                                     # the first report is due a period later
+    m.add(1000 * ms + 10 * 1000 * ms, 11000)       # 10 s later, 9999 missed: a gap far wider than the window
+    assert len(m.intervals_ns) == 50 and sum(m.intervals_ns) == 50 * ms and sum(m.lost) == 50
+    text = m.report()
+    assert text.startswith("average rate: 1000.000") and "\tlost: 50 of 50 messages" in text, text
+    m.add(5 * ms, 1)                               # the clock went back (another publisher): start over
+    assert not m.intervals_ns and m.report() is None
+    reports = []
+    for seq in range(2, 2 + 3 * REPORT_PERIOD_NS // ms):
+        m.add(5 * ms + seq * ms, seq)
+        reports.append(m.report())
+    assert sum(r is not None for r in reports) >= 2, "the reports did not resume on the new clock"
+
+
+# A 1 kHz publisher of a small message.
+FAST_PUBLISHER = r"""
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from std_msgs.msg import Int32
+rclpy.init()
+node = rclpy.create_node('topic_tool_fast_pub')
+pub = node.create_publisher(Int32, '/fast', 10)
+msg = Int32()
+node.create_timer(0.001, lambda: pub.publish(msg))
+print('ready', flush=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+LOST_LINE = re.compile(r"^\tlost: (\d+) of (\d+) messages in the window \([0-9.e+-]+ %\), by the publisher's "
+                       r"sequence numbers$")
+
+
+@pytest.mark.ros
+def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
+    """The tool stopped for 1.5 s (SIGSTOP: its queue of 100 overflows) misses hundreds of a
+    1 kHz stream: a report says how many, by the publisher's sequence numbers, and the rate
+    stays the publisher's (from its send times) instead of falling with the misses."""
+    pub = Child([sys.executable, "-c", FAST_PUBLISHER], ros_env)
+    hz = None
+    try:
+        pub.wait_line(r"^ready$", timeout=15)
+        hz = Child(TOOL + ["hz", "/fast", "--window", "100000"], ros_env)
+        hz.wait_line(r"^\tmin: ", timeout=30)
+        hz.proc.send_signal(signal.SIGSTOP)
+        time.sleep(1.5)   # not a timing assertion: any stop longer than the queue's 100 ms loses messages
+        hz.proc.send_signal(signal.SIGCONT)
+        lost = LOST_LINE.match(hz.wait_line(r"^\tlost: ", timeout=30).rstrip("\n"))
+        assert lost, hz.out_lines[-3:]
+        n_lost, window = int(lost.group(1)), int(lost.group(2))
+        assert 100 <= n_lost < window, hz.out_lines[-3:]
+        rate = float(hz.out_lines[-3].split(": ")[1])
+        # Receive times would give at most (window - n_lost) messages over the span; the
+        # publisher's numbers give every interval it sent.
+        stats = STATS_LINE.match(hz.out_lines[-2].rstrip("\n"))
+        assert stats and int(stats.group(1)) == window, hz.out_lines[-3:]
+        assert rate > 100.0, hz.out_lines[-3:]
+    finally:
+        if hz is not None:
+            hz.proc.send_signal(signal.SIGCONT)
+            hz.stop()
+        pub.stop()
+
+
 @pytest.mark.ros
 def test_hz_without_publisher_gives_up_after_timeout(ros_env):
     r = tool(ros_env, "hz", "/no_such_topic", "--count", "1", "--timeout", "1")

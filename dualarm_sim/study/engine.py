@@ -27,7 +27,7 @@ import signal
 import uuid
 from typing import Callable, Iterator
 
-from ..errors import DualarmError
+from ..errors import DualarmError, needs_extra
 from ..params import Scenario
 from .results import error_rows, run_one
 from .security import local_security, scheduler_security
@@ -69,12 +69,28 @@ def batch_size(n_runs: int, threads: int) -> int:
     return max(1, min(MAX_BATCH, math.ceil(n_runs / (4 * max(1, threads)))))
 
 
+def available() -> bool:
+    """Whether dask.distributed (the ``study`` extra) is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("distributed") is not None
+
+
+def execute_here(base: Scenario, todo: list[tuple[int, dict]], batch: int,
+                 on_rows: Callable[[list[dict]], None]) -> int:
+    """Run ``todo`` in this process, one batch after another, without Dask: the same rows
+    as on a cluster, on one core. Returns 0 (no run is ever cancelled here)."""
+    for i in range(0, len(todo), batch):
+        on_rows(run_batch(base, todo[i:i + batch]))
+    return 0
+
+
 def _distributed():
     try:
         import distributed
     except ImportError as err:
-        raise EngineError(f"the study engine needs dask.distributed ({err}): allowed an install with "
-                          f"the study extra, pip install -e '.[study]'") from None
+        raise EngineError(needs_extra("a study's engine (dask.distributed)", "study")
+                          + f" ({err}); a single run, --run N, needs no extra") from None
     return distributed
 
 
