@@ -157,7 +157,7 @@ def test_a_child_that_dies_during_start_up_stops_the_run_with_its_reason(ros_env
     assert out.returncode != 0
     assert "Traceback" not in out.stderr, out.stderr
     assert "exited with code 2 during start-up; it said:" in out.stderr, out.stderr
-    assert "'lockstep' to 'maybe'" in out.stderr, out.stderr
+    assert "lockstep = 'maybe' is not a boolean" in out.stderr, out.stderr
 
 
 @pytest.fixture
