@@ -22,7 +22,7 @@ import sys
 import time
 
 from dualarm_sim import cli
-from dualarm_sim.metrics import distribution
+from dualarm_sim.analysis.metrics import distribution
 
 
 def _qos(depth: int):

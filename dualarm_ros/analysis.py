@@ -4,7 +4,7 @@ The one-bag library under ``python -m dualarm_ros.analyze`` (:mod:`dualarm_ros.a
 command) and :mod:`dualarm_ros.compare` (several runs side by side), both of which use it.
 
 Decodes the bag without ROS (:mod:`dualarm_sim.recordings`: the definitions the bag stores)
-and lays the streams out on the control ticks the way :func:`dualarm_sim.simulate.simulate`
+and lays the streams out on the control ticks the way :func:`dualarm_sim.simulation.simulator.simulate`
 does (:func:`dualarm_sim.recordings.streams.run_arrays`):
 
 - ``x`` (object position) from ``/object/state``, ``x_d`` from the ``/reference/trajectory``
@@ -20,7 +20,7 @@ difference), unless ``--dt`` gives it. Plant time 0 is the recording's epoch
 their times: plant time (the event's stamp minus the epoch) when the bag holds the
 reference, else bag time (log time minus the bag's start).
 
-The metrics are :func:`dualarm_sim.metrics.summarize` (MSE at the paper's instants,
+The metrics are :func:`dualarm_sim.analysis.metrics.summarize` (MSE at the paper's instants,
 settling, RMSE, internal-force error, chattering, effort), under the keys of the
 reproduction's per-scenario summary. Loop timing uses the DDS times the recorder kept: the
 controller period is the spacing of the commands' publish times, the state-to-command
@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import percentile, summarize_arrays
+from dualarm_sim.analysis.metrics import percentile, summarize_arrays
 from dualarm_sim.recordings.cdr import stamp_ns
 from dualarm_sim.recordings.metadata import RECORDER_STATS_KEY
 from dualarm_sim.recordings.reader import Recording, parameter_value, read_recording
@@ -163,7 +163,7 @@ def _finite(v):
 
 
 def analyze(bag, dt: float | None = None):
-    """(summary, :class:`~dualarm_sim.run_arrays.RunArrays`, :class:`~dualarm_sim.recordings.reader.Recording`)
+    """(summary, :class:`~dualarm_sim.analysis.run_arrays.RunArrays`, :class:`~dualarm_sim.recordings.reader.Recording`)
     of the bag at ``bag`` (a directory or one ``.mcap``).
 
     ``dt`` (s) overrides the control period found in the bag
@@ -273,7 +273,7 @@ def markdown(s: dict) -> str:
              f"{s['ticks']} control ticks ({s['duration_s']:g} s of plant time, dt {s['dt_s'] * 1e3:g} ms "
              f"from {s.get('dt_source', '--dt')}); "
              f"{s['bag_message_count']} messages over {s['bag_duration_s']:.3f} s of log time.", "",
-             "## Metrics (dualarm_sim.metrics)", "", "| metric | value |", "|---|---|"]
+             "## Metrics (dualarm_sim.analysis.metrics)", "", "| metric | value |", "|---|---|"]
     for key in ("mse", "settling_time_s", "rmse_m", "internal_force_error_rms_N", "internal_force_error_max_N",
                 "chattering_Nm", "effort_rms_Nm"):
         if key in s:

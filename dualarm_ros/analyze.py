@@ -2,7 +2,7 @@
 
 One bag is analysed by :mod:`dualarm_ros.analysis` (metrics, loop timing, message loss).
 Writes (``DIR`` defaults to a new ``out/analyze/<date>_<time>``) ``DIR/summary.json``, ``DIR/summary.md``, the paper's Figs. 3-6 (PNG,
-:func:`dualarm_sim.figures.paper_figures`) and one CSV per topic (``DIR/csv/``).
+:func:`dualarm_sim.drawing.figures.paper_figures`) and one CSV per topic (``DIR/csv/``).
 
 Several runs (bags, offline runs of ``python -m dualarm_sim.run``, ``run_all --output``
 directories, in any mix) are compared instead: :mod:`dualarm_ros.compare`.
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from dualarm_sim.cli import command, output_dir, wrote
-from dualarm_sim.metrics import figure_text
+from dualarm_sim.analysis.metrics import figure_text
 
 from .analysis import analyze, format_change, format_value, markdown, write_csvs
 from .compare import compare, kind_of
@@ -102,7 +102,7 @@ def _main(ap, args) -> int:
     (out / "summary.md").write_text(markdown(summary))
     written = ["summary.json", "summary.md"]
     if not args.no_figures and arr.size:
-        from dualarm_sim.figures import paper_figures
+        from dualarm_sim.drawing.figures import paper_figures
 
         written += [p.name for p in paper_figures({"recorded": arr}, out)]
     if not args.no_csv:

@@ -1,7 +1,7 @@
 """A recorded run as an animation: ``python -m dualarm_ros.analyze BAG --animate``.
 
-The scenes are the library's (:func:`dualarm_sim.scene.scene_at`, drawn by
-:func:`dualarm_sim.animation.animate`, the same drawing ``reproduce --animate`` uses), made
+The scenes are the library's (:func:`dualarm_sim.drawing.scene.scene_at`, drawn by
+:func:`dualarm_sim.drawing.animation.animate`, the same drawing ``reproduce --animate`` uses), made
 from the recorded ``/joint_states``, ``/arm<i>/wrench`` and reference. The geometry is the
 scenario the plant ran (:func:`dualarm_sim.recordings.scenario.recorded_scenario` of
 ``/plant``: its declared parameters, else run_all's record, else ``--scenario``).
@@ -16,9 +16,9 @@ from dualarm_sim.recordings.streams import streams
 
 
 def scenes_of_bag(rec, arr, model, dt: float, idx) -> list:
-    """Scenes at the analysed ticks ``arr.ticks[idx]`` (a :class:`~dualarm_sim.run_arrays.RunArrays`
+    """Scenes at the analysed ticks ``arr.ticks[idx]`` (a :class:`~dualarm_sim.analysis.run_arrays.RunArrays`
     of ``rec``)."""
-    from dualarm_sim.scene import scene_at
+    from dualarm_sim.drawing.scene import scene_at
 
     k = model.k
     st = streams(rec, k, dt, rec.epoch_ns())
@@ -39,10 +39,10 @@ def scenes_of_bag(rec, arr, model, dt: float, idx) -> list:
 
 
 def animate_bag(rec, arr, dt: float, out_path, scenario_name: str = "paper") -> dict:
-    """Write the animation of an analysed bag; returns :func:`dualarm_sim.animation.animate`'s figures."""
-    from dualarm_sim.animation import animate, frame_indices
-    from dualarm_sim.model import MultiArmSystem
-    from dualarm_sim.scene import object_box
+    """Write the animation of an analysed bag; returns :func:`dualarm_sim.drawing.animation.animate`'s figures."""
+    from dualarm_sim.drawing.animation import animate, frame_indices
+    from dualarm_sim.model.chain import MultiArmSystem
+    from dualarm_sim.drawing.scene import object_box
 
     rs = recorded_scenario(rec, "/plant", scenario_name)
     sc = rs.scenario

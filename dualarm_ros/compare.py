@@ -5,14 +5,14 @@ A run is any of:
 - a bag (a directory or one ``.mcap`` file), analysed as alone
   (:func:`dualarm_ros.analysis.analyze`);
 - an offline run, the directory ``python -m dualarm_sim.run`` writes
-  (:mod:`dualarm_sim.runfile`);
+  (:mod:`dualarm_sim.analysis.runfile`);
 - a live run's outputs, the directory ``run_all --output`` writes (``summary.json`` and
   ``run.npz``: the tracking and internal-force errors and the torques per plant tick; x_d
   and F_Id are evaluated again from the scenario the summary records).
 
-Each becomes a :class:`~dualarm_sim.run_arrays.RunArrays`. The comparison is one table with
+Each becomes a :class:`~dualarm_sim.analysis.run_arrays.RunArrays`. The comparison is one table with
 a column per run (``compare.md``, ``compare.json``) and the paper's figures with every run
-overlaid (:func:`dualarm_sim.figures.paper_figures`). A run is named after its directory,
+overlaid (:func:`dualarm_sim.drawing.figures.paper_figures`). A run is named after its directory,
 its scenario, what differs from it and its clock; a bag's scenario is the recording's
 (:func:`dualarm_sim.recordings.scenario.recorded_scenario`).
 """
@@ -24,8 +24,8 @@ from pathlib import Path
 
 from dualarm_sim.recordings.paths import looks_like_bag
 from dualarm_sim.recordings.scenario import recorded_scenario
-from dualarm_sim.run_arrays import RunArrays
-from dualarm_sim.metrics import absent_note
+from dualarm_sim.analysis.run_arrays import RunArrays
+from dualarm_sim.analysis.metrics import absent_note
 
 #: The rows of the table: the summary's figures of merit, then loss and timing.
 ROWS = (("mse", "m^2 (x, y) at the paper's instants"), ("settling_time_s", "s (x, y)"),
@@ -57,7 +57,7 @@ def _cell(v) -> str:
 
 def kind_of(path: Path) -> str | None:
     """``"offline"`` (dualarm_sim.run), ``"run_all"`` (its ``--output``), ``"bag"`` or None."""
-    from dualarm_sim.runfile import is_result
+    from dualarm_sim.analysis.runfile import is_result
 
     path = Path(path)
     if is_result(path):
@@ -68,8 +68,8 @@ def kind_of(path: Path) -> str | None:
 
 
 def load_offline(path: Path) -> tuple[str, dict, RunArrays]:
-    """(label, summary, arrays) of a run directory of :mod:`dualarm_sim.runfile`."""
-    from dualarm_sim.runfile import load_result, read_summary
+    """(label, summary, arrays) of a run directory of :mod:`dualarm_sim.analysis.runfile`."""
+    from dualarm_sim.analysis.runfile import load_result, read_summary
 
     summary = read_summary(path)
     scenario = summary.get("scenario")
@@ -80,8 +80,8 @@ def load_offline(path: Path) -> tuple[str, dict, RunArrays]:
 
 def load_run_all(path: Path) -> tuple[str, dict, RunArrays]:
     """(label, summary, arrays) of a ``run_all --output`` directory."""
-    from dualarm_sim.params import scenario_from_dict
-    from dualarm_sim.reference import Reference
+    from dualarm_sim.params.scenario import scenario_from_dict
+    from dualarm_sim.reference.trajectory import Reference
 
     summary = json.loads((Path(path) / "summary.json").read_text())
     sc = scenario_from_dict(summary["scenario_values"], "run_all")
@@ -126,7 +126,7 @@ def compare(runs_in: list[Path], out: Path, dt=None, figures: bool = True) -> di
     (out / "compare.md").write_text("\n".join(lines) + "\n")
     written = ["compare.json", "compare.md"]
     if figures and all(a.size for a in arrays.values()):
-        from dualarm_sim.figures import paper_figures
+        from dualarm_sim.drawing.figures import paper_figures
 
         written += [p.name for p in paper_figures(arrays, out)]
     return {"labels": labels, "table": table, "written": written, "text": "\n".join(lines)}

@@ -3,7 +3,7 @@
 Starts ``plant``, ``controller`` and ``reference`` (and, with ``--record DIR``, the
 recorder) as child processes of ``sys.executable``, prints a progress line about once a
 second (plant time, tracking error, internal-force error, controller rate), and at the
-end a summary with the same metrics as ``dualarm_sim`` (``dualarm_sim.metrics``).
+end a summary with the same metrics as ``dualarm_sim`` (``dualarm_sim.analysis.metrics``).
 
 - ``--clock wall`` (default): real time. All nodes share one epoch (plant time 0 on the
   wall clock), chosen a moment after start-up.
@@ -19,7 +19,7 @@ DDS discovery stays on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) un
 ``--discovery subnet`` is given. Ctrl-C or SIGTERM stops every child cleanly.
 
 Before anything starts, the scenario, the ``--params-file`` and every ``--set`` are checked
-against the one schema (:mod:`dualarm_sim.params`), and ``--record DIR`` must be a new or
+against the one schema (:mod:`dualarm_sim.params.scenario`), and ``--record DIR`` must be a new or
 empty, writable directory: each error is one line naming the parameter, its value, units
 and allowed range (a misspelt name gets the nearest valid names), and run_all exits with
 code 2. A child that dies makes the launcher stop the others and exit non-zero, naming
@@ -49,9 +49,9 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from dualarm_sim.cli import OutputError, add_duration, add_output, add_scenario, command, parser, resolve_output
-from dualarm_sim.engines import engine_error
+from dualarm_sim.model.engines import engine_error
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import check_overrides, load_scenario, parameter_names, parse_override, suggest
+from dualarm_sim.params.scenario import check_overrides, load_scenario, parameter_names, parse_override, suggest
 
 from .bag.metadata import RUN_INFO_ENV
 from .launch.children import (NODES, OBSERVERS, child_env, lower_priority, build_env, collected_path, compose_command, cpu_percent,
@@ -520,15 +520,15 @@ def main(argv=None) -> int:
 
 def run_figures(out: Path, sc, arrays, clock: str) -> list[str]:
     """Figs. 3-4 and one internal-force figure per arm of the collected ``arrays`` (a
-    :class:`~dualarm_sim.run_arrays.RunArrays`; x and F_Id rebuilt from the scenario's
+    :class:`~dualarm_sim.analysis.run_arrays.RunArrays`; x and F_Id rebuilt from the scenario's
     reference), beside the summary in ``out``; the names written. Without matplotlib, one
     line that names the extra, and no figure."""
     if not arrays.size:
         return []
-    from dualarm_sim.reference import Reference
+    from dualarm_sim.reference.trajectory import Reference
 
     try:
-        from dualarm_sim.figures import figure_info, paper_figures
+        from dualarm_sim.drawing.figures import figure_info, paper_figures
     except ImportError as err:
         print(f"run_all: no figures ({err})", file=sys.stderr)
         return []
@@ -545,8 +545,8 @@ def warm_kernels(sc) -> None:
 
     if not jit.ENABLED:
         return
-    from dualarm_sim.controller import make_controller
-    from dualarm_sim.model import MultiArmSystem
+    from dualarm_sim.control.controllers import make_controller
+    from dualarm_sim.model.chain import MultiArmSystem
 
     t0 = time.monotonic()
     MultiArmSystem.from_scenario(sc, compiled=True).warm_up(tuple(float(v) for v in sc.initial.x))

@@ -10,11 +10,11 @@ them, on the first run in a checkout); its wall time is reported as ``warmup_s``
 from the timed runs. The figures are written to ``DIR/sim.json`` (default: a new
 ``out/bench/<date>_<time>``).
 
-Then each engine of ``plant.engine`` (:mod:`dualarm_sim.engines`) on its own: the plant's
+Then each engine of ``plant.engine`` (:mod:`dualarm_sim.model.engines`) on its own: the plant's
 cost per 1 ms of plant time (``step`` and ``measure`` of one control period, replaying the
 controller's torques of a 1 s run, median of the runs), and the real-time factor of an
 offline run of ``--duration`` on it through the plant interface's loop
-(:mod:`dualarm_sim.plant_loop`, the controller in Python: what a MuJoCo run takes),
+(:mod:`dualarm_sim.simulation.plant_loop`, the controller in Python: what a MuJoCo run takes),
 ``engines`` in sim.json. Without MuJoCo its line names the extra to install.
 """
 
@@ -26,11 +26,11 @@ import statistics
 import sys
 import time
 
-from . import cli, jit
-from .controller import FuzzySlidingModeController, make_controller
-from .errors import DualarmError
-from .params import load_scenario
-from .simulate import simulate
+from dualarm_sim import cli, jit
+from dualarm_sim.control.controllers import FuzzySlidingModeController, make_controller
+from dualarm_sim.errors import DualarmError
+from dualarm_sim.params.scenario import load_scenario
+from dualarm_sim.simulation.simulator import simulate
 
 
 #: The examples at the end of ``--help``.
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="time the Python loop with the plant and the controller in Python "
                          "(simulate(..., compiled=False)), not the compiled loop numba gives")
     ap.add_argument("--study", action="store_true", help="instead: simulated seconds per wall second of a small "
-                    "study on 1 and 2 local Dask workers, and their ratio (dualarm_sim.study.bench; DIR/study.json)")
+                    "study on 1 and 2 local Dask workers, and their ratio (dualarm_sim.experiments.study.bench; DIR/study.json)")
     return ap
 
 
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.study:
-        from .study.bench import main as study_bench
+        from dualarm_sim.experiments.study.bench import main as study_bench
 
         cli.output_dir(ap, args)
         return study_bench(args)
@@ -134,8 +134,8 @@ def _loop_figures(sc, repeat: int, steps: int, duration: float, compiled: bool |
 def engine_figures(sc, repeat: int) -> dict:
     """Per engine: the plant's microseconds per 1 ms of plant time, and the real-time factor of
     an offline run of ``sc.sim.duration`` through the plant loop (once: a MuJoCo run is long)."""
-    from .engines import engine_error, make_plant
-    from .plant_loop import simulate_plant
+    from dualarm_sim.model.engines import engine_error, make_plant
+    from dualarm_sim.simulation.plant_loop import simulate_plant
 
     dt = sc.sim.dt
     taus = simulate(sc.with_overrides({"sim.duration": min(1.0, sc.sim.duration)})).tau.tolist()

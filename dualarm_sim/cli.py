@@ -32,7 +32,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import DualarmError
+from dualarm_sim.errors import DualarmError
 
 #: Where every command writes when ``--output`` is not given: ``out/<what>/<date>_<time>``.
 OUTPUT_ROOT = Path("out")
@@ -191,7 +191,7 @@ def wrote(what: str, path: Path) -> str:
 
 
 def _duration_spec():
-    from .params import SimParams
+    from dualarm_sim.params.scenario import SimParams
 
     f = SimParams.__dataclass_fields__["duration"]
     return f.metadata["spec"], f.default
@@ -207,8 +207,8 @@ def duration(text: str) -> float:
     ...
     argparse.ArgumentTypeError: sim.duration = 0.0 is out of range: allowed (0, 3600] s
     """
-    from .errors import ParameterError
-    from .schema import check_value
+    from dualarm_sim.errors import ParameterError
+    from dualarm_sim.params.schema import check_value
 
     spec, default = _duration_spec()
     try:
@@ -239,7 +239,7 @@ class _Scenario(argparse.Action):
 
 def scenario_list() -> str:
     """The bundled scenarios, a line each: name and the first sentence of its description."""
-    from .params import bundled_scenarios, load_scenario
+    from dualarm_sim.params.scenario import bundled_scenarios, load_scenario
 
     lines = ["bundled scenarios (--scenario NAME; or a scenario YAML file, config/scenarios/ for the layout):"]
     for name in bundled_scenarios():
@@ -253,7 +253,7 @@ def scenario_list() -> str:
 
 def add_scenario(ap: argparse.ArgumentParser, default: str = "paper", help: str | None = None) -> None:
     """``--scenario NAME|PATH``, its help naming the bundled scenarios; alone, it lists them."""
-    from .params import bundled_scenarios
+    from dualarm_sim.params.scenario import bundled_scenarios
 
     text = help or "a bundled scenario (" + ", ".join(bundled_scenarios()) + ") or a scenario YAML file"
     ap.add_argument("--scenario", nargs="?", default=default, action=_Scenario, metavar="NAME|PATH",

@@ -51,7 +51,7 @@ class SimulationDiverged(DualarmError):
     cause : str
         What happened, in words.
     result : object or None
-        The partial :class:`~dualarm_sim.simulate.SimResult` up to that time, if any.
+        The partial :class:`~dualarm_sim.simulation.simulator.SimResult` up to that time, if any.
     """
 
     def __init__(self, time: float, cause: str, result=None):

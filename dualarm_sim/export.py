@@ -1,6 +1,6 @@
 """``python -m dualarm_sim.export``: a scenario's cell in another tool's format.
 
-``mjcf`` writes the cell as MuJoCo's MJCF (:mod:`dualarm_sim.mjcf`): open it in MuJoCo's
+``mjcf`` writes the cell as MuJoCo's MJCF (:mod:`dualarm_sim.model.mjcf`): open it in MuJoCo's
 viewer (``python -m mujoco.viewer --mjcf cell.xml``), or pass it back as ``plant.mjcf``
 after editing it (docs/mujoco.md names what the plant reads from it).
 """
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import sys
 
-from . import cli
-from .errors import DualarmError
-from .params import check_overrides, load_scenario, parse_override
+from dualarm_sim import cli
+from dualarm_sim.errors import DualarmError
+from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
 
 EXAMPLES = [
     "python -m dualarm_sim.export mjcf --scenario paper -o out/cell   # out/cell/cell.xml",
@@ -35,7 +35,7 @@ def build_parser():
 
 @cli.command
 def main(argv=None) -> int:
-    from .mjcf import cell_xml
+    from dualarm_sim.model.mjcf import cell_xml
 
     ap = build_parser()
     args = ap.parse_args(argv)

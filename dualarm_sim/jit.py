@@ -19,7 +19,7 @@ that compiles, or loads from the cache, on its first call): a process that only 
 Python form (the ROS nodes, ``graph.compiled_kernels`` false) never imports it.
 
 No environment variable turns compilation off: what runs compiled is an argument
-(``compiled=False`` of :func:`~dualarm_sim.simulate.simulate`, of the plant and of the
+(``compiled=False`` of :func:`~dualarm_sim.simulation.simulator.simulate`, of the plant and of the
 controllers), and ``python -m dualarm_sim.bench --python`` times the Python path.
 """
 
@@ -64,7 +64,7 @@ def _numba():
 
 def _cache_dir(user_dir: str) -> str:
     """Where the compiled kernels are cached: a directory named after a hash of this package's
-    sources, under ``NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``.
+    sources (every subpackage's too), under ``NUMBA_CACHE_DIR`` if set, else the package's ``__pycache__``.
 
     numba keys a cached kernel on its own file only, but a kernel compiles in the helpers
     it calls from other modules (the closed loop calls the controller's step, the plant's
@@ -77,7 +77,7 @@ def _cache_dir(user_dir: str) -> str:
 
     here = Path(__file__).resolve().parent
     digest = hashlib.sha1()
-    for path in sorted(here.glob("*.py")):
+    for path in sorted(here.rglob("*.py")):
         digest.update(path.read_bytes())
     name = f"numba-{digest.hexdigest()[:16]}"
     for base in ([user_dir] if user_dir else []) + [str(here / "__pycache__"),

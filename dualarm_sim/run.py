@@ -1,8 +1,8 @@
 """One offline closed-loop run: ``python -m dualarm_sim.run [--scenario S] [--set NAME=VALUE ...] [-o DIR]``.
 
 The library's counterpart of ``python -m dualarm_ros.run_all``, without ROS: it simulates
-the scenario (:func:`~dualarm_sim.simulate.simulate`), prints the figures of merit, and
-writes the run directory of :mod:`dualarm_sim.runfile` (``result.npz``, ``summary.json``)
+the scenario (:func:`~dualarm_sim.simulation.simulator.simulate`), prints the figures of merit, and
+writes the run directory of :mod:`dualarm_sim.analysis.runfile` (``result.npz``, ``summary.json``)
 and the paper's Figs. 3-6 to DIR (default ``out/sim``). A run that diverges is a result:
 it is saved up to the stop, the cause is printed and the exit code is 0. A bad scenario or
 override is one line per error and exit 2.
@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import sys
 
-from . import cli
-from .errors import DualarmError
-from .params import check_overrides, load_scenario, parse_override
+from dualarm_sim import cli
+from dualarm_sim.errors import DualarmError
+from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
@@ -43,9 +43,9 @@ def build_parser():
 
 @cli.command
 def main(argv=None) -> int:
-    from .metrics import figure_text, summarize_result
-    from .runfile import save_result
-    from .simulate import run_scenario
+    from dualarm_sim.analysis.metrics import figure_text, summarize_result
+    from dualarm_sim.analysis.runfile import save_result
+    from dualarm_sim.simulation.simulator import run_scenario
 
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -85,8 +85,8 @@ def main(argv=None) -> int:
               f"at the end {m['constraint_violation_end_m']:.3g} m ({m['engine']})")
     written = ["result.npz", "summary.json"]
     if not args.no_figures and res.t.size:
-        from .figures import figure_info, paper_figures
-        from .run_arrays import RunArrays
+        from dualarm_sim.drawing.figures import figure_info, paper_figures
+        from dualarm_sim.analysis.run_arrays import RunArrays
 
         written += [p.name for p in paper_figures({sc.name: RunArrays.from_result(res)}, out,
                                                    figure_info(sc, source=str(args.scenario)))]

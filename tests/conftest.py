@@ -2,7 +2,7 @@
 
 import pytest
 
-from dualarm_sim.params import ArmParams, load_scenario
+from dualarm_sim.params.scenario import ArmParams, load_scenario
 
 
 def three_arm(sc):

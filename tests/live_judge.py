@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_INSTANTS
+from dualarm_sim.analysis.metrics import PAPER_INSTANTS
 
 #: |e|^2 at each paper instant (m^2, per axis): the paper's claim is 5.8e-8 / 5e-9, ours 2.4e-10.
 MSE_MAX = 1e-8
@@ -32,8 +32,8 @@ OFFLINE_TOL_M = 1e-9
 
 @lru_cache(maxsize=4)
 def offline_e(scenario: str = "paper") -> np.ndarray:
-    from dualarm_sim.params import load_scenario
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.params.scenario import load_scenario
+    from dualarm_sim.simulation.simulator import simulate
 
     return np.asarray(simulate(load_scenario(scenario)).e)
 

@@ -9,7 +9,7 @@ the rest go. A token is claimed by renaming it, which only one process can do.
 import os
 import time
 
-import dualarm_sim.study.engine as engine
+import dualarm_sim.experiments.study.engine as engine
 
 # distributed imports a preload file more than once: wrap the original only.
 _run_batch = getattr(engine.run_batch, "ungated", engine.run_batch)

@@ -95,7 +95,7 @@ def _compare(bag, out):
 
 
 def _replay(bag, out):
-    from dualarm_sim.replay import main
+    from dualarm_sim.experiments.replay import main
     return main([str(bag), "-o", str(out / "r")])
 
 
@@ -340,7 +340,7 @@ def test_repair_refuses_a_directory_without_an_mcap(tmp_path, capsys):
 # ------------------------------------------------------------- real processes
 @pytest.mark.parametrize("argv", [
     ["dualarm_ros.analyze", "{bag}", "-o", "{out}"],
-    ["dualarm_sim.replay", "{bag}", "-o", "{out}"],
+    ["dualarm_sim.experiments.replay", "{bag}", "-o", "{out}"],
     ["dualarm_ros.bag", "info", "--verify", "{bag}"],
     ["dualarm_ros.bag", "play", "{bag}"],
 ], ids=["analyze", "replay", "info", "play"])

@@ -24,7 +24,7 @@ SCRIPTS = {target.split(":")[0]: name
            for name, target in tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"].items()}
 
 COMMANDS = [
-    ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_ros.bench"],
+    ["dualarm_sim.experiments.reproduce"], ["dualarm_sim.bench"], ["dualarm_ros.bench"],
     ["dualarm_ros.bench", "--lockstep"], ["benchmarks.late_ticks"],
     ["benchmarks.bench_publish"], ["dualarm_ros.perf.loop_floor"],
     ["dualarm_ros.perf.naive_baseline"], ["dualarm_ros.topic"], ["dualarm_ros.topic", "echo"],

@@ -25,16 +25,16 @@ FAST_RUN = ["--duration", "0.01"]
 
 #: Every command that takes --duration (its module and, for a verb, the verb).
 DURATION_COMMANDS = [
-    ["dualarm_sim.run"], ["dualarm_sim.reproduce"], ["dualarm_sim.bench"], ["dualarm_sim.crosscheck"],
-    ["dualarm_sim.on_mujoco"], ["dualarm_ros.run_all"], ["dualarm_ros.bench"], ["dualarm_ros.bench", "--lockstep"],
+    ["dualarm_sim.run"], ["dualarm_sim.experiments.reproduce"], ["dualarm_sim.bench"], ["dualarm_sim.experiments.crosscheck"],
+    ["dualarm_sim.experiments.on_mujoco"], ["dualarm_ros.run_all"], ["dualarm_ros.bench"], ["dualarm_ros.bench", "--lockstep"],
     ["dualarm_ros.perf.naive_baseline"], ["benchmarks.bench_publish"], ["benchmarks.late_ticks"],
     ["benchmarks.foxglove_client"], ["dualarm_ros.perf.loop_floor"],
 ]
 #: Commands with -o DIR, and arguments that make a run of them cheap.
 OUTPUT_COMMANDS = [
-    (["dualarm_sim.run"], FAST_RUN), (["dualarm_sim.reproduce"], FAST_RUN + ["--jobs", "1"]),
-    (["dualarm_sim.bench"], FAST_RUN + ["--repeat", "1"]), (["dualarm_sim.crosscheck"], FAST_RUN),
-    (["dualarm_sim.on_mujoco"], FAST_RUN), (["dualarm_sim.export"], ["mjcf"]),
+    (["dualarm_sim.run"], FAST_RUN), (["dualarm_sim.experiments.reproduce"], FAST_RUN + ["--jobs", "1"]),
+    (["dualarm_sim.bench"], FAST_RUN + ["--repeat", "1"]), (["dualarm_sim.experiments.crosscheck"], FAST_RUN),
+    (["dualarm_sim.experiments.on_mujoco"], FAST_RUN), (["dualarm_sim.export"], ["mjcf"]),
     (["dualarm_ros.run_all"], ["--clock", "sim", "--duration", "0.01"]),
     (["dualarm_ros.bench"], FAST_RUN), (["dualarm_ros.bench", "--lockstep"], FAST_RUN),
     (["dualarm_ros.foxglove.layout"], []),
@@ -157,18 +157,18 @@ def test_run_prints_a_figure_a_short_run_cannot_have_as_absent(duration, tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command, extra", [(["dualarm_sim.reproduce"], ["--jobs", "1"]),
+@pytest.mark.parametrize("command, extra", [(["dualarm_sim.experiments.reproduce"], ["--jobs", "1"]),
                                             (["dualarm_sim.bench"], ["--repeat", "1"]),
-                                            (["dualarm_sim.crosscheck"], []), (["dualarm_sim.on_mujoco"], [])],
+                                            (["dualarm_sim.experiments.crosscheck"], []), (["dualarm_sim.experiments.on_mujoco"], [])],
                          ids=["reproduce", "bench", "crosscheck", "on_mujoco"])
 @pytest.mark.parametrize("duration", ["0.001", "0.5", "1", "1.001"])
 def test_each_offline_command_runs_a_short_duration_to_the_end(command, extra, duration, tmp_path):
-    if command[0] in ("dualarm_sim.crosscheck", "dualarm_sim.on_mujoco"):
+    if command[0] in ("dualarm_sim.experiments.crosscheck", "dualarm_sim.experiments.on_mujoco"):
         pytest.importorskip("mujoco")
     r = run(command, "--duration", duration, *extra, "-o", tmp_path / "o")
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
     assert r.stdout.rstrip().splitlines()[-1].endswith(f"outputs in {(tmp_path / 'o').resolve()}")
-    if command[0] == "dualarm_sim.reproduce":
+    if command[0] == "dualarm_sim.experiments.reproduce":
         text = (tmp_path / "o" / "summary.md").read_text()
         said = "mse absent: no paper instant (t = 1, 4, ..., 28 s) in a" in text
         assert said == (float(duration) <= 1.0), text[-2000:]
@@ -179,7 +179,7 @@ def test_each_offline_command_runs_a_short_duration_to_the_end(command, extra, d
 
 @pytest.mark.parametrize("command, args, files", [
     (["dualarm_sim.run"], FAST_RUN, {"result.npz", "summary.json", "fig3_position_tracking.png"}),
-    (["dualarm_sim.reproduce"], FAST_RUN + ["--jobs", "1"], {"summary.json", "summary.md"}),
+    (["dualarm_sim.experiments.reproduce"], FAST_RUN + ["--jobs", "1"], {"summary.json", "summary.md"}),
     (["dualarm_ros.analyze"], ["SIM"], {"compare.md", "fig3_position_tracking.png"}),
 ], ids=["run", "reproduce", "analyze"])
 def test_a_reader_that_goes_away_costs_no_traceback_and_no_file(command, args, files, tmp_path):

@@ -33,7 +33,7 @@ def test_two_bags_compared_with_a_column_each(ros_env, tmp_path, monkeypatch):
     assert all((run_a / name).stat().st_size > 10_000 for name in files[2:])
     # analyze's figures of a recorded run: nothing over the data or another label
     from dualarm_ros.analysis import analyze
-    from dualarm_sim.figures import paper_figures
+    from dualarm_sim.drawing.figures import paper_figures
     from figure_check import check_every_savefig
 
     saved = check_every_savefig(monkeypatch)

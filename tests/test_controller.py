@@ -5,13 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_sim.controller import (AdaptivePositionController, FuzzySlidingModeController,
+from dualarm_sim.control.controllers import (AdaptivePositionController, FuzzySlidingModeController,
                                     Measurement, ReferenceSample, controller_params, make_controller)
 from dualarm_sim.errors import SimulationDiverged
-from dualarm_sim.fuzzy import adapt_weights, fuzzy_basis
-from dualarm_sim.metrics import internal_force_error, mse_at_instants
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.simulate import simulate
+from dualarm_sim.control.fuzzy import adapt_weights, fuzzy_basis
+from dualarm_sim.analysis.metrics import internal_force_error, mse_at_instants
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.simulation.simulator import simulate
 
 CENTERS = (-math.pi / 6, -math.pi / 12, 0.0, math.pi / 12, math.pi / 6)
 

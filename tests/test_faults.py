@@ -165,7 +165,7 @@ def test_recovery_is_measured_from_the_controllers_last_tick_not_from_when_death
     import numpy as np
 
     from dualarm_ros.run_all import recovery
-    from dualarm_sim.run_arrays import RunArrays
+    from dualarm_sim.analysis.run_arrays import RunArrays
 
     dt = 0.001
     t = np.concatenate([np.arange(0, 4.339 + 1e-9, dt), np.arange(5.6, 8.0, dt)])

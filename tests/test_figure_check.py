@@ -15,10 +15,11 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from dualarm_sim import figures, plotting  # noqa: E402
-from dualarm_sim.params import load_scenario  # noqa: E402
-from dualarm_sim.reference import Reference  # noqa: E402
-from dualarm_sim.run_arrays import RunArrays  # noqa: E402
+from dualarm_sim.drawing import figures  # noqa: E402
+from dualarm_sim.drawing import plotting  # noqa: E402
+from dualarm_sim.params.scenario import load_scenario  # noqa: E402
+from dualarm_sim.reference.trajectory import Reference  # noqa: E402
+from dualarm_sim.analysis.run_arrays import RunArrays  # noqa: E402
 from figure_check import check_every_savefig, clashes  # noqa: E402
 
 from test_figures import run_arrays  # noqa: E402
@@ -115,7 +116,7 @@ def test_run_all_draws_the_figures_of_the_collected_arrays(tmp_path):
     """run_all collects t, e and e_FI; its figures rebuild x and F_Id from the reference, as
     the offline run has them, and every one is clear."""
     from dualarm_ros.run_all import run_figures
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.simulation.simulator import simulate
 
     sc = load_scenario("three_arms")
     res = simulate(sc, duration=1.5)
@@ -137,11 +138,11 @@ def test_the_animation_is_clear_at_its_first_and_last_frame_and_its_caption_fits
     the caption stays one line, under the legend, nothing over the arms."""
     from PIL import Image
 
-    from dualarm_sim.animation import PANEL_SIZE, animate, animation_figure, frame_indices, scenes_of_result
-    from dualarm_sim.model import MultiArmSystem
-    from dualarm_sim.plotting import DPI
-    from dualarm_sim.scene import object_box
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.drawing.animation import PANEL_SIZE, animate, animation_figure, frame_indices, scenes_of_result
+    from dualarm_sim.model.chain import MultiArmSystem
+    from dualarm_sim.drawing.plotting import DPI
+    from dualarm_sim.drawing.scene import object_box
+    from dualarm_sim.simulation.simulator import simulate
 
     sc = load_scenario("three_arms")
     sc = sc.replace(sim=sc.sim.replace(duration=3.0))   # the arms' reach sets a wide, low panel
@@ -163,7 +164,7 @@ def test_the_animation_is_clear_at_its_first_and_last_frame_and_its_caption_fits
 
 @pytest.mark.parametrize("k", [2, 3])
 def test_the_replay_figure_is_clear(k, tmp_path):
-    from dualarm_sim.replay import Replayed, joint_names, replay_figure
+    from dualarm_sim.experiments.replay import Replayed, joint_names, replay_figure
 
     ticks = list(range(2000))
     t = np.asarray(ticks) * 1e-3
@@ -180,9 +181,9 @@ def test_the_replay_figure_is_clear(k, tmp_path):
 def test_the_study_figures_are_clear_and_their_axes_carry_units(tmp_path, monkeypatch):
     """A 120-run map (stability_map.yaml) of synthetic rows: every figure clear, the varied
     parameters' axes in their schema units, the blank cells marked."""
-    from dualarm_sim.study import plots
-    from dualarm_sim.study.results import METRICS
-    from dualarm_sim.study.spec import load_spec
+    from dualarm_sim.experiments.study import plots
+    from dualarm_sim.experiments.study.results import METRICS
+    from dualarm_sim.experiments.study.spec import load_spec
     spec = load_spec(Path(__file__).resolve().parents[1] / "config" / "studies" / "stability_map.yaml")
     rng = np.random.default_rng(0)
     rows = [{"run": run, "status": "diverged" if rng.random() < 0.3 else "ok", **spec.values(run),
@@ -226,11 +227,11 @@ def test_the_figure_arrays_need_no_matplotlib():
     import sys
 
     code = ("import sys; sys.modules['matplotlib'] = None\n"
-            "from dualarm_sim.params import load_scenario\n"
-            "from dualarm_sim.reproduce import run_one\n"
+            "from dualarm_sim.params.scenario import load_scenario\n"
+            "from dualarm_sim.experiments.reproduce import run_one\n"
             "m, arr = run_one(load_scenario('paper').with_overrides({'sim.duration': 0.2}))\n"
             "print(type(arr).__name__, arr.e_FI.shape, arr.x is not None and arr.F_Id is not None)\n"
-            "import dualarm_sim.figures\n")
+            "import dualarm_sim.drawing.figures\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.stdout.strip() == "RunArrays (200, 4) True", r.stderr
     assert "ModuleNotFoundError: import of matplotlib halted" in r.stderr   # figures itself does need it

@@ -1,4 +1,4 @@
-"""The paper's figures say what they show (dualarm_sim.figures), and reproduce writes them.
+"""The paper's figures say what they show (dualarm_sim.drawing.figures), and reproduce writes them.
 
 The figures are inspected as matplotlib objects (Agg backend): axis labels, the artists
 of the references and of the metric window, the scales, the y-limits and the caption.
@@ -17,9 +17,9 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from dualarm_sim import figures  # noqa: E402
-from dualarm_sim.params import load_scenario  # noqa: E402
-from dualarm_sim.run_arrays import RunArrays  # noqa: E402
+from dualarm_sim.drawing import figures  # noqa: E402
+from dualarm_sim.params.scenario import load_scenario  # noqa: E402
+from dualarm_sim.analysis.run_arrays import RunArrays  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 F_ID = np.array([5.0, 5.0, -5.0, -5.0])
@@ -133,7 +133,7 @@ def test_robust_limits_keep_a_chattering_signal():
 
 
 def reproduce(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "dualarm_sim.reproduce", *args], cwd=cwd, text=True,
+    return subprocess.run([sys.executable, "-m", "dualarm_sim.experiments.reproduce", *args], cwd=cwd, text=True,
                           capture_output=True, timeout=600)
 
 
@@ -149,7 +149,7 @@ def test_reproduce_writes_the_figures_and_says_where(tmp_path):
 
 
 def test_reproduce_default_output_and_deprecated_out(tmp_path):
-    from dualarm_sim.reproduce import build_parser
+    from dualarm_sim.experiments.reproduce import build_parser
     ap = build_parser()
     args = ap.parse_args([])
     assert args.output is None and args.output_what == "reproduce"   # a new out/reproduce/<date>_<time>

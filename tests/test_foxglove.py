@@ -223,7 +223,7 @@ def test_parameter_requests_are_taken_at_once_coalesced_and_bounded():
 
 
 def test_shipped_layout_is_the_generated_one_and_labels_match_the_indices():
-    from dualarm_sim.params import load_scenario
+    from dualarm_sim.params.scenario import load_scenario
 
     from dualarm_ros.foxglove.layout import layout, shipped_path, text
     from dualarm_sim.names import controller_state_names
@@ -254,10 +254,10 @@ def test_the_3d_view_holds_the_whole_cell_of_each_scenario(name):
 
     import numpy as np
 
-    from dualarm_sim.model import MultiArmSystem
-    from dualarm_sim.params import load_scenario
-    from dualarm_sim.reference import Reference
-    from dualarm_sim.scene import arrow, object_box, scene_at
+    from dualarm_sim.model.chain import MultiArmSystem
+    from dualarm_sim.params.scenario import load_scenario
+    from dualarm_sim.reference.trajectory import Reference
+    from dualarm_sim.drawing.scene import arrow, object_box, scene_at
 
     from dualarm_ros.foxglove.layout import PANEL_ASPECT, layout
 
@@ -880,7 +880,7 @@ def test_run_all_foxglove_serves_the_graph_and_the_scene(ros_env, tmp_path):
     finally:
         _stop(graph)
     assert graph.returncode in (0, 130), out.lines[-5:]
-    from dualarm_sim.params import load_scenario
+    from dualarm_sim.params.scenario import load_scenario
 
     from dualarm_ros.foxglove.layout import LAYOUT_FILE, text
 

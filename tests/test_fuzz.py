@@ -35,7 +35,7 @@ from dualarm_ros.runtime.cdr import encode, joint_state_template, wrench_templat
 from dualarm_ros.runtime.stamps import stamp_to_ns
 from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, load_scenario,
+from dualarm_sim.params.scenario import (CONFIG_DIR, SECTIONS, ArmParams, Scenario, load_scenario,
                                 scenario_from_dict, scenario_to_dict)
 
 # ------------------------------------------------------------------ strategies

@@ -42,8 +42,8 @@ from dualarm_ros.runtime.stamps import duration_to_ns, set_stamp, stamp_to_ns
 from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.ticks import tick_of
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.inputs import StreamedReference
-from dualarm_sim.params import load_scenario
+from dualarm_sim.simulation.inputs import StreamedReference
+from dualarm_sim.params.scenario import load_scenario
 
 from test_fuzz import FIELDS, PHYSICAL, floats, mutated, nsec32, sec32
 

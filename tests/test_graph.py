@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm_sim.params import load_scenario
-from dualarm_sim.simulate import simulate
+from dualarm_sim.params.scenario import load_scenario
+from dualarm_sim.simulation.simulator import simulate
 from graph_wait import Observer, children, child_pid, run_all, steps, wait_until
 
 pytestmark = pytest.mark.ros
@@ -76,7 +76,7 @@ def test_in_time_ticks_exclude_late_and_held_periods_and_the_one_after():
     the wrench sample at the start of period k (collect's alignment). A paper instant
     within HOLD_RECOVERY_S after a hold is left out of the in-time MSE."""
     from dualarm_ros.launch.monitor import HOLD_RECOVERY_S, command_timing, in_time_mask
-    from dualarm_sim.run_arrays import RunArrays
+    from dualarm_sim.analysis.run_arrays import RunArrays
 
     def run(ticks, e_FI, e):
         return RunArrays(ticks=ticks, t=ticks * 1e-3, e=e, e_FI=e_FI, tau=np.zeros((ticks.size, 2, 2)))

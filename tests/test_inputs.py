@@ -1,14 +1,14 @@
-"""dualarm_sim.inputs: the pairing of state, wrench and reference by tick, offline."""
+"""dualarm_sim.simulation.inputs: the pairing of state, wrench and reference by tick, offline."""
 
 import math
 
 import numpy as np
 import pytest
 
-from dualarm_sim.inputs import ADDED, DUPLICATE, STALE, InputBuffer, StreamedReference
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.reference import Reference
-from dualarm_sim.simulate import simulate
+from dualarm_sim.simulation.inputs import ADDED, DUPLICATE, STALE, InputBuffer, StreamedReference
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.reference.trajectory import Reference
+from dualarm_sim.simulation.simulator import simulate
 
 REST = (0.0, 9.8)
 

@@ -74,7 +74,7 @@ def test_the_license_is_an_spdx_string():
 def test_this_checkout_uses_its_own_config_directory():
     """An editable install (``make venv``) or a source tree finds the tree's config/."""
     import dualarm_sim
-    from dualarm_sim.params import CONFIG_DIR
+    from dualarm_sim.params.scenario import CONFIG_DIR
 
     if not Path(dualarm_sim.__file__).is_relative_to(ROOT):
         pytest.skip(f"dualarm_sim is imported from {dualarm_sim.__file__}, not from this tree")
@@ -89,7 +89,7 @@ def test_an_uninstalled_source_tree_finds_config_beside_the_packages(tmp_path):
             f"sys.path.insert(0, {str(ROOT)!r})\n"
             "if importlib.util.find_spec('dualarm_config') is not None:\n"
             "    print(json.dumps(None)); sys.exit()\n"
-            "from dualarm_sim.params import CONFIG_DIR, load_scenario\n"
+            "from dualarm_sim.params.scenario import CONFIG_DIR, load_scenario\n"
             "print(json.dumps([str(CONFIG_DIR), load_scenario('paper').name]))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -147,7 +147,7 @@ def test_an_installed_copy_loads_every_bundled_scenario_from_another_directory(i
     target, _ = installed
     code = (
         "import json, dualarm_sim, dualarm_ros, dualarm_config\n"
-        "from dualarm_sim.params import CONFIG_DIR, bundled_scenarios, load_scenario, ros_params_file\n"
+        "from dualarm_sim.params.scenario import CONFIG_DIR, bundled_scenarios, load_scenario, ros_params_file\n"
         "names = bundled_scenarios()\n"
         "print(json.dumps({'files': [m.__file__ for m in (dualarm_sim, dualarm_ros, dualarm_config)],\n"
         "                  'config': str(CONFIG_DIR), 'scenarios': names,\n"
@@ -236,7 +236,7 @@ def test_a_plain_install_without_extras_runs_the_main_commands_from_another_dire
                         capture_output=True, text=True, timeout=300, cwd=work, env=env)
     assert mj.returncode != 0 and "Traceback" not in mj.stderr, mj.stderr[-3000:]
     assert "needs the mujoco extra, which is not installed: pip install 'dualarm[mujoco]'" in mj.stderr, mj.stderr
-    both = subprocess.run([sys.executable, "-m", "dualarm_sim.on_mujoco", "--duration", "0.01", "-o", "on_mujoco"],
+    both = subprocess.run([sys.executable, "-m", "dualarm_sim.experiments.on_mujoco", "--duration", "0.01", "-o", "on_mujoco"],
                           capture_output=True, text=True, timeout=300, cwd=work, env=env)
     assert both.returncode == 0 and "pip install 'dualarm[mujoco]'; the analytic engine alone" in both.stderr, \
         both.stderr[-3000:]

@@ -1,4 +1,4 @@
-"""The compiled closed loop (dualarm_sim.closed_loop) against its own Python form and against
+"""The compiled closed loop (dualarm_sim.simulation.closed_loop) against its own Python form and against
 the generic Python loop of simulate() that calls FuzzySlidingModeController.update.
 
 Both paths run the same source (control_law.fsmc_step and the plant's kernels); where
@@ -8,10 +8,11 @@ tolerance of 1e-12 here is far looser than what they show (see docs/performance.
 import numpy as np
 import pytest
 
-from dualarm_sim import closed_loop, jit
-from dualarm_sim.controller import FuzzySlidingModeController, make_controller
+from dualarm_sim import jit
+from dualarm_sim.simulation import closed_loop
+from dualarm_sim.control.controllers import FuzzySlidingModeController, make_controller
 from dualarm_sim.errors import SimulationDiverged
-from dualarm_sim.simulate import simulate
+from dualarm_sim.simulation.simulator import simulate
 
 FIELDS = ("t", "x", "xd", "x_d", "xd_d", "q", "qd", "tau", "F_e", "F_I", "F_Id", "s", "F_hat", "theta")
 TOL = 1e-12

@@ -95,7 +95,7 @@ def graph_closure(graph: dict[str, dict[str, int]], start: str) -> set[str]:
 
 def test_the_import_graph_sees_imports_inside_functions():
     graph = import_graph()
-    assert "dualarm_sim.closed_loop" in graph["dualarm_sim.simulate"]  # simulate() imports it when it runs
+    assert "dualarm_sim.simulation.closed_loop" in graph["dualarm_sim.simulation.simulator"]  # simulate() imports it when it runs
     assert "dualarm_ros.bag.repair" in graph["dualarm_ros.bag"]        # from .repair import ... in __init__
     assert import_cycles({"a": {"b": 1}, "b": {"c": 2}, "c": {"a": 3}, "d": {"a": 4}}) == [["a", "b", "c"]]
 
@@ -108,11 +108,64 @@ def test_no_import_cycle():
     assert cycles == {}, f"import cycles: {cycles}"
 
 
-@pytest.mark.parametrize("lower", ["dualarm_sim.signals", "dualarm_sim.reference", "dualarm_sim.inputs"])
+@pytest.mark.parametrize("lower", ["dualarm_sim.control.signals", "dualarm_sim.reference.trajectory", "dualarm_sim.simulation.inputs"])
 def test_the_reference_and_the_inputs_sit_below_the_controllers(lower):
     """What a controller reads (signals), the reference and the input pairing never import the
     controllers: the layers run from the signals up to the controller, not back."""
-    assert "dualarm_sim.controller" not in graph_closure(import_graph(), lower)
+    assert "dualarm_sim.control.controllers" not in graph_closure(import_graph(), lower)
+
+
+LAYERS = [
+    ("dualarm_sim.errors", "dualarm_sim.exports", "dualarm_sim.jit", "dualarm_sim.names", "dualarm_sim.ticks"),
+    ("dualarm_sim.params",),
+    ("dualarm_sim.cli",),
+    ("dualarm_sim.model",),
+    ("dualarm_sim.control",),
+    ("dualarm_sim.reference",),
+    ("dualarm_sim.simulation",),
+    ("dualarm_sim.analysis",),
+    ("dualarm_sim.drawing",),
+    ("dualarm_sim.recordings",),
+    ("dualarm_sim.experiments",),
+    ("dualarm_sim.run", "dualarm_sim.reproduce", "dualarm_sim.replay", "dualarm_sim.study",
+     "dualarm_sim.bench", "dualarm_sim.export", "dualarm_sim"),
+]
+
+
+def layer_of(module: str) -> int:
+    """The index in :data:`LAYERS` of the longest prefix naming ``module``'s layer."""
+    best = None
+    for i, names in enumerate(LAYERS):
+        for name in names:
+            if (module == name or module.startswith(name + ".")) and (best is None or len(name) > len(best[1])):
+                best = (i, name)
+    if best is None:
+        raise AssertionError(f"{module} is in no layer of tests/test_layout.py LAYERS")
+    return best[0]
+
+
+def test_every_library_module_has_a_layer_and_imports_only_below_it():
+    """The library by layer: the shared foundation < parameters < the commands' options <
+    model < control < reference < simulation < analysis < drawing < recordings < experiments
+    < commands; no module imports a higher layer, even
+    inside a function (the package ``__init__`` of a layer imports nothing at load: its names
+    are lazy)."""
+    graph = import_graph()
+    wrong = []
+    for module in sorted(m for m in graph if m.split(".")[0] == "dualarm_sim"):
+        mine = layer_of(module)
+        for target, line in sorted(graph[module].items()):
+            if target.split(".")[0] == "dualarm_sim" and target != "dualarm_sim" and layer_of(target) > mine:
+                wrong.append(f"{module}:{line} imports {target} (layer {LAYERS[layer_of(target)][0]} above "
+                             f"{LAYERS[mine][0]})")
+    assert wrong == [], "\n".join(wrong)
+
+
+def test_the_layer_check_catches_an_upward_import():
+    assert layer_of("dualarm_sim.model.chain") < layer_of("dualarm_sim.control.law") < layer_of("dualarm_sim.run")
+    assert layer_of("dualarm_sim.experiments.study.spec") == layer_of("dualarm_sim.experiments")
+    with pytest.raises(AssertionError):
+        layer_of("dualarm_sim_other.x")
 
 
 def _under(module: str, prefixes) -> bool:

@@ -14,8 +14,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from dualarm_ros.nodes.markers import SceneSerializer, scene_markers
 from dualarm_ros.nodes.viz import PATH_EVERY_TICKS, DrawnReference
 from dualarm_ros.runtime.cdr import encode
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.scene import object_box, scene_at
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.drawing.scene import object_box, scene_at
 
 
 def _scene(model, rng, forces=True, F_Id=True, x_d=True):

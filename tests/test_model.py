@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_sim.arm import PlanarArm
+from dualarm_sim.model.arm import PlanarArm
 from dualarm_sim.errors import WorkspaceError
-from dualarm_sim.model import MultiArmSystem, rk4_step
-from dualarm_sim.params import ArmParams, FrictionParams
+from dualarm_sim.model.chain import MultiArmSystem, rk4_step
+from dualarm_sim.params.scenario import ArmParams, FrictionParams
 
 RNG = np.random.default_rng(20231)
 
@@ -230,7 +230,8 @@ def test_compiled_kernels_match_their_python_form(any_k):
     """With numba, the plant's kernels are compiled from the same source that runs as
     Python without it: both forms give the same numbers (a compilation that reordered or
     fused the arithmetic would show here)."""
-    from dualarm_sim import jit, model
+    from dualarm_sim import jit
+    from dualarm_sim.model import chain as model
     if not jit.ENABLED:
         pytest.skip(f"compiled kernels are off: {jit.REASON}")
     m = MultiArmSystem.from_scenario(any_k)

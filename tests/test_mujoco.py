@@ -10,12 +10,12 @@ import pytest
 
 from dualarm_sim import ParameterError, load_scenario
 from dualarm_sim.export import main as export_main
-from dualarm_sim.mjcf import cell_xml
-from dualarm_sim.engines import make_plant
-from dualarm_sim.plant import AnalyticPlant
+from dualarm_sim.model.mjcf import cell_xml
+from dualarm_sim.model.engines import make_plant
+from dualarm_sim.model.plant import AnalyticPlant
 
 mujoco = pytest.importorskip("mujoco")
-from dualarm_sim.mujoco_plant import MujocoPlant  # noqa: E402
+from dualarm_sim.model.mujoco import MujocoPlant  # noqa: E402
 
 # Near-rigid grasps (impedance d -> 1): MuJoCo's instantaneous constraint force tends to the
 # rigid one; with its default d = 0.9 the force is about 1/(1 + (1 - d)/d) of it (regularised).
@@ -147,7 +147,7 @@ def test_a_users_mjcf_with_a_heavier_link_runs_closed_loop_and_reports_the_grasp
 @pytest.mark.parametrize("sequence, dx, dF", [("hold_sine", 4e-7, 7e-3), ("controller", 4e-7, 1e-2),
                                                ("fall", 7e-7, None)])
 def test_the_engines_agree_open_loop_at_the_documented_settings(sequence, dx, dF):
-    from dualarm_sim.crosscheck import differences, open_loop, sequences
+    from dualarm_sim.experiments.crosscheck import differences, open_loop, sequences
 
     sc = load_scenario("paper").with_overrides({**NO_FRICTION, "plant.engine": "mujoco"})
     taus = sequences(sc, 2.0)[sequence]
@@ -162,7 +162,7 @@ def test_the_engines_agree_open_loop_at_the_documented_settings(sequence, dx, dF
 
 def test_mujocos_default_grasp_impedance_is_what_makes_them_differ():
     """solimp 0.9 regularises the grasp: the instantaneous force falls short, the object sags."""
-    from dualarm_sim.crosscheck import SOLIMP, differences, open_loop, sequences
+    from dualarm_sim.experiments.crosscheck import SOLIMP, differences, open_loop, sequences
 
     sc = load_scenario("paper").with_overrides({**NO_FRICTION, "plant.engine": "mujoco"})
     taus = sequences(sc, 0.5)["hold_sine"]
@@ -178,10 +178,10 @@ def test_on_soft_grasps_the_error_is_the_sag_the_encoders_cannot_see():
     offset: the controller regulates the object as the joint encoders place it (at the end
     effectors) onto the reference, and the object hangs below them on the soft grasps. At the
     near-rigid defaults the offset is gone."""
-    from dualarm_sim.crosscheck import mujoco_scenario
-    from dualarm_sim.model import MultiArmSystem
-    from dualarm_sim.sensing import object_state_from_joints
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.experiments.crosscheck import mujoco_scenario
+    from dualarm_sim.model.chain import MultiArmSystem
+    from dualarm_sim.model.sensing import object_state_from_joints
+    from dualarm_sim.simulation.simulator import simulate
 
     paper = load_scenario("paper")
     offsets = {}

@@ -3,7 +3,7 @@
 import pytest
 
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import (CONFIG_DIR, ControllerParams, SimParams, load_scenario, schema_rows,
+from dualarm_sim.params.scenario import (CONFIG_DIR, ControllerParams, SimParams, load_scenario, schema_rows,
                                 scenario_from_dict, scenario_to_dict)
 
 
@@ -83,7 +83,7 @@ def test_ros_params_files_load_as_scenarios():
     """Each config/ros file holds exactly the scenario it was generated from."""
     import yaml
 
-    from dualarm_sim.params import CONFIG_DIR, scenario_to_dict
+    from dualarm_sim.params.scenario import CONFIG_DIR, scenario_to_dict
 
     for f in sorted((CONFIG_DIR / "ros").glob("*.yaml")):
         flat = yaml.safe_load(f.read_text())["/**"]["ros__parameters"]

@@ -1,4 +1,4 @@
-"""The plant interface (dualarm_sim.plant) and its schema section, with or without MuJoCo."""
+"""The plant interface (dualarm_sim.model.plant) and its schema section, with or without MuJoCo."""
 
 import subprocess
 import sys
@@ -6,10 +6,10 @@ import sys
 import pytest
 
 from dualarm_sim import ParameterError, load_scenario
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.engines import make_plant
-from dualarm_sim.plant import MUJOCO_MISSING, AnalyticPlant
-from dualarm_sim.plant_params import PlantParams
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.model.engines import make_plant
+from dualarm_sim.model.plant import MUJOCO_MISSING, AnalyticPlant
+from dualarm_sim.params.plant import PlantParams
 
 
 def test_the_analytic_plant_steps_as_the_model_does():

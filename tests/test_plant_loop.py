@@ -1,13 +1,13 @@
-"""simulate on the plant interface (dualarm_sim.plant_loop): the analytic engine to the bit, MuJoCo by name."""
+"""simulate on the plant interface (dualarm_sim.simulation.plant_loop): the analytic engine to the bit, MuJoCo by name."""
 
 import numpy as np
 import pytest
 
 from dualarm_sim import load_scenario
-from dualarm_sim.controller import make_controller
-from dualarm_sim.plant import AnalyticPlant
-from dualarm_sim.plant_loop import simulate_plant
-from dualarm_sim.simulate import simulate
+from dualarm_sim.control.controllers import make_controller
+from dualarm_sim.model.plant import AnalyticPlant
+from dualarm_sim.simulation.plant_loop import simulate_plant
+from dualarm_sim.simulation.simulator import simulate
 
 
 @pytest.mark.parametrize("name, overrides", [

@@ -167,8 +167,8 @@ def test_round_trip_with_two_third_party_readers(ros_env, tmp_path):
 
 def _encoder_measured(ctrl):
     """The controller as the ROS node runs it: the object state computed from the joint encoders."""
-    from dualarm_sim.controller import Measurement
-    from dualarm_sim.sensing import object_state_from_joints
+    from dualarm_sim.control.controllers import Measurement
+    from dualarm_sim.model.sensing import object_state_from_joints
 
     class EncoderMeasured:
         def __init__(self):
@@ -191,10 +191,10 @@ def test_analysis_equals_offline_simulation(ros_env, tmp_path_factory, tmp_path)
     """analyze on a 10 s sim-clock recording: the reproduction's metrics equal the offline
     simulation's (same sampling and delays, state measured from the encoders as the node
     does) to 1e-12 relative; figures, CSVs and loop timing are written."""
-    from dualarm_sim.controller import make_controller
-    from dualarm_sim.metrics import summarize_result
-    from dualarm_sim.params import load_scenario
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.control.controllers import make_controller
+    from dualarm_sim.analysis.metrics import summarize_result
+    from dualarm_sim.params.scenario import load_scenario
+    from dualarm_sim.simulation.simulator import simulate
 
     bag = recording_10s(ros_env, tmp_path_factory)
     out = subprocess.run([PY, "-m", "dualarm_ros.analyze", str(bag), "--output", str(tmp_path)], capture_output=True,

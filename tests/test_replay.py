@@ -13,16 +13,16 @@ from pathlib import Path
 
 import pytest
 
-from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.model.chain import MultiArmSystem
 from dualarm_sim.recordings import decoded_messages
 from dualarm_sim.recordings.cdr import decode_cdr, parse_definitions
-from dualarm_sim.replay import Replayed, choose_row
+from dualarm_sim.experiments.replay import Replayed, choose_row
 
 PY = sys.executable
 
 
 def replay(*args, timeout=300):
-    return subprocess.run([PY, "-m", "dualarm_sim.replay", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([PY, "-m", "dualarm_sim.experiments.replay", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
 
 

@@ -1,14 +1,15 @@
-"""The reproduction keeps the paper's controller apart from ours (dualarm_sim.reproduce,
-dualarm_sim.deviations): the main table's columns, the deviation table, the baseline table."""
+"""The reproduction keeps the paper's controller apart from ours (dualarm_sim.experiments.reproduce,
+dualarm_sim.experiments.deviations): the main table's columns, the deviation table, the baseline table."""
 
 import json
 import sys
 
 import pytest
 
-from dualarm_sim import deviations, reproduce
+from dualarm_sim.experiments import deviations
+from dualarm_sim.experiments import reproduce
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.plant import MUJOCO_MISSING
+from dualarm_sim.model.plant import MUJOCO_MISSING
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""An offline run on disk (dualarm_sim.runfile, python -m dualarm_sim.run): saved, read back
+"""An offline run on disk (dualarm_sim.analysis.runfile, python -m dualarm_sim.run): saved, read back
 bit for bit, and compared beside other runs by analyze."""
 
 import json
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from dualarm_sim.errors import DualarmError, SimulationDiverged
-from dualarm_sim.params import load_scenario
-from dualarm_sim.runfile import ARRAYS, is_result, load_result, save_result
-from dualarm_sim.simulate import simulate
+from dualarm_sim.params.scenario import load_scenario
+from dualarm_sim.analysis.runfile import ARRAYS, is_result, load_result, save_result
+from dualarm_sim.simulation.simulator import simulate
 
 PY = sys.executable
 

@@ -1,4 +1,4 @@
-"""dualarm_sim.safety.SafeHoldSupervisor: the plant's watchdog, offline.
+"""dualarm_sim.control.safety.SafeHoldSupervisor: the plant's watchdog, offline.
 
 The scenario's graph section: watchdog_timeout 10 ms (N = 10 periods of 1 ms),
 hold_damping 50 N*m*s/rad, hold_ramp 50 ms.
@@ -9,8 +9,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.safety import ENGAGED, RESUMED, SafeHoldSupervisor, safe_hold_torques
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.control.safety import ENGAGED, RESUMED, SafeHoldSupervisor, safe_hold_torques
 
 TAU = [(1.0, 2.0), (3.0, 4.0)]   # a command no hold could give
 X, XD = (0.9, 1.0), (0.2, -0.1)  # moving, so the damping shows in the torque

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from dualarm_sim.model import MultiArmSystem
-from dualarm_sim.scene import FORCE_SCALE_M_PER_N, arrow, object_box, scene_at
-from dualarm_sim.sensing import object_state_from_joints
-from dualarm_sim.simulate import simulate
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.drawing.scene import FORCE_SCALE_M_PER_N, arrow, object_box, scene_at
+from dualarm_sim.model.sensing import object_state_from_joints
+from dualarm_sim.simulation.simulator import simulate
 
 
 @pytest.fixture(params=[2, 3], ids=["k2", "k3"])
@@ -61,7 +61,7 @@ def test_animation_of_an_offline_run(paper, tmp_path):
     pytest.importorskip("matplotlib")
     from PIL import Image
 
-    from dualarm_sim.animation import animate, frame_indices, scenes_of_result
+    from dualarm_sim.drawing.animation import animate, frame_indices, scenes_of_result
 
     sc = paper.replace(sim=paper.sim.replace(duration=1.0))
     res = simulate(sc)
@@ -81,7 +81,7 @@ def test_animation_of_an_offline_run(paper, tmp_path):
 
 
 def test_frame_indices_bound_the_frames():
-    from dualarm_sim.animation import MAX_FRAMES, frame_indices
+    from dualarm_sim.drawing.animation import MAX_FRAMES, frame_indices
 
     assert frame_indices(0, 0.001).size == 0
     assert frame_indices(120_001, 0.001).size == MAX_FRAMES  # a 2 min run is thinned further

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_sim import metrics
+from dualarm_sim.analysis import metrics
 from dualarm_sim.errors import SimulationDiverged
-from dualarm_sim.reference import Reference
-from dualarm_sim.simulate import simulate
+from dualarm_sim.reference.trajectory import Reference
+from dualarm_sim.simulation.simulator import simulate
 
 
 def test_result_arrays_have_documented_shapes(paper):
@@ -91,7 +91,7 @@ def test_metrics_known_answers():
 
 
 def test_reproduce_writes_summary_and_figures(tmp_path):
-    from dualarm_sim import reproduce
+    from dualarm_sim.experiments import reproduce
 
     assert reproduce.main(["-o", str(tmp_path), "--duration", "1.5", "--jobs", "1"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -121,8 +121,8 @@ def test_a_runs_wall_time_leaves_the_compilation_out(monkeypatch):
     import time as _time
 
     from dualarm_sim import jit
-    from dualarm_sim.params import load_scenario
-    from dualarm_sim.simulate import simulate
+    from dualarm_sim.params.scenario import load_scenario
+    from dualarm_sim.simulation.simulator import simulate
 
     if not jit.ENABLED:
         pytest.skip(jit.REASON)

@@ -19,7 +19,7 @@ from graph_wait import UNTIL_STOPPED_S, log_plant_time, plant_epoch, run_all
 from dualarm_ros.run_all import EXIT_INTERRUPTED
 from dualarm_ros.runtime.diagnostics import Counter
 from dualarm_ros.runtime.sources import CHECK_EVERY_NS, SourceGate
-from dualarm_sim.metrics import PAPER_INSTANTS
+from dualarm_sim.analysis.metrics import PAPER_INSTANTS
 
 PY = sys.executable
 MS = 1_000_000

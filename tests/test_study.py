@@ -22,8 +22,8 @@ import pytest
 pytest.importorskip("distributed")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from dualarm_sim.study import Journal, SpecError, load_spec, spec_from_dict  # noqa: E402
-from dualarm_sim.study.cli import main  # noqa: E402
+from dualarm_sim.experiments.study import Journal, SpecError, load_spec, spec_from_dict  # noqa: E402
+from dualarm_sim.experiments.study.cli import main  # noqa: E402
 from test_study_security import write_pems  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,7 +45,7 @@ vary:
 
 
 def study(*args, cwd=ROOT, timeout=300, **kw):
-    return subprocess.run([sys.executable, "-m", "dualarm_sim.study", *map(str, args)], cwd=cwd, text=True,
+    return subprocess.run([sys.executable, "-m", "dualarm_sim.experiments.study", *map(str, args)], cwd=cwd, text=True,
                           capture_output=True, timeout=timeout, **kw)
 
 
@@ -135,9 +135,9 @@ def test_a_study_varies_the_engine_like_any_parameter(tmp_path):
     """plant.engine in a grid: each row on its engine, the grasps' give a figure of each, and the
     report's per-parameter table side by side (the rows made in-process, as a worker makes them)."""
     pytest.importorskip("mujoco")
-    from dualarm_sim.study import run_one
-    from dualarm_sim.study.results import write_parquet
-    from dualarm_sim.study.summary import markdown, summarize_study
+    from dualarm_sim.experiments.study import run_one
+    from dualarm_sim.experiments.study.results import write_parquet
+    from dualarm_sim.experiments.study.summary import markdown, summarize_study
 
     spec = load_spec(write(tmp_path, ENGINES))
     made = [run_one(spec.base, r, spec.overrides(r)) for r in range(spec.n_runs)]
@@ -392,7 +392,7 @@ def test_a_cluster_that_loses_a_worker_mid_study_still_returns_every_row(tmp_pat
     for i in range(2):  # two batches of two runs may go, then every task waits in a worker
         (gate / f"token-{i:03d}").touch()
     out = tmp_path / "cluster"
-    run = processes("study", [sys.executable, "-m", "dualarm_sim.study", str(spec), "--scheduler", address, *tls,
+    run = processes("study", [sys.executable, "-m", "dualarm_sim.experiments.study", str(spec), "--scheduler", address, *tls,
                      "--batch", "2", "-o", str(out), "--no-figures"], cwd=ROOT)
     journal = out / "journal.jsonl"
     waiting = {gate / f"waiting-{w.pid}" for w in workers}

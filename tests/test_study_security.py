@@ -1,4 +1,4 @@
-"""Who can run code through a study (``dualarm_sim/study/security.py``).
+"""Who can run code through a study (``dualarm_sim/experiments/study/security.py``).
 
 The embedded cluster speaks TLS with credentials made for the run: a client that connects to
 its running scheduler, workers or nannies without them (plain TCP, TLS without a certificate,
@@ -24,9 +24,9 @@ try:  # the study extra installs it beside distributed: its absence is breakage,
 except ImportError:
     pytest.fail("distributed is installed without cryptography: the study extra lists both", pytrace=False)
 
-from dualarm_sim.study import engine  # noqa: E402
-from dualarm_sim.study.cli import main  # noqa: E402
-from dualarm_sim.study.security import PLAIN_RISK, SecurityError, scheduler_security  # noqa: E402
+from dualarm_sim.experiments.study import engine  # noqa: E402
+from dualarm_sim.experiments.study.cli import main  # noqa: E402
+from dualarm_sim.experiments.study.security import PLAIN_RISK, SecurityError, scheduler_security  # noqa: E402
 
 SPEC = "scenario: paper\nduration: 0.05\nsamples: 1\nvary:\n  object.mass: {grid: [2.0]}\n"
 

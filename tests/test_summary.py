@@ -22,7 +22,7 @@ import pytest
 from dualarm_ros.launch.events import EventLog
 from dualarm_ros.launch.summary import print_summary, progress_line, summarize_run, verdict
 from dualarm_sim.names import controller_state_names
-from dualarm_sim.params import load_scenario
+from dualarm_sim.params.scenario import load_scenario
 
 PY = sys.executable
 K = 2

@@ -17,8 +17,8 @@ import pytest
 from rclpy.serialization import deserialize_message
 
 from dualarm_sim.recordings import raw_messages
-from dualarm_sim.params import load_scenario
-from dualarm_sim.scene import FORCE_SCALE_M_PER_N
+from dualarm_sim.params.scenario import load_scenario
+from dualarm_sim.drawing.scene import FORCE_SCALE_M_PER_N
 
 pytestmark = pytest.mark.ros
 PY = sys.executable

@@ -6,7 +6,7 @@
   ROS 2 params file (``/**: ros__parameters: ...``) usable with
   ``--ros-args --params-file`` on every node, holding every parameter of that scenario.
 - ``msg_docs/parameters.md``: every parameter with its default, units, range, source and
-  description, straight from :mod:`dualarm_sim.params`.
+  description, straight from :mod:`dualarm_sim.params.scenario`.
 
 ``--check`` exits 1 if a generated file is out of date (the tests run it).
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 import yaml
 
 from dualarm_sim.cli import command
-from dualarm_sim.params import CONFIG_DIR, SECTIONS, ArmParams, RunParams, load_scenario, schema_rows
+from dualarm_sim.params.scenario import CONFIG_DIR, SECTIONS, ArmParams, RunParams, load_scenario, schema_rows
 
 ROOT = CONFIG_DIR.parent
 
@@ -50,7 +50,7 @@ def params_file(name: str) -> str:
 
 def parameters_page() -> str:
     lines = ["# Parameters", "",
-             "Generated from the schema in `dualarm_sim/params.py` by `python -m dualarm_ros.docgen`.",
+             "Generated from the schema in `dualarm_sim/params/scenario.py` by `python -m dualarm_ros.docgen`.",
              "Every node declares all of them (`<section>.<name>`, and `arm<i>.<name>` per arm) with a",
              "descriptor holding the description, units, range and source; the scenario files in",
              "`config/scenarios/` and the params files in `config/ros/` use the same section and field",
@@ -71,7 +71,7 @@ def parameters_page() -> str:
         lines.append(f"| `{name}` | `{d}` | {spec.units or '-'} | {spec.range_text()} | {spec.source} | "
                      f"{spec.description} |")
     lines += ["", "## Run parameters", "",
-              "`dualarm_sim.params.RunParams`: how the launcher starts the nodes of one run, the same",
+              "`dualarm_sim.params.scenario.RunParams`: how the launcher starts the nodes of one run, the same",
               "values on every node that declares them (`lockstep` and `epoch_ns` on the plant, the",
               "controller and the reference; `observers` on the plant and the controller), read-only.", "",
               "| parameter | default | units | allowed | description |", "|---|---|---|---|---|"]
@@ -103,9 +103,9 @@ flowchart LR
 Three processes, started by `python -m dualarm_ros.run_all` (or by hand, each with
 `python -m dualarm_ros.nodes.<node> --ros-args ...`):
 
-- **plant** integrates the closed chain of `dualarm_sim.model` (RK4) and is the only source
+- **plant** integrates the closed chain of `dualarm_sim.model.chain` (RK4) and is the only source
   of sensor data and, on the sim clock, of `/clock`.
-- **controller** runs `dualarm_sim.controller` once per period: it turns `/joint_states`
+- **controller** runs `dualarm_sim.control.controllers` once per period: it turns `/joint_states`
   and the wrench samples into a `Measurement`, samples the reference at the state's stamp,
   and answers with a command stamped like the state.
 - **reference** streams x_d(t) and F_Id(t) as timed windows ahead of time.
@@ -115,7 +115,7 @@ launcher; the plant steps on a drift-free deadline loop and integrates each peri
 the command that arrived during it; the controller ticks `graph.controller_phase` after
 each period starts. Sim clock: the plant publishes `/clock` and advances one period when
 the command for the current state arrives; the run is deterministic and matches the
-offline `dualarm_sim.simulate` to 1e-9 m (`tests/test_graph.py`).
+offline `dualarm_sim.simulation.simulator` to 1e-9 m (`tests/test_graph.py`).
 
 All topics use standard message types only (sensor_msgs, geometry_msgs, nav_msgs,
 trajectory_msgs, std_msgs, diagnostic_msgs, rosgraph_msgs), so `ros2 topic echo`,

@@ -17,7 +17,7 @@ parameters panel. A plot picks a ``/controller/state`` entry by its index in
 the entry's name as its label; the number of arms decides the indices.
 
 The 3D view is orthographic, from above, centred on the cell: its height is the box
-:func:`dualarm_sim.scene.extent` gives for the scenario (every arm, along the whole
+:func:`dualarm_sim.drawing.scene.extent` gives for the scenario (every arm, along the whole
 reference path), or that box's width over :data:`PANEL_ASPECT` if that is more, so the
 whole cell is in view in a window of 1400x900 or larger, the app's left sidebar open or
 not. The parameters panel beside it is wide enough for names and values, and tall enough
@@ -57,14 +57,14 @@ def _plot(title: str, paths: list[dict]) -> dict:
 def camera(sc) -> dict:
     """The 3D panel's camera for scenario ``sc``: orthographic, from above (``phi`` 0, x to
     the right, y up), centred on the cell, ``distance`` (the view's height, m) holding all
-    of it (:func:`dualarm_sim.scene.extent`) in a panel of :data:`PANEL_ASPECT`.
+    of it (:func:`dualarm_sim.drawing.scene.extent`) in a panel of :data:`PANEL_ASPECT`.
 
-    >>> from dualarm_sim.params import load_scenario
+    >>> from dualarm_sim.params.scenario import load_scenario
     >>> c = camera(load_scenario("three_arms"))
     >>> c["targetOffset"], c["distance"]
     ([0.786, 0.1, 0.0], 2.844)
     """
-    from dualarm_sim.scene import extent
+    from dualarm_sim.drawing.scene import extent
 
     lo, hi = extent(sc)
     centre = (lo + hi) / 2
@@ -142,7 +142,7 @@ def shipped_path() -> Path:
 def main(argv=None) -> int:
     from dualarm_sim.cli import add_scenario
     from dualarm_sim.errors import ParameterError
-    from dualarm_sim.params import load_scenario
+    from dualarm_sim.params.scenario import load_scenario
 
     ap = parser("python -m dualarm_ros.foxglove.layout", "Write the Foxglove layout of a scenario.",
                 ["python -m dualarm_ros.foxglove.layout          # out/foxglove/<date>_<time>/dualarm.json",

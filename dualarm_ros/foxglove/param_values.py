@@ -37,7 +37,7 @@ def split_name(qualified: str) -> tuple[str, str]:
 
 
 def schema_parameter(name: str) -> bool:
-    """Whether ``name`` is a parameter of the one schema (``dualarm_sim.params``): ``method``,
+    """Whether ``name`` is a parameter of the one schema (``dualarm_sim.params.scenario``): ``method``,
     ``<section>.<field>`` or ``arm<i>.<field>``, as the nodes declare them.
 
     >>> schema_parameter("controller.K_I"), schema_parameter("arm3.base"), schema_parameter("method")
@@ -48,7 +48,7 @@ def schema_parameter(name: str) -> bool:
     import dataclasses
     import re
 
-    from dualarm_sim.params import SECTIONS, ArmParams
+    from dualarm_sim.params.scenario import SECTIONS, ArmParams
 
     section, _, field = name.partition(".")
     if name == "method":

@@ -314,7 +314,7 @@ class GraphParameters:
         with self._lock:
             current = self._values.get(node, {}).get(name)
         if not schema_parameter(name):
-            return current, f"{name} is not a parameter of the schema (dualarm_sim/params.py): not set"
+            return current, f"{name} is not a parameter of the schema (dualarm_sim/params/scenario.py): not set"
         if current is None:
             current = (self._read(node, [name]) or {}).get(name)
         if current is None:

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from dualarm_sim.metrics import PAPER_INSTANTS, mse_at_instants
-from dualarm_sim.run_arrays import RunArrays
+from dualarm_sim.analysis.metrics import PAPER_INSTANTS, mse_at_instants
+from dualarm_sim.analysis.run_arrays import RunArrays
 from dualarm_sim.ticks import step_ns, tick_of
 
 from ..nodes.collector import load_collected
@@ -221,8 +221,8 @@ def state_fields(names, k: int) -> tuple[list[int], list[int], list[int]]:
 
 
 def collect(mon: Monitor, epoch_ns: int, dt: float, k: int) -> tuple[RunArrays, dict]:
-    """The run's arrays on plant ticks (:class:`~dualarm_sim.run_arrays.RunArrays`, laid out as
-    dualarm_sim.simulate lays them out), and the object states collected on the sim clock
+    """The run's arrays on plant ticks (:class:`~dualarm_sim.analysis.run_arrays.RunArrays`, laid out as
+    dualarm_sim.simulation.simulator lays them out), and the object states collected on the sim clock
     (``x_all_ticks``, ``x_all``) for the equivalence check.
 
     Row i is plant tick ``ticks[i]`` (time ``t[i]``): the tracking error e of the state of
@@ -307,7 +307,7 @@ def recovery(ev: dict, arrays: RunArrays, dt: float) -> dict:
 LATE_AFTERMATH_TICKS = 1
 
 
-#: A paper instant (:data:`dualarm_sim.metrics.PAPER_INSTANTS`) this soon after a period
+#: A paper instant (:data:`dualarm_sim.analysis.metrics.PAPER_INSTANTS`) this soon after a period
 #: in the safe hold (s of plant time) is left out of the in-time MSE: the hold lets the
 #: object drift, and tracking takes a while to come back. Measured: after a 16 ms hold at
 #: t = 0.84 s, |e| peaked at 1.4 mm 50 ms later, 0.1 mm after 0.5 s and the usual 0.03 mm
@@ -342,7 +342,7 @@ def command_timing(arrays: RunArrays, plant_timing: dict, dt: float, t0: float =
     ``plant_timing`` is the plant's timing file (``run_all --timing``): its
     ``late_command_ticks`` (periods that ran on an older command, the answer to their
     state being late) and ``hold_ticks`` (periods in the safe hold). The internal-force
-    error from ``t0`` on (s, as :func:`dualarm_sim.metrics.internal_force_error`) is split
+    error from ``t0`` on (s, as :func:`dualarm_sim.analysis.metrics.internal_force_error`) is split
     by :func:`in_time_mask` into the ticks commanded in time and the others; the MSE at
     the paper's instants is taken over the instants no hold came before within
     :data:`HOLD_RECOVERY_S`. The counts of late and held ticks are the plant's, whole run.

@@ -2,7 +2,7 @@
 
 The summary (printed, and ``summary.json`` with ``--output``) says what each figure is:
 its units and the part of the run it covers (the tracking and internal-force errors from
-t = 1 s on, :data:`METRIC_T0_S`, as :func:`dualarm_sim.metrics.summarize`), the scenario
+t = 1 s on, :data:`METRIC_T0_S`, as :func:`dualarm_sim.analysis.metrics.summarize`), the scenario
 and every override, each live parameter change and each WARN or ERROR the nodes reported
 on ``/diagnostics``, with its plant time, and only the figures that mean something on the
 clock used: no loop timing on the sim clock, where the plant waits for every command.
@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_sim.metrics import (PAPER_AMPLITUDE, PAPER_INSTANTS, SHORT_RUN_FIGURES, summarize_arrays,
+from dualarm_sim.analysis.metrics import (PAPER_AMPLITUDE, PAPER_INSTANTS, SHORT_RUN_FIGURES, summarize_arrays,
                                  tracking_lost, why_absent)
 
 from .monitor import collect, command_timing
 
 #: The errors are summarised from this plant time on (s): the first second is the
-#: transient from the initial state (dualarm_sim.metrics' ``t0``).
+#: transient from the initial state (dualarm_sim.analysis.metrics' ``t0``).
 METRIC_T0_S = 1.0
 
 #: Units of the summary's figures.
@@ -153,7 +153,7 @@ def _is_path(arg) -> bool:
 
 def bundled_scenario_file(name: str) -> Path | None:
     """Where the bundled scenario ``name`` is, if it can be found."""
-    from dualarm_sim import params
+    from dualarm_sim.params import scenario as params
 
     finder = getattr(params, "scenario_file", None)
     if callable(finder):
@@ -360,7 +360,7 @@ def explain_holds(s: dict) -> None:
 
 
 def _scenario_values(sc) -> dict:
-    from dualarm_sim.params import scenario_to_dict
+    from dualarm_sim.params.scenario import scenario_to_dict
 
     return scenario_to_dict(sc)
 

@@ -15,10 +15,10 @@ Subscribes to ``/joint_states``, ``/arm<i>/wrench``, ``/reference/trajectory`` a
 - ``/diagnostics``: loop rate, period error, compute time, overruns, input rejected.
 
 Timing. The object state is computed from the joint encoders
-(:func:`dualarm_sim.sensing.object_state_from_joints`) and the reference is sampled **at
+(:func:`dualarm_sim.model.sensing.object_state_from_joints`) and the reference is sampled **at
 the state's stamp**, never at the tick time, so state and reference are always paired.
 States and wrench samples are kept by tick and paired as offline
-(:class:`dualarm_sim.inputs.InputBuffer`: the wrench sample of tick k -
+(:class:`dualarm_sim.simulation.inputs.InputBuffer`: the wrench sample of tick k -
 ``sim.wrench_delay_steps``); the reference windows are gathered by
 :class:`~dualarm_ros.nodes.reference_inbox.ReferenceInbox`.
 With the wall clock a drift-free deadline loop ticks ``graph.controller_phase`` after each
@@ -44,11 +44,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from dualarm_sim.controller import Measurement, controller_params, make_controller
+from dualarm_sim.control.controllers import Measurement, controller_params, make_controller
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.inputs import DUPLICATE, STALE, InputBuffer
+from dualarm_sim.simulation.inputs import DUPLICATE, STALE, InputBuffer
 from dualarm_sim.names import controller_state_names, joint_names
-from dualarm_sim.sensing import object_state_from_joints
+from dualarm_sim.model.sensing import object_state_from_joints
 from dualarm_sim.ticks import step_ns
 
 from ..runtime.cdr import float64_multiarray_template, joint_state_template, wrench_template

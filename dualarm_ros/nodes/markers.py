@@ -1,4 +1,4 @@
-"""A :class:`dualarm_sim.scene.Scene` as ``visualization_msgs/MarkerArray``, frame ``world``.
+"""A :class:`dualarm_sim.drawing.scene.Scene` as ``visualization_msgs/MarkerArray``, frame ``world``.
 
 What RViz's and Foxglove's 3D panels draw for the ``viz`` node (``/viz/markers``). The
 cell is planar: everything lies in z = 0 of ``world`` (there is no ``/tf``: tf2_msgs is
@@ -18,7 +18,7 @@ Namespaces (``ns``) and ids, stable from message to message so a display updates
 | ``reference path`` | LINE_STRIP | 0 | x_d over the last seconds and the window ahead |
 | ``x_d`` | SPHERE | 0 | the desired object position now |
 
-Arrows are drawn :data:`dualarm_sim.scene.FORCE_SCALE_M_PER_N` metres per newton.
+Arrows are drawn :data:`dualarm_sim.drawing.scene.FORCE_SCALE_M_PER_N` metres per newton.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from dualarm_sim.scene import FORCE_SCALE_M_PER_N
+from dualarm_sim.drawing.scene import FORCE_SCALE_M_PER_N
 
 from ..runtime.cdr import encode
 from ..runtime.stamps import NS_PER_S, set_stamp
@@ -74,7 +74,7 @@ def marker_specs(scene, box: tuple[float, float], path=None) -> list[MarkerSpec]
         if forces is None:
             continue
         for i, (f, g) in enumerate(zip(forces.tolist(), grasps)):
-            # dualarm_sim.scene.arrow: from the grasp point, FORCE_SCALE_M_PER_N m per N
+            # dualarm_sim.drawing.scene.arrow: from the grasp point, FORCE_SCALE_M_PER_N m per N
             end = [g[0] + FORCE_SCALE_M_PER_N * f[0], g[1] + FORCE_SCALE_M_PER_N * f[1]]
             out.append(MarkerSpec(ns, i, Marker.ARROW, (0.015, 0.03, 0.04), (*_arm_rgb(i), alpha), points=[g, end]))
     if path is not None and len(path) > 1:
@@ -112,7 +112,7 @@ def _marker(spec: MarkerSpec, stamp_ns: int) -> Marker:
 def scene_markers(scene, box: tuple[float, float], stamp_ns: int, path=None) -> MarkerArray:
     """The markers of ``scene`` (see the table above), stamped ``stamp_ns`` (ROS time, ns).
 
-    ``box`` is the object's drawn (width, height), m (:func:`dualarm_sim.scene.object_box`);
+    ``box`` is the object's drawn (width, height), m (:func:`dualarm_sim.drawing.scene.object_box`);
     ``path`` an (n, 2) array of x_d points, or None.
     """
     return MarkerArray(markers=[_marker(spec, stamp_ns) for spec in marker_specs(scene, box, path)])

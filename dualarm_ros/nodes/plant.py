@@ -2,7 +2,7 @@
 
 ``python -m dualarm_ros.nodes.plant --ros-args -p scenario:=paper [-p lockstep:=true] [-p plant.engine:=mujoco]``
 
-The engine is the one ``plant.engine`` names (:func:`dualarm_sim.engines.make_plant`): our
+The engine is the one ``plant.engine`` names (:func:`dualarm_sim.model.engines.make_plant`): our
 closed-chain model or MuJoCo, behind one interface, with the same topics either way.
 
 Publishes (topic names are defaults; remap with ``-r``):
@@ -23,7 +23,7 @@ it answers), or with ``command_interface:=multiarray`` to ``/effort_controller/c
 (std_msgs/Float64MultiArray, in ``/joint_states`` order, unstamped). The latest valid command is held (zero-order hold). Without a
 valid command for ``graph.watchdog_timeout`` of plant time the plant applies the safe hold
 (gravity compensation plus damping), reports it, and resumes when commands return: the
-library's :class:`dualarm_sim.safety.SafeHoldSupervisor` picks each period's torque, and
+library's :class:`dualarm_sim.control.safety.SafeHoldSupervisor` picks each period's torque, and
 this node logs its events as idle work.
 
 Clocks: wall (default) steps at ``epoch_ns + k dt`` of real time, integrating the period
@@ -48,12 +48,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from dualarm_sim.engines import make_plant
+from dualarm_sim.model.engines import make_plant
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.metrics import percentile
-from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.analysis.metrics import percentile
+from dualarm_sim.model.chain import MultiArmSystem
 from dualarm_sim.names import joint_names
-from dualarm_sim.safety import SafeHoldSupervisor
+from dualarm_sim.control.safety import SafeHoldSupervisor
 from dualarm_sim.ticks import step_ns, tick_of
 
 from ..runtime.cdr import clock_template, joint_state_template, odometry_template, wrench_template

@@ -29,10 +29,10 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.model.chain import MultiArmSystem
 from dualarm_sim.names import internal_force_names
-from dualarm_sim.reference import Reference
-from dualarm_sim.safety import validate_trajectory
+from dualarm_sim.reference.trajectory import Reference
+from dualarm_sim.control.safety import validate_trajectory
 from dualarm_sim.ticks import step_ns
 
 from ..runtime.cdr import joint_trajectory_cdr

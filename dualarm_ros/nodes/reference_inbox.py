@@ -2,7 +2,7 @@
 
 Windows come 0.2 s ahead, taken as bytes and decoded as idle work (a window's decode costs
 ~0.3 ms, which at the wrong moment delayed a tick), then checked
-(:mod:`.reference_windows`) and merged into :class:`dualarm_sim.inputs.StreamedReference`.
+(:mod:`.reference_windows`) and merged into :class:`dualarm_sim.simulation.inputs.StreamedReference`.
 A window wholly past, or reaching further ahead than the reference ever sends, is refused
 and counted: merged, it would replace the knots held for the ticks to come.
 """
@@ -14,7 +14,7 @@ import time
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
-from dualarm_sim.inputs import StreamedReference
+from dualarm_sim.simulation.inputs import StreamedReference
 from dualarm_sim.names import internal_force_names
 
 from .reference_windows import WindowRefused, internal_force_window, trajectory_window

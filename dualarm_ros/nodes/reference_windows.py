@@ -3,7 +3,7 @@
 ``/reference/trajectory`` and ``/reference/internal_force`` (trajectory_msgs/JointTrajectory)
 carry 0.2 s windows of x_d(t) and F_Id on the control grid (see
 ``msg_docs/reference_trajectory.md``). These functions check a window and turn it into the
-ticks and values :class:`dualarm_sim.inputs.StreamedReference` merges, or name why it is
+ticks and values :class:`dualarm_sim.simulation.inputs.StreamedReference` merges, or name why it is
 refused; they hold no state, so the node stays a thin shell around them. The ``*_bytes``
 forms read the serialized window (a raw subscription) with the same result.
 """

@@ -10,7 +10,7 @@ draws. On the sim clock a state is drawn when its stamp reaches the next multipl
 1/rate_hz s, once its wrench samples and reference are in (a state whose inputs never
 came, at a start where the node matched late, is left out); on the wall clock, where plant
 time is real time, the newest state is taken every 1/rate_hz s. The geometry is the
-scenario's (:mod:`dualarm_sim.scene`): the arms by forward kinematics of the joint states,
+scenario's (:mod:`dualarm_sim.drawing.scene`): the arms by forward kinematics of the joint states,
 the object where the joints put it.
 
 Not the plant: the 1 kHz loop publishes no markers. On the sim clock run_all runs this node
@@ -35,9 +35,9 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.model import MultiArmSystem
+from dualarm_sim.model.chain import MultiArmSystem
 from dualarm_sim.names import internal_force_names, joint_names
-from dualarm_sim.scene import object_box, scene_at
+from dualarm_sim.drawing.scene import object_box, scene_at
 from dualarm_sim.ticks import step_ns, tick_of
 
 from ..runtime.cdr import joint_state_template, wrench_template

@@ -31,7 +31,7 @@ together.  Stop requests use :data:`dualarm_ros.runtime.lifeline.STOP`.
 
 from __future__ import annotations
 
-from ..tool.exports import lazy_exports
+from dualarm_sim.exports import lazy_exports
 
 #: The public names, each with the module that defines it.
 _EXPORTS = {

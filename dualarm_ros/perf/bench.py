@@ -59,7 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_sim import cli
-from dualarm_sim.metrics import distribution
+from dualarm_sim.analysis.metrics import distribution
 
 #: What the graph should achieve on this project's test machine, idle (printed, never asserted).
 TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8,
@@ -172,7 +172,7 @@ def graph_figures(work: Path, k: int, dt: float, duration: float) -> dict:
 def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
               sets=()) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
-    from dualarm_sim.params import load_scenario
+    from dualarm_sim.params.scenario import load_scenario
 
     sc = load_scenario("paper")
     work = Path(tempfile.mkdtemp(prefix="dualarm_bench_")) if keep is None else keep

@@ -18,7 +18,7 @@ Per run, from the outside and from the plant's timing file (``run_all --timing``
 - ``teardown_s``: the last step to run_all's exit (stopping the children, the summary,
   the bag's close);
 - ``max_error_m`` (``--check``): max |x - x_offline| of the object position over every
-  step, against ``dualarm_sim.simulate`` of the same scenario (the lockstep must be exact);
+  step, against ``dualarm_sim.simulation.simulator`` of the same scenario (the lockstep must be exact);
 - ``lost`` (with the recorder): per topic, messages sent (the publishers' counts) minus
   messages recorded, less those sent before the recorder matched (only ``/clock`` at t = 0
   can be).
@@ -97,7 +97,7 @@ def _run_all_text(tree: Path | None) -> str:
 def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep: Path | None = None,
              extra=(), tree: Path | None = None) -> dict:
     """One ``run_all --clock sim`` run of ``variant`` (of the checkout ``tree``, default this one); its figures."""
-    from dualarm_sim.params import load_scenario
+    from dualarm_sim.params.scenario import load_scenario
 
     base, *opts = variant.split("+")
     if base not in ("processes", "compose") or any(o not in OPTIONS for o in opts):
@@ -241,7 +241,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="a parameter of the graph (run_all --set; repeatable; default: none)")
     ap.add_argument("--check", action="store_true",
-                    help="compare every step's object position with dualarm_sim.simulate (the offline simulation)")
+                    help="compare every step's object position with dualarm_sim.simulation.simulator (the offline simulation)")
     ap.add_argument("--tree", type=Path, action="append", default=[], metavar="DIR",
                     help="run the graph of this checkout of the project (repeatable: each variant runs in each "
                          "tree in turn, labelled variant@DIR's name), to compare commits (default: this one)")
@@ -265,8 +265,8 @@ def main(argv=None) -> int:
     env.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randrange(80, 101)))
     offline = None
     if args.check:
-        from dualarm_sim.params import load_scenario
-        from dualarm_sim.simulate import simulate
+        from dualarm_sim.params.scenario import load_scenario
+        from dualarm_sim.simulation.simulator import simulate
 
         offline = simulate(load_scenario("paper").with_overrides({"sim.duration": args.duration}))
     trees = args.tree or [None]

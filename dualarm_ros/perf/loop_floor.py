@@ -28,7 +28,7 @@ import sys
 import time
 
 from dualarm_sim import cli
-from dualarm_sim.metrics import distribution
+from dualarm_sim.analysis.metrics import distribution
 
 from ..runtime.pm_qos import hold_idle_poll, release
 

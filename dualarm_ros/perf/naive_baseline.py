@@ -47,7 +47,7 @@ import time
 from pathlib import Path
 
 from dualarm_sim import cli
-from dualarm_sim.metrics import distribution
+from dualarm_sim.analysis.metrics import distribution
 
 from ..runtime.process import cpu_ticks, die_with_parent
 

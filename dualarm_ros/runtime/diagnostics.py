@@ -59,7 +59,7 @@ def loop_stats_steps(tick_wall, period_ns: int, **series):
     p50/p99/max of each named series of ns durations (``compute=...`` gives
     ``compute_ms_p50`` ...), in steps: a generator that yields None while it sorts, then the
     dict (idle work, :mod:`dualarm_ros.runtime.idle`)."""
-    from dualarm_sim.metrics import percentile
+    from dualarm_sim.analysis.metrics import percentile
 
     w = recent(tick_wall)[::-1]
     per = sorted(abs((b - a) - period_ns) / 1e6 for a, b in zip(w, w[1:]))

@@ -3,7 +3,7 @@ read in one place, once.
 
 They change how a process runs, not what it computes, and they are for measuring
 (``dualarm_ros.bench``, ``docs/performance.md``) or set by ``run_all`` for its children;
-a user's settings are schema parameters instead (``dualarm_sim.params``). The process that
+a user's settings are schema parameters instead (``dualarm_sim.params.scenario``). The process that
 runs the nodes reads them when it starts (:func:`dualarm_ros.runtime.process.run_nodes`,
 the recorder) with :func:`read` and passes each one explicitly to what it tunes. No module
 reads them at import.

@@ -1,7 +1,7 @@
 """Parameters from the one schema: every node declares the whole scenario.
 
 Every node declares the whole scenario as ROS parameters, generated from
-:mod:`dualarm_sim.params`: ``scenario`` (a name in ``config/scenarios`` or a YAML path)
+:mod:`dualarm_sim.params.scenario`: ``scenario`` (a name in ``config/scenarios`` or a YAML path)
 gives the defaults and the number of arms; then ``<section>.<name>`` for every field
 (``controller.K_I``, ``sim.dt``, ...) and ``arm<i>.<name>`` per arm, each with a
 descriptor holding its description, units, range and source. One params file (with the
@@ -29,9 +29,9 @@ from rclpy.exceptions import ParameterNotDeclaredException, ParameterUninitializ
 from rclpy.parameter import Parameter
 
 from dualarm_sim.errors import ParameterError
-from dualarm_sim.params import (SECTIONS, ArmParams, RunParams, Scenario, check_overrides, load_scenario,
+from dualarm_sim.params.scenario import (SECTIONS, ArmParams, RunParams, Scenario, check_overrides, load_scenario,
                                 parameter_names, scenario_from_dict, scenario_to_dict, suggest)
-from dualarm_sim.schema import check_value
+from dualarm_sim.params.schema import check_value
 
 from .rcl import allows_undeclared, declared_names, start_overrides
 
@@ -195,7 +195,7 @@ def declare_scenario(node, dynamic_sections: tuple[str, ...] = ()) -> Scenario:
 
 
 def declare_run(node, names: tuple[str, ...]) -> RunParams:
-    """Declare the run parameters ``names`` of :class:`~dualarm_sim.params.RunParams` on
+    """Declare the run parameters ``names`` of :class:`~dualarm_sim.params.scenario.RunParams` on
     ``node`` (read-only, descriptors from the schema) and return them validated: a start-up
     value the schema refuses raises ParameterError naming it, its value and the range."""
     fields = {f.name: f for f in _fields(RunParams)}

@@ -30,7 +30,7 @@ that ``python -m dualarm_ros.topic`` can route the signals before anything slow 
 
 from __future__ import annotations
 
-from ..tool.exports import lazy_exports
+from dualarm_sim.exports import lazy_exports
 
 #: The public names, each with the module that defines it.
 _EXPORTS = {

@@ -9,16 +9,16 @@ a tool analyses. Every command that reads a bag (analyze, compare, replay, anima
 - :mod:`.cdr`: ``ros2msg`` definitions and CDR, decoded with every count bounded;
 - :mod:`.reader`: messages raw or decoded, and a whole bag as a :class:`Recording`;
 - :mod:`.streams`: a recording on the control ticks, and its
-  :class:`~dualarm_sim.run_arrays.RunArrays`;
+  :class:`~dualarm_sim.analysis.run_arrays.RunArrays`;
 - :mod:`.scenario`: the scenario a recording ran, in one order of precedence.
 """
 
-from .container import has_summary, salvage, verify
-from .errors import BadMetadata, BadSchema, BagError, CorruptBag, IncompleteBag, NoSuchBag, NotABag
-from .paths import BagFiles, locate
-from .reader import Recording, bag_metadata, bag_topics, decoded_messages, raw_messages, read_recording
-from .scenario import RecordedScenario, recorded_scenario
-from .streams import Streams, run_arrays, streams
+from dualarm_sim.recordings.container import has_summary, salvage, verify
+from dualarm_sim.recordings.errors import BadMetadata, BadSchema, BagError, CorruptBag, IncompleteBag, NoSuchBag, NotABag
+from dualarm_sim.recordings.paths import BagFiles, locate
+from dualarm_sim.recordings.reader import Recording, bag_metadata, bag_topics, decoded_messages, raw_messages, read_recording
+from dualarm_sim.recordings.scenario import RecordedScenario, recorded_scenario
+from dualarm_sim.recordings.streams import Streams, run_arrays, streams
 
 __all__ = ["BadMetadata", "BadSchema", "BagError", "BagFiles", "CorruptBag", "IncompleteBag", "NoSuchBag", "NotABag",
            "RecordedScenario", "Recording", "Streams", "bag_metadata", "bag_topics", "decoded_messages", "has_summary",

@@ -32,7 +32,7 @@ from __future__ import annotations
 import re
 import struct
 
-from .errors import BadSchema
+from dualarm_sim.recordings.errors import BadSchema
 
 #: ros2msg primitive -> (struct code, size in bytes).
 PRIMITIVES = {

@@ -30,8 +30,8 @@ import struct
 import zlib
 from typing import NamedTuple
 
-from .errors import CorruptBag, NotABag, incomplete
-from .paths import MAGIC
+from dualarm_sim.recordings.errors import CorruptBag, NotABag, incomplete
+from dualarm_sim.recordings.paths import MAGIC
 
 (OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX,
  OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET,

@@ -7,7 +7,7 @@ with it, and, where there is one, what to do. A command that reads a bag catches
 
 from __future__ import annotations
 
-from ..errors import DualarmError
+from dualarm_sim.errors import DualarmError
 
 #: What a user types to make a killed recorder's bag readable again.
 REPAIR = "python -m dualarm_ros.record --repair"

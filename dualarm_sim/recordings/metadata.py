@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .errors import BadMetadata
+from dualarm_sim.recordings.errors import BadMetadata
 
 #: run_all gives the recorder the run's scenario, overrides, clock and duration as JSON; the
 #: recorder stores it as the bag's custom_data under this key (:func:`run_info`).

@@ -18,8 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from .errors import BadMetadata, NoSuchBag, NotABag
-from .metadata import read_metadata_yaml
+from dualarm_sim.recordings.errors import BadMetadata, NoSuchBag, NotABag
+from dualarm_sim.recordings.metadata import read_metadata_yaml
 
 #: The first bytes of every MCAP file.
 MAGIC = b"\x89MCAP0\r\n"

@@ -20,11 +20,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .cdr import decode_cdr, parse_definitions
-from .container import McapFile
-from .errors import BadSchema, BagError
-from .metadata import merged_metadata
-from .paths import BagFiles, locate
+from dualarm_sim.recordings.cdr import decode_cdr, parse_definitions
+from dualarm_sim.recordings.container import McapFile
+from dualarm_sim.recordings.errors import BadSchema, BagError
+from dualarm_sim.recordings.metadata import merged_metadata
+from dualarm_sim.recordings.paths import BagFiles, locate
 
 #: rcl_interfaces/msg/ParameterType -> the field of a ParameterValue that holds it.
 PARAMETER_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",

@@ -23,10 +23,10 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ParameterError
-from ..params import bundled_scenarios, check_overrides, load_scenario, parameter_names, parse_override, \
+from dualarm_sim.errors import ParameterError
+from dualarm_sim.params.scenario import bundled_scenarios, check_overrides, load_scenario, parameter_names, parse_override, \
     scenario_to_dict
-from .metadata import run_info
+from dualarm_sim.recordings.metadata import run_info
 
 _ARM = re.compile(r"^arm(\d+)\.")
 

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..names import e_FI_names, joint_names
-from ..run_arrays import RunArrays
-from ..ticks import step_ns, tick_of
-from .cdr import stamp_ns
+from dualarm_sim.names import e_FI_names, joint_names
+from dualarm_sim.analysis.run_arrays import RunArrays
+from dualarm_sim.ticks import step_ns, tick_of
+from dualarm_sim.recordings.cdr import stamp_ns
 
 STATES, OBJECT, COMMANDS, CONTROLLER_STATE = "/joint_states", "/object/state", "/joint_commands", "/controller/state"
 TRAJECTORY, INTERNAL_FORCE = "/reference/trajectory", "/reference/internal_force"
@@ -132,9 +132,9 @@ def streams(rec, k: int, dt: float, epoch_ns: int) -> Streams:
 
 def run_arrays(st: Streams) -> RunArrays:
     """The run's arrays on the ticks that have a state, a reference knot, a command and every
-    arm's wrench sample, as :func:`dualarm_sim.simulate.simulate` lays them out: e = x - x_d,
+    arm's wrench sample, as :func:`dualarm_sim.simulation.simulator.simulate` lays them out: e = x - x_d,
     e_FI = F_I - F_Id with F_I by eq. (7) from that tick's wrench row."""
-    from ..model import MultiArmSystem
+    from dualarm_sim.model.chain import MultiArmSystem
 
     rows = st.rows()
     ticks = sorted(set(st.x) & set(st.x_d) & set(st.commands) & set(rows)) if st.k else []

@@ -1,0 +1,8 @@
+"""``python -m dualarm_sim.study``: see :mod:`dualarm_sim.experiments.study.cli`."""
+
+import sys
+
+from dualarm_sim.experiments.study.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())
