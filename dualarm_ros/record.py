@@ -54,7 +54,7 @@ from dualarm_sim.cli import command
 from dualarm_sim.recordings.metadata import RUN_INFO_KEY
 
 from .runtime.rcl import SubscriptionWaitSet, taker
-from .runtime.topics import OBSERVER_DEPTH, observer_qos
+from .runtime.topics import OBSERVER_DEPTH, RECORDER_NODE, observer_qos
 from .bag.metadata import RUN_INFO_ENV
 from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
 
@@ -133,7 +133,7 @@ class Recorder:
         self.bag = bag
         from .runtime.parameters import hold_use_sim_time
 
-        self.node = Node("recorder")
+        self.node = Node(RECORDER_NODE.lstrip("/"))
         self.node.declare_parameter("arms", 2)
         hold_use_sim_time(self.node)  # its log times follow the clock it started on
         self.use_sim_time = bool(self.node.get_parameter("use_sim_time").value)

@@ -173,9 +173,11 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     # Final counts, written at exit: the plant's accepted commands, the followed controller's sent.
     with np.load(tmp_path / "timing" / "plant.npz") as f, np.load(tmp_path / "timing" / "controller.npz") as g:
         accepted, followed_sent = int(f["commands_accepted"][0]), int(g["commands_sent"][0])
+        rejected = dict(zip(f["rejected_reasons"].tolist(), f["rejected_counts"].tolist()))
     summary = json.loads((tmp_path / "summary.json").read_text())
     plant = _diag(summary, "plant")
-    foreign = int(plant.get("rejected: from a controller other than the one followed", 0))
+    # the plant's count at exit (its 1 Hz report, in the summary, lags by up to a second)
+    foreign = int(rejected.get("from a controller other than the one followed", 0))
     judged = _instants_judged(summary, since, until)
     print(f"plant accepted {accepted} commands, the followed controller sent {followed_sent}; "
           f"second controller: sent {sent} commands, {foreign} rejected, from t <= {since:.3f} s to t >= {until:.3f} s "
@@ -184,7 +186,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
           f"max {summary['internal_force_error_max_N']:.4f} N")
     # Every command it sent was rejected as such (a few may be lost on the way under load:
     # best-effort stream; the plant follows the first controller throughout).
-    assert sent > 0 and 0.9 * sent <= foreign <= sent, (sent, plant)
+    assert sent > 0 and 0.9 * sent <= foreign <= sent, (sent, rejected, plant)
     # and none got through: the plant accepted no more than the followed controller sent.
     assert accepted <= followed_sent, (accepted, followed_sent)
     assert plant["source handovers: controller"] == "0", plant

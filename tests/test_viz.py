@@ -126,6 +126,9 @@ def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
     sc = load_scenario("paper")
     bag = _record(ros_env, tmp_path, "--clock", "sim", "--duration", "3")
     msgs = _decoded(bag)
+    # the lockstep waits for the recorder on each writer: every state from tick 0 is in the bag
+    js = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs["/joint_states"]]
+    assert js == [k * 1_000_000 for k in range(3001)], (len(js), js[:3])
     stamps = _check_scenes(msgs, sc)
     # 30 Hz of plant time: one scene per 33 ms of stamps (the lockstep sends every state), t = 0 to 3 s
     gaps = np.diff(stamps)

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from ..runtime.process import cpu_ticks
+from ..runtime.topics import RECORDER_NODE
 from ..runtime.transport import discovery_profile
 
 #: The graph's nodes, in start order.
@@ -112,6 +113,8 @@ def node_params(name: str, args, epoch_ns: int) -> dict:
         params["lockstep"] = True
         if name in ("plant", "controller"):
             params["observers"] = 1 + (1 if args.record else 0)
+            if args.record:
+                params["recorder"] = RECORDER_NODE
         if name != "plant":
             params["use_sim_time"] = True
     else:

@@ -55,7 +55,7 @@ from ..runtime.cdr import float64_multiarray_template, joint_state_template, wre
 from ..runtime.decode import by_name, decoded, wrench_force
 from ..runtime.diagnostics import Counter, Reporter, finite, loop_stats_steps, sent_counts
 from ..runtime.idle import IdleWork, log_startup
-from ..runtime.lockstep import StartGate
+from ..runtime.lockstep import StartGate, subscribed_by
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters, declare_run
 from ..runtime.process import run_node
@@ -79,7 +79,7 @@ class ControllerNode(ControllerTicks, Node):
         self.params = ScenarioParameters(self, dynamic_sections=("controller", "baseline"),
                                          on_change=self.on_params)
         sc = self.scenario = self.params.scenario
-        run = declare_run(self, ("lockstep", "epoch_ns", "observers"))
+        run = declare_run(self, ("lockstep", "epoch_ns", "observers", "recorder"))
         self.lockstep = run.lockstep
         self.ctrl = make_controller(sc, compiled=sc.graph.compiled_kernels)
         self.model = self.ctrl.model
@@ -161,7 +161,8 @@ class ControllerNode(ControllerTicks, Node):
         obs = run.observers if self.lockstep else 0
         self.start_gate = StartGate(() if obs == 0 else (
             lambda: self.pub_state.get_subscription_count() >= obs,
-            lambda: self.pub_cmd.get_subscription_count() >= max(1, obs)))
+            lambda: self.pub_cmd.get_subscription_count() >= max(1, obs),
+            *[lambda pub=pub: subscribed_by(self, pub, run.recorder) for pub in (self.pub_state, self.pub_cmd)]))
         self.loop = None
         if not self.lockstep and self.epoch_known and intra is None:
             self._start_loop()

@@ -60,7 +60,7 @@ from ..runtime.cdr import clock_template, joint_state_template, odometry_templat
 from ..runtime.decode import by_name, decoded
 from ..runtime.diagnostics import Counter, Reporter, finite, recent, sent_counts
 from ..runtime.idle import IdleWork, log_later, log_startup
-from ..runtime.lockstep import StartGate
+from ..runtime.lockstep import StartGate, subscribed_by
 from ..runtime.loop import DeadlineLoop
 from ..runtime.parameters import ScenarioParameters, declare_run, start_epoch_ns
 from ..runtime.process import fatal, run_node
@@ -81,7 +81,7 @@ class PlantNode(PlantTicks, Node):
         self.intra = intra
         self.params = ScenarioParameters(self)
         sc = self.scenario = self.params.scenario
-        run = declare_run(self, ("lockstep", "epoch_ns", "observers"))
+        run = declare_run(self, ("lockstep", "epoch_ns", "observers", "recorder"))
         self.lockstep = run.lockstep
         self.system = MultiArmSystem.from_scenario(sc, compiled=sc.graph.compiled_kernels)
         self.k_arms = self.system.k
@@ -189,10 +189,12 @@ class PlantNode(PlantTicks, Node):
             # Lockstep start: state 0 is offered once our own writers see every observer.
             obs, topic = run.observers, ("joint_commands" if self.command_interface == "joint_state"
                                          else "effort_controller/commands")
+            recorded = [lambda pub=pub: subscribed_by(self, pub, run.recorder)
+                        for pub in (self.pub_js, self.pub_odom, *self.pub_w, self.pub_clock)]
             self.start_gate = StartGate((lambda: self.pub_js.get_subscription_count() >= max(1, obs),
                                          lambda: self.pub_odom.get_subscription_count() >= obs,
                                          lambda: self.count_subscribers("controller/state") >= obs,
-                                         lambda: self.count_publishers(topic) > 0), latch=False)
+                                         lambda: self.count_publishers(topic) > 0, *recorded), latch=False)
             self.waiting_since = time.monotonic()
             self.free_running = False
             # A wall-time deadline loop, not an executor timer: the executor serves one callback
@@ -433,7 +435,8 @@ class PlantNode(PlantTicks, Node):
             "late_command_ticks": wd.late_ticks, "hold_ticks": wd.hold_ticks,
             "watchdog_engagements": wd.engagements, "hold_steps": wd.hold_steps,
             "clock_sent": self.clock_sent, "steps": self.k, "offered_wall_ns": self.offered_wall_ns,
-            "first_command_wall_ns": self.first_cmd_wall_ns, "finished_wall_ns": self.finished_wall_ns})
+            "first_command_wall_ns": self.first_cmd_wall_ns, "finished_wall_ns": self.finished_wall_ns,
+            **self.rejected.arrays()})
 
 
 def main(args=None) -> int:

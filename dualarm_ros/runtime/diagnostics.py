@@ -15,6 +15,12 @@ class Counter(dict):
     def total(self) -> int:
         return sum(self.values())
 
+    def arrays(self) -> dict:
+        """The counts as a node's timing file holds them at exit (the 1 Hz report lags by up
+        to a second): ``rejected_reasons`` and ``rejected_counts``, in the same order."""
+        reasons = sorted(self)
+        return {"rejected_reasons": reasons, "rejected_counts": [self[r] for r in reasons]}
+
 
 def status_message(node, status, values: dict, rejected: Counter):
     """A DiagnosticArray of one DiagnosticStatus with ``values`` and the rejected-input

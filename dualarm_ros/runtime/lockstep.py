@@ -45,3 +45,19 @@ class StartGate:
             self._since = now
         self.open = now - self._since >= MATCH_SETTLE_S
         return self.open
+
+
+def subscribed_by(node, pub, name: str) -> bool:
+    """Whether the node named ``name`` (fully qualified) subscribes to ``pub``'s topic, as
+    ``node``'s graph sees it; always true for ``name`` empty.
+
+    A subscriber count cannot say which observer matched: the controller and the viz also
+    read the plant's streams, so a count was met while the recorder had not yet matched
+    /joint_states, and the bag missed state 0."""
+    if not name:
+        return True
+    for info in node.get_subscriptions_info_by_topic(pub.topic_name):
+        ns = info.node_namespace.rstrip("/")
+        if f"{ns}/{info.node_name}" == name:
+            return True
+    return False

@@ -18,7 +18,7 @@ def declare_timing_file(node) -> str:
 
 
 def write_timing(path: str, arrays: dict) -> None:
-    """Save ``arrays`` (name -> sequence of numbers) as an .npz, written atomically."""
+    """Save ``arrays`` (name -> sequence of numbers, or of strings) as an .npz, written atomically."""
     import numpy as np
 
     if not path:

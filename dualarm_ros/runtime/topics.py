@@ -75,5 +75,8 @@ REOFFER_S = 0.02
 QOS_CLOCK = QOS_LOCKSTEP
 
 
+#: The recorder's node name (``dualarm_ros.record``); run_all's lockstep waits for it (``recorder``).
+RECORDER_NODE = "/recorder"
+
 # The names of the graph's named vectors live in the library (dualarm_sim/names.py).
 

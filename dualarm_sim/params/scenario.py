@@ -288,6 +288,16 @@ class RunParams(Validated):
                            "many subscribers besides the loop's own (run_all counts its monitor and "
                            "recorder), as each node's own writers see them, so no one misses the start",
                            lo=0, hi=64)
+    recorder: str = param("", "node name", "lockstep: a recorder that must have every message from "
+                          "the first (run_all's --record: /recorder); the plant's first step and the "
+                          "controller's first answer also wait until each of their writers has it as a "
+                          "subscriber ('' = none)", allowed="a fully qualified node name (/name), or empty")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.recorder and (not self.recorder.startswith("/") or any(c.isspace() for c in self.recorder)):
+            raise ParameterError(f"recorder = {self.recorder!r} is not allowed: "
+                                 "a fully qualified node name (/name), or empty")
 
 
 @dataclass(frozen=True)
