@@ -41,7 +41,6 @@ from dualarm_ros.runtime.cdr import encode
 from dualarm_ros.runtime.stamps import duration_to_ns, set_stamp, stamp_to_ns
 from dualarm_sim.names import internal_force_names, joint_names
 from dualarm_sim.ticks import tick_of
-from dualarm_sim.errors import ParameterError
 from dualarm_sim.simulation.inputs import StreamedReference
 from dualarm_sim.params.scenario import load_scenario
 
@@ -990,6 +989,13 @@ def _as_declared(value, sent, declared):
     return value, sent
 
 
+def _physical(full: str, v) -> bool:
+    """Whether ``v`` lies within what physics and the docs allow ``full`` (test_fuzz.PHYSICAL)."""
+    lo, lo_refused, hi, _why = PHYSICAL[full]
+    return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            and (v > lo or (v == lo and not lo_refused)) and (hi is None or v <= hi))
+
+
 @NODE_EXAMPLES
 @given(change=parameter_change())
 @example(change=("controller", "fuzzy_centers", [-0.5, -0.3, -0.1, 0.0, 0.1, 0.3, 0.5]))  # IndexError next tick
@@ -1011,25 +1017,22 @@ def test_a_parameter_change_is_taken_whole_or_refused_by_name(plant, ctrl, chang
         assert not result.successful
         assert ctrl.params.scenario == before
         return
-    try:
-        block = getattr(before, section).replace(**{name: value})
-        # ... and a vector keeps its length while the node runs (it sizes the controller's state)
-        valid = not isinstance(value, list) or len(value) == len(getattr(getattr(before, section), name))
-    except ParameterError:
-        valid = False
-    if not valid:
-        event("refused by the schema")
-        assert not result.successful and full in result.reason, result.reason
+    # The expected answer from facts written here, not from the schema: a value physics and
+    # the docs forbid (test_fuzz.PHYSICAL) is refused, and so is a vector of another length
+    # (it sizes the controller's state); inside those the schema may still be stricter.
+    values = value if isinstance(value, list) else [value]
+    forbidden = full in PHYSICAL and not all(_physical(full, v) for v in values)
+    resized = isinstance(value, list) and len(value) != len(getattr(getattr(before, section), name))
+    if forbidden or resized or not result.successful:
+        event("refused: forbidden here" if forbidden or resized else "refused by the schema, stricter")
+        why = PHYSICAL[full][3] if forbidden else "a vector keeps its length"
+        assert not result.successful, f"{full} = {value!r} taken; {why}"
+        assert full in result.reason, result.reason
         assert ctrl.params.scenario == before
         return
     event("taken")
     try:
-        assert result.successful, result.reason
-        if full in PHYSICAL:  # what physics and the docs allow, written in test_fuzz, not the schema's
-            lo, lo_refused, hi, why = PHYSICAL[full]
-            for v in value if isinstance(value, list) else [value]:
-                assert math.isfinite(v) and (v > lo or v == lo and not lo_refused) and (hi is None or v <= hi), \
-                    f"{full} = {value!r} taken; physics: {why}"
+        block = getattr(before, section).replace(**{name: value})  # the node took what the schema takes
         assert getattr(ctrl.params.scenario, section) == block
         assert ctrl.scenario == ctrl.params.scenario  # on_params ran
         assert ctrl.ctrl.params == ctrl.scenario.controller  # the paper's method: fuzzy_smc
