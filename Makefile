@@ -35,14 +35,15 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.bench_publish --depth 300
 	$(PY) -m benchmarks.bench_publish --depth 1000
 
-# The suite in two parts, both always run: the offline tests on every core (pytest-xdist),
-# then the tests that start ROS graphs (marker `ros`) one at a time, because a wall-clock
-# graph is judged on its timing and needs the cores it was built for. `pytest` alone runs
+# The suite in two parts, both always run: everything not judged on a wall-clock graph's
+# timing on every core (pytest-xdist; the sim-clock graphs are lockstep, each test on its
+# own ROS domain), then the tests marked `wall` one at a time, because a wall-clock graph
+# is judged on its timing and needs the cores it was built for. `pytest` alone runs
 # everything in one process.
 test: $(STAMP)
-	$(PY) -m pytest -m "not ros" -n auto; offline=$$?; \
-	$(PY) -m pytest -m ros; live=$$?; \
-	test $$offline -eq 0 && test $$live -eq 0
+	$(PY) -m pytest -m "not wall" -n auto --dist worksteal; rest=$$?; \
+	$(PY) -m pytest -m wall; wall=$$?; \
+	test $$rest -eq 0 && test $$wall -eq 0
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

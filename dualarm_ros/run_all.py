@@ -139,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "as rclcpp's intra-process communication); the topics seen from outside are the same. "
                          "Default: on, off with --restart; --no-compose: one process per node (a node can then "
                          "be killed, restarted or replaced by another process's)")
+    ap.add_argument("--figures", action=argparse.BooleanOptionalAction, default=True,
+                    help="draw the paper's Figs. 3-6 of the run beside summary.json at the end "
+                         "(--no-figures: the summary and run.npz only, a few seconds sooner)")
     ap.add_argument("--viz", action=argparse.BooleanOptionalAction, default=True,
                     help="run the viz node: the arms, the object and the forces as a 3D scene on "
                          "/viz/markers (visualization_msgs/MarkerArray) for RViz and Foxglove, 30 Hz of plant "
@@ -500,7 +503,8 @@ def main(argv=None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
     arrays, objects = summary.pop("_arrays")
     arrays.save(args.output / "run.npz", **objects)
-    summary["outputs"]["files"] += run_figures(args.output, sc, arrays, args.clock)
+    if args.figures:
+        summary["outputs"]["files"] += run_figures(args.output, sc, arrays, args.clock)
     if not failed and code == 0:
         code, lines = teardown_verdict({n: p.returncode for n, p in children.items()}, killed)
         for line in lines:

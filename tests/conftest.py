@@ -89,7 +89,9 @@ settings.load_profile("dualarm")
 
 def pytest_collection_modifyitems(config, items):
     """Every test that starts ROS processes (the ``ros_env`` fixture) carries the ``ros``
-    marker, marked by hand or not: ``make test`` runs those one at a time, after the rest."""
+    marker, marked by hand or not (``-m "not ros"``: the offline tests alone). ``make test``
+    runs the ones marked ``wall`` (judged on a wall-clock graph's timing) one at a time,
+    after the rest."""
     for item in items:
         if "ros_env" in getattr(item, "fixturenames", ()) and not item.get_closest_marker("ros"):
             item.add_marker(pytest.mark.ros)

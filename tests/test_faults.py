@@ -28,6 +28,7 @@ PY = sys.executable
 E_OF = re.compile(r"\|e\| = +([0-9.e+-]+|nan) m")
 
 
+@pytest.mark.wall
 def test_controller_sigkill_watchdog_holds_then_restart_recovers(ros_env, tmp_path):
     """SIGKILL the controller mid-run: the plant's watchdog holds within 10 ms of plant time
     and the object stays put; with --restart the new controller re-acquires the state and
@@ -135,6 +136,7 @@ def _stall_once(ros_env, out_dir):
     return stall, int(summary["controller_diagnostics"]["late_states_answered"]), holds
 
 
+@pytest.mark.wall
 def test_machine_stall_is_caught_up_with_the_loop_closed(ros_env, tmp_path):
     """Plant and controller both stopped for 60 ms (SIGSTOP, as when the machine stalls).
     The plant catches up state by state, waiting up to graph.catch_up_wait for each answer,
@@ -178,6 +180,7 @@ def test_recovery_is_measured_from_the_controllers_last_tick_not_from_when_death
     assert ev["recovery_time_s"] == pytest.approx(6.1 - 4.339, abs=2 * dt)
 
 
+@pytest.mark.wall
 def test_plant_killed_controller_stops_and_reports_error(ros_env, tmp_path):
     """Without the plant the controller sees its state go stale, stops commanding and
     reports ERROR on /diagnostics, while its loop keeps running."""
@@ -273,6 +276,7 @@ def test_recorder_killed_graph_keeps_running_and_bag_is_recoverable(ros_env, tmp
 FOREIGN_COMMANDS = "from a controller other than the one followed"
 
 
+@pytest.mark.wall
 def test_rogue_publisher_is_rejected_and_the_loop_keeps_running(ros_env, tmp_path):
     """A flood of malformed and out-of-range commands on the command topic (10 kHz asked
     for 5 s) from a process that is not the controller the plant follows: the plant

@@ -411,6 +411,7 @@ def _schema_types(text: str, type_name: str) -> dict:
     return types
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
@@ -445,6 +446,7 @@ def test_the_bridge_listens_on_loopback_only_and_offers_parameters_alone(live, s
     assert info["supportedEncodings"] == ["cdr"], info
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize("subprotocol", SUBPROTOCOLS)
@@ -517,6 +519,7 @@ async def _request(ws, op: dict, want: str, timeout=60.0) -> list[dict]:
                 return seen
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 def test_parameters_list_set_read_back_and_refusal(live):
@@ -612,6 +615,7 @@ def ws_protocol_dir(tmp_path_factory):
     return d
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_foxglove_ws_protocol_client_under_node_connects_and_receives(live, ws_protocol_dir):
@@ -659,6 +663,7 @@ def _check_app_run(out: dict, gain: float, env) -> None:
     assert _param_get(env, "/controller", "controller.K_I") == f"Double value is: {gain}"
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_apps_requests_leave_every_subscription_fed_and_are_answered(live):
@@ -739,6 +744,7 @@ setTimeout(() => { console.error("timeout: " + JSON.stringify(out)); process.exi
 """
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_apps_requests_through_the_foxglove_ws_protocol_client(live, ws_protocol_dir):
@@ -857,6 +863,7 @@ def test_run_all_refuses_a_bad_foxglove_port_before_anything_starts(ros_env, tmp
     assert "Traceback" not in r.stderr and "serving" not in r.stdout
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 @pytest.mark.slow
 def test_run_all_foxglove_serves_the_graph_and_the_scene(ros_env, tmp_path):

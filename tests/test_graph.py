@@ -171,6 +171,7 @@ def test_topics_have_standard_types_and_flow(ros_env, tmp_path):
     assert 0 <= steps(plant) - int(plant["values"]["commands_accepted"]) <= 1, plant
 
 
+@pytest.mark.wall
 def test_wall_clock_30s_run_tracks(ros_env, tmp_path):
     """A 30 s real-time run at 1 kHz of the default graph, judged on the whole run
     (``tests/live_judge.py``): no safe hold, no late command, every tick commanded, |e|^2
@@ -222,6 +223,7 @@ FOLLOW = {"plant": ["-p", "follow.controller:=/controller"],
           "controller": ["-p", "follow.plant:=/plant", "-p", "follow.reference:=/reference"], "reference": []}
 
 
+@pytest.mark.wall
 def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path):
     """The probe publishes malformed and out-of-range commands and non-finite joint states
     while plant, controller and reference run as run_all starts them (each following the

@@ -37,10 +37,12 @@ def _judge(tmp_path, code, out):
     assert "OK:" in out.splitlines()[-1], out[-3000:]
 
 
+@pytest.mark.wall
 def test_default_graph_with_the_recorder(ros_env, tmp_path):
     _judge(tmp_path, *_run(ros_env, tmp_path))
 
 
+@pytest.mark.wall
 @pytest.mark.parametrize("record", [True, False], ids=["recorder", "no-recorder"])
 def test_default_graph_without_real_time_priority(ros_env, tmp_path, record):
     _judge(tmp_path, *_run(ros_env, tmp_path, "--no-rt", record=record))
@@ -56,6 +58,7 @@ def _cgroup_writable() -> str | None:
     return None
 
 
+@pytest.mark.wall
 def test_default_graph_on_1_2_cores_without_a_real_time_budget(ros_env, tmp_path):
     """A slower machine on purpose: every process of the run in a cgroup with 1.2 cores of
     quota (10 ms period) and no real-time budget (run_all --cpu-limit)."""

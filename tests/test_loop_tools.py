@@ -73,6 +73,7 @@ def test_stalls_seen_on_two_cpus_at_once_count_once():
     assert merged == [(12, 7), (30, 3), (40, 2)]
 
 
+@pytest.mark.wall
 def test_publish_bench_runs_and_reports(ros_env):
     """The publish-cost benchmark runs end to end (figures only; no timing is asserted)."""
     import subprocess

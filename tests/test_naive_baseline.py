@@ -11,6 +11,7 @@ import pytest
 pytestmark = pytest.mark.ros
 
 
+@pytest.mark.wall
 def test_naive_baseline_reports_plausible_figures(ros_env, tmp_path):
     out = tmp_path / "baseline.json"
     run = subprocess.run([sys.executable, "-m", "dualarm_ros.perf.naive_baseline", "--duration", "2", "--json", str(out)],
@@ -33,6 +34,7 @@ def test_naive_baseline_reports_plausible_figures(ros_env, tmp_path):
     assert all(0 < v < 250 for v in r["cpu_percent"].values())
 
 
+@pytest.mark.wall
 def test_run_baseline_returns_the_same_figures(ros_env):
     from dualarm_ros.perf.naive_baseline import run_baseline
 

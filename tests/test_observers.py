@@ -30,6 +30,7 @@ pytestmark = pytest.mark.ros
 FAULT_AT_S, DURATION_S = 8.0, 15
 
 
+@pytest.mark.wall
 @pytest.mark.parametrize("fault", ["kill", "stop"])
 def test_a_recorder_that_dies_or_stalls_costs_the_loop_nothing(ros_env, tmp_path, fault):
     ra = run_all(["--clock", "wall", "--duration", str(DURATION_S), "--record", str(tmp_path / "bag"),

@@ -138,6 +138,7 @@ def _instants_judged(summary, since: float, until: float) -> list[float]:
             and w not in summary["mse_instants_after_hold"]]
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     """A second controller process (the real one, renamed, its own state topic moved aside so
@@ -196,6 +197,7 @@ def test_a_second_controller_does_not_take_the_plant_over(ros_env, tmp_path):
     assert max(summary["mse_in_time"]) <= ALONE_MSE, summary
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 def test_a_second_reference_is_ignored(ros_env, tmp_path):
     """A second reference node streaming another scenario's trajectory (the circle) from

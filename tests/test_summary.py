@@ -253,6 +253,7 @@ assert future.result().results[0].successful, future.result()
 """
 
 
+@pytest.mark.wall
 @pytest.mark.ros
 def test_a_live_parameter_change_and_an_interrupted_run_are_in_the_summary(ros_env, tmp_path):
     from graph_wait import run_all

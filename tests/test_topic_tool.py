@@ -320,7 +320,7 @@ LOST_LINE = re.compile(r"^\tlost: (\d+) of (\d+) messages in the window \([0-9.e
 
 @pytest.mark.ros
 def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
-    """The tool stopped for 1.5 s (SIGSTOP: its queue of 100 overflows) misses hundreds of a
+    """The tool stopped for 2 s (SIGSTOP: its queue of 100 overflows) misses hundreds of a
     1 kHz stream: a report says how many, by the publisher's sequence numbers, and the rate
     stays the publisher's (from its send times) instead of falling with the misses."""
     pub = Child([sys.executable, "-c", FAST_PUBLISHER], ros_env)
@@ -330,11 +330,19 @@ def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
         hz = Child(TOOL + ["hz", "/fast", "--window", "100000"], ros_env)
         hz.wait_line(r"^\tmin: ", timeout=30)
         hz.proc.send_signal(signal.SIGSTOP)
-        time.sleep(1.5)   # not a timing assertion: any stop longer than the queue's 100 ms loses messages
+        # Not a timing assertion: a stop longer than the queue's 100 messages loses the rest,
+        # some 200 or more at the 100+ Hz even a loaded machine publishes at.
+        time.sleep(2.0)
         hz.proc.send_signal(signal.SIGCONT)
-        lost = LOST_LINE.match(hz.wait_line(r"^\tlost: ", timeout=30).rstrip("\n"))
-        assert lost, hz.out_lines[-3:]
-        n_lost, window = int(lost.group(1)), int(lost.group(2))
+        # The first report after the stop may be the one computed before it: the window
+        # only grows, so the misses show by a later report.
+        end = time.monotonic() + 30
+        while True:
+            lost = LOST_LINE.match(hz.wait_line(r"^\tlost: ", timeout=30).rstrip("\n"))
+            assert lost, hz.out_lines[-3:]
+            n_lost, window = int(lost.group(1)), int(lost.group(2))
+            if n_lost >= 100 or time.monotonic() > end:
+                break
         assert 100 <= n_lost < window, hz.out_lines[-3:]
         rate = float(hz.out_lines[-3].split(": ")[1])
         # Receive times would give at most (window - n_lost) messages over the span; the

@@ -130,6 +130,7 @@ def _accepted(s) -> int:
     return int(s["values"]["commands_accepted"])
 
 
+@pytest.mark.wall
 def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
     """The loop closes over the veth link; cutting it engages the watchdog; restoring it resumes control."""
     # Only lo and the veth end in each namespace: SUBNET discovery cannot leave the link.

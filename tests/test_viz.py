@@ -148,6 +148,7 @@ def test_sim_clock_scene_is_the_recorded_states_at_30_hz(ros_env, tmp_path):
     assert Image.open(tmp_path / "an" / "run.gif").n_frames == 30
 
 
+@pytest.mark.wall
 def test_wall_clock_three_arms_scene_in_its_own_process(ros_env, tmp_path):
     sc = load_scenario("three_arms")
     msgs = _decoded(_record(ros_env, tmp_path, "--clock", "wall", "--duration", "3", "--scenario", "three_arms"))
