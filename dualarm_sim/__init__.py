@@ -22,13 +22,15 @@ The commands (``python -m dualarm_sim.run``, ``reproduce``, ``replay``, ``study`
     from dualarm_sim import load_scenario, simulate
 """
 
-from dualarm_sim.errors import DualarmError, ParameterError, SimulationDiverged, WorkspaceError
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-_EXPORTS = {
-    "Scenario": "params.scenario", "load_scenario": "params.scenario", "simulate": "simulation.simulator",
-    "SimResult": "simulation.result", "summarize_result": "analysis.metrics",
-    "MultiArmSystem": "model.chain", "make_controller": "control.controllers", "Reference": "reference.trajectory",
-}
-__all__ = ["DualarmError", "ParameterError", "SimulationDiverged", "WorkspaceError", *sorted(_EXPORTS)]
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "errors": ("DualarmError", "ParameterError", "SimulationDiverged", "WorkspaceError"),
+    "params.scenario": ("Scenario", "load_scenario"),
+    "simulation.simulator": ("simulate",),
+    "simulation.result": ("SimResult",),
+    "analysis.metrics": ("summarize_result",),
+    "model.chain": ("MultiArmSystem",),
+    "control.controllers": ("make_controller",),
+    "reference.trajectory": ("Reference",),
+})

@@ -1,8 +1,8 @@
 """A package's public names, each imported from its module on first use.
 
-A package's ``__init__`` names its API in one dict and hands it here::
+A package's ``__init__`` states its API in one call, each submodule with the names it gives::
 
-    __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+    public_api(globals(), {"chain": ("MultiArmSystem",), "arm": ("PlanarArm",)})
 
 so that importing a package loads nothing slow (rclpy, matplotlib, numba) until a name is used,
 and a module of a layer can be imported without its neighbours.
@@ -28,3 +28,21 @@ def lazy_exports(package: str, exports: dict[str, str], namespace: dict):
         return sorted(set(namespace) | set(exports))
 
     return __getattr__, __dir__
+
+
+def public_api(namespace: dict, modules: dict[str, tuple[str, ...]]) -> None:
+    """Give the package whose globals are ``namespace`` the public names of ``modules`` (each
+    submodule, relative and possibly dotted (``"params.scenario"``), -> the names it defines),
+    each imported on first use: sets the package's ``__all__`` (sorted), ``__getattr__`` and
+    ``__dir__``. A name given by two modules is a mistake and raises ``ValueError``."""
+    exports = {}
+    for module, names in modules.items():
+        if isinstance(names, str):
+            raise TypeError(f"{namespace['__name__']}: the names of {module!r} are a tuple, not the string {names!r}")
+        for name in names:
+            if name in exports:
+                raise ValueError(f"{namespace['__name__']}: {name!r} is given by both "
+                                 f"{exports[name]!r} and {module!r}")
+            exports[name] = module
+    namespace["__all__"] = sorted(exports)
+    namespace["__getattr__"], namespace["__dir__"] = lazy_exports(namespace["__name__"], exports, namespace)

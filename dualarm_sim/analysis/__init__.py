@@ -4,21 +4,11 @@ instants, settling times, internal-force error) and its run directory.
 Imports :mod:`dualarm_sim.simulation` and below.
 """
 
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-#: Public name -> the module of this package that defines it.
-_EXPORTS = {
-    "summarize_result": "metrics",
-    "summarize": "metrics",
-    "mse_at_instants": "metrics",
-    "settling_time": "metrics",
-    "internal_force_error": "metrics",
-    "tracking_lost": "metrics",
-    "summarize_arrays": "metrics",
-    "RunArrays": "run_arrays",
-    "save_result": "runfile",
-    "load_result": "runfile",
-    "read_summary": "runfile",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "metrics": ("summarize_result", "summarize", "mse_at_instants", "settling_time", "internal_force_error",
+                "tracking_lost", "summarize_arrays"),
+    "run_arrays": ("RunArrays",),
+    "runfile": ("save_result", "load_result", "read_summary"),
+})

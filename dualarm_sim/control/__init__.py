@@ -4,19 +4,11 @@ controllers with one interface (reset, set_params, update), and the safe hold.
 Imports :mod:`dualarm_sim.model` and below.
 """
 
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-#: Public name -> the module of this package that defines it.
-_EXPORTS = {
-    "FuzzySlidingModeController": "controllers",
-    "AdaptivePositionController": "controllers",
-    "make_controller": "controllers",
-    "ControllerOutput": "controllers",
-    "Measurement": "signals",
-    "ReferenceSample": "signals",
-    "add_noise": "signals",
-    "SafeHoldSupervisor": "safety",
-    "validate_trajectory": "safety",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "controllers": ("FuzzySlidingModeController", "AdaptivePositionController", "make_controller",
+                    "ControllerOutput"),
+    "signals": ("Measurement", "ReferenceSample", "add_noise"),
+    "safety": ("SafeHoldSupervisor", "validate_trajectory"),
+})

@@ -3,14 +3,10 @@
 Imports :mod:`dualarm_sim.analysis` and below; matplotlib only when a figure is drawn.
 """
 
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-#: Public name -> the module of this package that defines it.
-_EXPORTS = {
-    "paper_figures": "figures",
-    "Scene": "scene",
-    "scene_at": "scene",
-    "animate": "animation",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "figures": ("paper_figures",),
+    "scene": ("Scene", "scene_at"),
+    "animation": ("animate",),
+})

@@ -4,18 +4,14 @@ sensing, and the plant engines (our analytic model, MuJoCo) behind one interface
 Imports :mod:`dualarm_sim.params` and below.
 """
 
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-#: Public name -> the module of this package that defines it.
-_EXPORTS = {
-    "PlanarArm": "arm",
-    "MultiArmSystem": "chain",
-    "object_state_from_joints": "sensing",
-    "AnalyticPlant": "plant",
-    "PlantMeasurement": "plant",
-    "MujocoPlant": "mujoco",
-    "make_plant": "engines",
-    "cell_xml": "mjcf",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "arm": ("PlanarArm",),
+    "chain": ("MultiArmSystem",),
+    "sensing": ("object_state_from_joints",),
+    "plant": ("AnalyticPlant", "PlantMeasurement"),
+    "mujoco": ("MujocoPlant",),
+    "engines": ("make_plant",),
+    "mjcf": ("cell_xml",),
+})

@@ -3,16 +3,11 @@
 Imports :mod:`dualarm_sim.reference` and below.
 """
 
-from dualarm_sim.exports import lazy_exports
+from dualarm_sim.exports import public_api
 
-#: Public name -> the module of this package that defines it.
-_EXPORTS = {
-    "simulate": "simulator",
-    "SimResult": "result",
-    "InputBuffer": "inputs",
-    "StreamedReference": "inputs",
-    "simulate_plant": "plant_loop",
-    "run_scenario": "simulator",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
+public_api(globals(), {
+    "simulator": ("simulate", "run_scenario"),
+    "result": ("SimResult",),
+    "inputs": ("InputBuffer", "StreamedReference"),
+    "plant_loop": ("simulate_plant",),
+})
