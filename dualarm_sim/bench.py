@@ -43,12 +43,10 @@ EXAMPLES = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.bench``."""
-    ap = cli.parser("python -m dualarm_sim.bench",
-                    "Time the offline simulation: wall time, microseconds per control step and the "
-                    "real-time factor (median of a few runs, after a warm-up).", EXAMPLES)
-    cli.add_output(ap, "bench", help="directory for sim.json (the figures)")
-    cli.add_scenario(ap)
-    cli.add_duration(ap, 30.0, "simulated seconds per run")
+    ap = cli.scenario_parser("python -m dualarm_sim.bench",
+                             "Time the offline simulation: wall time, microseconds per control step and the "
+                             "real-time factor (median of a few runs, after a warm-up).", EXAMPLES,
+                             ("bench", "directory for sim.json (the figures)"), (30.0, "simulated seconds per run"))
     ap.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs; the median is reported")
     ap.add_argument("--python", action="store_true",
                     help="time the Python loop with the plant and the controller in Python "

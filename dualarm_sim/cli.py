@@ -260,6 +260,39 @@ def add_scenario(ap: argparse.ArgumentParser, default: str = "paper", help: str 
                     help=text + "; --scenario alone lists the bundled ones")
 
 
+def add_overrides(ap: argparse.ArgumentParser, help: str = "override a parameter, e.g. controller.K_I=0.5") -> None:
+    """``--set NAME=VALUE`` (repeatable); :func:`chosen_scenario` applies them."""
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help=f"{help} (repeatable)")
+
+
+def scenario_parser(prog: str, description: str, examples: list[str], output: tuple[str, str],
+                    duration: tuple[float | None, str]) -> argparse.ArgumentParser:
+    """The parser of a command that runs a scenario: ``-o/--output`` (``output``: the command's
+    name under ``out/`` and the option's help, :func:`add_output`), ``--scenario`` and
+    ``--duration`` (``duration``: its default and help)."""
+    ap = parser(prog, description, examples)
+    add_output(ap, output[0], help=output[1])
+    add_scenario(ap)
+    add_duration(ap, *duration)
+    return ap
+
+
+def chosen_scenario(command: str, args, extra: dict | None = None):
+    """The scenario of ``args.scenario`` with ``args.set`` (:func:`add_overrides`), then
+    ``extra``, applied; or None, after printing each error as one line ``command: error`` on
+    stderr (the command then exits with code 2)."""
+    from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
+
+    try:
+        sc = load_scenario(args.scenario)
+        sc, errors = check_overrides(sc, {**dict(parse_override(s) for s in args.set), **(extra or {})})
+    except (DualarmError, OSError) as err:
+        errors = [err]
+    for err in errors:
+        print(f"{command}: {err}", file=sys.stderr)
+    return None if errors else sc
+
+
 # --------------------------------------------------------------------------- stdout
 
 

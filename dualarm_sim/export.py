@@ -10,8 +10,6 @@ from __future__ import annotations
 import sys
 
 from dualarm_sim import cli
-from dualarm_sim.errors import DualarmError
-from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
 
 EXAMPLES = [
     "python -m dualarm_sim.export mjcf --scenario paper -o out/cell   # out/cell/cell.xml",
@@ -27,8 +25,7 @@ def build_parser():
                     EXAMPLES)
     ap.add_argument("format", choices=["mjcf"], help="mjcf: MuJoCo's model format")
     cli.add_scenario(ap)
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="override a parameter first, e.g. plant.timestep=0.0005 (repeatable)")
+    cli.add_overrides(ap, "override a parameter first, e.g. plant.timestep=0.0005")
     cli.add_output(ap, "export", help=f"directory {FILE} is written to")
     return ap
 
@@ -39,14 +36,8 @@ def main(argv=None) -> int:
 
     ap = build_parser()
     args = ap.parse_args(argv)
-    try:
-        sc, errors = check_overrides(load_scenario(args.scenario), dict(parse_override(s) for s in args.set))
-    except DualarmError as err:
-        print(f"export: {err}", file=sys.stderr)
-        return 2
-    for err in errors:
-        print(f"export: {err}", file=sys.stderr)
-    if errors:
+    sc = cli.chosen_scenario("export", args)
+    if sc is None:
         return 2
     path = cli.output_dir(ap, args) / FILE
     path.write_text(cell_xml(sc), encoding="utf-8")

@@ -17,7 +17,6 @@ import sys
 
 from dualarm_sim import cli
 from dualarm_sim.errors import DualarmError
-from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
 
 #: The examples at the end of ``--help``.
 EXAMPLES = [
@@ -29,14 +28,12 @@ EXAMPLES = [
 
 def build_parser():
     """The command line of ``python -m dualarm_sim.run``."""
-    ap = cli.parser("dualarm-sim",
-                    "Simulate one scenario closed loop, offline (no ROS): print its figures of merit and "
-                    "save the run (result.npz, summary.json) and Figs. 3-6 (one internal-force figure per arm).", EXAMPLES)
-    cli.add_output(ap, "sim", help="directory for result.npz, summary.json and the figures")
-    cli.add_scenario(ap)
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="override a parameter, e.g. controller.K_I=0.5 (repeatable)")
-    cli.add_duration(ap, None, "simulated seconds (default: the scenario's sim.duration)")
+    ap = cli.scenario_parser("dualarm-sim",
+                             "Simulate one scenario closed loop, offline (no ROS): print its figures of merit and "
+                             "save the run (result.npz, summary.json) and Figs. 3-6 (one internal-force figure per "
+                             "arm).", EXAMPLES, ("sim", "directory for result.npz, summary.json and the figures"),
+                             (None, "simulated seconds (default: the scenario's sim.duration)"))
+    cli.add_overrides(ap)
     ap.add_argument("--no-figures", action="store_true", help="do not draw Figs. 3-6")
     return ap
 
@@ -49,18 +46,8 @@ def main(argv=None) -> int:
 
     ap = build_parser()
     args = ap.parse_args(argv)
-    try:
-        sc = load_scenario(args.scenario)
-        overrides = dict(parse_override(s) for s in args.set)
-        if args.duration is not None:
-            overrides["sim.duration"] = args.duration
-        sc, errors = check_overrides(sc, overrides)
-    except (DualarmError, OSError) as err:
-        print(f"run: {err}", file=sys.stderr)
-        return 2
-    for err in errors:
-        print(f"run: {err}", file=sys.stderr)
-    if errors:
+    sc = cli.chosen_scenario("run", args, {} if args.duration is None else {"sim.duration": args.duration})
+    if sc is None:
         return 2
     cli.output_dir(ap, args)
     try:

@@ -147,11 +147,10 @@ def table(rows: list[dict], dt: float) -> str:
 
 @cli.command
 def main(argv=None) -> int:
-    ap = cli.parser("python -m dualarm_sim.experiments.crosscheck", "The analytic engine and MuJoCo open loop on the "
-                    "same torque sequences: object position, joint angles and grasp forces compared.", EXAMPLES)
-    cli.add_output(ap, "crosscheck", help="directory for crosscheck.md and crosscheck.json")
-    cli.add_scenario(ap)
-    cli.add_duration(ap, 2.0, "seconds of each sequence")
+    ap = cli.scenario_parser("python -m dualarm_sim.experiments.crosscheck", "The analytic engine and MuJoCo open "
+                             "loop on the same torque sequences: object position, joint angles and grasp forces "
+                             "compared.", EXAMPLES, ("crosscheck", "directory for crosscheck.md and crosscheck.json"),
+                             (2.0, "seconds of each sequence"))
     ap.add_argument("--timesteps", type=float, nargs="+", default=[0.001, 0.0005, 0.0002, 0.0001], metavar="S")
     ap.add_argument("--solref", type=float, nargs="+", default=[0.02, 0.005, 0.002], metavar="S",
                     help="solref time constants of the grasps (MuJoCo's default is 0.02 s)")

@@ -62,11 +62,10 @@ def table(rows) -> str:
 
 @cli.command
 def main(argv=None) -> int:
-    ap = cli.parser("python -m dualarm_sim.experiments.on_mujoco", "The scenario's controller closed loop on the analytic "
-                    "engine and on MuJoCo: the paper's figures of merit side by side.", EXAMPLES)
-    cli.add_output(ap, "on_mujoco", help="directory for on_mujoco.md and on_mujoco.json")
-    cli.add_scenario(ap)
-    cli.add_duration(ap, 30.0, "simulated seconds of each run")
+    ap = cli.scenario_parser("python -m dualarm_sim.experiments.on_mujoco", "The scenario's controller closed loop "
+                             "on the analytic engine and on MuJoCo: the paper's figures of merit side by side.",
+                             EXAMPLES, ("on_mujoco", "directory for on_mujoco.md and on_mujoco.json"),
+                             (30.0, "simulated seconds of each run"))
     ap.add_argument("--settings", nargs="+", default=SETTINGS, metavar="H:SOLREF:SOLIMP:INTEGRATOR")
     args = ap.parse_args(argv)
     try:

@@ -235,13 +235,12 @@ EXAMPLES = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.reproduce``."""
-    ap = cli.parser("dualarm-reproduce",
-                    "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
-                    "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
-                    "a K_I sweep and Figs. 3-6.", EXAMPLES)
-    cli.add_output(ap, "reproduce", help="directory for summary.json, summary.md and the figures")
-    cli.add_duration(ap, 30.0, "simulated seconds per run")
-    cli.add_scenario(ap)
+    ap = cli.scenario_parser("dualarm-reproduce",
+                             "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
+                             "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
+                             "a K_I sweep and Figs. 3-6.", EXAMPLES,
+                             ("reproduce", "directory for summary.json, summary.md and the figures"),
+                             (30.0, "simulated seconds per run"))
     ap.add_argument("--study", action="append", default=[], choices=["ablations"],
                     help="an extra study to run (repeatable; default: none): ablations = the ablation "
                          "table on the nominal and the robust plant (dualarm-study runs studies of many runs)")
