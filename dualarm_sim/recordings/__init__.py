@@ -5,6 +5,7 @@ a tool analyses. Every command that reads a bag (analyze, compare, replay, anima
 - :mod:`.errors`: :class:`BagError` and its kinds, each one line for the user;
 - :mod:`.paths`: a bag is a directory or one ``.mcap`` file (:func:`locate`);
 - :mod:`.metadata`: ``metadata.yaml`` read and checked, run_all's record of the run;
+- :mod:`.records`: MCAP's records, each field read with its length checked;
 - :mod:`.container`: the MCAP file, every length checked (:func:`verify`, :func:`salvage`);
 - :mod:`.cdr`: ``ros2msg`` definitions and CDR, decoded with every count bounded;
 - :mod:`.reader`: messages raw or decoded, and a whole bag as a :class:`Recording`;

@@ -8,8 +8,8 @@ before it reads or allocates anything, so no field of a crafted file can make it
 past the file, allocate more than the file holds, or loop longer than the file is long:
 
 - a chunk is read whole (it lies inside the file) and decompressed into at most the size
-  it declares, which may be at most :data:`MAX_RATIO` times its compressed size plus
-  :data:`SLACK` bytes (the project's bags compress about 5 to 1); it must decompress to
+  it declares, which may be at most :data:`~.records.MAX_RATIO` times its compressed size plus
+  :data:`~.records.SLACK` bytes (the project's bags compress about 5 to 1); it must decompress to
   exactly that size and match its CRC (when it has one);
 - the messages come out in log-time order (chunk by chunk, merged on a heap the way the
   ``mcap`` library's reader orders them: log time, then chunk offset, then position);
@@ -28,184 +28,17 @@ import heapq
 import os
 import struct
 import zlib
-from typing import NamedTuple
 
 from dualarm_sim.recordings.errors import CorruptBag, NotABag, incomplete
 from dualarm_sim.recordings.paths import MAGIC
+from dualarm_sim.recordings.records import (CHUNK, CHUNK_INDEX, FOOTER, MESSAGE, OP_CHANNEL, OP_CHUNK,
+                                            OP_CHUNK_INDEX, OP_DATA_END, OP_FOOTER, OP_MESSAGE, OP_METADATA_INDEX,
+                                            OP_SCHEMA, OP_STATISTICS, STATISTICS, TWO_Q, ChunkIndex, Cursor,
+                                            Message, ShortRecord, Statistics, Summary, decompress, parse_channel,
+                                            parse_record, parse_schema, records)
 
-(OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX, OP_CHUNK_INDEX,
- OP_ATTACHMENT, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_SUMMARY_OFFSET,
- OP_DATA_END) = range(1, 16)
-#: The footer record (opcode, length, summary start, summary offset start, summary CRC) and the magic.
-_FOOTER = struct.Struct("<BQQQI")
-_TAIL = _FOOTER.size + len(MAGIC)
-_MESSAGE = struct.Struct("<HIQQ")
-_CHUNK = struct.Struct("<QQQI")
-#: A chunk may declare at most this many times its compressed size, plus :data:`SLACK`.
-MAX_RATIO = 100
-SLACK = 4096
-
-
-class Schema(NamedTuple):
-    id: int
-    name: str
-    encoding: str
-    data: bytes
-
-
-class Channel(NamedTuple):
-    id: int
-    schema_id: int
-    topic: str
-    message_encoding: str
-    metadata: dict
-
-
-class Message(NamedTuple):
-    channel_id: int
-    sequence: int
-    log_time: int
-    publish_time: int
-    data: bytes
-
-
-class Metadata(NamedTuple):
-    name: str
-    metadata: dict
-
-
-class ChunkIndex(NamedTuple):
-    message_start_time: int
-    chunk_start_offset: int
-    chunk_length: int
-    channels: frozenset   # the channel ids it holds messages of (empty: unknown)
-
-
-class Statistics(NamedTuple):
-    message_count: int
-    message_start_time: int
-    message_end_time: int
-    channel_message_counts: dict
-
-
-class Summary(NamedTuple):
-    schemas: dict
-    channels: dict
-    chunk_indexes: list
-    statistics: Statistics | None
-    metadata_offsets: list     # (offset, name) of each metadata record
-
-
-class _Short(Exception):
-    """A field runs past the end of its record or buffer."""
-
-
-class _Cursor:
-    """Little-endian fields of a byte buffer between ``pos`` and ``end``, each checked."""
-
-    __slots__ = ("buf", "pos", "end")
-
-    def __init__(self, buf, pos: int = 0, end: int | None = None):
-        self.buf, self.pos, self.end = buf, pos, len(buf) if end is None else end
-
-    def take(self, n: int) -> bytes:
-        if n > self.end - self.pos:
-            raise _Short
-        b = self.buf[self.pos:self.pos + n]
-        self.pos += n
-        return bytes(b)
-
-    def unpack(self, fmt: struct.Struct):
-        if fmt.size > self.end - self.pos:
-            raise _Short
-        v = fmt.unpack_from(self.buf, self.pos)
-        self.pos += fmt.size
-        return v
-
-    def int(self, code: str) -> int:
-        return self.unpack(_INTS[code])[0]
-
-    def string(self) -> str:
-        return self.take(self.int("I")).decode("utf-8")
-
-    def string_map(self) -> dict:
-        n = self.int("I")
-        sub = _Cursor(self.buf, self.pos, self.pos + n)
-        if sub.end > self.end:
-            raise _Short
-        out = {}
-        while sub.pos < sub.end:
-            key = sub.string()
-            out[key] = sub.string()
-        self.pos = sub.end
-        return out
-
-    def id_map(self) -> dict:
-        """A map of u16 keys to u64 values (message index offsets, channel counts)."""
-        n = self.int("I")
-        if n % 10 or n > self.end - self.pos:
-            raise _Short
-        out = dict(struct.iter_unpack("<HQ", self.buf[self.pos:self.pos + n]))
-        self.pos += n
-        return out
-
-
-_INTS = {c: struct.Struct("<" + c) for c in "BHIQ"}
-
-
-def records(buf, pos: int = 0, end: int | None = None):
-    """``(opcode, body start, body end)`` of each record in ``buf[pos:end]``."""
-    end = len(buf) if end is None else end
-    while pos < end:
-        if end - pos < 9:
-            raise _Short
-        op, length = buf[pos], int.from_bytes(buf[pos + 1:pos + 9], "little")
-        start = pos + 9
-        if length > end - start:
-            raise _Short
-        yield op, start, start + length
-        pos = start + length
-
-
-def _schema(c: _Cursor) -> Schema:
-    return Schema(c.int("H"), c.string(), c.string(), c.take(c.int("I")))
-
-
-def _channel(c: _Cursor) -> Channel:
-    return Channel(c.int("H"), c.int("H"), c.string(), c.string(), c.string_map())
-
-
-def decompress(compression: str, data: bytes, size: int) -> bytes:
-    """A chunk's records: ``data`` decompressed into at most ``size`` bytes (ValueError if it
-    does not give exactly ``size``, or ``size`` exceeds the :data:`MAX_RATIO` bound)."""
-    if size > MAX_RATIO * len(data) + SLACK:
-        raise ValueError(f"declares {size} bytes uncompressed from {len(data)}, more than {MAX_RATIO} to 1: refused")
-    if compression == "":
-        out = data
-    elif compression == "zstd":
-        import zstandard
-
-        reader = zstandard.ZstdDecompressor().stream_reader(data)
-        parts, n = [], 0
-        while n <= size:
-            part = reader.read(size + 1 - n)
-            if not part:
-                break
-            parts.append(part)
-            n += len(part)
-        out = b"".join(parts)
-    elif compression == "lz4":
-        import lz4.frame
-
-        d = lz4.frame.LZ4FrameDecompressor()
-        out = d.decompress(data, max_length=size + 1)
-        if not d.eof:
-            raise ValueError("its lz4 frame is cut short or longer than it declares")
-    else:
-        raise ValueError(f"compression {compression!r} unknown (zstd, lz4 or none are read)")
-    if len(out) != size:
-        raise ValueError(f"decompresses to {len(out)}{'+' if len(out) > size else ''} bytes, not the {size} it declares")
-    return out
+#: The footer record and the magic after it.
+_TAIL = FOOTER.size + len(MAGIC)
 
 
 class McapFile:
@@ -261,8 +94,8 @@ class McapFile:
             raise incomplete(self.path, self.bag_dir)
         at = self.size - _TAIL
         tail = self._read(at, _TAIL)
-        op, length, start, offsets, crc = _FOOTER.unpack_from(tail)
-        if tail[-len(MAGIC):] != MAGIC or op != OP_FOOTER or length != _FOOTER.size - 9:
+        op, length, start, offsets, crc = FOOTER.unpack_from(tail)
+        if tail[-len(MAGIC):] != MAGIC or op != OP_FOOTER or length != FOOTER.size - 9:
             raise incomplete(self.path, self.bag_dir)
         return at, start, offsets, crc
 
@@ -276,26 +109,26 @@ class McapFile:
         schemas, channels, chunks, stats, meta = {}, {}, [], None, []
         try:
             for op, a, b in records(buf):
-                c = _Cursor(buf, a, b)
+                c = Cursor(buf, a, b)
                 if op == OP_SCHEMA:
-                    s = _schema(c)
+                    s = parse_schema(c)
                     schemas[s.id] = s
                 elif op == OP_CHANNEL:
-                    ch = _channel(c)
+                    ch = parse_channel(c)
                     channels[ch.id] = ch
                 elif op == OP_CHUNK_INDEX:
-                    t0, _t1, offset, length = c.unpack(_CHUNK_INDEX)
+                    t0, _t1, offset, length = c.unpack(CHUNK_INDEX)
                     if not len(MAGIC) <= offset <= start or length > start - offset:
                         raise self.corrupt(f"a chunk index points at bytes {offset}..{offset + length}, outside the "
                                            "data section")
                     chunks.append(ChunkIndex(t0, offset, length, frozenset(c.id_map())))
                 elif op == OP_STATISTICS:
-                    count, *_counts, t0, t1 = c.unpack(_STATISTICS)
+                    count, *_counts, t0, t1 = c.unpack(STATISTICS)
                     stats = Statistics(count, t0, t1, c.id_map())
                 elif op == OP_METADATA_INDEX:
-                    offset, _length = c.unpack(_TWO_Q)
+                    offset, _length = c.unpack(TWO_Q)
                     meta.append((offset, c.string()))
-        except (_Short, UnicodeDecodeError):
+        except (ShortRecord, UnicodeDecodeError):
             raise self.corrupt(f"its summary section (from byte {start}) does not parse") from None
         if stats is None:
             raise incomplete(self.path, self.bag_dir)
@@ -308,12 +141,12 @@ class McapFile:
         try:
             op, body, end = next(records(raw))
             if op != OP_CHUNK or end != len(raw):
-                raise _Short
-            c = _Cursor(raw, body, end)
-            _t0, _t1, size, crc = c.unpack(_CHUNK)
+                raise ShortRecord
+            c = Cursor(raw, body, end)
+            _t0, _t1, size, crc = c.unpack(CHUNK)
             compression = c.string()
             data = c.take(c.int("Q"))
-        except (_Short, StopIteration, UnicodeDecodeError):
+        except (ShortRecord, StopIteration, UnicodeDecodeError):
             raise self.corrupt(f"the chunk at byte {offset} is not a chunk record") from None
         try:
             out = decompress(compression, data, size)
@@ -330,12 +163,12 @@ class McapFile:
         try:
             for i, (op, a, b) in enumerate(records(buf)):
                 if op == OP_MESSAGE:
-                    if b - a < _MESSAGE.size:
-                        raise _Short
-                    cid, seq, log, pub = _MESSAGE.unpack_from(buf, a)
+                    if b - a < MESSAGE.size:
+                        raise ShortRecord
+                    cid, seq, log, pub = MESSAGE.unpack_from(buf, a)
                     if wanted is None or cid in wanted:
-                        out.append((i, Message(cid, seq, log, pub, buf[a + _MESSAGE.size:b])))
-        except (_Short, struct.error):
+                        out.append((i, Message(cid, seq, log, pub, buf[a + MESSAGE.size:b])))
+        except (ShortRecord, struct.error):
             raise self.corrupt(f"a record of the chunk at byte {offset} runs past the chunk's end") from None
         return out
 
@@ -388,10 +221,10 @@ class McapFile:
                     for kind, rec in self._chunk_scan(pos, length + 9):
                         yield kind, rec
                 else:
-                    rec = _record(op, body)
+                    rec = parse_record(op, body)
                     if rec is not None:
                         yield rec
-            except (CorruptBag, _Short, UnicodeDecodeError, struct.error) as err:
+            except (CorruptBag, ShortRecord, UnicodeDecodeError, struct.error) as err:
                 if not stop_at_error:
                     raise err if isinstance(err, CorruptBag) else self.corrupt(f"the record at byte {pos} does not parse")
                 yield "error", (str(err) if isinstance(err, CorruptBag) else f"the record at byte {pos} does not parse")
@@ -403,10 +236,10 @@ class McapFile:
         out = []
         try:
             for op, a, b in records(buf):
-                rec = _record(op, buf[a:b])
+                rec = parse_record(op, buf[a:b])
                 if rec is not None:
                     out.append(rec)
-        except (_Short, UnicodeDecodeError, struct.error):
+        except (ShortRecord, UnicodeDecodeError, struct.error):
             raise self.corrupt(f"a record of the chunk at byte {offset} does not parse") from None
         return out
 
@@ -418,33 +251,13 @@ class McapFile:
             head = self._read(offset, 9)
             body = self._read(offset + 9, int.from_bytes(head[1:], "little"))
             try:
-                rec = _record(head[0], body)
-            except (_Short, UnicodeDecodeError, struct.error):
+                rec = parse_record(head[0], body)
+            except (ShortRecord, UnicodeDecodeError, struct.error):
                 rec = None
             if rec is None or rec[0] != "metadata":
                 raise self.corrupt(f"the metadata index points at byte {offset}, where there is no metadata record")
             return rec[1].metadata
         return None
-
-
-_CHUNK_INDEX = struct.Struct("<QQQQ")
-_STATISTICS = struct.Struct("<QHIIIIQQ")
-_TWO_Q = struct.Struct("<QQ")
-
-
-def _record(op: int, body: bytes):
-    """``(kind, record)`` of a schema, channel, message or metadata record; None for the others."""
-    c = _Cursor(body)
-    if op == OP_SCHEMA:
-        return "schema", _schema(c)
-    if op == OP_CHANNEL:
-        return "channel", _channel(c)
-    if op == OP_MESSAGE:
-        cid, seq, log, pub = c.unpack(_MESSAGE)
-        return "message", Message(cid, seq, log, pub, body[_MESSAGE.size:])
-    if op == OP_METADATA:
-        return "metadata", Metadata(c.string(), c.string_map())
-    return None
 
 
 def salvage(path):
@@ -505,7 +318,7 @@ def verify(path) -> dict:
                 cid = int.from_bytes(body[:2], "little")
                 counts[cid] = counts.get(cid, 0) + 1
             pos += 9 + length
-        tail = f._read(start, at + _FOOTER.size - 4 - start)
+        tail = f._read(start, at + FOOTER.size - 4 - start)
         if summary_crc and zlib.crc32(tail) != summary_crc:
             raise f.corrupt("its summary section fails its CRC (a damaged copy)")
         stats = f.summary.statistics
