@@ -231,7 +231,7 @@ def test_compiled_kernels_match_their_python_form(any_k):
     Python without it: both forms give the same numbers (a compilation that reordered or
     fused the arithmetic would show here)."""
     from dualarm_sim import jit
-    from dualarm_sim.model import chain as model
+    from dualarm_sim.model import chain_kernels as model
     if not jit.ENABLED:
         pytest.skip(f"compiled kernels are off: {jit.REASON}")
     m = MultiArmSystem.from_scenario(any_k)

@@ -40,7 +40,8 @@ import numpy as np
 
 from dualarm_sim import jit
 from dualarm_sim.control.law import (closed_chain, fsmc_step, step_params, torques_into, tracking_errors)
-from dualarm_sim.model.chain import MultiArmSystem, closed_chain_object_terms
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.model.chain_kernels import closed_chain_object_terms
 from dualarm_sim.params.scenario import BaselineParams, ControllerParams, FrictionParams, Scenario
 from dualarm_sim.control.signals import Measurement, ReferenceSample
 

@@ -31,7 +31,8 @@ import math
 from dualarm_sim.control.fuzzy import adapt_weights, fuzzy_basis_into, fuzzy_estimate
 from dualarm_sim.jit import inline
 from dualarm_sim.model.chain import (CT11, CT12, CT21, CT22, FT1, FT2, GT1, GT2, J11, J12, J21, J22, JI_A, JI_B, JI_C,
-                    JI_D, M11, M12, M22, internal_force_into)
+                                     JI_D, M11, M12, M22)
+from dualarm_sim.model.chain_kernels import internal_force_into
 
 FUZZY_INPUTS = ("velocity", "position", "error")
 SWITCHING = ("sign", "saturation")

@@ -33,8 +33,9 @@ from dualarm_sim.model.arm import IK_OK, IK_WHAT
 from dualarm_sim.control.law import fsmc_step
 from dualarm_sim.control.controllers import FuzzySlidingModeController
 from dualarm_sim.errors import SimulationDiverged
-from dualarm_sim.model.chain import (MultiArmSystem, _arm_table, _joint_state_into, closed_chain_object_terms, closed_chain_step,
-                    internal_force_into)
+from dualarm_sim.model.chain import MultiArmSystem
+from dualarm_sim.model.chain_kernels import (arm_table, closed_chain_object_terms, closed_chain_step, internal_force_into,
+                                             joint_state_into)
 from dualarm_sim.params.scenario import Scenario
 from dualarm_sim.reference.trajectory import Reference
 from dualarm_sim.simulation.result import SimResult, check_divergence
@@ -71,7 +72,7 @@ def closed_loop(plant_arms, m_o, g, frj, fro, ctrl_arms, g_c, frj_c, P, centers,
     need_joints = True
     for step in range(n):
         if need_joints:  # the step's kernel gave them, unless the state left the workspace
-            status, arm = _joint_state_into(plant_arms, x0, x1, v0, v1, buf, jq)
+            status, arm = joint_state_into(plant_arms, x0, x1, v0, v1, buf, jq)
             if status != IK_OK:
                 info[0], info[1], info[2] = x0, x1, status
                 return UNREACHABLE, step, arm
@@ -197,7 +198,7 @@ def run(sc: Scenario, duration: float | None = None, compiled: bool | None = Non
     scratch = (np.zeros(4 + 11 * k), np.zeros(20 * k), np.zeros((k, 2)), np.zeros((k, 2)), np.zeros((k, 2)),
                np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2 * k), tau, info)
     kern = jit.compiled_form(closed_loop) if compiled else jit.python_form(closed_loop)
-    args = (*plant._kargs, _arm_table(cm.arms, compiled), float(cm.g), cm._kargs[3],
+    args = (*plant._kargs, arm_table(cm.arms, compiled), float(cm.g), cm._kargs[3],
             ctrl._P, np.array(sc.controller.fuzzy_centers, dtype=float),
             n, dt, dt / simp.substeps, simp.substeps, simp.state_delay_steps,
             simp.wrench_delay_steps, *x, *xd, np.array(F_e0, dtype=float), R, F_Id, noise,
