@@ -5,6 +5,7 @@ by a YAML spec, on every local core or on a Dask cluster, and reports how far th
 controller holds: divergence, tracking, internal force, chattering, effort. By concern:
 
 - :mod:`.spec`: the spec, its validation against the one schema, every run's values;
+- :mod:`.distributions`: how one parameter varies (a grid or a distribution) and its draws;
 - :mod:`.engine`: Dask distributed (a local cluster, or ``--scheduler``), batches;
 - :mod:`.results`: one run's row, the journal of finished rows, ``results.parquet``;
 - :mod:`.summary` and :mod:`.plots`: ``summary.json``/``.md`` and the figures;
