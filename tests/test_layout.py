@@ -11,8 +11,12 @@ import sys
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-#: "No module over about 600 lines."
-MAX_LINES = 650
+#: No module over 450 lines.
+MAX_LINES = 450
+#: Modules still over :data:`MAX_LINES` while they are split; each must still be over it (a
+#: module split leaves this list).
+OVER_THE_LIMIT = {"dualarm_ros/run_all.py", "dualarm_ros/foxglove/parameters.py", "dualarm_ros/bag/play.py",
+                  "dualarm_ros/launch/summary.py", "dualarm_ros/perf/bench.py", "benchmarks/late_ticks.py"}
 
 
 def _modules(package: str) -> list[pathlib.Path]:
@@ -414,11 +418,13 @@ def test_the_rclpy_version_check_refuses_another_series():
             check_version(other)
 
 
-@pytest.mark.parametrize("package", ["dualarm_sim", "dualarm_ros"])
-def test_no_module_is_over_about_600_lines(package):
-    long = {str(p.relative_to(ROOT)): n for p in _modules(package)
-            if (n := len(p.read_text().splitlines())) > MAX_LINES}
-    assert long == {}, f"split these by concern: {long}"
+@pytest.mark.parametrize("package", ["dualarm_sim", "dualarm_ros", "benchmarks"])
+def test_no_module_is_over_450_lines(package):
+    sizes = {str(p.relative_to(ROOT)): len(p.read_text().splitlines()) for p in _modules(package)}
+    long = {name: n for name, n in sizes.items() if n > MAX_LINES and name not in OVER_THE_LIMIT}
+    assert long == {}, f"split these by concern (at most {MAX_LINES} lines): {long}"
+    split = sorted(name for name in OVER_THE_LIMIT if name.startswith(package + "/") and sizes.get(name, 0) <= MAX_LINES)
+    assert split == [], f"at most {MAX_LINES} lines now: take them out of OVER_THE_LIMIT: {split}"
 
 
 def test_no_module_is_named_for_common_things():
