@@ -28,8 +28,6 @@ import time
 
 from dualarm_sim import cli, jit
 from dualarm_sim.control.controllers import FuzzySlidingModeController, make_controller
-from dualarm_sim.errors import DualarmError
-from dualarm_sim.params.scenario import load_scenario
 from dualarm_sim.simulation.simulator import simulate
 
 
@@ -67,10 +65,8 @@ def main(argv=None) -> int:
         return study_bench(args)
     if args.repeat < 1:
         ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
-    try:
-        sc = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
-    except DualarmError as err:
-        print(f"bench: {err}", file=sys.stderr)
+    sc = cli.chosen_scenario("bench", args, {"sim.duration": args.duration})
+    if sc is None:
         return 2
     cli.output_dir(ap, args)
     compiled = False if args.python else None

@@ -278,14 +278,15 @@ def scenario_parser(prog: str, description: str, examples: list[str], output: tu
 
 
 def chosen_scenario(command: str, args, extra: dict | None = None):
-    """The scenario of ``args.scenario`` with ``args.set`` (:func:`add_overrides`), then
-    ``extra``, applied; or None, after printing each error as one line ``command: error`` on
-    stderr (the command then exits with code 2)."""
+    """The scenario of ``args.scenario`` with ``args.set`` (:func:`add_overrides`, when the
+    command has it), then ``extra``, applied; or None, after printing each error as one line
+    ``command: error`` on stderr (the command then exits with code 2)."""
     from dualarm_sim.params.scenario import check_overrides, load_scenario, parse_override
 
     try:
         sc = load_scenario(args.scenario)
-        sc, errors = check_overrides(sc, {**dict(parse_override(s) for s in args.set), **(extra or {})})
+        sets = dict(parse_override(s) for s in getattr(args, "set", ()))
+        sc, errors = check_overrides(sc, {**sets, **(extra or {})})
     except (DualarmError, OSError) as err:
         errors = [err]
     for err in errors:

@@ -46,7 +46,7 @@ from dualarm_sim.experiments.deviations import (ABLATIONS, BASELINE_VARIANTS, DE
 from dualarm_sim.model.engines import engine_error
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.analysis.metrics import PAPER_INSTANTS, absent_note, mse_at_instants, summarize_result
-from dualarm_sim.params.scenario import Scenario, load_scenario
+from dualarm_sim.params.scenario import Scenario
 from dualarm_sim.analysis.run_arrays import RunArrays
 from dualarm_sim.simulation.simulator import run_scenario
 
@@ -259,14 +259,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error(f"--jobs = {args.jobs} is out of range: allowed >= 1")
-    try:
-        load_scenario(args.scenario)
-    except DualarmError as err:         # a bad scenario: one line, no traceback, no directory
-        print(f"reproduce: {err}", file=sys.stderr)
+    base = cli.chosen_scenario("reproduce", args, {"sim.duration": args.duration})
+    if base is None:                    # a bad scenario: one line, no traceback, no directory
         return 2
     cli.output_dir(ap, args)
     try:
-        return _reproduce(args)
+        return _reproduce(args, base)
     except DualarmError as err:         # a bad scenario: one line, no traceback
         print(f"reproduce: {err}", file=sys.stderr)
         return 2
@@ -292,8 +290,7 @@ def animate_runs(proposed: Scenario, baseline: Scenario, path, source: str) -> d
     return animate(panels, object_box(proposed), path, path=res.x_d[::20], suptitle=caption)
 
 
-def _reproduce(args: argparse.Namespace) -> int:
-    base = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
+def _reproduce(args: argparse.Namespace, base: Scenario) -> int:
     runs = {
         "paper_literal": variant(base, PAPER_LITERAL, name="paper_literal"),
         "paper_minimal": variant(base, PAPER_MINIMAL, name="paper_minimal"),
