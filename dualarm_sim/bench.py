@@ -28,8 +28,6 @@ import time
 
 from dualarm_sim import cli, jit
 from dualarm_sim.control.controllers import FuzzySlidingModeController, make_controller
-from dualarm_sim.errors import DualarmError
-from dualarm_sim.params.scenario import load_scenario
 from dualarm_sim.simulation.simulator import simulate
 
 
@@ -43,12 +41,10 @@ EXAMPLES = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.bench``."""
-    ap = cli.parser("python -m dualarm_sim.bench",
-                    "Time the offline simulation: wall time, microseconds per control step and the "
-                    "real-time factor (median of a few runs, after a warm-up).", EXAMPLES)
-    cli.add_output(ap, "bench", help="directory for sim.json (the figures)")
-    cli.add_scenario(ap)
-    cli.add_duration(ap, 30.0, "simulated seconds per run")
+    ap = cli.scenario_parser("python -m dualarm_sim.bench",
+                             "Time the offline simulation: wall time, microseconds per control step and the "
+                             "real-time factor (median of a few runs, after a warm-up).", EXAMPLES,
+                             ("bench", "directory for sim.json (the figures)"), (30.0, "simulated seconds per run"))
     ap.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs; the median is reported")
     ap.add_argument("--python", action="store_true",
                     help="time the Python loop with the plant and the controller in Python "
@@ -69,10 +65,8 @@ def main(argv=None) -> int:
         return study_bench(args)
     if args.repeat < 1:
         ap.error(f"--repeat = {args.repeat} is out of range: allowed >= 1")
-    try:
-        sc = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
-    except DualarmError as err:
-        print(f"bench: {err}", file=sys.stderr)
+    sc = cli.chosen_scenario("bench", args, {"sim.duration": args.duration})
+    if sc is None:
         return 2
     cli.output_dir(ap, args)
     compiled = False if args.python else None

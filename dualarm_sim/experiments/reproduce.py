@@ -46,7 +46,7 @@ from dualarm_sim.experiments.deviations import (ABLATIONS, BASELINE_VARIANTS, DE
 from dualarm_sim.model.engines import engine_error
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.analysis.metrics import PAPER_INSTANTS, absent_note, mse_at_instants, summarize_result
-from dualarm_sim.params.scenario import Scenario, load_scenario
+from dualarm_sim.params.scenario import Scenario
 from dualarm_sim.analysis.run_arrays import RunArrays
 from dualarm_sim.simulation.simulator import run_scenario
 
@@ -235,13 +235,12 @@ EXAMPLES = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dualarm_sim.reproduce``."""
-    ap = cli.parser("dualarm-reproduce",
-                    "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
-                    "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
-                    "a K_I sweep and Figs. 3-6.", EXAMPLES)
-    cli.add_output(ap, "reproduce", help="directory for summary.json, summary.md and the figures")
-    cli.add_duration(ap, 30.0, "simulated seconds per run")
-    cli.add_scenario(ap)
+    ap = cli.scenario_parser("dualarm-reproduce",
+                             "Reproduce the paper's results (Zhu et al. 2023, sec. 4): the paper_literal, "
+                             "paper_minimal, proposed and baseline runs, the deviation table, the baseline table, "
+                             "a K_I sweep and Figs. 3-6.", EXAMPLES,
+                             ("reproduce", "directory for summary.json, summary.md and the figures"),
+                             (30.0, "simulated seconds per run"))
     ap.add_argument("--study", action="append", default=[], choices=["ablations"],
                     help="an extra study to run (repeatable; default: none): ablations = the ablation "
                          "table on the nominal and the robust plant (dualarm-study runs studies of many runs)")
@@ -260,14 +259,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error(f"--jobs = {args.jobs} is out of range: allowed >= 1")
-    try:
-        load_scenario(args.scenario)
-    except DualarmError as err:         # a bad scenario: one line, no traceback, no directory
-        print(f"reproduce: {err}", file=sys.stderr)
+    base = cli.chosen_scenario("reproduce", args, {"sim.duration": args.duration})
+    if base is None:                    # a bad scenario: one line, no traceback, no directory
         return 2
     cli.output_dir(ap, args)
     try:
-        return _reproduce(args)
+        return _reproduce(args, base)
     except DualarmError as err:         # a bad scenario: one line, no traceback
         print(f"reproduce: {err}", file=sys.stderr)
         return 2
@@ -293,8 +290,7 @@ def animate_runs(proposed: Scenario, baseline: Scenario, path, source: str) -> d
     return animate(panels, object_box(proposed), path, path=res.x_d[::20], suptitle=caption)
 
 
-def _reproduce(args: argparse.Namespace) -> int:
-    base = load_scenario(args.scenario).with_overrides({"sim.duration": args.duration})
+def _reproduce(args: argparse.Namespace, base: Scenario) -> int:
     runs = {
         "paper_literal": variant(base, PAPER_LITERAL, name="paper_literal"),
         "paper_minimal": variant(base, PAPER_MINIMAL, name="paper_minimal"),
