@@ -36,7 +36,6 @@ plant's timing file (:func:`dualarm_ros.launch.monitor.command_timing`).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -48,12 +47,11 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-from dualarm_sim.cli import OutputError, add_duration, add_output, add_scenario, command, parser, resolve_output
-from dualarm_sim.model.engines import engine_error
-from dualarm_sim.errors import ParameterError
-from dualarm_sim.params.scenario import check_overrides, load_scenario, parameter_names, parse_override, suggest
+from dualarm_sim.cli import command
 
 from .bag.metadata import RUN_INFO_ENV
+from .launch.command_line import build_parser, discovery_warning, run_info
+from .launch.preflight import check_before_start
 from .launch.children import (NODES, OBSERVERS, child_env, lower_priority, build_env, collected_path, compose_command, cpu_percent,
                               death_report, finish_tees, node_command, spawn, stop_children, teardown_verdict)
 from .launch.monitor import RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, recovery
@@ -65,186 +63,6 @@ from .runtime.process import cpu_ticks
 
 EXIT_INTERRUPTED = 130
 
-#: Printed to stderr once at start with ``--discovery subnet`` (SECURITY.md says why).
-SUBNET_WARNING = ("run_all: WARNING: --discovery subnet: DDS discovery and data go to every host on the local "
-                  "network, unencrypted and unauthenticated (these ROS 2 wheels have no DDS security); anyone "
-                  "there can read the topics, publish to them and change the controller's gains. See SECURITY.md.")
-
-
-def discovery_warning(args) -> str | None:
-    """The warning ``run_all`` prints for these arguments' discovery range (None: none)."""
-    return SUBNET_WARNING if getattr(args, "discovery", "localhost") == "subnet" else None
-
-
-EXAMPLES = [
-    "dualarm-run --clock sim --duration 10          # out/run_all/<date>_<time>, out/run_all/latest",
-    "dualarm-run --scenario circle --set controller.K_I=0.5 -o out/circle",
-    "dualarm-run --clock sim --record out/bag --params-file my_gains.yaml",
-]
-
-
-def run_info(args) -> dict:
-    """What the recorder writes into the bag's metadata: enough to name the run and rerun it."""
-    return {"scenario": str(args.scenario), "set": list(args.set or []),
-            "params_file": str(args.params_file) if args.params_file else None, "clock": args.clock,
-            "duration_s": float(args.duration)}
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """run_all's command line (:mod:`dualarm_sim.cli`: defaults in help, examples at the end)."""
-    ap = parser("dualarm-run", __doc__.split("\n")[0], EXAMPLES)
-    add_duration(ap, 30.0, "plant time to run (s)")
-    ap.add_argument("--clock", choices=("wall", "sim"), default="wall",
-                    help="wall: real time; sim: lockstep on the plant's /clock, as fast as the CPU allows")
-    add_scenario(ap)
-    ap.add_argument("--params-file", type=Path, help="ROS 2 params file passed to every node "
-                    "(checked against the schema before anything starts)")
-    ap.add_argument("--set", action="append", metavar="NAME=VALUE",
-                    help="override a parameter on every node, e.g. controller.K_I=0.5 (repeatable)")
-    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID for the graph (default: inherited)")
-    ap.add_argument("--discovery", choices=("localhost", "subnet"), default="localhost",
-                    help="DDS discovery range (subnet for multi-host use)")
-    ap.add_argument("--record", type=Path, metavar="DIR",
-                    help="record the run to a rosbag2 MCAP bag in DIR (a new or empty directory)")
-    add_output(ap, "run_all", help="directory summary.json and run.npz are written to")
-    ap.add_argument("--startup", type=float, default=4.0, help="wall seconds allowed for start-up (wall clock)")
-    ap.add_argument("--verbose", action="store_true", help="children log at info level")
-    ap.add_argument("--timing", type=Path, metavar="DIR",
-                    help="plant and controller write their per-tick timing of the whole run to DIR/<node>.npz "
-                         "(what dualarm_ros.bench reads); the summary then also has the internal-force error "
-                         "over ticks commanded in time and the counts of late and held ticks")
-    ap.add_argument("--restart", action="append", choices=("controller", "reference"), default=[],
-                    metavar="NODE", help="restart this child when it dies (controller or reference; repeatable) "
-                                         "instead of stopping the graph")
-    ap.add_argument("--rt", action=argparse.BooleanOptionalAction, default=True,
-                    help="wall clock: run plant and controller with SCHED_FIFO priority where the OS allows it, "
-                         "silently not otherwise (--no-rt turns it off)")
-    ap.add_argument("--idle-poll", action="store_true",
-                    help="wall clock: for the run, ask the kernel to keep idle CPUs polling instead of sleeping "
-                         "(PM QoS, /dev/cpu_dma_latency = 0 us, as cyclictest does), so a loop's timer wake-up "
-                         "does not wait for a CPU to leave an idle state. Released when run_all exits; silently "
-                         "not where not permitted. Off by default: on this project's test VM it helped a lone "
-                         "loop but made the graph's late ticks worse (docs/performance.md)")
-    ap.add_argument("--affinity", action="store_true",
-                    help="pin plant and controller to the last CPU and the other children to the rest "
-                         "(silently not where impossible)")
-    ap.add_argument("--cpu-limit", type=float, metavar="CORES",
-                    help="run everything (run_all, the graph, the observers) in a cgroup of its own with a CPU "
-                         "quota of CORES cores (10 ms period) and no real-time budget: a slower machine, as a "
-                         "user without root has it. Needs root and the cgroup v1 cpu controller "
-                         "(dualarm_ros/launch/cpulimit.py)")
-    ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=None,
-                    help="run plant, controller and reference as nodes of one process on one thread "
-                         "(like a component container; on the wall clock they hand their streams over by call, "
-                         "as rclcpp's intra-process communication); the topics seen from outside are the same. "
-                         "Default: on, off with --restart; --no-compose: one process per node (a node can then "
-                         "be killed, restarted or replaced by another process's)")
-    ap.add_argument("--viz", action=argparse.BooleanOptionalAction, default=True,
-                    help="run the viz node: the arms, the object and the forces as a 3D scene on "
-                         "/viz/markers (visualization_msgs/MarkerArray) for RViz and Foxglove, 30 Hz of plant "
-                         "time; a process of its own on the wall clock, in the composed graph's process on the sim clock")
-    ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                    help="serve the graph to the Foxglove app over its WebSocket protocol on PORT (8765 when "
-                         "PORT is omitted; off by default): python -m dualarm_ros.foxglove, docs/foxglove.md; "
-                         "the scenario's layout is written to the output directory (foxglove_layout.json)")
-    ap.add_argument("--foxglove-host", default="127.0.0.1", metavar="ADDR",
-                    help="address the Foxglove bridge listens on (0.0.0.0: every interface; the protocol has "
-                         "no authentication)")
-    ap.add_argument("--foxglove-allow-origin", action="append", default=[], metavar="ORIGIN",
-                    help="the bridge also accepts browser pages of this origin (scheme://host[:port]; repeatable); "
-                         "always accepted: no Origin (desktop apps, scripts), https://app.foxglove.dev, "
-                         "https://lichtblick-suite.github.io")
-    ap.add_argument("--foxglove-read-only", action="store_true",
-                    help="the bridge refuses every parameter set")
-    return ap
-
-
-def _flatten(data, prefix: str = "") -> dict:
-    """A params file's nested ``ros__parameters`` as dotted names (``controller: {K_I: 1}``)."""
-    out = {}
-    for key, value in (data or {}).items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
-def params_file_values(path: Path) -> tuple[dict, list[str]]:
-    """The parameters in a ROS 2 params file, by dotted name (every node section merged), and
-    one line per problem with the file itself."""
-    import yaml
-
-    if not path.is_file():
-        return {}, [f"--params-file {str(path)!r} does not exist: allowed a ROS 2 params file (YAML)"]
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except (yaml.YAMLError, UnicodeDecodeError, OSError) as err:
-        return {}, [f"--params-file {str(path)!r} is not valid YAML: {' '.join(str(err).split())}"]
-    hint = "allowed <node or /**>: {ros__parameters: {NAME: VALUE}}"
-    if not isinstance(data, dict):
-        return {}, [f"--params-file {str(path)!r} is not a mapping of node names: {hint}"]
-    values, errors = {}, []
-    for node, section in data.items():
-        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters", {}), dict) \
-                or set(section) - {"ros__parameters"}:
-            errors.append(f"--params-file {str(path)!r}: section {node!r} has no ros__parameters mapping: {hint}")
-            continue
-        values.update(_flatten(section.get("ros__parameters")))
-    return values, errors
-
-
-def check_config(args):
-    """The scenario, the params file and every --set checked against the one schema, before
-    anything starts: ``(scenario, [])`` or ``(None, one line per error)``."""
-    from .runtime.parameters import NODE_PARAMETER_PREFIXES, NODE_PARAMETERS
-
-    try:
-        sc = load_scenario(args.scenario)
-    except ParameterError as err:
-        return None, [str(err)]
-    errors, given = [], [("--duration: ", {"sim.duration": float(args.duration)})]  # every node gets it
-    if args.params_file:
-        values, file_errors = params_file_values(args.params_file)
-        errors += file_errors
-        given += [(f"--params-file {args.params_file}: ", values)]
-    sets = {}
-    for item in args.set or []:
-        try:
-            name, value = parse_override(item)
-        except ParameterError as err:
-            errors.append(str(err))
-            continue
-        sets[name] = value
-    given += [("--set ", sets)]
-    schema = set(parameter_names(sc.k))
-    known = schema | set(NODE_PARAMETERS)
-    resolved = sc
-    for where, values in given:
-        for name in values:
-            if name not in known and not name.startswith(NODE_PARAMETER_PREFIXES):
-                errors.append(f"{where}{name} is not a parameter{suggest(name, known)}")
-        resolved, errs = check_overrides(resolved, {n: v for n, v in values.items() if n in schema})
-        errors += [where + e for e in errs]
-    if not errors:  # the engine builds: MuJoCo installed, a user's MJCF loads with the names it needs
-        errors = [e for e in [engine_error(resolved)] if e]
-    return (None, errors) if errors else (sc, [])
-
-
-def check_record_dir(path: Path) -> str | None:
-    """Why a bag cannot be recorded at ``path`` (exists and not empty, not writable, no
-    space), or None; the directory is created, so the recorder finds it new and empty."""
-    from dualarm_sim.recordings.errors import BagError
-
-    from .bag.writer import preflight
-
-    try:
-        preflight(path)
-    except BagError as err:
-        return f"--record: {err}"
-    return None
-
 
 @command
 def main(argv=None) -> int:
@@ -255,38 +73,7 @@ def main(argv=None) -> int:
     if args.compose is None:
         args.compose = not args.restart
 
-    sc, errors = check_config(args)
-    if not errors and args.record:
-        errors = [e for e in [check_record_dir(args.record)] if e]
-    if not errors and args.foxglove is not None:
-        from .foxglove.bridge import check_listen
-
-        from .foxglove.access import check_origin
-
-        errors = [f"--foxglove {args.foxglove}: {why}" for why in [check_listen(args.foxglove_host, args.foxglove)]
-                  if why]
-        for origin in args.foxglove_allow_origin:
-            try:
-                check_origin(origin)
-            except ValueError as err:
-                errors.append(str(err))
-    if not errors:  # new or empty (or --overwrite), before anything starts
-        try:
-            resolve_output(args)
-        except OutputError as err:
-            errors = [str(err)]
-    limit = None
-    if not errors and args.cpu_limit is not None:
-        from .launch.cpulimit import CpuLimit, CpuLimitError
-
-        try:
-            limit = CpuLimit(args.cpu_limit)
-            limit.enter()  # before any child: they inherit the group
-            import atexit
-
-            atexit.register(limit.leave)  # whatever ends run_all (leave is idempotent)
-        except CpuLimitError as err:
-            errors = [str(err)]
+    sc, limit, errors = check_before_start(args)
     if errors:  # before anything starts: one line each, exit 2
         for line in errors:
             print(f"run_all: {line}", file=sys.stderr, flush=True)
@@ -516,8 +303,6 @@ def main(argv=None) -> int:
     return code
 
 
-
-
 def run_figures(out: Path, sc, arrays, clock: str) -> list[str]:
     """Figs. 3-4 and one internal-force figure per arm of the collected ``arrays`` (a
     :class:`~dualarm_sim.analysis.run_arrays.RunArrays`; x and F_Id rebuilt from the scenario's
@@ -562,18 +347,6 @@ def warm_kernels(sc) -> None:
 MAX_RESTARTS = 5
 #: Sim clock: stop with an error when plant time has not advanced for this long (wall s).
 SIM_STALL_S = 30.0
-
-
-
-
-
-
-
-
-
-
-
-
 
 
 if __name__ == "__main__":

@@ -39,9 +39,9 @@ K_I = "/controller.controller.K_I"
 
 # ------------------------------------------------------------------ without ROS
 def test_doctests_of_the_proxy_and_the_parameter_names():
-    from dualarm_ros.foxglove import bridge, frames, param_values, proxy
+    from dualarm_ros.foxglove import bridge, frames, param_values, proxy, text_messages
 
-    for mod in (proxy, frames, param_values, bridge):
+    for mod in (proxy, frames, param_values, bridge, text_messages):
         res = doctest.testmod(mod)
         assert res.attempted > 0 and res.failed == 0, mod.__name__
 

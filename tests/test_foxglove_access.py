@@ -217,7 +217,7 @@ def _graph(calls: list):
     """A GraphParameters with no ROS node: its service calls are recorded, never made."""
     from rcl_interfaces.msg import ParameterValue
 
-    from dualarm_ros.foxglove.parameters import GraphParameters
+    from dualarm_ros.foxglove.graph_parameters import GraphParameters
 
     g = object.__new__(GraphParameters)
     g.node = None  # creating a client would fail
@@ -247,7 +247,7 @@ def test_a_set_outside_the_graph_or_the_schema_is_refused_without_a_call(node, n
 def test_a_node_outside_the_graph_gets_no_service_client():
     from rcl_interfaces.srv import GetParameters
 
-    from dualarm_ros.foxglove.parameters import GraphParameters
+    from dualarm_ros.foxglove.graph_parameters import GraphParameters
 
     g = _graph([])
     del g._call  # the real one

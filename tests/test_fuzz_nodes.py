@@ -155,6 +155,20 @@ def judged(ctrl, oracle, call):
     return want
 
 
+def fed(ctrl, data: bytes, msg_type, expect, call):
+    """``(the message rclpy decodes from data or None, the oracle's verdict)`` of feeding
+    ``data`` to the controller by ``call`` (:func:`judged`, ``expect(ctrl, msg, present)``
+    the oracle): a refused one (None) is counted once, a taken one not at all."""
+    try:
+        msg = deserialize_message(data, msg_type)
+    except Exception:  # rclpy cannot decode it: the node must refuse it too
+        msg = None
+    rejected = ctrl.rejected.total
+    want = judged(ctrl, lambda present: None if msg is None else expect(ctrl, msg, present), call)
+    assert ctrl.rejected.total == rejected + (want is None)
+    return msg, want
+
+
 def restamp_near_present(msg, shift) -> None:
     """With ``shift`` (ticks, jitter ns) set the stamp that far from the present."""
     if shift is not None:
@@ -309,17 +323,10 @@ def check_state(ctrl, data: bytes) -> None:
 
     ctrl.inputs.reset()  # each example on its own: no state held
     ctrl.pending = None  # no tick waiting: storing is all a state does
-    try:
-        msg = deserialize_message(data, JointState)
-    except Exception:
-        msg = None
-    rejected = ctrl.rejected.total
-    want = judged(ctrl, lambda present: None if msg is None else expect_state(ctrl, msg, present),
-                  lambda: ctrl.on_state_raw(data))
+    _, want = fed(ctrl, data, JointState, expect_state, lambda: ctrl.on_state_raw(data))
     if want is None:
-        assert ctrl.rejected.total == rejected + 1 and ctrl.inputs.newest_state is None
+        assert ctrl.inputs.newest_state is None
     else:
-        assert ctrl.rejected.total == rejected
         k, qs, qds = want
         got_k, (got_qs, got_qds, _) = ctrl.inputs.newest_state
         assert (got_k, [tuple(q) for q in got_qs], [tuple(q) for q in got_qds]) == (k, qs, qds)
@@ -473,17 +480,9 @@ def check_wrench(ctrl, arm: int, data: bytes) -> None:
 
     ctrl.inputs.reset()
     ctrl.pending = None
-    try:
-        msg = deserialize_message(data, WrenchStamped)
-    except Exception:
-        msg = None
-    rejected = ctrl.rejected.total
-    want = judged(ctrl, lambda present: None if msg is None else expect_wrench(ctrl, msg, present),
-                  lambda: ctrl.on_wrench_raw(arm, data))
+    msg, want = fed(ctrl, data, WrenchStamped, expect_wrench, lambda: ctrl.on_wrench_raw(arm, data))
     if want is None:
-        assert ctrl.rejected.total == rejected + 1
         return
-    assert ctrl.rejected.total == rejected
     other = WrenchStamped()
     other.header.stamp = msg.header.stamp
     ctrl.on_wrench_raw(1 - arm, encode(other))
@@ -594,20 +593,12 @@ def check_window(ctrl, data: bytes, force: bool) -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     ctrl.reference = ctrl.windows.reference = StreamedReference(ctrl.dt)  # each example on its own
-    try:
-        msg = deserialize_message(data, JointTrajectory)
-    except Exception:
-        msg = None
-    rejected = ctrl.rejected.total
-    want = judged(ctrl, lambda present: None if msg is None else
-                  (expect_force if force else expect_trajectory)(ctrl, msg, present),
+    _, want = fed(ctrl, data, JointTrajectory, expect_force if force else expect_trajectory,
                   lambda: ctrl.windows.defer(data, ctrl.windows.on_force_ref if force else ctrl.windows.on_trajectory))
     assert not ctrl.idle.jobs  # not spun by the loop: idle work runs at once
     if want is None:
-        assert ctrl.rejected.total == rejected + 1
         assert not ctrl.reference.force and ctrl.reference.trajectory.first is None
         return
-    assert ctrl.rejected.total == rejected
     if want == "empty":
         assert not ctrl.reference.force and ctrl.reference.trajectory.first is None
     elif force:

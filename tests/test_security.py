@@ -8,13 +8,14 @@ import re
 import pytest
 
 from dualarm_ros import run_all
+from dualarm_ros.launch.command_line import SUBNET_WARNING
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
 def test_the_warning_is_given_for_subnet_only():
     text = run_all.discovery_warning(argparse.Namespace(discovery="subnet"))
-    assert text == run_all.SUBNET_WARNING
+    assert text == SUBNET_WARNING
     for words in ("--discovery subnet", "every host on the local network", "unencrypted", "unauthenticated",
                   "no DDS security", "SECURITY.md"):
         assert words in text
@@ -27,8 +28,8 @@ def test_run_all_prints_it_once_to_stderr_before_anything_starts(capsys, discove
     assert run_all.main(["--discovery", discovery, "--scenario", str(ROOT / "no_such_scenario.yaml")]) == 2
     out, err = capsys.readouterr()
     assert "not found" in err and "Traceback" not in err
-    assert err.count(run_all.SUBNET_WARNING) == (1 if warned else 0)
-    assert run_all.SUBNET_WARNING not in out
+    assert err.count(SUBNET_WARNING) == (1 if warned else 0)
+    assert SUBNET_WARNING not in out
 
 
 def test_security_md_covers_every_topic_and_the_readme_links_it():

@@ -20,11 +20,20 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 TOOL = [sys.executable, "-m", "dualarm_ros.topic"]
 
+# The end of each publisher script: say ready, spin until stopped (SIGINT or the context).
+SPIN_UNTIL_STOPPED = r"""
+from rclpy.executors import ExternalShutdownException
+print('ready', flush=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+"""
+
 # Publishes a JointState at 20 Hz (reliable, volatile) and one WrenchStamped, once,
 # on a reliable + transient_local ("latched") publisher.
 PUBLISHER = r"""
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from geometry_msgs.msg import WrenchStamped
@@ -47,12 +56,7 @@ latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 pub_w = node.create_publisher(WrenchStamped, '/wrench', latched)
 pub_w.publish(w)
 node.create_timer(0.05, lambda: pub_js.publish(js))
-print('ready', flush=True)
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-"""
+""" + SPIN_UNTIL_STOPPED
 
 JOINT_STATE_YAML = """\
 header:
@@ -154,6 +158,13 @@ def tool(env, *args, timeout=20):
                           stdin=subprocess.DEVNULL, timeout=timeout)
 
 
+def echo_field(env, topic, field, *options):
+    """What ``echo TOPIC --once --field FIELD [options]`` prints, the tool having succeeded."""
+    r = tool(env, "echo", topic, "--once", "--field", field, *options, "--timeout", "15")
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
 def body(stdout):
     """The YAML document of the first message (the part before the first ``---`` line)."""
     assert "\n---\n" in "\n" + stdout, stdout
@@ -223,16 +234,8 @@ def test_echo_adapts_qos_to_a_latched_publisher(publisher):
 
 @pytest.mark.ros
 def test_echo_field_selects_submessage_or_scalar(publisher):
-    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "header.stamp",
-             "--timeout", "15")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout == "sec: 12\nnanosec: 345\n---\n"
-
-    r = tool(publisher, "echo", "/wrench", "--once", "--field", "wrench.force.z",
-             "--timeout", "15")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout == "3.25\n---\n"
-
+    assert echo_field(publisher, "/joint_states", "header.stamp") == "sec: 12\nnanosec: 345\n---\n"
+    assert echo_field(publisher, "/wrench", "wrench.force.z") == "3.25\n---\n"
     r = tool(publisher, "echo", "/joint_states", "--once", "--field", "header.nope",
              "--timeout", "15")
     assert r.returncode == 1
@@ -243,22 +246,12 @@ def test_echo_field_selects_submessage_or_scalar(publisher):
 @pytest.mark.ros
 def test_echo_field_prints_an_array_as_yaml(publisher):
     """``--field position`` prints ``- 1.0`` lines, as the field reads in the whole message."""
-    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "position",
-             "--timeout", "15")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout == "- 1.0\n- -0.5\n---\n"
-    assert "array(" not in r.stdout
-    assert yaml.safe_load(r.stdout.split("---\n")[0]) == [1.0, -0.5]
-
-    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "velocity",
-             "--flow-style", "--timeout", "15")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout == "[0.25, 1.0e-05]\n---\n"
-
-    r = tool(publisher, "echo", "/joint_states", "--once", "--field", "name",
-             "--no-arr", "--timeout", "15")
-    assert r.returncode == 0, r.stderr
-    assert r.stdout == "'<sequence type: string, length: 2>'\n---\n"
+    out = echo_field(publisher, "/joint_states", "position")
+    assert out == "- 1.0\n- -0.5\n---\n"
+    assert "array(" not in out
+    assert yaml.safe_load(out.split("---\n")[0]) == [1.0, -0.5]
+    assert echo_field(publisher, "/joint_states", "velocity", "--flow-style") == "[0.25, 1.0e-05]\n---\n"
+    assert echo_field(publisher, "/joint_states", "name", "--no-arr") == "'<sequence type: string, length: 2>'\n---\n"
 
 
 # ---------------------------------------------------------------------------------- hz
@@ -301,19 +294,13 @@ def test_the_rate_monitor_counts_a_gap_by_sequence_numbers_and_starts_over_on_a_
 # A 1 kHz publisher of a small message.
 FAST_PUBLISHER = r"""
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from std_msgs.msg import Int32
 rclpy.init()
 node = rclpy.create_node('topic_tool_fast_pub')
 pub = node.create_publisher(Int32, '/fast', 10)
 msg = Int32()
 node.create_timer(0.001, lambda: pub.publish(msg))
-print('ready', flush=True)
-try:
-    rclpy.spin(node)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-"""
+""" + SPIN_UNTIL_STOPPED
 LOST_LINE = re.compile(r"^\tlost: (\d+) of (\d+) messages in the window \([0-9.e+-]+ %\), by the publisher's "
                        r"sequence numbers$")
 

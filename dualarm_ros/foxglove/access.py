@@ -24,8 +24,9 @@ dropped).
 
 from __future__ import annotations
 
-import json
 import re
+
+from .text_messages import client_request
 
 #: Origins allowed besides a request without one.
 DEFAULT_ORIGINS = ("https://app.foxglove.dev", "https://lichtblick-suite.github.io")
@@ -118,13 +119,10 @@ class Subscriptions:
         self.ids: set = set()
 
     def refusal(self, payload: bytes) -> str | None:
-        if b"subscri" not in payload:
+        got = client_request(payload, b"subscri")
+        if got is None:
             return None
-        try:
-            msg = json.loads(payload)
-        except ValueError:
-            return None
-        op = msg.get("op") if isinstance(msg, dict) else None
+        op, msg = got
         if op == "subscribe" and isinstance(msg.get("subscriptions"), list):
             new = {s.get("id") for s in msg["subscriptions"] if isinstance(s, dict)} - self.ids
             new = {i for i in new if isinstance(i, int)}

@@ -291,7 +291,8 @@ def _start(node, params_node, args):
     import foxglove
     from foxglove.websocket import Capability
 
-    from .parameters import GraphParameters, ParameterService
+    from .graph_parameters import GraphParameters
+    from .parameters import ParameterService
 
     sim_time = bool(node.get_parameter("use_sim_time").value)
     params = GraphParameters(params_node, exclude={node.get_fully_qualified_name(),

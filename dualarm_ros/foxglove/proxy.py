@@ -35,12 +35,12 @@ client's oldest data messages. Nothing waits on the client but its own connectio
 from __future__ import annotations
 
 import asyncio
-import json
 import sys
 import threading
 
 from .access import MAX_CLIENT_MESSAGE, MAX_CONNECTIONS, OriginPolicy, Subscriptions, http_refusal, origin_of
 from .frames import Boundaries, ClientMessages, MessageTooBig, close_frame, text_frame
+from .text_messages import send_status
 
 SDK_SUBPROTOCOL = "foxglove.sdk.v1"
 LEGACY_SUBPROTOCOL = "foxglove.websocket.v1"
@@ -198,7 +198,7 @@ class Connection:
             why = self.subscriptions.refusal(payload)
             if why is not None:
                 print(f"foxglove: client {self.number}: {why}", file=sys.stderr, flush=True)
-                self.send_text(json.dumps({"op": "status", "level": 2, "message": why}))
+                send_status(self, why, 2)
                 return True  # dropped: the sdk never sees it
             if keep is None:
                 return False

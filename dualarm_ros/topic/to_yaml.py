@@ -288,12 +288,8 @@ def field_to_yaml(value: Any, type_string: str, *, truncate_length: int | None =
     type_string : str
         Its type as ``get_fields_and_field_types()`` gives it (``double[36]``, ...).
     truncate_length, no_arr, no_str, flow_style
-        As in :func:`message_to_yaml`.
-
-    Returns
-    -------
-    str
-        One YAML document, ending with a newline.
+        As in :func:`message_to_yaml`, whose text (a YAML document ending with a newline)
+        this returns for the value alone.
 
     Examples
     --------
