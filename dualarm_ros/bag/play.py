@@ -28,10 +28,8 @@ says how late the messages left: p50, p99 and max of send time minus due time
 from __future__ import annotations
 
 import argparse
-import array
 import math
 import os
-import select
 import struct
 import sys
 import time
@@ -41,6 +39,8 @@ from dualarm_sim.recordings.errors import BagError
 from dualarm_sim.recordings.reader import BagTopic, bag_topics
 
 from ..runtime import lifeline
+from .play_clock import Lateness, Schedule
+from .play_keys import DOWN, MAX_RATE, MIN_RATE, RIGHT, UP, Keyboard, split_keys
 from .play_source import END_OF_PASS, ReaderProcess, offered_qos
 
 HELP = "Play a bag back: its messages on their topics with the recorded timing and QoS"
@@ -61,8 +61,6 @@ WAKE_EARLY_NS = 400_000
 READER_LATE_NS = 500_000
 #: At the end, how long to wait for reliable subscribers to acknowledge the last messages (s).
 ACK_TIMEOUT_S = 10.0
-#: Lateness histogram: 1 us bins up to 100 ms; later ones count in the last bin.
-_BINS = 100_000
 _NS = 1_000_000_000
 
 
@@ -132,133 +130,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress-rate", type=nonnegative("--progress-rate"), default=3.0, metavar="HZ",
                         help="update the progress line HZ times a second (0: no progress line; "
                              "when stdout is not a terminal, at most once a second)")
-
-
-# ----------------------------------------------------------------------- timing
-class Schedule:
-    """Bag time against wall time: ``bag_ns = anchor_bag + (wall - anchor_wall) * rate``, frozen while paused."""
-
-    def __init__(self, rate: float, bag_ns: int, wall_ns: int, paused: bool = False):
-        self.rate = rate
-        self.anchor_bag, self.anchor_wall = bag_ns, wall_ns
-        self.paused = paused
-
-    def bag_now(self, wall_ns: int) -> int:
-        if self.paused:
-            return self.anchor_bag
-        return self.anchor_bag + int((wall_ns - self.anchor_wall) * self.rate)
-
-    def due(self, log_ns: int) -> int | None:
-        """The wall time (ns) a message of log time ``log_ns`` is due; None while paused."""
-        if self.paused:
-            return None
-        return self.anchor_wall + int((log_ns - self.anchor_bag) / self.rate)
-
-    def pause(self, wall_ns: int) -> None:
-        if not self.paused:
-            self.anchor_bag = self.bag_now(wall_ns)
-            self.paused = True
-
-    def resume(self, wall_ns: int) -> None:
-        if self.paused:
-            self.anchor_wall = wall_ns
-            self.paused = False
-
-    def restart(self, bag_ns: int, wall_ns: int) -> None:
-        self.anchor_bag, self.anchor_wall = bag_ns, wall_ns
-
-    def set_rate(self, rate: float, wall_ns: int) -> None:
-        """Play on at ``rate`` from the bag time reached at ``wall_ns`` (no jump, no lost message)."""
-        if not self.paused:
-            self.anchor_bag, self.anchor_wall = self.bag_now(wall_ns), wall_ns
-        self.rate = rate
-
-
-class Lateness:
-    """Send time minus due time of every message: a 1 us histogram and the exact maximum."""
-
-    def __init__(self):
-        self.bins = array.array("q", bytes(8 * (_BINS + 1)))
-        self.count = 0
-        self.max_ns = 0
-
-    def add(self, late_ns: int) -> None:
-        late_ns = max(0, late_ns)
-        self.bins[min(late_ns // 1000, _BINS)] += 1
-        self.count += 1
-        if late_ns > self.max_ns:
-            self.max_ns = late_ns
-
-    def percentile_ms(self, q: float) -> float:
-        """The ``q`` percentile (0-100) in ms, to the bin (1 us)."""
-        if not self.count:
-            return 0.0
-        rank, seen = math.ceil(q / 100 * self.count), 0
-        for i, n in enumerate(self.bins):
-            seen += n
-            if seen >= max(rank, 1):
-                return i / 1000
-        return _BINS / 1000
-
-    def text(self) -> str:
-        return (f"sent p50 {self.percentile_ms(50):.3f} ms, p99 {self.percentile_ms(99):.3f} ms, "
-                f"max {self.max_ns / 1e6:.3f} ms after their due times")
-
-
-# ----------------------------------------------------------------------- keyboard
-#: The arrow keys' escape sequences on a terminal (ANSI, cursor keys in normal mode).
-UP, DOWN, RIGHT = "\x1b[A", "\x1b[B", "\x1b[C"
-#: The range the Up and Down keys keep the rate in.
-MIN_RATE, MAX_RATE = 0.01, 100.0
-
-
-def split_keys(text: str) -> list[str]:
-    """The keys in what a terminal sent: single characters, arrow keys as one key each.
-
-    >>> split_keys(" " + UP + DOWN + "s") == [" ", UP, DOWN, "s"]
-    True
-    """
-    keys, i = [], 0
-    while i < len(text):
-        if text.startswith("\x1b[", i) and i + 2 < len(text):
-            keys.append(text[i:i + 3])
-            i += 3
-        else:
-            keys.append(text[i])
-            i += 1
-    return keys
-
-
-class Keyboard:
-    """Single keys from a terminal's stdin (cbreak mode, restored on close); inert otherwise."""
-
-    def __init__(self, enabled: bool):
-        self.fd, self.saved = None, None
-        if not enabled or not sys.stdin.isatty():
-            return
-        import termios
-        import tty
-
-        self.fd = sys.stdin.fileno()
-        self.saved = termios.tcgetattr(self.fd)
-        tty.setcbreak(self.fd)
-
-    @property
-    def active(self) -> bool:
-        return self.fd is not None
-
-    def keys(self) -> str:
-        """The keys pressed since the last call (never blocks)."""
-        if self.fd is None or not select.select([self.fd], [], [], 0)[0]:
-            return ""
-        return os.read(self.fd, 64).decode(errors="replace")
-
-    def close(self) -> None:
-        if self.fd is not None:
-            import termios
-
-            termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
-            self.fd = None
 
 
 # ------------------------------------------------------------------------ the player
