@@ -282,8 +282,8 @@ def test_the_launch_modules_doctests():
     """dualarm_ros/launch is outside pytest's testpaths: its examples are run here."""
     import doctest
 
-    from dualarm_ros.launch import events, monitor, summary
+    from dualarm_ros.launch import events, monitor, run_context, summary
 
-    for mod in (events, monitor, summary):
+    for mod in (events, monitor, run_context, summary):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
         assert res.failed == 0 and res.attempted > 0, (mod.__name__, res)
