@@ -6,6 +6,7 @@ checkout, ``python -m benchmarks.<tool>``:
 
 - :mod:`.bench_publish`: one bare publisher and subscriber, for the QoS depth;
 - :mod:`.late_ticks`: the graph under ftrace, each late plant tick traced to its cause (root);
+- :mod:`.ftrace`: the kernel's tracer set up and restored for it, and run_all's processes named;
 - :mod:`.play_timing`: how late ``bag play`` sends;
 - :mod:`.foxglove_client`: a Foxglove client subscribed to every channel, for the bridge's cost;
 - :mod:`.foxglove_app`: what Lichtblick and the Foxglove app send on connecting, counted window by window;
