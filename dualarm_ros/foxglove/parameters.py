@@ -6,11 +6,11 @@ parameter's name, as foxglove_bridge names them::
     /controller.controller.K_I   ->  node /controller, parameter controller.K_I
     /plant.sim.dt                ->  node /plant, parameter sim.dt
 
-A ROS node name holds no dot, so the first dot ends it. Gets and sets go to the nodes through :class:`.graph_parameters.GraphParameters` (each
-node's own parameter services; a set is validated by the node itself). A refusal's reason
-is sent to the client as an error status
-(``/controller.controller.K_I = -1.0 refused by /controller: ...``), the value read back
-unchanged. A whole number sent for a floating-point parameter is set as that float. With
+A ROS node name holds no dot, so the first dot ends it. Gets and sets go to the nodes
+through :class:`.graph_parameters.GraphParameters` (each node's own parameter services; a
+set is validated by the node itself). A refusal's reason is sent to the client as an error
+status (``/controller.controller.K_I = -1.0 refused by /controller: ...``), the value read
+back unchanged. A whole number sent for a floating-point parameter is set as that float. With
 ``read_only`` (``--foxglove-read-only``) every set is refused with an error status and
 answered with the values as they are.
 
@@ -59,7 +59,8 @@ OPS = ("getParameters", "setParameters", "subscribeParameterUpdates", "unsubscri
 
 
 class ParameterService:
-    """The protocol's parameter requests, answered from :class:`GraphParameters`; the
+    """The protocol's parameter requests, answered from a
+    :class:`~.graph_parameters.GraphParameters`; the
     proxy's handler (:meth:`opened`, :meth:`offer`, :meth:`closed`).
 
     :meth:`offer` runs on the proxy's thread: it parses a request and queues it, nothing
