@@ -178,9 +178,10 @@ def log_plant_time(line: str, epoch_ns: int) -> float:
     return (int(stamp.group(1)) * 1_000_000_000 + int(stamp.group(2).ljust(9, "0")[:9]) - epoch_ns) / 1e9
 
 
-def run_all(args: list[str], env: dict, **kw) -> Launched:
-    """``python -m dualarm_ros.run_all ARGS``, its output read as it comes."""
-    return Launched(["-m", "dualarm_ros.run_all", *args], env, **kw)
+def run_all(args: list[str], env: dict, figures: bool = False, **kw) -> Launched:
+    """``python -m dualarm_ros.run_all ARGS``, its output read as it comes; without the
+    figures at the end (``--no-figures``: 2-3 s a run) unless ``figures``."""
+    return Launched(["-m", "dualarm_ros.run_all", *args, *([] if figures else ["--no-figures"])], env, **kw)
 
 
 def child_pid(parent: int, pattern: str, timeout: float = READY_S) -> int:

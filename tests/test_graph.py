@@ -180,7 +180,7 @@ def test_wall_clock_30s_run_tracks(ros_env, tmp_path):
     in-process). How fast each tick ran is the bench's (``dualarm_ros.bench``)."""
     from live_judge import describe, problems
 
-    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "30",
+    out = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", "30", "--no-figures",
                           "--output", str(tmp_path / "out")], env=ros_env, capture_output=True, text=True, timeout=300)
     print(out.stdout[-2500:])
     print(describe(tmp_path / "out"))
