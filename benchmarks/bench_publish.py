@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     ap.add_argument("--depth", type=int, default=300, help="history depth (the graph's)")
     ap.add_argument("--sub-depth", type=int, help="the subscriber's depth, if not --depth (the recorder's is "
                     "record.DEPTH; default: --depth)")
-    cli.add_duration(ap, 15.0, "seconds of publishing")
+    cli.add_duration(ap, 15.0, "seconds of publishing", 1.0, "a p99.9 of the 1 kHz publishes' cost needs 1000 of them")
     ap.add_argument("--slow-us", type=float, default=300.0, help="list publishes slower than this")
     ap.add_argument("--role", choices=("pub", "sub"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

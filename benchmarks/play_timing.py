@@ -1,7 +1,8 @@
 """How late ``bag play`` sends: ``python -m benchmarks.play_timing [--bag BAG] [--runs 3]``.
 
-Plays a 10 s sim-clock bag (1 kHz topics: about 8,000 messages a second; recorded first
-with ``run_all --clock sim --duration 10 --record`` unless ``--bag`` names one) at rate 1,
+Plays a sim-clock bag (1 kHz topics: about 8,000 messages a second; recorded first with
+``run_all --clock sim --duration S --record``, ``--duration`` 10 s by default, unless
+``--bag`` names one) at rate 1,
 ``--runs`` times, and prints per run the player's own measure of each message's send
 time minus its due time (p50, p99, max: the last line of ``bag play``), then the worst
 run. ``--subscriber`` plays each run into ``python -m dualarm_ros.record`` (a reliable,
@@ -23,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dualarm_sim.cli import add_output, command, output_dir, parser, wrote
+from dualarm_sim.cli import add_duration, add_output, command, output_dir, parser, wrote
 
 PY = sys.executable
 #: The last line of ``bag play``.
@@ -38,11 +39,16 @@ def _env(domain: int) -> dict:
     return env
 
 
-def record_bag(out: Path, domain: int) -> Path:
-    """A 10 s sim-clock recording of the paper scenario in ``out/bag``."""
+#: The shortest bag recorded to play (simulated s), and why.
+MIN_DURATION_S = 1.0
+MIN_DURATION_WHY = "send - due p99 over at least 1000 messages of each 1 kHz stream"
+
+
+def record_bag(out: Path, domain: int, duration: float = 10.0) -> Path:
+    """A ``duration`` s sim-clock recording of the paper scenario in ``out/bag``."""
     bag = out / "bag"
-    print(f"play_timing: recording a 10 s sim-clock bag into {bag} (run_all) ...", flush=True)
-    run = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", "10",
+    print(f"play_timing: recording a {duration:g} s sim-clock bag into {bag} (run_all) ...", flush=True)
+    run = subprocess.run([PY, "-m", "dualarm_ros.run_all", "--clock", "sim", "--duration", f"{duration:g}",
                           "--record", str(bag), "--output", str(out / "run_all")],
                          env=_env(domain), capture_output=True, text=True)
     if run.returncode != 0:
@@ -79,7 +85,9 @@ def main(argv=None) -> int:
     ap = parser("python -m benchmarks.play_timing", __doc__.split("\n")[0],
                 ["python -m benchmarks.play_timing",
                  "python -m benchmarks.play_timing --bag out/bag --runs 5 --subscriber"])
-    ap.add_argument("--bag", type=Path, default=None, help="the bag to play (default: record a 10 s sim-clock one)")
+    ap.add_argument("--bag", type=Path, default=None, help="the bag to play (default: record a sim-clock one)")
+    add_duration(ap, 10.0, "simulated seconds of the bag recorded when no --bag names one", MIN_DURATION_S,
+                 MIN_DURATION_WHY)
     ap.add_argument("--runs", type=int, default=3, help="how many times to play it")
     ap.add_argument("--subscriber", action="store_true", help="play into a recorder of every topic")
     add_output(ap, "play_timing", help="directory for the recorded bag (when no --bag)")
@@ -88,7 +96,7 @@ def main(argv=None) -> int:
         ap.error(f"--runs {args.runs} is out of range: at least 1")
     domain = 150 + os.getpid() % 50  # above the tests' 1-101
     output_dir(ap, args)
-    bag = args.bag or record_bag(args.output, domain)
+    bag = args.bag or record_bag(args.output, domain, args.duration)
     results = []
     with tempfile.TemporaryDirectory() as scratch:
         for i in range(args.runs):

@@ -29,11 +29,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from dualarm_sim.cli import command, seconds_at_least
 from dualarm_sim.recordings.reader import bag_metadata
 
 from dualarm_ros.runtime.process import cpu_ticks
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
+#: The shortest measuring window (s), and why: /proc counts CPU time in clock ticks.
+MIN_WINDOW_S = 100 * TICK_S
+MIN_WINDOW_WHY = f"CPU time counts in {TICK_S * 1e3:g} ms ticks: 1 % of one core needs 100 of them"
 
 
 def _child(parent: int, pattern: str, timeout: float) -> int:
@@ -169,6 +173,7 @@ def one_run(bag: Path, window: float, warm_up: float, extra: list[str], env: dic
                 (ln for ln in out.splitlines() if "record: " in ln and "messages on" in ln), "")}
 
 
+@command
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
@@ -179,13 +184,17 @@ def main(argv=None) -> int:
                 ["python -m benchmarks.recorder_cpu --runs 3",
                  "python -m benchmarks.recorder_cpu --runs 1 --keep out/recorder_cpu -- --no-viz"])
     ap.add_argument("--runs", type=int, default=3, help="graph runs; the median is printed")
-    ap.add_argument("--window", type=float, default=10.0, help="seconds of CPU measured per run")
-    ap.add_argument("--warm-up", type=float, default=3.0, help="seconds after the bag appears before measuring")
+    ap.add_argument("--window", type=seconds_at_least(MIN_WINDOW_S, MIN_WINDOW_WHY), default=10.0, metavar="S",
+                    help=f"seconds of CPU measured per run; at least {MIN_WINDOW_S:g} s: {MIN_WINDOW_WHY}")
+    ap.add_argument("--warm-up", type=seconds_at_least(0.0, "a wait"), default=3.0, metavar="S",
+                    help="seconds after the bag appears before measuring")
     ap.add_argument("--keep", type=Path, help="keep each run's bag in DIR/run<i>")
     ap.add_argument("--quiet-wait", type=float, default=300.0,
                     help="before each run, wait up to S s until no other graph runs on the machine")
     ap.add_argument("--json", type=Path, help="write the figures to this file")
     args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error(f"--runs = {args.runs} is out of range: allowed >= 1")
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     runs = []

@@ -222,9 +222,43 @@ def duration(text: str) -> float:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def add_duration(ap: argparse.ArgumentParser, default: float | None, help: str) -> None:
-    """``--duration S``, checked by :func:`duration` (a bad one: one line, exit code 2)."""
-    ap.add_argument("--duration", type=duration, default=default, metavar="S", help=help)
+def seconds_at_least(minimum: float, why: str):
+    """argparse type of a tool's seconds (``--duration``, a measuring window) whose figures
+    need at least ``minimum`` s: the schema's upper bound of ``sim.duration`` above, and a
+    shorter value refused in one line that names it, the allowed range and ``why``.
+
+    >>> at_least_1 = seconds_at_least(1.0, "a p99.9 of 1 ms ticks needs 1000 of them")
+    >>> at_least_1("1.001")
+    1.001
+    >>> at_least_1("0.5")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: 0.5 s is out of range: allowed [1, 3600] s (a p99.9 of 1 ms ticks needs 1000 of them)
+    """
+    spec, _ = _duration_spec()
+    allowed = f"[{minimum:g}, {spec.hi:g}] {spec.units}"
+
+    def seconds(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds: allowed {allowed}") from None
+        if not minimum <= value <= spec.hi:  # NaN is refused too
+            raise argparse.ArgumentTypeError(f"{value} s is out of range: allowed {allowed} ({why})")
+        return value
+
+    return seconds
+
+
+def add_duration(ap: argparse.ArgumentParser, default: float | None, help: str, minimum: float | None = None,
+                 why: str = "") -> None:
+    """``--duration S``, checked by :func:`duration` (a bad one: one line, exit code 2); with
+    ``minimum``, by :func:`seconds_at_least` (a tool whose figures a shorter run cannot have)."""
+    if minimum is None:
+        ap.add_argument("--duration", type=duration, default=default, metavar="S", help=help)
+    else:
+        ap.add_argument("--duration", type=seconds_at_least(minimum, why), default=default, metavar="S",
+                        help=f"{help}; at least {minimum:g} s: {why}")
 
 
 class _Scenario(argparse.Action):

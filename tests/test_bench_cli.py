@@ -76,7 +76,9 @@ def test_sim_bench_writes_its_figures_and_says_where(tmp_path):
 @pytest.mark.parametrize("command, args, line", [
     (["dualarm_sim.bench"], ["--duration", "0"], "sim.duration = 0.0 is out of range: allowed (0, 3600] s"),
     (["dualarm_sim.bench"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
-    (["dualarm_ros.bench"], ["--duration", "-1"], "sim.duration = -1.0 is out of range: allowed (0, 3600] s"),
+    (["dualarm_ros.bench"], ["--duration", "-1"], "-1.0 s is out of range: allowed [1, 3600] s (a p99.9 of the "
+                                                  "1 kHz loop's periods needs 1000 of them)"),
+    (["dualarm_ros.bench"], ["--duration", "0.5"], "0.5 s is out of range: allowed [1, 3600] s"),
     (["dualarm_ros.bench", "--lockstep"], ["--repeat", "0"], "--repeat = 0 is out of range: allowed >= 1"),
 ])
 def test_bad_bench_input_is_one_line(command, args, line):

@@ -28,8 +28,17 @@ DURATION_COMMANDS = [
     ["dualarm_sim.run"], ["dualarm_sim.experiments.reproduce"], ["dualarm_sim.bench"], ["dualarm_sim.experiments.crosscheck"],
     ["dualarm_sim.experiments.on_mujoco"], ["dualarm_ros.run_all"], ["dualarm_ros.bench"], ["dualarm_ros.bench", "--lockstep"],
     ["dualarm_ros.perf.naive_baseline"], ["benchmarks.bench_publish"], ["benchmarks.late_ticks"],
-    ["benchmarks.foxglove_client"], ["dualarm_ros.perf.loop_floor"],
+    ["benchmarks.foxglove_client"], ["dualarm_ros.perf.loop_floor"], ["benchmarks.play_timing"],
 ]
+#: The commands whose figures need at least 1 s of wall-clock loop (percentiles of 1 kHz
+#: periods): their range is [1, 3600] s, the schema's (0, 3600] s for the others.
+AT_LEAST_1_S = {"dualarm_ros.bench", "dualarm_ros.perf.naive_baseline", "benchmarks.bench_publish",
+                "dualarm_ros.perf.loop_floor", "benchmarks.play_timing"}
+
+
+def allowed(command) -> str:
+    wall = command[0] in AT_LEAST_1_S and "--lockstep" not in command   # --lockstep: the sim clock
+    return "allowed [1, 3600] s" if wall else "allowed (0, 3600] s"
 #: Commands with -o DIR, and arguments that make a run of them cheap.
 OUTPUT_COMMANDS = [
     (["dualarm_sim.run"], FAST_RUN), (["dualarm_sim.experiments.reproduce"], FAST_RUN + ["--jobs", "1"]),
@@ -132,14 +141,14 @@ def test_a_duration_out_of_the_schemas_range_is_one_line_before_anything_starts(
     r = run(command, "--duration", value, "-o", tmp_path / "o", timeout=120)
     assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
-    assert "--duration" in r.stderr and "allowed (0, 3600] s" in r.stderr and shown in r.stderr, r.stderr
+    assert "--duration" in r.stderr and allowed(command) in r.stderr and shown in r.stderr, r.stderr
     assert not (tmp_path / "o").exists() and r.stdout == ""
 
 
 @pytest.mark.parametrize("command", DURATION_COMMANDS, ids=_ids(DURATION_COMMANDS))
 def test_a_duration_that_is_not_a_number_is_one_line(command):
     r = run(command, "--duration", "ten", timeout=120)
-    assert r.returncode == 2 and "'ten' is not a number of seconds: allowed (0, 3600] s" in r.stderr, r.stderr
+    assert r.returncode == 2 and f"'ten' is not a number of seconds: {allowed(command)}" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize("duration", ["0.001", "0.5", "1", "1.001"])
@@ -153,6 +162,13 @@ def test_run_prints_a_figure_a_short_run_cannot_have_as_absent(duration, tmp_pat
         assert summary["mse"] == [None, None]
     else:
         assert "absent" not in r.stdout and all(v > 0 for v in summary["mse"]), r.stdout
+    # settled: |e| held inside the 6 mm band for 0.5 s after its last exit (about 0.43 s in);
+    # a run shorter than that cannot say it settled, by 0 or otherwise
+    settles = float(duration) >= 1.0
+    assert ("settling x1, x2   absent: a " in r.stdout) == (not settles), r.stdout
+    assert (None in summary["settling_time_s"]) == (not settles), summary["settling_time_s"]
+    if not settles:
+        assert "too short to know it stays inside" in r.stdout and "0, 0 s" not in r.stdout
     assert (tmp_path / "o" / "fig3_position_tracking.png").is_file()
 
 
@@ -218,6 +234,8 @@ def test_run_all_runs_a_short_duration_on_the_sim_clock_and_says_what_it_lacks(d
                                                          f"{float(duration):g} s on the sim clock")
     absent = "    mse                                  absent: no paper instant (t = 1, 4, ..., 28 s) in a"
     assert (absent in r.stdout) == (float(duration) <= 1.0), r.stdout[-3000:]
+    settling = "    settling_time_s                      absent: a "
+    assert (settling in r.stdout) == (float(duration) < 1.0), r.stdout[-3000:]
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["duration_s"] == pytest.approx(float(duration))
 

@@ -451,7 +451,7 @@ def _absent(v) -> bool:
     """A figure the run cannot have (NaN: no late tick to split off, no instant in a short
     run): left out of the printed summary, kept in summary.json."""
     vals = v if isinstance(v, (list, tuple)) else [v]
-    return bool(vals) and all(isinstance(x, float) and math.isnan(x) for x in vals)
+    return bool(vals) and any(isinstance(x, float) and math.isnan(x) for x in vals)
 
 
 def _wall_line(s: dict) -> str:

@@ -357,11 +357,15 @@ def print_table(res: dict) -> None:
     for i, name in enumerate(names):
         print(_row("CPU, % of one core" if i == 0 else "", *[
             f"{name} {r['cpu_percent'][name]:.0f}" if name in r["cpu_percent"] else "" for r in runs]))
+    from .absent import absent_lines, ratio_text
+
+    for line in absent_lines(res):  # why a graph's cell is n/a
+        print(line)
     print_cpu_budget(res)
     if res.get("ratios"):
         print("  ratios against the naive baseline (> 1: better than the baseline):")
         for k, v in res["ratios"].items():
-            print(f"    {k:14s} {v:.2f}")
+            print(f"    {k:14s} {ratio_text(k, v)}")
     sys.stdout.flush()
 
 
@@ -411,7 +415,9 @@ def main(argv=None) -> int:
                     "rclpy baseline. --lockstep [options]: the sim clock's wall time instead "
                     "(python -m dualarm_ros.bench --lockstep --help).", EXAMPLES)
     cli.add_output(ap, "bench", help="directory for graph.json (the figures) and, with --keep, each run's files")
-    cli.add_duration(ap, 20.0, "seconds of wall-clock run per variant")
+    from .loop_floor import MIN_DURATION_S, MIN_DURATION_WHY
+
+    cli.add_duration(ap, 20.0, "seconds of wall-clock run per variant", MIN_DURATION_S, MIN_DURATION_WHY)
     ap.add_argument("--variant", default="both", help="comma-separated variants: compose, processes (each "
                     "optionally +rt, +affinity, +noviz: SCHED_FIFO, CPU pinning, no viz node), or both (= compose+rt,processes+rt, "
                     "run_all's default and its --no-compose)")

@@ -142,10 +142,11 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
         first = int(plant["first_command_wall_ns"][0])
         fin = int(plant["finished_wall_ns"][0])
         steps = int(plant["steps"][0])
+        run_s = (fin - first) / 1e9
         fig = {"variant": variant, "wall_s": wall, "startup_s": (first - t0) / 1e9,
                "offered_s": (int(plant["offered_wall_ns"][0]) - t0) / 1e9,
-               "run_s": (fin - first) / 1e9, "teardown_s": (t_exit - fin) / 1e9, "steps": steps,
-               "steps_per_s": steps / max((fin - first) / 1e9, 1e-9)}
+               "run_s": run_s, "teardown_s": (t_exit - fin) / 1e9, "steps": steps,
+               "steps_per_s": steps / run_s if steps >= MIN_RATED_STEPS and run_s > 0 else None}
         if check is not None:
             run = np.load(work / "out" / "run.npz")
             ticks = run["x_all_ticks"]
@@ -162,7 +163,8 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
         # CPU per step (µs) of each child, from its share over the run (run_all measures it
         # from the first state on, so start-up is left out and the run's end is in)
         span = fig["run_s"] + fig["teardown_s"]
-        fig["cpu_us_per_step"] = {n: pct / 100 * span / max(steps, 1) * 1e6 for n, pct in cpu.items()}
+        fig["cpu_us_per_step"] = ({n: pct / 100 * span / max(steps, 1) * 1e6 for n, pct in cpu.items()}
+                                  if fig["run_s"] >= MIN_CPU_WINDOW_S else {})
         return fig
     finally:
         if keep is None:
@@ -170,6 +172,41 @@ def run_once(variant: str, duration: float, env: dict, sets=(), check=None, keep
 
 
 KEYS = ("wall_s", "startup_s", "offered_s", "run_s", "teardown_s", "steps_per_s")
+
+#: The fewest steps a rate (steps/s) is given for: over fewer, it is the first step's latency.
+MIN_RATED_STEPS = 100
+#: The shortest run a CPU share per step is given for (s): /proc counts CPU time in clock
+#: ticks, and 1 % of one core needs 100 of them.
+MIN_CPU_WINDOW_S = 100.0 / os.sysconf("SC_CLK_TCK")
+
+
+def absent_reasons(runs: list[dict], checked: bool) -> list[str]:
+    """Why a figure of the medians table is ``-`` (a short run, no --check), one phrase each."""
+    out = []
+    if any(r["steps_per_s"] is None for r in runs):
+        fewest = min(r["steps"] for r in runs)
+        out.append(f"steps/s absent: {fewest} step{'s' if fewest != 1 else ''} in a run, fewer than the "
+                   f"{MIN_RATED_STEPS} a rate needs")
+    if any(not r["cpu_us_per_step"] for r in runs):
+        shortest = min(r["run_s"] for r in runs)
+        out.append(f"CPU us/step absent: a run of {shortest:.3f} s, shorter than the {MIN_CPU_WINDOW_S:g} s "
+                   f"(100 clock ticks) a CPU share needs")
+    if not checked:
+        out.append("max err m absent: --check not given (no offline run to compare with)")
+    elif any(r.get("max_error_m") is None or not math.isfinite(r["max_error_m"]) for r in runs):
+        out.append("max err m absent: the run's record lacks a step (every step must be seen to compare)")
+    return out
+
+
+def _median(values):
+    """The median, or None when a value is absent (None)."""
+    return None if any(v is None for v in values) else float(np.median(values))
+
+
+def _cell(v, fmt: str) -> str:
+    """A table cell: the figure, or ``-`` when absent (None or NaN), right-aligned as ``fmt``."""
+    width = int("".join(ch for ch in fmt.split(".")[0] if ch.isdigit()) or 0)
+    return f"{'-':>{width}s}" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
 
 def other_graphs() -> list[int]:
@@ -207,7 +244,7 @@ def wait_idle(limit_s: float, quiet_s: float = 2.0) -> float:
 
 
 def medians(runs: list[dict]) -> dict:
-    out = {k: float(np.median([r[k] for r in runs])) for k in KEYS}
+    out = {k: _median([r[k] for r in runs]) for k in KEYS}
     out["n"] = len(runs)
     names = sorted({n for r in runs for n in r.get("cpu_us_per_step", {})})
     out["cpu_us_per_step"] = {n: float(np.median([r["cpu_us_per_step"][n] for r in runs if n in r["cpu_us_per_step"]]))
@@ -301,7 +338,7 @@ def main(argv=None) -> int:
             if args.wait_idle:
                 extra += f"  (waited {r['waited_idle_s']:.0f} s{', machine busy' if r['machine_busy_at_start'] else ''})"
             print(f"lockstep {v:18s} run {i + 1}: wall {r['wall_s']:6.2f} s  start-up {r['startup_s']:5.2f} s  "
-                  f"run {r['run_s']:5.2f} s ({r['steps_per_s']:6.0f} steps/s)  teardown {r['teardown_s']:5.2f} s"
+                  f"run {r['run_s']:5.2f} s ({_cell(r['steps_per_s'], '6.0f')} steps/s)  teardown {r['teardown_s']:5.2f} s"
                   + extra, flush=True)
     med = {v: medians(rs) for v, rs in runs.items()}
     first = med[variants[0]]["wall_s"]
@@ -311,9 +348,11 @@ def main(argv=None) -> int:
     for v in variants:
         m = med[v]
         print(f"  {v:20s}{m['wall_s']:9.2f}{m['wall_s'] / first:7.2f}{m['startup_s']:12.2f}{m['offered_s']:11.2f}"
-              f"{m['run_s']:8.2f}{m['steps_per_s']:9.0f}{m['teardown_s']:12.2f}"
-              f"{m.get('max_error_m_worst', math.nan):11.1e}{m.get('lost_worst', ''):>6}  CPU us/step: "
-              + ", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()))
+              f"{m['run_s']:8.2f}{_cell(m['steps_per_s'], '9.0f')}{m['teardown_s']:12.2f}"
+              f"{_cell(m.get('max_error_m_worst'), '11.1e')}{m.get('lost_worst', ''):>6}  CPU us/step: "
+              + (", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()) or "-"))
+    for reason in absent_reasons([r for rs in runs.values() for r in rs], args.check):
+        print(f"  - {reason}")
     text = json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
                       indent=2, default=float) + "\n"
     (args.output / "lockstep.json").write_text(text)

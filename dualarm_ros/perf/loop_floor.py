@@ -127,6 +127,12 @@ def stall_figures(stalls, period_ns: int, nominal: int) -> dict:
             "stall_free_ratio": 1.0 - lost / nominal if nominal else float("nan")}
 
 
+#: The shortest wall-clock run a tool of the 1 kHz loop measures (s), and why: its figures
+#: are percentiles of the loop's periods, and a p99.9 needs 1000 of them.
+MIN_DURATION_S = 1.0
+MIN_DURATION_WHY = "a p99.9 of the 1 kHz loop's periods needs 1000 of them"
+
+
 #: The examples at the end of ``--help``.
 EXAMPLES = [
     'python -m dualarm_ros.perf.loop_floor --duration 20',
@@ -137,7 +143,7 @@ EXAMPLES = [
 @cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_ros.perf.loop_floor", __doc__.split("\n")[0], EXAMPLES)
-    cli.add_duration(ap, 20.0, "seconds")
+    cli.add_duration(ap, 20.0, "seconds", MIN_DURATION_S, MIN_DURATION_WHY)
     ap.add_argument("--spin", action="store_true", help="wake early and spin, as the graph's loops do")
     ap.add_argument("--json", action="store_true", help="print the figures as one JSON line")
     ap.add_argument("--priority", type=int, default=PRIORITY,

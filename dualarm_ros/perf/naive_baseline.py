@@ -408,7 +408,9 @@ EXAMPLES = [
 @cli.command
 def main(argv=None) -> int:
     ap = cli.parser("python -m dualarm_ros.perf.naive_baseline", __doc__.split("\n")[0], EXAMPLES)
-    cli.add_duration(ap, 20.0, "measurement window (s of wall time)")
+    from .loop_floor import MIN_DURATION_S, MIN_DURATION_WHY
+
+    cli.add_duration(ap, 20.0, "measurement window (s of wall time)", MIN_DURATION_S, MIN_DURATION_WHY)
     ap.add_argument("--json", type=Path, metavar="OUT", help="write the figures as JSON here")
     ap.add_argument("--spin", choices=("executor", "global"), default="executor",
                     help="executor: one SingleThreadedExecutor, spin_once() in a loop; "

@@ -74,22 +74,37 @@ def rmse(t, e, t0: float = 1.0) -> list[float]:
     return [float(v) for v in np.sqrt(np.mean(np.asarray(e)[m] ** 2, axis=0))]
 
 
-def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE) -> list[float]:
-    """Per axis, the last time |e| exceeds ``threshold`` (s); 0 if it never does.
+#: How long |e| must stay inside the settling band after its last exit before a run can
+#: say it settled (s); the same hold as :func:`tracking_lost`'s.
+SETTLING_HOLD_S = 0.5
+
+
+def settling_time(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE, hold_s: float = SETTLING_HOLD_S) -> list[float]:
+    """Per axis, the last time |e| exceeds ``threshold`` (s); 0 if it never does; NaN when
+    the run ends less than ``hold_s`` after that time, too short to know whether the error
+    stays inside the band (a 1 ms run "settled at 0" says nothing).
 
     The default threshold is 2 % of the paper's 0.3 m amplitude (6 mm).
+
+    >>> t = [i * 0.1 for i in range(10)]
+    >>> settling_time(t, [(0.01, 0.0)] * 3 + [(0.0, 0.0)] * 7)
+    [0.2, 0.0]
+    >>> settling_time(t, [(0.01, 0.0)] * 6 + [(0.0, 0.0)] * 4)
+    [nan, 0.0]
     """
-    t = np.asarray(t)
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(e, dtype=float)
     if t.size == 0:  # no tick: nothing settled or not
-        return [float("nan")] * (np.asarray(e).shape[1] if np.asarray(e).ndim == 2 else 1)
+        return [float("nan")] * (e.shape[1] if e.ndim == 2 else 1)
     out = []
-    for col in np.abs(np.asarray(e)).T:
+    for col in np.abs(e.reshape(t.size, -1)).T:
         above = np.nonzero(col > threshold)[0]
-        out.append(float(t[above[-1]]) if above.size else 0.0)
+        ts = float(t[above[-1]]) if above.size else 0.0
+        out.append(ts if t[-1] - ts >= hold_s - 1e-9 else float("nan"))
     return out
 
 
-def tracking_lost(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE, hold_s: float = 0.5) -> float | None:
+def tracking_lost(t, e, threshold: float = 0.02 * PAPER_AMPLITUDE, hold_s: float = SETTLING_HOLD_S) -> float | None:
     """The first time |e| (either axis) is back above ``threshold`` after it had settled,
     or None (s). Settled: both axes within ``threshold`` for ``hold_s`` without a break.
 
@@ -173,6 +188,9 @@ def why_absent(key: str, duration_s: float) -> str:
         return f"absent: no tick from t = 1 s on in a {duration_s:g} s run"
     if key == "chattering_Nm":
         return f"absent: fewer than two ticks in a {duration_s:g} s run"
+    if key == "settling_time_s" and duration_s > 0:
+        return (f"absent: a {duration_s:g} s run does not hold |e| inside the {0.02 * PAPER_AMPLITUDE * 1e3:g} mm band "
+                f"for {SETTLING_HOLD_S:g} s after its last exit (or the start): too short to know it stays inside")
     if key in ("settling_time_s", "effort_rms_Nm"):
         return f"absent: no tick in a {duration_s:g} s run"
     return f"absent in a {duration_s:g} s run"

@@ -257,7 +257,8 @@ def error_figure(runs: dict, info: dict | None = None):
             (line,) = ax.plot(r.t, e, lw=1.0, label=label)
             colours[label] = line.get_color()
             ts = settling_time(r.t, e[:, None])[0]
-            ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
+            if np.isfinite(ts):  # NaN: the run is too short to know it settled
+                ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
             whole.append(e)
             window.append((r.t[_window(r.t)], e[_window(r.t)]))
         ax.axhline(0.0, color="k", lw=0.6)
