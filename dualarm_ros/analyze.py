@@ -104,7 +104,11 @@ def _main(ap, args) -> int:
     if not args.no_figures and arr.size:
         from dualarm_sim.drawing.figures import paper_figures
 
-        written += [p.name for p in paper_figures({"recorded": arr}, out)]
+        from .captions import caption_info, scenario_of
+        from .compare import run_label
+
+        info = caption_info([(run_label(rec), *scenario_of(args.bag, "bag", rec), f"{rec.clock()} clock (recorded)")])
+        written += [p.name for p in paper_figures({"recorded": arr}, out, info)]
     if not args.no_csv:
         written += [f"csv/{p.name}" for p in write_csvs(rec, out / "csv")]
     if args.animate and arr.size:

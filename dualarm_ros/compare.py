@@ -97,9 +97,12 @@ def compare(runs_in: list[Path], out: Path, dt=None, figures: bool = True) -> di
     ``compare.json``, ``compare.md`` and the overlaid figures."""
     from .analysis import analyze
 
-    runs, arrays = {}, {}
+    from .captions import caption_info, scenario_of
+
+    runs, arrays, shown = {}, {}, []
     for path in runs_in:
         kind = kind_of(path)
+        rec = None
         if kind == "bag":
             summary, arr, rec = analyze(path, dt)
             label = run_label(rec)
@@ -109,6 +112,9 @@ def compare(runs_in: list[Path], out: Path, dt=None, figures: bool = True) -> di
             label += "'"
         runs[label] = summary
         arrays[label] = arr
+        clock = {"bag": f"{rec.clock()} clock (recorded)" if rec else "", "offline": "offline simulation",
+                 "run_all": f"{summary.get('clock')} clock (ROS graph)"}[kind]
+        shown.append((label, *scenario_of(Path(path), kind, rec), clock))
     out.mkdir(parents=True, exist_ok=True)
     table = {label: {key: s.get(key) for key, _ in ROWS} for label, s in runs.items()}
     (out / "compare.json").write_text(json.dumps({"runs": table, "bags": [str(b) for b in runs_in],
@@ -128,5 +134,5 @@ def compare(runs_in: list[Path], out: Path, dt=None, figures: bool = True) -> di
     if figures and all(a.size for a in arrays.values()):
         from dualarm_sim.drawing.figures import paper_figures
 
-        written += [p.name for p in paper_figures(arrays, out)]
+        written += [p.name for p in paper_figures(arrays, out, caption_info(shown))]
     return {"labels": labels, "table": table, "written": written, "text": "\n".join(lines)}

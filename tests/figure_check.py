@@ -167,9 +167,17 @@ def clashes(fig) -> list[str]:
     return sorted(set(found))
 
 
-def check_every_savefig(monkeypatch) -> list:
+def caption_of(fig) -> str:
+    """The footer caption of ``fig`` (the figure-level text under the plots), or ""."""
+    texts = [t for t in fig.texts if t.get_visible() and t.get_text().strip()]
+    return min(texts, key=lambda t: t.get_position()[1]).get_text() if texts else ""
+
+
+def check_every_savefig(monkeypatch, caption=(), not_in_caption=()) -> list:
     """From now on, every ``Figure.savefig`` of this process first asserts :func:`clashes` is
-    empty; returns the list of the paths saved (to assert that figures were checked)."""
+    empty (the caption is a label: it may overlap nothing) and, with ``caption`` (phrases),
+    that the figure has a footer caption holding each (and none of ``not_in_caption``); returns the list of the paths saved
+    (to assert that figures were checked)."""
     import matplotlib.figure
 
     saved = []
@@ -178,6 +186,11 @@ def check_every_savefig(monkeypatch) -> list:
     def savefig(fig, fname, *args, **kwargs):
         problems = clashes(fig)
         assert problems == [], f"{fname}: {problems}"
+        if caption:
+            text = " ".join(caption_of(fig).split())
+            missing = [c for c in caption if c not in text]
+            assert not missing, f"{fname}: the caption {text!r} lacks {missing}"
+            assert not [c for c in not_in_caption if c in text], f"{fname}: the caption {text!r} says {not_in_caption}"
         saved.append(fname)
         return real(fig, fname, *args, **kwargs)
 

@@ -31,13 +31,14 @@ def test_two_bags_compared_with_a_column_each(ros_env, tmp_path, monkeypatch):
     assert files == ["summary.json", "run.npz", "fig3_position_tracking.png", "fig4_tracking_error.png",
                      "fig5_internal_force_error_arm1.png", "fig6_internal_force_error_arm2.png"]
     assert all((run_a / name).stat().st_size > 10_000 for name in files[2:])
-    # analyze's figures of a recorded run: nothing over the data or another label
-    from dualarm_ros.analysis import analyze
-    from dualarm_sim.drawing.figures import paper_figures
+    # analyze's figures of a recorded run (its own main): nothing over the data or another
+    # label, and the caption names the recording's scenario, its gains, its clock and the bag
+    from dualarm_ros.analyze import main as analyze_main
     from figure_check import check_every_savefig
 
-    saved = check_every_savefig(monkeypatch)
-    paper_figures({"recorded": analyze(tmp_path / "a", None)[1]}, tmp_path / "checked")
+    saved = check_every_savefig(monkeypatch, caption=("scenario paper;", "run a (paper; sim clock);", "K_I = 5",
+                                                      "clock: sim clock (recorded), dt 1 ms"))
+    assert analyze_main([str(tmp_path / "a"), "--no-csv", "-o", str(tmp_path / "checked")]) == 0
     assert len(saved) == 4
     # run_all's record in each bag's metadata names the run
     assert run_info(bag_metadata(tmp_path / "b")) == {"scenario": "paper", "set": ["controller.K_I=2.0"], "params_file": None,

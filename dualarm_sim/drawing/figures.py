@@ -77,6 +77,8 @@ window t > 1 s; y-range clipped: arm 1, x: 1 sample above'
     parts = []
     if info.get("scenario"):
         parts.append(f"scenario {info['scenario']}")
+    if info.get("run"):   # what was analysed: a recording's or a run directory's name
+        parts.append(f"run {info['run']}")
     if info.get("gains"):
         parts.append(", ".join(f"{k} = {v:g}" for k, v in info["gains"].items()))
     if info.get("clock"):
