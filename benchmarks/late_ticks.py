@@ -423,12 +423,17 @@ def main(argv=None) -> int:
                     help="keep the trace (about 13 MB per second), the timing files and late_ticks.json here "
                          "(default: a temporary directory, trace deleted)")
     ap.add_argument("--out", dest="output", type=Path, help=argparse.SUPPRESS)   # deprecated alias
+    ap.add_argument("--overwrite", action="store_true", help="write into DIR although it holds files")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     args = ap.parse_args(argv)
     if args.threshold <= 0:
         ap.error(f"--threshold = {args.threshold} is not allowed: a lateness > 0 ms")
+    if args.output is not None:  # the one output policy: a DIR given must be new or empty
+        try:
+            cli.claim(args.output, args.overwrite)
+        except cli.OutputError as err:
+            ap.error(str(err))
     out = args.output or Path(tempfile.mkdtemp(prefix="dualarm_late_ticks_"))
-    out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
     cmd = [sys.executable, "-m", "dualarm_ros.run_all", "--clock", "wall", "--duration", str(args.duration),

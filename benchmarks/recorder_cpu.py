@@ -188,13 +188,22 @@ def main(argv=None) -> int:
                     help=f"seconds of CPU measured per run; at least {MIN_WINDOW_S:g} s: {MIN_WINDOW_WHY}")
     ap.add_argument("--warm-up", type=seconds_at_least(0.0, "a wait"), default=3.0, metavar="S",
                     help="seconds after the bag appears before measuring")
-    ap.add_argument("--keep", type=Path, help="keep each run's bag in DIR/run<i>")
+    ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag in DIR/run<i>; DIR must be new or "
+                    "empty unless --overwrite")
+    ap.add_argument("--overwrite", action="store_true", help="keep the bags in DIR although it holds files")
     ap.add_argument("--quiet-wait", type=float, default=300.0,
                     help="before each run, wait up to S s until no other graph runs on the machine")
     ap.add_argument("--json", type=Path, help="write the figures to this file")
     args = ap.parse_args(argv)
     if args.runs < 1:
         ap.error(f"--runs = {args.runs} is out of range: allowed >= 1")
+    if args.keep is not None:  # the one output policy: a DIR given must be new or empty
+        from dualarm_sim.cli import OutputError, claim
+
+        try:
+            claim(args.keep, args.overwrite)
+        except OutputError as err:
+            ap.error(str(err).replace("--output", "--keep", 1))
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     runs = []

@@ -45,8 +45,9 @@ OUTPUT_COMMANDS = [
     (["dualarm_sim.bench"], FAST_RUN + ["--repeat", "1"]), (["dualarm_sim.experiments.crosscheck"], FAST_RUN),
     (["dualarm_sim.experiments.on_mujoco"], FAST_RUN), (["dualarm_sim.export"], ["mjcf"]),
     (["dualarm_ros.run_all"], ["--clock", "sim", "--duration", "0.01"]),
-    (["dualarm_ros.bench"], FAST_RUN), (["dualarm_ros.bench", "--lockstep"], FAST_RUN),
-    (["dualarm_ros.foxglove.layout"], []),
+    (["dualarm_ros.bench"], ["--duration", "1"]), (["dualarm_ros.bench", "--lockstep"], FAST_RUN),
+    (["dualarm_ros.foxglove.layout"], []), (["dualarm_sim.replay"], ["no_such_bag"]),
+    (["benchmarks.late_ticks"], FAST_RUN), (["benchmarks.play_timing"], ["--runs", "1"]),
 ]
 
 
