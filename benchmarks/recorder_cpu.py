@@ -185,7 +185,7 @@ def main(argv=None) -> int:
                  "python -m benchmarks.recorder_cpu --runs 1 --keep out/recorder_cpu -- --no-viz"])
     ap.add_argument("--runs", type=int, default=3, help="graph runs; the median is printed")
     ap.add_argument("--window", type=seconds_at_least(MIN_WINDOW_S, MIN_WINDOW_WHY), default=10.0, metavar="S",
-                    help=f"seconds of CPU measured per run; at least {MIN_WINDOW_S:g} s: {MIN_WINDOW_WHY}")
+                    help=f"seconds of CPU measured per run; at least {MIN_WINDOW_S:g} s: {MIN_WINDOW_WHY}".replace("%", "%%"))
     ap.add_argument("--warm-up", type=seconds_at_least(0.0, "a wait"), default=3.0, metavar="S",
                     help="seconds after the bag appears before measuring")
     ap.add_argument("--keep", type=Path, metavar="DIR", help="keep each run's bag in DIR/run<i>; DIR must be new or "

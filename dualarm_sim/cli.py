@@ -258,7 +258,7 @@ def add_duration(ap: argparse.ArgumentParser, default: float | None, help: str, 
         ap.add_argument("--duration", type=duration, default=default, metavar="S", help=help)
     else:
         ap.add_argument("--duration", type=seconds_at_least(minimum, why), default=default, metavar="S",
-                        help=f"{help}; at least {minimum:g} s: {why}")
+                        help=f"{help}; at least {minimum:g} s: {why}".replace("%", "%%"))
 
 
 class _Scenario(argparse.Action):

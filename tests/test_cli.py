@@ -281,3 +281,20 @@ def test_analyze_says_why_a_short_runs_figures_are_absent(duration, tmp_path):
     text = (tmp_path / "an" / "compare.md").read_text()
     said = f"mse absent: no paper instant (t = 1, 4, ..., 28 s) in a {float(duration):g} s run" in text
     assert said == (duration == "0.5"), text
+
+
+@pytest.mark.parametrize("command, args", [
+    (["dualarm_sim.run"], ["--scenario"]), (["dualarm_sim.export"], ["mjcf", "-o", "OUT"]),
+    (["dualarm_ros.foxglove.layout"], ["-o", "OUT"]), (["dualarm_sim.bench"], ["--duration", "0.05", "--repeat", "1", "-o", "OUT"]),
+    (["dualarm_sim.experiments.crosscheck"], ["--duration", "0.01", "-o", "OUT"]),
+    (["benchmarks.recorder_cpu"], ["--help"]), (["dualarm_ros.bench"], ["--help"]),
+], ids=["scenario-list", "export", "layout", "bench", "crosscheck", "recorder_cpu-help", "dualarm-bench-help"])
+def test_any_command_whose_reader_went_away_before_it_wrote_ends_well(command, args, tmp_path):
+    """The reader of stdout gone before the first write (``cmd | true``): exit 0, no traceback."""
+    args = [str(tmp_path / "o") if a == "OUT" else a for a in args]
+    proc = subprocess.Popen([sys.executable, "-m", *command, *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(300) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
