@@ -72,9 +72,11 @@ def test_bench_refuses_under_1_s_and_says_why_a_1_s_runs_figures_are_absent(ros_
         for name in ("compose+rt", "processes+rt"):
             mse = _cells(out, "MSE x1", 4)[0 if name == "compose+rt" else 1]
             said = f"  n/a of {name}: mse absent: no paper instant (t = 1, 4, ..., 28 s) in a {float(d):g} s run"
-            assert (mse == "n/a") == (said in out), (mse, out[-3000:])
-            if d == "1":  # the paper's first instant, t = 1 s, is past a 1 s run
-                assert said in out, out[-3000:]
+            assert (mse == "n/a") == (said in out), (mse, out[-3000:])   # (a wall-clock run may pass its end)
+        late = _cells(out, "  commanded in time, late (N)", 4)
+        for name, cell in zip(("compose+rt", "processes+rt"), late):
+            said = f"  n/a of {name}: internal_force_error_late_rms_N absent: no late or held tick from t = 1 s on"
+            assert cell.endswith("n/a") == (said in out), (cell, out[-3000:])
         ratios = out[out.index("ratios against the naive baseline"):].splitlines()[1:5]
         assert [ln.split()[0] for ln in ratios] == ["tick_ratio", "period_p99", "period_max", "latency_p99"]
         assert all(re.fullmatch(r"\d+\.\d\d", ln.split()[1]) or "absent: " in ln for ln in ratios), ratios
@@ -124,11 +126,11 @@ def test_a_wall_clock_loop_tool_refuses_under_1_s_and_runs_from_1_s(command, ext
 
 def test_late_ticks_traces_every_duration(ros_env, tmp_path):
     """Its figures are counts of late ticks and their causes: any run has them."""
-    tracing = Path("/sys/kernel/tracing/trace")
-    if not (tracing.exists() and os.access(tracing, os.W_OK)):
-        pytest.skip("late_ticks needs ftrace (root and /sys/kernel/tracing)")
     for d in DURATIONS:
-        out = ran(run(["benchmarks.late_ticks"], "--duration", d, "-o", tmp_path / d, env=ros_env, timeout=300))
+        r = run(["benchmarks.late_ticks"], "--duration", d, "-o", tmp_path / d, env=ros_env, timeout=300)
+        if r.returncode != 0 and "late_ticks: no tracefs" in r.stderr:
+            pytest.skip(r.stderr.strip())   # its one line: not root, or a kernel without ftrace
+        out = ran(r)
         assert re.search(r"^late_ticks: \d+ of \d+ plant ticks started more than 1 ms late, in \d+ episodes", out, re.M)
         assert "  late ticks by cause: " in out and "late_ticks.json in" in out, out[-2000:]
 

@@ -184,6 +184,10 @@ def why_absent(key: str, duration_s: float) -> str:
         return f"absent: no paper instant after t = 1 s (t = 4, ..., 28 s) in a {duration_s:g} s run"
     if key.startswith("mse") or key == "error_at_1s_m":
         return f"absent: no paper instant (t = 1, 4, ..., 28 s) in a {duration_s:g} s run"
+    if key.startswith("internal_force_error_late"):   # the ticks a late or held command affected
+        return f"absent: no late or held tick from t = 1 s on in a {duration_s:g} s run"
+    if key.startswith("internal_force_error_in_time"):
+        return f"absent: no tick commanded in time from t = 1 s on in a {duration_s:g} s run"
     if key == "rmse_m" or key.startswith("internal_force_error"):
         return f"absent: no tick from t = 1 s on in a {duration_s:g} s run"
     if key == "chattering_Nm":
