@@ -287,3 +287,17 @@ def test_the_launch_modules_doctests():
     for mod in (events, monitor, summary):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
         assert res.failed == 0 and res.attempted > 0, (mod.__name__, res)
+
+
+def test_a_nodes_report_without_samples_prints_them_absent_not_nan(tmp_path, capsys):
+    """A 1 ms wall-clock run: the controller's last 1 Hz report came before any tick."""
+    diag = dict(DIAG, **{"dualarm/controller": (b"\x00", "running", {
+        "rate_hz": "nan", "period_error_ms_p99": "nan", "compute_ms_p99": "nan", "input_rejected": "0"})})
+    s = summarize_run(FakeMonitor(diag=diag, ticks=1), load_scenario("paper"), 0,
+                      run_args(tmp_path, "wall", duration=0.001), 4.0)
+    print_summary(s)
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("  controller (its last report): "))
+    assert line == ("  controller (its last report): input_rejected 0, absent: rate_hz, period_error_ms_p99, "
+                    "compute_ms_p99 (no sample in the window of its last report)"), line
+    assert "nan" not in out.lower().replace("nanoseconds", ""), out

@@ -438,7 +438,10 @@ def summary_lines(s: dict) -> list[str]:
     clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
     for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
         d = s.get(f"{node}_diagnostics") or {}
-        got = [f"{k} {d[k]}" for k in shown if k in d]
+        gone = [k for k in shown if k in d and str(d[k]).strip().lower() == "nan"]  # no sample in its window
+        got = [f"{k} {d[k]}" for k in shown if k in d and k not in gone]
+        if gone:
+            got.append(f"absent: {', '.join(gone)} (no sample in the window of its last report)")
         if got:
             lines.append(f"  {node} (its last report): " + ", ".join(got))
     lines.append(_wall_line(s))
