@@ -183,3 +183,21 @@ def test_foxglove_client_runs_every_duration_against_a_bridge(ros_env):
         except subprocess.TimeoutExpired:
             bridge.kill()
             bridge.wait()
+
+
+def test_run_all_on_the_wall_clock_runs_every_duration_and_prints_no_nan(ros_env, tmp_path):
+    """``make run``'s command at 0.001-1.001 s: each ends with its verdict line; a figure it
+    cannot have is absent with the reason (a 1 ms run: the nodes' reports had no sample)."""
+    import json
+
+    for d in DURATIONS:
+        r = run(["dualarm_ros.run_all"], "--clock", "wall", "--duration", d, "-o", tmp_path / d, env=ros_env,
+                timeout=300)
+        assert "Traceback" not in r.stderr, r.stderr[-3000:]
+        assert not NUMBER_NAN.search(r.stdout), NUMBER_NAN.search(r.stdout).group(0) + "\n" + r.stdout[-3000:]
+        last = r.stdout.rstrip().splitlines()[-1]
+        assert last.startswith(f"run_all: outputs in {(tmp_path / d).resolve()}; "), last
+        # a loaded machine may end a wall-clock run in WARN or ERROR: the verdict says which, the code follows it
+        assert (r.returncode == 0) == (last.split("; ", 1)[1].split(":")[0] in ("OK", "WARN")), (r.returncode, last)
+        assert json.loads((tmp_path / d / "summary.json").read_text())["duration_s"] == pytest.approx(float(d))
+        assert ("    settling_time_s                      absent: a " in r.stdout) == short(d), r.stdout[-3000:]

@@ -301,3 +301,14 @@ def test_a_nodes_report_without_samples_prints_them_absent_not_nan(tmp_path, cap
     assert line == ("  controller (its last report): input_rejected 0, absent: rate_hz, period_error_ms_p99, "
                     "compute_ms_p99 (no sample in the window of its last report)"), line
     assert "nan" not in out.lower().replace("nanoseconds", ""), out
+
+
+def test_the_summary_covers_the_runs_ticks_not_those_after_it(tmp_path):
+    """On the wall clock the plant ticks on until run_all stops it: a 0.5 s run whose
+    monitor saw 2001 states summarises ticks 0-499, as the offline 0.5 s run has them."""
+    s = summarize_run(FakeMonitor(diag=DIAG), load_scenario("paper"), 0, run_args(tmp_path, "wall", duration=0.5), 4.0)
+    arrays, _ = s["_arrays"]
+    assert s["ticks"] == arrays.size == 500 and arrays.ticks[-1] == 499
+    assert s["mse"] == [None, None] or all(v != v for v in s["mse"])   # no paper instant in [0, 0.5 s)
+    full = summarize_run(FakeMonitor(diag=DIAG), load_scenario("paper"), 0, run_args(tmp_path, "wall"), 4.0)
+    assert full["ticks"] == 2000    # 2 s: ticks 0-1999 of the 2001 seen

@@ -292,11 +292,25 @@ def windows(t: np.ndarray) -> dict:
             "wall_time_s": "launcher start to end, including start-up and teardown"}
 
 
+def ticks_of_the_run(arrays, duration: float, dt: float):
+    """The rows of ``arrays`` of plant ticks 0 to duration / dt - 1, as an offline run of
+    ``duration`` s has them: on the wall clock the plant ticks on until run_all stops it, and
+    a figure of a 1 ms run must not come from the second of teardown after it."""
+    from dataclasses import fields, replace
+
+    keep = arrays.ticks < int(round(duration / dt))
+    if keep.all():
+        return arrays
+    return replace(arrays, **{f.name: getattr(arrays, f.name)[keep] for f in fields(arrays)
+                              if getattr(arrays, f.name) is not None})
+
+
 def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
     """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
     internal-force error over ticks commanded in time and the late ones apart
     (:func:`command_timing`)."""
     arrays, objects = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    arrays = ticks_of_the_run(arrays, args.duration, sc.sim.dt)
     out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": arrays.size}
     ctx = run_context(args, sc)
     out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
