@@ -19,3 +19,13 @@ The rest is laid out by concern:
 
 Only standard message types are used, so a full ROS 2 install sees the same graph.
 """
+
+import os as _os
+
+if _os.environ.get("DUALARM_LIFELINE_FD"):
+    # A launcher's child (run_all's nodes, recorder, bridge): a stop asked while it is still
+    # importing (a run shorter than its start-up) sets the stop flag, as it does once the
+    # process runs, instead of a KeyboardInterrupt traceback from inside an import.
+    from .runtime.lifeline import route_signals as _route_signals
+
+    _route_signals(patient=False)
