@@ -288,3 +288,28 @@ def test_the_launch_modules_doctests():
     for mod in (events, monitor, run_context, summary):
         res = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
         assert res.failed == 0 and res.attempted > 0, (mod.__name__, res)
+
+
+def test_a_nodes_report_without_samples_prints_them_absent_not_nan(tmp_path, capsys):
+    """A 1 ms wall-clock run: the controller's last 1 Hz report came before any tick."""
+    diag = dict(DIAG, **{"dualarm/controller": (b"\x00", "running", {
+        "rate_hz": "nan", "period_error_ms_p99": "nan", "compute_ms_p99": "nan", "input_rejected": "0"})})
+    s = summarize_run(FakeMonitor(diag=diag, ticks=1), load_scenario("paper"), 0,
+                      run_args(tmp_path, "wall", duration=0.001), 4.0)
+    print_summary(s)
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("  controller (its last report): "))
+    assert line == ("  controller (its last report): input_rejected 0, absent: rate_hz, period_error_ms_p99, "
+                    "compute_ms_p99 (no sample in the window of its last report)"), line
+    assert "nan" not in out.lower().replace("nanoseconds", ""), out
+
+
+def test_the_summary_covers_the_runs_ticks_not_those_after_it(tmp_path):
+    """On the wall clock the plant ticks on until run_all stops it: a 0.5 s run whose
+    monitor saw 2001 states summarises ticks 0-499, as the offline 0.5 s run has them."""
+    s = summarize_run(FakeMonitor(diag=DIAG), load_scenario("paper"), 0, run_args(tmp_path, "wall", duration=0.5), 4.0)
+    arrays, _ = s["_arrays"]
+    assert s["ticks"] == arrays.size == 500 and arrays.ticks[-1] == 499
+    assert s["mse"] == [None, None] or all(v != v for v in s["mse"])   # no paper instant in [0, 0.5 s)
+    full = summarize_run(FakeMonitor(diag=DIAG), load_scenario("paper"), 0, run_args(tmp_path, "wall"), 4.0)
+    assert full["ticks"] == 2000    # 2 s: ticks 0-1999 of the 2001 seen

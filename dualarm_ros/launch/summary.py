@@ -181,11 +181,25 @@ def windows(t: np.ndarray) -> dict:
             "wall_time_s": "launcher start to end, including start-up and teardown"}
 
 
+def ticks_of_the_run(arrays, duration: float, dt: float):
+    """The rows of ``arrays`` of plant ticks 0 to duration / dt - 1, as an offline run of
+    ``duration`` s has them: on the wall clock the plant ticks on until run_all stops it, and
+    a figure of a 1 ms run must not come from the second of teardown after it."""
+    from dataclasses import fields, replace
+
+    keep = arrays.ticks < int(round(duration / dt))
+    if keep.all():
+        return arrays
+    return replace(arrays, **{f.name: getattr(arrays, f.name)[keep] for f in fields(arrays)
+                              if getattr(arrays, f.name) is not None})
+
+
 def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
     """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
     internal-force error over ticks commanded in time and the late ones apart
     (:func:`command_timing`)."""
     arrays, objects = collect(mon, epoch_ns, sc.sim.dt, sc.k)
+    arrays = ticks_of_the_run(arrays, args.duration, sc.sim.dt)
     out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": arrays.size}
     ctx = run_context(args, sc)
     out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
@@ -327,7 +341,10 @@ def summary_lines(s: dict) -> list[str]:
     clock = s["clock"] if s["clock"] in CONTROLLER_SHOWN else "wall"
     for node, shown in (("controller", CONTROLLER_SHOWN[clock]), ("plant", PLANT_SHOWN[clock])):
         d = s.get(f"{node}_diagnostics") or {}
-        got = [f"{k} {d[k]}" for k in shown if k in d]
+        gone = [k for k in shown if k in d and str(d[k]).strip().lower() == "nan"]  # no sample in its window
+        got = [f"{k} {d[k]}" for k in shown if k in d and k not in gone]
+        if gone:
+            got.append(f"absent: {', '.join(gone)} (no sample in the window of its last report)")
         if got:
             lines.append(f"  {node} (its last report): " + ", ".join(got))
     lines.append(_wall_line(s))
@@ -340,7 +357,7 @@ def _absent(v) -> bool:
     """A figure the run cannot have (NaN: no late tick to split off, no instant in a short
     run): left out of the printed summary, kept in summary.json."""
     vals = v if isinstance(v, (list, tuple)) else [v]
-    return bool(vals) and all(isinstance(x, float) and math.isnan(x) for x in vals)
+    return bool(vals) and any(isinstance(x, float) and math.isnan(x) for x in vals)
 
 
 def _wall_line(s: dict) -> str:

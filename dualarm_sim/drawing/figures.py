@@ -77,6 +77,8 @@ window t > 1 s; y-range clipped: arm 1, x: 1 sample above'
     parts = []
     if info.get("scenario"):
         parts.append(f"scenario {info['scenario']}")
+    if info.get("run"):   # what was analysed: a recording's or a run directory's name
+        parts.append(f"run {info['run']}")
     if info.get("gains"):
         parts.append(", ".join(f"{k} = {v:g}" for k, v in info["gains"].items()))
     if info.get("clock"):
@@ -257,7 +259,8 @@ def error_figure(runs: dict, info: dict | None = None):
             (line,) = ax.plot(r.t, e, lw=1.0, label=label)
             colours[label] = line.get_color()
             ts = settling_time(r.t, e[:, None])[0]
-            ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
+            if np.isfinite(ts):  # NaN: the run is too short to know it settled
+                ax.axvline(ts, color=line.get_color(), ls=":", lw=1.0, label=f"{label}: {COMPONENTS[j]} settled at {ts:.2f} s")
             whole.append(e)
             window.append((r.t[_window(r.t)], e[_window(r.t)]))
         ax.axhline(0.0, color="k", lw=0.6)
