@@ -239,6 +239,7 @@ class PlantNode(PlantTicks, Node):
         self.last_cmd_wall = now
         if not self.first_cmd_wall_ns:
             self.first_cmd_wall_ns = now
+            self.diagnostics.soon()  # the run has begun: run_all counts a child's death from here as mid-run
         for k_pub, wall in reversed(self.published_wall):  # one thread: no copy needed
             if k_pub == k_cmd:
                 self.latency_ns.append(now - wall)

@@ -96,9 +96,15 @@ class Reporter:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.clock import Clock
 
-        self.node, self.name, self.values_steps = node, name, values_steps
+        self.node, self.name, self.values_steps, self.idle = node, name, values_steps, idle
         self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
-        node.create_timer(1.0, lambda: idle.add(self.steps, "diagnostics"), clock=Clock())
+        node.create_timer(1.0, self.soon, clock=Clock())
+
+    def soon(self) -> None:
+        """Queue a report as idle work (the 1 Hz timer's, and a node's at a moment a launcher
+        waits for, such as the plant's first step: on the sim clock a run can be seconds of
+        plant time in before the first 1 Hz report)."""
+        self.idle.add(self.steps, "diagnostics")
 
     def publish_now(self) -> None:
         for _ in self.steps():
