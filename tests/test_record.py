@@ -293,7 +293,11 @@ def test_sigint_mid_run_gives_a_complete_bag(ros_env, tmp_path):
     with Reader(bag) as r:
         n = sum(1 for _ in r.messages())
         assert n == r.message_count == md["message_count"] > 5000
-    for topic, st in recorder_stats(bag).items():
+    # Loss by sequence numbers where one publisher writes the topic (several, as on
+    # /diagnostics, interleave their own numbers: the recorder's own total skips those too).
+    single = {topic: st for topic, st in recorder_stats(bag).items() if st["publishers"] <= 1}
+    assert "/joint_states" in single and "/joint_commands" in single, sorted(single)
+    for topic, st in single.items():
         assert st["seq_gaps"] == 0, topic
 
 
