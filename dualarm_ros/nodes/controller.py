@@ -159,10 +159,11 @@ class ControllerNode(ControllerTicks, Node):
         self.diagnostics = Reporter(self, self.idle, "dualarm/controller", self.diagnostic_values)
         # Lockstep: the first state is answered once our own writers see every observer.
         obs = run.observers if self.lockstep else 0
-        self.start_gate = StartGate(() if obs == 0 else (
-            lambda: self.pub_state.get_subscription_count() >= obs,
-            lambda: self.pub_cmd.get_subscription_count() >= max(1, obs),
-            *[lambda pub=pub: subscribed_by(self, pub, run.recorder) for pub in (self.pub_state, self.pub_cmd)]))
+        counted = () if obs == 0 else (lambda: self.pub_state.get_subscription_count() >= obs,
+                                        lambda: self.pub_cmd.get_subscription_count() >= max(1, obs))
+        recorded = () if not (self.lockstep and run.recorder) else tuple(
+            lambda pub=pub: subscribed_by(self, pub, run.recorder) for pub in (self.pub_state, self.pub_cmd))
+        self.start_gate = StartGate(counted + recorded)
         self.loop = None
         if not self.lockstep and self.epoch_known and intra is None:
             self._start_loop()
