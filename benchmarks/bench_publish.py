@@ -45,10 +45,13 @@ def subscriber(depth: int, seconds: float) -> int:
 
     end = time.monotonic() + seconds
     try:
-        while time.monotonic() < end:
+        while time.monotonic() < end and rclpy.ok():
             rclpy.spin_once(node, timeout_sec=0.01)
     except (KeyboardInterrupt, ExternalShutdownException):  # the publisher is done: SIGTERM
         pass
+    except Exception:  # noqa: BLE001 - SIGTERM's shutdown mid-wait: rclpy raises RCLError (invalid context)
+        if rclpy.ok():
+            raise
     print(json.dumps({"received": got[0]}), flush=True)
     rclpy.try_shutdown()
     return 0
