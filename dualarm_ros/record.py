@@ -54,6 +54,7 @@ from dualarm_sim.cli import command
 from dualarm_sim.recordings.metadata import RUN_INFO_KEY
 
 from .runtime.rcl import SubscriptionWaitSet, taker
+from .runtime.shm_ports import clear_before_init
 from .runtime.topics import OBSERVER_DEPTH, RECORDER_NODE, observer_qos
 from .bag.metadata import RUN_INFO_ENV
 from .bag import CHUNK_BYTES, COMPRESSION, MIN_FREE_BYTES, BagError, BagWriter, qos_node, repair
@@ -394,6 +395,7 @@ def main(argv=None) -> int:
         print(f"record: {err}", file=sys.stderr, flush=True)
         return 2
     dump_stacks_on_sigusr1()
+    clear_before_init("record")
     rclpy.init(args=["record"] + ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     rec = None
     # A signal, or run_all gone however it died: stop, closing the bag.

@@ -60,6 +60,7 @@ from .runtime.pm_qos import hold_idle_poll, release
 from .runtime import lifeline
 from .runtime.lifeline import lifeline_for_children
 from .runtime.process import cpu_ticks
+from .runtime.shm_ports import clear_before_init
 
 EXIT_INTERRUPTED = 130
 
@@ -147,6 +148,7 @@ def main(argv=None) -> int:
         # lockstep plant waits for the monitor's subscriptions in any case).
         import rclpy
 
+        clear_before_init("run_all")
         rclpy.init(args=["--ros-args", "--log-level", "warn"],
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         # The composed graph collects the states in its own process.

@@ -53,10 +53,20 @@ def _claim_domain():
     raise RuntimeError("ROS_DOMAIN_ID: all of 1-101 are held by other test sessions")
 
 
+def _claim():
+    """:func:`_claim_domain`, after the host's half-made Fast DDS ports are gone: the
+    nodes of ours clear them too, but a client made in the test's own process would hang
+    on one (dualarm_ros/runtime/shm_ports.py)."""
+    from dualarm_ros.runtime.shm_ports import remove_half_made_ports
+
+    remove_half_made_ports()
+    return _claim_domain()
+
+
 @pytest.fixture
 def ros_env():
     """Environment for child processes: a ROS_DOMAIN_ID of its own and loopback-only discovery."""
-    domain, lock = _claim_domain()
+    domain, lock = _claim()
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -70,7 +80,7 @@ def ros_env():
 def ros_domain_module():
     """A ROS_DOMAIN_ID of its own for a module that runs nodes inside the pytest process
     (claimed as for ``ros_env``)."""
-    domain, lock = _claim_domain()
+    domain, lock = _claim()
     with lock:
         yield domain
 

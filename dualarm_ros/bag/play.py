@@ -39,6 +39,7 @@ from dualarm_sim.recordings.errors import BagError
 from dualarm_sim.recordings.reader import BagTopic, bag_topics
 
 from ..runtime import lifeline
+from ..runtime.shm_ports import clear_before_init
 from .play_clock import Lateness, Schedule
 from .play_keys import DOWN, MAX_RATE, MIN_RATE, RIGHT, UP, Keyboard, split_keys
 from .play_source import END_OF_PASS, ReaderProcess, offered_qos
@@ -359,6 +360,7 @@ def _start_ros(args):
     import rclpy
     from rclpy.node import Node
 
+    clear_before_init("play")
     rclpy.init(args=["play", *getattr(args, "ros_args", [])],
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     lifeline.install("play", patient=True)

@@ -38,6 +38,7 @@ import time
 
 from dualarm_sim.cli import command, parser
 
+from ..runtime.shm_ports import clear_before_init
 from .access import DEFAULT_ORIGINS, OriginPolicy
 from .proxy import SUBPROTOCOLS, SubprotocolProxy
 
@@ -346,6 +347,7 @@ def main(argv=None) -> int:
     from ..runtime.parameters import hold_use_sim_time
 
     dump_stacks_on_sigusr1()
+    clear_before_init("foxglove")
     rclpy.init(args=["foxglove"] + ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     lifeline.install("foxglove", patient=True)
     node, params_node = Node("foxglove_bridge"), Node("foxglove_bridge_parameters")

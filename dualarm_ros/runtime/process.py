@@ -14,7 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
-from . import levers, lifeline, transport
+from . import levers, lifeline, shm_ports, transport
 from .arguments import malformed_param_args
 from .loop import shutdown_quietly, spin_with_deadlines
 
@@ -92,6 +92,7 @@ def run_nodes(makers, args=None, executor_factory=None, rt_threads: bool = True)
     bad = malformed_param_args(sys.argv if args is None else args)
     if bad:
         return config_error(name, bad)
+    shm_ports.clear_before_init(name)
     try:
         rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     except Exception as err:  # a malformed --ros-args (e.g. -p without :=): rcl's parser says why

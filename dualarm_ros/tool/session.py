@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 
 from ..runtime.lifeline import POLL_S, STOP
+from ..runtime.shm_ports import clear_before_init
 
 
 class ToolSession:
@@ -41,6 +42,7 @@ class ToolSession:
 
         self._rclpy = rclpy
         self.context = Context()
+        clear_before_init(name)
         rclpy.init(args=[name, *ros_args], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = self.executor = None
         try:
