@@ -53,7 +53,8 @@ from .bag.metadata import RUN_INFO_ENV
 from .launch.command_line import build_parser, discovery_warning, run_info
 from .launch.preflight import check_before_start
 from .launch.children import (NODES, OBSERVERS, child_env, lower_priority, build_env, collected_path, compose_command, cpu_percent,
-                              death_report, finish_tees, node_command, spawn, stop_children, teardown_verdict)
+                              death_report, finish_tees, node_command, recover_bag, spawn, stop_children,
+                              teardown_verdict)
 from .launch.monitor import RECOVERED_M, Monitor, load_plant_timing, plant_sim_time, plant_time, recovery
 from .launch.summary import explain_holds, print_summary, progress_line, summarize_run
 from .runtime.pm_qos import hold_idle_poll, release
@@ -243,6 +244,8 @@ def main(argv=None) -> int:
         killed = stop_children({n: p for n, p in children.items() if n != "record"})
         killed += stop_children({n: p for n, p in children.items() if n == "record"}, timeout=15.0)
         finish_tees(list(children.values()) + list(dead.values()))
+        if "record" in killed and args.record is not None:
+            print(recover_bag(args.record), file=sys.stderr, flush=True)
         if collected is not None and not mon.load(collected):
             print("run_all: the graph's process wrote no collected states (it did not stop cleanly); the "
                   "summary has none", file=sys.stderr, flush=True)

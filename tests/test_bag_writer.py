@@ -332,3 +332,20 @@ def test_lean_writer_killed_then_repaired_as_the_library_writer(tmp_path, monkey
 
     assert md("lib") == md("lean")
     assert list(raw_messages(tmp_path / "lib" / "cut")) == list(raw_messages(tmp_path / "lean" / "cut"))
+
+
+def test_run_all_repairs_the_bag_of_a_recorder_it_had_to_kill(tmp_path):
+    """A recorder SIGKILLed at run_all's teardown (past its grace on a loaded machine) leaves
+    its MCAP without a summary; run_all repairs it and says how many messages it kept."""
+    from dualarm_ros.launch.children import recover_bag
+    from dualarm_sim.recordings.container import has_summary
+
+    full = _record(tmp_path / "full", "zstd", kill_copy=tmp_path / "killed")
+    cut = tmp_path / "killed" / "killed_0.mcap"
+    assert not has_summary(cut)
+    line = recover_bag(tmp_path / "killed")
+    kept = int(line.split(": ")[-1].split()[0])
+    assert line.startswith("run_all: the recorder was killed before it closed its bag; repaired ")
+    assert has_summary(cut) and 0 < kept < full["message_count"], (line, full["message_count"])
+    assert recover_bag(tmp_path / "full").endswith("is complete")
+    assert "repairing it failed" in recover_bag(tmp_path / "nothing")

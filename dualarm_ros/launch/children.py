@@ -305,3 +305,22 @@ def teardown_verdict(returncodes: dict, killed: list) -> tuple[int, list[str]]:
             code = 1
     return code, lines
 
+
+
+def recover_bag(bag) -> str:
+    """What to say after the recorder had to be killed: its bag repaired, complete records kept.
+
+    A recorder that does not close its bag within its grace (a loaded machine, a teardown
+    that hung) is SIGKILLed, which leaves the MCAP without its summary; run_all repairs it
+    (``record --repair``) so that the bag it names opens.
+    """
+    from ..bag import BagError, repair
+
+    try:
+        report = repair(bag)
+    except BagError as err:
+        return f"run_all: the recorder was killed before it closed its bag, and repairing it failed: {err}"
+    if not report["rewritten"]:
+        return f"run_all: the recorder was killed after it closed its bag; {bag} is complete"
+    return (f"run_all: the recorder was killed before it closed its bag; repaired {bag}: "
+            f"{report['message_count']} messages kept (any it had not yet written are lost)")
