@@ -53,6 +53,7 @@ import numpy as np
 from dualarm_sim import cli
 
 from .ftrace import Tracer, threads_of, wait_for_plant
+from dualarm_sim import json_text
 
 #: Lateness of a timer, a wake-up or a silent CPU that counts as a cause (s).
 SLACK_S = 0.5e-3
@@ -368,7 +369,7 @@ def main(argv=None) -> int:
     res["realtime_minus_mono_ns"] = offset
     name_owners(res, owners)
     res["run_all"] = cmd[2:]
-    (out / "late_ticks.json").write_text(json.dumps(res, indent=2) + "\n")
+    (out / "late_ticks.json").write_text(json_text.dumps(res, indent=2) + "\n")
     if args.output is None:
         (out / "trace.txt").unlink()  # hundreds of MB; kept only with --out
     if args.json:

@@ -33,6 +33,7 @@ from dualarm_sim.cli import command, seconds_at_least
 from dualarm_sim.recordings.reader import bag_metadata
 
 from dualarm_ros.runtime.process import cpu_ticks
+from dualarm_sim import json_text
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 #: The shortest measuring window (s), and why: /proc counts CPU time in clock ticks.
@@ -232,7 +233,7 @@ def main(argv=None) -> int:
     print(f"healthy runs (no safe hold, no sequence gap, no other graph beside): {len(healthy)} of {len(runs)}"
           + (f", median {med_healthy:.1f} % of one core" if healthy else ""))
     if args.json:
-        args.json.write_text(json.dumps({"median_recorder_cpu_percent": med, "median_healthy": med_healthy,
+        args.json.write_text(json_text.dumps({"median_recorder_cpu_percent": med, "median_healthy": med_healthy,
                                          "runs": runs}, indent=1))
     return 0
 

@@ -11,7 +11,6 @@ directories, in any mix) are compared instead: :mod:`dualarm_ros.compare`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -21,6 +20,7 @@ from dualarm_sim.analysis.metrics import figure_text
 
 from .analysis import analyze, format_change, format_value, markdown, write_csvs
 from .compare import compare, kind_of
+from dualarm_sim import json_text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,7 +98,7 @@ def _main(ap, args) -> int:
     if rec.bag.note:
         print(f"analyze: {rec.bag.note}", file=sys.stderr)
     out = args.output
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(json_text.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(markdown(summary))
     written = ["summary.json", "summary.md"]
     if not args.no_figures and arr.size:

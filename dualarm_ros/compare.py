@@ -26,6 +26,7 @@ from dualarm_sim.recordings.paths import looks_like_bag
 from dualarm_sim.recordings.scenario import recorded_scenario
 from dualarm_sim.analysis.run_arrays import RunArrays
 from dualarm_sim.analysis.metrics import absent_note
+from dualarm_sim import json_text
 
 #: The rows of the table: the summary's figures of merit, then loss and timing.
 ROWS = (("mse", "m^2 (x, y) at the paper's instants"), ("settling_time_s", "s (x, y)"),
@@ -117,7 +118,7 @@ def compare(runs_in: list[Path], out: Path, dt=None, figures: bool = True) -> di
         shown.append((label, *scenario_of(Path(path), kind, rec), clock))
     out.mkdir(parents=True, exist_ok=True)
     table = {label: {key: s.get(key) for key, _ in ROWS} for label, s in runs.items()}
-    (out / "compare.json").write_text(json.dumps({"runs": table, "bags": [str(b) for b in runs_in],
+    (out / "compare.json").write_text(json_text.dumps({"runs": table, "bags": [str(b) for b in runs_in],
                                                   "kinds": [kind_of(b) for b in runs_in]}, indent=2,
                                                  default=float) + "\n")
     labels = list(runs)

@@ -62,6 +62,7 @@ from .runtime import lifeline
 from .runtime.lifeline import lifeline_for_children
 from .runtime.process import cpu_ticks
 from .runtime.shm_ports import clear_before_init
+from dualarm_sim import json_text
 
 EXIT_INTERRUPTED = 130
 
@@ -304,7 +305,7 @@ def main(argv=None) -> int:
                                        + f"; ERROR at teardown: {'; '.join(lines) or f'exit code {code}'}")
     if code == 0 and summary.get("verdict") == "ERROR":  # a collapse, an unexplained hold: not a success
         code = 1
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    (args.output / "summary.json").write_text(json_text.dumps(summary, indent=2) + "\n")
     print(summary["verdict_line"], flush=True)  # "run_all: outputs in DIR; OK: ..." (launch/summary.verdict)
     return code
 

@@ -21,7 +21,6 @@ offline run of ``--duration`` on it through the plant interface's loop
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -29,6 +28,7 @@ import time
 from dualarm_sim import cli, jit
 from dualarm_sim.control.controllers import FuzzySlidingModeController, make_controller
 from dualarm_sim.simulation.simulator import simulate
+from dualarm_sim import json_text
 
 
 #: The examples at the end of ``--help``.
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     print(f"  real-time factor {out['real_time_factor']:8.1f} x")
     out.update(_loop_figures(sc, args.repeat, steps, args.duration, compiled))
     out["engines"] = engine_figures(sc, args.repeat)
-    text = json.dumps(out, indent=2) + "\n"
+    text = json_text.dumps(out, indent=2) + "\n"
     (args.output / "sim.json").write_text(text)
     print(cli.wrote("bench", args.output))
     return 0

@@ -237,8 +237,13 @@ def test_run_all_runs_a_short_duration_on_the_sim_clock_and_says_what_it_lacks(d
     assert (absent in r.stdout) == (float(duration) <= 1.0), r.stdout[-3000:]
     settling = "    settling_time_s                      absent: a "
     assert (settling in r.stdout) == (float(duration) < 1.0), r.stdout[-3000:]
-    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text(), parse_constant=_not_json)
     assert summary["duration_s"] == pytest.approx(float(duration))
+    assert (summary["mse"] == [None, None]) == (float(duration) <= 1.0), summary["mse"]  # absent: null
+
+
+def _not_json(name):
+    raise AssertionError(f"summary.json holds {name}, which JSON has not (a browser's JSON.parse refuses the file)")
 
 
 def test_the_readme_states_the_policy_the_commands_follow():

@@ -117,7 +117,8 @@ def test_the_reference_and_the_inputs_sit_below_the_controllers(lower):
 
 
 LAYERS = [
-    ("dualarm_sim.errors", "dualarm_sim.exports", "dualarm_sim.jit", "dualarm_sim.names", "dualarm_sim.ticks"),
+    ("dualarm_sim.errors", "dualarm_sim.exports", "dualarm_sim.jit", "dualarm_sim.json_text", "dualarm_sim.names",
+     "dualarm_sim.ticks"),
     ("dualarm_sim.params",),
     ("dualarm_sim.cli",),
     ("dualarm_sim.model",),

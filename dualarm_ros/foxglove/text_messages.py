@@ -9,6 +9,7 @@ with :func:`client_request`, which costs a substring test for every other messag
 from __future__ import annotations
 
 import json
+from dualarm_sim import json_text
 
 
 def client_request(payload: bytes, marker: bytes) -> tuple[str | None, dict] | None:
@@ -33,7 +34,7 @@ def client_request(payload: bytes, marker: bytes) -> tuple[str | None, dict] | N
 
 
 def _send(conn, msg: dict) -> None:
-    conn.send_text(json.dumps(msg, separators=(",", ":")))
+    conn.send_text(json_text.dumps(msg, separators=(",", ":")))
 
 
 def send_status(conn, message: str, level: int, status_id: str | None = None) -> None:

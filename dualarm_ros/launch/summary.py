@@ -355,9 +355,10 @@ def summary_lines(s: dict) -> list[str]:
 
 def _absent(v) -> bool:
     """A figure the run cannot have (NaN: no late tick to split off, no instant in a short
-    run): left out of the printed summary, kept in summary.json."""
+    run; ``null`` once read back from summary.json): left out of the printed summary, kept
+    in summary.json."""
     vals = v if isinstance(v, (list, tuple)) else [v]
-    return bool(vals) and any(isinstance(x, float) and math.isnan(x) for x in vals)
+    return bool(vals) and any(x is None or (isinstance(x, float) and math.isnan(x)) for x in vals)
 
 
 def _wall_line(s: dict) -> str:

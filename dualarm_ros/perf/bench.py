@@ -61,6 +61,7 @@ import numpy as np
 from dualarm_sim import cli
 
 from .graph_figures import WITNESS_EXTRA_S, attribute_late_ticks, graph_figures, witness_figures
+from dualarm_sim import json_text
 
 #: What the graph should achieve on this project's test machine, idle (printed, never asserted).
 TARGETS = {"tick_ratio": 0.999, "period_p99_ms": 0.2, "latency_p99_ms": 1.0, "lost": 0, "mse": 1e-8,
@@ -357,7 +358,7 @@ def main(argv=None) -> int:
     if res.get("floor"):
         out["floor"] = res["floor"]
     print_table(res)
-    (args.output / "graph.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
+    (args.output / "graph.json").write_text(json_text.dumps(out, indent=2) + "\n")
     print(cli.wrote("bench", args.output))
     return 0
 

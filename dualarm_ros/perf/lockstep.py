@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_sim import cli
+from dualarm_sim import json_text
 
 
 def _bag_stats(bag: Path) -> tuple[dict, dict]:
@@ -353,7 +354,7 @@ def main(argv=None) -> int:
               + (", ".join(f"{n} {u:.0f}" for n, u in m["cpu_us_per_step"].items()) or "-"))
     for reason in absent_reasons([r for rs in runs.values() for r in rs], args.check):
         print(f"  - {reason}")
-    text = json.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
+    text = json_text.dumps({"duration_s": args.duration, "set": args.set, "runs": runs, "medians": med},
                       indent=2, default=float) + "\n"
     (args.output / "lockstep.json").write_text(text)
     print(cli.wrote("bench --lockstep", args.output))

@@ -50,6 +50,7 @@ from dualarm_sim import cli
 from dualarm_sim.analysis.metrics import distribution
 
 from ..runtime.process import cpu_ticks, die_with_parent
+from dualarm_sim import json_text
 
 PERIOD_NS = 1_000_000
 JOINTS = [f"arm{i}_joint{j}" for i in (1, 2) for j in (1, 2)]
@@ -439,7 +440,7 @@ def main(argv=None) -> int:
     print_table(result)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        args.json.write_text(json_text.dumps(result, indent=2) + "\n")
     ok = all(math.isfinite(v) for v in (result["tick_ratio"], result["latency_ms"]["p50"]))
     return 0 if ok else 1
 

@@ -35,6 +35,7 @@ from dualarm_sim.errors import DualarmError
 from dualarm_sim.analysis.metrics import summarize_result
 from dualarm_sim.params.scenario import scenario_from_dict, scenario_to_dict
 from dualarm_sim.simulation.result import SimResult
+from dualarm_sim import json_text
 
 #: ``summary.json``'s ``format``: what a reader checks before it trusts the file's layout.
 FORMAT = "dualarm.sim_result/1"
@@ -62,7 +63,7 @@ def save_result(res, out_dir, scenario: str | None = None, overrides=()) -> Path
     summary = {"format": FORMAT, "clock": "offline", "scenario": scenario or res.scenario.name,
                "overrides": list(overrides), "scenario_values": scenario_to_dict(res.scenario),
                "ticks": int(res.t.size), **summarize_result(res)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    (out / "summary.json").write_text(json_text.dumps(summary, indent=2) + "\n")
     return out
 
 

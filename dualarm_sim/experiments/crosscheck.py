@@ -21,7 +21,6 @@ the first row.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -32,6 +31,7 @@ from dualarm_sim import cli
 from dualarm_sim.errors import DualarmError
 from dualarm_sim.params.scenario import Scenario, load_scenario
 from dualarm_sim.model.plant import AnalyticPlant
+from dualarm_sim import json_text
 
 EXAMPLES = [
     "python -m dualarm_sim.experiments.crosscheck -o out/crosscheck             # the table of docs/mujoco.md",
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
     except DualarmError as err:
         print(f"crosscheck: {err}", file=sys.stderr)
         return 2
-    (args.output / "crosscheck.json").write_text(json.dumps(rows, indent=1))
+    (args.output / "crosscheck.json").write_text(json_text.dumps(rows, indent=1))
     (args.output / "crosscheck.md").write_text(table(rows, sc.sim.dt) + "\n")
     print(table(rows, sc.sim.dt))
     print(cli.wrote("crosscheck", args.output))

@@ -11,7 +11,6 @@ scenario's), the engine its settings.
 from __future__ import annotations
 
 import importlib.util
-import json
 import sys
 
 from dualarm_sim import cli
@@ -19,6 +18,7 @@ from dualarm_sim.errors import DualarmError
 from dualarm_sim.analysis.metrics import absent_note
 from dualarm_sim.params.scenario import load_scenario
 from dualarm_sim.model.plant import MUJOCO_MISSING
+from dualarm_sim import json_text
 
 EXAMPLES = ["python -m dualarm_sim.experiments.on_mujoco -o out/on_mujoco            # the table of docs/mujoco.md",
             "python -m dualarm_sim.experiments.on_mujoco --duration 5 --settings 0.0002:0.002:hard:RK4"]
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     except DualarmError as err:
         print(f"on_mujoco: {err}", file=sys.stderr)
         return 2
-    (args.output / "on_mujoco.json").write_text(json.dumps(rows, indent=1))
+    (args.output / "on_mujoco.json").write_text(json_text.dumps(rows, indent=1))
     note = absent_note(rows, args.duration)  # why a short run's cells are "-"
     text = table(rows) + (f"\n\n{note}" if note else "")
     (args.output / "on_mujoco.md").write_text(text + "\n")

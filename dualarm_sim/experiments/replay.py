@@ -30,7 +30,6 @@ rule's row, so the difference it shows is what the late samples changed.
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +49,7 @@ from dualarm_sim.recordings.streams import (COMMANDS, CONTROLLER_STATE, INTERNAL
                                  arms_recorded, streams)
 from dualarm_sim.model.sensing import object_state_from_joints
 from dualarm_sim.ticks import step_ns, tick_after, tick_of
+from dualarm_sim import json_text
 
 CONTROLLER_NODE = "/controller"
 #: How many rows before the rule's a late tick may have used (the node's buffer keeps 64).
@@ -286,7 +286,7 @@ def write_outputs(out_dir: Path, res: Replayed, summary: dict, dt: float, k_arms
     import numpy as np
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out_dir / "summary.json").write_text(json_text.dumps(summary, indent=2) + "\n")
     t = np.asarray(res.ticks, dtype=float) * dt
     np.savez_compressed(out_dir / "replay.npz", t=t, tick=np.asarray(res.ticks, dtype=np.int64),
                         tau_recorded=np.asarray(res.recorded), tau_replayed=np.asarray(res.replayed),

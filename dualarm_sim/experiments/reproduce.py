@@ -33,7 +33,6 @@ paper-literal diverges.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -49,6 +48,7 @@ from dualarm_sim.analysis.metrics import PAPER_INSTANTS, absent_note, mse_at_ins
 from dualarm_sim.params.scenario import Scenario
 from dualarm_sim.analysis.run_arrays import RunArrays
 from dualarm_sim.simulation.simulator import run_scenario
+from dualarm_sim import json_text
 
 PAPER_CLAIMS = {
     "proposed": {"mse": [0.58e-7, 0.05e-7], "settling_time_s": [0.9, 0.8],
@@ -336,7 +336,7 @@ def _reproduce(args: argparse.Namespace, base: Scenario) -> int:
     if "ablations" in args.study:
         summary["ablations"] = {plant: group(f"abl:{plant}:") for plant in ("nominal", "robust")}
     out = Path(args.output)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    (out / "summary.json").write_text(json_text.dumps(summary, indent=2) + "\n")
     md = markdown(summary)
     (out / "summary.md").write_text(md)
     if not args.no_figures:
