@@ -23,6 +23,7 @@ import time
 
 from dualarm_sim import cli
 from dualarm_sim.analysis.metrics import distribution
+from dualarm_ros.runtime.process import die_with_parent
 
 
 def _qos(depth: int):
@@ -117,7 +118,7 @@ def main(argv=None) -> int:
     sub_depth = args.depth if args.sub_depth is None else args.sub_depth
     sub = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_publish", "--role", "sub", "--depth",
                             str(sub_depth), "--duration", str(args.duration + 35.0)], env=env,
-                           stdout=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
     try:
         out = publisher(args.depth, args.duration, int(args.slow_us * 1000))
     finally:

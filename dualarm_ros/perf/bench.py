@@ -60,6 +60,7 @@ import numpy as np
 
 from dualarm_sim import cli
 
+from ..runtime.process import die_with_parent
 from .graph_figures import WITNESS_EXTRA_S, attribute_late_ticks, graph_figures, witness_figures
 from dualarm_sim import json_text
 
@@ -121,7 +122,7 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
         # preempting the loops 2000 times a second shows in the graph's latency tail.
         witnesses = [subprocess.Popen([sys.executable, "-m", "dualarm_ros.perf.loop_floor", "--json", "--priority", "90",
                                        "--cpu", str(cpu), "--duration", str(duration + WITNESS_EXTRA_S)], env=env,
-                                      stdout=subprocess.PIPE, text=True)
+                                      stdout=subprocess.PIPE, text=True, preexec_fn=die_with_parent)
                      for cpu in (sorted(os.sched_getaffinity(0)) if witness else [])]
         try:
             proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=duration + 120)
