@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 IMPORT_NAMES = {"dask[distributed]": ("dask", "distributed"), "pyarrow": ("pyarrow",), "numba": ("numba",),
                 "mujoco": ("mujoco",), "pytest": (), "rosbags": ("rosbags",), "mcap-ros2-support": ("mcap_ros2",),
                 "hypothesis": ("hypothesis",), "websockets": ("websockets",),
-                "cryptography": ("cryptography",), "pytest-xdist": ()}
+                "cryptography": ("cryptography",), "pytest-xdist": (), "pytest-timeout": ()}
 
 
 def blocked() -> list[str]:
