@@ -91,3 +91,18 @@ def test_sim_bench_unknown_scenario_names_the_bundled_ones():
     r = run(["dualarm_sim.bench"], "--scenario", "nope", "--duration", "0.05")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "nope" in r.stderr and "paper" in r.stderr
+
+
+def test_a_run_that_reached_its_end_is_measured_whatever_its_verdict(tmp_path):
+    """bench measures a collapsed run (its holds are figures of the table) and stops only on
+    a run that did not reach its end or wrote no summary."""
+    from dualarm_ros.perf.bench import completed_verdict
+
+    f = tmp_path / "summary.json"
+    assert completed_verdict(f, 1.0) is None  # no summary
+    f.write_text(json.dumps({"plant_time_reached_s": 1.0, "verdict_line": "run_all: outputs in X; ERROR: 1 error"}))
+    assert completed_verdict(f, 1.0) == "run_all: outputs in X; ERROR: 1 error"
+    f.write_text(json.dumps({"plant_time_reached_s": 0.4, "verdict_line": "run_all: ...; ERROR: no progress"}))
+    assert completed_verdict(f, 1.0) is None
+    f.write_text("{not json")
+    assert completed_verdict(f, 1.0) is None

@@ -197,6 +197,30 @@ def test_verdict_of_a_clean_an_unfinished_and_a_restarted_run(tmp_path):
     assert level == "ERROR" and "child 'controller' exited with code -9" in line, line
 
 
+def test_a_hold_after_the_runs_end_is_its_teardown_and_one_within_it_an_error(tmp_path):
+    """On the wall clock the plant ticks on until run_all stops it; the controller, stopped
+    with it, may stop answering first. A 2 s run whose plant held from tick 2003 on (and said
+    so at t = 2.003 s) is OK; a hold from tick 1500 on, which no event explains, is an ERROR."""
+    from dualarm_ros.launch.summary import explain_holds
+
+    def judged(hold_start):
+        log = EventLog()
+        t_ns = hold_start * 1_000_000
+        log.status(t_ns, "dualarm/plant", 1, "no valid command for 10 periods: safe hold", {})
+        timing = {"late_command_ticks": np.arange(hold_start - 10, hold_start), "hold_ticks": np.arange(hold_start, hold_start + 8)}
+        s = summarize_run(FakeMonitor(diag=DIAG, log=log), load_scenario("paper"), 0, run_args(tmp_path, "wall"), 4.0,
+                          plant_timing=timing)
+        explain_holds(s)
+        return s, verdict(s)
+
+    s, (level, line) = judged(2003)
+    assert (s["safe_holds"], s["hold_ticks"], s["late_command_ticks"]) == (0, 0, 7), s  # 1993-1999 count
+    assert level == "OK" and "no warnings or errors during the run" in line, line
+    s, (level, line) = judged(1500)
+    assert (s["safe_holds"], s["hold_ticks"], s["unexplained_safe_holds"]) == (1, 8, 1), s
+    assert level == "ERROR" and "1 safe hold with no known cause" in line and "1 warning" in line, line
+
+
 # ------------------------------------------------------------------ the real command
 def _run_all(args, env, timeout=600):
     return subprocess.run([PY, "-m", "dualarm_ros.run_all", *args], env=env, capture_output=True, text=True,

@@ -345,7 +345,8 @@ def command_timing(arrays: RunArrays, plant_timing: dict, dt: float, t0: float =
     error from ``t0`` on (s, as :func:`dualarm_sim.analysis.metrics.internal_force_error`) is split
     by :func:`in_time_mask` into the ticks commanded in time and the others; the MSE at
     the paper's instants is taken over the instants no hold came before within
-    :data:`HOLD_RECOVERY_S`. The counts of late and held ticks are the plant's, whole run.
+    :data:`HOLD_RECOVERY_S`. The counts of late and held ticks are the plant's over the run's
+    ticks (:func:`dualarm_ros.launch.summary.timing_of_the_run`).
     """
     late = np.asarray(plant_timing.get("late_command_ticks", []), dtype=np.int64)
     hold = np.asarray(plant_timing.get("hold_ticks", []), dtype=np.int64)

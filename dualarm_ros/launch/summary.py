@@ -170,7 +170,7 @@ def windows(t: np.ndarray) -> dict:
             "mse_instants_after_hold": "the paper's instants a safe hold came shortly before",
             "late_command_ticks": "whole run (the plant's timing file)",
             "hold_ticks": "whole run (the plant's timing file)",
-            "safe_holds": "whole run",
+            "safe_holds": "whole run (ticks 0 to duration/dt - 1; a hold after the end is the teardown's)",
             "chattering_Nm": "whole run: mean |tau(k) - tau(k-1)| per period and joint",
             "effort_rms_Nm": "whole run: RMS joint torque",
             "ticks": "whole run: plant periods the monitor saw a controller state for",
@@ -194,12 +194,34 @@ def ticks_of_the_run(arrays, duration: float, dt: float):
                               if getattr(arrays, f.name) is not None})
 
 
+def timing_of_the_run(plant_timing: dict | None, duration: float, dt: float) -> dict | None:
+    """The plant's timing file with its late and held ticks cut to ticks 0 to duration / dt - 1,
+    as :func:`ticks_of_the_run`: on the wall clock the plant ticks on until run_all stops it,
+    and the controller, stopped with it, may stop answering first (a safe hold after the
+    run's end is its teardown, not the run's).
+
+    >>> cut = timing_of_the_run({"late_command_ticks": [5, 999, 1000], "hold_ticks": [998, 999, 1003, 1004],
+    ...                          "sent": [7]}, 1.0, 1e-3)
+    >>> cut["late_command_ticks"].tolist(), cut["hold_ticks"].tolist(), cut["sent"]
+    ([5, 999], [998, 999], [7])
+    """
+    if plant_timing is None:
+        return None
+    end = int(round(duration / dt))
+    out = dict(plant_timing)
+    for key in ("late_command_ticks", "hold_ticks"):
+        ticks = np.asarray(plant_timing.get(key, []), dtype=np.int64)
+        out[key] = ticks[ticks < end]
+    return out
+
+
 def summarize_run(mon, sc, epoch_ns: int, args, wall: float, plant_timing: dict | None = None) -> dict:
     """The run's summary; with the plant's timing file (:func:`load_plant_timing`), also the
     internal-force error over ticks commanded in time and the late ones apart
     (:func:`command_timing`)."""
     arrays, objects = collect(mon, epoch_ns, sc.sim.dt, sc.k)
     arrays = ticks_of_the_run(arrays, args.duration, sc.sim.dt)
+    plant_timing = timing_of_the_run(plant_timing, args.duration, sc.sim.dt)
     out = {"clock": args.clock, "duration_s": args.duration, "epoch_ns": epoch_ns, "ticks": arrays.size}
     ctx = run_context(args, sc)
     out.update({k: ctx[k] for k in ("scenario", "overrides", "version", "command", "outputs")})
@@ -281,10 +303,11 @@ def verdict(s: dict) -> tuple[str, str]:
 
     events, child = s.get("events", []), s.get("child_events", [])
     errors = [e for e in events if e["level"] == "ERROR"] + [c for c in child if c.get("action") != "restarted"]
-    # A WARN before plant time 0 is start-up (a node waiting for the others): listed, not counted.
-    warns = [e for e in events if e["level"] != "ERROR" and e["t_s"] >= 0.0]
-    warns += [c for c in child if c.get("action") == "restarted"]
+    # A WARN before plant time 0 is start-up (a node waiting for the others), one from the end
+    # of the run on is its teardown (the controller stopped before the plant): listed, not counted.
     reached, duration = s.get("plant_time_reached_s", 0.0), s.get("duration_s", 0.0)
+    warns = [e for e in events if e["level"] != "ERROR" and 0.0 <= e["t_s"] < duration]
+    warns += [c for c in child if c.get("action") == "restarted"]
     where = s.get("outputs", {}).get("dir")
     head = wrote("run_all", where) if where else "run_all: no outputs written (--output DIR keeps them)"
     n_w = f"{len(warns)} warning{'s' if len(warns) != 1 else ''}"
@@ -375,7 +398,7 @@ def _event_lines(s: dict) -> list[str]:
     if not n:
         return ["  warnings and errors: none"]
     lines = [f"  warnings and errors ({n}; t: plant time of the nodes' 1 Hz report that "
-             "first had it, t < 0: during start-up):"]
+             "first had it, t < 0: during start-up, t >= the duration: teardown):"]
     timed = []
     for e in events:
         until = (f" (until t = {e['until_s']:.3f} s)" if "until_s" in e

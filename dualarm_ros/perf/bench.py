@@ -94,6 +94,18 @@ def targets_line() -> str:
             f"{t['internal_force_rms_N']:g} N")
 
 
+def completed_verdict(summary_file: Path, duration: float) -> str | None:
+    """run_all's verdict line of a run whose plant reached its end; None when it did not
+    (or wrote no summary). A run that collapsed is measured, not an error of the bench:
+    its holds and late ticks are figures of the table."""
+    try:
+        s = json.loads(summary_file.read_text())
+    except (OSError, ValueError):
+        return None
+    reached = s.get("plant_time_reached_s") or 0.0
+    return s.get("verdict_line") if reached + 1e-6 >= duration - 0.01 else None
+
+
 def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None, witness: bool = False,
               sets=()) -> dict:
     """One run_all run of ``variant``: ``compose`` or ``processes``, plus ``+rt`` / ``+affinity``."""
@@ -131,9 +143,13 @@ def run_graph(duration: float, variant: str, env: dict, keep: Path | None = None
             for w in witnesses:
                 w.terminate()
                 seen.append(w.communicate(timeout=30)[0])
-        if proc.returncode != 0:
+        verdict = completed_verdict(work / "out" / "summary.json", duration)
+        if proc.returncode != 0 and verdict is None:
             raise RuntimeError(f"run_all exited with {proc.returncode}:\n{proc.stderr[-2000:]}")
+        if proc.returncode != 0:  # a run to its end that run_all judged ERROR (a hold, lost tracking): figures
+            print(f"bench: {verdict}", flush=True)
         fig = graph_figures(work, sc.k, sc.sim.dt, duration)
+        fig["verdict"] = verdict
         epoch_ns = fig.pop("_epoch_ns")
         fig["machine_stalls"] = witness_figures(seen, epoch_ns, sc.sim.dt, duration)
         plant_late = np.load(work / "timing" / "plant.npz")["tick_late_ns"]
