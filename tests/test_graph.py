@@ -235,12 +235,16 @@ def test_bad_messages_from_strangers_are_rejected_and_counted(ros_env, tmp_path)
              for n in ("plant", "controller", "reference")}
     try:
         plant_commanded(obs, 100)
+        # A stranger is named by its writer's GID until discovery has told which node it is:
+        # wait for the report that names it.
         plant = obs.wait("dualarm/plant", lambda s: int(s["values"].get(
-            "rejected: from a controller other than the one followed", 0)) > 0,
-            "the plant rejecting the probe's commands")["values"]
+            "rejected: from a controller other than the one followed", 0)) > 0
+            and "/graph_probe" in s["values"].get("other sources: controller", ""),
+            "the plant rejecting the probe's commands and naming it")["values"]
         ctrl = obs.wait("dualarm/controller", lambda s: int(s["values"].get(
-            "rejected: from a plant other than the one followed", 0)) > 0,
-            "the controller rejecting the probe's joint states")["values"]
+            "rejected: from a plant other than the one followed", 0)) > 0
+            and "/graph_probe" in s["values"].get("other sources: plant", ""),
+            "the controller rejecting the probe's joint states and naming it")["values"]
         last = plant_commanded(obs, 0, "the plant still commanded after the bad messages", since=time.monotonic())
         # The source the plant follows in the end: /controller (the status the first
         # rejection came in may be from the moments the probe was followed on trust).
