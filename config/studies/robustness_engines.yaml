@@ -1,7 +1,7 @@
 # The robustness study on both engines: the same random plants (common draws) on our
 # closed-chain model and on MuJoCo (plant.* defaults: RK4 at 0.2 ms, near-rigid grasps),
-# 2 x 50 runs of 10 s. A MuJoCo run is a Python loop: about 1 s of wall time per simulated s.
-# python -m dualarm_sim.study robustness_engines --out out/robustness_engines (docs/mujoco.md)
+# 2 x 50 runs of 10 s (about 100 s on one worker; a MuJoCo run about 1.6 s).
+# python -m dualarm_sim.study robustness_engines -o out/robustness_engines (docs/mujoco.md)
 name: robustness_engines
 description: >
   The paper scenario's controller (published gains, our documented choices) on 50 random
