@@ -299,17 +299,43 @@ rclpy.init()
 node = rclpy.create_node('topic_tool_fast_pub')
 pub = node.create_publisher(Int32, '/fast', 10)
 msg = Int32()
-node.create_timer(0.001, lambda: pub.publish(msg))
+def send():
+    pub.publish(msg)
+    msg.data += 1
+    if msg.data % 500 == 0:
+        print(f'sent {msg.data}', flush=True)
+node.create_timer(0.001, send)
 """ + SPIN_UNTIL_STOPPED
+SENT_LINE = re.compile(r"^sent (\d+)$")
+#: Messages the publisher sends while the tool is stopped: far more than the tool's queue
+#: (100) and what the transports buffer for a stopped reader (a shared-memory port of 512
+#: descriptors, a UDP socket buffer of some 2,000 such small messages) hold together.
+SENT_WHILE_STOPPED = 6000
 LOST_LINE = re.compile(r"^\tlost: (\d+) of (\d+) messages in the window \([0-9.e+-]+ %\), by the publisher's "
                        r"sequence numbers$")
 
 
+def _latest_sent(pub) -> int:
+    """The publisher's newest count of messages sent, from the lines it printed so far."""
+    sent = 0
+    while True:
+        try:
+            line = pub.out.get_nowait()
+        except queue.Empty:
+            return sent
+        if line is None:
+            pytest.fail(f"the publisher ended (rc={pub.proc.poll()}): {pub.rest()[-2000:]}")
+        pub.out_lines.append(line)
+        m = SENT_LINE.match(line.rstrip("\n"))
+        sent = int(m.group(1)) if m else sent
+
+
 @pytest.mark.ros
 def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
-    """The tool stopped for 2 s (SIGSTOP: its queue of 100 overflows) misses hundreds of a
-    1 kHz stream: a report says how many, by the publisher's sequence numbers, and the rate
-    stays the publisher's (from its send times) instead of falling with the misses."""
+    """The tool stopped (SIGSTOP) while a 1 kHz publisher sends thousands more than its
+    queue of 100 and the transports' buffers hold misses them: a report says how many, by
+    the publisher's sequence numbers, and the rate stays the publisher's (from its send
+    times) instead of falling with the misses."""
     pub = Child([sys.executable, "-c", FAST_PUBLISHER], ros_env)
     hz = None
     try:
@@ -317,9 +343,13 @@ def test_hz_says_when_it_missed_messages_and_keeps_the_publishers_rate(ros_env):
         hz = Child(TOOL + ["hz", "/fast", "--window", "100000"], ros_env)
         hz.wait_line(r"^\tmin: ", timeout=30)
         hz.proc.send_signal(signal.SIGSTOP)
-        # Not a timing assertion: a stop longer than the queue's 100 messages loses the rest,
-        # some 200 or more at the 100+ Hz even a loaded machine publishes at.
-        time.sleep(2.0)
+        # Not a timing assertion: the tool stays stopped until the publisher has sent
+        # SENT_WHILE_STOPPED more, however slowly a loaded machine lets it publish (a fixed
+        # 2 s stop lost only 2 in a run where the publisher was starved during it).
+        sent = _latest_sent(pub)
+        goal = sent + SENT_WHILE_STOPPED
+        while sent < goal:
+            sent = int(SENT_LINE.match(pub.wait_line(r"^sent \d+$", timeout=60).rstrip("\n")).group(1))
         hz.proc.send_signal(signal.SIGCONT)
         # The first report after the stop may be the one computed before it: the window
         # only grows, so the misses show by a later report.
