@@ -140,31 +140,34 @@ def now_tick() -> int:
     return tick_of(time.time_ns(), EPOCH, DT_NS)
 
 
-def judged(ctrl, oracle, call):
+def judged(ctrl, oracle, call) -> list:
     """Run ``call`` between two readings of the controller's present (the wall clock's tick,
-    never behind its newest tick computed) and return ``oracle(present)``; an example the
-    oracle judges differently at the two readings is discarded."""
+    never behind its newest tick computed) and return the verdicts ``oracle(present)`` gives
+    at them: one, or two when the present moved on during the call (then the node may have
+    judged by either). Never an ``assume``: what Hypothesis draws must not hang on the clock."""
     k_done = ctrl.k_done
     before = max(now_tick(), k_done)
     call()
     after = max(now_tick(), k_done)
-    want = oracle(before)
-    if after != before:
-        assume(oracle(after) == want)
-    return want
+    return [oracle(before)] if after == before else [oracle(before), oracle(after)]
 
 
 def fed(ctrl, data: bytes, msg_type, expect, call):
     """``(the message rclpy decodes from data or None, the oracle's verdict)`` of feeding
     ``data`` to the controller by ``call`` (:func:`judged`, ``expect(ctrl, msg, present)``
-    the oracle): a refused one (None) is counted once, a taken one not at all."""
+    the oracle): a refused one (None) is counted once, a taken one not at all. Where the
+    present moved on during the call, the count tells which of the oracle's two verdicts
+    the node reached, and that one must be among them."""
     try:
         msg = deserialize_message(data, msg_type)
     except Exception:  # rclpy cannot decode it: the node must refuse it too
         msg = None
     rejected = ctrl.rejected.total
-    want = judged(ctrl, lambda present: None if msg is None else expect(ctrl, msg, present), call)
-    assert ctrl.rejected.total == rejected + (want is None)
+    verdicts = judged(ctrl, lambda present: None if msg is None else expect(ctrl, msg, present), call)
+    refused = ctrl.rejected.total - rejected
+    assert refused in (0, 1), f"one message counted as {refused} rejections"
+    want = None if refused else next((v for v in verdicts if v is not None), "refused")
+    assert want in verdicts, f"the node {'refused' if refused else 'took'} it; the oracle says {verdicts}"
     return msg, want
 
 
