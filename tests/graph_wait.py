@@ -262,9 +262,10 @@ class Observer:
         return wait_until(hit, what, timeout, detail=lambda: self.describe(since))
 
     def describe(self, since: float = 0.0) -> str:
-        """What was seen: the last two statuses of each node and the last graph record."""
+        """What was seen: the last two statuses of each node and the last graph record, the
+        plant's last (what a wall-clock failure turns on: its mode, time and counts)."""
         parts = []
-        for name in ("dualarm/plant", "dualarm/controller", "dualarm/reference", "_graph"):
+        for name in ("_graph", "dualarm/reference", "dualarm/controller", "dualarm/plant"):
             seen = self.since(name, since)
             parts.append(f"{len(seen)} {name} records since then, the last: {json.dumps(seen[-2:])[-1500:]}")
         return "\n".join(parts)

@@ -1,5 +1,7 @@
 """The loop's plumbing that needs no graph: idle work and the machine-floor loop."""
 
+import time
+
 import pytest
 
 from dualarm_ros.runtime.idle import IdleWork
@@ -108,6 +110,40 @@ def test_log_later_logs_each_level_from_the_idle_queue(ros_env, monkeypatch):
         rclpy.try_shutdown()
 
 
+def test_a_loop_behind_its_deadlines_still_gives_the_executor_its_turn(ros_env, monkeypatch):
+    """A loop that never catches up (each tick takes longer than its period) still serves the
+    node's timers (its diagnostics) about every 0.1 s; before, such a loop fired tick after
+    tick and the executor, and with it the node's /diagnostics, fell silent."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from dualarm_ros.runtime.loop import spin_with_deadlines
+
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, ros_env[key])
+    rclpy.init()
+    try:
+        node = rclpy.create_node("behind_probe")
+        fired, ticks = [], []
+        node.create_timer(0.05, lambda: fired.append(time.monotonic()))
+
+        def tick(k, now):
+            ticks.append(k)
+            time.sleep(0.0012)  # longer than the 1 ms period: the loop stays behind
+
+        node.loop = DeadlineLoop(time.time_ns(), 1_000_000, 0, tick, catch_up=True, first_tick=0)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        end = time.monotonic() + 1.5
+        spin_with_deadlines(rclpy, executor, [node], keep_going=lambda: time.monotonic() < end, shutdown=False)
+        behind_ms = (time.time_ns() - node.loop.epoch_ns) / 1e6 - node.loop.k
+        assert behind_ms > 100, f"the loop was meant to fall behind: {behind_ms:.0f} ms"
+        assert len(fired) >= 5, f"timer fired {len(fired)} times in 1.5 s while the loop was behind ({len(ticks)} ticks)"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
 def test_deadline_loop_can_be_held_back_past_a_deadline():
     """not_before() holds a tick past its deadline (the plant's paced catch-up), only when
     it is later than the deadline, and says so in ``held``."""
@@ -183,7 +219,7 @@ def test_a_child_that_ignores_sigint_and_sigterm_shows_its_stacks_and_is_killed(
     assert "in stuck_here" in kids["stubborn"].stderr.read()
 
 
-def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behind():
+def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behind_and_always_gains():
     """PlantNode.catch_up_hold on a stand-in for the node: state k went out at ``wall``
     and its command has not come; the next tick (k + 1) is due at epoch + (k + 1) dt."""
     from types import SimpleNamespace
@@ -194,9 +230,9 @@ def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behin
     epoch, k = 5_000 * ms, 40
     due_next = epoch + (k + 1) * ms
 
-    def hold(wall, cmd_k=k - 1, holding=False):
+    def hold(wall, cmd_k=k - 1, holding=False, work=100_000):
         node = SimpleNamespace(holding=holding, cmd=(cmd_k, ()), k=k, published_wall=[(k, wall)],
-                               catch_up_wait_ns=600_000, epoch_ns=epoch, dt_ns=ms)
+                               tick_started_ns=wall - work, catch_up_wait_ns=600_000, epoch_ns=epoch, dt_ns=ms)
         return PlantNode.catch_up_hold(node)
 
     # On time (state out 0.3 ms into the period): the wait ends before the next deadline,
@@ -207,6 +243,10 @@ def test_paced_catch_up_holds_a_tick_at_most_half_a_period_unless_a_period_behin
     assert hold(due_next - 50_000) == due_next + 500_000
     # A period or more behind (after a stall): the full wait, paced catch-up.
     assert hold(due_next + 5 * ms) == due_next + 5 * ms + 600_000
+    # ... but a tick whose own work took 0.5 ms waits only to 0.8 of a period after it
+    # began, so the catch-up still gains; one whose work took a period does not wait.
+    assert hold(due_next + 5 * ms, work=500_000) == due_next + 5 * ms + 300_000
+    assert hold(due_next + 5 * ms, work=ms) < due_next + 5 * ms
     # Answered already, or in the safe hold: no wait.
     assert hold(due_next + 5 * ms, cmd_k=k) == 0
     assert hold(due_next + 5 * ms, holding=True) == 0

@@ -190,6 +190,7 @@ def test_plant_and_controller_on_two_hosts(hosts, ros_env, tmp_path):
               f"{still['values']['commands_accepted']} -> {back['values']['commands_accepted']}, latency p50 "
               f"{back['values']['latency_ms_p50']} ms")
     except AssertionError as err:
-        raise AssertionError(f"{err}\n{logs()}") from None
+        # The nodes' logs first and the observer's account last: a truncated report keeps the end.
+        raise AssertionError(f"{logs()}\n{err}") from None
     for p in hosts.procs:
         assert p.poll() is None, f"a node exited early ({p.args[4:7]}, code {p.returncode})\n{logs()}"

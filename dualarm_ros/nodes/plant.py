@@ -112,6 +112,7 @@ class PlantNode(PlantTicks, Node):
         self.rejected = Counter()
         self.accepted = 0
         self.published_wall = deque(maxlen=4096)  # (k, wall ns when state k was published)
+        self.tick_started_ns = 0  # wall ns when the newest wall-clock tick began
         # Per tick; wall clock: tick_late is the tick's start minus its deadline, publish_done
         # the last publish done minus the deadline.
         tm = self.timing = TickTiming(self, ("latency_ns", "tick_late_ns", "publish_done_ns", "step_cost_ns"),

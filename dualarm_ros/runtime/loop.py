@@ -165,6 +165,17 @@ def spin_with_deadlines(rclpy, executor, nodes, keep_going=None, shutdown: bool 
                         if due is None or d < due:
                             due, first = d, loop
                 spin_ns = None if first is None else (wake_early_ns if first.spin_ns is None else first.spin_ns)
+                if first is not None and due <= now and now >= next_exec + BEHIND_EXECUTOR_GRACE_NS:
+                    # Behind the deadline for long (a starved machine, a long catch-up): the
+                    # branches below would fire tick after tick and never reach the executor,
+                    # and the node's diagnostics and parameter services would fall silent for
+                    # the whole catch-up. They get a turn every EXECUTOR_EVERY_COMPOSED_NS.
+                    executor.spin_once(timeout_sec=0.0)
+                    next_exec = now + EXECUTOR_EVERY_COMPOSED_NS - BEHIND_EXECUTOR_GRACE_NS
+                    urgent = next((idle for idle in idles if idle.urgent(time.monotonic_ns())), None)
+                    if urgent is not None:
+                        urgent.step()
+                    continue
                 if first is not None and first.held:
                     # A tick held back past its deadline (the plant waiting for a command
                     # while it catches up): wait for messages until the hold ends, since the
@@ -346,6 +357,11 @@ EXECUTOR_EVERY_NS = 20_000_000
 
 
 EXECUTOR_SLACK_NS = 600_000
+
+#: How far past its turn the executor may fall while a loop is behind its deadlines before
+#: it is served anyway, ahead of the next overdue tick (then about every
+#: :data:`EXECUTOR_EVERY_COMPOSED_NS`).
+BEHIND_EXECUTOR_GRACE_NS = 80_000_000
 
 #: How often the executor runs beside a loop no other process waits on (the composed
 #: graph): one ``spin_once`` over its four nodes' services and timers cost about 3 ms of

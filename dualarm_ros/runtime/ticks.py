@@ -145,6 +145,12 @@ class ControllerTicks:
         self.status_level, self.status_msg = level, msg
 
 
+#: A caught-up tick, from its start to the next, takes at most this fraction of a period
+#: waiting for its answer included (unless stepping and publishing alone take longer), so a
+#: catch-up gains at least a fifth of a period per tick and ends.
+CATCH_UP_PACE = 0.8
+
+
 class PlantTicks:
     """The plant node's tick policy (a mixin; see the module)."""
 
@@ -161,7 +167,12 @@ class PlantTicks:
         A tick less than a period behind waits at most until half a period past its
         deadline, leaving the other half for the loop's wake-up: a traced run had a tick
         0.6 ms late held 0.6 ms more, then woken 0.3 ms late, so it started 1.2 ms late.
-        Only ticks a period or more behind are paced in full.
+        Only ticks a period or more behind are paced in full, and never past
+        :data:`CATCH_UP_PACE` of a period after the tick began: the wait comes on top of the
+        tick's own work (stepping, publishing), and on a loaded machine, or over a network,
+        that work plus a full wait took a whole period, so the plant never caught up (measured
+        on two hosts with the machine's cores busy: 0.8 s of plant time per wall second, 1.8 s
+        behind after 13 s).
         """
         cmd = self.cmd
         if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
@@ -169,13 +180,14 @@ class PlantTicks:
         k_pub, wall = self.published_wall[-1]
         if k_pub != self.k:
             return 0
-        hold = wall + self.catch_up_wait_ns
+        hold = min(wall + self.catch_up_wait_ns, self.tick_started_ns + int(CATCH_UP_PACE * self.dt_ns))
         due = self.epoch_ns + (self.k + 1) * self.dt_ns  # the held tick is k + 1
         if wall < due + self.dt_ns:  # less than a period behind: at most half a period more
             return min(hold, due + self.dt_ns // 2)
         return hold
 
     def wall_tick(self, k: int, now_ns: int) -> None:
+        self.tick_started_ns = now_ns
         self.tick_late_ns.append(now_ns - (self.epoch_ns + k * self.dt_ns))
         if k > 0:
             self.step()
