@@ -170,9 +170,9 @@ class PlantTicks:
         Only ticks a period or more behind are paced in full, and never past
         :data:`CATCH_UP_PACE` of a period after the tick began: the wait comes on top of the
         tick's own work (stepping, publishing), and on a loaded machine, or over a network,
-        that work plus a full wait took a whole period, so the plant never caught up (measured
-        on two hosts with the machine's cores busy: 0.8 s of plant time per wall second, 1.8 s
-        behind after 13 s).
+        that work plus a full wait took more than a period, so the plant never caught up
+        (measured on two hosts over UDP, one core busy beside them: 0.4-1.2 s behind for the
+        whole run; with the cap, within 0.7 ms).
         """
         cmd = self.cmd
         if self.holding or cmd is None or cmd[0] >= self.k or not self.published_wall:
