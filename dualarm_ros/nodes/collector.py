@@ -26,6 +26,7 @@ def collector_node(path, intra=None):
     from sensor_msgs.msg import JointState
 
     from ..runtime.parameters import hold_use_sim_time
+    from ..runtime.rcl import taker
     from ..runtime.topics import observer_qos
 
     node = Node("run_all_collector")
@@ -37,9 +38,25 @@ def collector_node(path, intra=None):
         intra.collected = {"state": raw["state"]}
     else:
         qos = observer_qos()
-        node.create_subscription(Odometry, "object/state", raw["object"].append, qos, raw=True)
-        node.create_subscription(JointState, "controller/state", raw["state"].append, qos, raw=True)
-    node.stop = lambda: save_collected(path, raw)  # run_nodes calls stop() before destroying it
+        subs = [(node.create_subscription(Odometry, "object/state", raw["object"].append, qos, raw=True),
+                 Odometry, raw["object"]),
+                (node.create_subscription(JointState, "controller/state", raw["state"].append, qos, raw=True),
+                 JointState, raw["state"])]
+
+    def stop():  # run_nodes calls it before destroying the node
+        if intra is None:
+            # What the readers still hold: the executor stopped (run_all's SIGINT) before it
+            # ran their callbacks. On the sim clock the last tick's /controller/state comes
+            # right after the command that lets the plant finish, so it was often still here.
+            for sub, cls, out in subs:
+                take = taker(sub.handle)
+                got = take(cls, True)
+                while got is not None:
+                    out.append(got[0])
+                    got = take(cls, True)
+        save_collected(path, raw)
+
+    node.stop = stop
     return node
 
 
