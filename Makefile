@@ -35,15 +35,13 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.bench_publish --depth 300
 	$(PY) -m benchmarks.bench_publish --depth 1000
 
-# The suite in two parts, both always run: everything not judged on a wall-clock graph's
-# timing on every core (pytest-xdist; the sim-clock graphs are lockstep, each test on its
-# own ROS domain), then the tests marked `wall` one at a time, because a wall-clock graph
-# is judged on its timing and needs the cores it was built for. `pytest` alone runs
-# everything in one process.
+# The suite in two parts, both always run (tests/suite.py): the tests marked `wall` (judged
+# on a wall-clock graph's timing) one at a time, and everything else on every core
+# (pytest-xdist). As root, the second runs beside the first in a cgroup with cpu.idle set and
+# no real-time budget, so it only takes CPU the wall part leaves; elsewhere one after the
+# other. `pytest` alone runs everything in one process.
 test: $(STAMP)
-	$(PY) -m pytest -m "not wall" -n auto --dist worksteal; rest=$$?; \
-	$(PY) -m pytest -m wall; wall=$$?; \
-	test $$rest -eq 0 && test $$wall -eq 0
+	$(PY) tests/suite.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

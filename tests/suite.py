@@ -1,0 +1,143 @@
+"""The whole suite, as ``make test`` runs it: ``python tests/suite.py``.
+
+Two parts, both always run, and the suite passes when both do:
+
+- the tests marked ``wall`` (judged on a wall-clock graph keeping real time: holds, late
+  ticks, tracking), one at a time, in the foreground, where their output comes as it goes;
+- everything else, on every core (pytest-xdist; the sim-clock graphs are lockstep, each
+  test on its own ROS domain).
+
+Where this process may make a cgroup of the v1 ``cpu`` controller (root), the second part
+runs *beside* the first, in a group of its own with ``cpu.idle`` set and no real-time
+budget: its processes run only on CPU time nothing else wants (a waking process of the
+wall part preempts them at once, as it would a ``SCHED_IDLE`` task), and a wall-clock graph
+it starts gets no ``SCHED_FIFO``, as for a user without root. The wall part then runs on a
+machine that is busy in the background, as a user's is, and the suite takes about as long
+as its longer part instead of the sum of both. Its output is kept in a file and printed
+when the wall part is done. Where no such group can be made, the parts run one after the
+other, the offline part first, as these commands by hand do:
+
+    python -m pytest -m "not wall" -n auto --dist worksteal
+    python -m pytest -m wall
+
+``--sequential`` runs them one after the other anyway.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
+OFFLINE = ["-m", "not wall", "-n", "auto", "--dist", "worksteal"]
+WALL = ["-m", "wall"]
+
+
+def idle_group(root: Path = CGROUP_CPU) -> Path | None:
+    """A new cgroup under ``root`` with ``cpu.idle`` = 1 and (as every new v1 group) a
+    real-time budget of 0, or None where it cannot be made (not root, no cgroup v1 cpu
+    controller, a kernel without ``cpu.idle``)."""
+    path = root / f"dualarm-suite-{os.getpid()}"
+    try:
+        path.mkdir()
+    except OSError:
+        return None
+    try:
+        (path / "cpu.idle").write_text("1")
+        if (path / "cpu.rt_runtime_us").read_text().strip() != "0":
+            raise OSError("the group has a real-time budget")
+    except OSError:
+        remove_group(path)
+        return None
+    return path
+
+
+def remove_group(path: Path) -> None:
+    """Remove the group (once empty); a process still in it moves to the root group first."""
+    try:
+        for pid in (path / "cgroup.procs").read_text().split():
+            try:
+                (path.parent / "cgroup.procs").write_text(pid)
+            except OSError:
+                pass
+        path.rmdir()
+    except OSError:
+        pass
+
+
+def pytest(args: list[str], **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "pytest", *args], cwd=ROOT, **kw)
+
+
+def wait(proc: subprocess.Popen) -> int:
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        stop(proc)
+        raise
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """SIGINT to the part's whole process group, then SIGKILL if it lingers."""
+    for sig, grace in ((signal.SIGINT, 30), (signal.SIGKILL, 10)):
+        try:
+            os.killpg(proc.pid, sig)
+            proc.wait(grace)
+            return
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            continue
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sequential", action="store_true", help="run the two parts one after the other")
+    ap.add_argument("--log", type=Path, default=ROOT / "out" / "test" / "offline.txt",
+                    help="where the offline part's output is kept while the wall part runs")
+    args = ap.parse_args(argv)
+    t0 = time.monotonic()
+    group = None if args.sequential else idle_group()
+    if group is None:
+        print("suite: the offline part, then the wall part (no idle cgroup here, or --sequential)", flush=True)
+        rest = wait(pytest(OFFLINE, start_new_session=True))
+        t_rest = time.monotonic() - t0
+        wall = wait(pytest(WALL, start_new_session=True))
+        t_wall = time.monotonic() - t0 - t_rest
+    else:
+        args.log.parent.mkdir(parents=True, exist_ok=True)
+        print(f"suite: the offline part runs beside the wall part, in the idle cgroup {group} (no real-time "
+              f"budget); its output, in {args.log}, follows the wall part's", flush=True)
+        procs = str(group / "cgroup.procs")
+
+        def into_group():
+            with open(procs, "w") as f:
+                f.write(str(os.getpid()))
+
+        with open(args.log, "w") as log:
+            # The cache plugin of one part only: two sessions would write the same files.
+            background = pytest(OFFLINE + ["-p", "no:cacheprovider"], stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True, preexec_fn=into_group)
+            try:
+                wall = wait(pytest(WALL, start_new_session=True))
+                t_wall = time.monotonic() - t0
+                rest = wait(background)
+                t_rest = time.monotonic() - t0
+            finally:
+                if background.poll() is None:
+                    stop(background)
+                remove_group(group)
+        print(f"\nsuite: the offline part's output ({args.log}):", flush=True)
+        sys.stdout.write(args.log.read_text())
+    print(f"suite: offline part {'passed' if rest == 0 else f'FAILED (exit {rest})'} after {t_rest:.0f} s, "
+          f"wall part {'passed' if wall == 0 else f'FAILED (exit {wall})'} after {t_wall:.0f} s; "
+          f"{time.monotonic() - t0:.0f} s in all", flush=True)
+    return 0 if rest == 0 and wall == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
