@@ -35,7 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
-OFFLINE = ["-m", "not wall", "-n", "auto", "--dist", "worksteal"]
+OFFLINE = ["-m", "not wall", "--dist", "worksteal"]
 WALL = ["-m", "wall"]
 
 
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     group = None if args.sequential else idle_group()
     if group is None:
         print("suite: the offline part, then the wall part (no idle cgroup here, or --sequential)", flush=True)
-        rest = wait(pytest(OFFLINE, start_new_session=True))
+        rest = wait(pytest(OFFLINE + ["-n", "auto"], start_new_session=True))
         t_rest = time.monotonic() - t0
         wall = wait(pytest(WALL, start_new_session=True))
         t_wall = time.monotonic() - t0 - t_rest
@@ -120,7 +120,10 @@ def main(argv=None) -> int:
 
         with open(args.log, "w") as log:
             # The cache plugin of one part only: two sessions would write the same files.
-            background = pytest(OFFLINE + ["-p", "no:cacheprovider"], stdout=log, stderr=subprocess.STDOUT,
+            # One worker more than the cores: a worker that waits (a graph's start-up, a
+            # wall-clock tool's run) leaves its core to the others.
+            workers = str((os.cpu_count() or 1) + 1)
+            background = pytest(OFFLINE + ["-n", workers, "-p", "no:cacheprovider"], stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True, preexec_fn=into_group)
             try:
                 wall = wait(pytest(WALL, start_new_session=True))
