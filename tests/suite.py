@@ -20,7 +20,9 @@ other, the offline part first, as these commands by hand do:
     python -m pytest -m "not wall" -n auto --dist worksteal
     python -m pytest -m wall
 
-``--sequential`` runs them one after the other anyway.
+Before the offline part, numba's kernels are compiled into the checkout's cache once
+(:func:`warm`), so its test processes load them instead of compiling them side by side.
+``--sequential`` runs the parts one after the other anyway.
 """
 
 from __future__ import annotations
@@ -71,6 +73,31 @@ def remove_group(path: Path) -> None:
         pass
 
 
+def warm() -> None:
+    """Compile numba's kernels into the checkout's disk cache (:mod:`dualarm_sim.jit`) once,
+    before the tests: in a fresh clone every test process that ran a kernel before the
+    cache was written compiled it itself, several at a time (the closed loop alone takes
+    about 11 s of CPU; a checkout's offline part took 545 s, a fresh clone's 650-660 s)."""
+    from dualarm_sim import jit
+
+    if not jit.ENABLED:
+        return
+    from dualarm_ros.run_all import warm_kernels
+    from dualarm_sim.params.scenario import load_scenario
+    from dualarm_sim.simulation.simulator import simulate
+
+    sc = load_scenario("paper")
+    simulate(sc)      # the closed loop
+    warm_kernels(sc)  # the plant's and the reference's, as run_all does before its nodes start
+
+
+def offline(workers: str) -> None:
+    """The offline part in this process: :func:`warm`, then pytest in its place."""
+    warm()
+    argv = [sys.executable, "-m", "pytest", *OFFLINE, "-n", workers, "-p", "no:cacheprovider"]
+    os.execv(sys.executable, argv)
+
+
 def pytest(args: list[str], **kw) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "pytest", *args], cwd=ROOT, **kw)
 
@@ -97,13 +124,17 @@ def stop(proc: subprocess.Popen) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sequential", action="store_true", help="run the two parts one after the other")
+    ap.add_argument("--offline", metavar="WORKERS", help=argparse.SUPPRESS)  # the background part itself
     ap.add_argument("--log", type=Path, default=ROOT / "out" / "test" / "offline.txt",
                     help="where the offline part's output is kept while the wall part runs")
     args = ap.parse_args(argv)
+    if args.offline:
+        offline(args.offline)
     t0 = time.monotonic()
     group = None if args.sequential else idle_group()
     if group is None:
         print("suite: the offline part, then the wall part (no idle cgroup here, or --sequential)", flush=True)
+        warm()
         rest = wait(pytest(OFFLINE + ["-n", "auto"], start_new_session=True))
         t_rest = time.monotonic() - t0
         wall = wait(pytest(WALL, start_new_session=True))
@@ -119,12 +150,12 @@ def main(argv=None) -> int:
                 f.write(str(os.getpid()))
 
         with open(args.log, "w") as log:
-            # The cache plugin of one part only: two sessions would write the same files.
             # One worker more than the cores: a worker that waits (a graph's start-up, a
-            # wall-clock tool's run) leaves its core to the others.
+            # wall-clock tool's run) leaves its core to the others. The cache plugin of one
+            # part only: two sessions would write the same files.
             workers = str((os.cpu_count() or 1) + 1)
-            background = pytest(OFFLINE + ["-n", workers, "-p", "no:cacheprovider"], stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True, preexec_fn=into_group)
+            background = subprocess.Popen([sys.executable, __file__, "--offline", workers], cwd=ROOT, stdout=log,
+                                          stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=into_group)
             try:
                 wall = wait(pytest(WALL, start_new_session=True))
                 t_wall = time.monotonic() - t0
