@@ -101,7 +101,13 @@ def pytest_collection_modifyitems(config, items):
     """Every test that starts ROS processes (the ``ros_env`` fixture) carries the ``ros``
     marker, marked by hand or not (``-m "not ros"``: the offline tests alone). ``make test``
     runs the ones marked ``wall`` (judged on a wall-clock graph's timing) one at a time,
-    after the rest."""
+    beside the rest (tests/suite.py).
+
+    The tests marked ``slow`` run first, then the other ``ros`` ones, then the rest, each in
+    its collected order: the workers of pytest-xdist then end on short tests. In collected
+    order the slowest ones (tests/test_perf_durations.py, 40-60 s each) came near the end,
+    and one worker ran them for four minutes while the others had finished."""
     for item in items:
         if "ros_env" in getattr(item, "fixturenames", ()) and not item.get_closest_marker("ros"):
             item.add_marker(pytest.mark.ros)
+    items.sort(key=lambda item: 0 if item.get_closest_marker("slow") else 1 if item.get_closest_marker("ros") else 2)

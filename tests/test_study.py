@@ -217,6 +217,7 @@ def test_the_journal_skips_a_torn_last_line_and_cuts_it_before_appending(tmp_pat
     assert j.path.read_text().count("\n") == 3
 
 
+@pytest.mark.slow  # 20-47 s: a whole study, then its resume
 def test_a_study_records_every_status_and_resume_skips_the_runs_done(tmp_path):
     spec, out = write(tmp_path, SMALL), tmp_path / "out"
     first = study(spec, "-o", out, "--workers", "1", "--runs", "0:3", "--no-figures")
