@@ -35,11 +35,12 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.bench_publish --depth 300
 	$(PY) -m benchmarks.bench_publish --depth 1000
 
-# The suite in two parts, both always run (tests/suite.py): the tests marked `wall` (judged
-# on a wall-clock graph's timing) one at a time, and everything else on every core
-# (pytest-xdist). As root, the second runs beside the first in a cgroup with cpu.idle set and
-# no real-time budget, so it only takes CPU the wall part leaves; elsewhere one after the
-# other. `pytest` alone runs everything in one process.
+# The suite in three parts, all always run (tests/suite.py): the tests marked `wall` (judged
+# on a wall-clock graph's timing) one at a time, then the other tests that start ROS nodes
+# on every core (pytest-xdist), and the offline tests. As root, the offline part runs beside
+# the other two in a cgroup with cpu.idle set and no real-time budget, so it only takes CPU
+# they leave; elsewhere everything but the wall tests first, then those, one after the other.
+# `pytest` alone runs everything in one process.
 test: $(STAMP)
 	$(PY) tests/suite.py
 

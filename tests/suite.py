@@ -1,27 +1,31 @@
 """The whole suite, as ``make test`` runs it: ``python tests/suite.py``.
 
-Two parts, both always run, and the suite passes when both do:
+Three parts, all always run, and the suite passes when all do:
 
 - the tests marked ``wall`` (judged on a wall-clock graph keeping real time: holds, late
   ticks, tracking), one at a time, in the foreground, where their output comes as it goes;
-- everything else, on every core (pytest-xdist; the sim-clock graphs are lockstep, each
-  test on its own ROS domain).
+- the other tests that start ROS nodes (marked ``ros``: sim-clock graphs, and wall-clock
+  ones judged on what they do, not on their timing), on every core (pytest-xdist, each
+  test on its own ROS domain), after the wall part;
+- the offline tests (no ROS node: the library, the commands without a graph, doctests).
 
-Where this process may make a cgroup of the v1 ``cpu`` controller (root), the second part
-runs *beside* the first, in a group of its own with ``cpu.idle`` set and no real-time
+Where this process may make a cgroup of the v1 ``cpu`` controller (root), the offline part
+runs *beside* the other two, in a group of its own with ``cpu.idle`` set and no real-time
 budget: its processes run only on CPU time nothing else wants (a waking process of the
-wall part preempts them at once, as it would a ``SCHED_IDLE`` task), and a wall-clock graph
-it starts gets no ``SCHED_FIFO``, as for a user without root. The wall part then runs on a
-machine that is busy in the background, as a user's is, and the suite takes about as long
-as its longer part instead of the sum of both. Its output is kept in a file and printed
-when the wall part is done. Where no such group can be made, the parts run one after the
-other, the offline part first, as these commands by hand do:
+other parts preempts them at once, as it would a ``SCHED_IDLE`` task). The graphs of the
+other two parts then have the CPU they need, and the machine is busy in the background, as
+a user's is. The offline part's output is kept in a file and printed at the end. The
+graphs' tests do not run in that group: a wall-clock graph given only the CPU left over
+fell behind the wall clock and never reached 1 s of plant time, and a sim-clock graph whose
+recorder was killed stepped on its own under the watchdog for longer than it does on a
+loaded machine. Where no such group can be made, the parts run one after the other, as
+these commands by hand do:
 
     python -m pytest -m "not wall" -n auto --dist worksteal
     python -m pytest -m wall
 
 Before the offline part, numba's kernels are compiled into the checkout's cache once
-(:func:`warm`), so its test processes load them instead of compiling them side by side.
+(:func:`warm`), so the test processes load them instead of compiling them side by side.
 ``--sequential`` runs the parts one after the other anyway.
 """
 
@@ -37,7 +41,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CGROUP_CPU = Path("/sys/fs/cgroup/cpu")
-OFFLINE = ["-m", "not wall", "--dist", "worksteal"]
+EVERYTHING_BUT_WALL = ["-m", "not wall", "--dist", "worksteal"]
+OFFLINE = ["-m", "not wall and not ros", "--dist", "worksteal"]
+GRAPHS = ["-m", "ros and not wall", "--dist", "worksteal"]
 WALL = ["-m", "wall"]
 
 
@@ -121,28 +127,35 @@ def stop(proc: subprocess.Popen) -> None:
             continue
 
 
+def verdict(name: str, code: int, seconds: float) -> str:
+    return f"{name} {'passed' if code == 0 else f'FAILED (exit {code})'} after {seconds:.0f} s"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sequential", action="store_true", help="run the two parts one after the other")
+    ap.add_argument("--sequential", action="store_true", help="run the parts one after the other")
     ap.add_argument("--offline", metavar="WORKERS", help=argparse.SUPPRESS)  # the background part itself
     ap.add_argument("--log", type=Path, default=ROOT / "out" / "test" / "offline.txt",
-                    help="where the offline part's output is kept while the wall part runs")
+                    help="where the offline part's output is kept while the others run")
     args = ap.parse_args(argv)
     if args.offline:
         offline(args.offline)
     t0 = time.monotonic()
     group = None if args.sequential else idle_group()
     if group is None:
-        print("suite: the offline part, then the wall part (no idle cgroup here, or --sequential)", flush=True)
+        print("suite: the tests but the wall ones, then the wall ones (no idle cgroup here, or --sequential)",
+              flush=True)
         warm()
-        rest = wait(pytest(OFFLINE + ["-n", "auto"], start_new_session=True))
+        rest = wait(pytest(EVERYTHING_BUT_WALL + ["-n", "auto"], start_new_session=True))
         t_rest = time.monotonic() - t0
         wall = wait(pytest(WALL, start_new_session=True))
         t_wall = time.monotonic() - t0 - t_rest
+        lines = [verdict("everything but the wall part", rest, t_rest), verdict("wall part", wall, t_wall)]
+        codes = [rest, wall]
     else:
         args.log.parent.mkdir(parents=True, exist_ok=True)
-        print(f"suite: the offline part runs beside the wall part, in the idle cgroup {group} (no real-time "
-              f"budget); its output, in {args.log}, follows the wall part's", flush=True)
+        print(f"suite: the wall part, then the other graph tests; the offline part beside them in the idle "
+              f"cgroup {group} (no real-time budget), its output in {args.log}, printed at the end", flush=True)
         procs = str(group / "cgroup.procs")
 
         def into_group():
@@ -150,15 +163,16 @@ def main(argv=None) -> int:
                 f.write(str(os.getpid()))
 
         with open(args.log, "w") as log:
-            # One worker more than the cores: a worker that waits (a graph's start-up, a
-            # wall-clock tool's run) leaves its core to the others. The cache plugin of one
-            # part only: two sessions would write the same files.
+            # One worker more than the cores: a worker that waits leaves its core to the
+            # others. The cache plugin of one part only: two sessions would write the same files.
             workers = str((os.cpu_count() or 1) + 1)
             background = subprocess.Popen([sys.executable, __file__, "--offline", workers], cwd=ROOT, stdout=log,
                                           stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=into_group)
             try:
                 wall = wait(pytest(WALL, start_new_session=True))
                 t_wall = time.monotonic() - t0
+                graphs = wait(pytest(GRAPHS + ["-n", "auto", "-p", "no:cacheprovider"], start_new_session=True))
+                t_graphs = time.monotonic() - t0 - t_wall
                 rest = wait(background)
                 t_rest = time.monotonic() - t0
             finally:
@@ -167,10 +181,11 @@ def main(argv=None) -> int:
                 remove_group(group)
         print(f"\nsuite: the offline part's output ({args.log}):", flush=True)
         sys.stdout.write(args.log.read_text())
-    print(f"suite: offline part {'passed' if rest == 0 else f'FAILED (exit {rest})'} after {t_rest:.0f} s, "
-          f"wall part {'passed' if wall == 0 else f'FAILED (exit {wall})'} after {t_wall:.0f} s; "
-          f"{time.monotonic() - t0:.0f} s in all", flush=True)
-    return 0 if rest == 0 and wall == 0 else 1
+        lines = [verdict("wall part", wall, t_wall), verdict("other graph tests", graphs, t_graphs),
+                 verdict("offline part (beside them)", rest, t_rest)]
+        codes = [wall, graphs, rest]
+    print(f"suite: {'; '.join(lines)}; {time.monotonic() - t0:.0f} s in all", flush=True)
+    return 0 if not any(codes) else 1
 
 
 if __name__ == "__main__":
