@@ -101,7 +101,7 @@ def pytest_collection_modifyitems(config, items):
     """Every test that starts ROS processes (the ``ros_env`` fixture) carries the ``ros``
     marker, marked by hand or not (``-m "not ros"``: the offline tests alone). ``make test``
     runs the ones marked ``wall`` (judged on a wall-clock graph's timing) one at a time,
-    beside the rest (tests/suite.py).
+    the other ``ros`` ones after them, and the rest beside both (tests/suite.py).
 
     The tests marked ``slow`` run first, then the other ``ros`` ones, then the rest, each in
     its collected order: the workers of pytest-xdist then end on short tests. In collected
